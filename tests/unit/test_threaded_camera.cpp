@@ -1,16 +1,15 @@
 // ThreadedCamera: frames cross from a capture thread through the SPSC queue in order,
 // the newest frame wins when the consumer falls behind, statuses are passed on, and
 // every frame goes back to the inner camera.
-#include "tagtruth/platform/linux/threaded_camera.hpp"
-
 #include <gtest/gtest.h>
 
 #include <atomic>
-#include <functional>
 #include <chrono>
+#include <functional>
 #include <string>
 #include <thread>
 
+#include "tagtruth/platform/linux/threaded_camera.hpp"
 #include "tagtruth/platform/linux/v4l2_camera.hpp"
 #include "tagtruth/platform/mock/sim_v4l2_driver.hpp"
 
@@ -149,12 +148,131 @@ TEST(ThreadedCamera, TimesOutWhenNothingArrives) {
   EXPECT_EQ(cam.acquire(f, 20), hal::Status::kTimeout);
 }
 
-// DISABLED: flaky under load (seen once in 2 sanitizer runs): the consumer sometimes never
-// sees kDeviceLost after the unplug within 10 s. A race between the capture thread's
-// status hand-over and the V4L2 camera's reopen is suspected and not yet found; the
-// non-threaded unplug path is covered by test_v4l2_camera and e2e_soak. Tracked in the
-// session note for issue 6.
-TEST(ThreadedCamera, DISABLED_V4l2CaptureOnItsOwnThreadSurvivesAnUnplug) {
+// Gives a fixed script of statuses, one per acquire(), then kEndOfStream; counts calls.
+class ScriptedStatusCamera final : public hal::Camera {
+ public:
+  explicit ScriptedStatusCamera(int skipped) : skipped_(skipped) {}
+  hal::Status start() override { return hal::Status::kOk; }
+  void stop() override {}
+  hal::Status acquire(hal::Frame&, int) override {
+    const int n = calls_.fetch_add(1);
+    return n < skipped_ ? hal::Status::kSkipped : hal::Status::kEndOfStream;
+  }
+  void release(const hal::Frame&) override {}
+  hal::CameraStats stats() const override { return {}; }
+  const char* lastError() const override { return "scripted"; }
+  int calls() const { return calls_.load(); }
+
+ private:
+  int skipped_;
+  std::atomic<int> calls_{0};
+};
+
+// Statuses outnumbering the queue while the consumer is away: every one arrives, in
+// order, the kEndOfStream at the end included (it used to be dropped with the overflow,
+// and the consumer then waited for frames that never came).
+TEST(ThreadedCamera, StatusesAreNeverDroppedWhenTheQueueIsFull) {
+  constexpr int kSkipped = 3 * static_cast<int>(ThreadedCamera::kQueueCapacity);
+  ScriptedStatusCamera inner(kSkipped);
+  ThreadedCamera cam(inner);
+  ASSERT_EQ(cam.start(), hal::Status::kOk);
+  ASSERT_TRUE(
+      waitFor([&] { return inner.calls() > static_cast<int>(ThreadedCamera::kQueueCapacity); }));
+  std::this_thread::sleep_for(std::chrono::milliseconds(50));  // a slow consumer
+  EXPECT_LE(inner.calls(), static_cast<int>(ThreadedCamera::kQueueCapacity) + 1)
+      << "the capture thread waits for room instead of taking more statuses";
+  for (int i = 0; i < kSkipped; ++i) {
+    hal::Frame f;
+    ASSERT_EQ(cam.acquire(f, 2000), hal::Status::kSkipped) << i;
+  }
+  hal::Frame f;
+  EXPECT_EQ(cam.acquire(f, 2000), hal::Status::kEndOfStream);
+  EXPECT_EQ(cam.acquire(f, 20), hal::Status::kTimeout) << "nothing after the end";
+  cam.stop();
+}
+
+// The race behind the once-flaky unplug test below, made deterministic. The capture
+// thread takes buffers as fast as the driver fills them; when the consumer is slow (a
+// loaded machine) every buffer is out of the driver at once (queued in the threaded
+// camera or held by the consumer). If the device is unplugged then, each buffer that
+// comes back fails VIDIOC_QBUF with ENODEV, so none ever returns to the driver, and
+// V4l2Camera used to answer kWouldBlock ("the loop holds every buffer") forever without
+// touching the dead fd: the loss was never seen.
+TEST(V4l2Camera, BuffersReturnedAfterAnUnplugReportTheLossWhenTheDriverHeldNone) {
+  mock::SimV4l2Driver driver;
+  V4l2CameraOptions o;
+  o.width = 640;
+  o.height = 480;
+  o.format = V4l2PixelFormat::kGrey;
+  o.log = nullptr;
+  o.buffer_count = 3;
+  o.backoff_initial_ms = 2;
+  o.backoff_max_ms = 10;
+  V4l2Camera cam(driver, o);
+  ASSERT_EQ(cam.start(), hal::Status::kOk) << cam.lastError();
+  hal::Frame f[3];
+  for (auto& x : f) ASSERT_EQ(cam.acquire(x, 50), hal::Status::kOk);
+  driver.unplug("/dev/video0");
+  for (auto& x : f) cam.release(x);  // every QBUF fails: the device is gone
+  hal::Frame g;
+  EXPECT_EQ(cam.acquire(g, 10), hal::Status::kDeviceLost) << cam.lastError();
+  EXPECT_NE(std::string(cam.lastError()).find("lost"), std::string::npos) << cam.lastError();
+  EXPECT_EQ(driver.liveMappings(), 0) << "the returned buffers were unmapped";
+  driver.replug("/dev/video0");
+  hal::Status s = hal::Status::kDeviceLost;
+  for (int i = 0; i < 100 && s != hal::Status::kOk; ++i) s = cam.acquire(g, 10);
+  ASSERT_EQ(s, hal::Status::kOk) << cam.lastError();
+  EXPECT_GT(g.sequence, f[2].sequence);
+  cam.release(g);
+  cam.stop();
+  EXPECT_EQ(driver.openFiles(), 0);
+  EXPECT_EQ(driver.badMunmaps(), 0);
+}
+
+// The same through the capture thread: the consumer takes nothing until the capture
+// thread holds every buffer (the driver produced exactly buffer_count frames), then the
+// device goes away. kDeviceLost must reach the consumer.
+TEST(ThreadedCamera, AnUnplugWhileTheQueueHoldsEveryBufferReachesTheConsumer) {
+  mock::SimV4l2Driver driver;
+  V4l2CameraOptions o;
+  o.width = 640;
+  o.height = 480;
+  o.format = V4l2PixelFormat::kGrey;
+  o.log = nullptr;
+  o.buffer_count = 4;
+  o.backoff_initial_ms = 2;
+  o.backoff_max_ms = 10;
+  V4l2Camera v4l2(driver, o);
+  ThreadedCameraOptions to;
+  to.inner_timeout_ms = 20;
+  ThreadedCamera cam(v4l2, to);
+  ASSERT_EQ(cam.start(), hal::Status::kOk) << cam.lastError();
+  ASSERT_TRUE(waitFor([&] { return driver.framesProduced() == 4u; }));
+  std::this_thread::sleep_for(std::chrono::milliseconds(30));  // nothing more can come
+  ASSERT_EQ(driver.framesProduced(), 4u) << "the capture thread holds all four buffers";
+  driver.unplug("/dev/video0");
+  bool saw_lost = false;
+  int frames = 0;
+  for (int i = 0; i < 100 && !saw_lost; ++i) {
+    hal::Frame f;
+    const hal::Status s = cam.acquire(f, 50);
+    if (s == hal::Status::kOk) {
+      ++frames;
+      cam.release(f);
+    }
+    saw_lost = s == hal::Status::kDeviceLost;
+  }
+  EXPECT_TRUE(saw_lost) << "last status: " << cam.lastError();
+  EXPECT_GE(frames, 1) << "the newest queued frame comes first";
+  EXPECT_EQ(static_cast<std::uint64_t>(frames) + cam.newestWinsDrops(), 4u)
+      << "the four frames from before the unplug, then the loss";
+  cam.stop();
+  EXPECT_EQ(driver.liveMappings(), 0);
+  EXPECT_EQ(driver.openFiles(), 0);
+  EXPECT_EQ(driver.badMunmaps(), 0);
+}
+
+TEST(ThreadedCamera, V4l2CaptureOnItsOwnThreadSurvivesAnUnplug) {
   mock::SimV4l2Driver driver;
   V4l2CameraOptions o;
   o.width = 640;

@@ -80,7 +80,9 @@ void ThreadedCamera::stop() {
   started_ = false;
 }
 
-std::string ThreadedCamera::captureThreadReport() const { return thread_report_; }
+std::string ThreadedCamera::captureThreadReport() const {
+  return thread_report_;
+}
 
 void ThreadedCamera::drainReturns() {
   hal::Frame f;
@@ -97,8 +99,30 @@ void ThreadedCamera::captureLoop() {
   thread_ready_.store(true, std::memory_order_release);
 
   bool ended = false;
+  // A status waiting for room in the queue. Frames may be dropped when the queue is full
+  // (the newest wins anyway), statuses never: a lost kDeviceLost or kEndOfStream would
+  // leave the loop waiting for frames that do not come. Nothing is taken from the inner
+  // camera while one waits, so the order stays as the inner camera gave it.
+  Item status_item;
+  bool status_waiting = false;
   while (running_.load(std::memory_order_relaxed)) {
     drainReturns();
+    if (status_waiting) {
+      if (!frames_.push(status_item)) {
+        wait(returns_event_, options_.inner_timeout_ms);  // acquire() signals when it pops one
+        continue;
+      }
+      status_waiting = false;
+      signal(frames_event_);
+      const hal::Status s = status_item.status;
+      if (s == hal::Status::kEndOfStream) ended = true;
+      // Statuses that come back at once (bad state) must not spin the thread.
+      if (s == hal::Status::kIoError || s == hal::Status::kInvalidArgument ||
+          s == hal::Status::kNotSupported) {
+        wait(returns_event_, options_.inner_timeout_ms);
+        continue;
+      }
+    }
     if (ended) {
       wait(returns_event_, options_.inner_timeout_ms);
       continue;
@@ -111,7 +135,8 @@ void ThreadedCamera::captureLoop() {
     switch (s) {
       case hal::Status::kOk:
         if (!frames_.push(it)) {
-          // Only when the inner camera lends more frames than the queue holds.
+          // The queue is full (of statuses, or the inner camera lends more frames than
+          // it holds): this frame is dropped.
           inner_.release(it.frame);
           overflow_drops_.fetch_add(1, std::memory_order_relaxed);
         } else {
@@ -125,15 +150,10 @@ void ThreadedCamera::captureLoop() {
         wait(returns_event_, options_.inner_timeout_ms);
         break;
       default:
-        it.status = s;
-        it.frame = hal::Frame{};
-        std::snprintf(it.error.data(), it.error.size(), "%s", inner_.lastError());
-        if (frames_.push(it)) signal(frames_event_);
-        if (s == hal::Status::kEndOfStream) ended = true;
-        // Statuses that come back at once (bad state) must not spin the thread.
-        if (s == hal::Status::kIoError || s == hal::Status::kInvalidArgument ||
-            s == hal::Status::kNotSupported)
-          wait(returns_event_, options_.inner_timeout_ms);
+        status_item.status = s;
+        status_item.frame = hal::Frame{};
+        std::snprintf(status_item.error.data(), status_item.error.size(), "%s", inner_.lastError());
+        status_waiting = true;  // pushed at the top of the loop
         break;
     }
   }
@@ -157,6 +177,7 @@ hal::Status ThreadedCamera::acquire(hal::Frame& frame, int timeout_ms) {
     Item it;
     while (frames_.pop(it)) {
       if (it.status != hal::Status::kOk) {
+        signal(returns_event_);  // room for a status the capture thread may hold back
         if (!have_frame) {
           std::memcpy(error_.data(), it.error.data(), error_.size());
           return it.status;
@@ -207,6 +228,8 @@ hal::CameraStats ThreadedCamera::stats() const {
   return s;
 }
 
-const char* ThreadedCamera::lastError() const { return error_.data(); }
+const char* ThreadedCamera::lastError() const {
+  return error_.data();
+}
 
 }  // namespace tagtruth::platform

@@ -364,6 +364,7 @@ void V4l2Camera::closeDevice(bool lost) {
   if (fd_ >= 0) io_.close(fd_);
   fd_ = -1;
   queued_ = 0;
+  requeue_failed_errno_ = 0;
   buffer_count_ = 0;
 }
 
@@ -376,6 +377,7 @@ bool V4l2Camera::requeue(int index) {
     const int err = errno;
     setError("%s: VIDIOC_QBUF %d failed: %s", options_.device.c_str(), index,
              std::strerror(err));
+    errno = err;  // the callers report it
     return false;
   }
   ++queued_;
@@ -431,6 +433,10 @@ hal::Status V4l2Camera::acquire(hal::Frame& frame, int timeout_ms) {
     const hal::Status s = waitForReopen(timeout_ms);
     if (s != hal::Status::kOk) return s;
   }
+  // A buffer that could not go back to the driver (release() after an unplug) is out of
+  // the stream for good. Once every buffer is out, nothing would touch the dead fd again
+  // and kWouldBlock would come back forever: the loss must be reported here.
+  if (requeue_failed_errno_ != 0) return loseDevice("VIDIOC_QBUF failed", requeue_failed_errno_);
   if (queued_ == 0) return hal::Status::kWouldBlock;  // the loop holds every buffer
   const bool decoded = fourcc_ != V4L2_PIX_FMT_GREY;
   if (decoded && freePoolSlot() < 0) return hal::Status::kWouldBlock;
@@ -607,8 +613,8 @@ void V4l2Camera::release(const hal::Frame& frame) {
   Mapping& m = maps_[static_cast<std::size_t>(i)];
   if (!m.lent || m.start != frame.pixels) return;
   m.lent = false;
-  // A failing QBUF (device gone) shows up as a DQBUF/poll error on the next acquire.
-  (void)requeue(i);
+  // A failing QBUF (device gone) is reported by the next acquire (see there).
+  if (!requeue(i) && requeue_failed_errno_ == 0) requeue_failed_errno_ = errno != 0 ? errno : EIO;
 }
 
 }  // namespace tagtruth::platform

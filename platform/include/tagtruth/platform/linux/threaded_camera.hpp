@@ -10,7 +10,10 @@
 // When the processing thread falls behind, the newest frame wins: acquire() takes the
 // latest queued frame and releases the older ones (counted in stats().dropped and in
 // newestWinsDrops()). Statuses other than kOk and kTimeout from the inner camera
-// (kDeviceLost, kSkipped, kEndOfStream, ...) are passed on in order, with lastError().
+// (kDeviceLost, kSkipped, kEndOfStream, ...) are passed on in order, with lastError(),
+// and are never dropped: when the queue is full the capture thread holds the status
+// (and takes nothing more from the inner camera) until there is room. Frames arriving
+// at a full queue are dropped (counted in stats().dropped).
 //
 // Waiting uses eventfds (poll with a timeout); nothing on the frame path allocates.
 #pragma once

@@ -150,6 +150,7 @@ class V4l2Camera final : public hal::Camera {
   bool timestamp_warned_ = false;
   int buffer_count_ = 0;
   int queued_ = 0;  // buffers owned by the driver
+  int requeue_failed_errno_ = 0;  // a released buffer's QBUF failed (device gone?)
   std::array<Mapping, kMaxBuffers> maps_{};
   std::array<Mapping, kMaxBuffers> orphans_{};  // lent when the device vanished
   std::vector<std::uint8_t> pool_;  // pool_size frames of width*height, made in start()
