@@ -16,6 +16,30 @@ namespace tagtruth::firmware {
 class OutputSet {};
 #endif
 
+namespace {
+// A capture timestamp older than this (or in the future) is not on the loop's clock: the
+// frame comes from a source with its own time base (see LatencyStage).
+constexpr std::int64_t kMaxPlausibleFrameAgeNs = 10'000'000'000LL;
+}  // namespace
+
+const char* latencyStageName(LatencyStage stage) {
+  switch (stage) {
+    case LatencyStage::kCapture:
+      return "capture";
+    case LatencyStage::kDetect:
+      return "detect";
+    case LatencyStage::kPose:
+      return "pose";
+    case LatencyStage::kFilter:
+      return "filter";
+    case LatencyStage::kSend:
+      return "send";
+    case LatencyStage::kTotal:
+      return "total";
+  }
+  return "?";
+}
+
 Pipeline::Pipeline(const core::EkfConfig& filter) : ekf_(filter) {}
 
 Pipeline::~Pipeline() {
@@ -99,12 +123,15 @@ StepResult Pipeline::step(int timeout_ms) {
     default:
       return StepResult::kError;
   }
-  processFrame(frame);
+  processFrame(frame, clock_->monotonicNs());
   camera_->release(frame);
   return StepResult::kFrame;
 }
 
-void Pipeline::processFrame(const hal::Frame& frame) {
+void Pipeline::processFrame(const hal::Frame& frame, std::int64_t acquired_ns) {
+  const std::int64_t age_ns = acquired_ns - frame.capture_time_ns;
+  const bool on_loop_clock = age_ns >= 0 && age_ns <= kMaxPlausibleFrameAgeNs;
+  if (on_loop_clock) latency_[LatencyStage::kCapture].record(age_ns);
   if (have_sequence_ && frame.sequence > last_sequence_ + 1)
     stats_.dropped += frame.sequence - last_sequence_ - 1;
   have_sequence_ = true;
@@ -113,8 +140,11 @@ void Pipeline::processFrame(const hal::Frame& frame) {
   const double t_s = static_cast<double>(frame.capture_time_ns) * 1e-9;
 
   if (hooks_.before_detect) hooks_.before_detect(hooks_.context);
+  const std::int64_t detect_start_ns = clock_->monotonicNs();
   detector_->detect(frame, detections_);
+  const std::int64_t pose_start_ns = clock_->monotonicNs();
   if (hooks_.after_detect) hooks_.after_detect(hooks_.context);
+  latency_[LatencyStage::kDetect].record(pose_start_ns - detect_start_ns);
 
   // The filter's prediction at the capture time picks between mirror-ambiguous poses:
   // R_CB = R_IC^T R_IB.
@@ -135,7 +165,11 @@ void Pipeline::processFrame(const hal::Frame& frame) {
   } else {
     ++stats_.no_tags;
   }
+  const std::int64_t filter_start_ns = clock_->monotonicNs();
+  latency_[LatencyStage::kPose].record(filter_start_ns - pose_start_ns);
   ekf_step_ = ekf_.step(t_s, have_pose ? &measured : nullptr);
+  const std::int64_t send_start_ns = clock_->monotonicNs();
+  latency_[LatencyStage::kFilter].record(send_start_ns - filter_start_ns);
   if (ekf_step_.stale_timestamp) ++stats_.stale;
   if (ekf_step_.outlier) ++stats_.outliers;
   if (ekf_step_.measurement_used) ++stats_.used;
@@ -180,6 +214,21 @@ void Pipeline::processFrame(const hal::Frame& frame) {
   outputs_->publish(o);
 #endif
   for (FrameObserver* obs : observers_) obs->onFrame(frame, detections_, pose_, o);
+  const std::int64_t end_ns = clock_->monotonicNs();
+  latency_[LatencyStage::kSend].record(end_ns - send_start_ns);
+  if (on_loop_clock) latency_[LatencyStage::kTotal].record(end_ns - frame.capture_time_ns);
+}
+
+void Pipeline::printLatency(std::FILE* out) const {
+  for (int i = 0; i < kLatencyStageCount; ++i) {
+    const auto stage = static_cast<LatencyStage>(i);
+    const core::LatencyHistogram& h = latency_[stage];
+    std::fprintf(out, "latency %-7s n %llu  p50 %.3f  p99 %.3f  max %.3f ms\n",
+                 latencyStageName(stage), static_cast<unsigned long long>(h.count()),
+                 static_cast<double>(h.percentileNs(0.50)) * 1e-6,
+                 static_cast<double>(h.percentileNs(0.99)) * 1e-6,
+                 static_cast<double>(h.maxNs()) * 1e-6);
+  }
 }
 
 void Pipeline::printReadout(std::FILE* out) const {
@@ -209,10 +258,19 @@ bool Pipeline::run(const std::atomic<bool>* stop_flag, std::uint64_t max_frames,
   if (!start(error)) return false;
   std::int64_t next_readout = clock_->monotonicNs();
   const auto period_ns = static_cast<std::int64_t>(readout_period_s * 1e9);
+  const auto latency_period_ns = static_cast<std::int64_t>(latency_period_s_ * 1e9);
+  std::int64_t next_latency = next_readout + latency_period_ns;
   bool ok = true;
   while (stop_flag == nullptr || !stop_flag->load(std::memory_order_relaxed)) {
     if (max_frames != 0 && stats_.frames >= max_frames) break;
     const StepResult r = step(200);
+    const std::int64_t now = clock_->monotonicNs();
+    if (listener_ != nullptr) listener_->onStep(r, now);
+    if (readout != nullptr && latency_period_ns > 0 && now >= next_latency) {
+      printLatency(readout);
+      std::fflush(readout);
+      next_latency = now + latency_period_ns;
+    }
     if (r == StepResult::kEndOfStream) break;
     if (r == StepResult::kError) {
       const char* detail = camera_->lastError();
@@ -222,7 +280,6 @@ bool Pipeline::run(const std::atomic<bool>* stop_flag, std::uint64_t max_frames,
       break;
     }
     if (r == StepResult::kFrame && readout != nullptr && period_ns > 0) {
-      const std::int64_t now = clock_->monotonicNs();
       if (now >= next_readout) {
         printReadout(readout);
         std::fflush(readout);

@@ -13,6 +13,7 @@
 // time, V4L2's driver queue). Sequence gaps are counted as drops.
 #pragma once
 
+#include <array>
 #include <atomic>
 #include <cstdint>
 #include <cstdio>
@@ -27,6 +28,7 @@
 #include "tagtruth/core/attitude_sample.hpp"
 #include "tagtruth/core/body_pose.hpp"
 #include "tagtruth/core/camera_model.hpp"
+#include "tagtruth/core/latency_histogram.hpp"
 #include "tagtruth/core/tag_detection.hpp"
 #include "tagtruth/core/tag_layout.hpp"
 #include "tagtruth/hal/camera.hpp"
@@ -74,6 +76,41 @@ struct PipelineStats {
 
 enum class StepResult { kFrame, kSkipped, kTimeout, kEndOfStream, kDeviceLost, kError };
 
+// Where a frame's time goes (issue 6 item 5). capture: the frame's age when acquire()
+// hands it over (loop clock minus the frame's capture timestamp: driver queue, capture
+// thread hand-over, rendering); detect: the AprilTag detector; pose: body pose and R_IB;
+// filter: the EKF step; send: CSV row, outputs and observers; total: capture timestamp
+// to the end of send. capture and total need the camera's timestamps on the loop's
+// monotonic clock (V4L2, libcamera, the real-time simulator); frames from a source with
+// its own time base (the simulator not in real time, replay) are left out of those two.
+enum class LatencyStage { kCapture = 0, kDetect, kPose, kFilter, kSend, kTotal };
+inline constexpr int kLatencyStageCount = 6;
+[[nodiscard]] const char* latencyStageName(LatencyStage stage);
+
+// One fixed-size histogram per stage (core::LatencyHistogram: no heap, O(1) a sample).
+struct StageLatency {
+  std::array<core::LatencyHistogram, kLatencyStageCount> histograms{};
+
+  [[nodiscard]] const core::LatencyHistogram& operator[](LatencyStage stage) const {
+    return histograms[static_cast<std::size_t>(stage)];
+  }
+  [[nodiscard]] core::LatencyHistogram& operator[](LatencyStage stage) {
+    return histograms[static_cast<std::size_t>(stage)];
+  }
+  void reset() {
+    for (core::LatencyHistogram& h : histograms) h.reset();
+  }
+};
+
+// Told about every step run() makes, on the loop thread, right after it (whatever the
+// result): the systemd watchdog is fed from here only while the loop is healthy. Must
+// neither block nor allocate.
+class LoopListener {
+ public:
+  virtual ~LoopListener() = default;
+  virtual void onStep(StepResult result, std::int64_t now_ns) = 0;
+};
+
 // Test seam: called right before and after the AprilTag library's detect, so the
 // allocation test can tell the library's allocations from the loop's.
 struct StageHooks {
@@ -105,9 +142,16 @@ class Pipeline {
            double readout_period_s, std::string& error);
 
   void addObserver(FrameObserver* observer) { observers_.push_back(observer); }
+  // nullptr: none. Borrowed; must outlive run().
+  void setLoopListener(LoopListener* listener) { listener_ = listener; }
+  // run() prints printLatency() to its readout stream every `seconds` (default 10;
+  // 0: never). The caller prints it once more at exit if it wants the final figures.
+  void setLatencyReportPeriod(double seconds) { latency_period_s_ = seconds; }
   void setHooks(const StageHooks& hooks) { hooks_ = hooks; }
 
   [[nodiscard]] const PipelineStats& stats() const { return stats_; }
+  // Per-stage latency of every frame processed since create().
+  [[nodiscard]] const StageLatency& latency() const { return latency_; }
   [[nodiscard]] const core::AttitudeSample& lastSample() const { return sample_; }
   [[nodiscard]] const core::BodyPoseResult& lastPose() const { return pose_; }
   [[nodiscard]] const core::DetectionSet& lastDetections() const { return detections_; }
@@ -122,10 +166,13 @@ class Pipeline {
 
   // Writes one read-out line for the last sample.
   void printReadout(std::FILE* out) const;
+  // Writes one line per stage, in LatencyStage order, in milliseconds:
+  //   "latency detect   n 300  p50 12.345  p99 20.100  max 25.000 ms"
+  void printLatency(std::FILE* out) const;
 
  private:
   explicit Pipeline(const core::EkfConfig& filter);
-  void processFrame(const hal::Frame& frame);
+  void processFrame(const hal::Frame& frame, std::int64_t acquired_ns);
 
   const hal::Clock* clock_ = nullptr;
   std::unique_ptr<hal::Camera> camera_;
@@ -140,6 +187,9 @@ class Pipeline {
   std::unique_ptr<OutputSet> outputs_;
   std::vector<FrameObserver*> observers_;
   StageHooks hooks_;
+  LoopListener* listener_ = nullptr;
+  double latency_period_s_ = 10.0;
+  StageLatency latency_;
 
   core::DetectionSet detections_;
   core::BodyPoseResult pose_;
