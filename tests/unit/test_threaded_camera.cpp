@@ -27,6 +27,7 @@ class FakeCamera final : public hal::Camera {
   }
   void stop() override { stopped_ = true; }
   hal::Status acquire(hal::Frame& frame, int timeout_ms) override {
+    calls_.fetch_add(1);
     if (fail_next_.load() != hal::Status::kOk) {
       const hal::Status s = fail_next_.exchange(hal::Status::kOk);
       return s;
@@ -54,6 +55,7 @@ class FakeCamera final : public hal::Camera {
   const char* lastError() const override { return "fake camera unplugged"; }
 
   int lent() const { return lent_.load(); }
+  int calls() const { return calls_.load(); }
   std::uint64_t releasedSum() const { return released_sum_.load(); }
   void failNext(hal::Status s) { fail_next_.store(s); }
   bool started_ = false;
@@ -65,6 +67,7 @@ class FakeCamera final : public hal::Camera {
   int total_;
   int produced_ = 0;
   std::atomic<int> lent_{0};
+  std::atomic<int> calls_{0};
   std::atomic<std::uint64_t> released_sum_{0};
   std::atomic<hal::Status> fail_next_{hal::Status::kOk};
 };
@@ -102,19 +105,23 @@ TEST(ThreadedCamera, WhenTheConsumerFallsBehindTheNewestFrameWins) {
   FakeCamera inner(4, -1);
   ThreadedCamera cam(inner);
   ASSERT_EQ(cam.start(), hal::Status::kOk);
-  // The capture thread fills the queue with all four buffers while nobody consumes.
-  ASSERT_TRUE(waitFor([&] { return inner.lent() == 4; }));
+  // The capture thread fills the queue with all four buffers while nobody consumes (a
+  // fifth acquire, answered kWouldBlock, means the fourth frame was queued).
+  ASSERT_TRUE(waitFor([&] { return inner.lent() == 4 && inner.calls() >= 5; }));
   hal::Frame f;
   ASSERT_EQ(cam.acquire(f, 1000), hal::Status::kOk);
-  EXPECT_EQ(f.sequence, 3u) << "the latest of frames 0..3";
-  EXPECT_EQ(cam.newestWinsDrops(), 3u);
-  EXPECT_EQ(cam.stats().dropped, 3u);
-  // Frames 0, 1, 2 went back to the inner camera (sum of sequence+1 = 1+2+3).
-  ASSERT_TRUE(waitFor([&] { return inner.releasedSum() == 6u; }));
+  // The latest of frames 0..3, or later: the frames acquire() gives back while it empties
+  // the queue can be refilled and queued behind (seen under load).
+  EXPECT_GE(f.sequence, 3u) << "the latest of frames 0..3";
+  EXPECT_EQ(cam.newestWinsDrops(), f.sequence) << "every older frame was dropped";
+  EXPECT_EQ(cam.stats().dropped, f.sequence);
+  // Frames 0 .. f.sequence-1 went back to the inner camera (sum of sequence+1).
+  const std::uint64_t older_sum = f.sequence * (f.sequence + 1) / 2;
+  ASSERT_TRUE(waitFor([&] { return inner.releasedSum() == older_sum; }));
   cam.release(f);
   hal::Frame g;
   ASSERT_EQ(cam.acquire(g, 1000), hal::Status::kOk);
-  EXPECT_GT(g.sequence, 3u);
+  EXPECT_GT(g.sequence, f.sequence);
   cam.release(g);
   cam.stop();
   EXPECT_EQ(inner.lent(), 0) << "stop gives queued frames back";
