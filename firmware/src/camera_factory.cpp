@@ -1,13 +1,64 @@
 #include "camera_factory.hpp"
 
 #include <cstdio>
+#include <cstdlib>
 
+#include "tagtruth/platform/linux/threaded_camera.hpp"
 #include "tagtruth/platform/linux/v4l2_camera.hpp"
 #include "tagtruth/platform/replay/replay_camera.hpp"
 #include "tagtruth/platform/sim/scenario.hpp"
 #include "tagtruth/platform/sim/sim_camera.hpp"
+#ifdef TAGTRUTH_HAVE_LIBCAMERA
+#include "tagtruth/platform/libcamera/libcamera_camera.hpp"
+#endif
 
 namespace tagtruth::firmware {
+
+namespace {
+
+// ThreadedCamera borrows its inner camera; this owns both, so the loop gets one
+// hal::Camera whose capture runs on its own thread.
+class OwningThreadedCamera final : public hal::Camera {
+ public:
+  OwningThreadedCamera(std::unique_ptr<hal::Camera> inner, platform::ThreadedCameraOptions o)
+      : inner_(std::move(inner)), threaded_(*inner_, o) {}
+  ~OwningThreadedCamera() override { threaded_.stop(); }
+  OwningThreadedCamera(const OwningThreadedCamera&) = delete;
+  OwningThreadedCamera& operator=(const OwningThreadedCamera&) = delete;
+
+  hal::Status start() override {
+    const hal::Status s = threaded_.start();
+    if (s == hal::Status::kOk) {
+      const std::string report = threaded_.captureThreadReport();
+      if (!report.empty()) std::printf("%s\n", report.c_str());
+    }
+    return s;
+  }
+  void stop() override { threaded_.stop(); }
+  hal::Status acquire(hal::Frame& frame, int timeout_ms) override {
+    return threaded_.acquire(frame, timeout_ms);
+  }
+  void release(const hal::Frame& frame) override { threaded_.release(frame); }
+  hal::CameraStats stats() const override { return threaded_.stats(); }
+  const char* lastError() const override { return threaded_.lastError(); }
+
+ private:
+  std::unique_ptr<hal::Camera> inner_;
+  platform::ThreadedCamera threaded_;
+};
+
+// `run` threads capture when [camera] threaded says so (default: V4L2 only); `replay`
+// and `calibrate` (not real time) never do, so they stay deterministic.
+void maybeThread(const Config& config, const CameraFactoryOptions& options, CameraHandle& h) {
+  const bool want = config.camera.threaded.value_or(config.camera.kind == SourceKind::kV4l2);
+  if (!want || !options.realtime || !options.replay_directory.empty() || !h.camera) return;
+  platform::ThreadedCameraOptions o;
+  o.capture_thread = config.realtime.capture;
+  h.camera = std::make_unique<OwningThreadedCamera>(std::move(h.camera), o);
+  h.description += ", capture on its own thread";
+}
+
+}  // namespace
 
 CameraHandle makeCamera(const Config& config, const CameraFactoryOptions& options,
                         std::string& error) {
@@ -49,6 +100,7 @@ CameraHandle makeCamera(const Config& config, const CameraFactoryOptions& option
                     options.realtime ? ", real time" : ", as fast as possible");
       h.description = text;
       h.camera = std::move(cam);
+      maybeThread(config, options, h);
       return h;
     }
     case SourceKind::kV4l2: {
@@ -57,14 +109,37 @@ CameraHandle makeCamera(const Config& config, const CameraFactoryOptions& option
       o.width = K.width;
       o.height = K.height;
       o.fps = cameraFps(config);
+      if (!platform::parseV4l2PixelFormat(config.camera.pixel_format, o.format)) {
+        error = "[camera] pixel_format \"" + config.camera.pixel_format + "\" is not known";
+        return h;
+      }
+      o.focus_absolute = config.camera.focus_absolute.value_or(-1);
+      o.exposure_100us = config.camera.exposure_100us.value_or(-1);
+      o.gain = config.camera.gain.value_or(-1);
       h.camera = std::make_unique<platform::V4l2Camera>(platform::systemV4l2Io(), o);
-      h.description = "V4L2 camera " + o.device;
+      h.description = "V4L2 camera " + o.device + " (" + std::to_string(o.width) + "x" +
+                      std::to_string(o.height) + ", format " + config.camera.pixel_format + ")";
+      maybeThread(config, options, h);
       return h;
     }
-    case SourceKind::kLibcamera:
-      error = "[camera] source \"" + config.camera.source +
-              "\": libcamera capture is not available in this build";
+    case SourceKind::kLibcamera: {
+#ifdef TAGTRUTH_HAVE_LIBCAMERA
+      // libcamera runs its own threads; the camera hands frames over through its queue.
+      platform::LibcameraCameraOptions o;
+      o.index = static_cast<int>(std::strtol(config.camera.location.c_str(), nullptr, 10));
+      o.width = K.width;
+      o.height = K.height;
+      o.fps = cameraFps(config);
+      h.camera = std::make_unique<platform::LibcameraCamera>(o);
+      h.description = "libcamera camera " + config.camera.location + " (" +
+                      std::to_string(o.width) + "x" + std::to_string(o.height) + ")";
       return h;
+#else
+      error = "[camera] source \"" + config.camera.source +
+              "\": libcamera capture is not in this build (built without libcamera-dev)";
+      return h;
+#endif
+    }
     case SourceKind::kReplay:
       break;  // handled above
   }

@@ -1,43 +1,60 @@
-// tagtruth run [--config FILE] [--frames N] [--csv OUT] [--camera-frame]: the real-time loop.
+// tagtruth run: the real-time loop, with the live page, raw recording, real-time
+// scheduling and the systemd notifications around it.
+#include <algorithm>
 #include <atomic>
 #include <csignal>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <memory>
 #include <string>
 
 #include "commands.hpp"
 #include "config.hpp"
-#include "pipeline.hpp"
-#include "tagtruth/platform/linux/system_clock.hpp"
-#ifndef TAGTRUTH_NO_OUTPUT_SET
+#include "liveview/live_observer.hpp"
+#include "liveview/live_view.hpp"
 #include "outputs/output_set.hpp"
-#endif
+#include "pipeline.hpp"
+#include "recording/raw_recorder.hpp"
+#include "systemd_notify.hpp"
+#include "tagtruth/platform/linux/realtime.hpp"
+#include "tagtruth/platform/linux/system_clock.hpp"
 
 namespace tagtruth::firmware {
 
 namespace {
 
-// Set by SIGINT/SIGTERM; the loop checks it every frame and then stops cleanly.
+// Set by SIGINT/SIGTERM; the loop checks it every frame and then stops cleanly. A second
+// signal while stopping restores the default action, so a stuck process still dies.
 std::atomic<bool> g_stop_requested{false};
 
-extern "C" void onStopSignal(int) {
-  g_stop_requested.store(true);
+extern "C" void onStopSignal(int signal_number) {
+  if (g_stop_requested.exchange(true)) {
+    std::signal(signal_number, SIG_DFL);
+    std::raise(signal_number);
+  }
 }
 
 void printRunHelp(std::FILE* out) {
   std::fprintf(out,
-               "usage: tagtruth run [--config FILE] [--frames N] [--csv OUT] [--camera-frame]\n\n"
+               "usage: tagtruth run [--config FILE] [--frames N] [--csv OUT] [--camera-frame]\n"
+               "                    [--record DIR] [--live [ADDR:]PORT | --no-live]\n\n"
                "The real-time loop: frames from [camera] source, tag detection, body pose,\n"
                "inertial attitude, EKF, outputs. Without --config it runs the built-in\n"
                "simulated testbed in real time at 30 fps. Prints a read-out of attitude,\n"
-               "body rates and sigma twice a second; Ctrl-C (SIGINT) or SIGTERM stops\n"
-               "cleanly and flushes the CSV log.\n\n"
-               "  --config FILE   TOML configuration (docs: README, Configuration)\n"
-               "  --frames N      stop after N processed frames\n"
-               "  --csv OUT       write the CSV log (one row per frame) to OUT\n"
-               "  --camera-frame  without a calibration, report attitude in the camera frame\n"
-               "                  (otherwise run refuses to start without one)\n");
+               "body rates and sigma twice a second and per-stage latency every 10 s and at\n"
+               "exit; Ctrl-C (SIGINT) or SIGTERM stops cleanly and flushes the CSV log and any\n"
+               "recording (a second Ctrl-C kills).\n\n"
+               "  --config FILE    TOML configuration (docs: README, Configuration)\n"
+               "  --frames N       stop after N processed frames\n"
+               "  --csv OUT        write the CSV log (one row per frame) to OUT\n"
+               "  --camera-frame   without a calibration, report attitude in the camera frame\n"
+               "                   (otherwise run refuses to start without one)\n"
+               "  --record DIR     record the raw frames into DIR in the replay format (images,\n"
+               "                   timestamps.csv, config.toml); replay with tagtruth replay DIR\n"
+               "  --live [ADDR:]PORT  serve the live page there (default [liveview] bind and\n"
+               "                   port: 0.0.0.0:8080); [::1]:PORT for IPv6\n"
+               "  --no-live        no live page\n");
 }
 
 bool parseCount(const char* text, std::uint64_t& out) {
@@ -48,12 +65,62 @@ bool parseCount(const char* text, std::uint64_t& out) {
   return true;
 }
 
+// "PORT", "ADDR:PORT" or "[ADDR]:PORT" (IPv6).
+bool parseListen(const std::string& text, std::string& address, int& port) {
+  std::string host, port_text = text;
+  if (!text.empty() && text.front() == '[') {
+    const std::size_t close = text.find("]:");
+    if (close == std::string::npos) return false;
+    host = text.substr(1, close - 1);
+    port_text = text.substr(close + 2);
+  } else if (const std::size_t colon = text.rfind(':'); colon != std::string::npos) {
+    host = text.substr(0, colon);
+    port_text = text.substr(colon + 1);
+    if (host.find(':') != std::string::npos) return false;  // bare IPv6: needs brackets
+  }
+  std::uint64_t p = 0;
+  if (!parseCount(port_text.c_str(), p) || p > 65535) return false;
+  if (!host.empty()) address = host;
+  port = static_cast<int>(p);
+  return true;
+}
+
+// Feeds the systemd watchdog while the loop iterates and keeps `systemctl status` current.
+// Runs on the loop thread: fixed buffers, no allocation.
+class SystemdLoopListener final : public LoopListener {
+ public:
+  SystemdLoopListener(SystemdNotifier& notifier, const Pipeline& pipeline)
+      : notifier_(notifier), pipeline_(pipeline) {}
+
+  void onStep(StepResult result, std::int64_t now_ns) override {
+    // A camera error ends the loop; every other result is the loop doing its job (an
+    // unplugged camera is handled inside it, predict-only, with the device reopened).
+    notifier_.feedIfHealthy(result == StepResult::kError ? 0 : 1, now_ns);
+    if (now_ns - last_status_ns_ < 5'000'000'000LL) return;
+    last_status_ns_ = now_ns;
+    const PipelineStats& st = pipeline_.stats();
+    char text[200];
+    std::snprintf(
+        text, sizeof(text),
+        "%llu frames, %llu measured, %llu outliers, %llu dropped, %llu device lost",
+        static_cast<unsigned long long>(st.frames), static_cast<unsigned long long>(st.measured),
+        static_cast<unsigned long long>(st.outliers), static_cast<unsigned long long>(st.dropped),
+        static_cast<unsigned long long>(st.device_lost));
+    notifier_.status(text);
+  }
+
+ private:
+  SystemdNotifier& notifier_;
+  const Pipeline& pipeline_;
+  std::int64_t last_status_ns_ = 0;
+};
+
 }  // namespace
 
 int cmdRun(int argc, char** argv) {
-  std::string config_path, csv_path;
+  std::string config_path, csv_path, record_dir, live_spec;
   std::uint64_t frames = 0;
-  bool camera_frame = false;
+  bool camera_frame = false, no_live = false;
   for (int i = 1; i < argc; ++i) {
     const char* a = argv[i];
     auto value = [&](const char* name) -> const char* {
@@ -63,17 +130,25 @@ int cmdRun(int argc, char** argv) {
       }
       return argv[++i];
     };
+    auto stringOption = [&](std::string& out) {
+      const char* v = value(a);
+      if (v == nullptr) return false;
+      out = v;
+      return true;
+    };
     if (std::strcmp(a, "--help") == 0 || std::strcmp(a, "-h") == 0) {
       printRunHelp(stdout);
       return kExitOk;
     } else if (std::strcmp(a, "--config") == 0) {
-      const char* v = value(a);
-      if (v == nullptr) return kExitBadConfig;
-      config_path = v;
+      if (!stringOption(config_path)) return kExitBadConfig;
     } else if (std::strcmp(a, "--csv") == 0) {
-      const char* v = value(a);
-      if (v == nullptr) return kExitBadConfig;
-      csv_path = v;
+      if (!stringOption(csv_path)) return kExitBadConfig;
+    } else if (std::strcmp(a, "--record") == 0) {
+      if (!stringOption(record_dir)) return kExitBadConfig;
+    } else if (std::strcmp(a, "--live") == 0) {
+      if (!stringOption(live_spec)) return kExitBadConfig;
+    } else if (std::strcmp(a, "--no-live") == 0) {
+      no_live = true;
     } else if (std::strcmp(a, "--frames") == 0) {
       const char* v = value(a);
       if (v == nullptr) return kExitBadConfig;
@@ -88,6 +163,10 @@ int cmdRun(int argc, char** argv) {
       return kExitBadConfig;
     }
   }
+  if (no_live && !live_spec.empty()) {
+    std::fprintf(stderr, "tagtruth run: --live and --no-live contradict each other\n");
+    return kExitBadConfig;
+  }
 
   Config config = defaultConfig();
   std::string error;
@@ -95,6 +174,23 @@ int cmdRun(int argc, char** argv) {
     std::fprintf(stderr, "tagtruth run: %s\n", error.c_str());
     return kExitBadConfig;
   }
+  if (no_live) config.liveview.enabled = false;
+  if (!live_spec.empty()) {
+    if (!parseListen(live_spec, config.liveview.bind_address, config.liveview.port)) {
+      std::fprintf(stderr,
+                   "tagtruth run: --live: expected PORT, ADDR:PORT or [ADDR]:PORT, got '%s'\n",
+                   live_spec.c_str());
+      return kExitBadConfig;
+    }
+    config.liveview.enabled = true;
+  }
+  // What a raw recording carries as config.toml: the file as read, or a note that the
+  // built-in configuration (which `tagtruth replay` uses without a file) was running.
+  const std::string config_text =
+      config_path.empty()
+          ? std::string("# tagtruth run without --config: the built-in simulated testbed.\n")
+          : config.text;
+
   RunSetup setup;
   setup.realtime = true;
   setup.camera_frame = camera_frame;
@@ -105,6 +201,7 @@ int cmdRun(int argc, char** argv) {
     std::fprintf(stderr, "tagtruth run: %s\n", error.c_str());
     return kExitFailure;
   }
+  const core::CameraIntrinsics K = parts.intrinsics;
   platform::SystemClock clock;
   std::unique_ptr<Pipeline> pipeline = Pipeline::create(std::move(parts), clock, error);
   if (!pipeline) {
@@ -114,6 +211,71 @@ int cmdRun(int argc, char** argv) {
   std::printf("tagtruth run%s%s\n%s",
               config_path.empty() ? " (no --config: built-in simulated testbed)" : " with ",
               config_path.c_str(), banner.c_str());
+
+  // The live page. It is the operator's window, not the measurement: if it cannot start
+  // (port taken, bad address), say so and run without it.
+  std::unique_ptr<LiveView> live;
+  std::unique_ptr<LiveViewObserver> live_observer;
+  if (config.liveview.enabled) {
+    LiveViewConfig lv = config.liveview;
+    lv.max_width = std::max(lv.max_width, K.width);
+    lv.max_height = std::max(lv.max_height, K.height);
+    live = std::make_unique<LiveView>(lv, K, config_text);
+    if (live->start(error)) {
+      live_observer = std::make_unique<LiveViewObserver>(*live);
+      pipeline->addObserver(live_observer.get());
+      const bool any = lv.bind_address == "0.0.0.0" || lv.bind_address == "::";
+      const bool v6 = lv.bind_address.find(':') != std::string::npos;
+      std::printf("live view: http://%s%s%s:%d/%s\n", v6 ? "[" : "",
+                  any ? "localhost" : lv.bind_address.c_str(), v6 ? "]" : "", live->port(),
+                  any ? " (and this machine's address: listening on all interfaces)" : "");
+      if (lv.token.empty())
+        std::printf("live view: no [liveview] token: photo, video and recording buttons are off\n");
+    } else {
+      std::fprintf(stderr,
+                   "tagtruth run: live view not started: %s; running without it "
+                   "(--live [ADDR:]PORT for another port, --no-live to silence)\n",
+                   error.c_str());
+      live.reset();
+    }
+  }
+
+  // --record DIR: through the live view's recorder when there is one (the page then
+  // shows the recording), else a recorder of its own.
+  std::unique_ptr<RawRecorder> recorder;
+  std::unique_ptr<RawRecordObserver> record_observer;
+  if (!record_dir.empty()) {
+    if (live) {
+      const ActionResult r = live->startRaw(record_dir);
+      if (!r.ok) {
+        std::fprintf(stderr, "tagtruth run: --record: %s\n", r.message.c_str());
+        return kExitFailure;
+      }
+    } else {
+      recorder = std::make_unique<RawRecorder>(K.width, K.height, 32);
+      if (!recorder->start(record_dir, config_text, error)) {
+        std::fprintf(stderr, "tagtruth run: --record: %s\n", error.c_str());
+        return kExitFailure;
+      }
+      record_observer = std::make_unique<RawRecordObserver>(*recorder);
+      pipeline->addObserver(record_observer.get());
+    }
+    std::printf("recording raw frames into %s\n", record_dir.c_str());
+  }
+
+  // Real-time scheduling of the loop thread (the capture thread inherits it, then applies
+  // [realtime] capture_priority / capture_cpu itself). Failures are reported, not fatal.
+  const platform::RealtimeOptions& rt = config.realtime.loop;
+  if (rt.fifo_priority > 0 || rt.lock_memory || rt.cpu >= 0) {
+    std::string report;
+    const bool all = platform::applyRealtime(rt, report);
+    std::printf("%s\n%s", report.c_str(),
+                all ? "" : "realtime: not every [realtime] option applied; running without it\n");
+  }
+
+  SystemdNotifier notifier = SystemdNotifier::fromEnvironment();
+  SystemdLoopListener listener(notifier, *pipeline);
+  if (notifier.active()) pipeline->setLoopListener(&listener);
   std::fflush(stdout);
 
   g_stop_requested.store(false);
@@ -123,13 +285,14 @@ int cmdRun(int argc, char** argv) {
   sigaction(SIGINT, &sa, nullptr);
   sigaction(SIGTERM, &sa, nullptr);
 
+  // READY=1 once everything is built; the camera starts inside run().
+  notifier.ready();
   const std::int64_t t0 = clock.monotonicNs();
   const bool ok = pipeline->run(&g_stop_requested, frames, stdout, 0.5, error);
   const double wall_s = static_cast<double>(clock.monotonicNs() - t0) * 1e-9;
+  notifier.stopping();
   pipeline->csv().close();
 
-  signal(SIGINT, SIG_DFL);
-  signal(SIGTERM, SIG_DFL);
   const PipelineStats& st = pipeline->stats();
   std::printf(
       "%s: %llu frames in %.1f s (%.1f fps), %llu measured, %llu outliers, %llu dropped, "
@@ -138,18 +301,41 @@ int cmdRun(int argc, char** argv) {
       wall_s, wall_s > 0 ? static_cast<double>(st.frames) / wall_s : 0.0,
       static_cast<unsigned long long>(st.measured), static_cast<unsigned long long>(st.outliers),
       static_cast<unsigned long long>(st.dropped), static_cast<unsigned long long>(st.skipped));
+  pipeline->printLatency(stdout);
   if (!csv_path.empty())
     std::printf("csv: %llu rows in %s\n", static_cast<unsigned long long>(pipeline->csv().rows()),
                 csv_path.c_str());
-#ifndef TAGTRUTH_NO_OUTPUT_SET
   if (pipeline->outputs() != nullptr && pipeline->outputs()->size() > 0)
     pipeline->outputs()->printStats(stdout);
-#endif
+
+  // Finish the recording: every frame still queued is written before we exit.
+  bool record_failed = false;
+  if (live) {
+    if (!record_dir.empty()) {
+      const ActionResult r = live->stopRaw();
+      // 409: the operator already stopped it from the page (its result was shown there).
+      std::printf("record: %s\n", r.message.c_str());
+      record_failed = !r.ok && r.http_status != 409;
+    }
+    live->stop();
+  } else if (recorder) {
+    const std::uint64_t written = recorder->stop();
+    const RawRecorderStatus rs = recorder->status();
+    std::printf("record: %llu frames in %s, %llu dropped (writer behind)%s%s\n",
+                static_cast<unsigned long long>(written), record_dir.c_str(),
+                static_cast<unsigned long long>(rs.dropped), rs.error.empty() ? "" : ": ",
+                rs.error.c_str());
+    record_failed = !rs.error.empty();
+  }
+  std::fflush(stdout);
+  signal(SIGINT, SIG_DFL);
+  signal(SIGTERM, SIG_DFL);
+
   if (!ok) {
     std::fprintf(stderr, "tagtruth run: %s\n", error.c_str());
     return kExitFailure;
   }
-  return pipeline->csv().writeFailed() ? kExitFailure : kExitOk;
+  return pipeline->csv().writeFailed() || record_failed ? kExitFailure : kExitOk;
 }
 
 }  // namespace tagtruth::firmware

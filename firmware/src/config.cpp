@@ -10,6 +10,7 @@
 
 #include "tagtruth/core/calibration_plate.hpp"
 #include "tagtruth/core/rotation.hpp"
+#include "tagtruth/platform/linux/v4l2_camera.hpp"
 #include "tagtruth/platform/sim/scenario.hpp"
 
 namespace tagtruth::firmware {
@@ -278,6 +279,8 @@ class Parser {
   void parseFilter(const toml::table& t);
   void parseOutput(const toml::table& t);
   void parseCalibration(const toml::table& t);
+  void parseRealtime(const toml::table& t);
+  void parseLiveView(const toml::table& t);
 
   std::string path_;
   Config& out_;
@@ -289,7 +292,8 @@ void Parser::parseCamera(const toml::table& t) {
   CameraConfig& c = out_.camera;
   c.line = lineOf(t);
   checkKeys(t, s,
-            {"source", "preset", "width", "height", "fps", "fx", "fy", "cx", "cy", "distortion"});
+            {"source", "preset", "width", "height", "fps", "fx", "fy", "cx", "cy", "distortion",
+             "pixel_format", "focus_absolute", "exposure_100us", "gain", "threaded"});
   if (const toml::node* n = t.get("source")) {
     std::string src;
     if (!string(t, s, "source", src)) return;
@@ -337,6 +341,80 @@ void Parser::parseCamera(const toml::table& t) {
   if (number(t, s, "cy", dv, -INFINITY)) c.cy = dv;
   std::array<double, 5> d{};
   if (numbers<5>(t, s, "distortion", d)) c.distortion = d;
+  if (failed()) return;
+
+  // V4L2 format and controls: only meaningful for a V4L2 device.
+  for (const char* key : {"pixel_format", "focus_absolute", "exposure_100us", "gain"}) {
+    const toml::node* n = t.get(key);
+    if (n != nullptr && c.kind != SourceKind::kV4l2) {
+      fail(lineOf(*n), s + " " + key, "only applies to source = \"v4l2:/dev/videoN\"");
+      return;
+    }
+  }
+  if (const toml::node* n = t.get("pixel_format")) {
+    std::string format;
+    if (!string(t, s, "pixel_format", format)) return;
+    platform::V4l2PixelFormat parsed{};
+    if (!platform::parseV4l2PixelFormat(format, parsed)) {
+      failValue(*n, s + " pixel_format", "\"auto\", \"GREY\", \"YUYV\" or \"MJPG\"");
+      return;
+    }
+    c.pixel_format = format;
+  }
+  if (integer(t, s, "focus_absolute", iv, 0, (1LL << 31) - 1)) c.focus_absolute = iv;
+  if (integer(t, s, "exposure_100us", iv, 1, (1LL << 31) - 1)) c.exposure_100us = iv;
+  if (integer(t, s, "gain", iv, 0, (1LL << 31) - 1)) c.gain = iv;
+  bool threaded = false;
+  if (boolean(t, s, "threaded", threaded)) c.threaded = threaded;
+}
+
+void Parser::parseRealtime(const toml::table& t) {
+  const std::string s = "[realtime]";
+  RealtimeConfig& r = out_.realtime;
+  r.line = lineOf(t);
+  checkKeys(t, s, {"fifo_priority", "lock_memory", "cpu", "capture_priority", "capture_cpu"});
+  integer(t, s, "fifo_priority", r.loop.fifo_priority, 0, 99);
+  boolean(t, s, "lock_memory", r.loop.lock_memory);
+  integer(t, s, "cpu", r.loop.cpu, -1, 1023);
+  integer(t, s, "capture_priority", r.capture.fifo_priority, 0, 99);
+  integer(t, s, "capture_cpu", r.capture.cpu, -1, 1023);
+}
+
+void Parser::parseLiveView(const toml::table& t) {
+  const std::string s = "[liveview]";
+  LiveViewConfig& v = out_.liveview;
+  checkKeys(t, s,
+            {"enabled", "bind", "port", "stream_fps", "stream_width", "jpeg_quality", "overlay",
+             "max_streams", "max_event_clients", "events_hz", "write_timeout_s", "token",
+             "capture_dir", "video_fps", "video_quality", "control_socket"});
+  boolean(t, s, "enabled", v.enabled);
+  string(t, s, "bind", v.bind_address);
+  integer(t, s, "port", v.port, 0, 65535);
+  number(t, s, "stream_fps", v.stream_fps, 0.0, false, 120.0);
+  integer(t, s, "stream_width", v.stream_width, 0, 16384);
+  integer(t, s, "jpeg_quality", v.jpeg_quality, 1, 100);
+  boolean(t, s, "overlay", v.stream_overlay);
+  integer(t, s, "max_streams", v.max_streams, 1, 1000);
+  integer(t, s, "max_event_clients", v.max_event_clients, 1, 1000);
+  number(t, s, "events_hz", v.events_hz, 0.0, false, 100.0);
+  integer(t, s, "write_timeout_s", v.write_timeout_s, 1, 3600);
+  string(t, s, "token", v.token, true);
+  string(t, s, "capture_dir", v.capture_dir);
+  number(t, s, "video_fps", v.video_fps, 0.0, false, 120.0);
+  integer(t, s, "video_quality", v.video_quality, 1, 100);
+  string(t, s, "control_socket", v.control_socket, true);
+  if (failed()) return;
+  if (const toml::node* n = t.get("token"); n != nullptr && !v.token.empty()) {
+    // A token short enough to guess protects nothing.
+    if (v.token.size() < 8) {
+      fail(lineOf(*n), s + " token", "at least 8 characters (or \"\" to refuse all actions)");
+      return;
+    }
+  }
+  if (const toml::node* n = t.get("control_socket");
+      n != nullptr && v.control_socket.size() >= 108) {
+    fail(lineOf(*n), s + " control_socket", "a path shorter than 108 bytes (unix socket)");
+  }
 }
 
 void Parser::parseDetector(const toml::table& t) {
@@ -425,7 +503,7 @@ void Parser::parseFilter(const toml::table& t) {
   checkKeys(t, s,
             {"inertia_kgm2", "rate_psd", "angle_psd", "meas_sigma_deg", "gate_sigma",
              "tower_limit_deg", "reinit_gap_s", "max_consecutive_rejections", "max_substep_s",
-             "init_sigma_angle_deg", "init_sigma_rate_dps"});
+             "init_sigma_angle_deg", "init_sigma_rate_dps", "max_init_rate_dps"});
   constexpr double kDeg2 = core::kRadPerDeg * core::kRadPerDeg;
   core::Vec3 v;
   double d = 0.0;
@@ -444,6 +522,7 @@ void Parser::parseFilter(const toml::table& t) {
     f.init_sigma_angle_rad = v * core::kRadPerDeg;
   if (vec3(t, s, "init_sigma_rate_dps", v, 0.0, true))
     f.init_sigma_rate_radps = v * core::kRadPerDeg;
+  if (number(t, s, "max_init_rate_dps", d, 0.0, false)) f.max_init_rate_radps = core::deg2rad(d);
 }
 
 void Parser::parseOutput(const toml::table& t) {
@@ -526,6 +605,7 @@ bool parseConfig(const std::string& text, const std::string& path, Config& out,
                  std::string& error) {
   out = defaultConfig();
   out.path = path;
+  out.text = text;
   toml::table root;
   try {
     root = toml::parse(text, path);
@@ -535,8 +615,9 @@ bool parseConfig(const std::string& text, const std::string& path, Config& out,
     return false;
   }
   Parser p(path, out);
-  p.checkKeys(root, "top level",
-              {"camera", "detector", "tags", "filter", "outputs", "calibration"});
+  p.checkKeys(
+      root, "top level",
+      {"camera", "detector", "tags", "filter", "outputs", "calibration", "realtime", "liveview"});
   if (!p.failed())
     if (const toml::table* t = p.table(root, "camera")) p.parseCamera(*t);
   if (!p.failed())
@@ -558,6 +639,10 @@ bool parseConfig(const std::string& text, const std::string& path, Config& out,
     }
   if (!p.failed())
     if (const toml::table* t = p.table(root, "calibration")) p.parseCalibration(*t);
+  if (!p.failed())
+    if (const toml::table* t = p.table(root, "realtime")) p.parseRealtime(*t);
+  if (!p.failed())
+    if (const toml::table* t = p.table(root, "liveview")) p.parseLiveView(*t);
   if (p.failed()) {
     error = p.error();
     return false;

@@ -16,10 +16,12 @@
 #include <vector>
 
 #include "detector.hpp"
+#include "liveview/live_view_config.hpp"
 #include "outputs/output_config.hpp"
 #include "tagtruth/core/attitude_ekf.hpp"
 #include "tagtruth/core/camera_model.hpp"
 #include "tagtruth/core/tag_layout.hpp"
+#include "tagtruth/platform/linux/realtime.hpp"
 
 namespace tagtruth::platform::sim {
 struct TestbedScenario;
@@ -43,7 +45,21 @@ struct CameraConfig {
   std::optional<int> width, height;
   std::optional<double> fps, fx, fy, cx, cy;
   std::optional<std::array<double, 5>> distortion;
+  // V4L2 only: pixel format ("auto", "GREY", "YUYV", "MJPG") and the controls a truth
+  // system fixes (unset: the device's setting is left alone; autofocus is always off).
+  std::string pixel_format = "auto";
+  std::optional<int> focus_absolute, exposure_100us, gain;
+  // Capture on its own thread (ThreadedCamera). Unset: on for v4l2 (libcamera always has
+  // its own), off for sim and replay. `tagtruth replay` never threads (deterministic).
+  std::optional<bool> threaded;
   int line = 0;  // of the [camera] table (0: not in the file)
+};
+
+// [realtime]: scheduling for `tagtruth run`. Every failure is reported and never fatal.
+struct RealtimeConfig {
+  platform::RealtimeOptions loop;     // fifo_priority, lock_memory, cpu: the loop thread
+  platform::RealtimeOptions capture;  // capture_priority, capture_cpu: the capture thread
+  int line = 0;
 };
 
 struct CalibrationConfig {
@@ -65,6 +81,9 @@ struct Config {
   core::EkfConfig filter;
   std::vector<OutputConfig> outputs;
   CalibrationConfig calibration;
+  RealtimeConfig realtime;
+  LiveViewConfig liveview;  // [liveview]: the web page `tagtruth run` serves
+  std::string text;         // the file's text as read (copied into raw recordings)
 };
 
 // The built-in configuration: the default simulated testbed.

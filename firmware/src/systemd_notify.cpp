@@ -54,22 +54,28 @@ bool SystemdNotifier::send(const char* message, std::size_t length) {
   sockaddr_un addr{};
   addr.sun_family = AF_UNIX;
   std::memcpy(addr.sun_path, address_, address_length_);
-  const auto addr_len =
-      static_cast<socklen_t>(offsetof(sockaddr_un, sun_path) + address_length_);
-  const ssize_t sent = ::sendto(fd_, message, length, MSG_NOSIGNAL,
+  const auto addr_len = static_cast<socklen_t>(offsetof(sockaddr_un, sun_path) + address_length_);
+  // Never wait: a notify socket whose reader has stopped reading (its queue is short,
+  // net.unix.max_dgram_qlen) must not stall the loop. A message that does not fit is lost.
+  const ssize_t sent = ::sendto(fd_, message, length, MSG_NOSIGNAL | MSG_DONTWAIT,
                                 reinterpret_cast<const sockaddr*>(&addr), addr_len);
   return sent == static_cast<ssize_t>(length);
 }
 
-bool SystemdNotifier::ready() { return send("READY=1", 7); }
-bool SystemdNotifier::stopping() { return send("STOPPING=1", 10); }
+bool SystemdNotifier::ready() {
+  return send("READY=1", 7);
+}
+bool SystemdNotifier::stopping() {
+  return send("STOPPING=1", 10);
+}
 
 bool SystemdNotifier::status(const char* text) {
   char message[256];
   const int n = std::snprintf(message, sizeof(message), "STATUS=%s", text);
   if (n < 0) return false;
-  const std::size_t len = static_cast<std::size_t>(n) < sizeof(message) ? static_cast<std::size_t>(n)
-                                                                        : sizeof(message) - 1;
+  const std::size_t len = static_cast<std::size_t>(n) < sizeof(message)
+                              ? static_cast<std::size_t>(n)
+                              : sizeof(message) - 1;
   return send(message, len);
 }
 

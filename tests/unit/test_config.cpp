@@ -282,6 +282,33 @@ TEST(Config, EveryErrorNamesFileLineSectionAndKey) {
        "[[1,0,0],[0,1,0],[0,0,1]]\n[[calibration.plate]]\nid = 1\nsize_m = 0.2\nposition_m = "
        "[0,0,0]\nrpy_deg = [0,0,0]\n",
        "[[calibration.plate]] id: duplicate tag id 1", 7},
+      {"[camera]\npixel_format = \"MJPG\"\n", "[camera] pixel_format: only applies to source", 2},
+      {"[camera]\nsource = \"v4l2:/dev/video0\"\npixel_format = \"RGB3\"\n",
+       "[camera] pixel_format: expected \"auto\", \"GREY\", \"YUYV\" or \"MJPG\", got \"RGB3\"", 3},
+      {"[camera]\nsource = \"v4l2:/dev/video0\"\nexposure_100us = 0\n",
+       "[camera] exposure_100us: expected an integer >= 1, got 0", 3},
+      {"[camera]\nsource = \"v4l2:/dev/video0\"\nfocus_absolute = -3\n", "[camera] focus_absolute",
+       3},
+      {"[camera]\nsource = \"v4l2:/dev/video0\"\ngain = 1.5\n", "[camera] gain", 3},
+      {"[camera]\nsource = \"replay:/x\"\ngain = 3\n", "[camera] gain: only applies", 3},
+      {"[camera]\nthreaded = \"yes\"\n", "[camera] threaded: expected true or false", 2},
+      {"[filter]\nmax_init_rate_dps = 0\n", "[filter] max_init_rate_dps: expected a number > 0", 2},
+      {"[realtime]\nfifo_priority = 100\n",
+       "[realtime] fifo_priority: expected an integer in 0..99, got 100", 2},
+      {"[realtime]\nlock_memory = 1\n", "[realtime] lock_memory: expected true or false", 2},
+      {"[realtime]\ncpu = -2\n", "[realtime] cpu", 2},
+      {"[realtime]\ncapture_priority = -1\n", "[realtime] capture_priority", 2},
+      {"[realtime]\ncapture_cpu = \"0\"\n", "[realtime] capture_cpu", 2},
+      {"[realtime]\nnice = 5\n", "[realtime]: unknown key 'nice'", 2},
+      {"[liveview]\nport = 70000\n", "[liveview] port: expected an integer in 0..65535", 2},
+      {"[liveview]\nbind = \"\"\n", "[liveview] bind: expected a non-empty string", 2},
+      {"[liveview]\nenabled = \"no\"\n", "[liveview] enabled", 2},
+      {"[liveview]\nstream_fps = 0\n", "[liveview] stream_fps", 2},
+      {"[liveview]\njpeg_quality = 101\n", "[liveview] jpeg_quality", 2},
+      {"[liveview]\nmax_streams = 0\n", "[liveview] max_streams", 2},
+      {"[liveview]\ntoken = \"abc\"\n", "[liveview] token: at least 8 characters", 2},
+      {"[liveview]\ncapture_dir = \"\"\n", "[liveview] capture_dir", 2},
+      {"[liveview]\nhttps = true\n", "[liveview]: unknown key 'https'", 2},
       {"[cameras]\nsource = \"sim\"\n", "top level: unknown key 'cameras'", 1},
       {"camera = 3\n", "[camera]: expected a table", 1},
       {"tags = 3\n", "[[tags]]: expected an array of tables", 1},
@@ -297,6 +324,94 @@ TEST(Config, EveryErrorNamesFileLineSectionAndKey) {
     EXPECT_EQ(error.rfind(prefix, 0), 0u) << "message: " << error << "\nexpected prefix " << prefix;
     EXPECT_EQ(error.find('\n'), std::string::npos) << "one line: " << error;
   }
+}
+
+TEST(Config, V4l2RealtimeAndLiveViewKeysAreRead) {
+  const std::string text = R"(
+[camera]
+source = "v4l2:/dev/video2"
+pixel_format = "YUYV"
+focus_absolute = 30
+exposure_100us = 80
+gain = 12
+threaded = false
+
+[filter]
+max_init_rate_dps = 45
+
+[realtime]
+fifo_priority = 50
+lock_memory = true
+cpu = 3
+capture_priority = 60
+capture_cpu = 2
+
+[liveview]
+enabled = false
+bind = "127.0.0.1"
+port = 9090
+stream_fps = 5
+stream_width = 320
+jpeg_quality = 60
+overlay = false
+max_streams = 2
+max_event_clients = 3
+events_hz = 4
+write_timeout_s = 7
+token = "s3cret-token"
+capture_dir = "/var/lib/tagtruth/captures"
+video_fps = 12
+video_quality = 70
+control_socket = "/run/tagtruth.sock"
+)";
+  const Config c = parseOk(text);
+  EXPECT_EQ(c.text, text);
+  EXPECT_EQ(c.camera.location, "/dev/video2");
+  EXPECT_EQ(c.camera.pixel_format, "YUYV");
+  EXPECT_EQ(c.camera.focus_absolute, 30);
+  EXPECT_EQ(c.camera.exposure_100us, 80);
+  EXPECT_EQ(c.camera.gain, 12);
+  ASSERT_TRUE(c.camera.threaded.has_value());
+  EXPECT_FALSE(*c.camera.threaded);
+  EXPECT_NEAR(c.filter.max_init_rate_radps, core::deg2rad(45.0), 1e-15);
+  EXPECT_EQ(c.realtime.loop.fifo_priority, 50);
+  EXPECT_TRUE(c.realtime.loop.lock_memory);
+  EXPECT_EQ(c.realtime.loop.cpu, 3);
+  EXPECT_EQ(c.realtime.capture.fifo_priority, 60);
+  EXPECT_EQ(c.realtime.capture.cpu, 2);
+  EXPECT_FALSE(c.realtime.capture.lock_memory);
+  const LiveViewConfig& v = c.liveview;
+  EXPECT_FALSE(v.enabled);
+  EXPECT_EQ(v.bind_address, "127.0.0.1");
+  EXPECT_EQ(v.port, 9090);
+  EXPECT_DOUBLE_EQ(v.stream_fps, 5.0);
+  EXPECT_EQ(v.stream_width, 320);
+  EXPECT_EQ(v.jpeg_quality, 60);
+  EXPECT_FALSE(v.stream_overlay);
+  EXPECT_EQ(v.max_streams, 2);
+  EXPECT_EQ(v.max_event_clients, 3);
+  EXPECT_DOUBLE_EQ(v.events_hz, 4.0);
+  EXPECT_EQ(v.write_timeout_s, 7);
+  EXPECT_EQ(v.token, "s3cret-token");
+  EXPECT_EQ(v.capture_dir, "/var/lib/tagtruth/captures");
+  EXPECT_DOUBLE_EQ(v.video_fps, 12.0);
+  EXPECT_EQ(v.video_quality, 70);
+  EXPECT_EQ(v.control_socket, "/run/tagtruth.sock");
+}
+
+TEST(Config, DefaultsForTheNewSections) {
+  const Config c = parseOk("[camera]\nsource = \"v4l2:/dev/video0\"\n");
+  EXPECT_EQ(c.camera.pixel_format, "auto");
+  EXPECT_FALSE(c.camera.focus_absolute.has_value());
+  EXPECT_FALSE(c.camera.threaded.has_value());  // the factory threads V4L2 by default
+  EXPECT_EQ(c.realtime.loop.fifo_priority, 0);
+  EXPECT_FALSE(c.realtime.loop.lock_memory);
+  EXPECT_EQ(c.realtime.loop.cpu, -1);
+  EXPECT_TRUE(c.liveview.enabled);
+  EXPECT_EQ(c.liveview.port, 8080);
+  EXPECT_EQ(c.liveview.bind_address, "0.0.0.0");
+  EXPECT_TRUE(c.liveview.token.empty());
+  EXPECT_NEAR(c.filter.max_init_rate_radps, core::deg2rad(120.0), 1e-15);
 }
 
 TEST(Config, MissingFileIsAnError) {
