@@ -156,7 +156,7 @@ TEST(CalibrateE2E, SimulatedPlateAtSixSlotsThenRunWithTheStoredCalibration) {
   // R_IC: the calibration must not add error of its own.
   const std::string csv = (dir.path / "run.csv").string();
   const RunResult run =
-      runCommand(kTagtruth + " run --config " + cfg + " --frames 150 --csv " + csv);
+      runCommand(kTagtruth + " run --no-live --config " + cfg + " --frames 150 --csv " + csv);
   ASSERT_EQ(run.status, 0) << run.output;
   EXPECT_NE(run.output.find(store), std::string::npos) << "run did not say it used the store:\n"
                                                        << run.output;
@@ -165,7 +165,7 @@ TEST(CalibrateE2E, SimulatedPlateAtSixSlotsThenRunWithTheStoredCalibration) {
   const fs::path base_cfg = dir.path / "sim-truth.toml";
   std::ofstream(base_cfg) << "[camera]\nsource = \"sim\"\n";
   const std::string base_csv = (dir.path / "base.csv").string();
-  const RunResult base = runCommand(kTagtruth + " run --config " + base_cfg.string() +
+  const RunResult base = runCommand(kTagtruth + " run --no-live --config " + base_cfg.string() +
                                     " --frames 150 --csv " + base_csv);
   ASSERT_EQ(base.status, 0) << base.output;
   const AttitudeError with_truth = attitudeError(base_csv, 30);
@@ -182,13 +182,13 @@ TEST(CalibrateE2E, NoCalibrationMakesRunRefuseUnlessCameraFrame) {
   TempDir dir;
   const std::string store = (dir.path / "empty.img").string();
   const std::string cfg = writeConfig(dir.path, store);
-  const RunResult run = runCommand(kTagtruth + " run --config " + cfg + " --frames 5");
+  const RunResult run = runCommand(kTagtruth + " run --no-live --config " + cfg + " --frames 5");
   EXPECT_NE(run.status, 0);
   EXPECT_NE(run.output.find("no calibration"), std::string::npos) << run.output;
   EXPECT_NE(run.output.find("not calibrated yet"), std::string::npos) << run.output;
   // Asked explicitly, it runs in the camera frame instead.
   const RunResult cam =
-      runCommand(kTagtruth + " run --config " + cfg + " --frames 3 --camera-frame");
+      runCommand(kTagtruth + " run --no-live --config " + cfg + " --frames 3 --camera-frame");
   EXPECT_EQ(cam.status, 0) << cam.output;
   EXPECT_NE(cam.output.find("camera frame"), std::string::npos) << cam.output;
 }

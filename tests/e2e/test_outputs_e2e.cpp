@@ -208,7 +208,7 @@ TEST(OutputsE2e, RunFeedsUnicastMulticastSerialAndMavlinkWithEveryPacketEqualToT
   posix_spawn_file_actions_addopen(&fa, 1, out.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
   posix_spawn_file_actions_addopen(&fa, 2, err.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
   const std::string frames = std::to_string(kFrames);
-  std::vector<std::string> args = {binary, "run", "--config", config.string(), "--frames", frames,
+  std::vector<std::string> args = {binary, "run", "--no-live", "--config", config.string(), "--frames", frames,
                                    "--csv", csv.string()};
   std::vector<char*> argv;
   for (auto& a : args) argv.push_back(a.data());
