@@ -26,92 +26,13 @@
 #include <thread>
 #include <vector>
 
+#include "tagtruth_process.hpp"
+
 namespace {
 
 namespace fs = std::filesystem;
 
-const std::string kTagtruth = std::string(TAGTRUTH_BINARY_DIR) + "/firmware/tagtruth";
-
-// A child process with stdout and stderr on one pipe.
-class Child {
- public:
-  Child(const std::vector<std::string>& args, const std::vector<std::string>& env = {}) {
-    int fds[2];
-    if (::pipe(fds) != 0) return;
-    pid_ = ::fork();
-    if (pid_ == 0) {
-      ::dup2(fds[1], 1);
-      ::dup2(fds[1], 2);
-      ::close(fds[0]);
-      ::close(fds[1]);
-      for (const std::string& e : env) ::putenv(const_cast<char*>(e.c_str()));
-      std::vector<char*> argv;
-      argv.push_back(const_cast<char*>(kTagtruth.c_str()));
-      for (const std::string& a : args) argv.push_back(const_cast<char*>(a.c_str()));
-      argv.push_back(nullptr);
-      ::execv(argv[0], argv.data());
-      ::_exit(127);
-    }
-    ::close(fds[1]);
-    fd_ = fds[0];
-  }
-  ~Child() {
-    if (pid_ > 0 && code_ < 0) {
-      ::kill(pid_, SIGKILL);
-      ::waitpid(pid_, nullptr, 0);
-    }
-    if (fd_ >= 0) ::close(fd_);
-  }
-
-  // Reads output until `needle` appears (true) or the timeout or end of output (false).
-  bool waitFor(const std::string& needle, int timeout_ms) {
-    const auto end = std::chrono::steady_clock::now() + std::chrono::milliseconds(timeout_ms);
-    while (out_.find(needle) == std::string::npos) {
-      const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(
-          end - std::chrono::steady_clock::now());
-      if (left.count() <= 0 || !readSome(static_cast<int>(left.count()))) return false;
-    }
-    return true;
-  }
-  // Reads to the end and reaps the process; returns the exit code (128 + signal).
-  int wait(int timeout_ms = 120000) {
-    const auto end = std::chrono::steady_clock::now() + std::chrono::milliseconds(timeout_ms);
-    for (;;) {
-      const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(
-          end - std::chrono::steady_clock::now());
-      if (left.count() <= 0) {
-        out_ += "\n[test: no exit within " + std::to_string(timeout_ms) + " ms: killed]\n";
-        ::kill(pid_, SIGKILL);
-        break;
-      }
-      if (!readSome(static_cast<int>(left.count()))) {
-        if (std::chrono::steady_clock::now() < end) break;  // end of output
-      }
-    }
-    int status = 0;
-    if (::waitpid(pid_, &status, 0) != pid_) return -1;
-    code_ = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
-    return code_;
-  }
-  void signal(int s) const { ::kill(pid_, s); }
-  [[nodiscard]] const std::string& output() const { return out_; }
-
- private:
-  bool readSome(int timeout_ms) {
-    pollfd p{fd_, POLLIN, 0};
-    if (::poll(&p, 1, timeout_ms) <= 0) return false;
-    char buf[4096];
-    const ssize_t n = ::read(fd_, buf, sizeof buf);
-    if (n <= 0) return false;
-    out_.append(buf, static_cast<std::size_t>(n));
-    return true;
-  }
-
-  pid_t pid_ = -1;
-  int fd_ = -1;
-  int code_ = -1;
-  std::string out_;
-};
+using Child = tagtruth::testing::TagtruthProcess;
 
 class RunCli : public ::testing::Test {
  protected:
@@ -167,12 +88,6 @@ std::string http(int port, const std::string& request) {
   return response;
 }
 
-int portFromBanner(const std::string& out) {
-  const std::size_t at = out.find("live view: http://127.0.0.1:");
-  if (at == std::string::npos) return -1;
-  return std::atoi(out.c_str() + at + std::strlen("live view: http://127.0.0.1:"));
-}
-
 TEST_F(RunCli, RecordThenReplayGivesTheSameFilteredAttitude) {
   Child run(
       {"run", "--no-live", "--frames", "60", "--record", path("rec"), "--csv", path("live.csv")});
@@ -216,9 +131,7 @@ TEST_F(RunCli, LivePageAndControlSocketComeFromTheConfig) {
         "capture_dir = \"" +
             path("captures") + "\"\ncontrol_socket = \"" + path("ctl.sock") + "\"\n");
   Child run({"run", "--config", path("run.toml")});
-  ASSERT_TRUE(run.waitFor("live view: http://127.0.0.1:", 60000)) << run.output();
-  ASSERT_TRUE(run.waitFor("/\n", 5000)) << run.output();
-  const int port = portFromBanner(run.output());
+  const int port = std::atoi(run.lineAfter("live view: http://127.0.0.1:", 60000).c_str());
   ASSERT_GT(port, 0) << run.output();
 
   const std::string page = http(port, "GET / HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n");
