@@ -4,6 +4,8 @@
 #include <cmath>
 #include <cstring>
 
+#include "tagtruth/core/little_endian.hpp"
+
 namespace tagtruth::core {
 
 namespace {
@@ -19,10 +21,10 @@ class Writer {
  public:
   explicit Writer(std::span<std::uint8_t> out) : out_(out) {}
   void u8(std::uint8_t v) { bytes(&v, 1); }
-  void u16(std::uint16_t v) { uint(v, 2); }
-  void i32(std::int32_t v) { uint(static_cast<std::uint32_t>(v), 4); }
-  void i64(std::int64_t v) { uint(static_cast<std::uint64_t>(v), 8); }
-  void f64(double v) { uint(std::bit_cast<std::uint64_t>(v), 8); }
+  void u16(std::uint16_t v) { uint(v); }
+  void i32(std::int32_t v) { uint(static_cast<std::uint32_t>(v)); }
+  void i64(std::int64_t v) { uint(static_cast<std::uint64_t>(v)); }
+  void f64(double v) { uint(std::bit_cast<std::uint64_t>(v)); }
   void text(const RecordText& t) {
     const std::size_t n = t.length();
     u8(static_cast<std::uint8_t>(n));
@@ -32,10 +34,11 @@ class Writer {
   [[nodiscard]] std::size_t size() const { return pos_; }
 
  private:
-  void uint(std::uint64_t v, int n) {
-    std::uint8_t b[8];
-    for (int i = 0; i < n; ++i) b[i] = static_cast<std::uint8_t>(v >> (8 * i));
-    bytes(b, static_cast<std::size_t>(n));
+  template <typename U>
+  void uint(U v) {
+    std::uint8_t b[sizeof(U)];
+    storeLe(b, v);
+    bytes(b, sizeof(U));
   }
   void bytes(const std::uint8_t* p, std::size_t n) {
     if (overflow_ || out_.size() - pos_ < n) {
@@ -53,11 +56,11 @@ class Writer {
 class Reader {
  public:
   explicit Reader(std::span<const std::uint8_t> in) : in_(in) {}
-  std::uint8_t u8() { return static_cast<std::uint8_t>(uint(1)); }
-  std::uint16_t u16() { return static_cast<std::uint16_t>(uint(2)); }
-  std::int32_t i32() { return static_cast<std::int32_t>(static_cast<std::uint32_t>(uint(4))); }
-  std::int64_t i64() { return static_cast<std::int64_t>(uint(8)); }
-  double f64() { return std::bit_cast<double>(uint(8)); }
+  std::uint8_t u8() { return uint<std::uint8_t>(); }
+  std::uint16_t u16() { return uint<std::uint16_t>(); }
+  std::int32_t i32() { return static_cast<std::int32_t>(uint<std::uint32_t>()); }
+  std::int64_t i64() { return static_cast<std::int64_t>(uint<std::uint64_t>()); }
+  double f64() { return std::bit_cast<double>(uint<std::uint64_t>()); }
   void text(RecordText& t) {
     const std::size_t n = u8();
     t.chars.fill('\0');
@@ -76,16 +79,14 @@ class Reader {
   [[nodiscard]] bool bad() const { return bad_; }
 
  private:
-  std::uint64_t uint(int n) {
-    const auto count = static_cast<std::size_t>(n);
-    if (truncated_ || in_.size() - pos_ < count) {
+  template <typename U>
+  U uint() {
+    if (truncated_ || in_.size() - pos_ < sizeof(U)) {
       truncated_ = true;
       return 0;
     }
-    std::uint64_t v = 0;
-    for (std::size_t i = 0; i < count; ++i)
-      v |= static_cast<std::uint64_t>(in_[pos_ + i]) << (8 * i);
-    pos_ += count;
+    const U v = loadLe<U>(in_.data() + pos_);
+    pos_ += sizeof(U);
     return v;
   }
   std::span<const std::uint8_t> in_;

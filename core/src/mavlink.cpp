@@ -2,6 +2,8 @@
 
 #include <bit>
 
+#include "tagtruth/core/little_endian.hpp"
+
 namespace tagtruth::core {
 
 namespace {
@@ -12,7 +14,8 @@ class PayloadWriter {
   explicit PayloadWriter(std::uint8_t* p) : p_(p) {}
   void u8(std::uint8_t v) { p_[n_++] = v; }
   void u32(std::uint32_t v) {
-    for (int i = 0; i < 4; ++i) p_[n_++] = static_cast<std::uint8_t>(v >> (8 * i));
+    storeLe(p_ + n_, v);
+    n_ += 4;
   }
   void f32(float v) { u32(std::bit_cast<std::uint32_t>(v)); }
   [[nodiscard]] std::size_t size() const { return n_; }
@@ -83,7 +86,8 @@ std::size_t MavlinkEncoder::encode(const MavlinkAttitude& m, std::span<std::uint
   return finish(kMavlinkMsgAttitude, kMavlinkCrcExtraAttitude, w.size(), out);
 }
 
-std::size_t MavlinkEncoder::encode(const MavlinkAttitudeQuaternion& m, std::span<std::uint8_t> out) {
+std::size_t MavlinkEncoder::encode(const MavlinkAttitudeQuaternion& m,
+                                   std::span<std::uint8_t> out) {
   if (out.size() < kMavlinkMaxFrame) return 0;
   PayloadWriter w(out.data() + kMavlinkHeaderSize);
   w.u32(m.time_boot_ms);

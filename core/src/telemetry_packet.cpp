@@ -4,28 +4,22 @@
 #include <cstring>
 
 #include "tagtruth/core/crc32.hpp"
+#include "tagtruth/core/little_endian.hpp"
 
 namespace tagtruth::core {
 
 namespace {
 
-// Little-endian byte writers and readers, independent of the host's byte order.
-template <typename U>
-void putLe(std::uint8_t* p, U v) {
-  for (std::size_t i = 0; i < sizeof(U); ++i) p[i] = static_cast<std::uint8_t>(v >> (8 * i));
+void putF64(std::uint8_t* p, double v) {
+  storeLe<std::uint64_t>(p, std::bit_cast<std::uint64_t>(v));
+}
+double getF64(const std::uint8_t* p) {
+  return std::bit_cast<double>(loadLe<std::uint64_t>(p));
 }
 
-template <typename U>
-U getLe(const std::uint8_t* p) {
-  U v = 0;
-  for (std::size_t i = 0; i < sizeof(U); ++i) v = static_cast<U>(v | (static_cast<U>(p[i]) << (8 * i)));
-  return v;
+std::int64_t nsToUs(std::int64_t ns) {
+  return ns / 1000;
 }
-
-void putF64(std::uint8_t* p, double v) { putLe<std::uint64_t>(p, std::bit_cast<std::uint64_t>(v)); }
-double getF64(const std::uint8_t* p) { return std::bit_cast<double>(getLe<std::uint64_t>(p)); }
-
-std::int64_t nsToUs(std::int64_t ns) { return ns / 1000; }
 
 // Field offsets (the table in the header).
 constexpr std::size_t kOffVersion = 4;
@@ -58,7 +52,9 @@ void getF64s(const std::uint8_t* p, std::array<double, N>& v) {
   for (std::size_t i = 0; i < N; ++i) v[i] = getF64(p + 8 * i);
 }
 
-std::array<double, 3> toArray(const Vec3& v) { return {v.x(), v.y(), v.z()}; }
+std::array<double, 3> toArray(const Vec3& v) {
+  return {v.x(), v.y(), v.z()};
+}
 
 }  // namespace
 
@@ -84,34 +80,39 @@ TelemetryPacket telemetryFromSample(const AttitudeSample& sample, std::uint32_t 
 std::size_t encodeTelemetry(const TelemetryPacket& packet, std::span<std::uint8_t> out) {
   if (out.size() < kTelemetryPacketSize) return 0;
   std::uint8_t* b = out.data();
-  putLe<std::uint32_t>(b, kTelemetryMagic);
-  putLe<std::uint16_t>(b + kOffVersion, kTelemetryVersion);
-  putLe<std::uint16_t>(b + kOffLength, static_cast<std::uint16_t>(kTelemetryPacketSize));
-  putLe<std::uint32_t>(b + kOffSequence, packet.sequence);
-  putLe<std::uint32_t>(b + kOffFlags, packet.flags);
-  putLe<std::uint64_t>(b + kOffFrame, packet.frame);
-  putLe<std::uint64_t>(b + kOffCapture, static_cast<std::uint64_t>(packet.capture_time_us));
-  putLe<std::uint64_t>(b + kOffSend, static_cast<std::uint64_t>(packet.send_time_us));
-  putLe<std::uint64_t>(b + kOffWallOffset, static_cast<std::uint64_t>(packet.wall_offset_us));
+  storeLe<std::uint32_t>(b, kTelemetryMagic);
+  storeLe<std::uint16_t>(b + kOffVersion, kTelemetryVersion);
+  storeLe<std::uint16_t>(b + kOffLength, static_cast<std::uint16_t>(kTelemetryPacketSize));
+  storeLe<std::uint32_t>(b + kOffSequence, packet.sequence);
+  storeLe<std::uint32_t>(b + kOffFlags, packet.flags);
+  storeLe<std::uint64_t>(b + kOffFrame, packet.frame);
+  storeLe<std::uint64_t>(b + kOffCapture, static_cast<std::uint64_t>(packet.capture_time_us));
+  storeLe<std::uint64_t>(b + kOffSend, static_cast<std::uint64_t>(packet.send_time_us));
+  storeLe<std::uint64_t>(b + kOffWallOffset, static_cast<std::uint64_t>(packet.wall_offset_us));
   putF64s(b + kOffAttitude, packet.attitude);
   putF64s(b + kOffEulerRates, packet.euler_rates);
   putF64s(b + kOffBodyRates, packet.body_rates);
   putF64s(b + kOffSigmaAttitude, packet.sigma_attitude);
   putF64s(b + kOffSigmaBodyRates, packet.sigma_body_rates);
   putF64s(b + kOffQuaternion, packet.q_IB);
-  putLe<std::uint16_t>(b + kOffTags, packet.tags_used);
-  putLe<std::uint16_t>(b + kOffReserved, 0);
-  putLe<std::uint32_t>(b + kTelemetryCrcOffset, crc32({b, kTelemetryCrcOffset}));
+  storeLe<std::uint16_t>(b + kOffTags, packet.tags_used);
+  storeLe<std::uint16_t>(b + kOffReserved, 0);
+  storeLe<std::uint32_t>(b + kTelemetryCrcOffset, crc32({b, kTelemetryCrcOffset}));
   return kTelemetryPacketSize;
 }
 
 const char* telemetryDecodeStatusName(TelemetryDecodeStatus s) {
   switch (s) {
-    case TelemetryDecodeStatus::kOk: return "ok";
-    case TelemetryDecodeStatus::kBadLength: return "bad length";
-    case TelemetryDecodeStatus::kBadMagic: return "bad magic";
-    case TelemetryDecodeStatus::kBadVersion: return "bad version";
-    case TelemetryDecodeStatus::kBadCrc: return "bad CRC";
+    case TelemetryDecodeStatus::kOk:
+      return "ok";
+    case TelemetryDecodeStatus::kBadLength:
+      return "bad length";
+    case TelemetryDecodeStatus::kBadMagic:
+      return "bad magic";
+    case TelemetryDecodeStatus::kBadVersion:
+      return "bad version";
+    case TelemetryDecodeStatus::kBadCrc:
+      return "bad CRC";
   }
   return "unknown";
 }
@@ -121,30 +122,30 @@ TelemetryDecodeStatus decodeTelemetry(std::span<const std::uint8_t> bytes, Telem
   // packet may be longer), then its length, then the CRC over the announced length.
   if (bytes.size() < 4) return TelemetryDecodeStatus::kBadLength;
   const std::uint8_t* b = bytes.data();
-  if (getLe<std::uint32_t>(b) != kTelemetryMagic) return TelemetryDecodeStatus::kBadMagic;
+  if (loadLe<std::uint32_t>(b) != kTelemetryMagic) return TelemetryDecodeStatus::kBadMagic;
   if (bytes.size() < kOffLength + 2) return TelemetryDecodeStatus::kBadLength;
-  if (getLe<std::uint16_t>(b + kOffVersion) != kTelemetryVersion)
+  if (loadLe<std::uint16_t>(b + kOffVersion) != kTelemetryVersion)
     return TelemetryDecodeStatus::kBadVersion;
-  if (getLe<std::uint16_t>(b + kOffLength) != kTelemetryPacketSize ||
+  if (loadLe<std::uint16_t>(b + kOffLength) != kTelemetryPacketSize ||
       bytes.size() != kTelemetryPacketSize)
     return TelemetryDecodeStatus::kBadLength;
-  if (getLe<std::uint32_t>(b + kTelemetryCrcOffset) != crc32({b, kTelemetryCrcOffset}))
+  if (loadLe<std::uint32_t>(b + kTelemetryCrcOffset) != crc32({b, kTelemetryCrcOffset}))
     return TelemetryDecodeStatus::kBadCrc;
 
   out.version = kTelemetryVersion;
-  out.sequence = getLe<std::uint32_t>(b + kOffSequence);
-  out.flags = getLe<std::uint32_t>(b + kOffFlags);
-  out.frame = getLe<std::uint64_t>(b + kOffFrame);
-  out.capture_time_us = static_cast<std::int64_t>(getLe<std::uint64_t>(b + kOffCapture));
-  out.send_time_us = static_cast<std::int64_t>(getLe<std::uint64_t>(b + kOffSend));
-  out.wall_offset_us = static_cast<std::int64_t>(getLe<std::uint64_t>(b + kOffWallOffset));
+  out.sequence = loadLe<std::uint32_t>(b + kOffSequence);
+  out.flags = loadLe<std::uint32_t>(b + kOffFlags);
+  out.frame = loadLe<std::uint64_t>(b + kOffFrame);
+  out.capture_time_us = static_cast<std::int64_t>(loadLe<std::uint64_t>(b + kOffCapture));
+  out.send_time_us = static_cast<std::int64_t>(loadLe<std::uint64_t>(b + kOffSend));
+  out.wall_offset_us = static_cast<std::int64_t>(loadLe<std::uint64_t>(b + kOffWallOffset));
   getF64s(b + kOffAttitude, out.attitude);
   getF64s(b + kOffEulerRates, out.euler_rates);
   getF64s(b + kOffBodyRates, out.body_rates);
   getF64s(b + kOffSigmaAttitude, out.sigma_attitude);
   getF64s(b + kOffSigmaBodyRates, out.sigma_body_rates);
   getF64s(b + kOffQuaternion, out.q_IB);
-  out.tags_used = getLe<std::uint16_t>(b + kOffTags);
+  out.tags_used = loadLe<std::uint16_t>(b + kOffTags);
   return TelemetryDecodeStatus::kOk;
 }
 
