@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 
 #include "config.hpp"
 #include "pipeline.hpp"
@@ -38,10 +39,18 @@ core::Vec3 angleErrorDeg(const core::Euler321& est, const core::Euler321& truth)
                     core::rad2deg(core::wrapAngle(est.yaw - truth.yaw)));
 }
 
+// Raw frames whose worst angle is off by more than this (the hard preset's promise).
+constexpr double kLargeRawError_deg = 10.0;
+
 struct RunFigures {
   ErrorStats filtered, rates, raw;
   PipelineStats stats;
   std::uint64_t frames = 0;
+  std::uint64_t raw_large = 0;          // raw frames beyond kLargeRawError_deg
+  std::uint64_t raw_large_rejected = 0;  // ... of which the filter's gate rejected
+  std::uint64_t raw_large_one_tag = 0;   // ... of which came from a single tag
+  std::uint64_t tags_used_hist[4] = {0, 0, 0, 0};  // measured frames by tags used: 1, 2, 3, 4+
+  std::uint32_t reinitialisations = 0;
 };
 
 // Skips the first second (filter convergence from its two-measurement start).
@@ -79,13 +88,27 @@ RunFigures runScenario(const char* preset, double duration_s) {
     const platform::sim::Truth truth = sim->truthForSequence(s.sequence);
     ++f.frames;
     if (truth.t_s < kSettle_s) continue;
-    if (s.has_measurement) f.raw.add(angleErrorDeg(s.measured, truth.attitude));
+    if (s.has_measurement) {
+      const core::Vec3 e = angleErrorDeg(s.measured, truth.attitude);
+      f.raw.add(e);
+      ++f.tags_used_hist[std::clamp<int>(s.tags_used, 1, 4) - 1];
+      if (e.cwiseAbs().maxCoeff() > kLargeRawError_deg) {
+        ++f.raw_large;
+        if ((s.flags & core::kFlagOutlierRejected) != 0) ++f.raw_large_rejected;
+        if (s.tags_used == 1) ++f.raw_large_one_tag;
+        if (std::getenv("TAGTRUTH_E2E_VERBOSE") != nullptr)
+          std::printf("  seq %llu t %.2f tags %u err %.1f %.1f %.1f%s\n",
+                      static_cast<unsigned long long>(s.sequence), truth.t_s, s.tags_used, e[0],
+                      e[1], e[2], (s.flags & core::kFlagOutlierRejected) ? " rejected" : "");
+      }
+    }
     if ((s.flags & core::kFlagFilterInitialised) == 0) continue;
     f.filtered.add(angleErrorDeg(s.attitude, truth.attitude));
     f.rates.add((s.body_rates - truth.body_rates) * core::kDegPerRad);
   }
   p->stop();
   f.stats = p->stats();
+  f.reinitialisations = p->ekf().reinitialisationCount();
   std::printf("[%s] %s frames %llu, measured %llu, outliers %llu, no pose %llu\n", preset,
               banner.c_str(), static_cast<unsigned long long>(f.frames),
               static_cast<unsigned long long>(f.stats.measured),
@@ -103,6 +126,17 @@ RunFigures runScenario(const char* preset, double duration_s) {
       "(%llu)\n",
       preset, f.raw.rms(0), f.raw.rms(1), f.raw.rms(2), f.raw.max_abs[0], f.raw.max_abs[1],
       f.raw.max_abs[2], static_cast<unsigned long long>(f.raw.n));
+  std::printf(
+      "[%s] raw frames off by > %.0f deg: %llu (%llu single-tag, %llu rejected by the gate); "
+      "measured frames by tags used 1/2/3/4+: %llu/%llu/%llu/%llu; filter re-initialised %u "
+      "times\n",
+      preset, kLargeRawError_deg, static_cast<unsigned long long>(f.raw_large),
+      static_cast<unsigned long long>(f.raw_large_one_tag),
+      static_cast<unsigned long long>(f.raw_large_rejected),
+      static_cast<unsigned long long>(f.tags_used_hist[0]),
+      static_cast<unsigned long long>(f.tags_used_hist[1]),
+      static_cast<unsigned long long>(f.tags_used_hist[2]),
+      static_cast<unsigned long long>(f.tags_used_hist[3]), f.reinitialisations);
   return f;
 }
 

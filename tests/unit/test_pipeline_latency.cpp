@@ -154,6 +154,7 @@ TEST(PipelineLatency, EveryStageCountsEveryFrameOfARealTimeRun) {
   p->printLatency(out);
   const std::string report = readAll(out);
   std::fclose(out);
+  std::printf("%s", report.c_str());  // the figures, for the test log
   const std::map<std::string, ParsedLine> parsed = parseLatency(report, lines);
   EXPECT_EQ(lines, kLatencyStageCount) << report;
   for (LatencyStage s : kStages) {
