@@ -218,6 +218,9 @@ bool BodyPoseSolver::solve(const CameraIntrinsics& K, const TagLayout& layout,
     const Tag& tag = tags_[static_cast<std::size_t>(k)];
     if (tag.active) out.used_ids[out.tags_used++] = tag.id;
   }
+  out.corners_used = static_cast<std::uint16_t>(n);
+  out.has_covariance =
+      poseRotationCovariance(K, points_.data(), n, R_CB, t_CB, out.rotation_cov_per_px2);
   out.ok = std::isfinite(out.reprojection_rms_px);
   return out.ok;
 }

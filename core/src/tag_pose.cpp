@@ -250,6 +250,32 @@ int refinePose(const CameraIntrinsics& K, const Vec3* points_X, const Vec2* obse
   return solves;
 }
 
+bool poseRotationCovariance(const CameraIntrinsics& K, const Vec3* points_X, int n,
+                            const Mat3& R_CX, const Vec3& t_CX, Mat3& cov) {
+  if (n < 3) return false;
+  Mat6 H = Mat6::Zero();
+  for (int i = 0; i < n; ++i) {
+    Vec3 p_C = t_CX;
+    p_C.noalias() += R_CX * points_X[i];
+    Vec2 px;
+    Mat23 Jp;
+    if (!projectPointWithJacobian(K, p_C, px, Jp)) return false;
+    Mat26 J;
+    J.leftCols<3>().noalias() = -Jp * R_CX * skew(points_X[i]);
+    J.rightCols<3>() = Jp;
+    H.noalias() += J.transpose() * J;
+  }
+  const Eigen::LDLT<Mat6> ldlt(H);
+  if (ldlt.info() != Eigen::Success || !ldlt.isPositive()) return false;
+  // A pivot this small against the largest means a direction the points do not fix.
+  const Vec6 d = ldlt.vectorD();
+  if (!(d.minCoeff() > 1e-12 * d.maxCoeff())) return false;
+  const Mat6 inverse = ldlt.solve(Mat6::Identity());
+  if (!inverse.allFinite()) return false;
+  cov = 0.5 * (inverse.topLeftCorner<3, 3>() + inverse.topLeftCorner<3, 3>().transpose());
+  return true;
+}
+
 bool solveTagPose(const CameraIntrinsics& K, const std::array<Vec2, 4>& corners_px,
                   double tag_size_m, TagPoseCandidates& out) {
   out.count = 0;

@@ -500,10 +500,11 @@ bool Parser::parseTag(const toml::table& t, const std::string& s, const char* ro
 void Parser::parseFilter(const toml::table& t) {
   const std::string s = "[filter]";
   core::EkfConfig& f = out_.filter;
-  checkKeys(t, s,
-            {"inertia_kgm2", "rate_psd", "angle_psd", "meas_sigma_deg", "gate_sigma",
-             "tower_limit_deg", "reinit_gap_s", "max_consecutive_rejections", "max_substep_s",
-             "init_sigma_angle_deg", "init_sigma_rate_dps", "max_init_rate_dps"});
+  checkKeys(
+      t, s,
+      {"inertia_kgm2", "rate_psd", "angle_psd", "meas_sigma_deg", "gate_sigma", "tower_limit_deg",
+       "reinit_gap_s", "max_consecutive_rejections", "max_substep_s", "init_sigma_angle_deg",
+       "init_sigma_rate_dps", "max_init_rate_dps", "measurement_noise", "corner_sigma_px"});
   constexpr double kDeg2 = core::kRadPerDeg * core::kRadPerDeg;
   core::Vec3 v;
   double d = 0.0;
@@ -523,6 +524,17 @@ void Parser::parseFilter(const toml::table& t) {
   if (vec3(t, s, "init_sigma_rate_dps", v, 0.0, true))
     f.init_sigma_rate_radps = v * core::kRadPerDeg;
   if (number(t, s, "max_init_rate_dps", d, 0.0, false)) f.max_init_rate_radps = core::deg2rad(d);
+  if (const toml::node* n = t.get("measurement_noise")) {
+    std::string mode;
+    if (string(t, s, "measurement_noise", mode)) {
+      if (mode == "pose_fit" || mode == "fixed") {
+        out_.measurement_noise.from_pose_fit = mode == "pose_fit";
+      } else {
+        failValue(*n, s + " measurement_noise", "\"pose_fit\" or \"fixed\"");
+      }
+    }
+  }
+  if (number(t, s, "corner_sigma_px", d, 0.0, false)) out_.measurement_noise.corner_sigma_px = d;
 }
 
 void Parser::parseOutput(const toml::table& t) {

@@ -62,6 +62,17 @@ struct RealtimeConfig {
   int line = 0;
 };
 
+// How the loop sets each frame's measurement noise R ([filter] measurement_noise,
+// corner_sigma_px). "pose_fit" (default): per angle, sqrt(meas_sigma^2 + the joint pose
+// fit's own variance), that variance from the fit's geometry (how many tags, how big, how
+// tilted: BodyPoseResult::rotation_cov_per_px2) times the corner noise, which is the
+// larger of corner_sigma_px and the fit's residual. A lone small tag far away then counts
+// for little instead of being gated out as an outlier. "fixed": meas_sigma alone (eq. 13).
+struct MeasurementNoiseConfig {
+  bool from_pose_fit = true;
+  double corner_sigma_px = 0.5;  // 1-sigma per corner coordinate, pixels
+};
+
 struct CalibrationConfig {
   std::string store = "tagtruth-calibration.img";  // the flash-style calibration store
   std::optional<core::Mat3> R_inertial_camera;     // explicit R_IC: overrides the store
@@ -79,6 +90,7 @@ struct Config {
   core::TagLayout tags;         // [[tags]]; empty: the sim's own layout (source = "sim")
   bool tags_given = false;
   core::EkfConfig filter;
+  MeasurementNoiseConfig measurement_noise;  // [filter] measurement_noise, corner_sigma_px
   std::vector<OutputConfig> outputs;
   CalibrationConfig calibration;
   RealtimeConfig realtime;

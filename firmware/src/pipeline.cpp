@@ -1,5 +1,6 @@
 #include "pipeline.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 
@@ -8,6 +9,7 @@
 #ifndef TAGTRUTH_NO_OUTPUT_SET
 #include "outputs/output_set.hpp"
 #endif
+#include "tagtruth/core/rigid_body_model.hpp"
 
 namespace tagtruth::firmware {
 
@@ -66,6 +68,7 @@ std::unique_ptr<Pipeline> Pipeline::create(PipelineParts parts, const hal::Clock
   p->layout_ = parts.layout;
   p->R_IC_ = parts.R_IC;
   p->calibrated_ = parts.calibrated;
+  p->measurement_noise_ = parts.measurement_noise;
   p->detector_ = TagDetector::create(parts.detector, error);
   if (!p->detector_) return nullptr;
   p->detector_->reserveFrame(parts.intrinsics.width, parts.intrinsics.height);
@@ -128,6 +131,25 @@ StepResult Pipeline::step(int timeout_ms) {
   return StepResult::kFrame;
 }
 
+bool Pipeline::measurementSigma(const core::Euler321& measured, core::Vec3& sigma) const {
+  if (!measurement_noise_.from_pose_fit || !pose_.has_covariance) return false;
+  // Corner noise: the configured figure, or the fit's residual when that says worse
+  // (per coordinate, n corners, 6 pose parameters fitted: rms^2 n / (2n - 6)).
+  const double n = pose_.corners_used;
+  double sigma_px = measurement_noise_.corner_sigma_px;
+  if (n > 3.0)
+    sigma_px = std::max(sigma_px, pose_.reprojection_rms_px * std::sqrt(n / (2.0 * n - 6.0)));
+  // The fit's attitude error w is in B (R_IB exp([w]x)), as body rates are, so eq. 1's
+  // matrix M carries it to the Euler angles: cov(e) = M cov(w) M^T.
+  const core::Vec3 e = measured.asVector();
+  core::Mat3 M;
+  for (int i = 0; i < 3; ++i) M.col(i) = core::eulerRatesFromBodyRates(e, core::Vec3::Unit(i));
+  const core::Mat3 cov = (sigma_px * sigma_px) * (M * pose_.rotation_cov_per_px2 * M.transpose());
+  const core::Vec3& floor = ekf_.config().meas_sigma_rad;
+  for (int i = 0; i < 3; ++i) sigma[i] = std::sqrt(floor[i] * floor[i] + std::max(0.0, cov(i, i)));
+  return sigma.allFinite();
+}
+
 void Pipeline::processFrame(const hal::Frame& frame, std::int64_t acquired_ns) {
   const std::int64_t age_ns = acquired_ns - frame.capture_time_ns;
   const bool on_loop_clock = age_ns >= 0 && age_ns <= kMaxPlausibleFrameAgeNs;
@@ -167,7 +189,9 @@ void Pipeline::processFrame(const hal::Frame& frame, std::int64_t acquired_ns) {
   }
   const std::int64_t filter_start_ns = clock_->monotonicNs();
   latency_[LatencyStage::kPose].record(filter_start_ns - pose_start_ns);
-  ekf_step_ = ekf_.step(t_s, have_pose ? &measured : nullptr);
+  core::Vec3 meas_sigma;
+  const bool fitted_sigma = have_pose && measurementSigma(measured, meas_sigma);
+  ekf_step_ = ekf_.step(t_s, have_pose ? &measured : nullptr, fitted_sigma ? &meas_sigma : nullptr);
   const std::int64_t send_start_ns = clock_->monotonicNs();
   latency_[LatencyStage::kFilter].record(send_start_ns - filter_start_ns);
   if (ekf_step_.stale_timestamp) ++stats_.stale;
@@ -321,6 +345,7 @@ bool makePipelineParts(const Config& config, const RunSetup& setup, PipelinePart
   parts.calibrated = cal.calibrated;
   parts.detector = config.detector;
   parts.filter = config.filter;
+  parts.measurement_noise = config.measurement_noise;
   parts.outputs = config.outputs;
   parts.csv_path = setup.csv_path;
 

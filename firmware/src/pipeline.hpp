@@ -57,6 +57,7 @@ struct PipelineParts {
   bool calibrated = true;  // false: camera frame (R_IC = I), tower-limit check off
   DetectorConfig detector;
   core::EkfConfig filter;
+  MeasurementNoiseConfig measurement_noise;
   std::vector<OutputConfig> outputs;
   std::string csv_path;  // empty: no CSV
 };
@@ -173,6 +174,9 @@ class Pipeline {
  private:
   explicit Pipeline(const core::EkfConfig& filter);
   void processFrame(const hal::Frame& frame, std::int64_t acquired_ns);
+  // This frame's measurement noise from the pose fit (MeasurementNoiseConfig); false: the
+  // filter's fixed meas_sigma applies.
+  [[nodiscard]] bool measurementSigma(const core::Euler321& measured, core::Vec3& sigma) const;
 
   const hal::Clock* clock_ = nullptr;
   std::unique_ptr<hal::Camera> camera_;
@@ -183,6 +187,7 @@ class Pipeline {
   std::unique_ptr<TagDetector> detector_;
   core::BodyPoseSolver solver_;
   core::AttitudeEkf ekf_;
+  MeasurementNoiseConfig measurement_noise_;
   CsvLog csv_;
   std::unique_ptr<OutputSet> outputs_;
   std::vector<FrameObserver*> observers_;

@@ -46,9 +46,9 @@ struct RunFigures {
   ErrorStats filtered, rates, raw;
   PipelineStats stats;
   std::uint64_t frames = 0;
-  std::uint64_t raw_large = 0;          // raw frames beyond kLargeRawError_deg
-  std::uint64_t raw_large_rejected = 0;  // ... of which the filter's gate rejected
-  std::uint64_t raw_large_one_tag = 0;   // ... of which came from a single tag
+  std::uint64_t raw_large = 0;                     // raw frames beyond kLargeRawError_deg
+  std::uint64_t raw_large_rejected = 0;            // ... of which the filter's gate rejected
+  std::uint64_t raw_large_one_tag = 0;             // ... of which came from a single tag
   std::uint64_t tags_used_hist[4] = {0, 0, 0, 0};  // measured frames by tags used: 1, 2, 3, 4+
   std::uint32_t reinitialisations = 0;
 };
@@ -56,9 +56,14 @@ struct RunFigures {
 // Skips the first second (filter convergence from its two-measurement start).
 constexpr double kSettle_s = 1.0;
 
-RunFigures runScenario(const char* preset, double duration_s) {
+// label names the run in the printed figures (default: the preset).
+RunFigures runScenario(const char* preset, double duration_s,
+                       const MeasurementNoiseConfig& noise = MeasurementNoiseConfig{},
+                       const char* label = nullptr) {
+  const char* tag = label != nullptr ? label : preset;
   Config config = defaultConfig();
   config.camera.preset = preset;
+  config.measurement_noise = noise;
   RunSetup setup;
   setup.realtime = false;
   setup.max_frames = static_cast<std::uint64_t>(std::llround(duration_s * cameraFps(config)));
@@ -109,28 +114,28 @@ RunFigures runScenario(const char* preset, double duration_s) {
   p->stop();
   f.stats = p->stats();
   f.reinitialisations = p->ekf().reinitialisationCount();
-  std::printf("[%s] %s frames %llu, measured %llu, outliers %llu, no pose %llu\n", preset,
+  std::printf("[%s] %s frames %llu, measured %llu, outliers %llu, no pose %llu\n", tag,
               banner.c_str(), static_cast<unsigned long long>(f.frames),
               static_cast<unsigned long long>(f.stats.measured),
               static_cast<unsigned long long>(f.stats.outliers),
               static_cast<unsigned long long>(f.stats.no_tags));
   std::printf(
-      "[%s] filtered RMS roll %.3f pitch %.3f yaw %.3f deg, max %.3f %.3f %.3f deg (%llu)\n",
-      preset, f.filtered.rms(0), f.filtered.rms(1), f.filtered.rms(2), f.filtered.max_abs[0],
+      "[%s] filtered RMS roll %.3f pitch %.3f yaw %.3f deg, max %.3f %.3f %.3f deg (%llu)\n", tag,
+      f.filtered.rms(0), f.filtered.rms(1), f.filtered.rms(2), f.filtered.max_abs[0],
       f.filtered.max_abs[1], f.filtered.max_abs[2], static_cast<unsigned long long>(f.filtered.n));
-  std::printf("[%s] body rates RMS p %.3f q %.3f r %.3f deg/s, max %.3f %.3f %.3f deg/s\n", preset,
+  std::printf("[%s] body rates RMS p %.3f q %.3f r %.3f deg/s, max %.3f %.3f %.3f deg/s\n", tag,
               f.rates.rms(0), f.rates.rms(1), f.rates.rms(2), f.rates.max_abs[0],
               f.rates.max_abs[1], f.rates.max_abs[2]);
   std::printf(
       "[%s] raw measurement RMS roll %.3f pitch %.3f yaw %.3f deg, max %.3f %.3f %.3f deg "
       "(%llu)\n",
-      preset, f.raw.rms(0), f.raw.rms(1), f.raw.rms(2), f.raw.max_abs[0], f.raw.max_abs[1],
+      tag, f.raw.rms(0), f.raw.rms(1), f.raw.rms(2), f.raw.max_abs[0], f.raw.max_abs[1],
       f.raw.max_abs[2], static_cast<unsigned long long>(f.raw.n));
   std::printf(
       "[%s] raw frames off by > %.0f deg: %llu (%llu single-tag, %llu rejected by the gate); "
       "measured frames by tags used 1/2/3/4+: %llu/%llu/%llu/%llu; filter re-initialised %u "
       "times\n",
-      preset, kLargeRawError_deg, static_cast<unsigned long long>(f.raw_large),
+      tag, kLargeRawError_deg, static_cast<unsigned long long>(f.raw_large),
       static_cast<unsigned long long>(f.raw_large_one_tag),
       static_cast<unsigned long long>(f.raw_large_rejected),
       static_cast<unsigned long long>(f.tags_used_hist[0]),
@@ -154,10 +159,26 @@ TEST(SimAccuracy, DefaultScenarioSixtySecondsMeetsTargets) {
 TEST(SimAccuracy, HardPresetFilterBoundsLargeRawErrors) {
   const RunFigures f = runScenario("hard", 60.0);
   ASSERT_GT(f.filtered.n, 1500u);
-  // The preset is meant to make single-tag poses go wrong by > 10 deg at times; the joint
-  // multi-tag pose is much better (printed above), so only the filter's bound is asserted.
+  // The preset's promise: raw poses wrong by more than 10 deg at times ...
+  EXPECT_GT(f.raw.maxAll(), kLargeRawError_deg);
+  EXPECT_GE(f.raw_large, 1u);
+  // ... and the filter's: within 2 deg throughout, never worse than the raw poses.
   EXPECT_LE(f.filtered.maxAll(), 2.0);
   EXPECT_LE(f.filtered.maxAll(), f.raw.maxAll() + 0.5) << "the filter must not add error";
+  EXPECT_EQ(f.reinitialisations, 0u) << "the filter lost track";
+}
+
+// Why the loop weighs each frame by its pose fit ([filter] measurement_noise = "pose_fit"):
+// with the paper's fixed R the filter gates out the many honest but poor two-tag and
+// one-tag poses of the hard preset as outliers, loses track, re-initialises from poor poses
+// and ends up many degrees off. The same frames, weighed by the fit, stay within 2 deg.
+TEST(SimAccuracy, HardPresetNeedsPoseFitMeasurementNoise) {
+  MeasurementNoiseConfig fixed;
+  fixed.from_pose_fit = false;
+  const RunFigures f = runScenario("hard", 60.0, fixed, "hard, fixed R");
+  ASSERT_GT(f.filtered.n, 1500u);
+  EXPECT_GT(f.filtered.maxAll(), 4.0) << "fixed R coped: the preset no longer shows the point";
+  EXPECT_GT(f.stats.outliers, 10u * 20u);
 }
 
 }  // namespace

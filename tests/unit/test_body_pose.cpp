@@ -493,3 +493,80 @@ TEST(BodyPose, InertialAttitudeChain) {
   const Euler321 wrong = euler321FromRotation(R_CB * R_IC);
   EXPECT_GT(std::abs(rad2deg(wrong.yaw) - 90.0) + std::abs(rad2deg(wrong.roll)), 10.0);
 }
+
+// BodyPoseResult::rotation_cov_per_px2 is what the filter weighs each frame by, so it must
+// say how far the fitted attitude really scatters: Monte Carlo over corner noise of 0.5 px
+// per coordinate, at one pose, the spread of the fitted attitude error w (truth = fit
+// exp([w]x)) against sigma^2 times the predicted covariance, per axis. With 3000 trials a
+// variance is known to about 3 %, so a ratio outside 0.85..1.15 is a wrong covariance, not
+// bad luck. Three layouts: six spread tags, two tags, and one tilted tag.
+TEST(BodyPose, RotationCovarianceMatchesScatterOfFits) {
+  const CameraIntrinsics K = designCamera(true);
+  const Mat3 R_CB =
+      nominalR_CB() * rotationFromEuler321({deg2rad(5.0), deg2rad(-7.0), deg2rad(25.0)});
+  const Vec3 t_CB(0.05, -0.03, 1.8);
+  constexpr double kSigmaPx = 0.5;
+  constexpr int kTrials = 3000;
+  BodyPoseSolver solver;
+  double previous_trace = 0.0;
+  for (int tags : {6, 2, 1}) {
+    const TagLayout layout = spreadLayout(tags, 10);
+    std::mt19937 rng(static_cast<unsigned>(700 + tags));
+    Mat3 scatter = Mat3::Zero();
+    Mat3 predicted = Mat3::Zero();
+    int fitted = 0, mirrored = 0;
+    for (int trial = 0; trial < kTrials; ++trial) {
+      DetectionSet det;
+      ASSERT_TRUE(render(K, layout, R_CB, t_CB, kSigmaPx, rng, det));
+      BodyPoseResult r;
+      // The truth as prediction: a lone tag's mirrored pose is another question (tested
+      // above); here only the scatter about the right minimum counts.
+      if (!solver.solve(K, layout, det, &R_CB, r)) continue;
+      ASSERT_TRUE(r.has_covariance);
+      EXPECT_EQ(r.corners_used, 4 * tags);
+      const Vec3 w = logSO3(r.R_CB.transpose() * R_CB);
+      // A lone tag's mirrored pose, fitting the noisy corners better than the true one,
+      // is a gross error (the filter's gate's business), not scatter: counted apart.
+      if (rad2deg(w.norm()) > 20.0) {
+        ++mirrored;
+        continue;
+      }
+      scatter += w * w.transpose();
+      predicted += r.rotation_cov_per_px2 * (kSigmaPx * kSigmaPx);
+      ++fitted;
+    }
+    ASSERT_GT(fitted, kTrials * 9 / 10);
+    EXPECT_LE(mirrored, tags == 1 ? kTrials / 100 : 0) << tags << " tags";
+    scatter /= fitted;
+    predicted /= fitted;
+    std::printf(
+        "[ body pose ] %d tag(s), %.1f px noise: attitude 1-sigma predicted %.3f %.3f %.3f deg, "
+        "scatter %.3f %.3f %.3f deg (%d mirrored poses left out)\n",
+        tags, kSigmaPx, rad2deg(std::sqrt(predicted(0, 0))), rad2deg(std::sqrt(predicted(1, 1))),
+        rad2deg(std::sqrt(predicted(2, 2))), rad2deg(std::sqrt(scatter(0, 0))),
+        rad2deg(std::sqrt(scatter(1, 1))), rad2deg(std::sqrt(scatter(2, 2))), mirrored);
+    for (int i = 0; i < 3; ++i) {
+      const double ratio = scatter(i, i) / predicted(i, i);
+      EXPECT_GT(ratio, 0.85) << tags << " tags, axis " << i;
+      EXPECT_LT(ratio, 1.15) << tags << " tags, axis " << i;
+    }
+    // Fewer tags, less certain: the filter must be told so.
+    EXPECT_GT(predicted.trace(), previous_trace) << tags << " tags";
+    previous_trace = predicted.trace();
+  }
+}
+
+// Points that fix no pose give no covariance (and leave it untouched), rather than a
+// meaningless matrix: too few points, or a point behind the camera.
+TEST(BodyPose, RotationCovarianceRefusesDegenerateInput) {
+  const CameraIntrinsics K = designCamera(false);
+  const Vec3 pts[3] = {{-0.05, -0.05, 0.0}, {0.05, -0.05, 0.0}, {0.05, 0.05, 0.0}};
+  Mat3 cov = Mat3::Constant(7.0);
+  EXPECT_FALSE(poseRotationCovariance(K, pts, 2, Mat3::Identity(), Vec3(0, 0, 2), cov));
+  EXPECT_FALSE(poseRotationCovariance(K, pts, 3, Mat3::Identity(), Vec3(0, 0, -2), cov));
+  EXPECT_EQ(cov, Mat3::Constant(7.0));
+  // Three points do fix a pose (6 equations, 6 unknowns): a covariance comes out.
+  EXPECT_TRUE(poseRotationCovariance(K, pts, 3, Mat3::Identity(), Vec3(0, 0, 2), cov));
+  EXPECT_TRUE(cov.allFinite());
+  EXPECT_GT(cov.trace(), 0.0);
+}

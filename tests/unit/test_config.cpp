@@ -293,6 +293,9 @@ TEST(Config, EveryErrorNamesFileLineSectionAndKey) {
       {"[camera]\nsource = \"replay:/x\"\ngain = 3\n", "[camera] gain: only applies", 3},
       {"[camera]\nthreaded = \"yes\"\n", "[camera] threaded: expected true or false", 2},
       {"[filter]\nmax_init_rate_dps = 0\n", "[filter] max_init_rate_dps: expected a number > 0", 2},
+      {"[filter]\nmeasurement_noise = \"adaptive\"\n",
+       "[filter] measurement_noise: expected \"pose_fit\" or \"fixed\", got \"adaptive\"", 2},
+      {"[filter]\n\ncorner_sigma_px = 0\n", "[filter] corner_sigma_px: expected a number > 0", 3},
       {"[realtime]\nfifo_priority = 100\n",
        "[realtime] fifo_priority: expected an integer in 0..99, got 100", 2},
       {"[realtime]\nlock_memory = 1\n", "[realtime] lock_memory: expected true or false", 2},
@@ -338,6 +341,8 @@ threaded = false
 
 [filter]
 max_init_rate_dps = 45
+measurement_noise = "fixed"
+corner_sigma_px = 0.8
 
 [realtime]
 fifo_priority = 50
@@ -397,6 +402,8 @@ control_socket = "/run/tagtruth.sock"
   EXPECT_DOUBLE_EQ(v.video_fps, 12.0);
   EXPECT_EQ(v.video_quality, 70);
   EXPECT_EQ(v.control_socket, "/run/tagtruth.sock");
+  EXPECT_FALSE(c.measurement_noise.from_pose_fit);
+  EXPECT_DOUBLE_EQ(c.measurement_noise.corner_sigma_px, 0.8);
 }
 
 TEST(Config, DefaultsForTheNewSections) {
@@ -412,6 +419,8 @@ TEST(Config, DefaultsForTheNewSections) {
   EXPECT_EQ(c.liveview.bind_address, "0.0.0.0");
   EXPECT_TRUE(c.liveview.token.empty());
   EXPECT_NEAR(c.filter.max_init_rate_radps, core::deg2rad(120.0), 1e-15);
+  EXPECT_TRUE(c.measurement_noise.from_pose_fit);
+  EXPECT_DOUBLE_EQ(c.measurement_noise.corner_sigma_px, 0.5);
 }
 
 TEST(Config, MissingFileIsAnError) {

@@ -48,13 +48,16 @@ TEST(SimScenario, KnownCalibrationIsAnExactRotation) {
     EXPECT_NEAR((s.R_IC.transpose() * s.R_IC - Mat3::Identity()).norm(), 0.0, 1e-14);
     EXPECT_NEAR(s.R_IC.determinant(), 1.0, 1e-14);
     // Raised above the testbed and looking down at it: the optical axis points below the
-    // horizon (z_I down), and the tower's origin projects near the image centre.
-    EXPECT_LT(s.p_I_camera.z(), -1.0);
+    // horizon (z_I down), and the tower's origin projects near the image centre. The
+    // default looks down 32 deg onto the top tags; the hard preset only 15 deg, so it sees
+    // the top at a grazing angle.
+    EXPECT_LT(s.p_I_camera.z(), -0.9);
     const double depression = std::asin(s.R_IC.col(2).z());
-    EXPECT_GT(rad2deg(depression), 25.0);
+    EXPECT_GT(rad2deg(depression), 12.0);
     EXPECT_LT(rad2deg(depression), 36.0);
     Vec2 px;
-    ASSERT_TRUE(core::projectPoint(s.intrinsics, s.R_IC.transpose() * (Vec3(0, 0, -0.25) - s.p_I_camera), px));
+    ASSERT_TRUE(core::projectPoint(s.intrinsics,
+                                   s.R_IC.transpose() * (Vec3(0, 0, -0.25) - s.p_I_camera), px));
     EXPECT_NEAR(px.x(), s.intrinsics.cx, 1.0);
     EXPECT_NEAR(px.y(), s.intrinsics.cy, 1.0);
   }
@@ -99,7 +102,8 @@ TEST(SimScenario, PresetsAreWhatTheirNamesSay) {
 }
 
 TEST(SimScenario, EnoughTagsInGoodViewAtEveryYaw) {
-  for (const TestbedScenario& s : {defaultScenario(), hardScenario()}) {
+  for (const bool hard : {false, true}) {
+    const TestbedScenario s = hard ? hardScenario() : defaultScenario();
     int fewest = 100, fewest_top = 100;
     for (double roll : {-6.0, 0.0, 6.0}) {
       for (double pitch : {-6.0, 0.0, 6.0}) {
@@ -118,9 +122,14 @@ TEST(SimScenario, EnoughTagsInGoodViewAtEveryYaw) {
         }
       }
     }
-    EXPECT_GE(fewest_top, 3);
-    std::printf("%dx%d: at least %d tags within 60 deg of face on at every yaw\n",
-                s.intrinsics.width, s.intrinsics.height, fewest);
+    // The default sees the top face well at every yaw; the hard preset's grazing view
+    // need not (that is part of what makes it hard).
+    if (!hard) {
+      EXPECT_GE(fewest_top, 3);
+    }
+    std::printf(
+        "%dx%d: at least %d tags within 60 deg of face on at every yaw, %d of them on top\n",
+        s.intrinsics.width, s.intrinsics.height, fewest, fewest_top);
   }
 }
 
@@ -158,8 +167,12 @@ double worstSingleTagError(const TestbedScenario& s, int frames, int& poses) {
       zarray_get(dets, i, &det);
       const core::TagPlacement* tag = s.layout.find(det->id);
       if (tag == nullptr) continue;
-      apriltag_detection_info_t info{det, tag->size_m, s.intrinsics.fx, s.intrinsics.fy,
-                                     s.intrinsics.cx + 0.5, s.intrinsics.cy + 0.5};
+      apriltag_detection_info_t info{det,
+                                     tag->size_m,
+                                     s.intrinsics.fx,
+                                     s.intrinsics.fy,
+                                     s.intrinsics.cx + 0.5,
+                                     s.intrinsics.cy + 0.5};
       apriltag_pose_t pose;
       estimate_tag_pose(&info, &pose);
       Mat3 R_apriltag;
@@ -184,8 +197,9 @@ double worstSingleTagError(const TestbedScenario& s, int frames, int& poses) {
 TEST(SimScenario, HardPresetBreaksSingleTagPosesAtTimes) {
   int poses = 0;
   const double hard = rad2deg(worstSingleTagError(hardScenario(), 150, poses));
-  std::printf("hard preset: worst single-tag attitude error %.1f deg over %d tag poses\n", hard, poses);
-  EXPECT_GT(poses, 150 * 3);
+  std::printf("hard preset: worst single-tag attitude error %.1f deg over %d tag poses\n", hard,
+              poses);
+  EXPECT_GT(poses, 150);  // about two tags a frame: mostly the two of one side face
   EXPECT_GT(hard, 10.0);
 }
 

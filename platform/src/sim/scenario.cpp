@@ -36,8 +36,8 @@ core::TagLayout testbedLayout() {
   // Top face, printed face up (z_T = -z_B, as on the calibration plate), each tag turned a
   // further quarter turn in its own plane so that pose code cannot assume one orientation.
   const double o = kTagOffset_m;
-  const Vec3 top_centres[4] = {{o, -o, kBoxTop_m}, {o, o, kBoxTop_m}, {-o, o, kBoxTop_m},
-                               {-o, -o, kBoxTop_m}};
+  const Vec3 top_centres[4] = {
+      {o, -o, kBoxTop_m}, {o, o, kBoxTop_m}, {-o, o, kBoxTop_m}, {-o, -o, kBoxTop_m}};
   const Mat3 face_up = Vec3(1.0, -1.0, -1.0).asDiagonal();
   for (int k = 0; k < 4; ++k) {
     core::TagPlacement t;
@@ -74,7 +74,9 @@ Mat3 cameraAttitude(double azimuth_rad, double depression_rad, double roll_rad) 
   return core::rotZ(azimuth_rad) * core::rotY(-depression_rad) * R_level * core::rotZ(roll_rad);
 }
 
-Mat3 calibrationPlateAttitude(int slot) { return core::rotZ(deg2rad(60.0 * slot)); }
+Mat3 calibrationPlateAttitude(int slot) {
+  return core::rotZ(deg2rad(60.0 * slot));
+}
 
 std::uint64_t frameCount(const TestbedScenario& s) {
   return static_cast<std::uint64_t>(std::llround(std::max(0.0, s.duration_s * s.fps)));
@@ -113,13 +115,13 @@ TestbedScenario hardScenario() {
   s.intrinsics.cx = 322.4;
   s.intrinsics.cy = 237.1;
   s.intrinsics.distortion = {0.09, -0.20, 0.0008, -0.0005, 0.05};
-  s.R_IC = cameraAttitude(deg2rad(186.0), deg2rad(35.0), deg2rad(-3.0));
+  s.R_IC = cameraAttitude(deg2rad(186.0), deg2rad(15.0), deg2rad(-3.0));
   const Vec3 aim(0.0, 0.0, -0.25);
-  s.p_I_camera = aim - 2.2 * s.R_IC.col(2);
+  s.p_I_camera = aim - 2.8 * s.R_IC.col(2);
   s.motion = MotionProfile::vigorousManeuvers();
-  s.imaging.exposure_s = 0.025;
+  s.imaging.exposure_s = 0.030;
   s.imaging.blur_subsamples = 8;
-  s.imaging.noise_sigma_dn = 5.0;
+  s.imaging.noise_sigma_dn = 8.0;
   s.imaging.lighting_amplitude = 0.25;
   s.imaging.lighting_period_s = 11.0;
   s.imaging.seed = 7;

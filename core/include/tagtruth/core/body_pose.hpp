@@ -66,6 +66,13 @@ struct BodyPoseResult {
   // reprojection error (the fit slides from it to the other): it is reported unrefined.
   bool unrefined = false;
   std::uint16_t tags_dropped = 0;  // tags of the layout seen but left out of the fit
+  // How well the corners fix the attitude: the covariance of the error w of R_CB
+  // (true = R_CB exp([w]x), w in B, rad^2) per 1 px^2 of corner noise, from
+  // poseRotationCovariance over the used tags' corners. Multiply by sigma_px^2.
+  // has_covariance false: the fit's geometry gave none (then only the fixed noise applies).
+  Mat3 rotation_cov_per_px2 = Mat3::Zero();
+  bool has_covariance = false;
+  std::uint16_t corners_used = 0;  // 4 x tags_used
 };
 
 class BodyPoseSolver {

@@ -67,6 +67,16 @@ struct PoseRefineOptions {
                              const Vec2* observed_px, int n, const PoseRefineOptions& options,
                              Mat3& R_CX, Vec3& t_CX);
 
+// How well n point/pixel pairs fix the attitude of the pose (R_CX, t_CX): the marginal
+// covariance of the rotation increment w (R_CX exp([w]x), so w is in X) of the least-squares
+// fit, for independent pixel noise of 1 px per coordinate: the top-left 3x3 block of
+// (J^T J)^-1, J the 2n x 6 Jacobian refinePose uses. Scale it by sigma_px^2. A lone tag
+// seen face-on gives a large block (its tilt is barely seen); many spread tags a small one.
+// False (cov untouched) with fewer than 3 points, a point at or behind the camera plane,
+// or a singular J^T J. No heap.
+[[nodiscard]] bool poseRotationCovariance(const CameraIntrinsics& K, const Vec3* points_X, int n,
+                                          const Mat3& R_CX, const Vec3& t_CX, Mat3& cov);
+
 // Both IPPE poses of one tag, sorted best first. Each is refined by refinePose, except
 // that when both refinements fall into the same minimum (near-frontal views, where the
 // mirrored pose is no local minimum) the one that moved further is reported as IPPE gave

@@ -45,9 +45,11 @@ struct TestbedScenario {
 // 2 deg; a 0.40 x 0.40 x 0.30 m box with four 0.12 m tags on top (ids 0..3) and two 0.10 m
 // tags on each side face (ids 4..11); paper-like manoeuvres for 60 s.
 [[nodiscard]] TestbedScenario defaultScenario();
-// 640x480 with a wider lens (fx 560) 2.2 m away, so tags are 20-25 px; 25 ms exposure (more
-// blur), 5 DN noise, +-25 % lighting, wobble up to about 9 deg: the detector finds about 4
-// tags a frame and single-tag poses go wrong by more than 10 deg at times.
+// 640x480 with a wider lens (fx 560) 2.8 m away and only 15 deg down, so the side tags are
+// 15-20 px and the top ones seen at a grazing angle; 30 ms exposure (more blur), 8 DN noise,
+// +-25 % lighting, vigorous manoeuvres (wobble up to about 9 deg): most frames give a pose
+// from two tags of one face, some from one tag or none, and the raw pose is off by more than
+// 10 deg at times (tests/e2e/test_sim_accuracy.cpp prints how often).
 [[nodiscard]] TestbedScenario hardScenario();
 
 // Number of frames the scenario lasts (duration_s * fps, rounded).
