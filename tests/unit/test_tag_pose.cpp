@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstdio>
 #include <random>
+#include <vector>
 
 #include "tagtruth/core/camera_model.hpp"
 #include "tagtruth/core/rotation.hpp"
@@ -147,13 +148,24 @@ TEST(TagPose, NoiseFreeCandidatesContainTruthExactly) {
   }
 }
 
+// Near a frontal view a lone 40-90 px tag's tilt is weakly observable: a few degrees of
+// error at 0.1 px are the geometry, not the solver. So the sharp checks are on the bulk of
+// the ~950 random trials, not on the single worst one, whose value depends on which few
+// near-frontal far poses the random sample happens to hold (and so on the platform's libm:
+// aarch64 draws a different sample from the same seed). Seen over 40 seeds per camera, on
+// x86-64 and under qemu-aarch64 alike: mean 0.41-0.50 deg, 99th percentile 1.9-3.5 deg,
+// worst trial 3.7-7.8 deg. The bounds: mean < 0.6 deg and 99th percentile < 4.5 deg (a
+// solver half as accurate, or wrong on more than 1% of tags, fails them), and every
+// trial < 10 deg (a lost or wrong second IPPE solution is off by the mirrored candidate's
+// 12+ deg, AmbiguityShrinksWithObliqueness; a flipped pose by far more).
 TEST(TagPose, NoisyCandidatesContainTruth) {
   for (bool distorted : {false, true}) {
     const CameraIntrinsics K = designCamera(distorted);
     std::mt19937 rng(distorted ? 5 : 4);
     std::normal_distribution<double> noise(0.0, 0.1);
-    int tested = 0;
-    double sum_deg = 0.0, max_deg = 0.0;
+    std::vector<double> errors_deg;
+    errors_deg.reserve(1000);
+    double sum_deg = 0.0;
     double best_pick_wrong = 0;
     for (int trial = 0; trial < 1000; ++trial) {
       Mat3 R_CT;
@@ -163,26 +175,28 @@ TEST(TagPose, NoisyCandidatesContainTruth) {
       if (viewAngle(R_CT, t_CT) > deg2rad(75.0)) continue;  // too oblique to detect
       if (!projectTag(K, R_CT, t_CT, kTagSize, c)) continue;
       for (Vec2& p : c) p += Vec2(noise(rng), noise(rng));
-      ++tested;
       TagPoseCandidates out;
       ASSERT_TRUE(solveTagPose(K, c, kTagSize, out));
       const double err = rad2deg(bestAngle(out, R_CT));
+      errors_deg.push_back(err);
       sum_deg += err;
-      max_deg = std::max(max_deg, err);
       if (rotationAngleBetween(out.candidates[0].R_CT, R_CT) > 2.0 * bestAngle(out, R_CT) + 1e-3)
         ++best_pick_wrong;
-      // Near a frontal view a lone 40-90 px tag's tilt is weakly observable: a few degrees
-      // of error at 0.1 px are the geometry, not the solver (mean is the sharp check).
-      EXPECT_LT(err, 6.0) << "trial " << trial;
+      EXPECT_LT(err, 10.0) << "trial " << trial;
       EXPECT_LT(out.candidates[0].reprojection_rms_px, 0.3);  // 0.1 px noise, 8 residuals
     }
+    const int tested = static_cast<int>(errors_deg.size());
+    ASSERT_GT(tested, 700);
+    std::sort(errors_deg.begin(), errors_deg.end());
+    const double p99_deg = errors_deg[static_cast<std::size_t>(0.99 * (tested - 1))];
+    const double mean_deg = sum_deg / tested;
     std::printf(
         "[ tag pose ] distortion %d, 0.1 px noise, %d tags of 0.1 m at 1-2.5 m: "
-        "nearest candidate error mean %.3f deg, max %.3f deg; best-RMS candidate is "
-        "the mirrored one in %.0f cases\n",
-        distorted ? 1 : 0, tested, sum_deg / tested, max_deg, best_pick_wrong);
-    EXPECT_GT(tested, 700);
-    EXPECT_LT(sum_deg / tested, 0.6);
+        "nearest candidate error mean %.3f deg, 99th percentile %.3f deg, max %.3f deg; "
+        "best-RMS candidate is the mirrored one in %.0f cases\n",
+        distorted ? 1 : 0, tested, mean_deg, p99_deg, errors_deg.back(), best_pick_wrong);
+    EXPECT_LT(mean_deg, 0.6);
+    EXPECT_LT(p99_deg, 4.5);
   }
 }
 
