@@ -297,7 +297,11 @@ TEST(ThreadedCamera, V4l2CaptureOnItsOwnThreadSurvivesAnUnplug) {
   int frames = 0;
   for (; frames < 30; ++frames) {
     hal::Frame f;
-    ASSERT_EQ(cam.acquire(f, 1000), hal::Status::kOk) << cam.lastError();
+    // 5 s: a stuck pipeline never delivers, while an ASan build on two busy cores once
+    // took over 1 s (1 in 200 runs with two CPU hogs beside it).
+    ASSERT_EQ(cam.acquire(f, 5000), hal::Status::kOk)
+        << cam.lastError() << " (frame " << frames << " of 30, newest-wins drops "
+        << cam.newestWinsDrops() << ")";
     EXPECT_EQ(f.pixels[5], mock::simPatternValue(5, 0, f.sequence));
     if (frames > 0) {
       EXPECT_GT(f.sequence, last);
