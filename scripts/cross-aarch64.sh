@@ -1,85 +1,156 @@
 #!/usr/bin/env bash
 # Cross-builds tagtruth for aarch64 (Raspberry Pi 4/5 class boards) with Debian's cross
-# compiler, runs the unit tests under qemu-aarch64, and prints the stripped size of the
-# tagtruth binary. Idempotent: installs only what is missing.
+# compiler, runs the unit tests under qemu-aarch64, and prints the size of the tagtruth
+# binary (stripped and not). Idempotent; meant for Debian 12 (bookworm), amd64.
 #
-# Caution: dpkg --add-architecture arm64 is system-wide, and Multi-Arch: same packages
-# must have one version for both architectures (apt may upgrade the host's copy to match).
-# libapriltag-dev is NOT installed for arm64 (its CMake files clash with the host's).
+# The host's packages are never replaced or upgraded: the only host packages installed are
+# the cross compiler and QEMU (and only if apt says that removes and upgrades nothing).
+# The arm64 libraries are NOT installed: Debian's arm64 -dev packages are not all
+# Multi-Arch: same (libyaml-cpp-dev and libapriltag-dev replace the host's). Instead they
+# are fetched with a private apt state (arm64 package lists in the build folder, no
+# `dpkg --add-architecture`) and unpacked with `dpkg -x` into a sysroot folder,
+# $build/sysroot, which the toolchain file and QEMU (-L) use.
+#
+# Environment: TAGTRUTH_CROSS_BUILD (build folder, default build/aarch64), TAGTRUTH_JOBS,
+# TAGTRUTH_CROSS_WERROR (ON), TAGTRUTH_CROSS_TEST_JOBS (parallel tests under QEMU).
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 build="${TAGTRUTH_CROSS_BUILD:-$here/build/aarch64}"
 jobs="${TAGTRUTH_JOBS:-$(nproc)}"
+test_jobs="${TAGTRUTH_CROSS_TEST_JOBS:-$jobs}"
+sysroot="$build/sysroot"
+aptdir="$build/apt"
 sudo_cmd=()
 if [ "$(id -u)" -ne 0 ]; then sudo_cmd=(sudo); fi
 apt_get=("${sudo_cmd[@]}" env DEBIAN_FRONTEND=noninteractive apt-get -o DPkg::Lock::Timeout=600)
+t0=$SECONDS
+phase() { echo "cross: $1 took $((SECONDS - $2)) s"; }
 
-host_packages=(g++-aarch64-linux-gnu qemu-user)
-arm64_packages=(libapriltag3 libturbojpeg0-dev libpng-dev zlib1g-dev libtomlplusplus-dev
-  libgtest-dev libgmock-dev libcpp-httplib-dev libyaml-cpp-dev libstdc++6 libc6)
-
+# --- 1. Host tools (amd64) -------------------------------------------------------------
+host_packages=(g++-aarch64-linux-gnu binutils-aarch64-linux-gnu qemu-user)
 installed() { dpkg-query -W -f='${Status}' "$1" 2>/dev/null | grep -q "install ok installed"; }
-
-if ! dpkg --print-foreign-architectures | grep -qx arm64; then
-  echo "cross: adding the arm64 architecture to dpkg"
-  "${sudo_cmd[@]}" dpkg --add-architecture arm64
-  "${apt_get[@]}" update -qq
-fi
 missing=()
 for p in "${host_packages[@]}"; do installed "$p" || missing+=("$p"); done
-for p in "${arm64_packages[@]}"; do installed "$p:arm64" || missing+=("$p:arm64"); done
 if ((${#missing[@]})); then
-  echo "cross: installing ${missing[*]}"
-  if ! apt-cache policy libapriltag3:arm64 | grep -q 'Candidate: [0-9]'; then
+  if ! apt-cache policy "${missing[@]}" | grep -q 'Candidate: [0-9]'; then
     "${apt_get[@]}" update -qq
   fi
+  # Refuse anything that would remove or upgrade a host package ("Inst pkg [oldversion]").
+  plan="$("${apt_get[@]}" install -s --no-install-recommends "${missing[@]}")"
+  if grep -E '^Remv |^Inst [^ ]+ \[' <<<"$plan"; then
+    echo "cross: installing ${missing[*]} would change the host packages above; stopping" >&2
+    exit 1
+  fi
+  echo "cross: installing ${missing[*]}"
   "${apt_get[@]}" install -y -qq --no-install-recommends "${missing[@]}"
+fi
+phase "host tools" "$t0"
+
+# --- 2. arm64 sysroot --------------------------------------------------------------------
+# What the project links (CMakeLists.txt) plus the target's runtime for QEMU; apt adds
+# the dependencies. libcamera is left out (Raspberry Pi OS ships a different one).
+arm64_packages=(libc6 libstdc++6 libgcc-s1 libapriltag-dev libeigen3-dev libtomlplusplus-dev
+  libturbojpeg0-dev libpng-dev zlib1g-dev libcpp-httplib-dev libyaml-cpp-dev
+  libgtest-dev libgmock-dev)
+stamp="$sysroot/.tagtruth-sysroot"
+want="packages: ${arm64_packages[*]}"
+t1=$SECONDS
+if [ -f "$stamp" ] && [ "$(head -n 1 "$stamp")" = "$want" ]; then
+  echo "cross: reusing the sysroot $sysroot"
 else
-  echo "cross: all cross packages present"
+  echo "cross: making the arm64 sysroot $sysroot"
+  rm -rf "$sysroot" "$aptdir"
+  mkdir -p "$aptdir/state/lists/partial" "$aptdir/cache/archives/partial" "$sysroot"
+  : >"$aptdir/state/status" # empty: apt resolves every dependency, installs nothing
+  apt_arm64=(apt-get -o APT::Architecture=arm64 -o APT::Architectures::=arm64
+    -o Dir::State="$aptdir/state" -o Dir::State::status="$aptdir/state/status"
+    -o Dir::Cache="$aptdir/cache" -o Debug::NoLocking=1 -o Acquire::Languages=none
+    -o APT::Sandbox::User=root)
+  "${apt_arm64[@]}" -qq update
+  "${apt_arm64[@]}" -qq -y --no-install-recommends install --download-only "${arm64_packages[@]}"
+  debs=("$aptdir"/cache/archives/*.deb)
+  for deb in "${debs[@]}"; do dpkg -x "$deb" "$sysroot"; done
+  # Absolute symbolic links would point into the host: make them relative.
+  while IFS= read -r link; do
+    target="$(readlink "$link")"
+    ln -sfn "$(realpath -m --relative-to="$(dirname "$link")" "$sysroot$target")" "$link"
+  done < <(find "$sysroot" -type l -lname '/*')
+  { echo "$want"; printf '%s\n' "${debs[@]##*/}"; } >"$stamp"
+  rm -rf "$aptdir/cache/archives"/*.deb
+  echo "cross: sysroot from ${#debs[@]} arm64 packages ($(du -sh "$sysroot" | cut -f1))"
 fi
+grep -E '^lib(apriltag-dev|stdc\+\+6|c6)_' "$stamp" | sed 's/^/cross:   /'
+phase "sysroot" "$t1"
 
-# AprilTag for arm64 (DESIGN.md): the arm64 runtime (libapriltag3:arm64, multiarch) with
-# the host's headers from libapriltag-dev (same version, checked). Both -dev packages put
-# their CMake files in /usr/share/apriltag/cmake, so the arm64 one cannot be installed;
-# instead a small CMake config naming the arm64 library is written into the build folder.
-host_version="$(dpkg-query -W -f='${Version}' libapriltag-dev)"
-arm_version="$(dpkg-query -W -f='${Version}' libapriltag3:arm64)"
-if [ "$host_version" != "$arm_version" ]; then
-  echo "cross: libapriltag-dev $host_version (headers) and libapriltag3:arm64 $arm_version differ" >&2
-  exit 1
-fi
-apriltag_lib="$(readlink -f /usr/lib/aarch64-linux-gnu/libapriltag.so.3)"
-apriltag_utils="$(readlink -f /usr/lib/aarch64-linux-gnu/libapriltag-utils.so.3)"
-apriltag_cfg="$build/apriltag-arm64-cmake"
-mkdir -p "$apriltag_cfg"
-cat > "$apriltag_cfg/apriltagConfig.cmake" <<CFG
-# Written by scripts/cross-aarch64.sh: AprilTag $arm_version for aarch64.
-find_package(Threads REQUIRED)
-if(NOT TARGET apriltag::apriltag)
-  add_library(apriltag::apriltag SHARED IMPORTED)
-  set_target_properties(apriltag::apriltag PROPERTIES
-    IMPORTED_LOCATION "$apriltag_lib"
-    IMPORTED_SONAME "libapriltag.so.3"
-    INTERFACE_INCLUDE_DIRECTORIES "/usr/include;/usr/include/apriltag"
-    INTERFACE_LINK_LIBRARIES "Threads::Threads;m")
-  add_library(apriltag::apriltag-utils SHARED IMPORTED)
-  set_target_properties(apriltag::apriltag-utils PROPERTIES
-    IMPORTED_LOCATION "$apriltag_utils"
-    IMPORTED_SONAME "libapriltag-utils.so.3"
-    INTERFACE_LINK_LIBRARIES "-lm")
-endif()
-CFG
-
-echo "== cross build (aarch64), tests on, benchmarks off, no sanitizers =="
+# --- 3. Build ----------------------------------------------------------------------------
+# Only what the qemu run needs: the program and the unit tests (alloc and e2e tests are
+# built and run by the host stages).
+exe="$build/firmware/tagtruth"
+restore_exe() { if [ -f "$exe.aarch64" ]; then mv -f "$exe.aarch64" "$exe"; fi; }
+restore_exe # an interrupted earlier test run may have left the wrapper of step 4
+unit_targets=()
+for f in "$here"/tests/unit/test_*.cpp; do
+  name="${f##*/test_}"
+  unit_targets+=("unit_${name%.cpp}")
+done
+t2=$SECONDS
+echo "== cross build (aarch64), Release, unit tests, no sanitizers, warnings as errors =="
 cmake -S "$here" -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=Release \
   -DCMAKE_TOOLCHAIN_FILE="$here/toolchains/aarch64-linux-gnu.cmake" \
-  -Dapriltag_DIR="$apriltag_cfg" \
-  -DTAGTRUTH_BUILD_BENCH=OFF -DTAGTRUTH_SANITIZE=OFF -DTAGTRUTH_WERROR="${TAGTRUTH_CROSS_WERROR:-OFF}"
-cmake --build "$build" -j "$jobs"
+  -DTAGTRUTH_AARCH64_SYSROOT="$sysroot" \
+  -DTAGTRUTH_BUILD_TESTS=ON -DTAGTRUTH_BUILD_BENCH=OFF -DTAGTRUTH_SANITIZE=OFF \
+  -DTAGTRUTH_WERROR="${TAGTRUTH_CROSS_WERROR:-ON}"
+cmake --build "$build" -j "$jobs" --target tagtruth "${unit_targets[@]}"
+phase "build" "$t2"
 
-echo "== unit tests under qemu-aarch64 =="
-(cd "$build" && ctest --output-on-failure -j "$jobs" -L unit)
+# --- 4. Unit tests under QEMU -------------------------------------------------------------
+# ctest starts each test binary through qemu-aarch64 (CMAKE_CROSSCOMPILING_EMULATOR). Some
+# tests start firmware/tagtruth themselves (popen, posix_spawn); without binfmt_misc the
+# kernel cannot run an aarch64 program, so for the test run firmware/tagtruth is a
+# script that starts the real (aarch64) program, moved aside, under QEMU.
+# Not run here, each printed with its reason:
+# - qemu-user 7.2 does not emulate IP_MULTICAST_IF and mishandles ip_mreqn (imr_ifindex) for
+#   64-bit guests (https://gitlab.com/qemu-project/qemu/-/issues/1837): the multicast test
+#   cannot join the group nor pick the interface. An emulator limit, not ours.
+# - CameraFactory.ThreadedSimDeliversEveryFrameThroughTheCaptureThread wants at least 6 of
+#   12 frames from the real-time (30 fps) simulated camera; under QEMU the 1280x720 render
+#   is so slow (the 12-frame run takes about 4 s, not 0.4 s) that the camera skips the
+#   slots it missed and 3 are delivered; delivered + dropped = 12 still holds. Emulation
+#   speed, not a Pi's.
+qemu_skips=(
+  'UdpLink.MulticastGoesToAGroupMemberWithTheConfiguredTtlAndInterface|qemu-user lacks IP_MULTICAST_IF (QEMU issue 1837)'
+  'CameraFactory.ThreadedSimDeliversEveryFrameThroughTheCaptureThread|the real-time 30 fps sim renders too slowly under QEMU: 3 of the 12 frames arrive, the test wants 6'
+)
+qemu_skip=""
+for entry in "${qemu_skips[@]}"; do
+  name="${entry%%|*}"
+  qemu_skip+="${qemu_skip:+|}^${name//./\\.}\$"
+done
+# The MAVLink cross-check runs the host's node with node-mavlink (as scripts/test.sh does).
+if [ ! -f "$here/tests/node/node_modules/node-mavlink/package.json" ] && command -v npm >/dev/null; then
+  npm ci --prefix "$here/tests/node" --no-audit --no-fund
+fi
+qemu="$(command -v qemu-aarch64)"
+t3=$SECONDS
+echo "== unit tests under qemu-aarch64 -L $sysroot =="
+for entry in "${qemu_skips[@]}"; do echo "cross: SKIPPED ${entry%%|*}: ${entry#*|}"; done
+mv "$exe" "$exe.aarch64"
+trap restore_exe EXIT
+printf '#!/bin/sh\n# Written by scripts/cross-aarch64.sh for the qemu test run.\nexec %q -L %q %q "$@"\n' \
+  "$qemu" "$sysroot" "$exe.aarch64" >"$exe"
+chmod +x "$exe"
+status=0
+(cd "$build" && ctest --output-on-failure -j "$test_jobs" -L unit -E "$qemu_skip") || status=$?
+restore_exe
+trap - EXIT
+phase "unit tests under qemu" "$t3"
 
-file "$build/firmware/tagtruth"
-aarch64-linux-gnu-strip -o "$build/tagtruth.stripped" "$build/firmware/tagtruth"
-echo "cross: stripped aarch64 tagtruth: $(stat -c %s "$build/tagtruth.stripped") bytes"
+# --- 5. Size -------------------------------------------------------------------------------
+aarch64-linux-gnu-readelf -h "$exe" | grep -E 'Class|Machine'
+aarch64-linux-gnu-strip -o "$build/tagtruth.stripped" "$exe"
+echo "cross: aarch64 tagtruth: $(stat -c %s "$exe") bytes," \
+  "stripped $(stat -c %s "$build/tagtruth.stripped") bytes ($build/tagtruth.stripped)"
+echo "cross: needs on the board: $(aarch64-linux-gnu-readelf -d "$build/tagtruth.stripped" |
+  sed -n 's/.*Shared library: \[\(.*\)\]/\1/p' | tr '\n' ' ')"
+phase "cross stage in total" "$t0"
+exit "$status"

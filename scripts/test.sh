@@ -21,8 +21,11 @@ cmake -S "$here" -B "$here/build/release" -G Ninja -DCMAKE_BUILD_TYPE=Release \
 cmake --build "$here/build/release" -j "$jobs"
 (cd "$here/build/release" && ctest --output-on-failure -j "$jobs" -L "alloc|e2e")
 
-# The aarch64 cross build and qemu test run is opt-in (TAGTRUTH_CROSS=1): it changes the
-# machine's package architectures and has not yet been shown to fit CI's time budget.
+# The aarch64 cross build and qemu test run is opt-in (TAGTRUTH_CROSS=1). It leaves the
+# host's packages alone (arm64 libraries go to a sysroot in its build folder) but does not
+# fit CI's 30 min on 2 cores next to the host stages' ~20 min: from a clean folder it took
+# 18.6 and 25.6 min on a shared, loaded 2-core machine (build 14 and 23 min, ~300 unit
+# tests under QEMU 2.5-3.7 min); its build alone is 12-17 CPU-minutes, 6+ min on 2 cores.
 if [ "${TAGTRUTH_CROSS:-0}" = 1 ]; then
   echo "== aarch64 cross build, unit tests under qemu-aarch64 =="
   TAGTRUTH_JOBS="$jobs" bash "$here/scripts/cross-aarch64.sh"
