@@ -1,9 +1,8 @@
 // OutputSet end to end on real loopback sockets and ptys, with a hand-driven clock so
 // heartbeats, backoff and summaries are deterministic.
-#include "outputs/output_set.hpp"
-
 #include <arpa/inet.h>
 #include <fcntl.h>
+#include <gtest/gtest.h>
 #include <netinet/in.h>
 #include <poll.h>
 #include <sched.h>
@@ -11,16 +10,16 @@
 #include <sys/socket.h>
 #include <unistd.h>
 
-#include <gtest/gtest.h>
-
 #include <cerrno>
 #include <chrono>
+#include <cstdio>
 #include <cstring>
 #include <filesystem>
 #include <string>
 #include <thread>
 #include <vector>
 
+#include "outputs/output_set.hpp"
 #include "tagtruth/core/cobs.hpp"
 #include "tagtruth/core/mavlink.hpp"
 #include "tagtruth/core/telemetry_packet.hpp"
@@ -105,7 +104,8 @@ std::string readAll(std::FILE* f) {
 
 int countOf(const std::string& hay, const std::string& needle) {
   int n = 0;
-  for (std::size_t at = hay.find(needle); at != std::string::npos; at = hay.find(needle, at + 1)) ++n;
+  for (std::size_t at = hay.find(needle); at != std::string::npos; at = hay.find(needle, at + 1))
+    ++n;
   return n;
 }
 
@@ -131,9 +131,22 @@ TEST(OutputSet, OpenRejectsBadEntriesNamingEntryAndLine) {
       {[](OutputConfig& o) { o.destination = "::1:5"; }, "brackets"},
       {[](OutputConfig& o) { o.destination = "127.0.0.1:99999"; }, "port"},
       {[](OutputConfig& o) { o.ttl = -1; }, "ttl"},
-      {[](OutputConfig& o) { o.destination = "239.1.2.3:5"; o.interface = "nosuch9"; }, "nosuch9"},
-      {[](OutputConfig& o) { o.kind = "serial"; o.destination = ""; }, "device path"},
-      {[](OutputConfig& o) { o.kind = "serial"; o.destination = "/dev/null"; o.baud = 1234; }, "1234"},
+      {[](OutputConfig& o) {
+         o.destination = "239.1.2.3:5";
+         o.interface = "nosuch9";
+       },
+       "nosuch9"},
+      {[](OutputConfig& o) {
+         o.kind = "serial";
+         o.destination = "";
+       },
+       "device path"},
+      {[](OutputConfig& o) {
+         o.kind = "serial";
+         o.destination = "/dev/null";
+         o.baud = 1234;
+       },
+       "1234"},
   };
   for (const Case& k : cases) {
     OutputConfig o = udpNative(47800);
@@ -215,8 +228,8 @@ TEST(OutputSet, RateDividerSendsEveryNthFrame) {
   for (std::size_t i = 0; i < got.size(); ++i) {
     core::TelemetryPacket p;
     ASSERT_EQ(core::decodeTelemetry(got[i], p), core::TelemetryDecodeStatus::kOk);
-    EXPECT_EQ(p.sequence, i);      // the packet counter has no gaps
-    EXPECT_EQ(p.frame, 3 * i);     // frames 0, 3, 6, ...
+    EXPECT_EQ(p.sequence, i);   // the packet counter has no gaps
+    EXPECT_EQ(p.frame, 3 * i);  // frames 0, 3, 6, ...
   }
 }
 
@@ -262,10 +275,33 @@ TEST(OutputSet, MavlinkSendsHeartbeatAt1HzAndBothAttitudeMessagesPerFrame) {
   EXPECT_EQ(got[2][7], 31);
 }
 
+// A free UDP port on 127.0.0.1 below the kernel's ephemeral range: the test needs it
+// closed for 30 s and then binds it, and other tests (run in parallel) bind port 0, which
+// the kernel serves from the ephemeral range only, so they cannot take it meanwhile.
+int closedPortOutsideEphemeralRange() {
+  int low = 32768;
+  if (std::FILE* f = std::fopen("/proc/sys/net/ipv4/ip_local_port_range", "r")) {
+    if (std::fscanf(f, "%d", &low) != 1) low = 32768;
+    std::fclose(f);
+  }
+  const int first = 10000;
+  if (low <= first + 1) return -1;
+  const int span = low - first;
+  for (int i = 0; i < span; ++i) {
+    const int candidate = first + (static_cast<int>(::getpid()) + i * 7919) % span;
+    int bound = 0;
+    const int fd = boundUdp("127.0.0.1", candidate, bound);
+    if (fd < 0) continue;
+    ::close(fd);
+    return candidate;
+  }
+  return -1;
+}
+
 TEST(OutputSet, NobodyListeningIsCountedReportedOnceAndRetriedWithBackoffUntilSomeoneListens) {
-  int port = 0;
-  int probe = boundUdp("127.0.0.1", 0, port);
-  ::close(probe);  // the port is closed: ICMP port unreachable
+  const int port = closedPortOutsideEphemeralRange();
+  ASSERT_GT(port, 0) << "no free UDP port below the ephemeral range";
+  // The port is closed: ICMP port unreachable.
   ManualClock clock;
   OutputSet set;
   std::FILE* log = std::tmpfile();
@@ -289,7 +325,7 @@ TEST(OutputSet, NobodyListeningIsCountedReportedOnceAndRetriedWithBackoffUntilSo
   EXPECT_EQ(c.sent + c.dropped, static_cast<std::uint64_t>(kFrames));
   const std::string text = readAll(log);
   EXPECT_EQ(countOf(text, "): connection refused"), 1) << text;  // reported once ...
-  EXPECT_GE(countOf(text, "in the last 10 s"), 2) << text;     // ... then summarised
+  EXPECT_GE(countOf(text, "in the last 10 s"), 2) << text;       // ... then summarised
   EXPECT_NE(text.find("config line 7"), std::string::npos);
 
   // Someone starts listening: within one backoff period packets arrive again.
@@ -411,12 +447,13 @@ TEST(OutputSet, SerialNativeIsCobsFramedAndSurvivesTheDeviceGoingAway) {
   EXPECT_EQ(first.bad, 0);
   for (std::size_t i = 0; i < 40; ++i) EXPECT_EQ(first.packets[i].sequence, i);
 
-  serial.unplug();  // device gone
+  serial.unplug();     // device gone
   publishFrames(500);  // 5 s without the device
   const OutputCounters& k = set.counters(0);
   EXPECT_GE(k.errors[static_cast<int>(hal::LinkError::kIo)], 1u);
   EXPECT_GT(k.errors[static_cast<int>(hal::LinkError::kDeviceGone)], 1u);  // reopen: no such file
-  EXPECT_LT(k.errors[static_cast<int>(hal::LinkError::kDeviceGone)], 20u);  // backoff, not per frame
+  EXPECT_LT(k.errors[static_cast<int>(hal::LinkError::kDeviceGone)],
+            20u);  // backoff, not per frame
   serial.plug();
   Bytes stream;
   for (int chunk = 0; chunk < 20; ++chunk) {  // 4 s: the backoff (at most 2 s) brings it back
