@@ -1,9 +1,11 @@
 #!/usr/bin/env bash
 # Set up, build and run every test: an address/undefined-sanitizer build with warnings as
-# errors, then an optimised build for the allocation-counting and end-to-end tests.
+# errors for the unit tests, then an optimised build for the allocation-counting and
+# end-to-end tests, then the aarch64 cross build with the unit tests under qemu-aarch64.
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 jobs="${TAGTRUTH_JOBS:-$(nproc)}"
+t0=$SECONDS
 bash "$here/scripts/setup.sh"
 # Test-only JS tool: node-mavlink, the independent MAVLink decoder (tests/node).
 npm ci --prefix "$here/tests/node" --no-audit --no-fund
@@ -18,15 +20,27 @@ cmake --build "$here/build/asan" -j "$jobs"
 echo "== release build, warnings as errors =="
 cmake -S "$here" -B "$here/build/release" -G Ninja -DCMAKE_BUILD_TYPE=Release \
   -DTAGTRUTH_WERROR=ON -DTAGTRUTH_BUILD_TESTS=ON
-cmake --build "$here/build/release" -j "$jobs"
+# Only what this stage runs or ships: the program, the alloc and e2e tests, the benchmarks
+# (built, not run). The unit tests were built and run by the sanitizer stage.
+release_targets=(tagtruth)
+for f in "$here"/tests/alloc/test_*.cpp "$here"/tests/e2e/test_*.cpp "$here"/tests/bench/bench_*.cpp; do
+  stem="${f##*/}"
+  stem="${stem%.cpp}"
+  case "$f" in
+    */alloc/*) release_targets+=("alloc_${stem#test_}") ;;
+    */e2e/*) release_targets+=("e2e_${stem#test_}") ;;
+    *) release_targets+=("$stem") ;;
+  esac
+done
+cmake --build "$here/build/release" -j "$jobs" --target "${release_targets[@]}"
 (cd "$here/build/release" && ctest --output-on-failure -j "$jobs" -L "alloc|e2e")
+echo "test: host stages took $((SECONDS - t0)) s"
 
-# The aarch64 cross build and qemu test run is opt-in (TAGTRUTH_CROSS=1). It leaves the
-# host's packages alone (arm64 libraries go to a sysroot in its build folder) but does not
-# fit CI's 30 min on 2 cores next to the host stages' ~20 min: from a clean folder it took
-# 18.6 and 25.6 min on a shared, loaded 2-core machine (build 14 and 23 min, ~300 unit
-# tests under QEMU 2.5-3.7 min); its build alone is 12-17 CPU-minutes, 6+ min on 2 cores.
-if [ "${TAGTRUTH_CROSS:-0}" = 1 ]; then
+# The aarch64 cross build, and the unit tests under qemu-aarch64 (TAGTRUTH_CROSS=0 skips
+# it). It leaves the host's packages alone: the arm64 libraries go to a sysroot in its
+# build folder (scripts/cross-aarch64.sh).
+if [ "${TAGTRUTH_CROSS:-1}" = 1 ]; then
   echo "== aarch64 cross build, unit tests under qemu-aarch64 =="
   TAGTRUTH_JOBS="$jobs" bash "$here/scripts/cross-aarch64.sh"
 fi
+echo "test: all stages took $((SECONDS - t0)) s"
