@@ -11,7 +11,9 @@ bash "$here/scripts/setup.sh"
 npm ci --prefix "$here/tests/node" --no-audit --no-fund
 
 echo "== sanitizer build (address, undefined), warnings as errors =="
+# -O1 -g1 (line tables): what ASan's reports need, and a quicker build than -O2 -g.
 cmake -S "$here" -B "$here/build/asan" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+  -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g1 -DNDEBUG" -DCMAKE_C_FLAGS_RELWITHDEBINFO="-O1 -g1 -DNDEBUG" \
   -DTAGTRUTH_SANITIZE=ON -DTAGTRUTH_WERROR=ON -DTAGTRUTH_BUILD_BENCH=OFF
 cmake --build "$here/build/asan" -j "$jobs"
 (cd "$here/build/asan" && ASAN_OPTIONS=detect_leaks=1 UBSAN_OPTIONS=print_stacktrace=1 \
