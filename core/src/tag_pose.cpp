@@ -182,6 +182,24 @@ double reprojectionCost(const CameraIntrinsics& K, const Vec3* points_X, const V
   return cost;
 }
 
+namespace {
+
+// Pixel of point p_X under the pose (R_CX, t_CX), and its Jacobian for the increment
+// refinePose takes (R_CX exp([w]x), t_CX + dt): [d px/dw, d px/dt] = [-J_proj R [p]x, J_proj].
+// False for a point at or behind the camera plane.
+bool pointJacobian(const CameraIntrinsics& K, const Mat3& R_CX, const Vec3& t_CX, const Vec3& p_X,
+                   Vec2& px, Mat26& J) {
+  Vec3 p_C = t_CX;
+  p_C.noalias() += R_CX * p_X;
+  Mat23 Jp;
+  if (!projectPointWithJacobian(K, p_C, px, Jp)) return false;
+  J.leftCols<3>().noalias() = -Jp * R_CX * skew(p_X);
+  J.rightCols<3>() = Jp;
+  return true;
+}
+
+}  // namespace
+
 int refinePose(const CameraIntrinsics& K, const Vec3* points_X, const Vec2* observed_px, int n,
                const PoseRefineOptions& options, Mat3& R_CX, Vec3& t_CX) {
   double cost = reprojectionCost(K, points_X, observed_px, n, options.huber_px, R_CX, t_CX);
@@ -198,16 +216,10 @@ int refinePose(const CameraIntrinsics& K, const Vec3* points_X, const Vec2* obse
       H.setZero();
       g.setZero();
       for (int i = 0; i < n; ++i) {
-        Vec3 p_C = t_CX;
-        p_C.noalias() += R_CX * points_X[i];
         Vec2 px;
-        Mat23 Jp;
-        if (!projectPointWithJacobian(K, p_C, px, Jp)) return -1;
-        const Vec2 e = px - observed_px[i];
-        // Right-multiplied increment: d(R exp([w]x) p)/dw = -R [p]x.
         Mat26 J;
-        J.leftCols<3>().noalias() = -Jp * R_CX * skew(points_X[i]);
-        J.rightCols<3>() = Jp;
+        if (!pointJacobian(K, R_CX, t_CX, points_X[i], px, J)) return -1;
+        const Vec2 e = px - observed_px[i];
         // IRLS weight of the Huber loss on the residual norm.
         const double r = e.norm();
         const double w =
@@ -255,14 +267,9 @@ bool poseRotationCovariance(const CameraIntrinsics& K, const Vec3* points_X, int
   if (n < 3) return false;
   Mat6 H = Mat6::Zero();
   for (int i = 0; i < n; ++i) {
-    Vec3 p_C = t_CX;
-    p_C.noalias() += R_CX * points_X[i];
     Vec2 px;
-    Mat23 Jp;
-    if (!projectPointWithJacobian(K, p_C, px, Jp)) return false;
     Mat26 J;
-    J.leftCols<3>().noalias() = -Jp * R_CX * skew(points_X[i]);
-    J.rightCols<3>() = Jp;
+    if (!pointJacobian(K, R_CX, t_CX, points_X[i], px, J)) return false;
     H.noalias() += J.transpose() * J;
   }
   const Eigen::LDLT<Mat6> ldlt(H);
