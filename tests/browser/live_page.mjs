@@ -35,12 +35,20 @@ try {
 
   // The read-outs fill in and move on.
   await page.waitForFunction(() => document.getElementById("seq").textContent !== "-", null, { timeout: 15000 });
-  const seq1 = await page.textContent("#seq"), roll1 = await page.textContent("#roll");
-  await sleep(800);
-  const seq2 = await page.textContent("#seq"), roll2 = await page.textContent("#roll");
+  // The attitude as shown: roll alone can sit still to 0.01 deg for a second at the top of
+  // its wobble (seen once), so all three angles, over up to 5 s.
+  const attitude = async () =>
+    [await page.textContent("#roll"), await page.textContent("#pitch"), await page.textContent("#yaw")].join(" ");
+  const seq1 = await page.textContent("#seq"), att1 = await attitude();
+  let seq2 = seq1, att2 = att1;
+  for (let i = 0; i < 10 && (seq2 === seq1 || att2 === att1); i++) {
+    await sleep(500);
+    seq2 = await page.textContent("#seq");
+    att2 = await attitude();
+  }
   result.seq = [seq1, seq2];
-  result.roll = [roll1, roll2];
-  result.readoutsChanged = seq1 !== seq2 && roll1 !== roll2;
+  result.attitude = [att1, att2];
+  result.readoutsChanged = seq1 !== seq2 && att1 !== att2;
   result.connection = await page.textContent("#conn");
 
   // A wrong token is refused, the right one saves a photo.
