@@ -30,11 +30,16 @@ Vec3 bodyRatesFromEulerRates(const Vec3& euler_rad, const Vec3& euler_rates) {
           -sphi * dtheta + cphi * ctheta * dpsi};
 }
 
-RigidBodyModel::RigidBodyModel(const Vec3& inertia_kgm2)
+RigidBodyModel::RigidBodyModel(const Vec3& inertia_kgm2, bool torque_free)
     : inertia_(inertia_kgm2),
-      a_((inertia_kgm2.y() - inertia_kgm2.z()) / inertia_kgm2.x()),
-      b_((inertia_kgm2.z() - inertia_kgm2.x()) / inertia_kgm2.y()),
-      c_((inertia_kgm2.x() - inertia_kgm2.y()) / inertia_kgm2.z()) {}
+      torque_free_(torque_free),
+      a_(torque_free ? (inertia_kgm2.y() - inertia_kgm2.z()) / inertia_kgm2.x() : 0.0),
+      b_(torque_free ? (inertia_kgm2.z() - inertia_kgm2.x()) / inertia_kgm2.y() : 0.0),
+      c_(torque_free ? (inertia_kgm2.x() - inertia_kgm2.y()) / inertia_kgm2.z() : 0.0) {}
+
+Vec3 RigidBodyModel::gyroscopicAcceleration(const Vec3& omega) const {
+  return {a_ * omega.y() * omega.z(), b_ * omega.x() * omega.z(), c_ * omega.x() * omega.y()};
+}
 
 ekf::StateVector RigidBodyModel::derivative(const ekf::StateVector& x) const {
   const Vec3 angles = x.segment<ekf::kAngleSize>(ekf::kAngleIndex);
@@ -42,10 +47,11 @@ ekf::StateVector RigidBodyModel::derivative(const ekf::StateVector& x) const {
   const double p = rates.x(), q = rates.y(), r = rates.z();
   ekf::StateVector dx;
   dx.segment<ekf::kAngleSize>(ekf::kAngleIndex) = eulerRatesFromBodyRates(angles, rates);
-  // Euler's equations J w' = (J w) x w (eq. 2, tau = 0) for diagonal J.
-  dx(ekf::kRateP) = a_ * q * r;
-  dx(ekf::kRateQ) = b_ * p * r;
-  dx(ekf::kRateR) = c_ * p * q;
+  // Euler's equations J w' = (J w) x w + tau (eq. 2) for diagonal J, tau / J = alpha.
+  dx(ekf::kRateP) = a_ * q * r + x(ekf::kAccelP);
+  dx(ekf::kRateQ) = b_ * p * r + x(ekf::kAccelQ);
+  dx(ekf::kRateR) = c_ * p * q + x(ekf::kAccelR);
+  dx.segment<ekf::kAccelSize>(ekf::kAccelIndex).setZero();
   return dx;
 }
 
@@ -84,6 +90,7 @@ ekf::StateMatrix RigidBodyModel::jacobian(const ekf::StateVector& x) const {
   F(kRateQ, kRateR) = b_ * p;
   F(kRateR, kRateP) = c_ * q;
   F(kRateR, kRateQ) = c_ * p;
+  F.block<kRateSize, kAccelSize>(kRateIndex, kAccelIndex).setIdentity();
   return F;
 }
 

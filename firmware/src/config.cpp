@@ -320,8 +320,8 @@ void Parser::parseCamera(const toml::table& t) {
   if (const toml::node* n = t.get("preset")) {
     std::string preset;
     if (!string(t, s, "preset", preset)) return;
-    if (preset != "default" && preset != "hard") {
-      failValue(*n, s + " preset", "\"default\" or \"hard\"");
+    if (preset != "default" && preset != "hard" && preset != "fast") {
+      failValue(*n, s + " preset", "\"default\", \"hard\" or \"fast\"");
       return;
     }
     if (c.kind != SourceKind::kSim) {
@@ -500,29 +500,72 @@ bool Parser::parseTag(const toml::table& t, const std::string& s, const char* ro
 void Parser::parseFilter(const toml::table& t) {
   const std::string s = "[filter]";
   core::EkfConfig& f = out_.filter;
-  checkKeys(
-      t, s,
-      {"inertia_kgm2", "rate_psd", "angle_psd", "meas_sigma_deg", "gate_sigma", "tower_limit_deg",
-       "reinit_gap_s", "max_consecutive_rejections", "max_substep_s", "init_sigma_angle_deg",
-       "init_sigma_rate_dps", "max_init_rate_dps", "measurement_noise", "corner_sigma_px"});
+  checkKeys(t, s,
+            {"model", "gate", "gate_probability", "inertia_kgm2", "torque_free", "rate_psd",
+             "angle_psd", "accel_psd", "meas_sigma_deg", "gate_sigma", "tower_limit_deg",
+             "reinit_gap_s", "max_consecutive_rejections", "recovery_frames", "init_frames",
+             "init_window_s", "max_substep_s", "init_sigma_angle_deg", "init_sigma_rate_dps",
+             "init_sigma_accel_dps2", "max_init_rate_dps", "measurement_noise",
+             "corner_sigma_px", "lag_frames"});
   constexpr double kDeg2 = core::kRadPerDeg * core::kRadPerDeg;
   core::Vec3 v;
   double d = 0.0;
   int i = 0;
+  bool flag = false;
+  // The model first: "paper" replaces every default by the paper's, and the keys below
+  // then override single values of it.
+  if (const toml::node* n = t.get("model")) {
+    std::string model;
+    if (string(t, s, "model", model)) {
+      if (model == "paper") {
+        f = core::EkfConfig::paper();
+      } else if (model != "acceleration") {
+        failValue(*n, s + " model", "\"acceleration\" or \"paper\"");
+      }
+    }
+  }
+  if (const toml::node* n = t.get("gate")) {
+    std::string gate;
+    if (string(t, s, "gate", gate)) {
+      if (gate == "chi2") {
+        f.gate = core::GateKind::kChiSquare;
+      } else if (gate == "paper") {
+        f.gate = core::GateKind::kPaper;
+      } else {
+        failValue(*n, s + " gate", "\"chi2\" or \"paper\"");
+      }
+    }
+  }
+  if (number(t, s, "gate_probability", d, 0.0, false, 1.0)) {
+    if (d >= 1.0) {
+      fail(lineOf(*t.get("gate_probability")), s + " gate_probability", "must be below 1");
+    } else {
+      f.gate_probability = d;
+    }
+  }
   if (vec3(t, s, "inertia_kgm2", v, 0.0, false)) f.inertia_kgm2 = v;
+  if (boolean(t, s, "torque_free", flag)) f.torque_free = flag;
   if (vec3(t, s, "rate_psd", v, 0.0, true)) f.rate_psd = v * kDeg2;    // (deg/s)^2/s
   if (vec3(t, s, "angle_psd", v, 0.0, true)) f.angle_psd = v * kDeg2;  // deg^2/s
+  if (vec3(t, s, "accel_psd", v, 0.0, true)) f.accel_psd = v * kDeg2;  // (deg/s^2)^2/s
   if (vec3(t, s, "meas_sigma_deg", v, 0.0, false)) f.meas_sigma_rad = v * core::kRadPerDeg;
   if (number(t, s, "gate_sigma", d, 0.0, false)) f.gate_sigma = d;
   if (number(t, s, "tower_limit_deg", d, 0.0, false, 90.0)) f.tower_limit_rad = core::deg2rad(d);
   if (number(t, s, "reinit_gap_s", d, 0.0, false)) f.reinit_gap_s = d;
   if (integer(t, s, "max_consecutive_rejections", i, 1, (1LL << 31) - 1))
     f.max_consecutive_innovation_rejections = static_cast<std::uint32_t>(i);
+  if (integer(t, s, "recovery_frames", i, 0, core::AttitudeEkf::kMaxInitFrames))
+    f.recovery_frames = static_cast<std::uint32_t>(i);
+  if (integer(t, s, "init_frames", i, 2, core::AttitudeEkf::kMaxInitFrames))
+    f.init_frames = static_cast<std::uint32_t>(i);
+  if (number(t, s, "init_window_s", d, 0.0, false, 10.0)) f.init_window_s = d;
   if (number(t, s, "max_substep_s", d, 0.0, false, 1.0)) f.max_substep_s = d;
   if (vec3(t, s, "init_sigma_angle_deg", v, 0.0, true))
     f.init_sigma_angle_rad = v * core::kRadPerDeg;
   if (vec3(t, s, "init_sigma_rate_dps", v, 0.0, true))
     f.init_sigma_rate_radps = v * core::kRadPerDeg;
+  if (vec3(t, s, "init_sigma_accel_dps2", v, 0.0, true))
+    f.init_sigma_accel_radps2 = v * core::kRadPerDeg;
   if (number(t, s, "max_init_rate_dps", d, 0.0, false)) f.max_init_rate_radps = core::deg2rad(d);
   if (const toml::node* n = t.get("measurement_noise")) {
     std::string mode;
@@ -534,7 +577,8 @@ void Parser::parseFilter(const toml::table& t) {
       }
     }
   }
-  if (number(t, s, "corner_sigma_px", d, 0.0, false)) out_.measurement_noise.corner_sigma_px = d;
+  if (number(t, s, "corner_sigma_px", d, 0.0, true)) out_.measurement_noise.corner_sigma_px = d;
+  if (integer(t, s, "lag_frames", i, 0, kMaxLagFrames)) out_.lag_frames = i;
 }
 
 void Parser::parseOutput(const toml::table& t) {
@@ -604,10 +648,9 @@ void Parser::parseCalibration(const toml::table& t) {
 
 Config defaultConfig() {
   Config c;
-  // The joint multi-tag body pose is far better than the paper's single-tag attitude:
-  // 0.02 deg RMS per angle on the default simulated testbed, 0.2 deg on the hard one.
-  // 0.3 deg (instead of EkfConfig's 1 deg) lets the filter follow yaw-rate ramps: body
-  // rate error 0.56 deg/s RMS instead of 1.26 (tests/e2e/test_sim_accuracy.cpp).
+  // measurement_noise = "fixed" only: the joint multi-tag body pose is far better than
+  // the paper's single-tag attitude (0.02 deg RMS per angle on the default simulated
+  // testbed, 0.2 deg on the hard one), so 0.3 deg instead of EkfConfig's 1 deg.
   c.filter.meas_sigma_rad = core::Vec3::Constant(core::deg2rad(kDefaultMeasSigmaDeg));
   c.calibration.plate = core::defaultCalibrationPlate();
   return c;
@@ -683,9 +726,9 @@ bool loadConfig(const std::string& path, Config& out, std::string& error) {
 }
 
 platform::sim::TestbedScenario simScenario(const Config& config) {
-  platform::sim::TestbedScenario s = config.camera.preset == "hard"
-                                         ? platform::sim::hardScenario()
-                                         : platform::sim::defaultScenario();
+  platform::sim::TestbedScenario s = config.camera.preset == "hard"   ? platform::sim::hardScenario()
+                                     : config.camera.preset == "fast" ? platform::sim::fastScenario()
+                                                                      : platform::sim::defaultScenario();
   const CameraConfig& c = config.camera;
   core::CameraIntrinsics& K = s.intrinsics;
   // A new size without a new principal point keeps the point at the image centre.

@@ -39,7 +39,7 @@ struct CameraConfig {
   SourceKind kind = SourceKind::kSim;
   std::string source = "sim";      // as written
   std::string location;            // replay: folder; v4l2: device path; libcamera: index
-  std::string preset = "default";  // sim only: "default" | "hard"
+  std::string preset = "default";  // sim only: "default" | "hard" | "fast"
   // Explicit values; unset ones come from the sim preset, or (other sources) from
   // core::CameraIntrinsics' defaults and 30 fps.
   std::optional<int> width, height;
@@ -63,15 +63,20 @@ struct RealtimeConfig {
 };
 
 // How the loop sets each frame's measurement noise R ([filter] measurement_noise,
-// corner_sigma_px). "pose_fit" (default): per angle, sqrt(meas_sigma^2 + the joint pose
-// fit's own variance), that variance from the fit's geometry (how many tags, how big, how
-// tilted: BodyPoseResult::rotation_cov_per_px2) times the corner noise, which is the
-// larger of corner_sigma_px and the fit's residual. A lone small tag far away then counts
-// for little instead of being gated out as an outlier. "fixed": meas_sigma alone (eq. 13).
+// corner_sigma_px; README.md "The attitude filter"). "pose_fit" (default): the joint pose
+// fit's full 3x3 attitude covariance (its geometry: how many tags, how big, how tilted,
+// BodyPoseResult::rotation_cov_per_px2) carried to the Euler angles, times the corner noise
+// variance. The corner noise is estimated from the fits' own residuals, pooled over recent
+// frames with their degrees of freedom (2 per corner, less the 6 pose parameters), unless
+// corner_sigma_px fixes it. No floor is added: layout and calibration errors are biases,
+// reported in the error budget, not white noise. "fixed": meas_sigma alone (eq. 13).
 struct MeasurementNoiseConfig {
   bool from_pose_fit = true;
-  double corner_sigma_px = 0.5;  // 1-sigma per corner coordinate, pixels
+  double corner_sigma_px = 0.0;  // 1-sigma per corner coordinate, pixels; 0: estimated
 };
+
+// The longest fixed lag of the live smoother ([filter] lag_frames).
+inline constexpr int kMaxLagFrames = 60;
 
 struct CalibrationConfig {
   std::string store = "tagtruth-calibration.img";  // the flash-style calibration store
@@ -91,6 +96,7 @@ struct Config {
   bool tags_given = false;
   core::EkfConfig filter;
   MeasurementNoiseConfig measurement_noise;  // [filter] measurement_noise, corner_sigma_px
+  int lag_frames = 0;                        // [filter] lag_frames: live fixed-lag smoother
   std::vector<OutputConfig> outputs;
   CalibrationConfig calibration;
   RealtimeConfig realtime;

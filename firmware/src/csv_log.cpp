@@ -55,7 +55,8 @@ const char* CsvLog::header() {
   return "frame,t_s,roll_deg,pitch_deg,yaw_deg,p_dps,q_dps,r_dps,sigma_roll_deg,"
          "sigma_pitch_deg,sigma_yaw_deg,meas_roll_deg,meas_pitch_deg,meas_yaw_deg,tags,"
          "outlier,roll_rate_dps,pitch_rate_dps,yaw_rate_dps,sigma_p_dps,sigma_q_dps,"
-         "sigma_r_dps,reproj_rms_px,flags\n";
+         "sigma_r_dps,reproj_rms_px,flags,nis,meas_sigma_roll_deg,meas_sigma_pitch_deg,"
+         "meas_sigma_yaw_deg\n";
 }
 
 CsvLog::~CsvLog() {
@@ -124,6 +125,8 @@ void CsvLog::write(const char* frame, double t_s, const core::AttitudeSample& s)
                         : appendText(l, p, cap, ",");
   p = appendText(l, p, cap, ",");
   p = appendUint(l, p, cap, s.flags);
+  p = s.nis_valid ? append(l, p, cap, ",%.4g", s.nis) : appendText(l, p, cap, ",");
+  deg3(s.meas_sigma, s.has_measurement, ",%.5f");
   p = appendText(l, p, cap, "\n");
   put(l, p);
   ++rows_;

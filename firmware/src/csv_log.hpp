@@ -5,8 +5,10 @@
 //   frame,t_s,roll_deg,pitch_deg,yaw_deg,p_dps,q_dps,r_dps,sigma_roll_deg,
 //   sigma_pitch_deg,sigma_yaw_deg,meas_roll_deg,meas_pitch_deg,meas_yaw_deg,tags,outlier
 // then roll_rate_dps,pitch_rate_dps,yaw_rate_dps,sigma_p_dps,sigma_q_dps,sigma_r_dps,
-// reproj_rms_px,flags. Filtered columns are empty until the filter is initialised; meas_*
-// and reproj_rms_px are empty when the frame gave no measurement.
+// reproj_rms_px,flags,nis,meas_sigma_roll_deg,meas_sigma_pitch_deg,meas_sigma_yaw_deg.
+// Filtered columns are empty until the filter is initialised; meas_*, reproj_rms_px and
+// meas_sigma_* are empty when the frame gave no measurement; nis (the measurement's
+// normalised innovation squared against the prediction) when there was no prediction.
 //
 // Rows are formatted with snprintf into a fixed line buffer and fwrite()n through a
 // stdio buffer set up in open(): writing a row allocates nothing.

@@ -131,23 +131,35 @@ StepResult Pipeline::step(int timeout_ms) {
   return StepResult::kFrame;
 }
 
-bool Pipeline::measurementSigma(const core::Euler321& measured, core::Vec3& sigma) const {
+bool Pipeline::measurementNoise(const core::Euler321& measured, core::Mat3& R) {
   if (!measurement_noise_.from_pose_fit || !pose_.has_covariance) return false;
-  // Corner noise: the configured figure, or the fit's residual when that says worse
-  // (per coordinate, n corners, 6 pose parameters fitted: rms^2 n / (2n - 6)).
-  const double n = pose_.corners_used;
-  double sigma_px = measurement_noise_.corner_sigma_px;
-  if (n > 3.0)
-    sigma_px = std::max(sigma_px, pose_.reprojection_rms_px * std::sqrt(n / (2.0 * n - 6.0)));
+  // Corner noise variance per coordinate: fixed by the configuration, or estimated from
+  // the fits' residuals. One frame's residual has few degrees of freedom (a lone tag: 8
+  // coordinates less 6 pose parameters = 2), so the sums of squares and the dof are
+  // pooled over recent frames with a forgetting factor (about a second at 30 fps), which
+  // still follows blur and lighting as they change.
+  double variance_px2 = measurement_noise_.corner_sigma_px * measurement_noise_.corner_sigma_px;
+  const int n = pose_.corners_used;
+  if (n > 3) {
+    const double rss = pose_.reprojection_rms_px * pose_.reprojection_rms_px * n;
+    const double dof = 2.0 * n - 6.0;
+    if (std::isfinite(rss)) {
+      corner_rss_pool_ = kCornerPoolForgetting * corner_rss_pool_ + rss;
+      corner_dof_pool_ = kCornerPoolForgetting * corner_dof_pool_ + dof;
+    }
+  }
+  if (!(variance_px2 > 0.0)) {
+    if (!(corner_dof_pool_ > 0.0)) return false;
+    variance_px2 = corner_rss_pool_ / corner_dof_pool_;
+  }
   // The fit's attitude error w is in B (R_IB exp([w]x)), as body rates are, so eq. 1's
   // matrix M carries it to the Euler angles: cov(e) = M cov(w) M^T.
   const core::Vec3 e = measured.asVector();
   core::Mat3 M;
   for (int i = 0; i < 3; ++i) M.col(i) = core::eulerRatesFromBodyRates(e, core::Vec3::Unit(i));
-  const core::Mat3 cov = (sigma_px * sigma_px) * (M * pose_.rotation_cov_per_px2 * M.transpose());
-  const core::Vec3& floor = ekf_.config().meas_sigma_rad;
-  for (int i = 0; i < 3; ++i) sigma[i] = std::sqrt(floor[i] * floor[i] + std::max(0.0, cov(i, i)));
-  return sigma.allFinite();
+  R.noalias() = variance_px2 * (M * pose_.rotation_cov_per_px2 * M.transpose());
+  R = 0.5 * (R + R.transpose()).eval();
+  return R.allFinite() && R.trace() > 0.0;
 }
 
 void Pipeline::processFrame(const hal::Frame& frame, std::int64_t acquired_ns) {
@@ -189,9 +201,17 @@ void Pipeline::processFrame(const hal::Frame& frame, std::int64_t acquired_ns) {
   }
   const std::int64_t filter_start_ns = clock_->monotonicNs();
   latency_[LatencyStage::kPose].record(filter_start_ns - pose_start_ns);
-  core::Vec3 meas_sigma;
-  const bool fitted_sigma = have_pose && measurementSigma(measured, meas_sigma);
-  ekf_step_ = ekf_.step(t_s, have_pose ? &measured : nullptr, fitted_sigma ? &meas_sigma : nullptr);
+  core::AttitudeMeasurement meas;
+  if (have_pose) {
+    meas.angles = measured;
+    if (!measurementNoise(measured, meas.R)) {
+      const core::Vec3& sigma = ekf_.config().meas_sigma_rad;
+      meas.R = sigma.cwiseProduct(sigma).asDiagonal();
+    }
+    // Several tags fix the attitude without the mirror ambiguity of a lone tag.
+    meas.strong = pose_.tags_used >= 2 && !pose_.unrefined;
+  }
+  ekf_step_ = ekf_.step(t_s, have_pose ? &meas : nullptr);
   const std::int64_t send_start_ns = clock_->monotonicNs();
   latency_[LatencyStage::kFilter].record(send_start_ns - filter_start_ns);
   if (ekf_step_.stale_timestamp) ++stats_.stale;
@@ -210,6 +230,7 @@ void Pipeline::processFrame(const hal::Frame& frame, std::int64_t acquired_ns) {
     o.body_rates = ekf_.bodyRates();
     o.sigma_attitude = ekf_.sigmaAttitude();
     o.sigma_body_rates = ekf_.sigmaBodyRates();
+    o.attitude_covariance = ekf_.attitudeCovariance();
     o.q_IB = core::quaternionFromEuler321(o.attitude);
   } else {
     o.attitude = core::Euler321{};
@@ -217,12 +238,16 @@ void Pipeline::processFrame(const hal::Frame& frame, std::int64_t acquired_ns) {
     o.body_rates.setZero();
     o.sigma_attitude.setZero();
     o.sigma_body_rates.setZero();
+    o.attitude_covariance.setZero();
     o.q_IB = core::Quat::Identity();
   }
   o.has_measurement = have_pose;
   o.measured = have_pose ? measured : core::Euler321{};
   o.tags_used = have_pose ? pose_.tags_used : 0;
   o.reprojection_rms_px = have_pose ? pose_.reprojection_rms_px : 0.0;
+  o.meas_sigma = have_pose ? core::Vec3(meas.R.diagonal().cwiseMax(0.0).cwiseSqrt()) : core::Vec3::Zero();
+  o.nis_valid = ekf_step_.innovation_valid;
+  o.nis = ekf_step_.innovation_valid ? ekf_step_.nis : 0.0;
   if (ekf_step_.measurement_used) o.flags |= core::kFlagMeasurementUsed;
   if (ekf_step_.outlier) o.flags |= core::kFlagOutlierRejected;
   if (!have_pose) o.flags |= core::kFlagNoTagsSeen;

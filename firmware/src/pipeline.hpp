@@ -174,9 +174,11 @@ class Pipeline {
  private:
   explicit Pipeline(const core::EkfConfig& filter);
   void processFrame(const hal::Frame& frame, std::int64_t acquired_ns);
-  // This frame's measurement noise from the pose fit (MeasurementNoiseConfig); false: the
-  // filter's fixed meas_sigma applies.
-  [[nodiscard]] bool measurementSigma(const core::Euler321& measured, core::Vec3& sigma) const;
+  // This frame's measurement covariance from the pose fit (MeasurementNoiseConfig);
+  // false: the filter's fixed meas_sigma applies. Updates the pooled corner noise.
+  [[nodiscard]] bool measurementNoise(const core::Euler321& measured, core::Mat3& R);
+  // Forgetting factor of the pooled corner-noise estimate, per frame.
+  static constexpr double kCornerPoolForgetting = 0.97;
 
   const hal::Clock* clock_ = nullptr;
   std::unique_ptr<hal::Camera> camera_;
@@ -188,6 +190,8 @@ class Pipeline {
   core::BodyPoseSolver solver_;
   core::AttitudeEkf ekf_;
   MeasurementNoiseConfig measurement_noise_;
+  double corner_rss_pool_ = 0.0;  // pooled sum of squared corner residuals, px^2
+  double corner_dof_pool_ = 0.0;  // and its degrees of freedom
   CsvLog csv_;
   std::unique_ptr<OutputSet> outputs_;
   std::vector<FrameObserver*> observers_;

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <string>
 
 #include "config.hpp"
 #include "pipeline.hpp"
@@ -44,6 +45,9 @@ constexpr double kLargeRawError_deg = 10.0;
 
 struct RunFigures {
   ErrorStats filtered, rates, raw;
+  std::uint64_t within2sigma[3] = {0, 0, 0};  // filtered samples with |error| <= 2 sigma
+  double nees_sum = 0.0;                       // attitude NEES (3 dof) summed over samples
+  std::uint64_t good_meas = 0, good_rejected = 0;  // raw error within 3 sigma of its own R
   PipelineStats stats;
   std::uint64_t frames = 0;
   std::uint64_t raw_large = 0;                     // raw frames beyond kLargeRawError_deg
@@ -59,11 +63,12 @@ constexpr double kSettle_s = 1.0;
 // label names the run in the printed figures (default: the preset).
 RunFigures runScenario(const char* preset, double duration_s,
                        const MeasurementNoiseConfig& noise = MeasurementNoiseConfig{},
-                       const char* label = nullptr) {
+                       const char* label = nullptr, const core::EkfConfig* filter = nullptr) {
   const char* tag = label != nullptr ? label : preset;
   Config config = defaultConfig();
   config.camera.preset = preset;
   config.measurement_noise = noise;
+  if (filter != nullptr) config.filter = *filter;
   RunSetup setup;
   setup.realtime = false;
   setup.max_frames = static_cast<std::uint64_t>(std::llround(duration_s * cameraFps(config)));
@@ -85,6 +90,14 @@ RunFigures runScenario(const char* preset, double duration_s,
     ADD_FAILURE() << "no simulated camera: " << error;
     return f;
   }
+  // TAGTRUTH_E2E_DUMP=DIR writes DIR/<label>.csv: per frame the truth, the filtered and the
+  // raw attitude, for looking at where the errors are.
+  std::FILE* dump = nullptr;
+  if (const char* dir = std::getenv("TAGTRUTH_E2E_DUMP")) {
+    dump = std::fopen((std::string(dir) + "/" + tag + ".csv").c_str(), "w");
+    if (dump != nullptr)
+      std::fprintf(dump, "t,tr,tp,ty,tpp,tq,tr_,fr,fp,fy,fpp,fq,fr_,sr,sp,sy,mr,mp,my,msr,msp,msy,nis,out,tags\n");
+  }
   for (;;) {
     const StepResult r = p->step(1000);
     if (r == StepResult::kEndOfStream) break;
@@ -92,6 +105,23 @@ RunFigures runScenario(const char* preset, double duration_s,
     const core::AttitudeSample& s = p->lastSample();
     const platform::sim::Truth truth = sim->truthForSequence(s.sequence);
     ++f.frames;
+    if (dump != nullptr) {
+      using core::rad2deg;
+      const core::Vec3 ta = truth.attitude.asVector(), fa = s.attitude.asVector(),
+                       ma = s.measured.asVector();
+      std::fprintf(dump,
+                   "%.4f,%.5f,%.5f,%.5f,%.4f,%.4f,%.4f,%.5f,%.5f,%.5f,%.4f,%.4f,%.4f,%.5f,%.5f,%.5f,"
+                   "%.5f,%.5f,%.5f,%.5f,%.5f,%.5f,%.3f,%d,%u\n",
+                   truth.t_s, rad2deg(ta[0]), rad2deg(ta[1]), rad2deg(ta[2]),
+                   rad2deg(truth.body_rates[0]), rad2deg(truth.body_rates[1]),
+                   rad2deg(truth.body_rates[2]), rad2deg(fa[0]), rad2deg(fa[1]), rad2deg(fa[2]),
+                   rad2deg(s.body_rates[0]), rad2deg(s.body_rates[1]), rad2deg(s.body_rates[2]),
+                   rad2deg(s.sigma_attitude[0]), rad2deg(s.sigma_attitude[1]),
+                   rad2deg(s.sigma_attitude[2]), rad2deg(ma[0]), rad2deg(ma[1]), rad2deg(ma[2]),
+                   rad2deg(s.meas_sigma[0]), rad2deg(s.meas_sigma[1]), rad2deg(s.meas_sigma[2]),
+                   s.nis_valid ? s.nis : -1.0, (s.flags & core::kFlagOutlierRejected) ? 1 : 0,
+                   s.tags_used);
+    }
     if (truth.t_s < kSettle_s) continue;
     if (s.has_measurement) {
       const core::Vec3 e = angleErrorDeg(s.measured, truth.attitude);
@@ -107,11 +137,24 @@ RunFigures runScenario(const char* preset, double duration_s,
                       e[1], e[2], (s.flags & core::kFlagOutlierRejected) ? " rejected" : "");
       }
     }
+    if (s.has_measurement) {
+      const core::Vec3 e = angleErrorDeg(s.measured, truth.attitude) * core::kRadPerDeg;
+      if ((e.cwiseAbs().array() <= 3.0 * s.meas_sigma.array()).all()) {
+        ++f.good_meas;
+        if ((s.flags & core::kFlagOutlierRejected) != 0) ++f.good_rejected;
+      }
+    }
     if ((s.flags & core::kFlagFilterInitialised) == 0) continue;
-    f.filtered.add(angleErrorDeg(s.attitude, truth.attitude));
+    const core::Vec3 fe = angleErrorDeg(s.attitude, truth.attitude);
+    f.filtered.add(fe);
+    for (int i = 0; i < 3; ++i)
+      if (std::abs(fe[i]) <= 2.0 * core::rad2deg(s.sigma_attitude[i])) ++f.within2sigma[i];
+    const core::Vec3 fe_rad = fe * core::kRadPerDeg;
+    f.nees_sum += fe_rad.dot(s.attitude_covariance.ldlt().solve(fe_rad));
     f.rates.add((s.body_rates - truth.body_rates) * core::kDegPerRad);
   }
   p->stop();
+  if (dump != nullptr) std::fclose(dump);
   f.stats = p->stats();
   f.reinitialisations = p->ekf().reinitialisationCount();
   std::printf("[%s] %s frames %llu, measured %llu, outliers %llu, no pose %llu\n", tag,
@@ -142,7 +185,29 @@ RunFigures runScenario(const char* preset, double duration_s,
       static_cast<unsigned long long>(f.tags_used_hist[1]),
       static_cast<unsigned long long>(f.tags_used_hist[2]),
       static_cast<unsigned long long>(f.tags_used_hist[3]), f.reinitialisations);
+  const double n = static_cast<double>(f.filtered.n);
+  std::printf(
+      "[%s] within 2 sigma %.3f %.3f %.3f, mean attitude NEES %.2f (3 for an honest sigma), "
+      "good measurements rejected %llu of %llu\n",
+      tag, static_cast<double>(f.within2sigma[0]) / n, static_cast<double>(f.within2sigma[1]) / n,
+      static_cast<double>(f.within2sigma[2]) / n, f.nees_sum / n,
+      static_cast<unsigned long long>(f.good_rejected), static_cast<unsigned long long>(f.good_meas));
   return f;
+}
+
+// The issue's acceptance on one run: no harm (filtered RMS <= raw RMS per axis), a bound on
+// the worst error, body rates, rejections of good measurements, and 2-sigma coverage.
+void expectTruthTargets(const RunFigures& f, double max_deg, double rate_rms_dps) {
+  const double n = static_cast<double>(f.filtered.n);
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_LE(f.filtered.rms(i), f.raw.rms(i)) << "axis " << i << ": the filter made it worse";
+    EXPECT_LE(f.filtered.max_abs[i], max_deg) << "axis " << i;
+    EXPECT_LE(f.rates.rms(i), rate_rms_dps) << "body rate " << i;
+    const double within = static_cast<double>(f.within2sigma[i]) / n;
+    EXPECT_GE(within, 0.85) << "axis " << i << ": sigma too small";
+    EXPECT_LE(within, 0.995) << "axis " << i << ": sigma too large";
+  }
+  EXPECT_LE(static_cast<double>(f.good_rejected), 0.01 * static_cast<double>(f.good_meas));
 }
 
 TEST(SimAccuracy, DefaultScenarioSixtySecondsMeetsTargets) {
@@ -154,6 +219,14 @@ TEST(SimAccuracy, DefaultScenarioSixtySecondsMeetsTargets) {
     EXPECT_LE(f.filtered.max_abs[i], 1.5) << "axis " << i;
     EXPECT_LE(f.rates.rms(i), 1.0) << "body rate " << i;
   }
+  expectTruthTargets(f, 1.0, 1.0);
+}
+
+TEST(SimAccuracy, FastPresetFollowsSlewsAndReversals) {
+  const RunFigures f = runScenario("fast", 30.0);
+  ASSERT_GT(f.filtered.n, 850u) << "the filter must run through almost every frame";
+  expectTruthTargets(f, 1.0, 1.0);
+  EXPECT_EQ(f.reinitialisations, 0u) << "the filter lost track";
 }
 
 TEST(SimAccuracy, HardPresetFilterBoundsLargeRawErrors) {
@@ -169,13 +242,15 @@ TEST(SimAccuracy, HardPresetFilterBoundsLargeRawErrors) {
 }
 
 // Why the loop weighs each frame by its pose fit ([filter] measurement_noise = "pose_fit"):
-// with the paper's fixed R the filter gates out the many honest but poor two-tag and
+// with the paper's filter and fixed R ([filter] model = "paper", gate "paper") it gates out the many honest but poor two-tag and
 // one-tag poses of the hard preset as outliers, loses track, re-initialises from poor poses
 // and ends up many degrees off. The same frames, weighed by the fit, stay within 2 deg.
 TEST(SimAccuracy, HardPresetNeedsPoseFitMeasurementNoise) {
   MeasurementNoiseConfig fixed;
   fixed.from_pose_fit = false;
-  const RunFigures f = runScenario("hard", 60.0, fixed, "hard, fixed R");
+  core::EkfConfig paper = core::EkfConfig::paper();
+  paper.meas_sigma_rad = defaultConfig().filter.meas_sigma_rad;
+  const RunFigures f = runScenario("hard", 60.0, fixed, "hard, paper filter, fixed R", &paper);
   ASSERT_GT(f.filtered.n, 1500u);
   EXPECT_GT(f.filtered.maxAll(), 4.0) << "fixed R coped: the preset no longer shows the point";
   EXPECT_GT(f.stats.outliers, 10u * 20u);

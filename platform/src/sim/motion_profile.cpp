@@ -110,6 +110,32 @@ MotionProfile MotionProfile::vigorousManeuvers() {
   return MotionProfile(s);
 }
 
+MotionProfile MotionProfile::fastManeuvers() {
+  MotionSpec s;
+  s.initial_yaw_rad = deg2rad(-20.0);
+  // Half-cosine ramps: peak acceleration = change of rate * pi / (2 * duration).
+  addSegment(s, 1.0, 0.0);
+  addSegment(s, 1.5, 60.0);   // 62.8 deg/s^2
+  addSegment(s, 3.0, 60.0);
+  addSegment(s, 3.0, -60.0);  // reversal, 62.8 deg/s^2
+  addSegment(s, 2.0, -60.0);
+  addSegment(s, 2.5, 45.0);   // 66.0 deg/s^2
+  addSegment(s, 2.0, 45.0);
+  addSegment(s, 2.0, -45.0);  // 70.7 deg/s^2
+  addSegment(s, 1.5, -45.0);
+  addSegment(s, 1.2, 0.0);    // 58.9 deg/s^2
+  addSegment(s, 1.0, 0.0);
+  // Roll: 4.5 deg at 0.55 Hz (53.7 deg/s^2) on a slow drift; pitch: 3 deg at 0.45 Hz and
+  // 1 deg at 0.9 Hz (24 + 32 deg/s^2).
+  s.roll_offset_rad = deg2rad(0.5);
+  s.roll = {{{deg2rad(4.5), 0.55, 0.4}, {deg2rad(0.8), 0.07, 2.0}}};
+  s.roll_terms = 2;
+  s.pitch_offset_rad = deg2rad(-0.5);
+  s.pitch = {{{deg2rad(3.0), 0.45, 1.3}, {deg2rad(1.0), 0.9, 0.2}}};
+  s.pitch_terms = 2;
+  return MotionProfile(s);
+}
+
 MotionProfile MotionProfile::stationary(const core::Euler321& attitude) {
   MotionSpec s;
   s.initial_yaw_rad = attitude.yaw;

@@ -128,6 +128,16 @@ TestbedScenario hardScenario() {
   return s;
 }
 
+TestbedScenario fastScenario() {
+  TestbedScenario s = defaultScenario();
+  s.motion = MotionProfile::fastManeuvers();
+  s.imaging.exposure_s = 0.020;
+  s.imaging.blur_subsamples = 8;
+  s.imaging.noise_sigma_dn = 3.0;
+  s.imaging.seed = 11;
+  return s;
+}
+
 bool projectTagCorners(const core::CameraIntrinsics& K, const Mat3& R_IC, const Vec3& p_I_camera,
                        const Mat3& R_IB, const core::TagPlacement& tag,
                        std::array<core::Vec2, 4>& corners_px) {

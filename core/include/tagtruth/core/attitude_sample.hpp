@@ -26,6 +26,7 @@ struct AttitudeSample {
   Vec3 body_rates = Vec3::Zero();         // [p q r] in B (rad/s)
   Vec3 sigma_attitude = Vec3::Zero();     // 1-sigma of roll, pitch, yaw (rad)
   Vec3 sigma_body_rates = Vec3::Zero();   // 1-sigma of p, q, r (rad/s)
+  Mat3 attitude_covariance = Mat3::Zero();  // of [roll pitch yaw] (rad^2), full
   Quat q_IB = Quat::Identity();
 
   bool has_measurement = false;  // a body pose was measured in this frame
@@ -33,6 +34,11 @@ struct AttitudeSample {
   std::uint32_t flags = 0;
   std::uint16_t tags_used = 0;
   double reprojection_rms_px = 0.0;
+  Vec3 meas_sigma = Vec3::Zero();  // sqrt(diag R) of the measurement (rad), if has_measurement
+  // Normalised innovation squared r^T S^-1 r of the measurement against the prediction
+  // (chi-square with 3 dof for a consistent filter); valid when nis_valid.
+  double nis = 0.0;
+  bool nis_valid = false;
 };
 
 }  // namespace tagtruth::core

@@ -1,6 +1,7 @@
-// Process model of the attitude EKF: Euler kinematics (paper eq. 1) and torque-free
-// rigid-body dynamics (paper eq. 2 with tau = 0, eq. 7), its analytic Jacobian, and an
-// RK4 integrator.
+// Process model of the attitude EKF: Euler kinematics (paper eq. 1), rigid-body dynamics
+// (paper eq. 2: torque-free Euler equations, optional) plus the unmodelled body angular
+// acceleration alpha of the state (ekf_state.hpp), held constant between frames (a random
+// walk driven by the process noise); its analytic Jacobian, and an RK4 integrator.
 #pragma once
 
 #include "tagtruth/core/ekf_state.hpp"
@@ -26,11 +27,17 @@ inline constexpr double kMinAbsCosPitch = 1e-6;
 // roll and pitch).
 [[nodiscard]] Vec3 bodyRatesFromEulerRates(const Vec3& euler_rad, const Vec3& euler_rates);
 
-// Torque-free rigid body with principal inertia J = diag(Jxx, Jyy, Jzz) (kg m^2) about the
-// body axes, and the Euler-angle kinematics: x' = f(x) of paper eq. 7.
+// Rigid body with principal inertia J = diag(Jxx, Jyy, Jzz) (kg m^2) about the body axes,
+// and the Euler-angle kinematics: x' = f(x) of paper eq. 7 extended by alpha:
+//   e' = E(e) omega (eq. 1),  omega' = g(omega) + alpha,  alpha' = 0,
+// with g the torque-free Euler equations (eq. 2, tau = 0) when torque_free, else g = 0.
 class RigidBodyModel {
  public:
-  explicit RigidBodyModel(const Vec3& inertia_kgm2);
+  explicit RigidBodyModel(const Vec3& inertia_kgm2, bool torque_free = true);
+
+  [[nodiscard]] bool torqueFree() const { return torque_free_; }
+  // g(omega): the torque-free Euler equations' angular acceleration (zero when disabled).
+  [[nodiscard]] Vec3 gyroscopicAcceleration(const Vec3& omega) const;
 
   [[nodiscard]] const Vec3& inertia() const { return inertia_; }
 
@@ -50,7 +57,8 @@ class RigidBodyModel {
 
  private:
   Vec3 inertia_;
-  // Euler's equations: p' = a q r, q' = b p r, r' = c p q.
+  bool torque_free_ = true;
+  // Euler's equations: p' = a q r, q' = b p r, r' = c p q (all zero when not torque_free).
   double a_;
   double b_;
   double c_;

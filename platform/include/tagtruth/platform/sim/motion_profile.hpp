@@ -63,6 +63,10 @@ class MotionProfile {
   [[nodiscard]] static MotionProfile paperManeuvers();
   // A harsher variant for the hard preset: same yaw schedule, wobble up to about 8 deg.
   [[nodiscard]] static MotionProfile vigorousManeuvers();
+  // Fast slews for the fast preset, a 20.7 s schedule that repeats: yaw rates up to
+  // +-60 deg/s with reversals straight through zero (peak yaw accelerations 59-71 deg/s^2),
+  // a roll and pitch wobble of up to about 5 deg with accelerations up to about 60 deg/s^2.
+  [[nodiscard]] static MotionProfile fastManeuvers();
   // The testbed at rest at one attitude (calibration, static tests).
   [[nodiscard]] static MotionProfile stationary(const core::Euler321& attitude);
 

@@ -52,6 +52,11 @@ struct TestbedScenario {
 // 10 deg at times (tests/e2e/test_sim_accuracy.cpp prints how often).
 [[nodiscard]] TestbedScenario hardScenario();
 
+// The default geometry with fast slews and reversals (MotionProfile::fastManeuvers: yaw
+// up to 60 deg/s, accelerations up to about 70 deg/s^2) and a long 20 ms exposure, so the
+// tags smear by up to several pixels during the slews; 3 DN noise.
+[[nodiscard]] TestbedScenario fastScenario();
+
 // Number of frames the scenario lasts (duration_s * fps, rounded).
 [[nodiscard]] std::uint64_t frameCount(const TestbedScenario& s);
 
