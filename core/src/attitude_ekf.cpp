@@ -82,6 +82,7 @@ EkfConfig EkfConfig::paper() {
   // lag drives the 2-sigma gate into rejecting every measurement.
   c.rate_psd = Vec3(25.0, 25.0, 50.0) * (kRadPerDeg * kRadPerDeg);
   c.accel_psd = Vec3::Zero();
+  c.two_models = false;
   c.meas_sigma_rad = Vec3::Constant(deg2rad(1.0));
   c.gate = GateKind::kPaper;
   c.gate_sigma = 2.0;
@@ -383,6 +384,7 @@ EkfStepResult AttitudeEkf::step(double t_s, const AttitudeMeasurement* measureme
   result.innovation = r;
   result.innovation_sigma = S.diagonal().cwiseMax(0.0).cwiseSqrt();
   result.nis = normalisedInnovationSquared(r, S);
+  result.log_det_S = std::log(std::max(S.determinant(), 1e-300));
   result.innovation_valid = true;
   result.reason = checkMeasurement(measurement->angles, r, S, result.nis, gate_);
   if (decision == GateDecision::kForceAccept && result.reason == OutlierReason::kInnovation)

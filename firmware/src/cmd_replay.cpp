@@ -8,6 +8,7 @@
 #include "commands.hpp"
 #include "config.hpp"
 #include "pipeline.hpp"
+#include "smoothing/run_smoother.hpp"
 #include "tagtruth/platform/linux/system_clock.hpp"
 
 namespace tagtruth::firmware {
@@ -17,7 +18,7 @@ namespace {
 void printReplayHelp(std::FILE* out) {
   std::fprintf(
       out,
-      "usage: tagtruth replay DIR [--config FILE] [--csv OUT]\n\n"
+      "usage: tagtruth replay DIR [--config FILE] [--csv OUT] [--smooth]\n\n"
       "Processes a folder of recorded frames (8-bit grey or colour PGM/PPM, PNG or\n"
       "JPEG, lexical order; optional timestamps.csv with the header frame,t_s) as\n"
       "fast as possible, and prints a summary. The same folder and configuration\n"
@@ -25,7 +26,10 @@ void printReplayHelp(std::FILE* out) {
       "  --config FILE  the configuration of the recording (camera intrinsics, tags,\n"
       "                 [calibration] R_inertial_camera, filter); default DIR/config.toml\n"
       "                 when present, else the built-in simulated testbed's geometry\n"
-      "  --csv OUT      write the CSV log (one row per frame, frame = file name)\n\n"
+      "  --csv OUT      write the CSV log (one row per frame, frame = file name)\n"
+      "  --smooth       also smooth the whole run (Rauch-Tung-Striebel) and add the\n"
+      "                 smoothed_* columns to the CSV; outlier decisions are revisited\n"
+      "                 against the smoothed estimate (the CSV is written at the end)\n\n"
       "Unreadable, corrupt or wrong-sized images and timestamps that go backwards are\n"
       "reported with the file name, counted and skipped.\n");
 }
@@ -34,11 +38,16 @@ void printReplayHelp(std::FILE* out) {
 
 int cmdReplay(int argc, char** argv) {
   std::string dir, config_path, csv_path;
+  bool smooth = false;
   for (int i = 1; i < argc; ++i) {
     const char* a = argv[i];
     if (std::strcmp(a, "--help") == 0 || std::strcmp(a, "-h") == 0) {
       printReplayHelp(stdout);
       return kExitOk;
+    }
+    if (std::strcmp(a, "--smooth") == 0) {
+      smooth = true;
+      continue;
     }
     if (std::strcmp(a, "--config") == 0 || std::strcmp(a, "--csv") == 0) {
       if (i + 1 >= argc) {
@@ -85,7 +94,14 @@ int cmdReplay(int argc, char** argv) {
   RunSetup setup;
   setup.realtime = false;
   setup.replay_directory = dir;
-  setup.csv_path = csv_path;
+  // Smoothing writes the CSV itself at the end; it is opened now so a bad path fails
+  // before the run.
+  setup.csv_path = smooth ? std::string() : csv_path;
+  CsvLog smoothed_csv;
+  if (smooth && !csv_path.empty() && !smoothed_csv.open(csv_path, error, true)) {
+    std::fprintf(stderr, "tagtruth replay: %s\n", error.c_str());
+    return kExitFailure;
+  }
   // A recording is replayed as it was recorded: in the camera frame if there is no
   // calibration at all (camera_frame in the file still decides for run).
   setup.camera_frame = config.calibration.camera_frame;
@@ -102,10 +118,37 @@ int cmdReplay(int argc, char** argv) {
     return kExitFailure;
   }
   std::fprintf(stderr, "%s", banner.c_str());
+  RunRecorder recorder;
+  if (smooth) pipeline->addObserver(&recorder);
   const std::int64_t t0 = clock.monotonicNs();
   const bool ok = pipeline->run(nullptr, 0, nullptr, 0.0, error);
   const double wall_s = static_cast<double>(clock.monotonicNs() - t0) * 1e-9;
   pipeline->csv().close();
+  if (smooth) {
+    SmoothingStats ss;
+    const std::vector<SmoothedEstimate> smoothed =
+        smoothRun(recorder.frames(), pipeline->ekf().config(), ss);
+    for (std::size_t i = 0; i < smoothed.size(); ++i) {
+      const RecordedFrame& f = recorder.frames()[i];
+      SmoothedColumns c;
+      c.valid = smoothed[i].valid;
+      c.attitude = smoothed[i].attitude;
+      c.body_rates = smoothed[i].body_rates;
+      c.sigma_attitude = smoothed[i].sigma_attitude;
+      c.sigma_body_rates = smoothed[i].sigma_body_rates;
+      c.outlier = smoothed[i].outlier;
+      smoothed_csv.write(f.name.empty() ? nullptr : f.name.c_str(), f.t_s, f.sample, &c);
+    }
+    smoothed_csv.close();
+    std::printf(
+        "smoothed: %llu measurements, %llu rejected forward, %llu taken back, %llu newly "
+        "rejected, %llu rejected in the smoothed run\n",
+        static_cast<unsigned long long>(ss.measurements),
+        static_cast<unsigned long long>(ss.forward_outliers),
+        static_cast<unsigned long long>(ss.taken_back),
+        static_cast<unsigned long long>(ss.newly_rejected),
+        static_cast<unsigned long long>(ss.smoothed_outliers));
+  }
   const PipelineStats& st = pipeline->stats();
   std::printf(
       "replay %s: %llu frames, %llu measured, %llu outliers, %llu skipped, %.1f fps "
@@ -114,8 +157,9 @@ int cmdReplay(int argc, char** argv) {
       static_cast<unsigned long long>(st.measured), static_cast<unsigned long long>(st.outliers),
       static_cast<unsigned long long>(st.skipped),
       wall_s > 0 ? static_cast<double>(st.frames) / wall_s : 0.0, wall_s);
+  CsvLog& written = smooth ? smoothed_csv : pipeline->csv();
   if (!csv_path.empty())
-    std::printf("csv: %llu rows in %s\n", static_cast<unsigned long long>(pipeline->csv().rows()),
+    std::printf("csv: %llu rows in %s\n", static_cast<unsigned long long>(written.rows()),
                 csv_path.c_str());
   if (!ok) {
     std::fprintf(stderr, "tagtruth replay: %s\n", error.c_str());
@@ -125,7 +169,7 @@ int cmdReplay(int argc, char** argv) {
     std::fprintf(stderr, "tagtruth replay: no frame of %s could be read\n", dir.c_str());
     return kExitFailure;
   }
-  return pipeline->csv().writeFailed() ? kExitFailure : kExitOk;
+  return written.writeFailed() ? kExitFailure : kExitOk;
 }
 
 }  // namespace tagtruth::firmware

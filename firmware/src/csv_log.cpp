@@ -51,19 +51,35 @@ std::size_t appendField(char* line, std::size_t pos, std::size_t cap, const char
 
 }  // namespace
 
+namespace {
+#define TAGTRUTH_CSV_COLUMNS                                                                  \
+  "frame,t_s,roll_deg,pitch_deg,yaw_deg,p_dps,q_dps,r_dps,sigma_roll_deg,"                     \
+  "sigma_pitch_deg,sigma_yaw_deg,meas_roll_deg,meas_pitch_deg,meas_yaw_deg,tags,"              \
+  "outlier,roll_rate_dps,pitch_rate_dps,yaw_rate_dps,sigma_p_dps,sigma_q_dps,"                 \
+  "sigma_r_dps,reproj_rms_px,flags,nis,meas_sigma_roll_deg,meas_sigma_pitch_deg,"              \
+  "meas_sigma_yaw_deg"
+constexpr const char* kHeader = TAGTRUTH_CSV_COLUMNS "\n";
+constexpr const char* kSmoothedHeader =
+    TAGTRUTH_CSV_COLUMNS
+    ",smoothed_roll_deg,smoothed_pitch_deg,smoothed_yaw_deg,smoothed_p_dps,smoothed_q_dps,"
+    "smoothed_r_dps,smoothed_sigma_roll_deg,smoothed_sigma_pitch_deg,smoothed_sigma_yaw_deg,"
+    "smoothed_sigma_p_dps,smoothed_sigma_q_dps,smoothed_sigma_r_dps,smoothed_outlier\n";
+#undef TAGTRUTH_CSV_COLUMNS
+}  // namespace
+
+const char* CsvLog::smoothedHeader() {
+  return kSmoothedHeader;
+}
+
 const char* CsvLog::header() {
-  return "frame,t_s,roll_deg,pitch_deg,yaw_deg,p_dps,q_dps,r_dps,sigma_roll_deg,"
-         "sigma_pitch_deg,sigma_yaw_deg,meas_roll_deg,meas_pitch_deg,meas_yaw_deg,tags,"
-         "outlier,roll_rate_dps,pitch_rate_dps,yaw_rate_dps,sigma_p_dps,sigma_q_dps,"
-         "sigma_r_dps,reproj_rms_px,flags,nis,meas_sigma_roll_deg,meas_sigma_pitch_deg,"
-         "meas_sigma_yaw_deg\n";
+  return kHeader;
 }
 
 CsvLog::~CsvLog() {
   close();
 }
 
-bool CsvLog::open(const std::string& path, std::string& error) {
+bool CsvLog::open(const std::string& path, std::string& error, bool smoothed) {
   close();
   std::FILE* f = std::fopen(path.c_str(), "w");
   if (f == nullptr) {
@@ -75,12 +91,15 @@ bool CsvLog::open(const std::string& path, std::string& error) {
   stdio_buffer_.assign(kStdioBufferBytes, '\0');
   std::setvbuf(f, stdio_buffer_.data(), _IOFBF, stdio_buffer_.size());
   file_ = f;
-  put(header(), std::strlen(header()));
+  smoothed_ = smoothed;
+  const char* h = smoothed ? smoothedHeader() : header();
+  put(h, std::strlen(h));
   return true;
 }
 
 void CsvLog::attach(std::FILE* stream) {
   close();
+  smoothed_ = false;
   file_ = stream;
   owned_ = false;
   path_ = "(stream)";
@@ -96,7 +115,8 @@ void CsvLog::put(const char* data, std::size_t n) {
   }
 }
 
-void CsvLog::write(const char* frame, double t_s, const core::AttitudeSample& s) {
+void CsvLog::write(const char* frame, double t_s, const core::AttitudeSample& s,
+                   const SmoothedColumns* smoothed) {
   if (file_ == nullptr) return;
   constexpr std::size_t cap = sizeof(line_);
   char* l = line_;
@@ -127,6 +147,16 @@ void CsvLog::write(const char* frame, double t_s, const core::AttitudeSample& s)
   p = appendUint(l, p, cap, s.flags);
   p = s.nis_valid ? append(l, p, cap, ",%.4g", s.nis) : appendText(l, p, cap, ",");
   deg3(s.meas_sigma, s.has_measurement, ",%.5f");
+  if (smoothed_) {
+    const bool ok = smoothed != nullptr && smoothed->valid;
+    const SmoothedColumns none;
+    const SmoothedColumns& c = ok ? *smoothed : none;
+    deg3(c.attitude.asVector(), ok, ",%.4f");
+    deg3(c.body_rates, ok, ",%.4f");
+    deg3(c.sigma_attitude, ok, ",%.5f");
+    deg3(c.sigma_body_rates, ok, ",%.4f");
+    p = appendText(l, p, cap, smoothed == nullptr ? "," : (smoothed->outlier ? ",1" : ",0"));
+  }
   p = appendText(l, p, cap, "\n");
   put(l, p);
   ++rows_;

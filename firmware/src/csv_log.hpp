@@ -23,6 +23,17 @@
 
 namespace tagtruth::firmware {
 
+// The smoothed columns of `replay --smooth` (and of the live fixed-lag smoother):
+// smoothed_roll_deg .. smoothed_sigma_r_dps, smoothed_outlier, after the columns above.
+struct SmoothedColumns {
+  bool valid = false;
+  core::Euler321 attitude;
+  core::Vec3 body_rates = core::Vec3::Zero();
+  core::Vec3 sigma_attitude = core::Vec3::Zero();
+  core::Vec3 sigma_body_rates = core::Vec3::Zero();
+  bool outlier = false;
+};
+
 class CsvLog {
  public:
   CsvLog() = default;
@@ -30,14 +41,18 @@ class CsvLog {
   CsvLog(const CsvLog&) = delete;
   CsvLog& operator=(const CsvLog&) = delete;
 
-  // Creates (truncates) path and writes the header. False with a message on failure.
-  [[nodiscard]] bool open(const std::string& path, std::string& error);
+  // Creates (truncates) path and writes the header (with the smoothed columns when
+  // smoothed). False with a message on failure.
+  [[nodiscard]] bool open(const std::string& path, std::string& error, bool smoothed = false);
   // Writes to an already open stream (not closed by this object).
   void attach(std::FILE* stream);
 
   // frame: the image file name (replay), or nullptr to print sample.sequence. t_s: the
   // capture time in seconds.
-  void write(const char* frame, double t_s, const core::AttitudeSample& sample);
+  // smoothed: this row's smoothed columns (a log opened with smoothed = true; null leaves
+  // them empty).
+  void write(const char* frame, double t_s, const core::AttitudeSample& sample,
+             const SmoothedColumns* smoothed = nullptr);
   void flush();
   void close();
 
@@ -47,6 +62,7 @@ class CsvLog {
   [[nodiscard]] bool writeFailed() const { return write_failed_; }
 
   static const char* header();
+  static const char* smoothedHeader();  // header() with the smoothed columns
 
  private:
   void put(const char* data, std::size_t n);
@@ -58,6 +74,7 @@ class CsvLog {
   char line_[1024] = {};
   std::uint64_t rows_ = 0;
   bool write_failed_ = false;
+  bool smoothed_ = false;
 };
 
 }  // namespace tagtruth::firmware

@@ -216,6 +216,8 @@ void Pipeline::processFrame(const hal::Frame& frame, std::int64_t acquired_ns) {
   latency_[LatencyStage::kFilter].record(send_start_ns - filter_start_ns);
   if (ekf_step_.stale_timestamp) ++stats_.stale;
   if (ekf_step_.outlier) ++stats_.outliers;
+  // The look-back found the previous frame's measurement was the outlier.
+  if (ekf_step_.previous_revoked) ++stats_.outliers;
   if (ekf_step_.measurement_used) ++stats_.used;
 
   core::AttitudeSample& o = sample_;
@@ -246,6 +248,8 @@ void Pipeline::processFrame(const hal::Frame& frame, std::int64_t acquired_ns) {
   o.tags_used = have_pose ? pose_.tags_used : 0;
   o.reprojection_rms_px = have_pose ? pose_.reprojection_rms_px : 0.0;
   o.meas_sigma = have_pose ? core::Vec3(meas.R.diagonal().cwiseMax(0.0).cwiseSqrt()) : core::Vec3::Zero();
+  o.meas_covariance = have_pose ? meas.R : core::Mat3::Zero();
+  o.meas_strong = have_pose && meas.strong;
   o.nis_valid = ekf_step_.innovation_valid;
   o.nis = ekf_step_.innovation_valid ? ekf_step_.nis : 0.0;
   if (ekf_step_.measurement_used) o.flags |= core::kFlagMeasurementUsed;

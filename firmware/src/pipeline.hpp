@@ -25,6 +25,7 @@
 #include "csv_log.hpp"
 #include "detector.hpp"
 #include "tagtruth/core/attitude_ekf.hpp"
+#include "tagtruth/core/multi_model_ekf.hpp"
 #include "tagtruth/core/attitude_sample.hpp"
 #include "tagtruth/core/body_pose.hpp"
 #include "tagtruth/core/camera_model.hpp"
@@ -159,7 +160,7 @@ class Pipeline {
   [[nodiscard]] const core::EkfStepResult& lastEkfStep() const { return ekf_step_; }
   [[nodiscard]] const char* lastFrameName() const { return frame_name_; }
   [[nodiscard]] hal::Camera& camera() { return *camera_; }
-  [[nodiscard]] const core::AttitudeEkf& ekf() const { return ekf_; }
+  [[nodiscard]] const core::MultiModelEkf& ekf() const { return ekf_; }
   [[nodiscard]] CsvLog& csv() { return csv_; }
   [[nodiscard]] OutputSet* outputs() { return outputs_.get(); }
   [[nodiscard]] const TagDetector& detector() const { return *detector_; }
@@ -188,7 +189,7 @@ class Pipeline {
   bool calibrated_ = true;
   std::unique_ptr<TagDetector> detector_;
   core::BodyPoseSolver solver_;
-  core::AttitudeEkf ekf_;
+  core::MultiModelEkf ekf_;
   MeasurementNoiseConfig measurement_noise_;
   double corner_rss_pool_ = 0.0;  // pooled sum of squared corner residuals, px^2
   double corner_dof_pool_ = 0.0;  // and its degrees of freedom

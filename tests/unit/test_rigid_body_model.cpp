@@ -1,5 +1,6 @@
 // Process model of the attitude EKF: Euler kinematics (eq. 1), torque-free Euler equations
-// (eq. 2), the analytic Jacobian against a numerical one, and RK4.
+// (eq. 2, optional), the angular acceleration state, the analytic Jacobian against a
+// numerical one (9 states, with and without the Euler equations), and RK4.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -15,9 +16,10 @@ using ekf::StateVector;
 
 namespace {
 
-StateVector makeState(double roll, double pitch, double yaw, double p, double q, double r) {
+StateVector makeState(double roll, double pitch, double yaw, double p, double q, double r,
+                      const Vec3& alpha = Vec3::Zero()) {
   StateVector x;
-  x << roll, pitch, yaw, p, q, r;
+  x << roll, pitch, yaw, p, q, r, alpha.x(), alpha.y(), alpha.z();
   return x;
 }
 
@@ -103,7 +105,69 @@ TEST(RigidBodyModel, EulerEquationsKnownValues) {
   EXPECT_EQ(spin.segment<3>(ekf::kRateIndex), Vec3::Zero());
 }
 
+TEST(RigidBodyModel, TorqueFreeIsTheDefaultAndCanBeSwitchedOff) {
+  const RigidBodyModel euler(Vec3(1.0, 2.0, 4.0));
+  const RigidBodyModel driven(Vec3(1.0, 2.0, 4.0), false);
+  EXPECT_TRUE(euler.torqueFree());
+  EXPECT_FALSE(driven.torqueFree());
+  const Vec3 w(0.5, -1.0, 2.0);
+  // g(omega) of eq. 2, hand-computed as above; zero when the Euler equations are off.
+  EXPECT_TRUE(euler.gyroscopicAcceleration(w).isApprox(Vec3(4.0, 1.5, 0.125), 1e-15));
+  EXPECT_EQ(driven.gyroscopicAcceleration(w), Vec3::Zero());
+  // The rates' derivative is g(omega) + alpha; alpha itself is constant (a random walk
+  // driven only by the process noise).
+  const Vec3 alpha(0.3, -0.2, 0.1);
+  const StateVector x = makeState(0.1, 0.05, 1.0, w.x(), w.y(), w.z(), alpha);
+  const StateVector de = euler.derivative(x);
+  const StateVector dd = driven.derivative(x);
+  EXPECT_TRUE(de.segment<3>(ekf::kRateIndex).isApprox(Vec3(4.3, 1.3, 0.225), 1e-14));
+  EXPECT_TRUE(dd.segment<3>(ekf::kRateIndex).isApprox(alpha, 1e-15));
+  EXPECT_EQ(de.segment<3>(ekf::kAccelIndex), Vec3::Zero());
+  EXPECT_EQ(dd.segment<3>(ekf::kAccelIndex), Vec3::Zero());
+  // The kinematics do not depend on the dynamics.
+  EXPECT_EQ(de.segment<3>(ekf::kAngleIndex), dd.segment<3>(ekf::kAngleIndex));
+  EXPECT_TRUE(de.segment<3>(ekf::kAngleIndex)
+                  .isApprox(eulerRatesFromBodyRates(x.head<3>(), w), 1e-15));
+}
+
 TEST(RigidBodyModel, AnalyticJacobianMatchesNumerical) {
+  // All nine states, with a non-zero acceleration, for the torque-free and the driven
+  // model.
+  for (const bool torque_free : {true, false}) {
+    SCOPED_TRACE(torque_free ? "torque-free" : "driven");
+    std::mt19937 rng(11);
+    std::uniform_real_distribution<double> angle(-1.3, 1.3), rate(-1.5, 1.5), accel(-3.0, 3.0);
+    const RigidBodyModel model(kAsymmetricInertia, torque_free);
+    for (int trial = 0; trial < 300; ++trial) {
+      const StateVector x = makeState(angle(rng), angle(rng), 2.0 * angle(rng), rate(rng),
+                                      rate(rng), rate(rng), Vec3(accel(rng), accel(rng), accel(rng)));
+      const StateMatrix F = model.jacobian(x);
+      StateMatrix numeric;
+      for (int j = 0; j < ekf::kStateSize; ++j) {
+        const double h = 1e-6;
+        StateVector xp = x, xm = x;
+        xp(j) += h;
+        xm(j) -= h;
+        numeric.col(j) = (model.derivative(xp) - model.derivative(xm)) / (2 * h);
+      }
+      const double scale = std::max(1.0, numeric.cwiseAbs().maxCoeff());
+      ASSERT_LT((F - numeric).cwiseAbs().maxCoeff(), 1e-7 * scale)
+          << "trial " << trial << "\nF=\n" << F << "\nnumeric=\n" << numeric;
+      // The structure the filter relies on: omega' = g + alpha (identity block), alpha' = 0.
+      const Mat3 rate_accel = F.block<3, 3>(ekf::kRateIndex, ekf::kAccelIndex);
+      const Mat3 angle_accel = F.block<3, 3>(ekf::kAngleIndex, ekf::kAccelIndex);
+      const Mat3 rate_rate = F.block<3, 3>(ekf::kRateIndex, ekf::kRateIndex);
+      EXPECT_EQ(rate_accel, Mat3::Identity());
+      EXPECT_TRUE(F.middleRows<3>(ekf::kAccelIndex).isZero(0.0));
+      EXPECT_TRUE(angle_accel.isZero(0.0));
+      // Without the Euler equations the rates do not couple to each other.
+      EXPECT_EQ(rate_rate.isZero(0.0), !torque_free);
+    }
+  }
+}
+
+TEST(RigidBodyModel, AnalyticJacobianMatchesNumericalSixStateSubset) {
+  // The paper's six-state model (alpha = 0): the same check as ever on the first six.
   std::mt19937 rng(11);
   std::uniform_real_distribution<double> angle(-1.3, 1.3), rate(-1.5, 1.5);
   const RigidBodyModel model(kAsymmetricInertia);
@@ -138,6 +202,26 @@ TEST(RigidBodyModel, ConstantYawSpinIsAnalytic) {
   EXPECT_NEAR(x(ekf::kRoll), 0.0, 1e-15);
   EXPECT_NEAR(x(ekf::kPitch), 0.0, 1e-15);
   EXPECT_NEAR(x(ekf::kRateR), r, 1e-15);
+}
+
+TEST(RigidBodyModel, ConstantAccelerationIsIntegratedExactly) {
+  // Level testbed, yaw acceleration only, Euler equations off: r(t) = r0 + a t and
+  // yaw(t) = yaw0 + r0 t + a t^2 / 2, which RK4 integrates exactly (a polynomial of degree
+  // two); roll and pitch stay zero and alpha does not change.
+  const RigidBodyModel model(kAsymmetricInertia, false);
+  const double r0 = deg2rad(-10.0), a = deg2rad(15.0);
+  StateVector x = makeState(0, 0, deg2rad(20.0), 0, 0, r0, Vec3(0, 0, a));
+  const double h = 1.0 / 30.0;
+  const int steps = 90;
+  for (int i = 0; i < steps; ++i) x = model.integrateRk4(x, h);
+  const double t = steps * h;
+  EXPECT_NEAR(x(ekf::kYaw), deg2rad(20.0) + r0 * t + 0.5 * a * t * t, 1e-12);
+  EXPECT_NEAR(x(ekf::kRateR), r0 + a * t, 1e-13);
+  EXPECT_EQ(x(ekf::kAccelR), a);
+  EXPECT_EQ(x(ekf::kRoll), 0.0);
+  EXPECT_EQ(x(ekf::kPitch), 0.0);
+  EXPECT_EQ(x(ekf::kRateP), 0.0);
+  EXPECT_EQ(x(ekf::kRateQ), 0.0);
 }
 
 TEST(RigidBodyModel, Rk4ConservesMomentumAndEnergy) {

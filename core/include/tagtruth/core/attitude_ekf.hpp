@@ -61,8 +61,17 @@ struct EkfConfig {
   // Spectral density of white angular-acceleration noise on p, q, r ((rad/s)^2/s). With
   // the acceleration state this is small; the paper's filter needs it large (paper()).
   Vec3 rate_psd = Vec3::Constant(1.0 * kRadPerDeg * kRadPerDeg);
-  // Spectral density of white angular jerk on the acceleration states ((rad/s^2)^2/s).
+  // Spectral density of white angular jerk on the acceleration states ((rad/s^2)^2/s):
+  // the manoeuvring model's. Fast slews with reversals (60 deg/s^2 ramps over about a
+  // second) need about this much.
   Vec3 accel_psd = Vec3::Constant(1.0e4 * kRadPerDeg * kRadPerDeg);
+  // Two models run side by side (MultiModelEkf, multi_model_ekf.hpp): the manoeuvring one
+  // above and a quiet one with accel_psd * quiet_accel_ratio, blended by their recent
+  // likelihoods. Off: the manoeuvring model alone.
+  bool two_models = true;
+  double quiet_accel_ratio = 0.01;
+  // Forgetting factor per step of the models' log-likelihood sums (0.9: about 10 frames).
+  double model_memory = 0.9;
 
   // 1-sigma of the tag attitude measurement per angle (rad), R = diag(sigma^2) (eq. 13),
   // for steps given no covariance of their own.
@@ -137,6 +146,7 @@ struct EkfStepResult {
   Vec3 innovation = Vec3::Zero();        // y - h(x-) (rad), valid when innovation_valid
   Vec3 innovation_sigma = Vec3::Zero();  // sqrt(diag S) (rad), valid when innovation_valid
   double nis = 0.0;                      // r^T S^-1 r, valid when innovation_valid
+  double log_det_S = 0.0;                // log det S, valid when innovation_valid
   bool innovation_valid = false;
   double dt_s = 0.0;             // time advanced by this step (0 when not propagated)
   bool stale_timestamp = false;  // t_s not after the previous step: ignored entirely

@@ -35,6 +35,8 @@ struct AttitudeSample {
   std::uint16_t tags_used = 0;
   double reprojection_rms_px = 0.0;
   Vec3 meas_sigma = Vec3::Zero();  // sqrt(diag R) of the measurement (rad), if has_measurement
+  Mat3 meas_covariance = Mat3::Zero();  // R (rad^2), if has_measurement
+  bool meas_strong = false;             // AttitudeMeasurement::strong, if has_measurement
   // Normalised innovation squared r^T S^-1 r of the measurement against the prediction
   // (chi-square with 3 dof for a consistent filter); valid when nis_valid.
   double nis = 0.0;

@@ -1,0 +1,227 @@
+#include "smoothing/run_smoother.hpp"
+
+#include <cmath>
+
+#include <Eigen/Cholesky>
+
+#include "tagtruth/core/mm_euler_attitude.hpp"
+#include "tagtruth/core/multi_model_ekf.hpp"
+#include "tagtruth/core/outlier_gate.hpp"
+#include "tagtruth/core/rts_smoother.hpp"
+
+namespace tagtruth::firmware {
+
+namespace {
+
+using core::GateDecision;
+
+// One forward pass over the recorded measurements with the given decisions; fills the
+// step records and whether each measurement went in.
+// stale[i]: frame i's time did not advance, so the filter ignored it (its record is
+// frame i-1's).
+struct Pass {
+  std::vector<core::EkfStepRecord> records;
+  std::vector<bool> rejected;
+  std::vector<bool> stale;
+  std::vector<double> log_likelihood;  // MultiModelEkf::stepLogLikelihood per frame
+};
+
+void forwardPass(const std::vector<RecordedFrame>& frames, const core::EkfConfig& filter,
+                 const std::vector<GateDecision>& decisions, Pass& pass) {
+  core::AttitudeEkf ekf(filter);
+  std::vector<core::EkfStepRecord>& records = pass.records;
+  std::vector<bool>& rejected = pass.rejected;
+  records.assign(frames.size(), core::EkfStepRecord{});
+  rejected.assign(frames.size(), false);
+  pass.stale.assign(frames.size(), false);
+  pass.log_likelihood.assign(frames.size(), 0.0);
+  const double nis_cap = core::chiSquareQuantile(filter.gate_probability, 3);
+  // A revoked measurement is only known one step later: remember the previous index.
+  std::size_t previous_used = frames.size();
+  for (std::size_t i = 0; i < frames.size(); ++i) {
+    const core::AttitudeSample& s = frames[i].sample;
+    core::AttitudeMeasurement m;
+    if (s.has_measurement) {
+      m.angles = s.measured;
+      m.R = s.meas_covariance;
+      m.strong = s.meas_strong;
+    }
+    const core::EkfStepResult r =
+        ekf.step(frames[i].t_s, s.has_measurement ? &m : nullptr, decisions[i]);
+    if (r.stale_timestamp) {
+      pass.stale[i] = true;
+      rejected[i] = s.has_measurement;
+      continue;
+    }
+    records[i] = ekf.lastRecord();
+    pass.log_likelihood[i] = r.reinitialised ? 0.0 : core::MultiModelEkf::stepLogLikelihood(r, nis_cap);
+    if (r.previous_revoked && previous_used < frames.size()) rejected[previous_used] = true;
+    rejected[i] = s.has_measurement && !r.measurement_used;
+    if (r.measurement_used) previous_used = i;
+  }
+}
+
+std::vector<core::SmoothedState> smooth(const Pass& pass) {
+  // The filter's steps in order (stale frames left out), smoothed, then mapped back: a
+  // stale frame takes the smoothed state of the step before it.
+  std::vector<core::EkfStepRecord> steps;
+  std::vector<std::size_t> index;
+  steps.reserve(pass.records.size());
+  index.reserve(pass.records.size());
+  for (std::size_t i = 0; i < pass.records.size(); ++i) {
+    if (pass.stale[i]) continue;
+    steps.push_back(pass.records[i]);
+    index.push_back(i);
+  }
+  std::vector<core::SmoothedState> smoothed_steps(steps.size());
+  core::rtsSmooth(steps.data(), steps.size(), smoothed_steps.data());
+  std::vector<core::SmoothedState> out(pass.records.size());
+  for (std::size_t k = 0; k < steps.size(); ++k) out[index[k]] = smoothed_steps[k];
+  for (std::size_t i = 1; i < out.size(); ++i)
+    if (pass.stale[i]) out[i] = out[i - 1];
+  return out;
+}
+
+// The models' smoothed states blended by their likelihoods over the whole run around each
+// frame: the forward fading sum (as the live estimator has it) plus the backward one.
+std::vector<core::SmoothedState> blend(const std::vector<Pass>& passes,
+                                       const std::vector<std::vector<core::SmoothedState>>& smoothed,
+                                       double memory) {
+  const std::size_t n = smoothed[0].size();
+  const std::size_t models = passes.size();
+  std::vector<std::vector<double>> total(models, std::vector<double>(n, 0.0));
+  for (std::size_t j = 0; j < models; ++j) {
+    const std::vector<double>& l = passes[j].log_likelihood;
+    std::vector<double>& t = total[j];
+    double forward = 0.0, backward = 0.0;
+    for (std::size_t i = 0; i < n; ++i) {
+      forward = memory * forward + l[i];
+      t[i] = forward;
+    }
+    for (std::size_t i = n; i-- > 0;) {
+      backward = memory * backward + l[i];
+      t[i] += backward - l[i];
+    }
+  }
+  std::vector<core::SmoothedState> out(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    double best = -INFINITY;
+    std::size_t ref = 0;
+    for (std::size_t j = 0; j < models; ++j)
+      if (smoothed[j][i].valid && total[j][i] > best) {
+        best = total[j][i];
+        ref = j;
+      }
+    if (!std::isfinite(best)) continue;
+    double wsum = 0.0;
+    std::vector<double> w(models, 0.0);
+    for (std::size_t j = 0; j < models; ++j)
+      if (smoothed[j][i].valid) wsum += (w[j] = std::exp(total[j][i] - best));
+    core::ekf::StateVector mean = core::ekf::StateVector::Zero();
+    std::vector<core::ekf::StateVector> d(models, core::ekf::StateVector::Zero());
+    for (std::size_t j = 0; j < models; ++j) {
+      if (w[j] == 0.0) continue;
+      w[j] /= wsum;
+      d[j] = smoothed[j][i].x - smoothed[ref][i].x;
+      d[j](core::ekf::kRoll) = core::wrapAngle(d[j](core::ekf::kRoll));
+      d[j](core::ekf::kYaw) = core::wrapAngle(d[j](core::ekf::kYaw));
+      mean += w[j] * d[j];
+    }
+    core::SmoothedState& o = out[i];
+    o.valid = true;
+    o.x = smoothed[ref][i].x + mean;
+    o.x(core::ekf::kRoll) = core::wrapAngle(o.x(core::ekf::kRoll));
+    o.x(core::ekf::kYaw) = core::wrapAngle(o.x(core::ekf::kYaw));
+    o.P.setZero();
+    for (std::size_t j = 0; j < models; ++j) {
+      if (w[j] == 0.0) continue;
+      const core::ekf::StateVector e = d[j] - mean;
+      o.P += w[j] * (smoothed[j][i].P + e * e.transpose());
+    }
+  }
+  return out;
+}
+
+// Forward passes of every model with the decisions, smoothed and blended.
+std::vector<core::SmoothedState> smoothModels(const std::vector<RecordedFrame>& frames,
+                                              const core::EkfConfig& filter,
+                                              const std::vector<GateDecision>& decisions,
+                                              std::vector<Pass>& passes) {
+  const int models = filter.two_models ? core::MultiModelEkf::kModels : 1;
+  passes.assign(static_cast<std::size_t>(models), Pass{});
+  std::vector<std::vector<core::SmoothedState>> smoothed;
+  for (int j = 0; j < models; ++j) {
+    forwardPass(frames, core::MultiModelEkf::modelConfig(filter, j), decisions,
+                passes[static_cast<std::size_t>(j)]);
+    smoothed.push_back(smooth(passes[static_cast<std::size_t>(j)]));
+  }
+  return blend(passes, smoothed, filter.model_memory);
+}
+
+}  // namespace
+
+void RunRecorder::onFrame(const hal::Frame& frame, const core::DetectionSet& /*detections*/,
+                          const core::BodyPoseResult& /*pose*/, const core::AttitudeSample& sample) {
+  RecordedFrame f;
+  if (frame.name != nullptr) f.name = frame.name;
+  f.t_s = static_cast<double>(frame.capture_time_ns) * 1e-9;
+  f.sample = sample;
+  frames_.push_back(std::move(f));
+}
+
+std::vector<SmoothedEstimate> smoothRun(const std::vector<RecordedFrame>& frames,
+                                        const core::EkfConfig& filter, SmoothingStats& stats) {
+  stats = SmoothingStats{};
+  std::vector<GateDecision> decisions(frames.size(), GateDecision::kAuto);
+  std::vector<Pass> passes;
+  std::vector<core::SmoothedState> smoothed = smoothModels(frames, filter, decisions, passes);
+  // The forward outliers as the manoeuvring model saw them.
+  const std::vector<bool> forward_rejected = passes[0].rejected;
+
+  // Revisit every decision against the smoothed estimate.
+  const double threshold = core::chiSquareQuantile(filter.gate_probability, 3);
+  const core::OutlierGateConfig range{filter.gate, threshold, filter.gate_sigma,
+                                      filter.tower_limit_rad};
+  for (std::size_t i = 0; i < frames.size(); ++i) {
+    const core::AttitudeSample& s = frames[i].sample;
+    if (!s.has_measurement) continue;
+    ++stats.measurements;
+    const bool was_rejected = forward_rejected[i];
+    if (was_rejected) ++stats.forward_outliers;
+    if (!smoothed[i].valid) continue;
+    if (core::checkMeasurementRange(s.measured, range) != core::OutlierReason::kNone) continue;
+    const core::Vec3 r = core::EulerAttitudeMeasurementModel::residual(s.measured.asVector(), smoothed[i].x);
+    const core::Mat3 S = s.meas_covariance + smoothed[i].P.topLeftCorner<3, 3>();
+    const bool agrees = core::normalisedInnovationSquared(r, S) <= threshold;
+    if (was_rejected && agrees) {
+      decisions[i] = GateDecision::kForceAccept;
+      ++stats.taken_back;
+    } else if (!was_rejected && !agrees) {
+      decisions[i] = GateDecision::kForceReject;
+      ++stats.newly_rejected;
+    } else {
+      decisions[i] = was_rejected ? GateDecision::kForceReject : GateDecision::kForceAccept;
+    }
+  }
+  smoothed = smoothModels(frames, filter, decisions, passes);
+  const std::vector<bool>& rejected = passes[0].rejected;
+
+  std::vector<SmoothedEstimate> out(frames.size());
+  for (std::size_t i = 0; i < frames.size(); ++i) {
+    const core::SmoothedState& st = smoothed[i];
+    SmoothedEstimate& e = out[i];
+    e.outlier = frames[i].sample.has_measurement && rejected[i];
+    if (e.outlier) ++stats.smoothed_outliers;
+    if (!st.valid) continue;
+    e.valid = true;
+    e.attitude = core::Euler321::fromVector(st.x.segment<3>(core::ekf::kAngleIndex));
+    e.body_rates = st.x.segment<3>(core::ekf::kRateIndex);
+    e.attitude_covariance = st.P.block<3, 3>(core::ekf::kAngleIndex, core::ekf::kAngleIndex);
+    e.sigma_attitude = e.attitude_covariance.diagonal().cwiseMax(0.0).cwiseSqrt();
+    e.sigma_body_rates =
+        st.P.block<3, 3>(core::ekf::kRateIndex, core::ekf::kRateIndex).diagonal().cwiseMax(0.0).cwiseSqrt();
+  }
+  return out;
+}
+
+}  // namespace tagtruth::firmware

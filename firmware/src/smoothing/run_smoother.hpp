@@ -1,0 +1,67 @@
+// Smoothed truth for post-processing (`tagtruth replay DIR --smooth`; README.md "Smoothed
+// truth"): every frame of a run is kept, then the whole run is smoothed.
+//
+// 1. The loop's forward filter runs as usual; RunRecorder keeps each frame's sample (the
+//    forward estimate, the measurement and its covariance).
+// 2. smoothRun() runs the same filter again over the recorded measurements, collecting
+//    its EkfStepRecords, and smooths them (core/rts_smoother.hpp).
+// 3. Outlier decisions are revisited against the smoothed estimate: a rejected
+//    measurement whose residual to the smoothed attitude passes the gate (with S = R + Ps)
+//    is taken back, an accepted one that fails it is rejected, and steps 2-3 run once
+//    more with those decisions forced.
+// The replay smoother allocates once per run (the records); the live loop never calls it.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "pipeline.hpp"
+#include "tagtruth/core/attitude_ekf.hpp"
+#include "tagtruth/core/attitude_sample.hpp"
+
+namespace tagtruth::firmware {
+
+struct RecordedFrame {
+  std::string name;  // image file name (replay), empty live
+  double t_s = 0.0;
+  core::AttitudeSample sample;
+};
+
+// Keeps every processed frame (a FrameObserver of the loop).
+class RunRecorder : public FrameObserver {
+ public:
+  void reserve(std::size_t frames) { frames_.reserve(frames); }
+  void onFrame(const hal::Frame& frame, const core::DetectionSet& detections,
+               const core::BodyPoseResult& pose, const core::AttitudeSample& sample) override;
+  [[nodiscard]] const std::vector<RecordedFrame>& frames() const { return frames_; }
+
+ private:
+  std::vector<RecordedFrame> frames_;
+};
+
+// The smoothed estimate of one frame, in the CSV's terms.
+struct SmoothedEstimate {
+  bool valid = false;
+  core::Euler321 attitude;
+  core::Vec3 body_rates = core::Vec3::Zero();
+  core::Vec3 sigma_attitude = core::Vec3::Zero();    // rad
+  core::Vec3 sigma_body_rates = core::Vec3::Zero();  // rad/s
+  core::Mat3 attitude_covariance = core::Mat3::Zero();
+  bool outlier = false;  // the measurement was left out of the smoothed estimate
+};
+
+struct SmoothingStats {
+  std::uint64_t measurements = 0;
+  std::uint64_t forward_outliers = 0;   // rejected by the first pass
+  std::uint64_t taken_back = 0;         // rejected forward, accepted against the smoothed
+  std::uint64_t newly_rejected = 0;     // accepted forward, rejected against the smoothed
+  std::uint64_t smoothed_outliers = 0;  // rejected in the final pass
+};
+
+// Smooths a recorded run with the filter configuration the loop used. One entry per frame.
+[[nodiscard]] std::vector<SmoothedEstimate> smoothRun(const std::vector<RecordedFrame>& frames,
+                                                      const core::EkfConfig& filter,
+                                                      SmoothingStats& stats);
+
+}  // namespace tagtruth::firmware
