@@ -325,6 +325,7 @@ EkfStepResult AttitudeEkf::step(double t_s, const AttitudeMeasurement* measureme
     return result;
   }
   record_.segment_start = false;
+  record_.revokes_previous = false;
 
   // A long gap since the last accepted measurement: the covariance has grown past the
   // point where the gate or the state mean anything. Start again.
@@ -409,6 +410,7 @@ EkfStepResult AttitudeEkf::step(double t_s, const AttitudeMeasurement* measureme
     if (checkMeasurement(measurement->angles, r_alt, S_alt, nis_alt, gate_) == OutlierReason::kNone) {
       ++revocations_;
       result.previous_revoked = true;
+      record_.revokes_previous = true;
       result.innovation = r_alt;
       result.innovation_sigma = S_alt.diagonal().cwiseMax(0.0).cwiseSqrt();
       result.nis = nis_alt;

@@ -18,9 +18,12 @@ void wrapAngles(StateVector& x) {
 
 void rtsBackwardStep(const EkfStepRecord& k, const EkfStepRecord& next,
                      const SmoothedState& smoothed_next, SmoothedState& out) {
+  // A revoked update: step k's posterior is its prior.
+  const StateVector& x_post = next.revokes_previous ? k.x_prior : k.x_post;
+  const StateMatrix& P_post = next.revokes_previous ? k.P_prior : k.P_post;
   // Cov(x_k, x_{k+1} | past) = P+_k Phi^T; the gain solves P-_{k+1} C^T = Phi P+_k.
   StateMatrix cross;
-  cross.noalias() = next.transition * k.P_post;  // Phi P+_k
+  cross.noalias() = next.transition * P_post;  // Phi P+_k
   StateMatrix prior = next.P_prior;
   for (int i = 0; i < ekf::kStateSize; ++i) {
     if (prior(i, i) <= 0.0) {
@@ -34,8 +37,8 @@ void rtsBackwardStep(const EkfStepRecord& k, const EkfStepRecord& next,
   const Eigen::LDLT<StateMatrix> ldlt(prior);
   if (ldlt.info() != Eigen::Success) {
     out.valid = true;
-    out.x = k.x_post;
-    out.P = k.P_post;
+    out.x = x_post;
+    out.P = P_post;
     return;
   }
   const StateMatrix Ct = ldlt.solve(cross);
@@ -43,13 +46,13 @@ void rtsBackwardStep(const EkfStepRecord& k, const EkfStepRecord& next,
   dx(ekf::kRoll) = wrapAngle(dx(ekf::kRoll));
   dx(ekf::kYaw) = wrapAngle(dx(ekf::kYaw));
   out.valid = true;
-  out.x = k.x_post;
+  out.x = x_post;
   out.x.noalias() += Ct.transpose() * dx;
   wrapAngles(out.x);
   const StateMatrix dP = smoothed_next.P - next.P_prior;
   StateMatrix CdP;
   CdP.noalias() = Ct.transpose() * dP;
-  out.P = k.P_post;
+  out.P = P_post;
   out.P.noalias() += CdP * Ct;
   const StateMatrix Pt = out.P.transpose();
   out.P = 0.5 * (out.P + Pt);

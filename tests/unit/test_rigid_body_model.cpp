@@ -166,30 +166,6 @@ TEST(RigidBodyModel, AnalyticJacobianMatchesNumerical) {
   }
 }
 
-TEST(RigidBodyModel, AnalyticJacobianMatchesNumericalSixStateSubset) {
-  // The paper's six-state model (alpha = 0): the same check as ever on the first six.
-  std::mt19937 rng(11);
-  std::uniform_real_distribution<double> angle(-1.3, 1.3), rate(-1.5, 1.5);
-  const RigidBodyModel model(kAsymmetricInertia);
-  for (int trial = 0; trial < 300; ++trial) {
-    const StateVector x =
-        makeState(angle(rng), angle(rng), 2.0 * angle(rng), rate(rng), rate(rng), rate(rng));
-    const StateMatrix F = model.jacobian(x);
-    StateMatrix numeric;
-    for (int j = 0; j < ekf::kStateSize; ++j) {
-      const double h = 1e-6;
-      StateVector xp = x, xm = x;
-      xp(j) += h;
-      xm(j) -= h;
-      numeric.col(j) = (model.derivative(xp) - model.derivative(xm)) / (2 * h);
-    }
-    const double scale = std::max(1.0, numeric.cwiseAbs().maxCoeff());
-    EXPECT_LT((F - numeric).cwiseAbs().maxCoeff(), 1e-7 * scale) << "trial " << trial << "\nF=\n"
-                                                                 << F << "\nnumeric=\n"
-                                                                 << numeric;
-  }
-}
-
 TEST(RigidBodyModel, ConstantYawSpinIsAnalytic) {
   // Level testbed spinning about z at 20 deg/s: yaw(t) = yaw0 + r t, nothing else moves.
   const RigidBodyModel model(kAsymmetricInertia);

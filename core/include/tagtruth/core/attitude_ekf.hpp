@@ -166,6 +166,9 @@ struct EkfStepRecord {
   double t_s = 0.0;
   bool valid = false;
   bool segment_start = false;
+  // The look-back revoked the previous step's update: its posterior is its prior, and this
+  // step's prior was propagated from that.
+  bool revokes_previous = false;
   ekf::StateVector x_prior = ekf::StateVector::Zero();
   ekf::StateMatrix P_prior = ekf::StateMatrix::Zero();
   ekf::StateMatrix transition = ekf::StateMatrix::Identity();
