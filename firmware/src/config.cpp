@@ -506,7 +506,7 @@ void Parser::parseFilter(const toml::table& t) {
              "reinit_gap_s", "max_consecutive_rejections", "recovery_frames", "init_frames",
              "init_window_s", "max_substep_s", "init_sigma_angle_deg", "init_sigma_rate_dps",
              "init_sigma_accel_dps2", "max_init_rate_dps", "measurement_noise",
-             "corner_sigma_px", "lag_frames"});
+             "corner_sigma_px", "two_models", "quiet_accel_ratio"});
   constexpr double kDeg2 = core::kRadPerDeg * core::kRadPerDeg;
   core::Vec3 v;
   double d = 0.0;
@@ -545,6 +545,8 @@ void Parser::parseFilter(const toml::table& t) {
   }
   if (vec3(t, s, "inertia_kgm2", v, 0.0, false)) f.inertia_kgm2 = v;
   if (boolean(t, s, "torque_free", flag)) f.torque_free = flag;
+  if (boolean(t, s, "two_models", flag)) f.two_models = flag;
+  if (number(t, s, "quiet_accel_ratio", d, 0.0, false, 1.0)) f.quiet_accel_ratio = d;
   if (vec3(t, s, "rate_psd", v, 0.0, true)) f.rate_psd = v * kDeg2;    // (deg/s)^2/s
   if (vec3(t, s, "angle_psd", v, 0.0, true)) f.angle_psd = v * kDeg2;  // deg^2/s
   if (vec3(t, s, "accel_psd", v, 0.0, true)) f.accel_psd = v * kDeg2;  // (deg/s^2)^2/s
@@ -578,7 +580,6 @@ void Parser::parseFilter(const toml::table& t) {
     }
   }
   if (number(t, s, "corner_sigma_px", d, 0.0, true)) out_.measurement_noise.corner_sigma_px = d;
-  if (integer(t, s, "lag_frames", i, 0, kMaxLagFrames)) out_.lag_frames = i;
 }
 
 void Parser::parseOutput(const toml::table& t) {

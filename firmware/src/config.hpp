@@ -75,9 +75,6 @@ struct MeasurementNoiseConfig {
   double corner_sigma_px = 0.0;  // 1-sigma per corner coordinate, pixels; 0: estimated
 };
 
-// The longest fixed lag of the live smoother ([filter] lag_frames).
-inline constexpr int kMaxLagFrames = 60;
-
 struct CalibrationConfig {
   std::string store = "tagtruth-calibration.img";  // the flash-style calibration store
   std::optional<core::Mat3> R_inertial_camera;     // explicit R_IC: overrides the store
@@ -96,7 +93,6 @@ struct Config {
   bool tags_given = false;
   core::EkfConfig filter;
   MeasurementNoiseConfig measurement_noise;  // [filter] measurement_noise, corner_sigma_px
-  int lag_frames = 0;                        // [filter] lag_frames: live fixed-lag smoother
   std::vector<OutputConfig> outputs;
   CalibrationConfig calibration;
   RealtimeConfig realtime;

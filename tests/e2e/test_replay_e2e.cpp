@@ -123,6 +123,48 @@ TEST(ReplayE2e, RecordedSimFramesReplayDeterministicallyAndMatchTruth) {
   EXPECT_EQ(rows, kFrames);
   EXPECT_GE(compared, kFrames - 3);
   EXPECT_LT(worst, 1.0);
+
+  // --smooth: the same forward columns, then the smoothed ones, closer to the truth.
+  {
+    const std::string cmd = bin + " replay " + (dir / "rec").string() + " --config " +
+                            (dir / "replay.toml").string() + " --smooth --csv " +
+                            (dir / "s.csv").string() + " > " + (dir / "summary.txt").string() +
+                            " 2>&1";
+    const int status = std::system(cmd.c_str());
+    ASSERT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << readAll(dir / "summary.txt");
+    EXPECT_NE(readAll(dir / "summary.txt").find("smoothed: "), std::string::npos);
+  }
+  std::istringstream forward(a), smoothed(readAll(dir / "s.csv"));
+  std::string fl, sl;
+  std::getline(forward, fl);
+  std::getline(smoothed, sl);
+  ASSERT_EQ(sl.rfind(fl, 0), 0u) << "the smoothed CSV starts with the forward header";
+  EXPECT_NE(sl.find(",smoothed_roll_deg,smoothed_pitch_deg,smoothed_yaw_deg,"), std::string::npos);
+  double sq_forward = 0.0, sq_smoothed = 0.0;
+  int both = 0;
+  while (std::getline(forward, fl) && std::getline(smoothed, sl)) {
+    ASSERT_EQ(sl.rfind(fl, 0), 0u) << "forward columns differ:\n" << fl << "\n" << sl;
+    std::vector<std::string> cols;
+    std::stringstream ss(sl);
+    std::string c;
+    while (std::getline(ss, c, ',')) cols.push_back(c);
+    if (cols.size() < 31 || cols[2].empty() || cols[28].empty()) continue;
+    int seq = -1;
+    ASSERT_EQ(std::sscanf(cols[0].c_str(), "frame_%d.pgm", &seq), 1);
+    const platform::sim::Truth truth = cam.truthForSequence(static_cast<std::uint64_t>(seq));
+    const double tr[3] = {truth.attitude.roll, truth.attitude.pitch, truth.attitude.yaw};
+    for (int i = 0; i < 3; ++i) {
+      const double ef = core::rad2deg(core::wrapAngle(core::deg2rad(std::stod(cols[2 + static_cast<std::size_t>(i)])) - tr[i]));
+      const double es = core::rad2deg(core::wrapAngle(core::deg2rad(std::stod(cols[28 + static_cast<std::size_t>(i)])) - tr[i]));
+      sq_forward += ef * ef;
+      sq_smoothed += es * es;
+    }
+    ++both;
+  }
+  std::printf("smoothed rows %d: RMS forward %.4f, smoothed %.4f deg\n", both,
+              std::sqrt(sq_forward / (3 * both)), std::sqrt(sq_smoothed / (3 * both)));
+  EXPECT_GE(both, kFrames - 3);
+  EXPECT_LT(sq_smoothed, sq_forward) << "the smoother must beat the forward filter";
   fs::remove_all(dir);
 }
 

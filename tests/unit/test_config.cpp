@@ -210,7 +210,7 @@ TEST(Config, EveryErrorNamesFileLineSectionAndKey) {
       {"[camera]\nsource = \"libcamera:x\"\n", "[camera] source", 2},
       {"[camera]\nsource = \"v4l2:/dev/video0\"\npreset = \"hard\"\n",
        "[camera] preset: only applies", 3},
-      {"[camera]\npreset = \"easy\"\n", "[camera] preset: expected \"default\" or \"hard\"", 2},
+      {"[camera]\npreset = \"easy\"\n", "[camera] preset: expected \"default\", \"hard\" or \"fast\"", 2},
       {"[camera]\nwidth = 0\n", "[camera] width: expected an integer in 1..16384, got 0", 2},
       {"[camera]\nheight = \"480\"\n", "[camera] height", 2},
       {"[camera]\nfps = 0\n", "[camera] fps", 2},
@@ -255,6 +255,12 @@ TEST(Config, EveryErrorNamesFileLineSectionAndKey) {
       {"[filter]\ninit_sigma_angle_deg = [1,2]\n", "[filter] init_sigma_angle_deg", 2},
       {"[filter]\ninit_sigma_rate_dps = false\n", "[filter] init_sigma_rate_dps", 2},
       {"[filter]\nQ = 1\n", "[filter]: unknown key 'Q'", 2},
+      {"[filter]\nmodel = \"imm\"\n", "[filter] model", 2},
+      {"[filter]\ngate = \"3sigma\"\n", "[filter] gate", 2},
+      {"[filter]\ngate_probability = 1\n", "[filter] gate_probability", 2},
+      {"[filter]\nrecovery_frames = 99\n", "[filter] recovery_frames", 2},
+      {"[filter]\ninit_frames = 1\n", "[filter] init_frames", 2},
+      {"[filter]\nquiet_accel_ratio = 2\n", "[filter] quiet_accel_ratio", 2},
       {"[[outputs]]\nkind = \"tcp\"\n",
        "[[outputs]] kind: expected \"udp\" or \"serial\", got \"tcp\"", 2},
       {"[[outputs]]\nformat = \"native\"\n", "[[outputs]]: missing key 'kind'", 1},
@@ -295,7 +301,7 @@ TEST(Config, EveryErrorNamesFileLineSectionAndKey) {
       {"[filter]\nmax_init_rate_dps = 0\n", "[filter] max_init_rate_dps: expected a number > 0", 2},
       {"[filter]\nmeasurement_noise = \"adaptive\"\n",
        "[filter] measurement_noise: expected \"pose_fit\" or \"fixed\", got \"adaptive\"", 2},
-      {"[filter]\n\ncorner_sigma_px = 0\n", "[filter] corner_sigma_px: expected a number > 0", 3},
+      {"[filter]\n\ncorner_sigma_px = -1\n", "[filter] corner_sigma_px: expected a number >= 0", 3},
       {"[realtime]\nfifo_priority = 100\n",
        "[realtime] fifo_priority: expected an integer in 0..99, got 100", 2},
       {"[realtime]\nlock_memory = 1\n", "[realtime] lock_memory: expected true or false", 2},
@@ -420,7 +426,7 @@ TEST(Config, DefaultsForTheNewSections) {
   EXPECT_TRUE(c.liveview.token.empty());
   EXPECT_NEAR(c.filter.max_init_rate_radps, core::deg2rad(120.0), 1e-15);
   EXPECT_TRUE(c.measurement_noise.from_pose_fit);
-  EXPECT_DOUBLE_EQ(c.measurement_noise.corner_sigma_px, 0.5);
+  EXPECT_DOUBLE_EQ(c.measurement_noise.corner_sigma_px, 0.0);  // estimated from the fit
 }
 
 TEST(Config, MissingFileIsAnError) {
@@ -442,6 +448,40 @@ TEST(Config, LoadsFromAFile) {
   EXPECT_DOUBLE_EQ(c.detector.decimate, 1.0);
   EXPECT_EQ(c.path, path.string());
   std::filesystem::remove(path);
+}
+
+TEST(Config, FilterModelPaperAndTheNewKeys) {
+  Config c;
+  std::string error;
+  ASSERT_TRUE(parseConfig("[filter]\nmodel = \"paper\"\ngate_sigma = 3\n", "t.toml", c, error)) << error;
+  EXPECT_FALSE(c.filter.acceleration_state);
+  EXPECT_FALSE(c.filter.two_models);
+  EXPECT_TRUE(c.filter.torque_free);
+  EXPECT_EQ(c.filter.gate, core::GateKind::kPaper);
+  EXPECT_EQ(c.filter.init_frames, 2u);
+  EXPECT_DOUBLE_EQ(c.filter.gate_sigma, 3.0);  // a key beside model overrides it
+  ASSERT_TRUE(parseConfig(
+      "[filter]\ngate = \"paper\"\naccel_psd = 200\ntwo_models = false\ntorque_free = true\n"
+      "gate_probability = 0.99\nrecovery_frames = 0\ninit_frames = 5\ninit_sigma_accel_dps2 = 30\n"
+      "corner_sigma_px = 0.2\n",
+      "t.toml", c, error))
+      << error;
+  EXPECT_EQ(c.filter.gate, core::GateKind::kPaper);
+  EXPECT_TRUE(c.filter.acceleration_state);
+  EXPECT_NEAR(c.filter.accel_psd.x(), 200.0 * core::kRadPerDeg * core::kRadPerDeg, 1e-15);
+  EXPECT_FALSE(c.filter.two_models);
+  EXPECT_TRUE(c.filter.torque_free);
+  EXPECT_DOUBLE_EQ(c.filter.gate_probability, 0.99);
+  EXPECT_EQ(c.filter.recovery_frames, 0u);
+  EXPECT_EQ(c.filter.init_frames, 5u);
+  EXPECT_NEAR(c.filter.init_sigma_accel_radps2.y(), core::deg2rad(30.0), 1e-15);
+  EXPECT_DOUBLE_EQ(c.measurement_noise.corner_sigma_px, 0.2);
+  // The defaults: the acceleration model, chi-square gate, corner noise estimated.
+  ASSERT_TRUE(parseConfig("", "t.toml", c, error)) << error;
+  EXPECT_TRUE(c.filter.acceleration_state);
+  EXPECT_TRUE(c.filter.two_models);
+  EXPECT_EQ(c.filter.gate, core::GateKind::kChiSquare);
+  EXPECT_DOUBLE_EQ(c.measurement_noise.corner_sigma_px, 0.0);
 }
 
 }  // namespace

@@ -52,6 +52,7 @@ TEST(CsvLog, HeaderRowsAndEmptyFields) {
   s.measured = {core::deg2rad(1.5), core::deg2rad(-2.25), core::deg2rad(179.0)};
   s.tags_used = 5;
   s.reprojection_rms_px = 0.25;
+  s.meas_sigma = core::Vec3(core::deg2rad(0.01), core::deg2rad(0.02), core::deg2rad(0.03));
   s.flags = core::kFlagCalibrated;
   log.write(nullptr, 1.5, s);  // filter not initialised: filtered columns empty
   s.flags = core::kFlagFilterInitialised | core::kFlagOutlierRejected | core::kFlagCalibrated;
@@ -60,6 +61,8 @@ TEST(CsvLog, HeaderRowsAndEmptyFields) {
   s.euler_rates = core::Vec3(0, 0, core::deg2rad(31));
   s.sigma_attitude = core::Vec3::Constant(core::deg2rad(0.5));
   s.sigma_body_rates = core::Vec3::Constant(core::deg2rad(2));
+  s.nis_valid = true;
+  s.nis = 2.5;
   log.write("frame \"7\",a.pgm", 2.0, s);
   s.has_measurement = false;
   log.write("b.pgm", 2.1, s);
@@ -71,7 +74,7 @@ TEST(CsvLog, HeaderRowsAndEmptyFields) {
   std::string line;
   std::getline(in, line);
   const std::vector<std::string> header = split(line);
-  ASSERT_EQ(header.size(), 24u);
+  ASSERT_EQ(header.size(), 28u);
   EXPECT_EQ(line.rfind("frame,t_s,roll_deg,pitch_deg,yaw_deg,p_dps,q_dps,r_dps,sigma_roll_deg,"
                        "sigma_pitch_deg,sigma_yaw_deg,meas_roll_deg,meas_pitch_deg,meas_yaw_deg,"
                        "tags,outlier,",
@@ -79,7 +82,7 @@ TEST(CsvLog, HeaderRowsAndEmptyFields) {
             0u);
   std::getline(in, line);
   std::vector<std::string> r = split(line);
-  ASSERT_EQ(r.size(), 24u) << line;
+  ASSERT_EQ(r.size(), 28u) << line;
   EXPECT_EQ(r[0], "41");
   EXPECT_DOUBLE_EQ(std::stod(r[1]), 1.5);
   EXPECT_EQ(r[2], "");
@@ -91,9 +94,12 @@ TEST(CsvLog, HeaderRowsAndEmptyFields) {
   EXPECT_EQ(r[15], "0");
   EXPECT_NEAR(std::stod(r[22]), 0.25, 1e-3);
   EXPECT_EQ(r[23], "16");
+  EXPECT_EQ(r[24], "");  // no prediction yet: no NIS
+  EXPECT_NEAR(std::stod(r[25]), 0.01, 1e-5);
+  EXPECT_NEAR(std::stod(r[27]), 0.03, 1e-5);
   std::getline(in, line);
   r = split(line);
-  ASSERT_EQ(r.size(), 24u) << line;
+  ASSERT_EQ(r.size(), 28u) << line;
   EXPECT_EQ(r[0], "frame \"7\",a.pgm");
   EXPECT_NEAR(std::stod(r[2]), 10, 1e-4);
   EXPECT_NEAR(std::stod(r[4]), -170, 1e-4);
@@ -103,11 +109,13 @@ TEST(CsvLog, HeaderRowsAndEmptyFields) {
   EXPECT_NEAR(std::stod(r[18]), 31, 1e-4);
   EXPECT_NEAR(std::stod(r[21]), 2, 1e-4);
   EXPECT_EQ(r[23], "21");
+  EXPECT_NEAR(std::stod(r[24]), 2.5, 1e-9);
   std::getline(in, line);
   r = split(line);
-  ASSERT_EQ(r.size(), 24u);
+  ASSERT_EQ(r.size(), 28u);
   EXPECT_EQ(r[11], "");
   EXPECT_EQ(r[22], "");
+  EXPECT_EQ(r[25], "");
   EXPECT_FALSE(std::getline(in, line));
   std::filesystem::remove(path);
 }
@@ -117,6 +125,54 @@ TEST(CsvLog, UnwritablePathIsAnError) {
   std::string error;
   EXPECT_FALSE(log.open("/nonexistent-dir/x.csv", error));
   EXPECT_NE(error.find("/nonexistent-dir/x.csv"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace tagtruth::firmware
+
+namespace tagtruth::firmware {
+namespace {
+
+TEST(CsvLog, SmoothedColumnsFollowTheForwardOnes) {
+  const auto path = std::filesystem::temp_directory_path() / "tagtruth_test_csv_smoothed.csv";
+  CsvLog log;
+  std::string error;
+  ASSERT_TRUE(log.open(path.string(), error, true)) << error;
+  core::AttitudeSample s;
+  s.flags = core::kFlagFilterInitialised;
+  SmoothedColumns c;
+  c.valid = true;
+  c.attitude = {core::deg2rad(1.0), core::deg2rad(2.0), core::deg2rad(-3.0)};
+  c.body_rates = core::Vec3(0, 0, core::deg2rad(12.0));
+  c.sigma_attitude = core::Vec3::Constant(core::deg2rad(0.02));
+  c.sigma_body_rates = core::Vec3::Constant(core::deg2rad(0.2));
+  c.outlier = true;
+  log.write("a.pgm", 1.0, s, &c);
+  log.write("b.pgm", 1.1, s, nullptr);
+  log.close();
+  std::ifstream in(path);
+  std::string line;
+  std::getline(in, line);
+  const std::vector<std::string> header = split(line);
+  ASSERT_EQ(header.size(), 28u + 13u);
+  EXPECT_EQ(header[28], "smoothed_roll_deg");
+  EXPECT_EQ(header[33], "smoothed_r_dps");
+  EXPECT_EQ(header[34], "smoothed_sigma_roll_deg");
+  EXPECT_EQ(header[40], "smoothed_outlier");
+  std::getline(in, line);
+  std::vector<std::string> r = split(line);
+  ASSERT_EQ(r.size(), 41u) << line;
+  EXPECT_NEAR(std::stod(r[28]), 1.0, 1e-4);
+  EXPECT_NEAR(std::stod(r[30]), -3.0, 1e-4);
+  EXPECT_NEAR(std::stod(r[33]), 12.0, 1e-4);
+  EXPECT_NEAR(std::stod(r[34]), 0.02, 1e-5);
+  EXPECT_EQ(r[40], "1");
+  std::getline(in, line);
+  r = split(line);
+  ASSERT_EQ(r.size(), 41u) << line;
+  EXPECT_EQ(r[28], "");
+  EXPECT_EQ(r[40], "");
+  std::filesystem::remove(path);
 }
 
 }  // namespace
