@@ -176,6 +176,38 @@ TEST(FlightLog, RowsBeforeTheFilterStartsHaveNoEstimate) {
   EXPECT_NE(error.find("x.csv:2: the filtered columns"), std::string::npos) << error;
 }
 
+TEST(FlightLog, SmoothedColumnsAreReadAndPlotted) {
+  const std::string header =
+      "frame,t_s,roll_deg,pitch_deg,yaw_deg,p_dps,q_dps,r_dps,sigma_roll_deg,sigma_pitch_deg,"
+      "sigma_yaw_deg,meas_roll_deg,meas_pitch_deg,meas_yaw_deg,tags,outlier,smoothed_roll_deg,"
+      "smoothed_pitch_deg,smoothed_yaw_deg,smoothed_p_dps,smoothed_q_dps,smoothed_r_dps,"
+      "smoothed_sigma_roll_deg,smoothed_sigma_pitch_deg,smoothed_sigma_yaw_deg,smoothed_outlier\n";
+  const std::string csv = header +
+                          "a,1.0,1,2,3,0,0,1,0.1,0.1,0.1,1,2,3,4,0,1.5,2.5,3.5,0,0,2,0.05,0.06,0.07,0\n"
+                          "b,1.1,1,2,3,0,0,1,0.1,0.1,0.1,,,,0,0,,,,,,,,,,\n";
+  FlightLog log;
+  std::string error;
+  ASSERT_TRUE(parseFlightLog(csv, "s.csv", log, error)) << error;
+  ASSERT_TRUE(log.has_smoothed);
+  ASSERT_EQ(log.rows.size(), 2u);
+  EXPECT_TRUE(log.rows[0].has_smoothed_estimate);
+  EXPECT_DOUBLE_EQ(log.rows[0].smoothed_deg[2], 3.5);
+  EXPECT_DOUBLE_EQ(log.rows[0].smoothed_rates_dps[2], 2.0);
+  EXPECT_DOUBLE_EQ(log.rows[0].smoothed_sigma_deg[1], 0.06);
+  EXPECT_FALSE(log.rows[1].has_smoothed_estimate);
+  const std::string html = renderReport(log, "s.csv");
+  EXPECT_NE(html.find("smoothed attitude sigma"), std::string::npos);
+  EXPECT_NE(html.find("smoothed body rates"), std::string::npos);
+  // Half a smoothed row is an error that names the line.
+  const std::string bad = header + "a,1.0,1,2,3,0,0,1,0.1,0.1,0.1,1,2,3,4,0,1.5,,3.5,0,0,2,0.05,0.06,0.07,0\n";
+  EXPECT_FALSE(parseFlightLog(bad, "s.csv", log, error));
+  EXPECT_NE(error.find("s.csv:2:"), std::string::npos) << error;
+  // A forward-only log has no smoothed figures.
+  ASSERT_TRUE(parseFlightLog(generate().csv, "g.csv", log, error)) << error;
+  EXPECT_FALSE(log.has_smoothed);
+  EXPECT_EQ(renderReport(log, "g.csv").find("smoothed attitude sigma"), std::string::npos);
+}
+
 TEST(Report, FiguresMatchTheLog) {
   const Generated g = generate();
   FlightLog log;

@@ -92,6 +92,7 @@ bool parseFlightLog(const std::string& text, const std::string& name, FlightLog&
   c.outlier = find("outlier");
   c.reprojection = find("reproj_rms_px");
   c.flags = find("flags");
+  int smoothed[3] = {-1, -1, -1}, smoothed_rates[3] = {-1, -1, -1}, smoothed_sigma[3] = {-1, -1, -1};
   for (int i = 0; i < 3; ++i) {
     const std::string axis = kAxes[i];
     const std::string rate = kRates[i];
@@ -101,6 +102,9 @@ bool parseFlightLog(const std::string& text, const std::string& name, FlightLog&
     c.rates[i] = find((rate + "_dps").c_str());
     c.euler_rates[i] = find((axis + "_rate_dps").c_str());
     c.sigma_rates[i] = find(("sigma_" + rate + "_dps").c_str());
+    smoothed[i] = find(("smoothed_" + axis + "_deg").c_str());
+    smoothed_rates[i] = find(("smoothed_" + rate + "_dps").c_str());
+    smoothed_sigma[i] = find(("smoothed_sigma_" + axis + "_deg").c_str());
   }
   // The columns DESIGN.md promises in every log; the rest are optional.
   const std::pair<const char*, int> required[] = {
@@ -129,6 +133,9 @@ bool parseFlightLog(const std::string& text, const std::string& name, FlightLog&
   log.has_sigma_rates = c.sigma_rates[0] >= 0 && c.sigma_rates[1] >= 0 && c.sigma_rates[2] >= 0;
   log.has_reprojection = c.reprojection >= 0;
   log.has_flags = c.flags >= 0;
+  log.has_smoothed = true;
+  for (int i = 0; i < 3; ++i)
+    log.has_smoothed = log.has_smoothed && smoothed[i] >= 0 && smoothed_rates[i] >= 0 && smoothed_sigma[i] >= 0;
 
   log.rows.reserve(lines.size());
   for (std::size_t n = 1; n < lines.size(); ++n) {
@@ -204,6 +211,22 @@ bool parseFlightLog(const std::string& text, const std::string& name, FlightLog&
     if (log.has_flags) {
       if (!number(c.flags, value)) return false;
       row.flags = static_cast<std::uint32_t>(value);
+    }
+    if (log.has_smoothed) {
+      int empty = 0;
+      for (int i = 0; i < 3; ++i)
+        for (int index : {smoothed[i], smoothed_rates[i], smoothed_sigma[i]})
+          empty += trim(f[static_cast<std::size_t>(index)]).empty() ? 1 : 0;
+      if (empty != 0 && empty != 9) {
+        error = where + "the smoothed columns must be all empty or all numbers";
+        return false;
+      }
+      row.has_smoothed_estimate = empty == 0;
+      for (int i = 0; row.has_smoothed_estimate && i < 3; ++i)
+        if (!number(smoothed[i], row.smoothed_deg[i]) ||
+            !number(smoothed_rates[i], row.smoothed_rates_dps[i]) ||
+            !number(smoothed_sigma[i], row.smoothed_sigma_deg[i]))
+          return false;
     }
     if (!log.rows.empty() && row.t_s < log.rows.back().t_s) {
       error = where + "t_s goes backwards (" + std::string(trim(f[c.t_s])) + " after line " +

@@ -29,6 +29,12 @@ struct LogRow {
   double sigma_rates_dps[3] = {0, 0, 0};
   double reprojection_rms_px = 0.0;
   std::uint32_t flags = 0;
+  // `replay --smooth` logs: the smoothed attitude, rates and sigma (has_smoothed_estimate
+  // false where its cells are empty).
+  bool has_smoothed_estimate = false;
+  double smoothed_deg[3] = {0, 0, 0};
+  double smoothed_rates_dps[3] = {0, 0, 0};
+  double smoothed_sigma_deg[3] = {0, 0, 0};
 };
 
 struct FlightLog {
@@ -37,6 +43,7 @@ struct FlightLog {
   bool has_sigma_rates = false;
   bool has_reprojection = false;
   bool has_flags = false;
+  bool has_smoothed = false;  // the smoothed_* columns are present
 };
 
 // Reads the whole log. Returns false and fills `error` ("LOG.csv:12: column 'roll_deg':

@@ -115,6 +115,11 @@ std::string renderReport(const FlightLog& log, const std::string& source_name) {
     plot.addCrosses("outlier", "outliers", kOutlierColour, ot, ov);
     // Yaw wraps at +-180: a jump of more than 180 deg between frames is a wrap, not motion.
     plot.addLine("filtered", "filtered", kColours[a], t, filtered, a == 2 ? 180.0 : 1e300);
+    if (log.has_smoothed) {
+      std::vector<double> smoothed;
+      for (const LogRow& r : rows) smoothed.push_back(r.has_smoothed_estimate ? r.smoothed_deg[a] : kGap);
+      plot.addLine("smoothed", "smoothed", "#222", t, smoothed, a == 2 ? 180.0 : 1e300);
+    }
     html += plot.render(t0, t1);
   }
 
@@ -152,6 +157,11 @@ std::string renderReport(const FlightLog& log, const std::string& source_name) {
   html += "<h2>Uncertainty</h2>\n<p>Filter 1-&sigma; of the attitude (the paper's Fig. 9).</p>\n";
   html += threeLines("sigma", "attitude sigma", "deg", kAxisNames,
                      [](const LogRow& r, int a) { return r.sigma_deg[a]; });
+  if (log.has_smoothed) {
+    html += "<p>Smoothed 1-&sigma; of the attitude (<code>replay --smooth</code>).</p>\n";
+    html += threeLines("sigma-smoothed", "smoothed attitude sigma", "deg", kAxisNames,
+                       [](const LogRow& r, int a) { return r.has_smoothed_estimate ? r.smoothed_sigma_deg[a] : kGap; });
+  }
   if (log.has_sigma_rates)
     html += threeLines("sigma-rates", "body-rate sigma", "deg/s", kRateNames,
                        [](const LogRow& r, int a) { return r.sigma_rates_dps[a]; });
@@ -159,6 +169,9 @@ std::string renderReport(const FlightLog& log, const std::string& source_name) {
   html += "<h2>Rates</h2>\n<p>Estimated body rates (the paper's Fig. 8).</p>\n";
   html += threeLines("body-rates", "body rates", "deg/s", kRateNames,
                      [](const LogRow& r, int a) { return r.body_rates_dps[a]; });
+  if (log.has_smoothed)
+    html += threeLines("body-rates-smoothed", "smoothed body rates", "deg/s", kRateNames,
+                       [](const LogRow& r, int a) { return r.has_smoothed_estimate ? r.smoothed_rates_dps[a] : kGap; });
   if (log.has_euler_rates)
     html += threeLines("euler-rates", "Euler-angle rates", "deg/s", kAxisNames,
                        [](const LogRow& r, int a) { return r.euler_rates_dps[a]; });
