@@ -1,4 +1,5 @@
 #include "config.hpp"
+#include "smoothing/fixed_lag_smoother.hpp"
 
 #include <toml++/toml.h>
 
@@ -506,7 +507,7 @@ void Parser::parseFilter(const toml::table& t) {
              "reinit_gap_s", "max_consecutive_rejections", "recovery_frames", "init_frames",
              "init_window_s", "max_substep_s", "init_sigma_angle_deg", "init_sigma_rate_dps",
              "init_sigma_accel_dps2", "max_init_rate_dps", "measurement_noise",
-             "corner_sigma_px", "two_models", "quiet_accel_ratio"});
+             "corner_sigma_px", "two_models", "quiet_accel_ratio", "lag_frames"});
   constexpr double kDeg2 = core::kRadPerDeg * core::kRadPerDeg;
   core::Vec3 v;
   double d = 0.0;
@@ -580,6 +581,7 @@ void Parser::parseFilter(const toml::table& t) {
     }
   }
   if (number(t, s, "corner_sigma_px", d, 0.0, true)) out_.measurement_noise.corner_sigma_px = d;
+  if (integer(t, s, "lag_frames", i, 0, FixedLagSmoother::kMaxLag)) out_.lag_frames = i;
 }
 
 void Parser::parseOutput(const toml::table& t) {

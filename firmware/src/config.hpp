@@ -93,6 +93,7 @@ struct Config {
   bool tags_given = false;
   core::EkfConfig filter;
   MeasurementNoiseConfig measurement_noise;  // [filter] measurement_noise, corner_sigma_px
+  int lag_frames = 0;  // [filter] lag_frames: fixed-lag smoothed columns in the live CSV
   std::vector<OutputConfig> outputs;
   CalibrationConfig calibration;
   RealtimeConfig realtime;

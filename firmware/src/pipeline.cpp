@@ -72,7 +72,12 @@ std::unique_ptr<Pipeline> Pipeline::create(PipelineParts parts, const hal::Clock
   p->detector_ = TagDetector::create(parts.detector, error);
   if (!p->detector_) return nullptr;
   p->detector_->reserveFrame(parts.intrinsics.width, parts.intrinsics.height);
-  if (!parts.csv_path.empty() && !p->csv_.open(parts.csv_path, error)) return nullptr;
+  if (parts.lag_frames > 0) {
+    p->lag_smoother_.configure(parts.lag_frames);
+    p->pending_rows_.assign(static_cast<std::size_t>(p->lag_smoother_.lag() + 1), PendingRow{});
+  }
+  if (!parts.csv_path.empty() && !p->csv_.open(parts.csv_path, error, parts.lag_frames > 0))
+    return nullptr;
 #ifndef TAGTRUTH_NO_OUTPUT_SET
   p->outputs_ = std::make_unique<OutputSet>();
   if (!p->outputs_->open(parts.outputs, clock, error)) return nullptr;
@@ -102,7 +107,26 @@ bool Pipeline::start(std::string& error) {
 void Pipeline::stop() {
   if (started_) camera_->stop();
   started_ = false;
+  // The rows still waiting for their lag, smoothed with what there is.
+  while (lag_smoother_.size() > 0) writeOldestPendingRow();
   csv_.flush();
+}
+
+void Pipeline::writeOldestPendingRow() {
+  const core::SmoothedState st = lag_smoother_.oldest();
+  PendingRow& row = pending_rows_[static_cast<std::size_t>(pending_head_)];
+  SmoothedColumns c;
+  c.valid = st.valid;
+  if (st.valid) {
+    c.attitude = core::Euler321::fromVector(st.x.segment<3>(core::ekf::kAngleIndex));
+    c.body_rates = st.x.segment<3>(core::ekf::kRateIndex);
+    c.sigma_attitude = st.P.diagonal().segment<3>(core::ekf::kAngleIndex).cwiseMax(0.0).cwiseSqrt();
+    c.sigma_body_rates = st.P.diagonal().segment<3>(core::ekf::kRateIndex).cwiseMax(0.0).cwiseSqrt();
+  }
+  c.outlier = (row.sample.flags & core::kFlagOutlierRejected) != 0;
+  csv_.write(row.has_name ? row.name : nullptr, row.t_s, row.sample, &c);
+  lag_smoother_.pop();
+  pending_head_ = (pending_head_ + 1) % static_cast<int>(pending_rows_.size());
 }
 
 StepResult Pipeline::step(int timeout_ms) {
@@ -262,7 +286,18 @@ void Pipeline::processFrame(const hal::Frame& frame, std::int64_t acquired_ns) {
   } else {
     frame_name_[0] = '\0';
   }
-  csv_.write(frame.name, t_s, o);
+  if (lag_smoother_.lag() > 0) {
+    lag_smoother_.push(ekf_, ekf_step_.stale_timestamp);
+    const int n = static_cast<int>(pending_rows_.size());
+    PendingRow& row = pending_rows_[static_cast<std::size_t>((pending_head_ + lag_smoother_.size() - 1) % n)];
+    row.has_name = frame.name != nullptr;
+    if (row.has_name) std::snprintf(row.name, sizeof(row.name), "%s", frame.name);
+    row.t_s = t_s;
+    row.sample = o;
+    if (lag_smoother_.size() > lag_smoother_.lag()) writeOldestPendingRow();
+  } else {
+    csv_.write(frame.name, t_s, o);
+  }
 #ifndef TAGTRUTH_NO_OUTPUT_SET
   outputs_->publish(o);
 #endif
@@ -377,6 +412,7 @@ bool makePipelineParts(const Config& config, const RunSetup& setup, PipelinePart
   parts.measurement_noise = config.measurement_noise;
   parts.outputs = config.outputs;
   parts.csv_path = setup.csv_path;
+  parts.lag_frames = config.lag_frames;
 
   char line[256];
   banner = "camera: " + cam.description + "\n";

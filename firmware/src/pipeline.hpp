@@ -24,6 +24,7 @@
 #include "config.hpp"
 #include "csv_log.hpp"
 #include "detector.hpp"
+#include "smoothing/fixed_lag_smoother.hpp"
 #include "tagtruth/core/attitude_ekf.hpp"
 #include "tagtruth/core/multi_model_ekf.hpp"
 #include "tagtruth/core/attitude_sample.hpp"
@@ -61,6 +62,7 @@ struct PipelineParts {
   MeasurementNoiseConfig measurement_noise;
   std::vector<OutputConfig> outputs;
   std::string csv_path;  // empty: no CSV
+  int lag_frames = 0;    // [filter] lag_frames: the CSV's fixed-lag smoothed columns
 };
 
 struct PipelineStats {
@@ -194,6 +196,17 @@ class Pipeline {
   double corner_rss_pool_ = 0.0;  // pooled sum of squared corner residuals, px^2
   double corner_dof_pool_ = 0.0;  // and its degrees of freedom
   CsvLog csv_;
+  // Fixed-lag smoothing of the CSV rows: rows wait lag_frames frames in this ring.
+  struct PendingRow {
+    char name[256] = "";
+    bool has_name = false;
+    double t_s = 0.0;
+    core::AttitudeSample sample;
+  };
+  void writeOldestPendingRow();
+  FixedLagSmoother lag_smoother_;
+  std::vector<PendingRow> pending_rows_;
+  int pending_head_ = 0;
   std::unique_ptr<OutputSet> outputs_;
   std::vector<FrameObserver*> observers_;
   StageHooks hooks_;

@@ -1,5 +1,7 @@
 // No heap in the per-frame path (issue 2 item 6): the allocation counter's positive
-// control, then the attitude EKF over 10,000 steps with zero allocations, checked twice:
+// control, then the attitude EKF (the default filter, whose paths include the
+// least-squares (re)initialisation, the look-back and the recovery, and the paper's) over
+// 10,000 steps with zero allocations, checked twice:
 // by counting operator new / malloc calls, and by Eigen's own EIGEN_RUNTIME_NO_MALLOC
 // check.
 //
@@ -103,16 +105,29 @@ TEST(AllocCounter, EigenRuntimeNoMallocCheckIsLive) {
   EXPECT_GT(gEigenAssertFailures, before);
 }
 
-TEST(EkfAlloc, TenThousandStepsWithoutHeap) {
+namespace {
+
+struct AllocRun {
+  std::uint64_t allocations = 0, eigen_failures = 0;
+  std::uint64_t used = 0, outliers = 0, stale = 0, predicted_only = 0;
+  std::uint32_t reinitialisations = 0, recoveries = 0, revocations = 0;
+  double sink = 0.0;
+};
+
+AllocRun runTenThousandSteps(const EkfConfig& config) {
   // Everything the loop needs is made before the counted region.
   std::mt19937_64 rng(42);
   std::normal_distribution<double> noise(0.0, deg2rad(0.7));
   std::uniform_real_distribution<double> uniform(0.0, 1.0);
-  AttitudeEkf ekf;
+  AttitudeEkf ekf(config);
   const Vec3 loose = Vec3::Constant(deg2rad(2.0));
+  AttitudeMeasurement full;  // a frame with its own full covariance
+  full.R << 0.5, 0.1, 0.0,  //
+      0.1, 0.6, -0.05,      //
+      0.0, -0.05, 0.4;
+  full.R *= deg2rad(1.0) * deg2rad(1.0);
 
-  std::uint64_t used = 0, outliers = 0, stale = 0, predicted_only = 0;
-  double sink = 0.0;
+  AllocRun run;
   double t = 0.0;
   const std::uint64_t eigen_before = gEigenAssertFailures;
   AllocationScope scope;
@@ -123,42 +138,80 @@ TEST(EkfAlloc, TenThousandStepsWithoutHeap) {
     double t_step = t;
     if (k % 997 == 0) t_step = t - 0.1;  // out-of-order frame
     const double yaw = wrapAngle(deg2rad(20.0) * t);
+    // A bump every 1000 frames: the measurements jump by 6 deg in yaw for the next 300
+    // (recovery from strong frames; for the paper's filter, lost track).
+    const double bump = (k % 1000) >= 700 ? deg2rad(6.0) : 0.0;
     Euler321 y{deg2rad(3.0) * std::sin(t) + noise(rng),
-               deg2rad(2.0) * std::cos(0.7 * t) + noise(rng), wrapAngle(yaw + noise(rng))};
+               deg2rad(2.0) * std::cos(0.7 * t) + noise(rng), wrapAngle(yaw + bump + noise(rng))};
     const double u = uniform(rng);
     if (u < 0.05) y.yaw = wrapAngle(y.yaw + deg2rad(20.0));              // gross outlier
     if (u > 0.97) y.roll += kPi;                                         // flipped pose
+    if (k % 500 == 250) y.yaw = wrapAngle(y.yaw + deg2rad(3.0));         // small glitch
     const bool has_measurement = (k % 200) > 20 && uniform(rng) > 0.03;  // gaps, drops
-    const EkfStepResult r =
-        ekf.step(t_step, has_measurement ? &y : nullptr, (k % 7 == 0) ? &loose : nullptr);
-    used += r.measurement_used ? 1 : 0;
-    outliers += r.outlier ? 1 : 0;
-    stale += r.stale_timestamp ? 1 : 0;
-    predicted_only += (!has_measurement && r.initialised) ? 1 : 0;
+    EkfStepResult r;
+    if (has_measurement && k % 5 == 0) {
+      full.angles = y;
+      full.strong = (k % 10) != 0;
+      r = ekf.step(t_step, &full, (k % 1500 == 5) ? GateDecision::kForceAccept : GateDecision::kAuto);
+    } else {
+      r = ekf.step(t_step, has_measurement ? &y : nullptr, (k % 7 == 0) ? &loose : nullptr);
+    }
+    run.used += r.measurement_used ? 1 : 0;
+    run.outliers += r.outlier ? 1 : 0;
+    run.stale += r.stale_timestamp ? 1 : 0;
+    run.predicted_only += (!has_measurement && r.initialised) ? 1 : 0;
     const Euler321 ahead = ekf.predictAttitude(t + 0.02);
-    sink += ahead.yaw + ekf.eulerRates().z() + ekf.sigmaAttitude().x() + ekf.sigmaBodyRates().y() +
-            ekf.bodyRates().z() + ekf.attitude().roll;
+    const EkfStepRecord& record = ekf.lastRecord();
+    run.sink += ahead.yaw + ekf.eulerRates().z() + ekf.sigmaAttitude().x() +
+                ekf.sigmaBodyRates().y() + ekf.bodyRates().z() + ekf.attitude().roll +
+                ekf.attitudeCovariance()(0, 1) + record.P_prior(0, 0) + record.transition(2, 5);
   }
   Eigen::internal::set_is_malloc_allowed(true);
-  const std::uint64_t allocations = scope.allocations();
-  keep(sink);
-
+  run.allocations = scope.allocations();
+  run.eigen_failures = gEigenAssertFailures - eigen_before;
+  run.reinitialisations = ekf.reinitialisationCount();
+  run.recoveries = ekf.recoveryCount();
+  run.revocations = ekf.revocationCount();
+  keep(run.sink);
   std::printf(
       "EKF 10000 steps: %llu heap allocations, %llu Eigen malloc checks failed; "
       "%llu measurements used, %llu outliers, %llu stale, %llu predict-only, "
-      "%u re-initialisations\n",
-      static_cast<unsigned long long>(allocations),
-      static_cast<unsigned long long>(gEigenAssertFailures - eigen_before),
-      static_cast<unsigned long long>(used), static_cast<unsigned long long>(outliers),
-      static_cast<unsigned long long>(stale), static_cast<unsigned long long>(predicted_only),
-      ekf.reinitialisationCount());
-  EXPECT_EQ(allocations, 0u);
-  EXPECT_EQ(gEigenAssertFailures, eigen_before);
+      "%u re-initialisations, %u recoveries, %u revocations\n",
+      static_cast<unsigned long long>(run.allocations),
+      static_cast<unsigned long long>(run.eigen_failures),
+      static_cast<unsigned long long>(run.used), static_cast<unsigned long long>(run.outliers),
+      static_cast<unsigned long long>(run.stale),
+      static_cast<unsigned long long>(run.predicted_only), run.reinitialisations, run.recoveries,
+      run.revocations);
+  return run;
+}
+
+}  // namespace
+
+TEST(EkfAlloc, TenThousandStepsWithoutHeap) {
+  const AllocRun run = runTenThousandSteps(EkfConfig{});
+  EXPECT_EQ(run.allocations, 0u);
+  EXPECT_EQ(run.eigen_failures, 0u);
   // The run exercised every path it claims to.
-  EXPECT_GT(used, 7000u);
-  EXPECT_GT(outliers, 500u);
-  EXPECT_GE(stale, 10u);
-  EXPECT_GT(predicted_only, 1000u);
-  EXPECT_GE(ekf.reinitialisationCount(), 3u);
-  EXPECT_TRUE(std::isfinite(sink));
+  EXPECT_GT(run.used, 7000u);
+  EXPECT_GT(run.outliers, 500u);
+  EXPECT_GE(run.stale, 10u);
+  EXPECT_GT(run.predicted_only, 1000u);
+  EXPECT_GE(run.reinitialisations, 3u);
+  EXPECT_GE(run.recoveries, 1u);
+  EXPECT_GE(run.revocations, 1u);
+  EXPECT_TRUE(std::isfinite(run.sink));
+}
+
+TEST(EkfAlloc, PaperFilterTenThousandStepsWithoutHeap) {
+  const AllocRun run = runTenThousandSteps(EkfConfig::paper());
+  EXPECT_EQ(run.allocations, 0u);
+  EXPECT_EQ(run.eigen_failures, 0u);
+  EXPECT_GT(run.used, 6000u);
+  EXPECT_GT(run.outliers, 500u);
+  EXPECT_GE(run.stale, 10u);
+  EXPECT_GT(run.predicted_only, 1000u);
+  EXPECT_GE(run.reinitialisations, 3u);
+  EXPECT_EQ(run.recoveries, 0u);
+  EXPECT_TRUE(std::isfinite(run.sink));
 }

@@ -1,5 +1,6 @@
 // Attitude EKF cost per step (DESIGN.md target: under 1 us here), at 30 Hz frame spacing
-// on a spinning, wobbling testbed:
+// on a spinning, wobbling testbed, for the default filter (argument 0: nine states,
+// chi-square gate, look-back) and the paper's six-state filter (argument 1):
 //   BM_EkfPredictUpdate  predict + update with an accepted measurement
 //   BM_EkfPredictOnly    predict only (no tags in the frame)
 //   BM_EkfMixedStream    a realistic stream: 5% gross outliers, 3% frames without tags
@@ -51,10 +52,22 @@ const MeasurementTable& table() {
   return t;
 }
 
+EkfConfig configFor(const benchmark::State& state) {
+  return state.range(0) == 0 ? EkfConfig{} : EkfConfig::paper();
+}
+
+const char* configName(const benchmark::State& state) {
+  return state.range(0) == 0 ? "default" : "paper";
+}
+
+// A frame without tags (step(t, nullptr) is ambiguous between the two overloads).
+constexpr const AttitudeMeasurement* kNoMeasurement = nullptr;
+
 }  // namespace
 
 static void BM_EkfPredictUpdate(benchmark::State& state) {
-  AttitudeEkf ekf;
+  AttitudeEkf ekf(configFor(state));
+  state.SetLabel(configName(state));
   double t = 0.0;
   int k = 0;
   std::uint64_t used = 0;
@@ -67,25 +80,27 @@ static void BM_EkfPredictUpdate(benchmark::State& state) {
   }
   state.counters["accepted"] = static_cast<double>(used) / static_cast<double>(state.iterations());
 }
-BENCHMARK(BM_EkfPredictUpdate);
+BENCHMARK(BM_EkfPredictUpdate)->Arg(0)->Arg(1);
 
 static void BM_EkfPredictOnly(benchmark::State& state) {
   // Re-initialisation after a long gap switched off so the filter keeps predicting.
-  EkfConfig cfg;
+  EkfConfig cfg = configFor(state);
   cfg.reinit_gap_s = std::numeric_limits<double>::infinity();
   AttitudeEkf ekf(cfg);
+  state.SetLabel(configName(state));
   double t = 0.0;
   for (int k = 0; k < 60; ++k, t += kDt) ekf.step(t, &table().clean_y[k]);
   for (auto _ : state) {
-    const EkfStepResult r = ekf.step(t, nullptr);
+    const EkfStepResult r = ekf.step(t, kNoMeasurement);
     benchmark::DoNotOptimize(r);
     t += kDt;
   }
 }
-BENCHMARK(BM_EkfPredictOnly);
+BENCHMARK(BM_EkfPredictOnly)->Arg(0)->Arg(1);
 
 static void BM_EkfMixedStream(benchmark::State& state) {
-  AttitudeEkf ekf;
+  AttitudeEkf ekf(configFor(state));
+  state.SetLabel(configName(state));
   double t = 0.0;
   int k = 0;
   std::uint64_t outliers = 0;
@@ -99,11 +114,13 @@ static void BM_EkfMixedStream(benchmark::State& state) {
   state.counters["outliers"] =
       static_cast<double>(outliers) / static_cast<double>(state.iterations());
   state.counters["reinit"] = static_cast<double>(ekf.reinitialisationCount());
+  state.counters["revoked"] = static_cast<double>(ekf.revocationCount());
 }
-BENCHMARK(BM_EkfMixedStream);
+BENCHMARK(BM_EkfMixedStream)->Arg(0)->Arg(1);
 
 static void BM_EkfPredictAttitude(benchmark::State& state) {
-  AttitudeEkf ekf;
+  AttitudeEkf ekf(configFor(state));
+  state.SetLabel(configName(state));
   double t = 0.0;
   for (int k = 0; k < 60; ++k, t += kDt) ekf.step(t, &table().clean_y[k]);
   for (auto _ : state) {
@@ -111,6 +128,6 @@ static void BM_EkfPredictAttitude(benchmark::State& state) {
     benchmark::DoNotOptimize(e);
   }
 }
-BENCHMARK(BM_EkfPredictAttitude);
+BENCHMARK(BM_EkfPredictAttitude)->Arg(0)->Arg(1);
 
 BENCHMARK_MAIN();

@@ -131,7 +131,17 @@ TEST(EkfTrajectory, TruthGeneratorIsConsistent) {
   EXPECT_TRUE(crossed);
 }
 
-TEST(EkfTrajectory, FilteredErrorWellBelowRawWithOutliers) {
+namespace {
+
+struct ReplayLimits {
+  double rms_deg;       // filtered angle RMS, per axis
+  double max_deg;       // filtered angle max, per axis
+  double rate_rms_dps;  // body rate RMS, per axis
+  double max_good_rejected_fraction;
+};
+
+void replayTrajectory(const char* name, const EkfConfig& config, const ReplayLimits& limits) {
+  SCOPED_TRACE(name);
   std::mt19937_64 rng(20261212);
   std::normal_distribution<double> unit(0.0, 1.0);
   std::uniform_real_distribution<double> uniform(0.0, 1.0);
@@ -145,7 +155,7 @@ TEST(EkfTrajectory, FilteredErrorWellBelowRawWithOutliers) {
   constexpr double kDropoutEnd = 17.3;
   constexpr double kConvergence = 1.0;  // s after the first measurement, not scored
 
-  AttitudeEkf ekf;  // default configuration: the paper's Q, our R and gate
+  AttitudeEkf ekf(config);
   ErrorStats raw_all, raw_good, filtered, rates;
   int outliers_injected = 0, outliers_flagged = 0, good_rejected = 0, good_total = 0;
   int measurements = 0;
@@ -214,9 +224,9 @@ TEST(EkfTrajectory, FilteredErrorWellBelowRawWithOutliers) {
   }
 
   std::printf(
-      "EKF replay: %d frames, %d measurements, %d outliers injected (%d flagged), "
+      "EKF replay (%s): %d frames, %d measurements, %d outliers injected (%d flagged), "
       "%d of %d good measurements gated out, %u re-initialisations\n",
-      frames, measurements, outliers_injected, outliers_flagged, good_rejected, good_total,
+      name, frames, measurements, outliers_injected, outliers_flagged, good_rejected, good_total,
       ekf.reinitialisationCount());
   std::printf("scored after %.1f s of convergence; angles roll pitch yaw\n", kConvergence);
   printStats("raw, all measurements", raw_all, kDegPerRad, "deg");
@@ -225,13 +235,30 @@ TEST(EkfTrajectory, FilteredErrorWellBelowRawWithOutliers) {
   printStats("body rates p q r, filtered", rates, kDegPerRad, "deg/s");
 
   for (int i = 0; i < 3; ++i) {
-    EXPECT_LT(rad2deg(filtered.rms()(i)), 0.5) << "axis " << i;
-    EXPECT_LT(rad2deg(filtered.max_abs(i)), 2.0) << "axis " << i;
+    EXPECT_LT(rad2deg(filtered.rms()(i)), limits.rms_deg) << "axis " << i;
+    EXPECT_LT(rad2deg(filtered.max_abs(i)), limits.max_deg) << "axis " << i;
     // The filter must actually filter: well below the raw noise without outliers.
     EXPECT_LT(filtered.rms()(i), 0.8 * raw_good.rms()(i)) << "axis " << i;
   }
   EXPECT_EQ(outliers_flagged, outliers_injected);
   EXPECT_GT(outliers_injected, 40);
   EXPECT_EQ(ekf.reinitialisationCount(), 0u);
-  for (int i = 0; i < 3; ++i) EXPECT_LT(rad2deg(rates.rms()(i)), 3.0) << "rate axis " << i;
+  EXPECT_EQ(ekf.recoveryCount(), 0u);
+  EXPECT_LE(good_rejected, limits.max_good_rejected_fraction * good_total);
+  for (int i = 0; i < 3; ++i)
+    EXPECT_LT(rad2deg(rates.rms()(i)), limits.rate_rms_dps) << "rate axis " << i;
+}
+
+}  // namespace
+
+TEST(EkfTrajectory, FilteredErrorWellBelowRawWithOutliers) {
+  // The default filter: chi-square gate at 0.999 on a filter that models the slews'
+  // accelerations, so few good measurements are gated out.
+  replayTrajectory("default", EkfConfig{}, {0.5, 2.0, 3.0, 0.02});
+}
+
+TEST(EkfTrajectory, PaperFilterFilteredErrorWellBelowRawWithOutliers) {
+  // The paper's six-state filter with its 2-sigma per-axis gate (which rejects some 13 % of
+  // good frames of a consistent filter).
+  replayTrajectory("paper", EkfConfig::paper(), {0.5, 2.0, 3.0, 0.25});
 }
