@@ -88,7 +88,10 @@ EkfConfig EkfConfig::paper() {
   c.gate_sigma = 2.0;
   c.max_consecutive_innovation_rejections = 10;
   c.recovery_frames = 0;
+  c.fading_rejection_count = false;
+  c.look_back = false;
   c.init_frames = 2;
+  c.init_window_s = c.reinit_gap_s;  // eq. 8-10 pair any two frames within the gap
   c.init_sigma_rate_radps = Vec3::Constant(deg2rad(2.0));
   c.init_sigma_accel_radps2 = Vec3::Zero();
   return c;
@@ -133,6 +136,7 @@ void AttitudeEkf::dropState() {
   init_.clear();
   rejected_.clear();
   consecutive_innovation_rejections_ = 0;
+  fading_rejections_ = 0.0;
   x_.setZero();
   P_ = unknownCovariance();
 }
@@ -361,6 +365,7 @@ EkfStepResult AttitudeEkf::step(double t_s, const AttitudeMeasurement* measureme
   };
 
   if (measurement == nullptr) return finish();
+  if (initialised_) fading_rejections_ *= 0.95;
 
   const Vec3 y = measurement->angles.asVector();
   const Pending pending{t_s, y, measurement->R};
@@ -395,7 +400,8 @@ EkfStepResult AttitudeEkf::step(double t_s, const AttitudeMeasurement* measureme
   result.outlier = result.reason != OutlierReason::kNone;
 
   if (result.outlier && result.reason == OutlierReason::kInnovation &&
-      decision == GateDecision::kAuto && look_back_.valid) {
+      decision == GateDecision::kAuto && look_back_.valid && config_.look_back &&
+      config_.gate == GateKind::kChiSquare) {
     // Look-back: would this measurement pass against the state without the previous
     // update? Then the previous measurement was the outlier.
     const StateVector x_now = x_;
@@ -435,6 +441,7 @@ EkfStepResult AttitudeEkf::step(double t_s, const AttitudeMeasurement* measureme
     if (result.reason != OutlierReason::kInnovation || decision == GateDecision::kForceReject)
       return finish();
     ++consecutive_innovation_rejections_;
+    fading_rejections_ += 1.0;
     if (config_.gate == GateKind::kChiSquare && config_.recovery_frames > 0 && measurement->strong) {
       rejected_.push(pending);
       if (rejected_.count >= static_cast<int>(config_.recovery_frames) && initialiseFrom(rejected_)) {
@@ -452,7 +459,10 @@ EkfStepResult AttitudeEkf::step(double t_s, const AttitudeMeasurement* measureme
         return finish();
       }
     }
-    if (consecutive_innovation_rejections_ >= config_.max_consecutive_innovation_rejections) {
+    const bool fading_lost = config_.fading_rejection_count && config_.gate == GateKind::kChiSquare &&
+                             fading_rejections_ >= 0.5 * config_.max_consecutive_innovation_rejections;
+    if (consecutive_innovation_rejections_ >= config_.max_consecutive_innovation_rejections ||
+        fading_lost) {
       // Lost track: the measurements keep disagreeing with a filter that is sure of
       // itself. Trust the measurements and start again from this one.
       dropState();

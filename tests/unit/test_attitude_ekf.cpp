@@ -832,7 +832,7 @@ TEST(AttitudeEkf, WeakMeasurementsNeverTriggerRecovery) {
 // resets the rejection counter (and last_accepted_t_), so neither the 30-rejection rule nor
 // the 2 s gap rule ever re-initialises it. Measured: 10 s after a 120 deg jump it has
 // accepted 44 of 300 frames and is still 170 deg off.
-TEST(AttitudeEkf, DISABLED_WeakLargeJumpIsNotLostForever) {
+TEST(AttitudeEkf, WeakLargeJumpIsNotLostForever) {
   const EkfConfig cfg;
   const BumpRun run = runBump(cfg, false, 300, 120.0);
   EXPECT_EQ(run.recoveries, 0u);

@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "tagtruth/core/attitude_ekf.hpp"
+#include "tagtruth/core/multi_model_ekf.hpp"
 #include "tagtruth/core/rigid_body_model.hpp"
 #include "tagtruth/core/rotation.hpp"
 
@@ -155,7 +156,8 @@ void replayTrajectory(const char* name, const EkfConfig& config, const ReplayLim
   constexpr double kDropoutEnd = 17.3;
   constexpr double kConvergence = 1.0;  // s after the first measurement, not scored
 
-  AttitudeEkf ekf(config);
+  // What the loop runs: the two-model estimator (one model for the paper's configuration).
+  MultiModelEkf ekf(config);
   ErrorStats raw_all, raw_good, filtered, rates;
   int outliers_injected = 0, outliers_flagged = 0, good_rejected = 0, good_total = 0;
   int measurements = 0;
@@ -200,7 +202,10 @@ void replayTrajectory(const char* name, const EkfConfig& config, const ReplayLim
       y = Euler321::fromVector(v);
     }
 
-    const EkfStepResult res = ekf.step(t, has_measurement ? &y : nullptr);
+    AttitudeMeasurement m;
+    m.angles = y;
+    m.R = config.meas_sigma_rad.cwiseProduct(config.meas_sigma_rad).asDiagonal();
+    const EkfStepResult res = ekf.step(t, has_measurement ? &m : nullptr);
     if (has_measurement) {
       ++measurements;
       if (first_measurement_t < 0.0) first_measurement_t = t;
@@ -243,7 +248,7 @@ void replayTrajectory(const char* name, const EkfConfig& config, const ReplayLim
   EXPECT_EQ(outliers_flagged, outliers_injected);
   EXPECT_GT(outliers_injected, 40);
   EXPECT_EQ(ekf.reinitialisationCount(), 0u);
-  EXPECT_EQ(ekf.recoveryCount(), 0u);
+  EXPECT_EQ(ekf.model(MultiModelEkf::kManoeuvre).recoveryCount(), 0u);
   EXPECT_LE(good_rejected, limits.max_good_rejected_fraction * good_total);
   for (int i = 0; i < 3; ++i)
     EXPECT_LT(rad2deg(rates.rms()(i)), limits.rate_rms_dps) << "rate axis " << i;

@@ -92,6 +92,14 @@ struct EkfConfig {
   // whatever the measurements' strength: it drops its state and re-initialises.
   // Tower-limit and range rejections do not count (bad measurements, not a bad filter).
   std::uint32_t max_consecutive_innovation_rejections = 30;
+  // Chi-square gate only: the same limit on a fading count of rejections (each step the
+  // count fades by 0.95 and a rejection adds one; about 20 frames of memory), so a filter
+  // that accepts one measurement in five by chance while it is lost still re-initialises.
+  // The fading count reaches half the limit.
+  bool fading_rejection_count = true;
+  // Chi-square gate only: the look-back test of a rejected measurement against the state
+  // before the previous update (see step()).
+  bool look_back = true;
   // Chi-square gate only: this many strong measurements in a row (AttitudeMeasurement::
   // strong) that the gate rejected but that agree with each other (their joint fit passes
   // its own chi-square test) show the prediction is what is wrong: the filter restarts
@@ -278,6 +286,7 @@ class AttitudeEkf {
 
   double last_accepted_t_ = 0.0;
   std::uint32_t consecutive_innovation_rejections_ = 0;
+  double fading_rejections_ = 0.0;
   std::uint32_t stale_timestamps_ = 0;
   std::uint32_t reinitialisations_ = 0;
   std::uint32_t recoveries_ = 0;
