@@ -47,6 +47,8 @@ TEST(LoopAlloc, PerFramePathAllocatesOnlyInsideTheAprilTagLibrary) {
   native.format = "native";
   native.destination = "127.0.0.1:47899";
   config.outputs.push_back(native);
+  // The live fixed-lag smoother on: its rings are allocated at start-up too.
+  config.lag_frames = 5;
   RunSetup setup;
   setup.realtime = false;
   setup.csv_path = csv;
@@ -80,8 +82,9 @@ TEST(LoopAlloc, PerFramePathAllocatesOnlyInsideTheAprilTagLibrary) {
   EXPECT_EQ(ours, 0u);
   EXPECT_GT(counter.library, 0u) << "the library is known to allocate; the hooks must see it";
   EXPECT_GE(p->stats().measured, 45u);
-  EXPECT_EQ(p->csv().rows(), 50u);
+  EXPECT_EQ(p->csv().rows(), 45u) << "rows wait lag_frames frames";
   p->stop();
+  EXPECT_EQ(p->csv().rows(), 50u) << "stop() writes the rows still waiting";
   std::filesystem::remove(csv);
 }
 
