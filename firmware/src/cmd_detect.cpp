@@ -102,7 +102,7 @@ int cmdDetect(int argc, char** argv) {
   std::string defaults;
   if (!have_config)
     defaults =
-        "no --config: tag36h11 with the library's default settings, fx = fy = 920 px "
+        "no --config: tag36h11 at full resolution (decimate 1), fx = fy = 920 px "
         "at the image centre, 0.100 m tags (poses indicative only)";
   else if (!known_intrinsics)
     defaults = "[camera] has no fx, fy, cx, cy: fx = fy = 920 px at the image centre";
@@ -112,7 +112,7 @@ int cmdDetect(int argc, char** argv) {
     std::printf("{\"family\": ");
     jsonString(stdout, config.detector.family);
     std::printf(", \"decimate\": %g, \"refine_edges\": %s, \"corner_convention\": \"opencv\"",
-                config.detector.decimate, config.detector.refine_edges ? "true" : "false");
+                detector->decimate(), config.detector.refine_edges ? "true" : "false");
     if (!defaults.empty()) {
       std::printf(", \"defaults\": ");
       jsonString(stdout, defaults);

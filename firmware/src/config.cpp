@@ -424,7 +424,8 @@ void Parser::parseDetector(const toml::table& t) {
   out_.detector_given = true;
   checkKeys(
       t, s,
-      {"family", "decimate", "threads", "sigma", "refine_edges", "sharpening", "max_hamming"});
+      {"family", "decimate", "threads", "sigma", "refine_edges", "sharpening", "max_hamming",
+       "min_decision_margin", "tracking", "full_search_period"});
   if (const toml::node* n = t.get("family")) {
     std::string fam;
     if (!string(t, s, "family", fam)) return;
@@ -440,8 +441,22 @@ void Parser::parseDetector(const toml::table& t) {
     }
     d.family = fam;
   }
-  number(t, s, "decimate", d.decimate, 1.0);
+  if (const toml::node* n = t.get("decimate")) {
+    const char* expected = "a number >= 1 or \"auto\"";
+    if (const auto* str = n->as_string()) {
+      if (str->get() != "auto") {
+        failValue(*n, s + " decimate", expected);
+        return;
+      }
+      d.decimate = kDecimateAuto;
+    } else {
+      number(t, s, "decimate", d.decimate, 1.0, true, INFINITY, expected);
+    }
+  }
   integer(t, s, "threads", d.threads, 1, 64);
+  number(t, s, "min_decision_margin", d.min_decision_margin, 0.0);
+  boolean(t, s, "tracking", d.tracking);
+  integer(t, s, "full_search_period", d.full_search_period, 1, 10000);
   number(t, s, "sigma", d.sigma, -INFINITY, true, INFINITY, "a number (blur in px; < 0 sharpens)");
   boolean(t, s, "refine_edges", d.refine_edges);
   number(t, s, "sharpening", d.sharpening, 0.0);

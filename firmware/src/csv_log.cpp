@@ -1,5 +1,7 @@
 #include "csv_log.hpp"
 
+#include <algorithm>
+
 #include <cerrno>
 #include <cstring>
 
@@ -57,7 +59,7 @@ namespace {
   "sigma_pitch_deg,sigma_yaw_deg,meas_roll_deg,meas_pitch_deg,meas_yaw_deg,tags,"              \
   "outlier,roll_rate_dps,pitch_rate_dps,yaw_rate_dps,sigma_p_dps,sigma_q_dps,"                 \
   "sigma_r_dps,reproj_rms_px,flags,nis,meas_sigma_roll_deg,meas_sigma_pitch_deg,"              \
-  "meas_sigma_yaw_deg"
+  "meas_sigma_yaw_deg,tags_tracked,full_search,tracking"
 constexpr const char* kHeader = TAGTRUTH_CSV_COLUMNS "\n";
 constexpr const char* kSmoothedHeader =
     TAGTRUTH_CSV_COLUMNS
@@ -116,7 +118,7 @@ void CsvLog::put(const char* data, std::size_t n) {
 }
 
 void CsvLog::write(const char* frame, double t_s, const core::AttitudeSample& s,
-                   const SmoothedColumns* smoothed) {
+                   const SmoothedColumns* smoothed, const CsvDetectionColumns* detection) {
   if (file_ == nullptr) return;
   constexpr std::size_t cap = sizeof(line_);
   char* l = line_;
@@ -147,6 +149,14 @@ void CsvLog::write(const char* frame, double t_s, const core::AttitudeSample& s,
   p = appendUint(l, p, cap, s.flags);
   p = s.nis_valid ? append(l, p, cap, ",%.4g", s.nis) : appendText(l, p, cap, ",");
   deg3(s.meas_sigma, s.has_measurement, ",%.5f");
+  if (detection != nullptr) {
+    p = appendText(l, p, cap, ",");
+    p = appendUint(l, p, cap, static_cast<std::uint64_t>(std::max(0, detection->tags_tracked)));
+    p = appendText(l, p, cap, detection->full_search ? ",1," : ",0,");
+    p = appendText(l, p, cap, detection->tracking);
+  } else {
+    p = appendText(l, p, cap, ",,,");
+  }
   if (smoothed_) {
     const bool ok = smoothed != nullptr && smoothed->valid;
     const SmoothedColumns none;

@@ -5,7 +5,10 @@
 //   frame,t_s,roll_deg,pitch_deg,yaw_deg,p_dps,q_dps,r_dps,sigma_roll_deg,
 //   sigma_pitch_deg,sigma_yaw_deg,meas_roll_deg,meas_pitch_deg,meas_yaw_deg,tags,outlier
 // then roll_rate_dps,pitch_rate_dps,yaw_rate_dps,sigma_p_dps,sigma_q_dps,sigma_r_dps,
-// reproj_rms_px,flags,nis,meas_sigma_roll_deg,meas_sigma_pitch_deg,meas_sigma_yaw_deg.
+// reproj_rms_px,flags,nis,meas_sigma_roll_deg,meas_sigma_pitch_deg,meas_sigma_yaw_deg,
+// then the detector's: tags_tracked (tags found where the filter predicted them),
+// full_search (1: a full-frame search ran), tracking (searching, tracked, lost), empty in
+// rows written without them (replay --smooth's smoothed log).
 // Filtered columns are empty until the filter is initialised; meas_*, reproj_rms_px and
 // meas_sigma_* are empty when the frame gave no measurement; nis (the measurement's
 // normalised innovation squared against the prediction) when there was no prediction.
@@ -22,6 +25,13 @@
 #include "tagtruth/core/attitude_sample.hpp"
 
 namespace tagtruth::firmware {
+
+// The tracking detector's columns of one row (tracking/tag_tracker.hpp).
+struct CsvDetectionColumns {
+  int tags_tracked = 0;
+  bool full_search = false;
+  const char* tracking = "";  // trackingStateName()
+};
 
 // The smoothed columns of `replay --smooth` (and of the live fixed-lag smoother):
 // smoothed_roll_deg .. smoothed_sigma_r_dps, smoothed_outlier, after the columns above.
@@ -51,8 +61,10 @@ class CsvLog {
   // capture time in seconds.
   // smoothed: this row's smoothed columns (a log opened with smoothed = true; null leaves
   // them empty).
+  // detection: the tracking columns; nullptr leaves them empty.
   void write(const char* frame, double t_s, const core::AttitudeSample& sample,
-             const SmoothedColumns* smoothed = nullptr);
+             const SmoothedColumns* smoothed = nullptr,
+             const CsvDetectionColumns* detection = nullptr);
   void flush();
   void close();
 

@@ -1,6 +1,7 @@
 #include "detector.hpp"
 
 #include <apriltag/apriltag.h>
+#include <apriltag/common/zarray.h>
 #include <apriltag/tag16h5.h>
 #include <apriltag/tag25h9.h>
 #include <apriltag/tag36h10.h>
@@ -11,6 +12,7 @@
 #include <apriltag/tagStandard41h12.h>
 #include <apriltag/tagStandard52h13.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 
@@ -49,7 +51,8 @@ const std::vector<std::string>& supportedTagFamilies() {
   return names;
 }
 
-std::unique_ptr<TagDetector> TagDetector::create(const DetectorConfig& config, std::string& error) {
+std::unique_ptr<TagDetector> TagDetector::create(const DetectorConfig& config, std::string& error,
+                                                 const TagDetector* share_family) {
   const FamilyEntry* entry = nullptr;
   for (const FamilyEntry& f : kFamilies)
     if (config.family == f.name) entry = &f;
@@ -59,45 +62,82 @@ std::unique_ptr<TagDetector> TagDetector::create(const DetectorConfig& config, s
     error += ")";
     return nullptr;
   }
-  if (!(config.decimate >= 1.0) || !(config.threads >= 1) || !std::isfinite(config.sigma) ||
-      !(config.sharpening >= 0.0) || config.max_hamming < 0 || config.max_hamming > 2) {
+  if (!(config.decimate >= 1.0 || config.decimate == kDecimateAuto) || !(config.threads >= 1) || !std::isfinite(config.sigma) ||
+      !(config.sharpening >= 0.0) || config.max_hamming < 0 || config.max_hamming > 2 ||
+      !(config.min_decision_margin >= 0.0)) {
     error = "invalid detector settings";
     return nullptr;
   }
   std::unique_ptr<TagDetector> d(new TagDetector());
   d->config_ = config;
-  d->family_ = entry->create();
-  d->destroy_family_ = entry->destroy;
+  if (share_family != nullptr && share_family->config_.family == config.family &&
+      share_family->config_.max_hamming == config.max_hamming) {
+    d->family_ = share_family->family_;
+  } else {
+    d->family_ = entry->create();
+    d->destroy_family_ = entry->destroy;
+  }
   d->td_ = apriltag_detector_create();
   if (d->family_ == nullptr || d->td_ == nullptr) {
     error = "cannot create the AprilTag detector";
     return nullptr;
   }
   // Decoding tables grow quickly with the bits corrected: build them for max_hamming only.
+  // A shared family already has its table (the library builds it only when absent).
   apriltag_detector_add_family_bits(d->td_, d->family_, config.max_hamming);
-  d->td_->quad_decimate = static_cast<float>(config.decimate);
+  d->setDecimate(config.decimate == kDecimateAuto ? 1.0 : config.decimate);
   d->td_->nthreads = config.threads;
   d->td_->quad_sigma = static_cast<float>(config.sigma);
   d->td_->refine_edges = config.refine_edges;
   d->td_->decode_sharpening = config.sharpening;
   d->td_->debug = false;
-  d->copy_input_ = config.sigma != 0.0 && config.decimate <= 1.0;
   return d;
 }
 
+void TagDetector::setDecimate(double decimate) {
+  decimate_ = std::max(1.0, decimate);
+  td_->quad_decimate = static_cast<float>(decimate_);
+  copy_input_ = config_.sigma != 0.0 && decimate_ <= 1.0;
+}
+
 TagDetector::~TagDetector() {
-  if (td_ != nullptr) apriltag_detector_destroy(td_);
+  if (td_ != nullptr) {
+    // Destroying a detector frees its families' decoding tables: a detector that borrows
+    // its family lets go of it first, so the owner's table stays.
+    if (destroy_family_ == nullptr) zarray_clear(td_->tag_families);
+    apriltag_detector_destroy(td_);
+  }
   if (family_ != nullptr && destroy_family_ != nullptr) destroy_family_(family_);
 }
 
 void TagDetector::reserveFrame(int width, int height) {
-  if (copy_input_) copy_.resize(static_cast<std::size_t>(width) * static_cast<std::size_t>(height));
+  if (config_.sigma != 0.0)
+    copy_.resize(static_cast<std::size_t>(width) * static_cast<std::size_t>(height));
 }
 
 int TagDetector::detect(const std::uint8_t* pixels, int width, int height, int stride,
                         core::DetectionSet& out) {
   out.clear();
   if (pixels == nullptr || width <= 0 || height <= 0 || stride < width) return 0;
+  return run(pixels, width, height, stride, 0, 0, out);
+}
+
+int TagDetector::detectRegion(const std::uint8_t* pixels, int width, int height, int stride,
+                              const PixelRect& rect, core::DetectionSet& out) {
+  if (pixels == nullptr || width <= 0 || height <= 0 || stride < width) return 0;
+  const int x0 = std::clamp(rect.x0, 0, width);
+  const int y0 = std::clamp(rect.y0, 0, height);
+  const int x1 = std::clamp(rect.x0 + rect.width, 0, width);
+  const int y1 = std::clamp(rect.y0 + rect.height, 0, height);
+  if (x1 - x0 < 8 || y1 - y0 < 8) return 0;
+  const std::uint8_t* origin =
+      pixels + static_cast<std::size_t>(y0) * static_cast<std::size_t>(stride) +
+      static_cast<std::size_t>(x0);
+  return run(origin, x1 - x0, y1 - y0, stride, x0, y0, out);
+}
+
+int TagDetector::run(const std::uint8_t* pixels, int width, int height, int stride, int x0,
+                     int y0, core::DetectionSet& out) {
   std::uint8_t* buf = const_cast<std::uint8_t*>(pixels);  // read-only unless copy_input_
   int buf_stride = stride;
   if (copy_input_) {
@@ -111,6 +151,7 @@ int TagDetector::detect(const std::uint8_t* pixels, int width, int height, int s
     buf_stride = width;
   }
   image_u8_t im{width, height, buf_stride, buf};
+  if (hooks_.before != nullptr) hooks_.before(hooks_.context);
   zarray_t* detections = apriltag_detector_detect(td_, &im);
   const int n = zarray_size(detections);
   int reported = 0;
@@ -119,16 +160,22 @@ int TagDetector::detect(const std::uint8_t* pixels, int width, int height, int s
     zarray_get(detections, i, &det);
     if (det->hamming > config_.max_hamming) continue;
     ++reported;
+    if (det->decision_margin < config_.min_decision_margin) {
+      ++low_margin_;
+      continue;
+    }
     core::TagDetection t;
     t.id = det->id;
+    // The crop's pixel (0, 0) is the frame's (x0, y0): shift back, then AprilTag's +0.5.
     for (int c = 0; c < 4; ++c)
       t.corners_px[static_cast<std::size_t>(c)] =
-          core::fromAprilTagPixel(det->p[c][0], det->p[c][1]);
+          core::fromAprilTagPixel(det->p[c][0] + x0, det->p[c][1] + y0);
     t.decision_margin = det->decision_margin;
     t.hamming = det->hamming;
     if (!out.push(t)) ++overflow_;
   }
   apriltag_detections_destroy(detections);
+  if (hooks_.after != nullptr) hooks_.after(hooks_.context);
   return reported;
 }
 

@@ -9,6 +9,10 @@
 // Corners come out in OpenCV pixel convention (AprilTag's p[i] - 0.5 px, DESIGN.md), in
 // AprilTag's order. The library allocates per call (its zarray of detections, the
 // quads, the decimated image); the zarray and detections are destroyed every frame.
+//
+// detectRegion() runs the library on a sub-rectangle of the frame: an image_u8_t whose
+// buffer starts at the rectangle's first pixel with the frame's stride (no copy), corners
+// shifted back into full-frame coordinates. The tracking detector (tracking/) uses it.
 #pragma once
 
 #include <cstdint>
@@ -24,14 +28,43 @@ struct apriltag_family;
 
 namespace tagtruth::firmware {
 
+// decimate = kDecimateAuto: the tracking detector chooses the full-frame search's
+// decimation from the tags' expected size (tracking/decimation.hpp); a lone TagDetector
+// (tagtruth detect, calibrate) then works at full resolution.
+inline constexpr double kDecimateAuto = 0.0;
+
 struct DetectorConfig {
   std::string family = "tag36h11";
-  double decimate = 2.0;     // quad_decimate: quad search on a 1/decimate image
+  double decimate = kDecimateAuto;  // quad_decimate: quad search on a 1/decimate image
   int threads = 1;           // nthreads
   double sigma = 0.0;        // quad_sigma: Gaussian blur (px) before the quad search
   bool refine_edges = true;  // snap edges to gradients (matters when decimate > 1)
   double sharpening = 0.25;  // decode_sharpening
   int max_hamming = 2;       // bits corrected when decoding (0..2); more = more false ids
+  // Detections with a lower decision margin (the library's measure of how clearly the
+  // bits read) are dropped and counted; 0 keeps all.
+  double min_decision_margin = 0.0;
+  // Tracking (tracking/tag_tracker.hpp): search each tag of the layout where the filter
+  // predicts it, at full resolution, and the whole frame only every full_search_period
+  // frames (and at once when a tracked tag goes missing or there is no prediction).
+  bool tracking = true;
+  int full_search_period = 15;
+};
+
+// Called right before and after every call into the AprilTag library, on the thread that
+// makes it (the allocation test tells the library's allocations from ours with it).
+struct LibraryHooks {
+  void (*before)(void* context) = nullptr;
+  void (*after)(void* context) = nullptr;
+  void* context = nullptr;
+};
+
+// A sub-rectangle of an image, pixels [x0, x0 + width) x [y0, y0 + height).
+struct PixelRect {
+  int x0 = 0;
+  int y0 = 0;
+  int width = 0;
+  int height = 0;
 };
 
 // Families the library ships (Debian's libapriltag 3.3), by their library names.
@@ -39,9 +72,13 @@ struct DetectorConfig {
 
 class TagDetector {
  public:
-  // Returns nullptr with a message for an unknown family or bad settings.
-  [[nodiscard]] static std::unique_ptr<TagDetector> create(const DetectorConfig& config,
-                                                           std::string& error);
+  // Returns nullptr with a message for an unknown family or bad settings. With
+  // share_family, the new detector uses that detector's family and its decoding table
+  // (tens of MB for tag36h11 at max_hamming 2) instead of building its own; the library
+  // only reads it while detecting, so detectors on different threads may share it.
+  // share_family must outlive the new detector.
+  [[nodiscard]] static std::unique_ptr<TagDetector> create(
+      const DetectorConfig& config, std::string& error, const TagDetector* share_family = nullptr);
   ~TagDetector();
   TagDetector(const TagDetector&) = delete;
   TagDetector& operator=(const TagDetector&) = delete;
@@ -55,6 +92,19 @@ class TagDetector {
     return detect(frame.pixels, frame.width, frame.height, frame.stride, out);
   }
 
+  // Detects tags inside rect of the image (clipped to it) and appends them to out (not
+  // cleared), corners in full-frame OpenCV coordinates. Returns how many the library
+  // reported with hamming <= max_hamming (before the decision-margin check).
+  int detectRegion(const std::uint8_t* pixels, int width, int height, int stride,
+                   const PixelRect& rect, core::DetectionSet& out);
+
+  // The library's quad_decimate for the following calls (>= 1).
+  void setDecimate(double decimate);
+  [[nodiscard]] double decimate() const { return decimate_; }
+  void setHooks(const LibraryHooks& hooks) { hooks_ = hooks; }
+  // Detections dropped for a decision margin under min_decision_margin, since creation.
+  [[nodiscard]] std::uint64_t lowMarginCount() const { return low_margin_; }
+
   // Sizes the input copy buffer (needed only when copyInput()) at start-up, so that
   // detect() does not allocate it on the first frame.
   void reserveFrame(int width, int height);
@@ -66,11 +116,16 @@ class TagDetector {
 
  private:
   TagDetector() = default;
+  int run(const std::uint8_t* pixels, int width, int height, int stride, int x0, int y0,
+          core::DetectionSet& out);
 
   DetectorConfig config_;
   apriltag_detector* td_ = nullptr;
   apriltag_family* family_ = nullptr;
-  void (*destroy_family_)(apriltag_family*) = nullptr;
+  void (*destroy_family_)(apriltag_family*) = nullptr;  // null when the family is shared
+  double decimate_ = 1.0;
+  LibraryHooks hooks_;
+  std::uint64_t low_margin_ = 0;
   bool copy_input_ = false;         // sigma != 0 at decimate <= 1: the library blurs in place
   std::vector<std::uint8_t> copy_;  // sized by reserveFrame()
   std::uint64_t overflow_ = 0;

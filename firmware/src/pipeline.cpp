@@ -44,6 +44,15 @@ const char* latencyStageName(LatencyStage stage) {
 
 Pipeline::Pipeline(const core::EkfConfig& filter) : ekf_(filter) {}
 
+void Pipeline::setHooks(const StageHooks& hooks) {
+  hooks_ = hooks;
+  LibraryHooks library;
+  library.before = hooks.before_detect;
+  library.after = hooks.after_detect;
+  library.context = hooks.context;
+  tracker_->setHooks(library);
+}
+
 Pipeline::~Pipeline() {
   stop();
 }
@@ -69,9 +78,8 @@ std::unique_ptr<Pipeline> Pipeline::create(PipelineParts parts, const hal::Clock
   p->R_IC_ = parts.R_IC;
   p->calibrated_ = parts.calibrated;
   p->measurement_noise_ = parts.measurement_noise;
-  p->detector_ = TagDetector::create(parts.detector, error);
-  if (!p->detector_) return nullptr;
-  p->detector_->reserveFrame(parts.intrinsics.width, parts.intrinsics.height);
+  p->tracker_ = TagTracker::create(parts.detector, parts.intrinsics, parts.layout, error);
+  if (!p->tracker_) return nullptr;
   if (parts.lag_frames > 0) {
     p->lag_smoother_.configure(parts.lag_frames);
     p->pending_rows_.assign(static_cast<std::size_t>(p->lag_smoother_.lag() + 1), PendingRow{});
@@ -124,7 +132,7 @@ void Pipeline::writeOldestPendingRow() {
     c.sigma_body_rates = st.P.diagonal().segment<3>(core::ekf::kRateIndex).cwiseMax(0.0).cwiseSqrt();
   }
   c.outlier = (row.sample.flags & core::kFlagOutlierRejected) != 0;
-  csv_.write(row.has_name ? row.name : nullptr, row.t_s, row.sample, &c);
+  csv_.write(row.has_name ? row.name : nullptr, row.t_s, row.sample, &c, &row.detection);
   lag_smoother_.pop();
   pending_head_ = (pending_head_ + 1) % static_cast<int>(pending_rows_.size());
 }
@@ -197,25 +205,39 @@ void Pipeline::processFrame(const hal::Frame& frame, std::int64_t acquired_ns) {
   ++stats_.frames;
   const double t_s = static_cast<double>(frame.capture_time_ns) * 1e-9;
 
-  if (hooks_.before_detect) hooks_.before_detect(hooks_.context);
-  const std::int64_t detect_start_ns = clock_->monotonicNs();
-  detector_->detect(frame, detections_);
-  const std::int64_t pose_start_ns = clock_->monotonicNs();
-  if (hooks_.after_detect) hooks_.after_detect(hooks_.context);
-  latency_[LatencyStage::kDetect].record(pose_start_ns - detect_start_ns);
-
-  // The filter's prediction at the capture time picks between mirror-ambiguous poses:
-  // R_CB = R_IC^T R_IB.
+  // The filter's prediction at the capture time, R_CB = R_IC^T R_IB: where the tracking
+  // detector looks for each tag, and what picks between mirror-ambiguous poses.
   core::Mat3 predicted_R_CB;
   const core::Mat3* prediction = nullptr;
+  TrackingPrediction tracking;
+  tracking.reinitialisations = ekf_.reinitialisationCount();
   if (ekf_.initialised()) {
     const core::Mat3 R_IB_pred = core::rotationFromEuler321(ekf_.predictAttitude(t_s));
     predicted_R_CB.noalias() = R_IC_.transpose() * R_IB_pred;
     prediction = &predicted_R_CB;
+    tracking.valid = true;
+    tracking.R_CB = predicted_R_CB;
+    // The angle block of the covariance (indices 0..2 of the state): its trace bounds the
+    // largest angle variance.
+    const core::Mat3 P_angles = ekf_.covariance().topLeftCorner<3, 3>();
+    tracking.sigma_rad = std::sqrt(std::max(0.0, P_angles.trace()));
   }
+  const std::int64_t detect_start_ns = clock_->monotonicNs();
+  tracker_->detect(frame, tracking, detections_);
+  const std::int64_t pose_start_ns = clock_->monotonicNs();
+  latency_[LatencyStage::kDetect].record(pose_start_ns - detect_start_ns);
+
   const bool have_pose =
       detections_.count > 0 && solver_.solve(K_, layout_, detections_, prediction, pose_);
   if (!have_pose) pose_.ok = false;
+  tracker_->notePose(pose_);
+  if (tracker_->adviceVersion() != advice_reported_) {
+    // The tags' size decides the full-frame search's decimation and whether they can be
+    // detected at all: say so when that changes (the first pose, a new distance).
+    advice_reported_ = tracker_->adviceVersion();
+    describeTagSize(tracker_->sizeAdvice(), advice_text_, sizeof(advice_text_));
+    std::fprintf(stderr, "detector: %s\n", advice_text_);
+  }
   core::Euler321 measured;
   if (have_pose) {
     measured = core::inertialAttitude(R_IC_, pose_.R_CB);
@@ -286,6 +308,11 @@ void Pipeline::processFrame(const hal::Frame& frame, std::int64_t acquired_ns) {
   } else {
     frame_name_[0] = '\0';
   }
+  const TrackingFrame& tf = tracker_->lastFrame();
+  CsvDetectionColumns detection;
+  detection.tags_tracked = tf.tracked;
+  detection.full_search = tf.full_search;
+  detection.tracking = trackingStateName(tf.state);
   if (lag_smoother_.lag() > 0) {
     lag_smoother_.push(ekf_, ekf_step_.stale_timestamp);
     const int n = static_cast<int>(pending_rows_.size());
@@ -294,9 +321,10 @@ void Pipeline::processFrame(const hal::Frame& frame, std::int64_t acquired_ns) {
     if (row.has_name) std::snprintf(row.name, sizeof(row.name), "%s", frame.name);
     row.t_s = t_s;
     row.sample = o;
+    row.detection = detection;
     if (lag_smoother_.size() > lag_smoother_.lag()) writeOldestPendingRow();
   } else {
-    csv_.write(frame.name, t_s, o);
+    csv_.write(frame.name, t_s, o, nullptr, &detection);
   }
 #ifndef TAGTRUTH_NO_OUTPUT_SET
   outputs_->publish(o);
@@ -421,9 +449,16 @@ bool makePipelineParts(const Config& config, const RunSetup& setup, PipelinePart
                 parts.intrinsics.fy, parts.intrinsics.cx, parts.intrinsics.cy,
                 intrinsics_origin.c_str());
   banner += line;
-  std::snprintf(line, sizeof(line), "tags: %zu in the layout (%s), family %s, decimate %.3g\n",
+  char decimate[64];
+  if (config.detector.decimate == kDecimateAuto) {
+    std::snprintf(decimate, sizeof(decimate), "decimate auto");
+  } else {
+    std::snprintf(decimate, sizeof(decimate), "decimate %.3g", config.detector.decimate);
+  }
+  std::snprintf(line, sizeof(line), "tags: %zu in the layout (%s), family %s, %s, %s\n",
                 parts.layout.size(), config.tags_given ? "[[tags]]" : "the simulator's",
-                config.detector.family.c_str(), config.detector.decimate);
+                config.detector.family.c_str(), decimate,
+                config.detector.tracking ? "tracking" : "full-frame search every frame");
   banner += line;
   banner += "calibration: " + cal.origin + "\n";
   return true;

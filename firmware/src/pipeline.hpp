@@ -35,6 +35,7 @@
 #include "tagtruth/core/tag_layout.hpp"
 #include "tagtruth/hal/camera.hpp"
 #include "tagtruth/hal/clock.hpp"
+#include "tracking/tag_tracker.hpp"
 
 namespace tagtruth::firmware {
 
@@ -115,7 +116,8 @@ class LoopListener {
   virtual void onStep(StepResult result, std::int64_t now_ns) = 0;
 };
 
-// Test seam: called right before and after the AprilTag library's detect, so the
+// Test seam: called right before and after every call into the AprilTag library, on the
+// thread that makes it (the tracking detector's regions run on several), so the
 // allocation test can tell the library's allocations from the loop's.
 struct StageHooks {
   void (*before_detect)(void* context) = nullptr;
@@ -151,7 +153,7 @@ class Pipeline {
   // run() prints printLatency() to its readout stream every `seconds` (default 10;
   // 0: never). The caller prints it once more at exit if it wants the final figures.
   void setLatencyReportPeriod(double seconds) { latency_period_s_ = seconds; }
-  void setHooks(const StageHooks& hooks) { hooks_ = hooks; }
+  void setHooks(const StageHooks& hooks);
 
   [[nodiscard]] const PipelineStats& stats() const { return stats_; }
   // Per-stage latency of every frame processed since create().
@@ -165,7 +167,9 @@ class Pipeline {
   [[nodiscard]] const core::MultiModelEkf& ekf() const { return ekf_; }
   [[nodiscard]] CsvLog& csv() { return csv_; }
   [[nodiscard]] OutputSet* outputs() { return outputs_.get(); }
-  [[nodiscard]] const TagDetector& detector() const { return *detector_; }
+  [[nodiscard]] const TagTracker& tracker() const { return *tracker_; }
+  // The tags' size assessment (decimation, "too small" warning), "" before the first pose.
+  [[nodiscard]] const char* tagSizeText() const { return advice_text_; }
   [[nodiscard]] bool calibrated() const { return calibrated_; }
 
   // Writes one read-out line for the last sample.
@@ -189,7 +193,9 @@ class Pipeline {
   core::TagLayout layout_;
   core::Mat3 R_IC_ = core::Mat3::Identity();
   bool calibrated_ = true;
-  std::unique_ptr<TagDetector> detector_;
+  std::unique_ptr<TagTracker> tracker_;
+  std::uint32_t advice_reported_ = 0;  // tracker_->adviceVersion() last printed
+  char advice_text_[512] = "";         // describeTagSize() of it
   core::BodyPoseSolver solver_;
   core::MultiModelEkf ekf_;
   MeasurementNoiseConfig measurement_noise_;
@@ -202,6 +208,7 @@ class Pipeline {
     bool has_name = false;
     double t_s = 0.0;
     core::AttitudeSample sample;
+    CsvDetectionColumns detection;
   };
   void writeOldestPendingRow();
   FixedLagSmoother lag_smoother_;

@@ -14,17 +14,14 @@
 namespace tagtruth::firmware {
 namespace {
 
-struct DetectCounter {
-  std::uint64_t at_start = 0;
-  std::uint64_t library = 0;  // allocations made between before_detect and after_detect
-};
-
-void beforeDetect(void* c) {
-  static_cast<DetectCounter*>(c)->at_start = testing::allocationCount();
+// The hooks run around every call into the AprilTag library, on the thread making it
+// (the tracking detector's regions run on worker threads): allocations on that thread
+// meanwhile are the library's.
+void beforeDetect(void* /*context*/) {
+  testing::enterLibraryRegion();
 }
-void afterDetect(void* c) {
-  auto* d = static_cast<DetectCounter*>(c);
-  d->library += testing::allocationCount() - d->at_start;
+void afterDetect(void* /*context*/) {
+  testing::leaveLibraryRegion();
 }
 
 TEST(LoopAlloc, PositiveControlCountsAVectorAllocation) {
@@ -34,10 +31,11 @@ TEST(LoopAlloc, PositiveControlCountsAVectorAllocation) {
   delete v;
 }
 
-TEST(LoopAlloc, PerFramePathAllocatesOnlyInsideTheAprilTagLibrary) {
+void expectOnlyTheLibraryAllocates(int threads) {
   const std::string csv =
       (std::filesystem::temp_directory_path() / "tagtruth_alloc_loop.csv").string();
   Config config = defaultConfig();
+  config.detector.threads = threads;
   OutputConfig udp;
   udp.kind = "udp";
   udp.format = "mavlink";
@@ -57,32 +55,59 @@ TEST(LoopAlloc, PerFramePathAllocatesOnlyInsideTheAprilTagLibrary) {
   std::unique_ptr<Pipeline> p = Pipeline::create(std::move(parts), clock, error);
   ASSERT_TRUE(p) << error;
   ASSERT_TRUE(p->start(error)) << error;
-  DetectCounter counter;
   StageHooks hooks;
   hooks.before_detect = beforeDetect;
   hooks.after_detect = afterDetect;
-  hooks.context = &counter;
   p->setHooks(hooks);
 
   // Warm-up: the filter initialises, stdio and the sockets settle.
   for (int i = 0; i < 10; ++i) ASSERT_EQ(p->step(1000), StepResult::kFrame);
-  counter.library = 0;
   constexpr int kFrames = 40;
+  const std::uint64_t library_at_start = testing::libraryAllocationCount();
+  const std::uint64_t full_searches_at_start = p->tracker().stats().full_searches;
+  const std::uint64_t tracked_at_start = p->tracker().stats().tracked_tags;
   testing::AllocationScope scope;
   for (int i = 0; i < kFrames; ++i) ASSERT_EQ(p->step(1000), StepResult::kFrame);
   const std::uint64_t total = scope.allocations();
-  const std::uint64_t ours = total - counter.library;
+  const std::uint64_t library = testing::libraryAllocationCount() - library_at_start;
+  const std::uint64_t ours = total - library;
   std::printf(
       "per frame: %.1f allocations inside the AprilTag library, %.2f in the rest of the "
-      "loop (%d frames, %llu measured)\n",
-      static_cast<double>(counter.library) / kFrames, static_cast<double>(ours) / kFrames, kFrames,
-      static_cast<unsigned long long>(p->stats().measured));
+      "loop (%d frames, %llu measured, %llu full-frame searches, %llu tags tracked)\n",
+      static_cast<double>(library) / kFrames, static_cast<double>(ours) / kFrames, kFrames,
+      static_cast<unsigned long long>(p->stats().measured),
+      static_cast<unsigned long long>(p->tracker().stats().full_searches - full_searches_at_start),
+      static_cast<unsigned long long>(p->tracker().stats().tracked_tags - tracked_at_start));
   EXPECT_EQ(ours, 0u);
-  EXPECT_GT(counter.library, 0u) << "the library is known to allocate; the hooks must see it";
+  EXPECT_GT(library, 0u) << "the library is known to allocate; the hooks must see it";
+  // Both detection paths ran inside the counted frames: regions and full-frame searches.
+  EXPECT_GT(p->tracker().stats().tracked_tags, tracked_at_start);
+  EXPECT_GT(p->tracker().stats().full_searches, full_searches_at_start);
   EXPECT_GE(p->stats().measured, 45u);
   EXPECT_EQ(p->csv().rows(), 50u);
   p->stop();
   std::filesystem::remove(csv);
+}
+
+TEST(LoopAlloc, PositiveControlAttributesAllocationsInsideALibraryRegionOnThisThreadOnly) {
+  const std::uint64_t library_at_start = testing::libraryAllocationCount();
+  std::vector<int>* outside = new std::vector<int>(10);
+  EXPECT_EQ(testing::libraryAllocationCount(), library_at_start);
+  testing::enterLibraryRegion();
+  std::vector<int>* inside = new std::vector<int>(10);
+  testing::leaveLibraryRegion();
+  EXPECT_GE(testing::libraryAllocationCount() - library_at_start, 2u);
+  delete inside;
+  delete outside;
+}
+
+TEST(LoopAlloc, PerFramePathAllocatesOnlyInsideTheAprilTagLibrary) {
+  expectOnlyTheLibraryAllocates(1);
+}
+
+// Regions of interest on a worker thread as well as on the loop thread.
+TEST(LoopAlloc, PerFramePathWithTwoDetectorThreadsAllocatesOnlyInsideTheLibrary) {
+  expectOnlyTheLibraryAllocates(2);
 }
 
 }  // namespace

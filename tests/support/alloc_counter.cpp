@@ -23,9 +23,12 @@ void* __libc_memalign(std::size_t alignment, std::size_t size);
 namespace {
 
 constinit std::atomic<std::uint64_t> gAllocations{0};
+constinit std::atomic<std::uint64_t> gLibraryAllocations{0};
+constinit thread_local int tLibraryDepth = 0;
 
 void countOne() {
   gAllocations.fetch_add(1, std::memory_order_relaxed);
+  if (tLibraryDepth > 0) gLibraryAllocations.fetch_add(1, std::memory_order_relaxed);
 }
 
 bool isPowerOfTwo(std::size_t v) {
@@ -55,6 +58,18 @@ namespace tagtruth::testing {
 
 std::uint64_t allocationCount() {
   return gAllocations.load(std::memory_order_relaxed);
+}
+
+std::uint64_t libraryAllocationCount() {
+  return gLibraryAllocations.load(std::memory_order_relaxed);
+}
+
+void enterLibraryRegion() {
+  ++tLibraryDepth;
+}
+
+void leaveLibraryRegion() {
+  --tLibraryDepth;
 }
 
 AllocationScope::AllocationScope() : start_(allocationCount()) {}

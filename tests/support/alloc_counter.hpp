@@ -16,6 +16,15 @@ namespace tagtruth::testing {
 // from every thread. Deallocations are not counted.
 [[nodiscard]] std::uint64_t allocationCount();
 
+// Allocation calls made on a thread while it was inside a library region (below), from
+// every thread: the part of allocationCount() that belongs to a library we do not own.
+[[nodiscard]] std::uint64_t libraryAllocationCount();
+// Marks the calling thread as inside (enter) or outside (leave) a call into a library
+// whose allocations are its own (the AprilTag library). Per thread, so library calls on
+// worker threads do not hide allocations made meanwhile on another thread.
+void enterLibraryRegion();
+void leaveLibraryRegion();
+
 // Counts allocation calls made between construction and allocations().
 class AllocationScope {
  public:

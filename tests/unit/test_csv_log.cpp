@@ -74,7 +74,7 @@ TEST(CsvLog, HeaderRowsAndEmptyFields) {
   std::string line;
   std::getline(in, line);
   const std::vector<std::string> header = split(line);
-  ASSERT_EQ(header.size(), 28u);
+  ASSERT_EQ(header.size(), 31u);
   EXPECT_EQ(line.rfind("frame,t_s,roll_deg,pitch_deg,yaw_deg,p_dps,q_dps,r_dps,sigma_roll_deg,"
                        "sigma_pitch_deg,sigma_yaw_deg,meas_roll_deg,meas_pitch_deg,meas_yaw_deg,"
                        "tags,outlier,",
@@ -82,7 +82,7 @@ TEST(CsvLog, HeaderRowsAndEmptyFields) {
             0u);
   std::getline(in, line);
   std::vector<std::string> r = split(line);
-  ASSERT_EQ(r.size(), 28u) << line;
+  ASSERT_EQ(r.size(), 31u) << line;
   EXPECT_EQ(r[0], "41");
   EXPECT_DOUBLE_EQ(std::stod(r[1]), 1.5);
   EXPECT_EQ(r[2], "");
@@ -99,7 +99,7 @@ TEST(CsvLog, HeaderRowsAndEmptyFields) {
   EXPECT_NEAR(std::stod(r[27]), 0.03, 1e-5);
   std::getline(in, line);
   r = split(line);
-  ASSERT_EQ(r.size(), 28u) << line;
+  ASSERT_EQ(r.size(), 31u) << line;
   EXPECT_EQ(r[0], "frame \"7\",a.pgm");
   EXPECT_NEAR(std::stod(r[2]), 10, 1e-4);
   EXPECT_NEAR(std::stod(r[4]), -170, 1e-4);
@@ -112,7 +112,7 @@ TEST(CsvLog, HeaderRowsAndEmptyFields) {
   EXPECT_NEAR(std::stod(r[24]), 2.5, 1e-9);
   std::getline(in, line);
   r = split(line);
-  ASSERT_EQ(r.size(), 28u);
+  ASSERT_EQ(r.size(), 31u);
   EXPECT_EQ(r[11], "");
   EXPECT_EQ(r[22], "");
   EXPECT_EQ(r[25], "");

@@ -1,0 +1,312 @@
+// The tracking detector on rendered frames (the real AprilTag library on real pixels):
+// tags searched where the (here: true) pose predicts them agree with the library's own
+// full-frame decimate-1 detection, corner for corner; only the layout's tags come out;
+// the decision-margin threshold drops and counts; and through the whole loop, tracking
+// comes back within 3 frames of the tags reappearing after 1 s hidden or after the filter
+// re-initialised.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cstring>
+#include <vector>
+
+#include "config.hpp"
+#include "detector.hpp"
+#include "pipeline.hpp"
+#include "tagtruth/platform/linux/system_clock.hpp"
+#include "tagtruth/platform/sim/scenario.hpp"
+#include "tagtruth/platform/sim/sim_camera.hpp"
+#include "tracking/decimation.hpp"
+#include "tracking/tag_tracker.hpp"
+
+namespace tagtruth::firmware {
+namespace {
+
+using platform::sim::SimCamera;
+using platform::sim::TestbedScenario;
+
+struct Rendered {
+  std::vector<std::uint8_t> pixels;
+  hal::Frame frame;
+  core::Mat3 R_CB;
+  core::Vec3 t_CB;
+};
+
+Rendered render(SimCamera& cam, const TestbedScenario& s, std::uint64_t seq) {
+  Rendered r;
+  const int w = s.intrinsics.width;
+  const int h = s.intrinsics.height;
+  r.pixels.resize(static_cast<std::size_t>(w) * static_cast<std::size_t>(h));
+  cam.renderFrame(seq, r.pixels.data(), w);
+  r.frame.pixels = r.pixels.data();
+  r.frame.width = w;
+  r.frame.height = h;
+  r.frame.stride = w;
+  r.frame.sequence = seq;
+  r.frame.capture_time_ns = static_cast<std::int64_t>(cam.timeOfSequence(seq) * 1e9);
+  const core::Mat3 R_IB = core::rotationFromEuler321(cam.truthForSequence(seq).attitude);
+  r.R_CB = s.R_IC.transpose() * R_IB;
+  // B rotates about I's origin: the body origin in C is the camera-to-origin vector.
+  r.t_CB = -(s.R_IC.transpose() * s.p_I_camera);
+  return r;
+}
+
+core::BodyPoseResult truePose(const Rendered& r) {
+  core::BodyPoseResult pose;
+  pose.ok = true;
+  pose.R_CB = r.R_CB;
+  pose.t_CB = r.t_CB;
+  return pose;
+}
+
+TrackingPrediction truePrediction(const Rendered& r) {
+  TrackingPrediction p;
+  p.valid = true;
+  p.R_CB = r.R_CB;
+  p.sigma_rad = core::deg2rad(0.2);
+  return p;
+}
+
+const core::TagDetection* findId(const core::DetectionSet& set, int id) {
+  for (const core::TagDetection& d : set)
+    if (d.id == id) return &d;
+  return nullptr;
+}
+
+struct Agreement {
+  int library_tags = 0;  // layout tags the library finds full-frame at decimate 1
+  int tracked_tags = 0;  // of those, found by tracking (regions only, no full search)
+  int frames_tracked_only = 0;
+  int within_002_px = 0;  // tracked tags whose four corners are within 0.02 px of the library's
+  double max_corner_diff_px = 0.0;
+};
+
+Agreement compareWithLibrary(const char* preset, int frames, int step) {
+  Config c = defaultConfig();
+  c.camera.preset = preset;
+  const TestbedScenario s = simScenario(c);
+  SimCamera cam(s, {});
+  DetectorConfig lib_cfg;
+  lib_cfg.decimate = 1.0;
+  std::string error;
+  std::unique_ptr<TagDetector> library = TagDetector::create(lib_cfg, error);
+  EXPECT_TRUE(library) << error;
+  DetectorConfig cfg;  // defaults: decimate auto, tracking
+  cfg.full_search_period = 1000;
+  std::unique_ptr<TagTracker> tracker = TagTracker::create(cfg, s.intrinsics, s.layout, error);
+  EXPECT_TRUE(tracker) << error;
+  Agreement a;
+  core::DetectionSet lib, out;
+  for (int k = 0; k < frames; ++k) {
+    const auto seq = static_cast<std::uint64_t>(k * step);
+    const Rendered r = render(cam, s, seq);
+    tracker->detect(r.frame, truePrediction(r), out);
+    tracker->notePose(truePose(r));
+    if (tracker->lastFrame().full_search) continue;  // the first frame: no t_CB yet
+    ++a.frames_tracked_only;
+    library->detect(r.frame, lib);
+    for (const core::TagDetection& d : lib) {
+      if (s.layout.find(d.id) == nullptr) continue;
+      ++a.library_tags;
+      const core::TagDetection* t = findId(out, d.id);
+      if (t == nullptr) continue;
+      ++a.tracked_tags;
+      double diff = 0.0;
+      for (std::size_t i = 0; i < 4; ++i) diff = std::max(diff, (t->corners_px[i] - d.corners_px[i]).norm());
+      a.max_corner_diff_px = std::max(a.max_corner_diff_px, diff);
+      if (diff <= 0.02) ++a.within_002_px;
+    }
+  }
+  return a;
+}
+
+// Corners: a region aligned to the library's threshold tiles segments a tag as the full
+// frame does; what is left are the library's own rounding differences (its quad fit sums
+// absolute pixel coordinates in floating point, README "Tracking detector"): a few tags
+// differ by up to ~0.06 px, as far from the truth either way. A wrong +0.5 px convention
+// or misaligned tiles (0.05-0.15 px on most tags) fail this.
+void expectAgreement(const char* preset, const Agreement& a, int min_frames, int min_tags) {
+  std::printf("%s: %d of %d library tags tracked in %d frames; corners within 0.02 px: %d, "
+              "max difference %.4f px\n",
+              preset, a.tracked_tags, a.library_tags, a.frames_tracked_only, a.within_002_px,
+              a.max_corner_diff_px);
+  EXPECT_GE(a.frames_tracked_only, min_frames);
+  EXPECT_GT(a.library_tags, min_tags);
+  EXPECT_GE(a.tracked_tags * 100, a.library_tags * 98);
+  EXPECT_GE(a.within_002_px * 100, a.tracked_tags * 90);
+  EXPECT_LT(a.max_corner_diff_px, 0.1);
+}
+
+TEST(TagTracker, TracksEveryTagTheLibraryFindsFullFrameWithTheSameCorners1280x720) {
+  const Agreement a = compareWithLibrary("default", 16, 97);
+  expectAgreement("default", a, 14, 14 * 5);
+}
+
+TEST(TagTracker, TracksEveryTagTheLibraryFindsFullFrameWithTheSameCorners640x480SmallTags) {
+  const Agreement a = compareWithLibrary("hard", 24, 61);
+  expectAgreement("hard", a, 16, 20);
+}
+
+TEST(TagTracker, KeepsOnlyTheLayoutsTagsAndCountsTheOthers) {
+  Config c = defaultConfig();
+  const TestbedScenario s = simScenario(c);
+  SimCamera cam(s, {});
+  core::TagLayout sides;  // the side tags only: the four top tags become strangers
+  for (const core::TagPlacement& t : s.layout)
+    if (t.id >= 4) {
+      ASSERT_TRUE(sides.add(t));
+    }
+  std::string error;
+  std::unique_ptr<TagTracker> tracker = TagTracker::create(DetectorConfig{}, s.intrinsics, sides, error);
+  ASSERT_TRUE(tracker) << error;
+  core::DetectionSet out;
+  int kept = 0;
+  for (int k = 0; k < 3; ++k) {
+    const Rendered r = render(cam, s, static_cast<std::uint64_t>(40 * k));
+    tracker->detect(r.frame, truePrediction(r), out);
+    tracker->notePose(truePose(r));
+    for (const core::TagDetection& d : out) {
+      EXPECT_GE(d.id, 4) << "a tag outside the layout came out";
+      ++kept;
+    }
+  }
+  EXPECT_GT(kept, 3);
+  EXPECT_GT(tracker->stats().unknown_ids, 0u) << "the top tags are in view and must be counted";
+}
+
+TEST(TagTracker, DropsAndCountsDetectionsUnderTheDecisionMarginThreshold) {
+  Config c = defaultConfig();
+  const TestbedScenario s = simScenario(c);
+  SimCamera cam(s, {});
+  std::string error;
+  DetectorConfig strict;
+  strict.min_decision_margin = 1e6;
+  std::unique_ptr<TagTracker> tracker = TagTracker::create(strict, s.intrinsics, s.layout, error);
+  ASSERT_TRUE(tracker) << error;
+  DetectorConfig plain;
+  std::unique_ptr<TagTracker> reference = TagTracker::create(plain, s.intrinsics, s.layout, error);
+  ASSERT_TRUE(reference) << error;
+  core::DetectionSet out;
+  const Rendered r = render(cam, s, 10);
+  reference->detect(r.frame, truePrediction(r), out);
+  const std::size_t found = out.count;
+  tracker->detect(r.frame, truePrediction(r), out);
+  EXPECT_GT(found, 4u);
+  EXPECT_EQ(out.count, 0u);
+  EXPECT_GE(tracker->stats().low_margin, found);
+}
+
+TEST(TagSize, AutoDecimationKeepsTheSmallestTagLargeEnoughAndWarnsWhenNothingCan) {
+  Config c = defaultConfig();
+  const TestbedScenario s = simScenario(c);
+  const core::Vec3 t_CB = -(s.R_IC.transpose() * s.p_I_camera);
+  const core::Mat3 R_CB = s.R_IC.transpose();
+  const TagSizeAdvice near = adviseTagSize(s.intrinsics, s.layout, R_CB, t_CB);
+  ASSERT_TRUE(near.known);
+  EXPECT_GE(near.smallest_px / near.decimate, kMinDecimatedTagPx);
+  EXPECT_GT(near.decimate, 1.0);  // 0.10 m tags at about 2 m, fx 930: ~45 px
+  EXPECT_FALSE(near.too_small);
+  // Four times as far: about 11 px, under what the library detects reliably.
+  const TagSizeAdvice far = adviseTagSize(s.intrinsics, s.layout, R_CB, 4.0 * t_CB);
+  EXPECT_DOUBLE_EQ(far.decimate, 1.0);
+  EXPECT_TRUE(far.too_small);
+  char text[512];
+  describeTagSize(far, text, sizeof(text));
+  EXPECT_NE(std::strstr(text, "closer"), nullptr) << text;
+  EXPECT_NE(std::strstr(text, "larger tags"), nullptr) << text;
+  EXPECT_NE(std::strstr(text, "resolution"), nullptr) << text;
+  describeTagSize(near, text, sizeof(text));
+  EXPECT_EQ(std::strstr(text, "WARNING"), nullptr) << text;
+}
+
+// Renders the scenario, but frames in [hide_from, hide_to) show a blank grey image: the
+// tags hidden (a person in front of the camera, a cover).
+class HidingCamera final : public hal::Camera {
+ public:
+  HidingCamera(const TestbedScenario& s, std::uint64_t hide_from, std::uint64_t hide_to)
+      : sim_(s, {}), hide_from_(hide_from), hide_to_(hide_to),
+        pixels_(static_cast<std::size_t>(s.intrinsics.width * s.intrinsics.height)) {}
+  hal::Status start() override { return hal::Status::kOk; }
+  void stop() override {}
+  hal::Status acquire(hal::Frame& f, int) override {
+    const TestbedScenario& s = sim_.scenario();
+    if (seq_ >= hide_from_ && seq_ < hide_to_) {
+      std::fill(pixels_.begin(), pixels_.end(), std::uint8_t{128});
+    } else {
+      sim_.renderFrame(seq_, pixels_.data(), s.intrinsics.width);
+    }
+    f.pixels = pixels_.data();
+    f.width = s.intrinsics.width;
+    f.height = s.intrinsics.height;
+    f.stride = s.intrinsics.width;
+    f.capture_time_ns = static_cast<std::int64_t>(sim_.timeOfSequence(seq_) * 1e9);
+    f.sequence = seq_++;
+    return hal::Status::kOk;
+  }
+  void release(const hal::Frame&) override {}
+  hal::CameraStats stats() const override { return {}; }
+
+ private:
+  SimCamera sim_;
+  std::uint64_t hide_from_, hide_to_;
+  std::vector<std::uint8_t> pixels_;
+  std::uint64_t seq_ = 0;
+};
+
+struct Recovery {
+  int frames_to_tracked = -1;  // after the tags reappear; -1: never within 10
+  std::uint32_t reinitialisations = 0;
+  bool lost_while_hidden = false;
+};
+
+Recovery hideAndReappear(std::uint64_t hide_from, std::uint64_t hide_to) {
+  Config c = defaultConfig();
+  const TestbedScenario s = simScenario(c);
+  PipelineParts parts;
+  parts.camera = std::make_unique<HidingCamera>(s, hide_from, hide_to);
+  parts.intrinsics = s.intrinsics;
+  parts.layout = s.layout;
+  parts.R_IC = s.R_IC;
+  parts.detector = c.detector;
+  parts.filter = c.filter;
+  parts.measurement_noise = c.measurement_noise;
+  platform::SystemClock clock;
+  std::string error;
+  std::unique_ptr<Pipeline> p = Pipeline::create(std::move(parts), clock, error);
+  EXPECT_TRUE(p) << error;
+  Recovery r;
+  if (!p || !p->start(error)) return r;
+  for (std::uint64_t k = 0; k < hide_to + 10; ++k) {
+    EXPECT_EQ(p->step(0), StepResult::kFrame);
+    const TrackingState state = p->tracker().state();
+    if (k + 1 == hide_from) {
+      EXPECT_EQ(state, TrackingState::kTracked) << "frame " << k;
+    }
+    if (k >= hide_from && k < hide_to && state == TrackingState::kLost) r.lost_while_hidden = true;
+    if (k >= hide_to && r.frames_to_tracked < 0 && state == TrackingState::kTracked)
+      r.frames_to_tracked = static_cast<int>(k - hide_to) + 1;
+  }
+  r.reinitialisations = p->ekf().reinitialisationCount();
+  return r;
+}
+
+TEST(TagTracker, TrackingIsBackWithinThreeFramesAfterTheTagsWereHiddenForOneSecond) {
+  const Recovery r = hideAndReappear(90, 120);  // 30 frames at 30 fps
+  std::printf("hidden 1 s: tracked again %d frame(s) after reappearing, %u re-initialisations\n",
+              r.frames_to_tracked, r.reinitialisations);
+  EXPECT_TRUE(r.lost_while_hidden);
+  EXPECT_GE(r.frames_to_tracked, 1);
+  EXPECT_LE(r.frames_to_tracked, 3);
+}
+
+TEST(TagTracker, TrackingIsBackWithinThreeFramesAfterTheFilterReinitialised) {
+  const Recovery r = hideAndReappear(90, 180);  // 3 s: beyond reinit_gap_s (2 s)
+  std::printf("hidden 3 s: tracked again %d frame(s) after reappearing, %u re-initialisations\n",
+              r.frames_to_tracked, r.reinitialisations);
+  EXPECT_GE(r.reinitialisations, 1u) << "the filter must have re-initialised for this test";
+  EXPECT_GE(r.frames_to_tracked, 1);
+  EXPECT_LE(r.frames_to_tracked, 3);
+}
+
+}  // namespace
+}  // namespace tagtruth::firmware
