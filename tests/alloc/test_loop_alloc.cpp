@@ -4,6 +4,7 @@
 
 #include <cstdio>
 #include <filesystem>
+#include <thread>
 #include <vector>
 
 #include "alloc_counter.hpp"
@@ -16,7 +17,8 @@ namespace {
 
 // The hooks run around every call into the AprilTag library, on the thread making it
 // (the tracking detector's regions run on worker threads): allocations on that thread
-// meanwhile are the library's.
+// meanwhile are the library's, and so is everything on the library's own worker-pool
+// threads (with threads > 1 its full-frame search runs there). See alloc_counter.hpp.
 void beforeDetect(void* /*context*/) {
   testing::enterLibraryRegion();
 }
@@ -63,14 +65,15 @@ void expectOnlyTheLibraryAllocates(int threads) {
   // Warm-up: the filter initialises, stdio and the sockets settle.
   for (int i = 0; i < 10; ++i) ASSERT_EQ(p->step(1000), StepResult::kFrame);
   constexpr int kFrames = 40;
-  const std::uint64_t library_at_start = testing::libraryAllocationCount();
+  testing::watchThisThread();
+  const std::uint64_t own_at_start = testing::ownAllocationCount();
   const std::uint64_t full_searches_at_start = p->tracker().stats().full_searches;
   const std::uint64_t tracked_at_start = p->tracker().stats().tracked_tags;
   testing::AllocationScope scope;
   for (int i = 0; i < kFrames; ++i) ASSERT_EQ(p->step(1000), StepResult::kFrame);
   const std::uint64_t total = scope.allocations();
-  const std::uint64_t library = testing::libraryAllocationCount() - library_at_start;
-  const std::uint64_t ours = total - library;
+  const std::uint64_t ours = testing::ownAllocationCount() - own_at_start;
+  const std::uint64_t library = total - ours;
   std::printf(
       "per frame: %.1f allocations inside the AprilTag library, %.2f in the rest of the "
       "loop (%d frames, %llu measured, %llu full-frame searches, %llu tags tracked)\n",
@@ -89,14 +92,24 @@ void expectOnlyTheLibraryAllocates(int threads) {
   std::filesystem::remove(csv);
 }
 
-TEST(LoopAlloc, PositiveControlAttributesAllocationsInsideALibraryRegionOnThisThreadOnly) {
-  const std::uint64_t library_at_start = testing::libraryAllocationCount();
+TEST(LoopAlloc, PositiveControlCountsOwnAllocationsOutsideLibraryRegionsOnWatchedThreads) {
+  testing::watchThisThread();
+  const std::uint64_t own_at_start = testing::ownAllocationCount();
   std::vector<int>* outside = new std::vector<int>(10);
-  EXPECT_EQ(testing::libraryAllocationCount(), library_at_start);
+  EXPECT_GE(testing::ownAllocationCount() - own_at_start, 2u);
+  const std::uint64_t own_before_region = testing::ownAllocationCount();
   testing::enterLibraryRegion();
   std::vector<int>* inside = new std::vector<int>(10);
   testing::leaveLibraryRegion();
-  EXPECT_GE(testing::libraryAllocationCount() - library_at_start, 2u);
+  EXPECT_EQ(testing::ownAllocationCount(), own_before_region);
+  std::uint64_t own_seen_by_other = 1;
+  std::thread other([&own_seen_by_other] {  // not watched: the library's own kind of thread
+    const std::uint64_t before = testing::ownAllocationCount();
+    delete new std::vector<int>(10);
+    own_seen_by_other = testing::ownAllocationCount() - before;
+  });
+  other.join();
+  EXPECT_EQ(own_seen_by_other, 0u);
   delete inside;
   delete outside;
 }

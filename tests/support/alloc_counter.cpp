@@ -23,12 +23,13 @@ void* __libc_memalign(std::size_t alignment, std::size_t size);
 namespace {
 
 constinit std::atomic<std::uint64_t> gAllocations{0};
-constinit std::atomic<std::uint64_t> gLibraryAllocations{0};
+constinit std::atomic<std::uint64_t> gOwnAllocations{0};
 constinit thread_local int tLibraryDepth = 0;
+constinit thread_local bool tWatched = false;
 
 void countOne() {
   gAllocations.fetch_add(1, std::memory_order_relaxed);
-  if (tLibraryDepth > 0) gLibraryAllocations.fetch_add(1, std::memory_order_relaxed);
+  if (tWatched && tLibraryDepth == 0) gOwnAllocations.fetch_add(1, std::memory_order_relaxed);
 }
 
 bool isPowerOfTwo(std::size_t v) {
@@ -60,11 +61,16 @@ std::uint64_t allocationCount() {
   return gAllocations.load(std::memory_order_relaxed);
 }
 
-std::uint64_t libraryAllocationCount() {
-  return gLibraryAllocations.load(std::memory_order_relaxed);
+std::uint64_t ownAllocationCount() {
+  return gOwnAllocations.load(std::memory_order_relaxed);
+}
+
+void watchThisThread() {
+  tWatched = true;
 }
 
 void enterLibraryRegion() {
+  tWatched = true;
   ++tLibraryDepth;
 }
 

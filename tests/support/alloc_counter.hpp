@@ -16,14 +16,16 @@ namespace tagtruth::testing {
 // from every thread. Deallocations are not counted.
 [[nodiscard]] std::uint64_t allocationCount();
 
-// Allocation calls made on a thread while it was inside a library region (below), from
-// every thread: the part of allocationCount() that belongs to a library we do not own.
-[[nodiscard]] std::uint64_t libraryAllocationCount();
-// Marks the calling thread as inside (enter) or outside (leave) a call into a library
-// whose allocations are its own (the AprilTag library). Per thread, so library calls on
-// worker threads do not hide allocations made meanwhile on another thread.
+// Telling our allocations from a library's when both run on several threads: a thread is
+// "ours" once it called watchThisThread() or entered a library region (it calls into the
+// library on our behalf: the loop thread, the tracking detector's workers). The library's
+// own threads (AprilTag's worker pool) never do, so everything they allocate is the
+// library's. ownAllocationCount() counts allocations on our threads outside library
+// regions, from every thread.
+void watchThisThread();
 void enterLibraryRegion();
 void leaveLibraryRegion();
+[[nodiscard]] std::uint64_t ownAllocationCount();
 
 // Counts allocation calls made between construction and allocations().
 class AllocationScope {
