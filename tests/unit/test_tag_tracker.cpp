@@ -16,6 +16,7 @@
 #include "tagtruth/platform/linux/system_clock.hpp"
 #include "tagtruth/platform/sim/scenario.hpp"
 #include "tagtruth/platform/sim/sim_camera.hpp"
+#include "tagtruth/core/tag_projection.hpp"
 #include "tracking/decimation.hpp"
 #include "tracking/tag_tracker.hpp"
 
@@ -78,6 +79,8 @@ struct Agreement {
   int tracked_tags = 0;  // of those, found by tracking (regions only, no full search)
   int frames_tracked_only = 0;
   int within_002_px = 0;  // tracked tags whose four corners are within 0.02 px of the library's
+  int differing = 0;      // tracked tags more than 0.1 px from the library's corners
+  int worse_than_library = 0;  // of those, farther from the true corners than the library's
   double max_corner_diff_px = 0.0;
 };
 
@@ -114,6 +117,23 @@ Agreement compareWithLibrary(const char* preset, int frames, int step) {
       double diff = 0.0;
       for (std::size_t i = 0; i < 4; ++i) diff = std::max(diff, (t->corners_px[i] - d.corners_px[i]).norm());
       a.max_corner_diff_px = std::max(a.max_corner_diff_px, diff);
+      if (diff > 0.1) {
+        // Not the same answer: then the tracked corners must be no farther from the truth.
+        ++a.differing;
+        core::ProjectedTag truth;
+        if (core::projectTag(s.intrinsics, *s.layout.find(d.id), r.R_CB, r.t_CB, truth)) {
+          double tracked_err = 0.0, library_err = 0.0;
+          for (std::size_t i = 0; i < 4; ++i) {
+            tracked_err += 0.25 * (t->corners_px[i] - truth.corners_px[i]).norm();
+            library_err += 0.25 * (d.corners_px[i] - truth.corners_px[i]).norm();
+          }
+          std::printf("%s frame %llu tag %d: %.3f px from the library's corners; from the "
+                      "truth: tracked %.3f px, library %.3f px\n",
+                      preset, static_cast<unsigned long long>(seq), d.id, diff, tracked_err,
+                      library_err);
+          if (tracked_err > library_err + 0.05) ++a.worse_than_library;
+        }
+      }
       if (diff <= 0.02) ++a.within_002_px;
     }
   }
@@ -123,8 +143,11 @@ Agreement compareWithLibrary(const char* preset, int frames, int step) {
 // Corners: a region aligned to the library's threshold tiles segments a tag as the full
 // frame does; what is left are the library's own rounding differences (its quad fit sums
 // absolute pixel coordinates in floating point, README "Tracking detector"): a few tags
-// differ by up to ~0.06 px, as far from the truth either way. A wrong +0.5 px convention
-// or misaligned tiles (0.05-0.15 px on most tags) fail this.
+// differ by up to ~0.06 px, as far from the truth either way. A tag seen almost edge on
+// can come out differently when its black border touches dark background beyond the
+// region (the full frame's segmentation joins them): then the tracked corners must be no
+// worse against the true corners. A wrong +0.5 px convention or misaligned tiles
+// (0.05-0.15 px on most tags) fail this.
 void expectAgreement(const char* preset, const Agreement& a, int min_frames, int min_tags) {
   std::printf("%s: %d of %d library tags tracked in %d frames; corners within 0.02 px: %d, "
               "max difference %.4f px\n",
@@ -134,7 +157,8 @@ void expectAgreement(const char* preset, const Agreement& a, int min_frames, int
   EXPECT_GT(a.library_tags, min_tags);
   EXPECT_GE(a.tracked_tags * 100, a.library_tags * 98);
   EXPECT_GE(a.within_002_px * 100, a.tracked_tags * 90);
-  EXPECT_LT(a.max_corner_diff_px, 0.1);
+  EXPECT_LE(a.differing * 100, a.tracked_tags * 2);
+  EXPECT_EQ(a.worse_than_library, 0);
 }
 
 TEST(TagTracker, TracksEveryTagTheLibraryFindsFullFrameWithTheSameCorners1280x720) {

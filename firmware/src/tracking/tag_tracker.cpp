@@ -119,6 +119,12 @@ void TagTracker::addRegion(const core::Vec2& min_px, const core::Vec2& max_px, d
 }
 
 void TagTracker::mergeRegions() {
+  // Two overlapping regions become their bounding box when that is no larger than the
+  // two apart: the overlap is then not searched twice. Otherwise (an L-shaped pair, say)
+  // both stay, and a tag found in both is taken once (collectRegions).
+  const auto area = [](const PixelRect& r) {
+    return static_cast<std::int64_t>(r.width) * static_cast<std::int64_t>(r.height);
+  };
   bool merged = true;
   while (merged) {
     merged = false;
@@ -127,7 +133,9 @@ void TagTracker::mergeRegions() {
         Region& ra = regions_[static_cast<std::size_t>(a)];
         Region& rb = regions_[static_cast<std::size_t>(b)];
         if (!overlaps(ra.rect, rb.rect)) continue;
-        ra.rect = unite(ra.rect, rb.rect);
+        const PixelRect u = unite(ra.rect, rb.rect);
+        if (area(u) > area(ra.rect) + area(rb.rect)) continue;
+        ra.rect = u;
         ra.tags |= rb.tags;
         rb = regions_[static_cast<std::size_t>(region_count_ - 1)];
         --region_count_;
@@ -168,8 +176,13 @@ void TagTracker::collectRegions() {
         continue;
       }
       Pick& p = picks_[static_cast<std::size_t>(idx)];
+      // Found in more than one region: the region made for this tag wins (it was padded
+      // for it), then the one that saw more of its surroundings.
+      const bool own = (r.tags & (1u << idx)) != 0;
       const double c = clearance(d, r.rect);
-      if (p.have && p.from_region && c <= p.clearance_px) continue;
+      if (p.have && p.from_region && (p.own_region && !own)) continue;
+      if (p.have && p.from_region && p.own_region == own && c <= p.clearance_px) continue;
+      p.own_region = own;
       p.have = true;
       p.from_region = true;
       p.clearance_px = c;
@@ -200,6 +213,7 @@ void TagTracker::fullSearch(const hal::Frame& frame) {
     if (p.have) continue;
     p.have = true;
     p.from_region = false;
+    p.own_region = false;
     p.clearance_px = -1.0;
     p.detection = d;
     if (refine) {
@@ -209,7 +223,7 @@ void TagTracker::fullSearch(const hal::Frame& frame) {
         lo = lo.cwiseMin(c);
         hi = hi.cwiseMax(c);
       }
-      addRegion(lo, hi, 0.25 * (hi - lo).maxCoeff() + kPadPx, idx);
+      addRegion(lo, hi, 0.125 * (hi - lo).maxCoeff() + 2.0 * kPadPx, idx);
     }
   }
   if (region_count_ == 0) return;
@@ -261,16 +275,18 @@ void TagTracker::detect(const hal::Frame& frame, const TrackingPrediction& predi
       if (p.min_px.x() >= 0.0 && p.min_px.y() >= 0.0 && p.max_px.x() <= w - 1.0 &&
           p.max_px.y() <= h - 1.0)
         expected |= 1u << i;
-      // Pad: a quarter of the tag (its white border and then some), 4 sigma of where the
-      // prediction may be wrong (an attitude error moves a corner by the error times
-      // its lever arm about the body origin, over the depth), a few pixels for blur.
+      // Pad: the tag's white ring (one cell of the family's ten, an eighth of the black
+      // square), kPadPx so the library's threshold tiles around the tag's edge see the
+      // same neighbourhood as in the full frame (3x3 tiles of 4 px), and 4 sigma of where
+      // the prediction may be wrong (an attitude error moves a corner by the error times
+      // its lever arm about the body origin, over the depth).
       core::Vec3 arm;
       arm.noalias() = prediction.R_CB * tag.p_B;
       const double lever_m = arm.norm() + 0.75 * tag.size_m;
       const double sigma_px = f * prediction.sigma_rad * lever_m / std::max(p.depth_m, 0.05);
       const double extent = (p.max_px - p.min_px).maxCoeff();
       const double pad =
-          std::min(0.25 * extent + 4.0 * sigma_px + kPadPx, 0.25 * std::max(w, h));
+          std::min(0.125 * extent + 4.0 * sigma_px + kPadPx, 0.25 * std::max(w, h));
       addRegion(p.min_px, p.max_px, pad, static_cast<int>(i));
     }
     mergeRegions();

@@ -7,11 +7,12 @@
 //    from the predicted attitude R_CB = R_IC^T R_IB(t) at the frame's capture time. A tag
 //    whose face is towards the camera (within kMaxViewAngleDeg) and that falls at least
 //    partly inside the image gets a region of interest: the corners' bounding box padded
-//    by a quarter of the tag, by 4 sigma of the prediction (the filter's attitude sigma
-//    times the corners' lever arm about the body origin) and by kPadPx. Regions are
-//    aligned to the library's 4-pixel threshold tiles (apriltag_quad_thresh.c), so a tag
-//    well inside a region is segmented exactly as in a full-frame decimate-1 search and
-//    its corners agree with it; overlapping regions are merged.
+//    by the tag's white ring (an eighth of it), by 4 sigma of the prediction (the
+//    filter's attitude sigma times the corners' lever arm about the body origin) and by
+//    kPadPx. Regions are aligned to the library's 4-pixel threshold tiles
+//    (apriltag_quad_thresh.c), so a tag inside a region is segmented as in a full-frame
+//    decimate-1 search and its corners agree with it; overlapping regions are merged
+//    when their bounding box is no larger than the two.
 // 2. The regions are searched by the AprilTag library at full resolution (one detector
 //    per thread, sharing one decoding table), in parallel on the configured threads
 //    (RoiWorkers). The crop is the frame's own buffer with its stride: no copy.
@@ -24,8 +25,8 @@
 //    (tracking/decimation.hpp) unless [detector] decimate is a number. Tags it finds at
 //    decimate > 1 are searched again in a region at full resolution, so every corner the
 //    pose sees is a full-resolution one.
-// 4. Only the layout's tags are kept (one per id: the one farthest from its region's
-//    edge); other ids are counted (stats().unknown_ids), as are detections under the
+// 4. Only the layout's tags are kept (one per id: the one from the region made for it,
+//    else the one farthest from its region's edge); other ids are counted (stats().unknown_ids), as are detections under the
 //    decision-margin threshold.
 //
 // Nothing is allocated per frame outside the AprilTag library: regions, results and
@@ -91,7 +92,7 @@ struct TrackingStats {
 class TagTracker {
  public:
   static constexpr double kMaxViewAngleDeg = 80.0;
-  static constexpr double kPadPx = 6.0;
+  static constexpr double kPadPx = 8.0;
 
   // Builds the detectors (config.threads of them for regions, one full-frame) and the
   // worker threads. nullptr with a message on bad settings.
@@ -131,6 +132,7 @@ class TagTracker {
   struct Pick {
     bool have = false;
     bool from_region = false;
+    bool own_region = false;     // found in the region made for it
     double clearance_px = -1.0;  // distance of its corners from its region's edge
     core::TagDetection detection;
   };
