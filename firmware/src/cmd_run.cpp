@@ -222,7 +222,7 @@ int cmdRun(int argc, char** argv) {
     lv.max_height = std::max(lv.max_height, K.height);
     live = std::make_unique<LiveView>(lv, K, config_text);
     if (live->start(error)) {
-      live_observer = std::make_unique<LiveViewObserver>(*live);
+      live_observer = std::make_unique<LiveViewObserver>(*live, pipeline.get());
       pipeline->addObserver(live_observer.get());
       const bool any = lv.bind_address == "0.0.0.0" || lv.bind_address == "::";
       const bool v6 = lv.bind_address.find(':') != std::string::npos;

@@ -48,7 +48,7 @@ struct DetectorConfig {
   // predicts it, at full resolution, and the whole frame only every full_search_period
   // frames (and at once when a tracked tag goes missing or there is no prediction).
   bool tracking = true;
-  int full_search_period = 15;
+  int full_search_period = 30;
 };
 
 // Called right before and after every call into the AprilTag library, on the thread that

@@ -465,5 +465,44 @@ TEST_F(LiveViewHttp, PortInUseIsAClearError) {
   EXPECT_NE(error.find("cannot listen on 127.0.0.1:" + std::to_string(port_)), std::string::npos) << error;
 }
 
+// The read-outs carry the tracking detector's state and the tag-size warning, as the
+// loop hands them over with each frame.
+TEST_F(LiveViewHttp, StatusShowsTheTrackingStateAndTheTagSizeWarning) {
+  view_ = std::make_unique<LiveView>(config_, K_, "");
+  std::string error;
+  ASSERT_TRUE(view_->start(error)) << error;
+  port_ = view_->port();
+  std::vector<std::uint8_t> pixels(320 * 240, 100);
+  DetectorStatus detector;
+  detector.tracking = "lost";
+  detector.full_search = true;
+  detector.decimate = 1.0;
+  detector.tags_too_small = true;
+  std::snprintf(detector.tag_size, sizeof(detector.tag_size),
+                "smallest tag: id 3; WARNING: move the camera closer (1.50 m or less)");
+  std::string body;
+  const auto end = std::chrono::steady_clock::now() + 5s;
+  for (std::uint64_t seq = 1; std::chrono::steady_clock::now() < end; ++seq) {
+    hal::Frame f;
+    f.pixels = pixels.data();
+    f.width = 320;
+    f.height = 240;
+    f.stride = 320;
+    f.sequence = seq;
+    f.capture_time_ns = monotonicNs();
+    core::AttitudeSample s;
+    s.sequence = seq;
+    core::DetectionSet d;
+    view_->offer(f, s, d, nullptr, &detector);
+    std::this_thread::sleep_for(20ms);
+    body = get(port_, "/status.json").body;
+    if (body.find("\"tracking\":\"lost\"") != std::string::npos) break;
+  }
+  EXPECT_NE(body.find("\"tracking\":\"lost\""), std::string::npos) << body;
+  EXPECT_NE(body.find("\"full_search\":true"), std::string::npos) << body;
+  EXPECT_NE(body.find("\"tags_too_small\":true"), std::string::npos) << body;
+  EXPECT_NE(body.find("move the camera closer"), std::string::npos) << body;
+}
+
 }  // namespace
 }  // namespace tagtruth::firmware

@@ -17,7 +17,8 @@ FrameTap::FrameTap(int max_width, int max_height) : max_width_(max_width), max_h
 }
 
 void FrameTap::offer(const hal::Frame& frame, const core::AttitudeSample& sample,
-                     const core::DetectionSet& detections, const OverlayPose* pose) {
+                     const core::DetectionSet& detections, const OverlayPose* pose,
+                     const DetectorStatus* detector) {
   const std::int64_t now = monotonicNs();
   offered_.fetch_add(1, std::memory_order_relaxed);
   if (have_sequence_ && frame.sequence > last_sequence_ + 1)
@@ -55,6 +56,7 @@ void FrameTap::offer(const hal::Frame& frame, const core::AttitudeSample& sample
   slot.detections.count = detections.count;
   for (std::size_t i = 0; i < detections.count; ++i) slot.detections.items[i] = detections.items[i];
   slot.pose = pose != nullptr ? *pose : OverlayPose{};
+  slot.detector = detector != nullptr ? *detector : DetectorStatus{};
 
   const std::uint32_t previous = middle_.exchange(back_ | kFresh, std::memory_order_acq_rel);
   back_ = previous & 3u;

@@ -23,6 +23,17 @@
 
 namespace tagtruth::firmware {
 
+// The detector's state for the read-outs (tracking/tag_tracker.hpp): fixed size, copied
+// with the frame.
+struct DetectorStatus {
+  const char* tracking = "";  // trackingStateName(): "tracked", "searching", "lost"
+  int tags_tracked = 0;       // tags found where the filter predicted them
+  bool full_search = false;   // a full-frame search ran for this frame
+  double decimate = 0.0;      // the full-frame search's decimation
+  bool tags_too_small = false;
+  char tag_size[512] = "";  // describeTagSize(): decimation choice and any warning
+};
+
 struct TapFrame {
   std::vector<std::uint8_t> pixels;  // packed, width x height
   int width = 0;
@@ -34,6 +45,7 @@ struct TapFrame {
   core::AttitudeSample sample;
   core::DetectionSet detections;
   OverlayPose pose;
+  DetectorStatus detector;
 };
 
 struct TapCounters {
@@ -52,7 +64,8 @@ class FrameTap {
 
   // ---- loop thread ----
   void offer(const hal::Frame& frame, const core::AttitudeSample& sample,
-             const core::DetectionSet& detections, const OverlayPose* pose = nullptr);
+             const core::DetectionSet& detections, const OverlayPose* pose = nullptr,
+             const DetectorStatus* detector = nullptr);
 
   // ---- any thread ----
   // Minimum time between copies (0: every frame).

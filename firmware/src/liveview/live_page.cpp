@@ -46,6 +46,8 @@ canvas{width:100%;height:140px;background:#111;display:block;margin-bottom:6px}
 </table>
 <table style="margin-top:8px">
 <tr><th>tags used</th><td id="tags">-</td></tr>
+<tr><th>detector</th><td id="tracking">-</td></tr>
+<tr><th>tag size</th><td id="tagsize">-</td></tr>
 <tr><th>outliers rejected</th><td id="outliers">-</td></tr>
 <tr><th>loop frame rate (fps)</th><td id="fps">-</td></tr>
 <tr><th>latency (ms)</th><td id="latency">-</td></tr>
@@ -86,6 +88,11 @@ function show(s) {
     $(k).textContent = f(s.body_rates[i]); $("s" + k).textContent = f(s.sigma_rates[i], 3);
   });
   $("tags").textContent = s.tags;
+  $("tracking").textContent = s.tracking + " (" + s.tags_tracked + " tracked" +
+      (s.full_search ? ", full-frame search at decimate " + s.decimate : "") + ")";
+  $("tracking").className = s.tracking === "tracked" ? "flag-ok" : "flag-bad";
+  $("tagsize").textContent = s.tag_size || "-";
+  $("tagsize").className = s.tags_too_small ? "flag-bad" : "";
   $("outliers").textContent = s.outliers;
   $("fps").textContent = f(s.fps, 1);
   $("latency").textContent = f(s.latency_ms, 1);

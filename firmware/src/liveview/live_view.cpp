@@ -108,8 +108,9 @@ LiveView::LiveView(const LiveViewConfig& config, const core::CameraIntrinsics& i
 LiveView::~LiveView() { stop(); }
 
 void LiveView::offer(const hal::Frame& frame, const core::AttitudeSample& sample,
-                     const core::DetectionSet& detections, const OverlayPose* pose) {
-  tap_.offer(frame, sample, detections, pose);
+                     const core::DetectionSet& detections, const OverlayPose* pose,
+                     const DetectorStatus* detector) {
+  tap_.offer(frame, sample, detections, pose, detector);
   raw_.offer(frame);
 }
 
@@ -316,6 +317,12 @@ void LiveView::updateStatus(const TapFrame& f) {
                      ",\"calibrated\":" + ((s.flags & core::kFlagCalibrated) != 0 ? "true" : "false") +
                      ",\"initialised\":" + ((s.flags & core::kFlagFilterInitialised) != 0 ? "true" : "false") +
                      ",\"reproj_px\":" + num(s.reprojection_rms_px, 2) +
+                     ",\"tracking\":\"" + jsonEscape(f.detector.tracking) +
+                     "\",\"tags_tracked\":" + std::to_string(f.detector.tags_tracked) +
+                     ",\"full_search\":" + (f.detector.full_search ? "true" : "false") +
+                     ",\"decimate\":" + num(f.detector.decimate, 2) +
+                     ",\"tags_too_small\":" + (f.detector.tags_too_small ? "true" : "false") +
+                     ",\"tag_size\":\"" + jsonEscape(f.detector.tag_size) + "\"" +
                      ",\"viewers\":" + std::to_string(streams_.load()) + ",\"video\":" + video_json +
                      ",\"raw\":" + raw_json + "}";
   // Plot point: [t, roll, pitch, yaw, meas roll, pitch, yaw (or nulls), outlier].

@@ -66,7 +66,8 @@ class LiveView {
 
   // ---- loop thread: the one hook. Never blocks. ----
   void offer(const hal::Frame& frame, const core::AttitudeSample& sample,
-             const core::DetectionSet& detections, const OverlayPose* pose = nullptr);
+             const core::DetectionSet& detections, const OverlayPose* pose = nullptr,
+             const DetectorStatus* detector = nullptr);
 
   // ---- actions (any thread but the loop's) ----
   ActionResult takePhoto(bool with_overlay);
