@@ -311,7 +311,7 @@ void Pipeline::processFrame(const hal::Frame& frame, std::int64_t acquired_ns) {
   const TrackingFrame& tf = tracker_->lastFrame();
   CsvDetectionColumns detection;
   detection.tags_tracked = tf.tracked;
-  detection.full_search = tf.full_search;
+  detection.full_search = tf.full_search || tf.background_search;
   detection.tracking = trackingStateName(tf.state);
   if (lag_smoother_.lag() > 0) {
     lag_smoother_.push(ekf_, ekf_step_.stale_timestamp);

@@ -63,12 +63,14 @@ constexpr double kSettle_s = 1.0;
 // label names the run in the printed figures (default: the preset).
 RunFigures runScenario(const char* preset, double duration_s,
                        const MeasurementNoiseConfig& noise = MeasurementNoiseConfig{},
-                       const char* label = nullptr, const core::EkfConfig* filter = nullptr) {
+                       const char* label = nullptr, const core::EkfConfig* filter = nullptr,
+                       const DetectorConfig* detector = nullptr) {
   const char* tag = label != nullptr ? label : preset;
   Config config = defaultConfig();
   config.camera.preset = preset;
   config.measurement_noise = noise;
   if (filter != nullptr) config.filter = *filter;
+  if (detector != nullptr) config.detector = *detector;
   RunSetup setup;
   setup.realtime = false;
   setup.max_frames = static_cast<std::uint64_t>(std::llround(duration_s * cameraFps(config)));
@@ -229,8 +231,18 @@ TEST(SimAccuracy, FastPresetFollowsSlewsAndReversals) {
   EXPECT_EQ(f.reinitialisations, 0u) << "the filter lost track";
 }
 
+// The hard preset's raw poses are wrong by more than 10 deg at times when the tags are
+// found by the library alone at decimate 2 over the whole frame (its 15-20 px tags are
+// then often lost, leaving one tag): the filter must bound those. With the tracking
+// detector (the default) every tag the library can see at full resolution is found, so
+// the raw poses are better and the filter must be at least as good.
 TEST(SimAccuracy, HardPresetFilterBoundsLargeRawErrors) {
-  const RunFigures f = runScenario("hard", 60.0);
+  DetectorConfig library_alone;
+  library_alone.tracking = false;
+  library_alone.decimate = 2.0;
+  const RunFigures f =
+      runScenario("hard", 60.0, MeasurementNoiseConfig{}, "hard, decimate 2, no tracking",
+                  nullptr, &library_alone);
   ASSERT_GT(f.filtered.n, 1500u);
   // The preset's promise: raw poses wrong by more than 10 deg at times ...
   EXPECT_GT(f.raw.maxAll(), kLargeRawError_deg);
@@ -243,6 +255,14 @@ TEST(SimAccuracy, HardPresetFilterBoundsLargeRawErrors) {
   for (int i = 0; i < 3; ++i) EXPECT_LE(f.filtered.rms(i), f.raw.rms(i)) << "axis " << i;
   EXPECT_LE(f.filtered.maxAll(), f.raw.maxAll() + 0.5) << "the filter must not add error";
   EXPECT_EQ(f.reinitialisations, 0u) << "the filter lost track";
+
+  const RunFigures t = runScenario("hard", 60.0);
+  ASSERT_GT(t.filtered.n, 1500u);
+  EXPECT_LE(t.filtered.maxAll(), 2.0);
+  EXPECT_LE(t.filtered.maxAll(), t.raw.maxAll() + 0.5) << "the filter must not add error";
+  EXPECT_EQ(t.reinitialisations, 0u) << "the filter lost track";
+  for (int i = 0; i < 3; ++i)
+    EXPECT_LE(t.filtered.rms(i), f.filtered.rms(i) + 0.02) << "tracking made axis " << i << " worse";
 }
 
 // Why the loop weighs each frame by its pose fit ([filter] measurement_noise = "pose_fit"):

@@ -7,7 +7,9 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <chrono>
 #include <cstring>
+#include <thread>
 #include <vector>
 
 #include "config.hpp"
@@ -196,6 +198,58 @@ TEST(TagTracker, KeepsOnlyTheLayoutsTagsAndCountsTheOthers) {
   }
   EXPECT_GT(kept, 3);
   EXPECT_GT(tracker->stats().unknown_ids, 0u) << "the top tags are in view and must be counted";
+}
+
+// With two threads the periodic and missing-tag full-frame searches run in the background:
+// a tag whose prediction is wrong (here: the layout puts it 0.15 m off) is found by them
+// and searched in a region seeded from their find a few frames later, while the loop
+// never ran a full-frame search itself.
+TEST(TagTracker, BackgroundSearchPicksUpATagThePredictionMisses) {
+  Config c = defaultConfig();
+  const TestbedScenario s = simScenario(c);
+  SimCamera cam(s, {});
+  core::TagLayout wrong;
+  int misplaced = -1;
+  for (core::TagPlacement t : s.layout) {
+    if (t.id == 4 || t.id == 6 || t.id == 8 || t.id == 10) {  // one of the side tags in view
+      if (misplaced < 0) {
+        const Rendered r = render(cam, s, 300);
+        core::ProjectedTag p;
+        if (core::projectTag(s.intrinsics, t, r.R_CB, r.t_CB, p) && p.facing_cos > 0.5 &&
+            p.min_px.x() > 0 && p.max_px.x() < s.intrinsics.width - 1) {
+          misplaced = t.id;
+          t.p_B.z() += 0.15;
+        }
+      }
+    }
+    ASSERT_TRUE(wrong.add(t));
+  }
+  ASSERT_GE(misplaced, 0) << "no side tag in view at frame 300";
+  DetectorConfig cfg;
+  cfg.threads = 2;
+  cfg.full_search_period = 5;
+  std::string error;
+  std::unique_ptr<TagTracker> tracker = TagTracker::create(cfg, s.intrinsics, wrong, error);
+  ASSERT_TRUE(tracker) << error;
+  core::DetectionSet out;
+  int found_in_background_seed = 0;
+  int sync_searches_after_start = 0;
+  for (int k = 0; k < 15; ++k) {
+    const Rendered r = render(cam, s, static_cast<std::uint64_t>(300 + k));
+    tracker->detect(r.frame, truePrediction(r), out);
+    tracker->notePose(truePose(r));
+    if (k == 0) continue;  // no t_CB yet: a full-frame search in the frame
+    if (tracker->lastFrame().full_search) ++sync_searches_after_start;
+    if (findId(out, misplaced) != nullptr && tracker->lastFrame().from_full_search > 0)
+      ++found_in_background_seed;
+    // Let the background search finish, as a camera frame period would.
+    std::this_thread::sleep_for(std::chrono::milliseconds(60));
+  }
+  std::printf("misplaced tag %d found from background searches in %d of 14 frames\n", misplaced,
+              found_in_background_seed);
+  EXPECT_GE(found_in_background_seed, 2);  // each background search gives it once
+  EXPECT_EQ(sync_searches_after_start, 0);
+  EXPECT_GE(tracker->stats().full_searches, 3u);
 }
 
 TEST(TagTracker, DropsAndCountsDetectionsUnderTheDecisionMarginThreshold) {

@@ -27,7 +27,7 @@ class LiveViewObserver final : public FrameObserver {
       const TrackingFrame& tf = tracker.lastFrame();
       detector_.tracking = trackingStateName(tf.state);
       detector_.tags_tracked = tf.tracked;
-      detector_.full_search = tf.full_search;
+      detector_.full_search = tf.full_search || tf.background_search;
       detector_.decimate = tracker.fullSearchDecimate();
       detector_.tags_too_small = tracker.sizeAdvice().known && tracker.sizeAdvice().too_small;
       std::snprintf(detector_.tag_size, sizeof(detector_.tag_size), "%s", pipeline_->tagSizeText());

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <bit>
 #include <cmath>
+#include <cstring>
 
 namespace tagtruth::firmware {
 
@@ -87,11 +88,30 @@ std::unique_ptr<TagTracker> TagTracker::create(const DetectorConfig& config,
     t->region_detectors_.back()->reserveFrame(K.width, K.height);
   }
   t->workers_ = std::make_unique<RoiWorkers>(config.threads - 1);
+  if (config.threads >= 2 && config.tracking) {
+    DetectorConfig background = config;
+    background.threads = 1;
+    t->background_ = TagDetector::create(background, error, t->full_.get());
+    if (!t->background_) return nullptr;
+    t->background_->reserveFrame(K.width, K.height);
+    t->search_pixels_.resize(static_cast<std::size_t>(K.width) * static_cast<std::size_t>(K.height));
+    TagTracker* self = t.get();
+    t->search_thread_ = std::thread([self] { self->backgroundLoop(); });
+  }
   if (config.decimate != kDecimateAuto) t->advice_.decimate = config.decimate;
   return t;
 }
 
 TagTracker::~TagTracker() {
+  if (search_thread_.joinable()) {
+    {
+      std::lock_guard<std::mutex> lock(search_mutex_);
+      search_stop_ = true;
+    }
+    search_cv_.notify_all();
+    search_thread_.join();
+  }
+  background_.reset();
   workers_.reset();  // join the threads before their detectors go
   region_detectors_.clear();
   full_.reset();  // owns the shared family: last
@@ -99,11 +119,15 @@ TagTracker::~TagTracker() {
 
 void TagTracker::setHooks(const LibraryHooks& hooks) {
   full_->setHooks(hooks);
+  if (background_) {
+    std::lock_guard<std::mutex> lock(search_mutex_);  // not while a search runs
+    background_->setHooks(hooks);
+  }
   for (std::unique_ptr<TagDetector>& d : region_detectors_) d->setHooks(hooks);
 }
 
 void TagTracker::addRegion(const core::Vec2& min_px, const core::Vec2& max_px, double pad_px,
-                           int tag) {
+                           int tag, bool seed) {
   if (region_count_ >= static_cast<int>(regions_.size())) return;
   const int w = K_.width;
   const int h = K_.height;
@@ -115,6 +139,7 @@ void TagTracker::addRegion(const core::Vec2& min_px, const core::Vec2& max_px, d
   Region& r = regions_[static_cast<std::size_t>(region_count_++)];
   r.rect = {x0, y0, x1 - x0, y1 - y0};
   r.tags = tag >= 0 ? (1u << tag) : 0u;
+  r.seeded = seed ? r.tags : 0u;
   r.found.clear();
 }
 
@@ -137,6 +162,7 @@ void TagTracker::mergeRegions() {
         if (area(u) > area(ra.rect) + area(rb.rect)) continue;
         ra.rect = u;
         ra.tags |= rb.tags;
+        ra.seeded |= rb.seeded;
         rb = regions_[static_cast<std::size_t>(region_count_ - 1)];
         --region_count_;
         merged = true;
@@ -183,6 +209,7 @@ void TagTracker::collectRegions() {
       if (p.have && p.from_region && (p.own_region && !own)) continue;
       if (p.have && p.from_region && p.own_region == own && c <= p.clearance_px) continue;
       p.own_region = own;
+      p.seeded = (r.seeded & (1u << idx)) != 0;
       p.have = true;
       p.from_region = true;
       p.clearance_px = c;
@@ -214,6 +241,7 @@ void TagTracker::fullSearch(const hal::Frame& frame) {
     p.have = true;
     p.from_region = false;
     p.own_region = false;
+    p.seeded = false;
     p.clearance_px = -1.0;
     p.detection = d;
     if (refine) {
@@ -241,6 +269,74 @@ void TagTracker::fullSearch(const hal::Frame& frame) {
       p.clearance_px = c;
       p.detection = d;
     }
+  }
+}
+
+void TagTracker::backgroundLoop() {
+  std::unique_lock<std::mutex> lock(search_mutex_);
+  for (;;) {
+    search_cv_.wait(lock, [this] { return search_stop_ || search_pending_; });
+    if (search_stop_) return;
+    search_pending_ = false;
+    lock.unlock();
+    background_->setDecimate(search_decimate_);
+    background_->detect(search_pixels_.data(), search_width_, search_height_, search_width_,
+                        background_found_);
+    lock.lock();
+    search_busy_ = false;
+    search_ready_ = true;
+  }
+}
+
+bool TagTracker::startBackgroundSearch(const hal::Frame& frame) {
+  {
+    std::lock_guard<std::mutex> lock(search_mutex_);
+    if (search_busy_) return false;
+  }
+  // Not busy: the search thread does not touch the buffer until told to.
+  const std::size_t need = static_cast<std::size_t>(frame.width) * static_cast<std::size_t>(frame.height);
+  if (search_pixels_.size() < need) return false;  // a frame larger than the camera's
+  for (int y = 0; y < frame.height; ++y)
+    std::memcpy(search_pixels_.data() + static_cast<std::size_t>(y) * static_cast<std::size_t>(frame.width),
+                frame.pixels + static_cast<std::size_t>(y) * static_cast<std::size_t>(frame.stride),
+                static_cast<std::size_t>(frame.width));
+  search_width_ = frame.width;
+  search_height_ = frame.height;
+  search_decimate_ = full_->decimate();
+  search_frame_number_ = frame_number_;
+  {
+    std::lock_guard<std::mutex> lock(search_mutex_);
+    search_busy_ = true;
+    search_pending_ = true;
+  }
+  search_cv_.notify_one();
+  return true;
+}
+
+void TagTracker::seedFromBackground() {
+  {
+    std::lock_guard<std::mutex> lock(search_mutex_);
+    if (!search_ready_) return;
+    search_ready_ = false;
+  }
+  // The tags moved since the searched frame: pad by half the tag and a few pixels per
+  // frame elapsed, on top of the usual.
+  const double frames = static_cast<double>(frame_number_ - search_frame_number_);
+  for (const core::TagDetection& d : background_found_) {
+    const int idx = layoutIndex(layout_, d.id);
+    if (idx < 0) {
+      ++stats_.unknown_ids;
+      continue;
+    }
+    if ((tracked_mask_ & (1u << idx)) != 0) continue;  // tracking has it
+    core::Vec2 lo = d.corners_px[0];
+    core::Vec2 hi = d.corners_px[0];
+    for (const core::Vec2& c : d.corners_px) {
+      lo = lo.cwiseMin(c);
+      hi = hi.cwiseMax(c);
+    }
+    const double extent = (hi - lo).maxCoeff();
+    addRegion(lo, hi, 0.5 * extent + kPadPx * (1.0 + frames), idx, true);
   }
 }
 
@@ -289,6 +385,9 @@ void TagTracker::detect(const hal::Frame& frame, const TrackingPrediction& predi
           std::min(0.125 * extent + 4.0 * sigma_px + kPadPx, 0.25 * std::max(w, h));
       addRegion(p.min_px, p.max_px, pad, static_cast<int>(i));
     }
+  }
+  if (background_) seedFromBackground();
+  if (region_count_ > 0) {
     mergeRegions();
     searchRegions(frame);
     collectRegions();
@@ -312,14 +411,25 @@ void TagTracker::detect(const hal::Frame& frame, const TrackingPrediction& predi
   const bool periodic =
       !have_full_search_ ||
       frame_number_ - last_full_search_ >= static_cast<std::uint64_t>(config_.full_search_period);
-  if (!predicted || reinitialised || found == 0 || missing || periodic) fullSearch(frame);
+  if (!predicted || reinitialised || found == 0) {
+    fullSearch(frame);
+  } else if (missing || periodic) {
+    if (!background_) {
+      fullSearch(frame);
+    } else if (startBackgroundSearch(frame)) {
+      frame_.background_search = true;
+      ++stats_.full_searches;
+      have_full_search_ = true;
+      last_full_search_ = frame_number_;
+    }
+  }
 
   found = 0;
   for (std::size_t i = 0; i < layout_.size(); ++i) {
     const Pick& p = picks_[i];
     if (!p.have) continue;
     found |= 1u << i;
-    if (p.from_region) {
+    if (p.from_region && !p.seeded) {
       ++frame_.tracked;
     } else {
       ++frame_.from_full_search;

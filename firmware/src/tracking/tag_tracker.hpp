@@ -25,6 +25,11 @@
 //    (tracking/decimation.hpp) unless [detector] decimate is a number. Tags it finds at
 //    decimate > 1 are searched again in a region at full resolution, so every corner the
 //    pose sees is a full-resolution one.
+//    With threads >= 2 the periodic and missing-tag searches run in the background on a
+//    thread of their own, on a copy of the frame: the loop never waits for them. Tags
+//    they find that tracking does not have seed regions (padded for the motion since) in
+//    the next frame. Without a prediction, or lost, the search runs in the frame (there
+//    is nothing else to measure with).
 // 4. Only the layout's tags are kept (one per id: the one from the region made for it,
 //    else the one farthest from its region's edge); other ids are counted (stats().unknown_ids), as are detections under the
 //    decision-margin threshold.
@@ -34,7 +39,10 @@
 #pragma once
 
 #include <array>
+#include <condition_variable>
 #include <cstdint>
+#include <mutex>
+#include <thread>
 #include <memory>
 #include <string>
 #include <vector>
@@ -76,6 +84,7 @@ struct TrackingFrame {
   int expected = 0;                   // layout tags predicted inside the image
   int tracked = 0;                    // tags found in their predicted regions
   int from_full_search = 0;           // tags only the full-frame search found
+  bool background_search = false;     // a background full-frame search was started
 };
 
 struct TrackingStats {
@@ -127,25 +136,33 @@ class TagTracker {
   struct Region {
     PixelRect rect;
     std::uint32_t tags = 0;  // layout indices (bits) whose prediction made it
+    std::uint32_t seeded = 0;  // layout indices (bits) seeded by a background search's find
     core::DetectionSet found;
   };
   struct Pick {
     bool have = false;
     bool from_region = false;
     bool own_region = false;     // found in the region made for it
+    bool seeded = false;         // found where a background search had seen it, not predicted
     double clearance_px = -1.0;  // distance of its corners from its region's edge
     core::TagDetection detection;
   };
 
   TagTracker() = default;
   // Adds the box [min, max] padded by pad_px as a region for layout tag `tag`.
-  void addRegion(const core::Vec2& min_px, const core::Vec2& max_px, double pad_px, int tag);
+  void addRegion(const core::Vec2& min_px, const core::Vec2& max_px, double pad_px, int tag,
+                 bool seed = false);
   void mergeRegions();
   void searchRegions(const hal::Frame& frame);
   static void regionJob(void* context, int job, int worker);
   // Takes the regions' detections into picks_ (layout ids only).
   void collectRegions();
   void fullSearch(const hal::Frame& frame);
+  // Background search: starts one on a copy of the frame unless one is running (false).
+  bool startBackgroundSearch(const hal::Frame& frame);
+  // A finished background search's tags that tracking lacks become regions of this frame.
+  void seedFromBackground();
+  void backgroundLoop();
 
   DetectorConfig config_;
   core::CameraIntrinsics K_;
@@ -171,6 +188,24 @@ class TagTracker {
   bool have_full_search_ = false;
   TagSizeAdvice advice_;
   std::uint32_t advice_version_ = 0;
+
+  // Background full-frame search (threads >= 2). The loop writes search_pixels_ and
+  // search_decimate_ only while no search runs; the search thread writes background_found_
+  // only while one does; the flags under search_mutex_ hand them over.
+  std::unique_ptr<TagDetector> background_;
+  std::thread search_thread_;
+  std::mutex search_mutex_;
+  std::condition_variable search_cv_;
+  bool search_pending_ = false;  // guarded
+  bool search_busy_ = false;     // guarded: pending or running
+  bool search_ready_ = false;    // guarded: background_found_ holds a result not yet seeded
+  bool search_stop_ = false;     // guarded
+  std::vector<std::uint8_t> search_pixels_;
+  int search_width_ = 0;
+  int search_height_ = 0;
+  double search_decimate_ = 1.0;
+  std::uint64_t search_frame_number_ = 0;
+  core::DetectionSet background_found_;
 
   TrackingFrame frame_;
   TrackingStats stats_;
