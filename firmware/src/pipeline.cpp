@@ -22,6 +22,10 @@ namespace {
 // A capture timestamp older than this (or in the future) is not on the loop's clock: the
 // frame comes from a source with its own time base (see LatencyStage).
 constexpr std::int64_t kMaxPlausibleFrameAgeNs = 10'000'000'000LL;
+// Attitude uncertainty assumed for the previous frame's pose used as the tracker's
+// prediction while the filter initialises: a frame's motion at the testbed's fastest
+// slews (about 60 deg/s at 30 fps) is 2 deg.
+constexpr double kUninitialisedSigmaDeg = 2.0;
 }  // namespace
 
 const char* latencyStageName(LatencyStage stage) {
@@ -221,6 +225,12 @@ void Pipeline::processFrame(const hal::Frame& frame, std::int64_t acquired_ns) {
     // largest angle variance.
     const core::Mat3 P_angles = ekf_.covariance().topLeftCorner<3, 3>();
     tracking.sigma_rad = std::sqrt(std::max(0.0, P_angles.trace()));
+  } else if (pose_.ok) {
+    // The filter is (re)initialising: the previous frame's pose, held still, tells the
+    // tracker where to look until the filter predicts (pose_ is still that frame's).
+    tracking.valid = true;
+    tracking.R_CB = pose_.R_CB;
+    tracking.sigma_rad = core::deg2rad(kUninitialisedSigmaDeg);
   }
   const std::int64_t detect_start_ns = clock_->monotonicNs();
   tracker_->detect(frame, tracking, detections_);

@@ -68,7 +68,7 @@ enum class TrackingState : std::uint8_t {
 
 // What the filter expects at this frame's capture time.
 struct TrackingPrediction {
-  bool valid = false;                       // the filter is initialised
+  bool valid = false;  // the filter is initialised (or: the previous frame's pose, held still)
   core::Mat3 R_CB = core::Mat3::Identity(); // predicted attitude of B in C
   double sigma_rad = 0.0;                   // 1-sigma of the attitude (largest, rad)
   std::uint32_t reinitialisations = 0;      // the filter's count: a change means a new start
