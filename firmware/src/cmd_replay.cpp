@@ -119,7 +119,28 @@ int cmdReplay(int argc, char** argv) {
   }
   std::fprintf(stderr, "%s", banner.c_str());
   RunRecorder recorder;
-  if (smooth) pipeline->addObserver(&recorder);
+  // The detector's columns of each frame, for the smoothed log's forward part.
+  class DetectionColumnsRecorder final : public FrameObserver {
+   public:
+    explicit DetectionColumnsRecorder(const Pipeline& p) : pipeline_(p) {}
+    void onFrame(const hal::Frame&, const core::DetectionSet&, const core::BodyPoseResult&,
+                 const core::AttitudeSample&) override {
+      const TrackingFrame& tf = pipeline_.tracker().lastFrame();
+      CsvDetectionColumns d;
+      d.tags_tracked = tf.tracked;
+      d.full_search = tf.full_search || tf.background_search;
+      d.tracking = trackingStateName(tf.state);
+      columns.push_back(d);
+    }
+    std::vector<CsvDetectionColumns> columns;
+
+   private:
+    const Pipeline& pipeline_;
+  } detection_columns(*pipeline);
+  if (smooth) {
+    pipeline->addObserver(&recorder);
+    pipeline->addObserver(&detection_columns);
+  }
   const std::int64_t t0 = clock.monotonicNs();
   const bool ok = pipeline->run(nullptr, 0, nullptr, 0.0, error);
   const double wall_s = static_cast<double>(clock.monotonicNs() - t0) * 1e-9;
@@ -137,7 +158,9 @@ int cmdReplay(int argc, char** argv) {
       c.sigma_attitude = smoothed[i].sigma_attitude;
       c.sigma_body_rates = smoothed[i].sigma_body_rates;
       c.outlier = smoothed[i].outlier;
-      smoothed_csv.write(f.name.empty() ? nullptr : f.name.c_str(), f.t_s, f.sample, &c);
+      const CsvDetectionColumns* d =
+          i < detection_columns.columns.size() ? &detection_columns.columns[i] : nullptr;
+      smoothed_csv.write(f.name.empty() ? nullptr : f.name.c_str(), f.t_s, f.sample, &c, d);
     }
     smoothed_csv.close();
     std::printf(

@@ -148,14 +148,14 @@ TEST(ReplayE2e, RecordedSimFramesReplayDeterministicallyAndMatchTruth) {
     std::stringstream ss(sl);
     std::string c;
     while (std::getline(ss, c, ',')) cols.push_back(c);
-    if (cols.size() < 31 || cols[2].empty() || cols[28].empty()) continue;
+    if (cols.size() < 34 || cols[2].empty() || cols[31].empty()) continue;
     int seq = -1;
     ASSERT_EQ(std::sscanf(cols[0].c_str(), "frame_%d.pgm", &seq), 1);
     const platform::sim::Truth truth = cam.truthForSequence(static_cast<std::uint64_t>(seq));
     const double tr[3] = {truth.attitude.roll, truth.attitude.pitch, truth.attitude.yaw};
     for (int i = 0; i < 3; ++i) {
       const double ef = core::rad2deg(core::wrapAngle(core::deg2rad(std::stod(cols[2 + static_cast<std::size_t>(i)])) - tr[i]));
-      const double es = core::rad2deg(core::wrapAngle(core::deg2rad(std::stod(cols[28 + static_cast<std::size_t>(i)])) - tr[i]));
+      const double es = core::rad2deg(core::wrapAngle(core::deg2rad(std::stod(cols[31 + static_cast<std::size_t>(i)])) - tr[i]));
       sq_forward += ef * ef;
       sq_smoothed += es * es;
     }

@@ -120,6 +120,41 @@ TEST(CsvLog, HeaderRowsAndEmptyFields) {
   std::filesystem::remove(path);
 }
 
+TEST(CsvLog, DetectorColumnsSayHowManyTagsWereTrackedAndWhetherAFullSearchRan) {
+  const auto path = std::filesystem::temp_directory_path() / "tagtruth_test_csv_detector.csv";
+  CsvLog log;
+  std::string error;
+  ASSERT_TRUE(log.open(path.string(), error)) << error;
+  core::AttitudeSample s;
+  CsvDetectionColumns d;
+  d.tags_tracked = 6;
+  d.full_search = true;
+  d.tracking = "tracked";
+  log.write(nullptr, 1.0, s, nullptr, &d);
+  log.write(nullptr, 1.1, s);  // without them: empty
+  log.close();
+  std::ifstream in(path);
+  std::string line;
+  std::getline(in, line);
+  const std::vector<std::string> header = split(line);
+  ASSERT_EQ(header.size(), 31u);
+  EXPECT_EQ(header[28], "tags_tracked");
+  EXPECT_EQ(header[29], "full_search");
+  EXPECT_EQ(header[30], "tracking");
+  std::getline(in, line);
+  std::vector<std::string> r = split(line);
+  ASSERT_EQ(r.size(), 31u) << line;
+  EXPECT_EQ(r[28], "6");
+  EXPECT_EQ(r[29], "1");
+  EXPECT_EQ(r[30], "tracked");
+  std::getline(in, line);
+  r = split(line);
+  ASSERT_EQ(r.size(), 31u) << line;
+  EXPECT_EQ(r[28], "");
+  EXPECT_EQ(r[30], "");
+  std::filesystem::remove(path);
+}
+
 TEST(CsvLog, UnwritablePathIsAnError) {
   CsvLog log;
   std::string error;
@@ -154,24 +189,24 @@ TEST(CsvLog, SmoothedColumnsFollowTheForwardOnes) {
   std::string line;
   std::getline(in, line);
   const std::vector<std::string> header = split(line);
-  ASSERT_EQ(header.size(), 28u + 13u);
-  EXPECT_EQ(header[28], "smoothed_roll_deg");
-  EXPECT_EQ(header[33], "smoothed_r_dps");
-  EXPECT_EQ(header[34], "smoothed_sigma_roll_deg");
-  EXPECT_EQ(header[40], "smoothed_outlier");
+  ASSERT_EQ(header.size(), 31u + 13u);
+  EXPECT_EQ(header[31], "smoothed_roll_deg");
+  EXPECT_EQ(header[36], "smoothed_r_dps");
+  EXPECT_EQ(header[37], "smoothed_sigma_roll_deg");
+  EXPECT_EQ(header[43], "smoothed_outlier");
   std::getline(in, line);
   std::vector<std::string> r = split(line);
-  ASSERT_EQ(r.size(), 41u) << line;
-  EXPECT_NEAR(std::stod(r[28]), 1.0, 1e-4);
-  EXPECT_NEAR(std::stod(r[30]), -3.0, 1e-4);
-  EXPECT_NEAR(std::stod(r[33]), 12.0, 1e-4);
-  EXPECT_NEAR(std::stod(r[34]), 0.02, 1e-5);
-  EXPECT_EQ(r[40], "1");
+  ASSERT_EQ(r.size(), 44u) << line;
+  EXPECT_NEAR(std::stod(r[31]), 1.0, 1e-4);
+  EXPECT_NEAR(std::stod(r[33]), -3.0, 1e-4);
+  EXPECT_NEAR(std::stod(r[36]), 12.0, 1e-4);
+  EXPECT_NEAR(std::stod(r[37]), 0.02, 1e-5);
+  EXPECT_EQ(r[43], "1");
   std::getline(in, line);
   r = split(line);
-  ASSERT_EQ(r.size(), 41u) << line;
-  EXPECT_EQ(r[28], "");
-  EXPECT_EQ(r[40], "");
+  ASSERT_EQ(r.size(), 44u) << line;
+  EXPECT_EQ(r[31], "");
+  EXPECT_EQ(r[43], "");
   std::filesystem::remove(path);
 }
 
