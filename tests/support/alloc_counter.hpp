@@ -16,6 +16,17 @@ namespace tagtruth::testing {
 // from every thread. Deallocations are not counted.
 [[nodiscard]] std::uint64_t allocationCount();
 
+// Telling our allocations from a library's when both run on several threads: a thread is
+// "ours" once it called watchThisThread() or entered a library region (it calls into the
+// library on our behalf: the loop thread, the tracking detector's workers). The library's
+// own threads (AprilTag's worker pool) never do, so everything they allocate is the
+// library's. ownAllocationCount() counts allocations on our threads outside library
+// regions, from every thread.
+void watchThisThread();
+void enterLibraryRegion();
+void leaveLibraryRegion();
+[[nodiscard]] std::uint64_t ownAllocationCount();
+
 // Counts allocation calls made between construction and allocations().
 class AllocationScope {
  public:
