@@ -36,7 +36,9 @@ void MultiModelEkf::reset() {
 }
 
 std::uint32_t MultiModelEkf::reinitialisationCount() const {
-  return models_[static_cast<std::size_t>(dominant_)].reinitialisationCount();
+  // The manoeuvring model runs always and follows every motion; the quiet one may restart
+  // on its own during a slew (its recovery) while the blend carries on.
+  return models_[kManoeuvre].reinitialisationCount();
 }
 
 EkfStepResult MultiModelEkf::step(double t_s, const AttitudeMeasurement* measurement) {

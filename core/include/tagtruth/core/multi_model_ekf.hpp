@@ -60,6 +60,7 @@ class MultiModelEkf {
   [[nodiscard]] double weight(int j) const { return weights_[static_cast<std::size_t>(j)]; }
   [[nodiscard]] int dominantModel() const { return dominant_; }
   [[nodiscard]] std::uint32_t staleTimestampCount() const { return model(kManoeuvre).staleTimestampCount(); }
+  // Re-initialisations of the manoeuvring model (the quiet model's own: model(kQuiet)).
   [[nodiscard]] std::uint32_t reinitialisationCount() const;
 
  private:
