@@ -479,6 +479,10 @@ int cmdCalibrate(int argc, char** argv) {
     std::fprintf(stderr, "tagtruth calibrate: %s\n", error.c_str());
     return kExitBadConfig;
   }
+  if (!detector->checkImageSize(K.width, K.height, error)) {
+    std::fprintf(stderr, "tagtruth calibrate: %s\n", error.c_str());
+    return kExitBadConfig;
+  }
   detector->reserveFrame(K.width, K.height);
 
   // The camera: one for the whole procedure, or (replay with subfolders) one per placement.

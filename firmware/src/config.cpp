@@ -439,9 +439,12 @@ void Parser::parseDetector(const toml::table& t) {
     }
     d.family = fam;
   }
-  number(t, s, "decimate", d.decimate, 1.0);
+  number(t, s, "decimate", d.decimate, 1.0, true, kMaxDecimate);
   integer(t, s, "threads", d.threads, 1, 64);
-  number(t, s, "sigma", d.sigma, -INFINITY, true, INFINITY, "a number (blur in px; < 0 sharpens)");
+  number(t, s, "sigma", d.sigma, -kMaxAbsSigma, true, kMaxAbsSigma,
+         (rangeText("a number", -kMaxAbsSigma, true, kMaxAbsSigma) +
+          " (blur in px; < 0 sharpens)")
+             .c_str());
   boolean(t, s, "refine_edges", d.refine_edges);
   number(t, s, "sharpening", d.sharpening, 0.0);
   integer(t, s, "max_hamming", d.max_hamming, 0, 2);

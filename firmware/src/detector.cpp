@@ -11,7 +11,9 @@
 #include <apriltag/tagStandard41h12.h>
 #include <apriltag/tagStandard52h13.h>
 
+#include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 
 #include "tagtruth/core/camera_model.hpp"
@@ -59,9 +61,16 @@ std::unique_ptr<TagDetector> TagDetector::create(const DetectorConfig& config, s
     error += ")";
     return nullptr;
   }
-  if (!(config.decimate >= 1.0) || !(config.threads >= 1) || !std::isfinite(config.sigma) ||
-      !(config.sharpening >= 0.0) || config.max_hamming < 0 || config.max_hamming > 2) {
-    error = "invalid detector settings";
+  if (!(config.decimate >= 1.0 && config.decimate <= kMaxDecimate) || !(config.threads >= 1) ||
+      !(std::abs(config.sigma) <= kMaxAbsSigma) || !(config.sharpening >= 0.0) ||
+      config.max_hamming < 0 || config.max_hamming > 2) {
+    char msg[200];
+    std::snprintf(msg, sizeof(msg),
+                  "invalid detector settings (decimate %g: 1..%g, sigma %g: -%g..%g, threads %d: "
+                  ">= 1, sharpening %g: >= 0, max_hamming %d: 0..2)",
+                  config.decimate, kMaxDecimate, config.sigma, kMaxAbsSigma, kMaxAbsSigma,
+                  config.threads, config.sharpening, config.max_hamming);
+    error = msg;
     return nullptr;
   }
   std::unique_ptr<TagDetector> d(new TagDetector());
@@ -90,6 +99,42 @@ TagDetector::~TagDetector() {
   if (family_ != nullptr && destroy_family_ != nullptr) destroy_family_(family_);
 }
 
+namespace {
+
+// The quad-search image's size for one side, as image_u8_decimate() computes it: 1.5 is
+// special-cased, any other factor is truncated to an integer.
+int quadImageSide(int side, double decimate) {
+  if (decimate <= 1.0) return side;
+  if (decimate == 1.5) return side / 3 * 2;
+  const int factor = static_cast<int>(decimate);
+  return 1 + (side - 1) / factor;
+}
+
+// The blur kernel width apriltag_detector_detect() uses for quad_sigma (1: no blur).
+int blurKernelPx(double sigma) {
+  int ksz = static_cast<int>(4.0 * std::abs(static_cast<float>(sigma)));
+  if ((ksz & 1) == 0) ++ksz;
+  return ksz;
+}
+
+}  // namespace
+
+bool TagDetector::checkImageSize(const DetectorConfig& config, int width, int height,
+                                 std::string& error) {
+  const int need = std::max(kMinQuadImagePx, blurKernelPx(config.sigma));
+  const int qw = width > 0 ? quadImageSide(width, config.decimate) : 0;
+  const int qh = height > 0 ? quadImageSide(height, config.decimate) : 0;
+  if (qw >= need && qh >= need) return true;
+  char msg[240];
+  std::snprintf(msg, sizeof(msg),
+                "a %dx%d image is too small for the detector: decimate %g leaves %dx%d px to "
+                "search, which must be at least %d px each way (%s)",
+                width, height, config.decimate, qw, qh, need,
+                need > kMinQuadImagePx ? "the blur kernel of sigma" : "the library's minimum");
+  error = msg;
+  return false;
+}
+
 void TagDetector::reserveFrame(int width, int height) {
   if (copy_input_) copy_.resize(static_cast<std::size_t>(width) * static_cast<std::size_t>(height));
 }
@@ -98,6 +143,9 @@ int TagDetector::detect(const std::uint8_t* pixels, int width, int height, int s
                         core::DetectionSet& out) {
   out.clear();
   if (pixels == nullptr || width <= 0 || height <= 0 || stride < width) return 0;
+  // No message is built (and nothing allocated) unless the size is refused.
+  std::string too_small;
+  if (!checkImageSize(width, height, too_small)) return 0;
   std::uint8_t* buf = const_cast<std::uint8_t*>(pixels);  // read-only unless copy_input_
   int buf_stride = stride;
   if (copy_input_) {

@@ -34,6 +34,14 @@ struct DetectorConfig {
   int max_hamming = 2;       // bits corrected when decoding (0..2); more = more false ids
 };
 
+// What the library handles (Debian's libapriltag 3.3, read from apriltag.c and image_u8.c):
+// its blur kernel is 4|sigma| px wide and reads outside the image once it is wider than
+// the image; its threshold step needs a few tiles of 4 px each way. The settings are
+// bounded where they enter (config.cpp, create()), the image size against them per image.
+inline constexpr double kMaxDecimate = 16.0;
+inline constexpr double kMaxAbsSigma = 10.0;  // px: a wider blur erases any readable tag
+inline constexpr int kMinQuadImagePx = 16;    // quad-search image (after decimation), each way
+
 // Families the library ships (Debian's libapriltag 3.3), by their library names.
 [[nodiscard]] const std::vector<std::string>& supportedTagFamilies();
 
@@ -46,7 +54,16 @@ class TagDetector {
   TagDetector(const TagDetector&) = delete;
   TagDetector& operator=(const TagDetector&) = delete;
 
-  // Detects tags in an 8-bit grey image. Fills out (cleared first) with up to
+  // The smallest image (each way) these settings can search, and whether width x height
+  // is at least that: false with a message naming the size and the settings otherwise.
+  [[nodiscard]] static bool checkImageSize(const DetectorConfig& config, int width, int height,
+                                           std::string& error);
+  [[nodiscard]] bool checkImageSize(int width, int height, std::string& error) const {
+    return checkImageSize(config_, width, height, error);
+  }
+
+  // Detects tags in an 8-bit grey image. An image checkImageSize() refuses gives no
+  // detections (the library would read and write outside it). Fills out (cleared first) with up to
   // core::kMaxDetections detections with hamming <= max_hamming; returns how many the
   // library reported (more than out.count when some did not fit).
   int detect(const std::uint8_t* pixels, int width, int height, int stride,

@@ -71,6 +71,8 @@ std::unique_ptr<Pipeline> Pipeline::create(PipelineParts parts, const hal::Clock
   p->measurement_noise_ = parts.measurement_noise;
   p->detector_ = TagDetector::create(parts.detector, error);
   if (!p->detector_) return nullptr;
+  if (!p->detector_->checkImageSize(parts.intrinsics.width, parts.intrinsics.height, error))
+    return nullptr;
   p->detector_->reserveFrame(parts.intrinsics.width, parts.intrinsics.height);
   if (!parts.csv_path.empty() && !p->csv_.open(parts.csv_path, error)) return nullptr;
 #ifndef TAGTRUTH_NO_OUTPUT_SET

@@ -194,8 +194,8 @@ struct BadCase {
 TEST(Config, EveryErrorNamesFileLineSectionAndKey) {
   const BadCase cases[] = {
       {"[detector]\ndecimate = \"two\"\n",
-       "t.toml:2: [detector] decimate: expected a number >= 1, got \"two\"", 2},
-      {"[detector]\ndecimate = 0.5\n", "[detector] decimate: expected a number >= 1, got 0.5", 2},
+       "t.toml:2: [detector] decimate: expected a number in 1..16, got \"two\"", 2},
+      {"[detector]\ndecimate = 0.5\n", "[detector] decimate: expected a number in 1..16, got 0.5", 2},
       {"[detector]\nthreads = 1.5\n", "[detector] threads: expected an integer", 2},
       {"[detector]\nfamily = \"tag99h1\"\n", "[detector] family: expected one of tag36h11", 2},
       {"[detector]\nrefine_edges = 1\n", "[detector] refine_edges: expected true or false, got 1",

@@ -3,6 +3,8 @@
 #include <gtest/gtest.h>
 
 #include <cstring>
+#include <string>
+#include <utility>
 #include <vector>
 
 #include "detector.hpp"
@@ -124,6 +126,59 @@ TEST(Detector, SettingsAreCheckedAndFamiliesListed) {
   EXPECT_EQ(det->detect(grey.data(), 320, 240, 320, set), 0);
   EXPECT_EQ(set.count, 0u);
   EXPECT_EQ(det->detect(nullptr, 320, 240, 320, set), 0);
+}
+
+// The library reads and writes outside images smaller than a few tiles, and outside any
+// image narrower than its blur kernel: such settings are refused at create(), such
+// images give no detections and a message from checkImageSize(), never a crash.
+TEST(Detector, SettingsTheLibraryCannotHandleAreRefused) {
+  std::string error;
+  for (const double sigma : {1000.0, -200.0, 10.5}) {
+    DetectorConfig c;
+    c.sigma = sigma;
+    EXPECT_FALSE(TagDetector::create(c, error)) << "sigma " << sigma;
+    EXPECT_NE(error.find("sigma"), std::string::npos) << error;
+  }
+  for (const double decimate : {400.0, 16.5}) {
+    DetectorConfig c;
+    c.decimate = decimate;
+    EXPECT_FALSE(TagDetector::create(c, error)) << "decimate " << decimate;
+  }
+  DetectorConfig edge;
+  edge.sigma = -kMaxAbsSigma;
+  edge.decimate = kMaxDecimate;
+  edge.max_hamming = 0;
+  EXPECT_TRUE(TagDetector::create(edge, error)) << error;
+}
+
+TEST(Detector, ImagesTooSmallForTheLibraryGiveNoDetectionsAndAMessage) {
+  std::string error;
+  DetectorConfig c;
+  c.max_hamming = 0;
+  c.decimate = 2.0;
+  auto det = TagDetector::create(c, error);
+  ASSERT_TRUE(det) << error;
+  core::DetectionSet set;
+  // Sizes that crashed the library: 16x1 and 640x4 (a 2 px high image at decimate 2).
+  std::vector<std::uint8_t> px(640 * 40);
+  for (std::size_t i = 0; i < px.size(); ++i) px[i] = static_cast<std::uint8_t>(i * 37u);
+  for (const auto& [w, h] : {std::pair{16, 1}, std::pair{640, 4}, std::pair{30, 40}}) {
+    EXPECT_FALSE(det->checkImageSize(w, h, error)) << w << "x" << h;
+    EXPECT_NE(error.find(std::to_string(w) + "x" + std::to_string(h)), std::string::npos) << error;
+    EXPECT_EQ(det->detect(px.data(), w, h, w, set), 0);
+  }
+  EXPECT_TRUE(det->checkImageSize(32, 32, error)) << error;
+  // A blur kernel wider than the image: 4 * 10 px + 1 against a 32 px image.
+  DetectorConfig blur = c;
+  blur.decimate = 1.0;
+  blur.sigma = kMaxAbsSigma;
+  auto blurred = TagDetector::create(blur, error);
+  ASSERT_TRUE(blurred) << error;
+  EXPECT_FALSE(blurred->checkImageSize(32, 32, error));
+  EXPECT_NE(error.find("blur"), std::string::npos) << error;
+  EXPECT_EQ(blurred->detect(px.data(), 32, 32, 32, set), 0);
+  EXPECT_TRUE(blurred->checkImageSize(41, 41, error)) << error;
+  EXPECT_EQ(blurred->detect(px.data(), 41, 41, 41, set), 0);
 }
 
 }  // namespace
