@@ -386,7 +386,8 @@ void Parser::parseLiveView(const toml::table& t) {
   checkKeys(t, s,
             {"enabled", "bind", "port", "stream_fps", "stream_width", "jpeg_quality", "overlay",
              "max_streams", "max_event_clients", "events_hz", "write_timeout_s", "token",
-             "capture_dir", "video_fps", "video_quality", "control_socket"});
+             "capture_dir", "video_fps", "video_quality", "control_socket", "header_timeout_s",
+             "max_pending", "max_connections"});
   boolean(t, s, "enabled", v.enabled);
   string(t, s, "bind", v.bind_address);
   integer(t, s, "port", v.port, 0, 65535);
@@ -403,6 +404,9 @@ void Parser::parseLiveView(const toml::table& t) {
   number(t, s, "video_fps", v.video_fps, 0.0, false, 120.0);
   integer(t, s, "video_quality", v.video_quality, 1, 100);
   string(t, s, "control_socket", v.control_socket, true);
+  number(t, s, "header_timeout_s", v.header_timeout_s, 0.0, false, 60.0);
+  integer(t, s, "max_pending", v.max_pending, 1, 4096);
+  integer(t, s, "max_connections", v.max_connections, 1, 1000);
   if (failed()) return;
   if (const toml::node* n = t.get("token"); n != nullptr && !v.token.empty()) {
     // A token short enough to guess protects nothing.

@@ -465,5 +465,78 @@ TEST_F(LiveViewHttp, PortInUseIsAClearError) {
   EXPECT_NE(error.find("cannot listen on 127.0.0.1:" + std::to_string(port_)), std::string::npos) << error;
 }
 
+// Slow loris: a score of clients each sending one header line now and then. They wait in
+// the gate, not on the server's threads: /status.json still answers, and stop() closes
+// them all instead of waiting for them.
+TEST_F(LiveViewHttp, SlowHeadersNeitherLockThePageNorHoldUpStop) {
+  config_.header_timeout_s = 60;  // the deadline is not what saves the page here
+  startView();
+  std::atomic<bool> done{false};
+  std::vector<int> slow;
+  for (int i = 0; i < 20; ++i) {
+    const int fd = connectTo(port_);
+    ASSERT_GE(fd, 0);
+    (void)!write(fd, "GET / HTTP/1.1\r\n", 16);
+    slow.push_back(fd);
+  }
+  std::thread drip([&] {
+    while (!done.load()) {
+      for (const int fd : slow) (void)!send(fd, "X-Slow: 1\r\n", 11, MSG_NOSIGNAL);
+      std::this_thread::sleep_for(200ms);
+    }
+  });
+  std::this_thread::sleep_for(300ms);
+  for (int i = 0; i < 3; ++i) {
+    const Reply r = get(port_, "/status.json");
+    EXPECT_EQ(r.status, 200) << "locked out by slow clients";
+  }
+  // stop() returns while the slow clients are still dripping.
+  std::atomic<bool> stopped{false};
+  std::thread stopper([&] {
+    view_->stop();
+    stopped = true;
+  });
+  for (int i = 0; i < 100 && !stopped.load(); ++i) std::this_thread::sleep_for(100ms);
+  EXPECT_TRUE(stopped.load()) << "stop() waited for the slow clients";
+  done = true;
+  drip.join();
+  for (const int fd : slow) close(fd);
+  stopper.join();
+}
+
+TEST_F(LiveViewHttp, AHeadNotCompleteInTimeGets408AndIsClosed) {
+  config_.header_timeout_s = 0.5;
+  startView();
+  const int fd = connectTo(port_);
+  ASSERT_GE(fd, 0);
+  (void)!write(fd, "GET /status.json HTTP/1.1\r\nHost: x\r\n", 36);
+  const std::string data = readUntil(fd, [](const std::string&) { return false; }, 4000ms);
+  close(fd);
+  EXPECT_EQ(data.rfind("HTTP/1.1 408", 0), 0u) << data;
+  EXPECT_EQ(get(port_, "/status.json").status, 200);
+}
+
+TEST_F(LiveViewHttp, HalfOpenConnectionsAreBoundedOldestFirst) {
+  config_.max_pending = 4;
+  startView();
+  std::vector<int> idle;
+  for (int i = 0; i < 8; ++i) {
+    idle.push_back(connectTo(port_));
+    std::this_thread::sleep_for(20ms);  // accepted in this order
+  }
+  // The four oldest were dropped for the newer ones: they read end of stream.
+  for (int i = 0; i < 4; ++i) {
+    pollfd p{idle[static_cast<std::size_t>(i)], POLLIN, 0};
+    ASSERT_EQ(poll(&p, 1, 4000), 1) << "connection " << i << " still held";
+    char c;
+    EXPECT_EQ(read(idle[static_cast<std::size_t>(i)], &c, 1), 0) << "connection " << i;
+  }
+  pollfd newest{idle[7], POLLIN, 0};
+  EXPECT_EQ(poll(&newest, 1, 200), 0) << "the newest connection was dropped";
+  // A complete request still gets through (it evicts the oldest idle one to get in).
+  EXPECT_EQ(get(port_, "/status.json").status, 200);
+  for (const int fd : idle) close(fd);
+}
+
 }  // namespace
 }  // namespace tagtruth::firmware

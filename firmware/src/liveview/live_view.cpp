@@ -116,17 +116,19 @@ void LiveView::offer(const hal::Frame& frame, const core::AttitudeSample& sample
 bool LiveView::start(std::string& error) {
   server_ = std::make_unique<httplib::Server>();
   serverSetup();
-  if (config_.port == 0) {
-    port_ = server_->bind_to_any_port(config_.bind_address);
-  } else {
-    port_ = server_->bind_to_port(config_.bind_address, config_.port) ? config_.port : -1;
-  }
-  if (port_ <= 0) {
+  // The server listens on loopback only; the public port is the gate's (http_gate.hpp).
+  const int upstream_port = server_->bind_to_any_port("127.0.0.1");
+  std::string gate_error;
+  if (upstream_port <= 0 ||
+      !gate_.start(config_.bind_address, config_.port, upstream_port, gateConfig(config_),
+                   gate_error)) {
     error = "live view: cannot listen on " + config_.bind_address + ":" +
-            std::to_string(config_.port) + " (address in use, or not an address of this box?)";
+            std::to_string(config_.port) + " (address in use, or not an address of this box?" +
+            (gate_error.empty() ? std::string(")") : "; " + gate_error + ")");
     server_.reset();
     return false;
   }
+  port_ = gate_.port();
   if (!config_.control_socket.empty()) {
     control_ = std::make_unique<ControlSocket>();
     if (!control_->start(config_.control_socket,
@@ -136,6 +138,7 @@ bool LiveView::start(std::string& error) {
                          },
                          error)) {
       control_.reset();
+      gate_.stop();
       server_.reset();
       return false;
     }
@@ -151,6 +154,9 @@ void LiveView::stop() {
   hub_cv_.notify_all();
   photo_cv_.notify_all();
   if (control_) control_->stop();
+  // The gate first: closing every client connection ends the server's requests, so its
+  // threads are free to be joined at once.
+  gate_.stop();
   if (server_) server_->stop();
   if (server_thread_.joinable()) server_thread_.join();
   if (worker_.joinable()) worker_.join();
@@ -436,9 +442,21 @@ ActionResult LiveView::command(const std::string& raw_line) {
 
 // ---------------------------------------------------------------- HTTP
 
+HttpGateConfig LiveView::gateConfig(const LiveViewConfig& c) {
+  HttpGateConfig g;
+  g.header_timeout_ms = static_cast<int>(std::lround(c.header_timeout_s * 1000.0));
+  g.max_connections =
+      c.max_connections > 0 ? c.max_connections : c.max_streams + c.max_event_clients + 8;
+  g.max_pending = c.max_pending;
+  g.idle_timeout_ms = c.write_timeout_s * 1000;
+  return g;
+}
+
 void LiveView::serverSetup() {
   httplib::Server& svr = *server_;
-  const std::size_t threads = static_cast<std::size_t>(config_.max_streams + config_.max_event_clients + 4);
+  // One thread for every connection the gate lets through, and one to spare: a request
+  // that passed the gate never waits for a thread.
+  const std::size_t threads = static_cast<std::size_t>(gateConfig(config_).max_connections + 1);
   svr.new_task_queue = [threads] { return new httplib::ThreadPool(threads); };
   // SO_REUSEADDR only: httplib's default adds SO_REUSEPORT, which would let a second
   // tagtruth share the port silently instead of failing to start.
@@ -448,8 +466,8 @@ void LiveView::serverSetup() {
   });
   svr.set_write_timeout(config_.write_timeout_s, 0);
   svr.set_read_timeout(5, 0);
-  svr.set_keep_alive_timeout(2);
-  svr.set_keep_alive_max_count(20);
+  // One request per connection: each request's head then passes the gate's deadline.
+  svr.set_keep_alive_max_count(1);
   svr.set_payload_max_length(4096);  // actions carry no body worth more
 
   svr.Get("/", [](const httplib::Request&, httplib::Response& res) {

@@ -29,6 +29,7 @@
 #include <vector>
 
 #include "liveview/frame_tap.hpp"
+#include "liveview/http_gate.hpp"
 #include "liveview/live_view_config.hpp"
 #include "recording/jpeg_codec.hpp"
 #include "recording/raw_recorder.hpp"
@@ -53,7 +54,8 @@ struct ActionResult {
 
 class LiveView {
  public:
-  // config_text: the configuration the run uses, copied into raw recordings.
+  // config_text: the configuration the run uses, copied into raw recordings as given
+  // (Config::recording_toml: already without the token).
   LiveView(const LiveViewConfig& config, const core::CameraIntrinsics& intrinsics,
            std::string config_text);
   ~LiveView();
@@ -86,6 +88,7 @@ class LiveView {
  private:
   void workerLoop();
   void serverSetup();
+  static HttpGateConfig gateConfig(const LiveViewConfig& c);
   void encodeStream(const TapFrame& f);
   void updateStatus(const TapFrame& f);
   std::string chooseName(const char* prefix, const char* suffix);
@@ -101,6 +104,7 @@ class LiveView {
   std::thread worker_, server_thread_;
   std::atomic<bool> running_{false};
   std::unique_ptr<httplib::Server> server_;
+  HttpGate gate_;
   std::unique_ptr<ControlSocket> control_;
   int port_ = 0;
   std::atomic<int> streams_{0}, event_clients_{0};

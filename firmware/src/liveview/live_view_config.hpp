@@ -18,6 +18,13 @@ struct LiveViewConfig {
   int max_event_clients = 8;             // concurrent SSE clients; more get 503
   double events_hz = 10.0;               // read-out updates pushed per second
   int write_timeout_s = 2;               // a client that does not read is dropped after this
+  // The gate in front of the server (http_gate.hpp): a request's whole head within
+  // header_timeout_s of connecting; at most max_pending connections still sending theirs
+  // (the oldest is dropped); at most max_connections served at once (0: max_streams +
+  // max_event_clients + 8; more get 503).
+  double header_timeout_s = 3.0;
+  int max_pending = 64;
+  int max_connections = 0;
   std::string token;                     // actions need it; empty: actions refused
   std::string capture_dir = "captures";  // photos, videos and raw recordings go here
   double video_fps = 15.0;               // AVI frame rate (frames taken at this rate)
