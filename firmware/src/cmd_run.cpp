@@ -189,7 +189,7 @@ int cmdRun(int argc, char** argv) {
   const std::string config_text =
       config_path.empty()
           ? std::string("# tagtruth run without --config: the built-in simulated testbed.\n")
-          : config.text;
+          : config.recording_toml;
 
   RunSetup setup;
   setup.realtime = true;

@@ -652,6 +652,18 @@ void Parser::parseCalibration(const toml::table& t) {
   }
 }
 
+// The parsed tree written back without the secrets it may hold. Rebuilt from the tree,
+// not edited as text: quoted keys, inline tables and multi-line strings are all the one
+// parsed key here.
+std::string recordingToml(toml::table root, const std::string& path) {
+  if (toml::table* lv = root["liveview"].as_table()) lv->erase("token");
+  std::ostringstream o;
+  o << "# the configuration of this recording: " << (path.empty() ? "(no file)" : path)
+    << " as tagtruth parsed it, without [liveview] token\n"
+    << toml::toml_formatter{root} << "\n";
+  return o.str();
+}
+
 }  // namespace
 
 Config defaultConfig() {
@@ -668,7 +680,6 @@ bool parseConfig(const std::string& text, const std::string& path, Config& out,
                  std::string& error) {
   out = defaultConfig();
   out.path = path;
-  out.text = text;
   toml::table root;
   try {
     root = toml::parse(text, path);
@@ -710,6 +721,7 @@ bool parseConfig(const std::string& text, const std::string& path, Config& out,
     error = p.error();
     return false;
   }
+  out.recording_toml = recordingToml(root, path);
   return true;
 }
 

@@ -97,7 +97,10 @@ struct Config {
   CalibrationConfig calibration;
   RealtimeConfig realtime;
   LiveViewConfig liveview;  // [liveview]: the web page `tagtruth run` serves
-  std::string text;         // the file's text as read (copied into raw recordings)
+  // What a raw recording carries as config.toml: the parsed file written back out by the
+  // TOML library (so every spelling of a key is the same key), without [liveview] token.
+  // Secrets never leave the box; comments and layout are not kept.
+  std::string recording_toml;
 };
 
 // The built-in configuration: the default simulated testbed.

@@ -376,7 +376,7 @@ video_quality = 70
 control_socket = "/run/tagtruth.sock"
 )";
   const Config c = parseOk(text);
-  EXPECT_EQ(c.text, text);
+  EXPECT_EQ(c.recording_toml.find("s3cret-token"), std::string::npos) << c.recording_toml;
   EXPECT_EQ(c.camera.location, "/dev/video2");
   EXPECT_EQ(c.camera.pixel_format, "YUYV");
   EXPECT_EQ(c.camera.focus_absolute, 30);
@@ -482,6 +482,35 @@ TEST(Config, FilterModelPaperAndTheNewKeys) {
   EXPECT_TRUE(c.filter.two_models);
   EXPECT_EQ(c.filter.gate, core::GateKind::kChiSquare);
   EXPECT_DOUBLE_EQ(c.measurement_noise.corner_sigma_px, 0.0);
+}
+
+// A raw recording's config.toml comes from the parsed tree: the token is gone however it
+// was spelled, and what is left parses back to the same configuration.
+TEST(Config, RecordingTomlHasNoTokenInAnySpellingAndParsesBack) {
+  const char* const forms[] = {
+      "[liveview]\ntoken = \"s3cr3t-s3cr3t\"\nport = 9091\n",
+      "[liveview]\n\"token\" = \"s3cr3t-s3cr3t\"\nport = 9091\n",
+      "[liveview]\n'token' = 's3cr3t-s3cr3t'\nport = 9091\n",
+      "liveview = { token = \"s3cr3t-s3cr3t\", port = 9091 }\n",
+      "[liveview]\ntoken = \"\"\"\ns3cr3t-s3cr3t\"\"\"\nport = 9091\n",
+      "[liveview]\n  token   =   '''s3cr3t-s3cr3t'''  # the secret\nport = 9091\n",
+  };
+  for (const char* text : forms) {
+    Config c;
+    std::string error;
+    ASSERT_TRUE(parseConfig(std::string(text) + "[camera]\nsource = \"sim\"\nfx = 812.5\n",
+                            "rec.toml", c, error))
+        << text << ": " << error;
+    EXPECT_EQ(c.liveview.token, "s3cr3t-s3cr3t") << text;
+    EXPECT_EQ(c.recording_toml.find("s3cr3t"), std::string::npos) << text << c.recording_toml;
+    Config back;
+    ASSERT_TRUE(parseConfig(c.recording_toml, "config.toml", back, error))
+        << text << ": " << error << "\n" << c.recording_toml;
+    EXPECT_EQ(back.liveview.token, "");
+    EXPECT_EQ(back.liveview.port, 9091);
+    ASSERT_TRUE(back.camera.fx.has_value());
+    EXPECT_EQ(*back.camera.fx, 812.5);
+  }
 }
 
 }  // namespace

@@ -176,6 +176,8 @@ std::string between(const std::string& text, const std::string& key, char end, s
 // The JSON "message" of an action reply.
 std::string message(const Reply& r) { return between(r.body, "\"message\":\"", '"'); }
 
+const char* const kRecordingToml = "[camera]\nsource = \"sim\"\n";
+
 class LiveViewHttp : public ::testing::Test {
  protected:
   void SetUp() override {
@@ -196,7 +198,7 @@ class LiveViewHttp : public ::testing::Test {
     K_.height = 240;
   }
   void startView() {
-    view_ = std::make_unique<LiveView>(config_, K_, "[camera]\nsource = \"sim\"\n[liveview]\n  token = \"s3cret-token\"\n");
+    view_ = std::make_unique<LiveView>(config_, K_, kRecordingToml);
     std::string error;
     ASSERT_TRUE(view_->start(error)) << error;
     port_ = view_->port();
@@ -446,9 +448,9 @@ TEST_F(LiveViewHttp, ControlSocketRunsTheSameActions) {
   // Every listed frame is there; the configuration was copied.
   const std::string listing = readFile(dir + "/timestamps.csv");
   EXPECT_EQ(std::count(listing.begin(), listing.end(), '\n'), frames + 1);
-  // The configuration was copied, without the token.
-  EXPECT_EQ(readFile(dir + "/config.toml"),
-            "[camera]\nsource = \"sim\"\n[liveview]\n# token = (removed from the recording)\n");
+  // The configuration was copied as given (Config::recording_toml, which has no token:
+  // tests/unit/test_config.cpp).
+  EXPECT_EQ(readFile(dir + "/config.toml"), kRecordingToml);
   EXPECT_EQ(control("photo").rfind("ok " + config_.capture_dir + "/photo_", 0), 0u);
   EXPECT_EQ(control("format c:").rfind("error unknown command", 0), 0u);
   EXPECT_EQ(control("status").rfind("ok {\"t\":", 0), 0u);

@@ -74,32 +74,13 @@ struct ViewerSlot {
 
 constexpr const char* kBoundary = "tagtruthframe";
 
-// The configuration copied into raw recordings must not carry the live-view token.
-std::string withoutToken(const std::string& text) {
-  std::string out;
-  std::size_t start = 0;
-  while (start < text.size()) {
-    std::size_t end = text.find('\n', start);
-    if (end == std::string::npos) end = text.size();
-    const std::string line = text.substr(start, end - start);
-    const std::size_t key = line.find_first_not_of(" \t");
-    const bool is_token = key != std::string::npos && line.compare(key, 5, "token") == 0 &&
-                          line.find_first_not_of(" \t", key + 5) != std::string::npos &&
-                          line[line.find_first_not_of(" \t", key + 5)] == '=';
-    out += is_token ? "# token = (removed from the recording)" : line;
-    if (end < text.size()) out += '\n';
-    start = end + 1;
-  }
-  return out;
-}
-
 }  // namespace
 
 LiveView::LiveView(const LiveViewConfig& config, const core::CameraIntrinsics& intrinsics,
                    std::string config_text)
     : config_(config),
       K_(intrinsics),
-      config_text_(withoutToken(config_text)),
+      config_text_(std::move(config_text)),
       tap_(config.max_width, config.max_height),
       raw_(config.max_width, config.max_height, config.raw_slots) {
   scratch_.resize(static_cast<std::size_t>(config.max_width) * config.max_height);
