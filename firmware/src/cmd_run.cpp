@@ -24,12 +24,15 @@ namespace tagtruth::firmware {
 
 namespace {
 
-// Set by SIGINT/SIGTERM; the loop checks it every frame and then stops cleanly. A second
-// signal while stopping restores the default action, so a stuck process still dies.
+// Set by SIGINT, SIGTERM, SIGHUP (the terminal or ssh session closed) and SIGPIPE (the
+// reader of stdout went away, `| head`); the loop checks it every frame and then stops
+// cleanly, closing the CSV log and any recording. A second SIGINT/SIGTERM/SIGHUP while
+// stopping restores the default action, so a stuck process still dies. SIGPIPE never
+// does: it comes again at every later write to the closed pipe, not from the operator.
 std::atomic<bool> g_stop_requested{false};
 
 extern "C" void onStopSignal(int signal_number) {
-  if (g_stop_requested.exchange(true)) {
+  if (g_stop_requested.exchange(true) && signal_number != SIGPIPE) {
     std::signal(signal_number, SIG_DFL);
     std::raise(signal_number);
   }
@@ -43,8 +46,9 @@ void printRunHelp(std::FILE* out) {
                "inertial attitude, EKF, outputs. Without --config it runs the built-in\n"
                "simulated testbed in real time at 30 fps. Prints a read-out of attitude,\n"
                "body rates and sigma twice a second and per-stage latency every 10 s and at\n"
-               "exit; Ctrl-C (SIGINT) or SIGTERM stops cleanly and flushes the CSV log and any\n"
-               "recording (a second Ctrl-C kills).\n\n"
+               "exit; Ctrl-C (SIGINT), SIGTERM, SIGHUP or SIGPIPE (stdout closed) stops cleanly\n"
+               "and flushes the CSV log and any recording (a second Ctrl-C kills). CSV rows\n"
+               "reach the kernel at least twice a second, row by row when OUT is a pipe.\n\n"
                "  --config FILE    TOML configuration (docs: README, Configuration)\n"
                "  --frames N       stop after N processed frames\n"
                "  --csv OUT        write the CSV log (one row per frame) to OUT\n"
@@ -282,8 +286,8 @@ int cmdRun(int argc, char** argv) {
   struct sigaction sa {};
   sa.sa_handler = onStopSignal;
   sigemptyset(&sa.sa_mask);
-  sigaction(SIGINT, &sa, nullptr);
-  sigaction(SIGTERM, &sa, nullptr);
+  for (const int signal_number : {SIGINT, SIGTERM, SIGHUP, SIGPIPE})
+    sigaction(signal_number, &sa, nullptr);
 
   // READY=1 once everything is built; the camera starts inside run().
   notifier.ready();
@@ -330,6 +334,9 @@ int cmdRun(int argc, char** argv) {
   std::fflush(stdout);
   signal(SIGINT, SIG_DFL);
   signal(SIGTERM, SIG_DFL);
+  signal(SIGHUP, SIG_DFL);
+  // stdout may be a closed pipe: the exit's own flush must not kill us with SIGPIPE.
+  signal(SIGPIPE, SIG_IGN);
 
   if (!ok) {
     std::fprintf(stderr, "tagtruth run: %s\n", error.c_str());

@@ -1,5 +1,8 @@
 #include "csv_log.hpp"
 
+#include <sys/stat.h>
+#include <time.h>
+
 #include <cerrno>
 #include <cstring>
 
@@ -49,6 +52,12 @@ std::size_t appendField(char* line, std::size_t pos, std::size_t cap, const char
   return pos;
 }
 
+std::int64_t monotonicNs() {
+  timespec ts{};
+  ::clock_gettime(CLOCK_MONOTONIC, &ts);
+  return static_cast<std::int64_t>(ts.tv_sec) * 1'000'000'000 + ts.tv_nsec;
+}
+
 }  // namespace
 
 namespace {
@@ -88,10 +97,9 @@ bool CsvLog::open(const std::string& path, std::string& error, bool smoothed) {
   }
   path_ = path;
   owned_ = true;
-  stdio_buffer_.assign(kStdioBufferBytes, '\0');
-  std::setvbuf(f, stdio_buffer_.data(), _IOFBF, stdio_buffer_.size());
   file_ = f;
   smoothed_ = smoothed;
+  setBuffering();
   const char* h = smoothed ? smoothedHeader() : header();
   put(h, std::strlen(h));
   return true;
@@ -103,7 +111,22 @@ void CsvLog::attach(std::FILE* stream) {
   file_ = stream;
   owned_ = false;
   path_ = "(stream)";
+  setBuffering();
   put(header(), std::strlen(header()));
+}
+
+// A reader at the other end of a pipe (`| head`, a logger) sees each row as it is
+// written (one write per row, as line buffering would); a file gets the 64 KiB buffer
+// and the timed flush.
+void CsvLog::setBuffering() {
+  struct stat st {};
+  line_buffered_ = ::fstat(::fileno(file_), &st) == 0 && !S_ISREG(st.st_mode) &&
+                   !S_ISBLK(st.st_mode);
+  if (owned_) {
+    stdio_buffer_.assign(kStdioBufferBytes, '\0');
+    std::setvbuf(file_, stdio_buffer_.data(), _IOFBF, stdio_buffer_.size());
+  }
+  last_flush_ns_ = monotonicNs();
 }
 
 void CsvLog::put(const char* data, std::size_t n) {
@@ -160,9 +183,17 @@ void CsvLog::write(const char* frame, double t_s, const core::AttitudeSample& s,
   p = appendText(l, p, cap, "\n");
   put(l, p);
   ++rows_;
+  flushIfDue();
+}
+
+void CsvLog::flushIfDue() {
+  if (file_ == nullptr) return;
+  if (!line_buffered_ && monotonicNs() - last_flush_ns_ < kFlushIntervalNs) return;
+  flush();
 }
 
 void CsvLog::flush() {
+  if (file_ != nullptr) last_flush_ns_ = monotonicNs();
   if (file_ != nullptr && std::fflush(file_) != 0 && !write_failed_) {
     write_failed_ = true;
     std::fprintf(stderr, "tagtruth: writing the CSV log %s failed: %s\n", path_.c_str(),

@@ -11,7 +11,11 @@
 // normalised innovation squared against the prediction) when there was no prediction.
 //
 // Rows are formatted with snprintf into a fixed line buffer and fwrite()n through a
-// stdio buffer set up in open(): writing a row allocates nothing.
+// stdio buffer set up in open(): writing a row allocates nothing. Nothing recorded is lost
+// to a kill: to a file, the buffer goes to the kernel once kFlushIntervalNs has passed since
+// the last flush (checked at every row and by flushIfDue() when frames stop), so SIGKILL
+// or a power cut of the process loses at most about the last second; to a pipe, a
+// terminal or a socket, every row goes out as it is written (line buffering).
 #pragma once
 
 #include <cstdint>
@@ -54,7 +58,11 @@ class CsvLog {
   void write(const char* frame, double t_s, const core::AttitudeSample& sample,
              const SmoothedColumns* smoothed = nullptr);
   void flush();
+  // Flushes when kFlushIntervalNs has passed since the last flush (always to a pipe).
+  void flushIfDue();
   void close();
+
+  static constexpr std::int64_t kFlushIntervalNs = 500'000'000;
 
   [[nodiscard]] bool isOpen() const { return file_ != nullptr; }
   [[nodiscard]] std::uint64_t rows() const { return rows_; }
@@ -66,6 +74,7 @@ class CsvLog {
 
  private:
   void put(const char* data, std::size_t n);
+  void setBuffering();
 
   std::FILE* file_ = nullptr;
   bool owned_ = false;
@@ -75,6 +84,8 @@ class CsvLog {
   std::uint64_t rows_ = 0;
   bool write_failed_ = false;
   bool smoothed_ = false;
+  bool line_buffered_ = false;
+  std::int64_t last_flush_ns_ = 0;  // CLOCK_MONOTONIC
 };
 
 }  // namespace tagtruth::firmware

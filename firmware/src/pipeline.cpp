@@ -119,6 +119,7 @@ StepResult Pipeline::step(int timeout_ms) {
     case hal::Status::kTimeout:
     case hal::Status::kWouldBlock:
       ++stats_.timeouts;
+      csv_.flushIfDue();  // rows already written reach the file even while frames stop
       return StepResult::kTimeout;
     case hal::Status::kEndOfStream:
       return StepResult::kEndOfStream;
