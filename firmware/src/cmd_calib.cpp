@@ -16,6 +16,7 @@
 #include <string>
 #include <vector>
 
+#include "bounded_file.hpp"
 #include "calibration_store_access.hpp"
 #include "commands.hpp"
 #include "config.hpp"
@@ -507,8 +508,13 @@ int cmdCalib(int argc, char** argv) {
   }
   if (action == "import") {
     toml::table root;
+    std::string text, read_error;
+    if (!readTextFile(file, "the calibration file", kMaxTextFileBytes, text, read_error)) {
+      std::fprintf(stderr, "tagtruth calib import: %s\n", read_error.c_str());
+      return kExitBadConfig;
+    }
     try {
-      root = toml::parse_file(file);
+      root = toml::parse(text, file);
     } catch (const toml::parse_error& e) {
       std::fprintf(stderr, "tagtruth calib import: %s:%d: %s\n", file.c_str(),
                    static_cast<int>(e.source().begin.line), std::string(e.description()).c_str());

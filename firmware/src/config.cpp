@@ -8,6 +8,7 @@
 #include <initializer_list>
 #include <sstream>
 
+#include "bounded_file.hpp"
 #include "tagtruth/core/calibration_plate.hpp"
 #include "tagtruth/core/rotation.hpp"
 #include "tagtruth/platform/linux/v4l2_camera.hpp"
@@ -735,14 +736,9 @@ bool checkTagLayout(const Config& config, std::string& error) {
 }
 
 bool loadConfig(const std::string& path, Config& out, std::string& error) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) {
-    error = path + ": cannot read the configuration file";
-    return false;
-  }
-  std::ostringstream text;
-  text << in.rdbuf();
-  return parseConfig(text.str(), path, out, error);
+  std::string text;
+  if (!readTextFile(path, "the configuration file", kMaxTextFileBytes, text, error)) return false;
+  return parseConfig(text, path, out, error);
 }
 
 platform::sim::TestbedScenario simScenario(const Config& config) {

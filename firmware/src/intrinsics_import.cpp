@@ -9,6 +9,8 @@
 #include <sstream>
 #include <vector>
 
+#include "bounded_file.hpp"
+
 namespace tagtruth::firmware {
 
 namespace {
@@ -187,14 +189,9 @@ bool parseIntrinsicsYaml(const std::string& text, const std::string& path, Impor
 }
 
 bool importIntrinsicsFile(const std::string& path, ImportedIntrinsics& out, std::string& error) {
-  std::ifstream f(path, std::ios::binary);
-  if (!f) {
-    error = "cannot read intrinsics file '" + path + "': " + std::strerror(errno);
-    return false;
-  }
-  std::ostringstream text;
-  text << f.rdbuf();
-  return parseIntrinsicsYaml(text.str(), path, out, error);
+  std::string text;
+  if (!readTextFile(path, "the intrinsics file", kMaxTextFileBytes, text, error)) return false;
+  return parseIntrinsicsYaml(text, path, out, error);
 }
 
 }  // namespace tagtruth::firmware
