@@ -71,6 +71,7 @@ CameraHandle makeCamera(const Config& config, const CameraFactoryOptions& option
     o.directory =
         options.replay_directory.empty() ? config.camera.location : options.replay_directory;
     o.fps = cameraFps(config);
+    o.max_pixels = config.camera.max_pixels;
     // The intrinsics belong to one image size: frames of another size are skipped.
     if (config.camera.width || config.camera.height || config.camera.kind == SourceKind::kSim) {
       o.width = K.width;

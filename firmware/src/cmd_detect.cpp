@@ -124,8 +124,13 @@ int cmdDetect(int argc, char** argv) {
   for (const std::string& path : images) {
     std::vector<std::uint8_t> pixels;
     int w = 0, h = 0;
-    if (!platform::loadGreyImage(path, pixels, w, h, error)) {
+    if (!platform::loadGreyImage(path, pixels, w, h, error, config.camera.max_pixels)) {
       std::fprintf(stderr, "tagtruth detect: %s\n", error.c_str());
+      ++failures;
+      continue;
+    }
+    if (!detector->checkImageSize(w, h, error)) {
+      std::fprintf(stderr, "tagtruth detect: %s: %s\n", path.c_str(), error.c_str());
       ++failures;
       continue;
     }

@@ -294,7 +294,8 @@ void Parser::parseCamera(const toml::table& t) {
   c.line = lineOf(t);
   checkKeys(t, s,
             {"source", "preset", "width", "height", "fps", "fx", "fy", "cx", "cy", "distortion",
-             "pixel_format", "focus_absolute", "exposure_100us", "gain", "threaded"});
+             "pixel_format", "focus_absolute", "exposure_100us", "gain", "threaded",
+             "max_pixels"});
   if (const toml::node* n = t.get("source")) {
     std::string src;
     if (!string(t, s, "source", src)) return;
@@ -335,6 +336,14 @@ void Parser::parseCamera(const toml::table& t) {
   double dv = 0.0;
   if (integer(t, s, "width", iv, 1, 16384)) c.width = iv;
   if (integer(t, s, "height", iv, 1, 16384)) c.height = iv;
+  if (integer(t, s, "max_pixels", iv, 1, 1'000'000'000)) c.max_pixels = iv;
+  if (!failed() && c.width && c.height &&
+      static_cast<std::int64_t>(*c.width) * *c.height > c.max_pixels) {
+    fail(c.line, s + " width, height",
+         std::to_string(*c.width) + "x" + std::to_string(*c.height) + " is more than max_pixels (" +
+             std::to_string(c.max_pixels) + ")");
+    return;
+  }
   if (number(t, s, "fps", dv, 0.0, false, 1000.0)) c.fps = dv;
   if (number(t, s, "fx", dv, 0.0, false)) c.fx = dv;
   if (number(t, s, "fy", dv, 0.0, false)) c.fy = dv;

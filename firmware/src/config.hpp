@@ -11,6 +11,7 @@
 #pragma once
 
 #include <array>
+#include <cstdint>
 #include <optional>
 #include <string>
 #include <vector>
@@ -22,6 +23,7 @@
 #include "tagtruth/core/camera_model.hpp"
 #include "tagtruth/core/tag_layout.hpp"
 #include "tagtruth/platform/linux/realtime.hpp"
+#include "tagtruth/platform/replay/image_decode.hpp"
 
 namespace tagtruth::platform::sim {
 struct TestbedScenario;
@@ -43,6 +45,9 @@ struct CameraConfig {
   // Explicit values; unset ones come from the sim preset, or (other sources) from
   // core::CameraIntrinsics' defaults and 30 fps.
   std::optional<int> width, height;
+  // Images (replay, detect) over this many pixels are refused by their header, before
+  // any buffer is sized from it.
+  std::int64_t max_pixels = platform::kDefaultMaxImagePixels;
   std::optional<double> fps, fx, fy, cx, cy;
   std::optional<std::array<double, 5>> distortion;
   // V4L2 only: pixel format ("auto", "GREY", "YUYV", "MJPG") and the controls a truth

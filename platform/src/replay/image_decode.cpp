@@ -99,8 +99,10 @@ JpegDecoder::~JpegDecoder() {
   if (handle_ != nullptr) tjDestroy(handle_);
 }
 
-bool readImageSize(JpegDecoder& jpeg, const std::uint8_t* data, std::size_t size, int& width,
-                   int& height, char* err, std::size_t err_size) {
+namespace {
+
+bool headerSize(JpegDecoder& jpeg, const std::uint8_t* data, std::size_t size, int& width,
+                int& height, char* err, std::size_t err_size) {
   switch (sniffImageKind(data, size)) {
     case ImageKind::kPnm: {
       PnmHeader h;
@@ -127,6 +129,21 @@ bool readImageSize(JpegDecoder& jpeg, const std::uint8_t* data, std::size_t size
   }
   std::snprintf(err, err_size, size == 0 ? "empty file" : "not a PGM/PPM, PNG or JPEG image");
   return false;
+}
+
+}  // namespace
+
+bool readImageSize(JpegDecoder& jpeg, const std::uint8_t* data, std::size_t size, int& width,
+                   int& height, char* err, std::size_t err_size, std::int64_t max_pixels) {
+  if (!headerSize(jpeg, data, size, width, height, err, err_size)) return false;
+  if (width <= 0 || height <= 0 ||
+      static_cast<std::int64_t>(width) * static_cast<std::int64_t>(height) > max_pixels) {
+    std::snprintf(err, err_size,
+                  "header gives %dx%d pixels, more than the %lld allowed ([camera] max_pixels)",
+                  width, height, static_cast<long long>(max_pixels));
+    return false;
+  }
+  return true;
 }
 
 bool decodeGrey(JpegDecoder& jpeg, const std::uint8_t* data, std::size_t size, std::uint8_t* out,

@@ -71,6 +71,19 @@ bool readInto(const char* path, std::uint8_t* buf, std::size_t capacity, std::si
 
 bool parseTimestamps(const fs::path& file, std::map<std::string, double>& times,
                      std::vector<std::string>& order, std::string& error) {
+  // A listing of 40 bytes a frame: 64 MiB is a day at 20 fps. Larger, or not a file
+  // (a link to /dev/zero), is not a listing worth reading line by line.
+  constexpr std::uintmax_t kMaxListingBytes = 64u * 1024u * 1024u;
+  std::error_code ec;
+  if (!fs::is_regular_file(file, ec)) {
+    error = file.string() + ": not a regular file";
+    return false;
+  }
+  if (const std::uintmax_t bytes = fs::file_size(file, ec); ec || bytes > kMaxListingBytes) {
+    error = file.string() + ": " +
+            (ec ? ec.message() : "larger than " + std::to_string(kMaxListingBytes) + " bytes");
+    return false;
+  }
   std::ifstream in(file);
   if (!in) {
     error = file.string() + ": cannot read";
@@ -110,6 +123,14 @@ bool parseTimestamps(const fs::path& file, std::map<std::string, double>& times,
         !std::isfinite(ts)) {
       error = file.string() + ":" + std::to_string(line_no) + ": bad row '" + t +
               "' (expected a file name and a time in seconds)";
+      return false;
+    }
+    if (!(ts >= 0.0 && ts <= kMaxReplayTimeS)) {
+      char range[200];
+      std::snprintf(range, sizeof(range),
+                    ": time %.17g is outside 0..%.0f s (seconds, not micro- or nanoseconds)", ts,
+                    kMaxReplayTimeS);
+      error = file.string() + ":" + std::to_string(line_no) + range;
       return false;
     }
     if (times.count(name) != 0) {
@@ -186,7 +207,11 @@ std::unique_ptr<ReplayCamera> ReplayCamera::open(const ReplayCameraOptions& opti
     item.name = name;
     item.path = e.path().string();
     const auto size = e.file_size(ec);
-    if (!ec) max_file = std::max<std::size_t>(max_file, static_cast<std::size_t>(size));
+    if (!ec && size > maxImageFileBytes(options.max_pixels)) {
+      item.too_large = true;  // skipped in acquire(); not a reason to size the file buffer
+    } else if (!ec) {
+      max_file = std::max<std::size_t>(max_file, static_cast<std::size_t>(size));
+    }
     items[name] = item;
   }
   for (const std::string& name : csv_order) {
@@ -221,10 +246,10 @@ std::unique_ptr<ReplayCamera> ReplayCamera::open(const ReplayCameraOptions& opti
   if (cam->width_ <= 0 || cam->height_ <= 0) {
     char err[256];
     for (const Item& item : cam->items_) {
-      if (item.listed_only || !cam->readFile(item)) continue;
+      if (item.listed_only || item.too_large || !cam->readFile(item)) continue;
       int w = 0, h = 0;
       if (readImageSize(cam->decoder_->jpeg, cam->file_buffer_.data(), cam->file_size_, w, h, err,
-                        sizeof(err))) {
+                        sizeof(err), options.max_pixels)) {
         cam->width_ = w;
         cam->height_ = h;
         break;
@@ -235,6 +260,13 @@ std::unique_ptr<ReplayCamera> ReplayCamera::open(const ReplayCameraOptions& opti
       return nullptr;
     }
   }
+  if (static_cast<std::int64_t>(cam->width_) * cam->height_ > options.max_pixels) {
+    error = "replay: a " + std::to_string(cam->width_) + "x" + std::to_string(cam->height_) +
+            " frame is more than the " + std::to_string(options.max_pixels) +
+            " pixels allowed ([camera] max_pixels)";
+    return nullptr;
+  }
+  cam->max_pixels_ = options.max_pixels;
   const int pool = std::max(1, options.pool_size);
   cam->pool_.assign(static_cast<std::size_t>(pool),
                     std::vector<std::uint8_t>(static_cast<std::size_t>(cam->width_) *
@@ -276,6 +308,7 @@ hal::Status ReplayCamera::acquire(hal::Frame& frame, int /*timeout_ms*/) {
   const Item& item = items_[index];
 
   if (item.listed_only) return skip(item, "listed in timestamps.csv but not in the folder");
+  if (item.too_large) return skip(item, "file larger than an image of [camera] max_pixels");
   if (has_timestamps_ && !item.has_time) return skip(item, "no row in timestamps.csv");
 
   const double t_s = has_timestamps_ ? item.t_s : static_cast<double>(index) / fps_;
@@ -303,7 +336,8 @@ hal::Status ReplayCamera::acquire(hal::Frame& frame, int /*timeout_ms*/) {
   std::vector<std::uint8_t>& buf = pool_[static_cast<std::size_t>(slot)];
   int w = 0, h = 0;
   char err[256];
-  if (!readImageSize(decoder_->jpeg, file_buffer_.data(), file_size_, w, h, err, sizeof(err)))
+  if (!readImageSize(decoder_->jpeg, file_buffer_.data(), file_size_, w, h, err, sizeof(err),
+                     max_pixels_))
     return skip(item, err);
   if (w != width_ || h != height_) {
     std::snprintf(err, sizeof(err), "size %dx%d, expected %dx%d", w, h, width_, height_);
@@ -334,11 +368,16 @@ void ReplayCamera::release(const hal::Frame& frame) {
     in_use_[static_cast<std::size_t>(frame.buffer_index)] = false;
 }
 
-bool probeImage(const std::string& path, ImageInfo& info, std::string& error) {
+bool probeImage(const std::string& path, ImageInfo& info, std::string& error,
+                std::int64_t max_pixels) {
   std::error_code ec;
   const auto size = fs::file_size(path, ec);
   if (ec) {
     error = path + ": " + ec.message();
+    return false;
+  }
+  if (size > maxImageFileBytes(max_pixels)) {
+    error = path + ": file larger than an image of " + std::to_string(max_pixels) + " pixels";
     return false;
   }
   std::vector<std::uint8_t> data(static_cast<std::size_t>(size));
@@ -349,7 +388,8 @@ bool probeImage(const std::string& path, ImageInfo& info, std::string& error) {
     return false;
   }
   JpegDecoder jpeg;
-  if (!readImageSize(jpeg, data.data(), got, info.width, info.height, err, sizeof(err))) {
+  if (!readImageSize(jpeg, data.data(), got, info.width, info.height, err, sizeof(err),
+                     max_pixels)) {
     error = path + ": " + err;
     return false;
   }
@@ -357,7 +397,7 @@ bool probeImage(const std::string& path, ImageInfo& info, std::string& error) {
 }
 
 bool loadGreyImage(const std::string& path, std::vector<std::uint8_t>& pixels, int& width,
-                   int& height, std::string& error) {
+                   int& height, std::string& error, std::int64_t max_pixels) {
   std::error_code ec;
   if (!fs::is_regular_file(path, ec)) {
     error = path + ": " + (fs::exists(path, ec) ? "not a regular file" : "no such file");
@@ -368,6 +408,10 @@ bool loadGreyImage(const std::string& path, std::vector<std::uint8_t>& pixels, i
     error = path + ": " + ec.message();
     return false;
   }
+  if (size > maxImageFileBytes(max_pixels)) {
+    error = path + ": file larger than an image of " + std::to_string(max_pixels) + " pixels";
+    return false;
+  }
   std::vector<std::uint8_t> data(static_cast<std::size_t>(size));
   std::size_t got = 0;
   char err[256];
@@ -376,7 +420,7 @@ bool loadGreyImage(const std::string& path, std::vector<std::uint8_t>& pixels, i
     return false;
   }
   JpegDecoder jpeg;
-  if (!readImageSize(jpeg, data.data(), got, width, height, err, sizeof(err))) {
+  if (!readImageSize(jpeg, data.data(), got, width, height, err, sizeof(err), max_pixels)) {
     error = path + ": " + err;
     return false;
   }

@@ -22,6 +22,7 @@
 #include <vector>
 
 #include "tagtruth/hal/camera.hpp"
+#include "tagtruth/platform/replay/image_decode.hpp"
 
 namespace tagtruth::platform {
 
@@ -31,6 +32,9 @@ struct ReplayCameraOptions {
   int width = 0;      // expected size; 0 = the size of the first readable image
   int height = 0;
   int pool_size = 2;        // frame buffers lent at once
+  // Images over this many pixels (by their header) and files too large to hold one are
+  // skipped before anything is sized from them.
+  std::int64_t max_pixels = kDefaultMaxImagePixels;
   std::FILE* log = stderr;  // where skipped items are reported (nullptr: silent)
 };
 
@@ -70,6 +74,7 @@ class ReplayCamera final : public hal::Camera {
     double t_s = 0.0;
     bool has_time = false;     // timestamps.csv gave this file a time
     bool listed_only = false;  // named in timestamps.csv but not present in the folder
+    bool too_large = false;    // larger than an image of max_pixels can be
   };
   struct Decoder;  // libturbojpeg handle, kept out of the header
 
@@ -84,6 +89,7 @@ class ReplayCamera final : public hal::Camera {
   double fps_ = 30.0;
   int width_ = 0;
   int height_ = 0;
+  std::int64_t max_pixels_ = kDefaultMaxImagePixels;
   std::vector<std::uint8_t> file_buffer_;
   std::size_t file_size_ = 0;
   std::vector<std::vector<std::uint8_t>> pool_;
@@ -99,7 +105,8 @@ class ReplayCamera final : public hal::Camera {
 };
 
 // Reads only the header of a PGM/PPM, PNG or JPEG file to learn its size.
-[[nodiscard]] bool probeImage(const std::string& path, ImageInfo& info, std::string& error);
+[[nodiscard]] bool probeImage(const std::string& path, ImageInfo& info, std::string& error,
+                              std::int64_t max_pixels = kDefaultMaxImagePixels);
 
 // True for the file extensions the replay camera reads (.pgm .ppm .pnm .png .jpg .jpeg,
 // any case).
@@ -108,6 +115,12 @@ class ReplayCamera final : public hal::Camera {
 // Decodes one image file to 8-bit luma in a new buffer (for `tagtruth detect` and tests;
 // allocates). Colour is converted to luma.
 [[nodiscard]] bool loadGreyImage(const std::string& path, std::vector<std::uint8_t>& pixels,
-                                 int& width, int& height, std::string& error);
+                                 int& width, int& height, std::string& error,
+                                 std::int64_t max_pixels = kDefaultMaxImagePixels);
+
+// timestamps.csv times, in seconds: a clock's seconds (the monotonic clock's, or Unix
+// time up to the year 2096), within what nanoseconds in 64 bits hold. Microseconds or
+// nanoseconds written as seconds fall outside and are refused with a message.
+inline constexpr double kMaxReplayTimeS = 4.0e9;
 
 }  // namespace tagtruth::platform
