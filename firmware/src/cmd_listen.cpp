@@ -237,7 +237,13 @@ int cmdListen(int argc, char** argv) {
       ::close(fd);
       return kExitFailure;
     }
-    std::fputs(kCsvHeader, csv);
+    if (std::fputs(kCsvHeader, csv) < 0 || std::fflush(csv) != 0) {
+      std::fprintf(stderr, "tagtruth listen: cannot write %s: %s\n", csv_path.c_str(),
+                   std::strerror(errno));
+      std::fclose(csv);
+      ::close(fd);
+      return kExitFailure;
+    }
   }
   std::fprintf(stderr, "tagtruth listen: listening on UDP port %d%s%s\n", port,
                group.empty() ? "" : " group ", group.c_str());
@@ -255,6 +261,7 @@ int cmdListen(int argc, char** argv) {
   std::uint32_t last_seq = 0;
   double quiet_s = 0.0;
   bool socket_failed = false;
+  bool csv_failed = false;
   std::uint8_t buf[65536];
   constexpr int kPollMs = 100;
   while (!g_listen_stop.load() && (count == 0 || st.accepted < count)) {
@@ -306,6 +313,14 @@ int cmdListen(int argc, char** argv) {
     have_seq = true;
     if (csv != nullptr) {
       writeCsvRow(csv, pkt);
+      // Each row to the kernel as it comes (a few hundred a second at most): a full disk
+      // is seen at once and ends the listen with an error instead of losing packets.
+      if (std::fflush(csv) != 0 || std::ferror(csv) != 0) {
+        std::fprintf(stderr, "tagtruth listen: writing %s failed: %s\n", csv_path.c_str(),
+                     std::strerror(errno));
+        csv_failed = true;
+        break;
+      }
     } else {
       printLine(pkt);
     }
@@ -313,7 +328,11 @@ int cmdListen(int argc, char** argv) {
   signal(SIGINT, SIG_DFL);
   signal(SIGTERM, SIG_DFL);
   ::close(fd);
-  if (csv != nullptr) std::fclose(csv);
+  if (csv != nullptr && std::fclose(csv) != 0 && !csv_failed) {
+    std::fprintf(stderr, "tagtruth listen: writing %s failed: %s\n", csv_path.c_str(),
+                 std::strerror(errno));
+    csv_failed = true;
+  }
   if (csv == nullptr) std::fflush(stdout);
 
   std::uint64_t rejected = 0;
@@ -330,7 +349,7 @@ int cmdListen(int argc, char** argv) {
                static_cast<unsigned long long>(st.rejected[4]),
                static_cast<unsigned long long>(st.gaps), static_cast<unsigned long long>(st.missing),
                static_cast<unsigned long long>(st.out_of_order));
-  if (socket_failed) return kExitFailure;
+  if (socket_failed || csv_failed) return kExitFailure;
   if (count > 0 && st.accepted < count) {
     std::fprintf(stderr, "tagtruth listen: only %llu of the %llu packets asked for arrived\n",
                  static_cast<unsigned long long>(st.accepted), count);
