@@ -2,6 +2,7 @@
 // scheduling and the systemd notifications around it.
 #include <algorithm>
 #include <atomic>
+#include <cerrno>
 #include <csignal>
 #include <cstdio>
 #include <cstdlib>
@@ -63,8 +64,10 @@ void printRunHelp(std::FILE* out) {
 
 bool parseCount(const char* text, std::uint64_t& out) {
   char* end = nullptr;
+  errno = 0;
   const unsigned long long v = std::strtoull(text, &end, 10);
-  if (end == text || *end != '\0' || text[0] == '-') return false;
+  // ERANGE: a count past 64 bits is an error, not "forever" (strtoull's ULLONG_MAX).
+  if (end == text || *end != '\0' || text[0] == '-' || errno == ERANGE) return false;
   out = v;
   return true;
 }
