@@ -14,4 +14,9 @@ if(TAGTRUTH_SANITIZE)
     -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
   target_link_options(tagtruth_sanitize INTERFACE -fsanitize=address,undefined)
 endif()
+# The fuzz build: every project library carries libFuzzer's coverage instrumentation
+# (the fuzz targets themselves link -fsanitize=fuzzer, tests/fuzz/CMakeLists.txt).
+if(TAGTRUTH_BUILD_FUZZ)
+  target_compile_options(tagtruth_sanitize INTERFACE -fsanitize=fuzzer-no-link)
+endif()
 target_link_libraries(tagtruth_options INTERFACE tagtruth_sanitize)

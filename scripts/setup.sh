@@ -11,6 +11,8 @@ packages=(
   python3 iproute2
   libcpp-httplib-dev chromium ffmpeg
   libcamera-dev
+  # The fuzz targets (tests/fuzz, scripts/fuzz.sh): clang and its libFuzzer runtime.
+  clang libclang-rt-14-dev
 )
 
 missing=()

@@ -36,6 +36,13 @@ for f in "$here"/tests/alloc/test_*.cpp "$here"/tests/e2e/test_*.cpp "$here"/tes
 done
 cmake --build "$here/build/release" -j "$jobs" --target "${release_targets[@]}"
 (cd "$here/build/release" && ctest --output-on-failure -j "$jobs" -L "alloc|e2e")
+
+# The libFuzzer targets (clang, ASan/UBSan, tests/fuzz): about a minute over all of them
+# from the committed seed corpus. Long runs: scripts/fuzz.sh long SECONDS.
+if [ "${TAGTRUTH_FUZZ:-1}" = 1 ]; then
+  echo "== fuzz smoke =="
+  TAGTRUTH_JOBS="$jobs" bash "$here/scripts/fuzz.sh" smoke 56
+fi
 echo "test: host stages took $((SECONDS - t0)) s"
 
 # The aarch64 cross build, and the unit tests under qemu-aarch64 (TAGTRUTH_CROSS=0 skips

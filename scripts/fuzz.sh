@@ -1,0 +1,79 @@
+#!/usr/bin/env bash
+# The libFuzzer targets (tests/fuzz): build, then a short smoke or long runs.
+#
+#   scripts/fuzz.sh smoke [SECONDS]          every target in turn, SECONDS in all (default
+#                                            56: the minute scripts/test.sh spends)
+#   scripts/fuzz.sh long SECONDS [TARGET...] each target (default: all) for SECONDS, one at a
+#                                            time under nice -n 19; the corpus grows in
+#                                            build/fuzz/corpus/TARGET
+#
+# Built with clang (Debian's clang and libFuzzer, scripts/setup.sh) in build/fuzz, with
+# ASan and UBSan; every project library is instrumented for coverage. A crash, a leak, a
+# sanitizer report or a timeout stops the run: the input is kept as
+# build/fuzz/artifacts/TARGET-crash-* (reproduce: build/fuzz/tests/fuzz/fuzz_TARGET FILE).
+# Prints per target: executions, coverage (edges) and features at the end.
+set -euo pipefail
+here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+build="$here/build/fuzz"
+mode="${1:-smoke}"
+shift || true
+jobs="${TAGTRUTH_JOBS:-$(nproc)}"
+
+cmake -S "$here" -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+  -DCMAKE_C_COMPILER=clang -DCMAKE_CXX_COMPILER=clang++ \
+  -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g1" -DCMAKE_C_FLAGS_RELWITHDEBINFO="-O1 -g1" \
+  -DTAGTRUTH_SANITIZE=ON -DTAGTRUTH_BUILD_FUZZ=ON -DTAGTRUTH_BUILD_TESTS=OFF \
+  -DTAGTRUTH_BUILD_BENCH=OFF >/dev/null
+targets_all=()
+for f in "$here"/tests/fuzz/fuzz_*.cpp; do
+  stem="${f##*/}"
+  targets_all+=("${stem%.cpp}")
+done
+cmake --build "$build" -j "$jobs" --target "${targets_all[@]}"
+
+case "$mode" in
+  smoke)
+    total="${1:-56}"
+    targets=("${targets_all[@]}")
+    per=$((total / ${#targets[@]}))
+    [ "$per" -ge 1 ] || per=1
+    prefix=()
+    ;;
+  long)
+    per="${1:?usage: scripts/fuzz.sh long SECONDS [TARGET...]}"
+    shift
+    if [ $# -gt 0 ]; then targets=("${@/#/fuzz_}"); else targets=("${targets_all[@]}"); fi
+    prefix=(nice -n 19)
+    ;;
+  *)
+    echo "usage: scripts/fuzz.sh smoke [SECONDS] | long SECONDS [TARGET...]" >&2
+    exit 2
+    ;;
+esac
+
+mkdir -p "$build/artifacts"
+status=0
+for t in "${targets[@]}"; do
+  name="${t#fuzz_}"
+  work="$build/corpus/$name"
+  mkdir -p "$work"
+  log="$build/$t.log"
+  options=(-max_total_time="$per" -timeout=10 -rss_limit_mb=4096 -print_final_stats=1
+           -artifact_prefix="$build/artifacts/$name-")
+  # The live view's threads hold allocations across inputs: leak checks would only see those.
+  [ "$name" = http ] && options+=(-detect_leaks=0)
+  if ASAN_OPTIONS="${ASAN_OPTIONS:-}" UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
+      "${prefix[@]}" "$build/tests/fuzz/$t" "${options[@]}" "$work" \
+      "$here/tests/fuzz/corpus/$name" >"$log" 2>&1; then
+    result=ok
+  else
+    result="FAILED (see $log)"
+    status=1
+  fi
+  execs=$(sed -n 's/^stat::number_of_executed_units: *//p' "$log" | tail -1)
+  last=$(grep -E '^#[0-9]+' "$log" | tail -1 || true)
+  cov=$(sed -n 's/.* cov: \([0-9]*\).*/\1/p' <<<"$last")
+  ft=$(sed -n 's/.* ft: \([0-9]*\).*/\1/p' <<<"$last")
+  echo "fuzz $name: ${per} s, ${execs:-0} executions, cov ${cov:-?} edges, ft ${ft:-?}, corpus $(ls "$work" | wc -l) files: $result"
+done
+exit $status
