@@ -106,6 +106,13 @@ StoreReadResult readCalibrationRecord(const std::string& store_path,
   message = std::string("record ") + (info.slot == 0 ? "A" : "B") + " sequence " +
             std::to_string(info.sequence) + ", calibrated " + timeText(record.time_unix_s) +
             (record.camera.length() > 0 ? std::string(" with ") + record.camera.c_str() : "");
+  // The other slot is ours but damaged (a save cut short, a bit flip): it may have been
+  // the newer record. The load above falls back to this one; say so instead of silently.
+  const int other = 1 - info.slot;
+  if (store.inspect(other).state == core::SlotState::kCorrupt)
+    message += std::string("; note: record ") + (other == 0 ? "A" : "B") +
+               " is corrupt (an interrupted save or a damaged store) and was skipped: if it "
+               "held a newer calibration, that one is lost";
   return StoreReadResult::kOk;
 }
 

@@ -360,7 +360,9 @@ class ImportParser {
         return false;
       K.width = static_cast<int>(w);
       K.height = static_cast<int>(h);
-      if (K.fx <= 0 || K.fy <= 0) return fail(t, "intrinsics.fx", "focal lengths must be positive");
+      if (!(K.fx >= core::kMinFocalPx && K.fx <= core::kMaxFocalPx &&
+            K.fy >= core::kMinFocalPx && K.fy <= core::kMaxFocalPx))
+        return fail(t, "intrinsics.fx", "focal lengths must be within 1..1e6 px");
       K.distortion = {0, 0, 0, 0, 0};
       if (const toml::node* d = t->get("distortion")) {
         const toml::array* a = d->as_array();

@@ -13,6 +13,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cerrno>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -415,6 +416,19 @@ int cmdCalibrate(int argc, char** argv) {
     return kExitBadConfig;
   }
   const std::string store = store_override.empty() ? config.calibration.store : store_override;
+  // Six placements are minutes of work: a store that cannot be written is said now, not
+  // after the last one. An image file must be writable, or its folder when it is not
+  // there yet (an MTD partition is checked when it is opened for writing).
+  if (store.rfind("mtd:", 0) != 0) {
+    const std::filesystem::path p(store);
+    const std::string dir = p.has_parent_path() ? p.parent_path().string() : std::string(".");
+    const bool exists = ::access(store.c_str(), F_OK) == 0;
+    if (exists ? ::access(store.c_str(), W_OK) != 0 : ::access(dir.c_str(), W_OK) != 0) {
+      std::fprintf(stderr, "tagtruth calibrate: cannot write the calibration store %s: %s\n",
+                   exists ? store.c_str() : dir.c_str(), std::strerror(errno));
+      return kExitFailure;
+    }
+  }
   if (config.calibration.plate.size() == 0) {
     std::fprintf(stderr, "tagtruth calibrate: the calibration plate has no tags\n");
     return kExitBadConfig;

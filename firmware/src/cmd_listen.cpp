@@ -55,6 +55,7 @@ struct ListenStats {
   std::uint64_t gaps = 0;          // places where the sequence jumped forward
   std::uint64_t missing = 0;       // packets those jumps skipped
   std::uint64_t out_of_order = 0;  // sequence went backwards or repeated
+  std::uint64_t restarts = 0;      // the sender started a new sequence (resynchronised)
 };
 
 const char* kCsvHeader =
@@ -259,6 +260,8 @@ int cmdListen(int argc, char** argv) {
   ListenStats st;
   bool have_seq = false;
   std::uint32_t last_seq = 0;
+  bool have_behind = false;  // the last packet was behind last_seq
+  std::uint32_t behind_seq = 0;
   double quiet_s = 0.0;
   bool socket_failed = false;
   bool csv_failed = false;
@@ -298,18 +301,31 @@ int cmdListen(int argc, char** argv) {
       continue;
     }
     ++st.accepted;
+    bool resync = false;
     if (have_seq) {
       const std::uint32_t expected = last_seq + 1;  // wraps at 2^32 like the sender
       const auto ahead = static_cast<std::uint32_t>(pkt.sequence - expected);
       if (ahead == 0) {
+        have_behind = false;
       } else if (ahead < 0x80000000u) {
         ++st.gaps;
         st.missing += ahead;
+        have_behind = false;
+      } else if (have_behind && pkt.sequence == behind_seq + 1) {
+        // Two packets in a row that continue each other behind the last one: the
+        // sender restarted its sequence, not a reordering. Follow the new sequence
+        // (the first of the two was counted out of order).
+        ++st.restarts;
+        resync = true;
+        have_behind = false;
       } else {
         ++st.out_of_order;
+        have_behind = true;
+        behind_seq = pkt.sequence;
       }
     }
-    if (!have_seq || static_cast<std::int32_t>(pkt.sequence - last_seq) > 0) last_seq = pkt.sequence;
+    if (!have_seq || resync || static_cast<std::int32_t>(pkt.sequence - last_seq) > 0)
+      last_seq = pkt.sequence;
     have_seq = true;
     if (csv != nullptr) {
       writeCsvRow(csv, pkt);
@@ -340,7 +356,8 @@ int cmdListen(int argc, char** argv) {
   std::fprintf(stderr,
                "tagtruth listen: %llu datagrams, %llu packets accepted, %llu rejected "
                "(bad length %llu, bad magic %llu, bad version %llu, bad CRC %llu); "
-               "sequence gaps %llu (%llu packets missing), out of order %llu\n",
+               "sequence gaps %llu (%llu packets missing), out of order %llu, sender "
+               "restarts %llu\n",
                static_cast<unsigned long long>(st.datagrams),
                static_cast<unsigned long long>(st.accepted), static_cast<unsigned long long>(rejected),
                static_cast<unsigned long long>(st.rejected[1]),
@@ -348,7 +365,8 @@ int cmdListen(int argc, char** argv) {
                static_cast<unsigned long long>(st.rejected[3]),
                static_cast<unsigned long long>(st.rejected[4]),
                static_cast<unsigned long long>(st.gaps), static_cast<unsigned long long>(st.missing),
-               static_cast<unsigned long long>(st.out_of_order));
+               static_cast<unsigned long long>(st.out_of_order),
+               static_cast<unsigned long long>(st.restarts));
   if (socket_failed || csv_failed) return kExitFailure;
   if (count > 0 && st.accepted < count) {
     std::fprintf(stderr, "tagtruth listen: only %llu of the %llu packets asked for arrived\n",

@@ -11,6 +11,8 @@
 #include "bounded_file.hpp"
 #include "tagtruth/core/calibration_plate.hpp"
 #include "tagtruth/core/rotation.hpp"
+#include "tagtruth/platform/linux/serial_port.hpp"
+#include "tagtruth/platform/linux/udp_link.hpp"
 #include "tagtruth/platform/linux/v4l2_camera.hpp"
 #include "tagtruth/platform/sim/scenario.hpp"
 
@@ -345,10 +347,12 @@ void Parser::parseCamera(const toml::table& t) {
     return;
   }
   if (number(t, s, "fps", dv, 0.0, false, 1000.0)) c.fps = dv;
-  if (number(t, s, "fx", dv, 0.0, false)) c.fx = dv;
-  if (number(t, s, "fy", dv, 0.0, false)) c.fy = dv;
-  if (number(t, s, "cx", dv, -INFINITY)) c.cx = dv;
-  if (number(t, s, "cy", dv, -INFINITY)) c.cy = dv;
+  if (number(t, s, "fx", dv, core::kMinFocalPx, true, core::kMaxFocalPx)) c.fx = dv;
+  if (number(t, s, "fy", dv, core::kMinFocalPx, true, core::kMaxFocalPx)) c.fy = dv;
+  if (number(t, s, "cx", dv, -core::kMaxPrincipalPointPx, true, core::kMaxPrincipalPointPx))
+    c.cx = dv;
+  if (number(t, s, "cy", dv, -core::kMaxPrincipalPointPx, true, core::kMaxPrincipalPointPx))
+    c.cy = dv;
   std::array<double, 5> d{};
   if (numbers<5>(t, s, "distortion", d)) c.distortion = d;
   if (failed()) return;
@@ -634,6 +638,23 @@ void Parser::parseOutput(const toml::table& t) {
   integer(t, s, "component_id", o.component_id, 1, 255);
   if (o.kind == "serial" && o.destination.empty() && !failed()) {
     fail(lineOf(t), s, "kind = \"serial\" needs a destination (the device, e.g. /dev/ttyUSB0)");
+    return;
+  }
+  // What the link would refuse at start-up, refused here with the file and line.
+  if (const toml::node* n = t.get("destination");
+      n != nullptr && o.kind == "udp" && !o.destination.empty() && !failed()) {
+    std::string host, why;
+    int port = 0;
+    if (!platform::parseHostPort(o.destination, kNativeDefaultPort, host, port, why)) {
+      fail(lineOf(*n), s + " destination", why);
+      return;
+    }
+  }
+  speed_t speed{};
+  if (const toml::node* n = t.get("baud"); n != nullptr && !failed() &&
+                                           !platform::baudToSpeed(o.baud, speed)) {
+    failValue(*n, s + " baud", "a baud rate the serial port supports (9600, 19200, 38400, "
+                               "57600, 115200, 230400, 460800, 921600, ...)");
     return;
   }
   out_.outputs.push_back(o);

@@ -127,7 +127,11 @@ void parseRoot(const YAML::Node& root, const std::string& path, bool opencv,
   K.fy = k[4];
   K.cx = k[2];
   K.cy = k[5];
-  if (K.fx <= 0.0 || K.fy <= 0.0) in.fail(km, key, "focal lengths must be positive");
+  if (!(K.fx >= core::kMinFocalPx && K.fx <= core::kMaxFocalPx && K.fy >= core::kMinFocalPx &&
+        K.fy <= core::kMaxFocalPx))
+    in.fail(km, key, "focal lengths must be within 1..1e6 px");
+  if (!(std::abs(K.cx) <= core::kMaxPrincipalPointPx && std::abs(K.cy) <= core::kMaxPrincipalPointPx))
+    in.fail(km, key, "principal point must be within 1e6 px of the image");
   if (std::abs(k[1]) > 1e-9 * K.fx)
     in.fail(km, key, "non-zero skew (K[0][1]) is not supported by the pinhole model");
   if (k[3] != 0.0 || k[6] != 0.0 || k[7] != 0.0 || std::abs(k[8] - 1.0) > 1e-9)

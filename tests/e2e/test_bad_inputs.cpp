@@ -273,4 +273,21 @@ TEST_F(BadInput, FrameCountPast64BitsIsRefused) {
   EXPECT_EQ(r.code, 2) << r.out;
 }
 
+TEST_F(BadInput, CalibrateRefusesAStoreItCannotWriteBeforeThePlacements) {
+  const Result r = run("calibrate --yes --store /nonexistent-dir/s.img");
+  EXPECT_EQ(r.code, 1) << r.out;
+  EXPECT_NE(r.out.find("cannot write the calibration store /nonexistent-dir"), std::string::npos)
+      << r.out;
+  EXPECT_EQ(r.out.find("placement"), std::string::npos) << "started the placements:\n" << r.out;
+}
+
+TEST_F(BadInput, AbsurdIntrinsicsAreARangeError) {
+  write("f.toml", "[camera]\nfx = 1e-300\n");
+  const Result r = run("run --config f.toml --frames 3 --no-live");
+  EXPECT_EQ(r.code, 2) << r.out;
+  EXPECT_NE(r.out.find("f.toml:2: [camera] fx: expected a number in 1..1e+06, got 1e-300"),
+            std::string::npos)
+      << r.out;
+}
+
 }  // namespace

@@ -242,6 +242,8 @@ TEST(CalibCli, CorruptForeignAndWrongSizeStores) {
   EXPECT_EQ(r.status, 0) << r.output;
   EXPECT_NE(r.output.find("record A sequence 1"), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("RMS residual 0.0127"), std::string::npos) << r.output;
+  // ... and says that it did: the newer calibration in B is lost.
+  EXPECT_NE(r.output.find("note: record B is corrupt"), std::string::npos) << r.output;
 
   // Random bytes of the right size: foreign, reported, and calibrate-style writes refuse.
   {

@@ -162,3 +162,14 @@ TEST(IntrinsicsImport, MissingFileIsNamed) {
   EXPECT_TRUE(importIntrinsicsFile(path, out, err)) << err;
   std::filesystem::remove(path);
 }
+
+TEST(IntrinsicsImport, AbsurdFocalLengthsAreARangeError) {
+  for (const char* fx : {"1e-300", "1e300", "0.5"}) {
+    std::string text = kRosYaml;
+    text.replace(text.find("812.5"), 5, fx);
+    ImportedIntrinsics out;
+    std::string err;
+    EXPECT_FALSE(parse(text, out, err)) << fx;
+    EXPECT_NE(err.find("focal lengths must be within 1..1e6 px"), std::string::npos) << err;
+  }
+}

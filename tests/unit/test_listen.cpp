@@ -307,5 +307,30 @@ TEST(Listen, TheReadmePythonReaderDecodesRealPackets) {
   fs::remove(err);
 }
 
+// A sender that restarts begins again at sequence 0: listen follows the new sequence
+// after two packets that continue each other, instead of counting every later packet
+// as out of order.
+TEST(Listen, ASenderRestartIsFollowedNotCountedAsEndlessReordering) {
+  const std::string binary = std::string(TAGTRUTH_BINARY_DIR) + "/firmware/tagtruth";
+  const int port = freeUdpPort();
+  const fs::path out = tempPath("restart_out"), err = tempPath("restart_err");
+  const pid_t pid =
+      spawn({binary, "listen", "--port", std::to_string(port), "--timeout", "1"}, out, err);
+  ASSERT_GT(pid, 0);
+  ASSERT_TRUE(waitFor(err, "listening on UDP port", 5000)) << slurp(err);
+  Sender tx(port);
+  for (std::uint32_t seq = 1000; seq < 1050; ++seq) tx.send(encoded(packetFor(seq)));
+  for (std::uint32_t seq = 0; seq < 50; ++seq) tx.send(encoded(packetFor(seq)));
+  int status = 0;
+  ASSERT_EQ(::waitpid(pid, &status, 0), pid);
+  const std::string summary = slurp(err);
+  EXPECT_NE(summary.find("100 packets accepted"), std::string::npos) << summary;
+  EXPECT_NE(summary.find("sequence gaps 0 (0 packets missing), out of order 1, sender restarts 1"),
+            std::string::npos)
+      << summary;
+  fs::remove(out);
+  fs::remove(err);
+}
+
 }  // namespace
 }  // namespace tagtruth::core

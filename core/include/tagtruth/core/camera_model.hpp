@@ -11,6 +11,14 @@
 
 namespace tagtruth::core {
 
+// Physical bounds on pinhole intrinsics, in pixels: a focal length under 1 px or over
+// 10^6 px (a 16384 px wide sensor behind a 1 degree lens is 0.47 x 10^6) is a typing or
+// unit error, and gives nothing but "0 measured" downstream; so is a principal point
+// farther than that from the image.
+inline constexpr double kMinFocalPx = 1.0;
+inline constexpr double kMaxFocalPx = 1e6;
+inline constexpr double kMaxPrincipalPointPx = 1e6;
+
 struct CameraIntrinsics {
   int width = 1280;
   int height = 720;
