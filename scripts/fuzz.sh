@@ -19,17 +19,22 @@ mode="${1:-smoke}"
 shift || true
 jobs="${TAGTRUTH_JOBS:-$(nproc)}"
 
-cmake -S "$here" -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
-  -DCMAKE_C_COMPILER=clang -DCMAKE_CXX_COMPILER=clang++ \
-  -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g1" -DCMAKE_C_FLAGS_RELWITHDEBINFO="-O1 -g1" \
-  -DTAGTRUTH_SANITIZE=ON -DTAGTRUTH_BUILD_FUZZ=ON -DTAGTRUTH_BUILD_TESTS=OFF \
-  -DTAGTRUTH_BUILD_BENCH=OFF >/dev/null
+# TAGTRUTH_FUZZ_BUILD=0: run the targets as they were last built (e.g. while sources move).
+if [ "${TAGTRUTH_FUZZ_BUILD:-1}" = 1 ]; then
+  cmake -S "$here" -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+    -DCMAKE_C_COMPILER=clang -DCMAKE_CXX_COMPILER=clang++ \
+    -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g1" -DCMAKE_C_FLAGS_RELWITHDEBINFO="-O1 -g1" \
+    -DTAGTRUTH_SANITIZE=ON -DTAGTRUTH_BUILD_FUZZ=ON -DTAGTRUTH_BUILD_TESTS=OFF \
+    -DTAGTRUTH_BUILD_BENCH=OFF >/dev/null
+fi
 targets_all=()
 for f in "$here"/tests/fuzz/fuzz_*.cpp; do
   stem="${f##*/}"
   targets_all+=("${stem%.cpp}")
 done
-cmake --build "$build" -j "$jobs" --target "${targets_all[@]}"
+if [ "${TAGTRUTH_FUZZ_BUILD:-1}" = 1 ]; then
+  cmake --build "$build" -j "$jobs" --target "${targets_all[@]}"
+fi
 
 case "$mode" in
   smoke)
@@ -38,12 +43,16 @@ case "$mode" in
     per=$((total / ${#targets[@]}))
     [ "$per" -ge 1 ] || per=1
     prefix=()
+    unit_timeout=10
     ;;
   long)
     per="${1:?usage: scripts/fuzz.sh long SECONDS [TARGET...]}"
     shift
     if [ $# -gt 0 ]; then targets=("${@/#/fuzz_}"); else targets=("${targets_all[@]}"); fi
     prefix=(nice -n 19)
+    # At nice 19 on a busy machine an input can wait seconds for the CPU: a hang must
+    # outlast that to count (the smoke keeps 10 s).
+    unit_timeout=60
     ;;
   *)
     echo "usage: scripts/fuzz.sh smoke [SECONDS] | long SECONDS [TARGET...]" >&2
@@ -58,7 +67,7 @@ for t in "${targets[@]}"; do
   work="$build/corpus/$name"
   mkdir -p "$work"
   log="$build/$t.log"
-  options=(-max_total_time="$per" -timeout=10 -rss_limit_mb=4096 -print_final_stats=1
+  options=(-max_total_time="$per" -timeout="$unit_timeout" -rss_limit_mb=4096 -print_final_stats=1
            -artifact_prefix="$build/artifacts/$name-")
   # The live view's threads hold allocations across inputs: leak checks would only see those.
   [ "$name" = http ] && options+=(-detect_leaks=0)
@@ -74,6 +83,7 @@ for t in "${targets[@]}"; do
   last=$(grep -E '^#[0-9]+' "$log" | tail -1 || true)
   cov=$(sed -n 's/.* cov: \([0-9]*\).*/\1/p' <<<"$last")
   ft=$(sed -n 's/.* ft: \([0-9]*\).*/\1/p' <<<"$last")
-  echo "fuzz $name: ${per} s, ${execs:-0} executions, cov ${cov:-?} edges, ft ${ft:-?}, corpus $(ls "$work" | wc -l) files: $result"
+  secs=$(sed -n 's/.*Done [0-9]* runs in \([0-9]*\) second.*/\1/p' "$log" | tail -1)
+  echo "fuzz $name: ${secs:-?} of ${per} s, ${execs:-0} executions, cov ${cov:-?} edges, ft ${ft:-?}, corpus $(ls "$work" | wc -l) files: $result"
 done
 exit $status
