@@ -540,5 +540,20 @@ TEST_F(LiveViewHttp, HalfOpenConnectionsAreBoundedOldestFirst) {
   for (const int fd : idle) close(fd);
 }
 
+// A client that half-closes after its request (`nc -N`, scripts) still gets the reply.
+TEST_F(LiveViewHttp, AHalfClosedRequestStillGetsItsReply) {
+  startView();
+  for (int i = 0; i < 20; ++i) {
+    const int fd = connectTo(port_);
+    ASSERT_GE(fd, 0);
+    const std::string req = "GET /status.json HTTP/1.1\r\nHost: x\r\n\r\n";
+    (void)!write(fd, req.data(), req.size());
+    shutdown(fd, SHUT_WR);
+    const std::string data = readUntil(fd, [](const std::string&) { return false; }, 5000ms);
+    close(fd);
+    EXPECT_EQ(data.rfind("HTTP/1.1 200", 0), 0u) << "attempt " << i << ": " << data;
+  }
+}
+
 }  // namespace
 }  // namespace tagtruth::firmware

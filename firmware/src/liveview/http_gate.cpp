@@ -300,7 +300,10 @@ void HttpGate::loop() {
         alive = pump(r, r.client, r.upstream, r.up, now) &&
                 pump(r, r.upstream, r.client, r.down, now);
       }
-      if (alive && r.up.eof && r.up.begin == r.up.end) ::shutdown(r.upstream, SHUT_WR);
+      // A client's half-close (shutdown(SHUT_WR) after its request) is not passed on:
+      // the request is delimited by its head and Content-Length, and httplib drops the
+      // reply to a peer it sees closing (found by tests/fuzz/fuzz_http.cpp). The relay
+      // ends when the server closes after its reply.
       // The reply is complete and delivered: the server closed and nothing is left.
       const bool done = r.down.eof && r.down.begin == r.down.end;
       const bool stuck = (r.down.begin < r.down.end || r.up.begin < r.up.end) &&
