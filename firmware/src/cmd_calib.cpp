@@ -16,6 +16,7 @@
 #include <string>
 #include <vector>
 
+#include "bounded_file.hpp"
 #include "calibration_store_access.hpp"
 #include "commands.hpp"
 #include "config.hpp"
@@ -359,7 +360,9 @@ class ImportParser {
         return false;
       K.width = static_cast<int>(w);
       K.height = static_cast<int>(h);
-      if (K.fx <= 0 || K.fy <= 0) return fail(t, "intrinsics.fx", "focal lengths must be positive");
+      if (!(K.fx >= core::kMinFocalPx && K.fx <= core::kMaxFocalPx &&
+            K.fy >= core::kMinFocalPx && K.fy <= core::kMaxFocalPx))
+        return fail(t, "intrinsics.fx", "focal lengths must be within 1..1e6 px");
       K.distortion = {0, 0, 0, 0, 0};
       if (const toml::node* d = t->get("distortion")) {
         const toml::array* a = d->as_array();
@@ -507,8 +510,13 @@ int cmdCalib(int argc, char** argv) {
   }
   if (action == "import") {
     toml::table root;
+    std::string text, read_error;
+    if (!readTextFile(file, "the calibration file", kMaxTextFileBytes, text, read_error)) {
+      std::fprintf(stderr, "tagtruth calib import: %s\n", read_error.c_str());
+      return kExitBadConfig;
+    }
     try {
-      root = toml::parse_file(file);
+      root = toml::parse(text, file);
     } catch (const toml::parse_error& e) {
       std::fprintf(stderr, "tagtruth calib import: %s:%d: %s\n", file.c_str(),
                    static_cast<int>(e.source().begin.line), std::string(e.description()).c_str());

@@ -9,8 +9,11 @@
 #include <initializer_list>
 #include <sstream>
 
+#include "bounded_file.hpp"
 #include "tagtruth/core/calibration_plate.hpp"
 #include "tagtruth/core/rotation.hpp"
+#include "tagtruth/platform/linux/serial_port.hpp"
+#include "tagtruth/platform/linux/udp_link.hpp"
 #include "tagtruth/platform/linux/v4l2_camera.hpp"
 #include "tagtruth/platform/sim/scenario.hpp"
 
@@ -294,7 +297,8 @@ void Parser::parseCamera(const toml::table& t) {
   c.line = lineOf(t);
   checkKeys(t, s,
             {"source", "preset", "width", "height", "fps", "fx", "fy", "cx", "cy", "distortion",
-             "pixel_format", "focus_absolute", "exposure_100us", "gain", "threaded"});
+             "pixel_format", "focus_absolute", "exposure_100us", "gain", "threaded",
+             "max_pixels"});
   if (const toml::node* n = t.get("source")) {
     std::string src;
     if (!string(t, s, "source", src)) return;
@@ -335,11 +339,21 @@ void Parser::parseCamera(const toml::table& t) {
   double dv = 0.0;
   if (integer(t, s, "width", iv, 1, 16384)) c.width = iv;
   if (integer(t, s, "height", iv, 1, 16384)) c.height = iv;
+  if (integer(t, s, "max_pixels", iv, 1, 1'000'000'000)) c.max_pixels = iv;
+  if (!failed() && c.width && c.height &&
+      static_cast<std::int64_t>(*c.width) * *c.height > c.max_pixels) {
+    fail(c.line, s + " width, height",
+         std::to_string(*c.width) + "x" + std::to_string(*c.height) + " is more than max_pixels (" +
+             std::to_string(c.max_pixels) + ")");
+    return;
+  }
   if (number(t, s, "fps", dv, 0.0, false, 1000.0)) c.fps = dv;
-  if (number(t, s, "fx", dv, 0.0, false)) c.fx = dv;
-  if (number(t, s, "fy", dv, 0.0, false)) c.fy = dv;
-  if (number(t, s, "cx", dv, -INFINITY)) c.cx = dv;
-  if (number(t, s, "cy", dv, -INFINITY)) c.cy = dv;
+  if (number(t, s, "fx", dv, core::kMinFocalPx, true, core::kMaxFocalPx)) c.fx = dv;
+  if (number(t, s, "fy", dv, core::kMinFocalPx, true, core::kMaxFocalPx)) c.fy = dv;
+  if (number(t, s, "cx", dv, -core::kMaxPrincipalPointPx, true, core::kMaxPrincipalPointPx))
+    c.cx = dv;
+  if (number(t, s, "cy", dv, -core::kMaxPrincipalPointPx, true, core::kMaxPrincipalPointPx))
+    c.cy = dv;
   std::array<double, 5> d{};
   if (numbers<5>(t, s, "distortion", d)) c.distortion = d;
   if (failed()) return;
@@ -387,7 +401,8 @@ void Parser::parseLiveView(const toml::table& t) {
   checkKeys(t, s,
             {"enabled", "bind", "port", "stream_fps", "stream_width", "jpeg_quality", "overlay",
              "max_streams", "max_event_clients", "events_hz", "write_timeout_s", "token",
-             "capture_dir", "video_fps", "video_quality", "control_socket"});
+             "capture_dir", "video_fps", "video_quality", "control_socket", "header_timeout_s",
+             "max_pending", "max_connections"});
   boolean(t, s, "enabled", v.enabled);
   string(t, s, "bind", v.bind_address);
   integer(t, s, "port", v.port, 0, 65535);
@@ -404,6 +419,9 @@ void Parser::parseLiveView(const toml::table& t) {
   number(t, s, "video_fps", v.video_fps, 0.0, false, 120.0);
   integer(t, s, "video_quality", v.video_quality, 1, 100);
   string(t, s, "control_socket", v.control_socket, true);
+  number(t, s, "header_timeout_s", v.header_timeout_s, 0.0, false, 60.0);
+  integer(t, s, "max_pending", v.max_pending, 1, 4096);
+  integer(t, s, "max_connections", v.max_connections, 1, 1000);
   if (failed()) return;
   if (const toml::node* n = t.get("token"); n != nullptr && !v.token.empty()) {
     // A token short enough to guess protects nothing.
@@ -442,7 +460,7 @@ void Parser::parseDetector(const toml::table& t) {
     d.family = fam;
   }
   if (const toml::node* n = t.get("decimate")) {
-    const char* expected = "a number >= 1 or \"auto\"";
+    const std::string expected = rangeText("a number", 1.0, true, kMaxDecimate) + " or \"auto\"";
     if (const auto* str = n->as_string()) {
       if (str->get() != "auto") {
         failValue(*n, s + " decimate", expected);
@@ -450,14 +468,17 @@ void Parser::parseDetector(const toml::table& t) {
       }
       d.decimate = kDecimateAuto;
     } else {
-      number(t, s, "decimate", d.decimate, 1.0, true, INFINITY, expected);
+      number(t, s, "decimate", d.decimate, 1.0, true, kMaxDecimate, expected.c_str());
     }
   }
   integer(t, s, "threads", d.threads, 1, 64);
   number(t, s, "min_decision_margin", d.min_decision_margin, 0.0);
   boolean(t, s, "tracking", d.tracking);
   integer(t, s, "full_search_period", d.full_search_period, 1, 10000);
-  number(t, s, "sigma", d.sigma, -INFINITY, true, INFINITY, "a number (blur in px; < 0 sharpens)");
+  number(t, s, "sigma", d.sigma, -kMaxAbsSigma, true, kMaxAbsSigma,
+         (rangeText("a number", -kMaxAbsSigma, true, kMaxAbsSigma) +
+          " (blur in px; < 0 sharpens)")
+             .c_str());
   boolean(t, s, "refine_edges", d.refine_edges);
   number(t, s, "sharpening", d.sharpening, 0.0);
   integer(t, s, "max_hamming", d.max_hamming, 0, 2);
@@ -636,6 +657,23 @@ void Parser::parseOutput(const toml::table& t) {
     fail(lineOf(t), s, "kind = \"serial\" needs a destination (the device, e.g. /dev/ttyUSB0)");
     return;
   }
+  // What the link would refuse at start-up, refused here with the file and line.
+  if (const toml::node* n = t.get("destination");
+      n != nullptr && o.kind == "udp" && !o.destination.empty() && !failed()) {
+    std::string host, why;
+    int port = 0;
+    if (!platform::parseHostPort(o.destination, kNativeDefaultPort, host, port, why)) {
+      fail(lineOf(*n), s + " destination", why);
+      return;
+    }
+  }
+  speed_t speed{};
+  if (const toml::node* n = t.get("baud"); n != nullptr && !failed() &&
+                                           !platform::baudToSpeed(o.baud, speed)) {
+    failValue(*n, s + " baud", "a baud rate the serial port supports (9600, 19200, 38400, "
+                               "57600, 115200, 230400, 460800, 921600, ...)");
+    return;
+  }
   out_.outputs.push_back(o);
 }
 
@@ -662,6 +700,18 @@ void Parser::parseCalibration(const toml::table& t) {
   }
 }
 
+// The parsed tree written back without the secrets it may hold. Rebuilt from the tree,
+// not edited as text: quoted keys, inline tables and multi-line strings are all the one
+// parsed key here.
+std::string recordingToml(toml::table root, const std::string& path) {
+  if (toml::table* lv = root["liveview"].as_table()) lv->erase("token");
+  std::ostringstream o;
+  o << "# the configuration of this recording: " << (path.empty() ? "(no file)" : path)
+    << " as tagtruth parsed it, without [liveview] token\n"
+    << toml::toml_formatter{root} << "\n";
+  return o.str();
+}
+
 }  // namespace
 
 Config defaultConfig() {
@@ -678,7 +728,6 @@ bool parseConfig(const std::string& text, const std::string& path, Config& out,
                  std::string& error) {
   out = defaultConfig();
   out.path = path;
-  out.text = text;
   toml::table root;
   try {
     root = toml::parse(text, path);
@@ -720,6 +769,7 @@ bool parseConfig(const std::string& text, const std::string& path, Config& out,
     error = p.error();
     return false;
   }
+  out.recording_toml = recordingToml(root, path);
   return true;
 }
 
@@ -733,14 +783,9 @@ bool checkTagLayout(const Config& config, std::string& error) {
 }
 
 bool loadConfig(const std::string& path, Config& out, std::string& error) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) {
-    error = path + ": cannot read the configuration file";
-    return false;
-  }
-  std::ostringstream text;
-  text << in.rdbuf();
-  return parseConfig(text.str(), path, out, error);
+  std::string text;
+  if (!readTextFile(path, "the configuration file", kMaxTextFileBytes, text, error)) return false;
+  return parseConfig(text, path, out, error);
 }
 
 platform::sim::TestbedScenario simScenario(const Config& config) {

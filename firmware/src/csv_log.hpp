@@ -14,7 +14,11 @@
 // normalised innovation squared against the prediction) when there was no prediction.
 //
 // Rows are formatted with snprintf into a fixed line buffer and fwrite()n through a
-// stdio buffer set up in open(): writing a row allocates nothing.
+// stdio buffer set up in open(): writing a row allocates nothing. Nothing recorded is lost
+// to a kill: to a file, the buffer goes to the kernel once kFlushIntervalNs has passed since
+// the last flush (checked at every row and by flushIfDue() when frames stop), so SIGKILL
+// or a power cut of the process loses at most about the last second; to a pipe, a
+// terminal or a socket, every row goes out as it is written (line buffering).
 #pragma once
 
 #include <cstdint>
@@ -66,7 +70,11 @@ class CsvLog {
              const SmoothedColumns* smoothed = nullptr,
              const CsvDetectionColumns* detection = nullptr);
   void flush();
+  // Flushes when kFlushIntervalNs has passed since the last flush (always to a pipe).
+  void flushIfDue();
   void close();
+
+  static constexpr std::int64_t kFlushIntervalNs = 500'000'000;
 
   [[nodiscard]] bool isOpen() const { return file_ != nullptr; }
   [[nodiscard]] std::uint64_t rows() const { return rows_; }
@@ -78,6 +86,7 @@ class CsvLog {
 
  private:
   void put(const char* data, std::size_t n);
+  void setBuffering();
 
   std::FILE* file_ = nullptr;
   bool owned_ = false;
@@ -87,6 +96,8 @@ class CsvLog {
   std::uint64_t rows_ = 0;
   bool write_failed_ = false;
   bool smoothed_ = false;
+  bool line_buffered_ = false;
+  std::int64_t last_flush_ns_ = 0;  // CLOCK_MONOTONIC
 };
 
 }  // namespace tagtruth::firmware

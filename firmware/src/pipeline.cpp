@@ -82,6 +82,9 @@ std::unique_ptr<Pipeline> Pipeline::create(PipelineParts parts, const hal::Clock
   p->R_IC_ = parts.R_IC;
   p->calibrated_ = parts.calibrated;
   p->measurement_noise_ = parts.measurement_noise;
+  if (!TagDetector::checkImageSize(parts.detector, parts.intrinsics.width,
+                                   parts.intrinsics.height, error))
+    return nullptr;
   p->tracker_ = TagTracker::create(parts.detector, parts.intrinsics, parts.layout, error);
   if (!p->tracker_) return nullptr;
   if (parts.lag_frames > 0) {
@@ -153,6 +156,7 @@ StepResult Pipeline::step(int timeout_ms) {
     case hal::Status::kTimeout:
     case hal::Status::kWouldBlock:
       ++stats_.timeouts;
+      csv_.flushIfDue();  // rows already written reach the file even while frames stop
       return StepResult::kTimeout;
     case hal::Status::kEndOfStream:
       return StepResult::kEndOfStream;

@@ -194,8 +194,8 @@ struct BadCase {
 TEST(Config, EveryErrorNamesFileLineSectionAndKey) {
   const BadCase cases[] = {
       {"[detector]\ndecimate = \"two\"\n",
-       "t.toml:2: [detector] decimate: expected a number >= 1 or \"auto\", got \"two\"", 2},
-      {"[detector]\ndecimate = 0.5\n", "[detector] decimate: expected a number >= 1 or \"auto\", got 0.5", 2},
+       "t.toml:2: [detector] decimate: expected a number in 1..16 or \"auto\", got \"two\"", 2},
+      {"[detector]\ndecimate = 0.5\n", "[detector] decimate: expected a number in 1..16 or \"auto\", got 0.5", 2},
       {"[detector]\nthreads = 1.5\n", "[detector] threads: expected an integer", 2},
       {"[detector]\nfamily = \"tag99h1\"\n", "[detector] family: expected one of tag36h11", 2},
       {"[detector]\nrefine_edges = 1\n", "[detector] refine_edges: expected true or false, got 1",
@@ -214,7 +214,15 @@ TEST(Config, EveryErrorNamesFileLineSectionAndKey) {
       {"[camera]\nwidth = 0\n", "[camera] width: expected an integer in 1..16384, got 0", 2},
       {"[camera]\nheight = \"480\"\n", "[camera] height", 2},
       {"[camera]\nfps = 0\n", "[camera] fps", 2},
-      {"[camera]\nfx = -5\n", "[camera] fx: expected a number > 0", 2},
+      {"[camera]\nfx = -5\n", "[camera] fx: expected a number in 1..1e+06", 2},
+      {"[[outputs]]\nkind = \"udp\"\ndestination = \"127.0.0.1:0\"\n", "[[outputs]] destination", 3},
+      {"[[outputs]]\nkind = \"udp\"\ndestination = \"127.0.0.1:99999\"\n", "[[outputs]] destination",
+       3},
+      {"[[outputs]]\nkind = \"serial\"\ndestination = \"/dev/ttyUSB0\"\nbaud = 12345\n",
+       "[[outputs]] baud: expected a baud rate the serial port supports", 4},
+      {"[camera]\nfx = 1e-300\n", "[camera] fx: expected a number in 1..1e+06, got 1e-300", 2},
+      {"[camera]\nfy = 1e300\n", "[camera] fy: expected a number in 1..1e+06, got 1e+300", 2},
+      {"[camera]\ncx = 1e300\n", "[camera] cx: expected a number in -1e+06..1e+06", 2},
       {"[camera]\nfy = true\n", "[camera] fy", 2},
       {"[camera]\ncx = \"a\"\n", "[camera] cx", 2},
       {"[camera]\ncy = [1]\n", "[camera] cy", 2},
@@ -376,7 +384,7 @@ video_quality = 70
 control_socket = "/run/tagtruth.sock"
 )";
   const Config c = parseOk(text);
-  EXPECT_EQ(c.text, text);
+  EXPECT_EQ(c.recording_toml.find("s3cret-token"), std::string::npos) << c.recording_toml;
   EXPECT_EQ(c.camera.location, "/dev/video2");
   EXPECT_EQ(c.camera.pixel_format, "YUYV");
   EXPECT_EQ(c.camera.focus_absolute, 30);
@@ -482,6 +490,35 @@ TEST(Config, FilterModelPaperAndTheNewKeys) {
   EXPECT_TRUE(c.filter.two_models);
   EXPECT_EQ(c.filter.gate, core::GateKind::kChiSquare);
   EXPECT_DOUBLE_EQ(c.measurement_noise.corner_sigma_px, 0.0);
+}
+
+// A raw recording's config.toml comes from the parsed tree: the token is gone however it
+// was spelled, and what is left parses back to the same configuration.
+TEST(Config, RecordingTomlHasNoTokenInAnySpellingAndParsesBack) {
+  const char* const forms[] = {
+      "[liveview]\ntoken = \"s3cr3t-s3cr3t\"\nport = 9091\n",
+      "[liveview]\n\"token\" = \"s3cr3t-s3cr3t\"\nport = 9091\n",
+      "[liveview]\n'token' = 's3cr3t-s3cr3t'\nport = 9091\n",
+      "liveview = { token = \"s3cr3t-s3cr3t\", port = 9091 }\n",
+      "[liveview]\ntoken = \"\"\"\ns3cr3t-s3cr3t\"\"\"\nport = 9091\n",
+      "[liveview]\n  token   =   '''s3cr3t-s3cr3t'''  # the secret\nport = 9091\n",
+  };
+  for (const char* text : forms) {
+    Config c;
+    std::string error;
+    ASSERT_TRUE(parseConfig(std::string(text) + "[camera]\nsource = \"sim\"\nfx = 812.5\n",
+                            "rec.toml", c, error))
+        << text << ": " << error;
+    EXPECT_EQ(c.liveview.token, "s3cr3t-s3cr3t") << text;
+    EXPECT_EQ(c.recording_toml.find("s3cr3t"), std::string::npos) << text << c.recording_toml;
+    Config back;
+    ASSERT_TRUE(parseConfig(c.recording_toml, "config.toml", back, error))
+        << text << ": " << error << "\n" << c.recording_toml;
+    EXPECT_EQ(back.liveview.token, "");
+    EXPECT_EQ(back.liveview.port, 9091);
+    ASSERT_TRUE(back.camera.fx.has_value());
+    EXPECT_EQ(*back.camera.fx, 812.5);
+  }
 }
 
 }  // namespace

@@ -154,10 +154,22 @@ TEST(IntrinsicsImport, MissingFileIsNamed) {
   ImportedIntrinsics out;
   std::string err;
   EXPECT_FALSE(importIntrinsicsFile("/nonexistent/cam.yaml", out, err));
-  EXPECT_NE(err.find("cannot read intrinsics file '/nonexistent/cam.yaml'"), std::string::npos)
+  EXPECT_NE(err.find("/nonexistent/cam.yaml: cannot read the intrinsics file"),
+            std::string::npos)
       << err;
   const std::string path = "/tmp/tagtruth-intrinsics-" + std::to_string(::getpid()) + ".yaml";
   std::ofstream(path) << kOpenCvYaml;
   EXPECT_TRUE(importIntrinsicsFile(path, out, err)) << err;
   std::filesystem::remove(path);
+}
+
+TEST(IntrinsicsImport, AbsurdFocalLengthsAreARangeError) {
+  for (const char* fx : {"1e-300", "1e300", "0.5"}) {
+    std::string text = kRosYaml;
+    text.replace(text.find("812.5"), 5, fx);
+    ImportedIntrinsics out;
+    std::string err;
+    EXPECT_FALSE(parse(text, out, err)) << fx;
+    EXPECT_NE(err.find("focal lengths must be within 1..1e6 px"), std::string::npos) << err;
+  }
 }
