@@ -1,5 +1,6 @@
 #include "tagtruth/core/body_pose.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 
@@ -74,6 +75,45 @@ int BodyPoseSolver::findCompetitor(double band_cost, const Mat3& R_CB) const {
 bool BodyPoseSolver::solve(const CameraIntrinsics& K, const TagLayout& layout,
                            const DetectionSet& detections, const Mat3* predicted_R_CB,
                            BodyPoseResult& out) {
+  return solve(K, layout, detections, predicted_R_CB, nullptr, out);
+}
+
+void BodyPoseSolver::applyPivot(const CameraIntrinsics& K, int n, const PivotPrior& pivot,
+                                Mat3& R_CB, Vec3& t_CB, BodyPoseResult& out) {
+  if (!out.has_pose_cov) return;
+  // Corner noise: the prior's figure, or the fit's residual per degree of freedom when
+  // there are enough corners to tell and it says worse (2n coordinates, 6 parameters).
+  double sigma_px = pivot.corner_sigma_px;
+  if (n >= 8) {
+    const double rms =
+        std::sqrt(reprojectionCost(K, points_.data(), observed_.data(), n, 0.0, R_CB, t_CB) / n);
+    sigma_px = std::max(sigma_px, rms * std::sqrt(2.0 * n / (2.0 * n - 6.0)));
+  }
+  out.corner_sigma_px = sigma_px;
+  const PoseCovariance pose_cov = (sigma_px * sigma_px) * out.pose_cov_per_px2;
+  double nis = 0.0;
+  if (!pivotNis(pivot, R_CB, t_CB, pose_cov, nis)) return;
+  out.pivot_checked = true;
+  out.pivot_nis = nis;
+  out.pivot_consistent = nis <= pivot.gate_nis;
+  if (!out.pivot_consistent) return;
+  const bool rotation_only = pivotPriorIsTight(pivot, R_CB, pose_cov);
+  Mat3 R = R_CB;
+  Vec3 t = t_CB;
+  const int solves = refinePoseWithPivot(K, points_.data(), observed_.data(), n, options_.huber_px,
+                                         options_.max_iterations, pivot, sigma_px, rotation_only,
+                                         R, t);
+  if (solves < 0) return;
+  out.iterations += solves;
+  R_CB = R;
+  t_CB = t;
+  out.pivot_used = true;
+  out.pivot_rotation_only = rotation_only;
+}
+
+bool BodyPoseSolver::solve(const CameraIntrinsics& K, const TagLayout& layout,
+                           const DetectionSet& detections, const Mat3* predicted_R_CB,
+                           const PivotPrior* pivot, BodyPoseResult& out) {
   out = BodyPoseResult{};
   tag_count_ = 0;
   hypothesis_count_ = 0;
@@ -210,6 +250,11 @@ bool BodyPoseSolver::solve(const CameraIntrinsics& K, const TagLayout& layout,
     }
   }
 
+  out.R_CB_image = R_CB;
+  out.t_CB_image = t_CB;
+  out.has_pose_cov = poseCovariance(K, points_.data(), n, R_CB, t_CB, out.pose_cov_per_px2);
+  if (pivot != nullptr) applyPivot(K, n, *pivot, R_CB, t_CB, out);
+
   const double cost = reprojectionCost(K, points_.data(), observed_.data(), n, 0.0, R_CB, t_CB);
   out.R_CB = R_CB;
   out.t_CB = t_CB;
@@ -221,6 +266,10 @@ bool BodyPoseSolver::solve(const CameraIntrinsics& K, const TagLayout& layout,
   out.corners_used = static_cast<std::uint16_t>(n);
   out.has_covariance =
       poseRotationCovariance(K, points_.data(), n, R_CB, t_CB, out.rotation_cov_per_px2);
+  if (out.pivot_used)
+    out.has_covariance =
+        pivotRotationCovariance(K, points_.data(), n, R_CB, t_CB, *pivot, out.corner_sigma_px,
+                                out.pivot_rotation_only, out.rotation_cov_per_px2);
   out.ok = std::isfinite(out.reprojection_rms_px);
   return out.ok;
 }

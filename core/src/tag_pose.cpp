@@ -264,6 +264,14 @@ int refinePose(const CameraIntrinsics& K, const Vec3* points_X, const Vec2* obse
 
 bool poseRotationCovariance(const CameraIntrinsics& K, const Vec3* points_X, int n,
                             const Mat3& R_CX, const Vec3& t_CX, Mat3& cov) {
+  PoseCovariance full;
+  if (!poseCovariance(K, points_X, n, R_CX, t_CX, full)) return false;
+  cov = full.topLeftCorner<3, 3>();
+  return true;
+}
+
+bool poseCovariance(const CameraIntrinsics& K, const Vec3* points_X, int n, const Mat3& R_CX,
+                    const Vec3& t_CX, PoseCovariance& cov) {
   if (n < 3) return false;
   Mat6 H = Mat6::Zero();
   for (int i = 0; i < n; ++i) {
@@ -279,7 +287,7 @@ bool poseRotationCovariance(const CameraIntrinsics& K, const Vec3* points_X, int
   if (!(d.minCoeff() > 1e-12 * d.maxCoeff())) return false;
   const Mat6 inverse = ldlt.solve(Mat6::Identity());
   if (!inverse.allFinite()) return false;
-  cov = 0.5 * (inverse.topLeftCorner<3, 3>() + inverse.topLeftCorner<3, 3>().transpose());
+  cov = 0.5 * (inverse + inverse.transpose());
   return true;
 }
 

@@ -115,6 +115,7 @@ CameraHandle makeCamera(const Config& config, const CameraFactoryOptions& option
       }
       o.focus_absolute = config.camera.focus_absolute.value_or(-1);
       o.exposure_100us = config.camera.exposure_100us.value_or(-1);
+      o.readout_s = config.camera.readout_s;
       o.gain = config.camera.gain.value_or(-1);
       h.camera = std::make_unique<platform::V4l2Camera>(platform::systemV4l2Io(), o);
       h.description = "V4L2 camera " + o.device + " (" + std::to_string(o.width) + "x" +
@@ -130,6 +131,7 @@ CameraHandle makeCamera(const Config& config, const CameraFactoryOptions& option
       o.width = K.width;
       o.height = K.height;
       o.fps = cameraFps(config);
+      o.readout_s = config.camera.readout_s;
       h.camera = std::make_unique<platform::LibcameraCamera>(o);
       h.description = "libcamera camera " + config.camera.location + " (" +
                       std::to_string(o.width) + "x" + std::to_string(o.height) + ")";

@@ -157,6 +157,7 @@ int cmdReplay(int argc, char** argv) {
       static_cast<unsigned long long>(st.measured), static_cast<unsigned long long>(st.outliers),
       static_cast<unsigned long long>(st.skipped),
       wall_s > 0 ? static_cast<double>(st.frames) / wall_s : 0.0, wall_s);
+  pipeline->printPivot(stdout);
   CsvLog& written = smooth ? smoothed_csv : pipeline->csv();
   if (!csv_path.empty())
     std::printf("csv: %llu rows in %s\n", static_cast<unsigned long long>(written.rows()),

@@ -302,6 +302,7 @@ int cmdRun(int argc, char** argv) {
       static_cast<unsigned long long>(st.measured), static_cast<unsigned long long>(st.outliers),
       static_cast<unsigned long long>(st.dropped), static_cast<unsigned long long>(st.skipped));
   if (st.frames > 0) pipeline->printLatency(stdout);
+  if (st.frames > 0) pipeline->printPivot(stdout);
   if (!csv_path.empty())
     std::printf("csv: %llu rows in %s\n", static_cast<unsigned long long>(pipeline->csv().rows()),
                 csv_path.c_str());

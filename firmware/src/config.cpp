@@ -281,6 +281,7 @@ class Parser {
   void parseCalibration(const toml::table& t);
   void parseRealtime(const toml::table& t);
   void parseLiveView(const toml::table& t);
+  void parsePivot(const toml::table& t);
 
   std::string path_;
   Config& out_;
@@ -293,7 +294,8 @@ void Parser::parseCamera(const toml::table& t) {
   c.line = lineOf(t);
   checkKeys(t, s,
             {"source", "preset", "width", "height", "fps", "fx", "fy", "cx", "cy", "distortion",
-             "pixel_format", "focus_absolute", "exposure_100us", "gain", "threaded"});
+             "pixel_format", "focus_absolute", "exposure_100us", "gain", "threaded",
+             "time_offset_s", "readout_s"});
   if (const toml::node* n = t.get("source")) {
     std::string src;
     if (!string(t, s, "source", src)) return;
@@ -341,6 +343,8 @@ void Parser::parseCamera(const toml::table& t) {
   if (number(t, s, "cy", dv, -INFINITY)) c.cy = dv;
   std::array<double, 5> d{};
   if (numbers<5>(t, s, "distortion", d)) c.distortion = d;
+  number(t, s, "time_offset_s", c.time_offset_s, -3600.0, true, 3600.0);
+  number(t, s, "readout_s", c.readout_s, 0.0, true, 1.0);
   if (failed()) return;
 
   // V4L2 format and controls: only meaningful for a V4L2 device.
@@ -378,6 +382,26 @@ void Parser::parseRealtime(const toml::table& t) {
   integer(t, s, "cpu", r.loop.cpu, -1, 1023);
   integer(t, s, "capture_priority", r.capture.fifo_priority, 0, 99);
   integer(t, s, "capture_cpu", r.capture.cpu, -1, 1023);
+}
+
+void Parser::parsePivot(const toml::table& t) {
+  const std::string s = "[pivot]";
+  PivotConfig& p = out_.pivot;
+  p.line = lineOf(t);
+  checkKeys(t, s, {"enabled", "lock_sigma_m", "moved_frames", "body_m", "camera_m", "sigma_m"});
+  boolean(t, s, "enabled", p.enabled);
+  number(t, s, "lock_sigma_m", p.lock_sigma_m, 0.0, false, 1.0);
+  integer(t, s, "moved_frames", p.moved_frames, 1, 10000);
+  number(t, s, "sigma_m", p.sigma_m, 0.0, true, 1.0);
+  std::array<double, 3> v{};
+  if (numbers<3>(t, s, "body_m", v)) p.body_m = core::Vec3(v[0], v[1], v[2]);
+  if (numbers<3>(t, s, "camera_m", v)) p.camera_m = core::Vec3(v[0], v[1], v[2]);
+  if (failed()) return;
+  if (p.body_m.has_value() != p.camera_m.has_value()) {
+    const toml::node* n = t.get(p.body_m ? "body_m" : "camera_m");
+    fail(lineOf(*n), s + (p.body_m ? " body_m" : " camera_m"),
+         "a known pivot needs both body_m and camera_m");
+  }
 }
 
 void Parser::parseLiveView(const toml::table& t) {
@@ -673,7 +697,8 @@ bool parseConfig(const std::string& text, const std::string& path, Config& out,
   Parser p(path, out);
   p.checkKeys(
       root, "top level",
-      {"camera", "detector", "tags", "filter", "outputs", "calibration", "realtime", "liveview"});
+      {"camera", "detector", "tags", "filter", "outputs", "calibration", "realtime", "liveview",
+       "pivot"});
   if (!p.failed())
     if (const toml::table* t = p.table(root, "camera")) p.parseCamera(*t);
   if (!p.failed())
@@ -699,6 +724,8 @@ bool parseConfig(const std::string& text, const std::string& path, Config& out,
     if (const toml::table* t = p.table(root, "realtime")) p.parseRealtime(*t);
   if (!p.failed())
     if (const toml::table* t = p.table(root, "liveview")) p.parseLiveView(*t);
+  if (!p.failed())
+    if (const toml::table* t = p.table(root, "pivot")) p.parsePivot(*t);
   if (p.failed()) {
     error = p.error();
     return false;
@@ -746,6 +773,7 @@ platform::sim::TestbedScenario simScenario(const Config& config) {
   if (c.cy) K.cy = *c.cy;
   if (c.distortion) K.distortion = *c.distortion;
   if (c.fps) s.fps = *c.fps;
+  s.imaging.readout_s = c.readout_s;
   if (config.tags_given) s.layout = config.tags;
   return s;
 }

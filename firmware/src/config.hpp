@@ -52,7 +52,26 @@ struct CameraConfig {
   // Capture on its own thread (ThreadedCamera). Unset: on for v4l2 (libcamera always has
   // its own), off for sim and replay. `tagtruth replay` never threads (deterministic).
   std::optional<bool> threaded;
+  // Time (DESIGN.md "Time is part of the measurement"): a known constant added to every
+  // frame's time (true time = stamp + time_offset_s), and the rolling shutter's readout
+  // (first to last row; 0: global shutter): row y is exposed readout_s (y/h - 0.5) after
+  // the frame's time, and the loop corrects each corner for it (core/rolling_shutter.hpp).
+  // With source = "sim" the simulator renders that rolling shutter.
+  double time_offset_s = 0.0;
+  double readout_s = 0.0;
   int line = 0;  // of the [camera] table (0: not in the file)
+};
+
+// [pivot]: the air bearing's centre of rotation as a prior on the body's translation
+// (core/pivot_estimator.hpp, core/pivot_prior.hpp). Learnt from the first seconds of
+// motion unless body_m and camera_m give it.
+struct PivotConfig {
+  bool enabled = true;
+  double lock_sigma_m = 0.002;
+  int moved_frames = 5;
+  std::optional<core::Vec3> body_m, camera_m;  // a known pivot: p_B and p_C, metres
+  double sigma_m = 0.0005;                     // its 1-sigma per coordinate
+  int line = 0;
 };
 
 // [realtime]: scheduling for `tagtruth run`. Every failure is reported and never fatal.
@@ -97,6 +116,7 @@ struct Config {
   CalibrationConfig calibration;
   RealtimeConfig realtime;
   LiveViewConfig liveview;  // [liveview]: the web page `tagtruth run` serves
+  PivotConfig pivot;        // [pivot]
   std::string text;         // the file's text as read (copied into raw recordings)
 };
 

@@ -57,7 +57,7 @@ namespace {
   "sigma_pitch_deg,sigma_yaw_deg,meas_roll_deg,meas_pitch_deg,meas_yaw_deg,tags,"              \
   "outlier,roll_rate_dps,pitch_rate_dps,yaw_rate_dps,sigma_p_dps,sigma_q_dps,"                 \
   "sigma_r_dps,reproj_rms_px,flags,nis,meas_sigma_roll_deg,meas_sigma_pitch_deg,"              \
-  "meas_sigma_yaw_deg"
+  "meas_sigma_yaw_deg,pivot_state,pivot_prior"
 constexpr const char* kHeader = TAGTRUTH_CSV_COLUMNS "\n";
 constexpr const char* kSmoothedHeader =
     TAGTRUTH_CSV_COLUMNS
@@ -147,6 +147,9 @@ void CsvLog::write(const char* frame, double t_s, const core::AttitudeSample& s,
   p = appendUint(l, p, cap, s.flags);
   p = s.nis_valid ? append(l, p, cap, ",%.4g", s.nis) : appendText(l, p, cap, ",");
   deg3(s.meas_sigma, s.has_measurement, ",%.5f");
+  p = appendText(l, p, cap, ",");
+  p = appendUint(l, p, cap, s.pivot_state);
+  p = appendText(l, p, cap, (s.flags & core::kFlagPivotPrior) != 0 ? ",1" : ",0");
   if (smoothed_) {
     const bool ok = smoothed != nullptr && smoothed->valid;
     const SmoothedColumns none;

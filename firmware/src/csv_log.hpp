@@ -5,7 +5,10 @@
 //   frame,t_s,roll_deg,pitch_deg,yaw_deg,p_dps,q_dps,r_dps,sigma_roll_deg,
 //   sigma_pitch_deg,sigma_yaw_deg,meas_roll_deg,meas_pitch_deg,meas_yaw_deg,tags,outlier
 // then roll_rate_dps,pitch_rate_dps,yaw_rate_dps,sigma_p_dps,sigma_q_dps,sigma_r_dps,
-// reproj_rms_px,flags,nis,meas_sigma_roll_deg,meas_sigma_pitch_deg,meas_sigma_yaw_deg.
+// reproj_rms_px,flags,nis,meas_sigma_roll_deg,meas_sigma_pitch_deg,meas_sigma_yaw_deg,
+// pivot_state,pivot_prior (pivot_state: 0 learning the air bearing's pivot, 1 locked, 2
+// moved -- the camera moved or the testbed was bumped; pivot_prior: 1 when this frame's
+// pose used the pivot prior).
 // Filtered columns are empty until the filter is initialised; meas_*, reproj_rms_px and
 // meas_sigma_* are empty when the frame gave no measurement; nis (the measurement's
 // normalised innovation squared against the prediction) when there was no prediction.

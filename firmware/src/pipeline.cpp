@@ -10,6 +10,7 @@
 #include "outputs/output_set.hpp"
 #endif
 #include "tagtruth/core/rigid_body_model.hpp"
+#include "tagtruth/core/rolling_shutter.hpp"
 
 namespace tagtruth::firmware {
 
@@ -69,6 +70,18 @@ std::unique_ptr<Pipeline> Pipeline::create(PipelineParts parts, const hal::Clock
   p->R_IC_ = parts.R_IC;
   p->calibrated_ = parts.calibrated;
   p->measurement_noise_ = parts.measurement_noise;
+  p->time_offset_s_ = parts.time_offset_s;
+  p->readout_s_ = parts.readout_s;
+  p->pivot_enabled_ = parts.pivot.enabled;
+  core::PivotEstimatorConfig pc;
+  pc.lock_sigma_m = parts.pivot.lock_sigma_m;
+  pc.moved_frames = parts.pivot.moved_frames;
+  p->pivot_ = core::PivotEstimator(pc);
+  if (parts.pivot.enabled && parts.pivot.body_m && parts.pivot.camera_m) {
+    const double v = parts.pivot.sigma_m * parts.pivot.sigma_m;
+    p->pivot_.setKnown(*parts.pivot.body_m, *parts.pivot.camera_m,
+                       v * core::PoseCovariance::Identity());
+  }
   p->detector_ = TagDetector::create(parts.detector, error);
   if (!p->detector_) return nullptr;
   p->detector_->reserveFrame(parts.intrinsics.width, parts.intrinsics.height);
@@ -162,6 +175,52 @@ bool Pipeline::measurementNoise(const core::Euler321& measured, core::Mat3& R) {
   return R.allFinite() && R.trace() > 0.0;
 }
 
+const core::DetectionSet& Pipeline::rollingShutterCorrected(const core::Mat3* predicted_R_CB) {
+  if (!(readout_s_ > 0.0) || predicted_R_CB == nullptr || detections_.count == 0)
+    return detections_;
+  // The body's position at the frame's time: on the pivot when it is known, else where
+  // the last pose put it (it moves little between frames; the shift depends on it only
+  // through the depth of the corners).
+  core::Vec3 t_CB;
+  core::Vec3 centre_B = core::Vec3::Zero();
+  if (const core::PivotPrior* prior = pivot_enabled_ ? pivot_.prior() : nullptr) {
+    centre_B = prior->p_B;
+    t_CB = prior->p_C;
+    t_CB.noalias() -= *predicted_R_CB * prior->p_B;
+  } else if (have_last_t_CB_) {
+    if (pivot_enabled_ && pivot_.fitted()) centre_B = pivot_.pivotInBody();
+    t_CB = last_t_CB_;
+  } else {
+    return detections_;
+  }
+  corrected_.count = detections_.count;
+  std::copy_n(detections_.items.begin(), detections_.count, corrected_.items.begin());
+  (void)core::correctRollingShutter(K_, layout_, readout_s_, *predicted_R_CB, t_CB, centre_B,
+                                    ekf_.bodyRates(), corrected_);
+  return corrected_;
+}
+
+void Pipeline::reportPivot(core::PivotEvent event, double t_s) {
+  if (event == core::PivotEvent::kNone || log_ == nullptr) return;
+  const core::Vec3& b = pivot_.pivotInBody();
+  const core::Vec3& c = pivot_.pivotInCamera();
+  const core::Vec3 sb = pivot_.sigmaBody() * 1e3;
+  const core::Vec3 sc = pivot_.sigmaCamera() * 1e3;
+  if (event == core::PivotEvent::kLocked) {
+    std::fprintf(log_,
+                 "pivot: learnt at t %.2f s from %d frames: p_B [%.4f %.4f %.4f] m (sigma %.2f "
+                 "%.2f %.2f mm), p_C [%.4f %.4f %.4f] m (sigma %.2f %.2f %.2f mm); prior on\n",
+                 t_s, pivot_.framesInFit(), b.x(), b.y(), b.z(), sb.x(), sb.y(), sb.z(), c.x(),
+                 c.y(), c.z(), sc.x(), sc.y(), sc.z());
+  } else {
+    std::fprintf(log_,
+                 "pivot: MOVED at t %.2f s: the poses no longer turn about the learnt pivot "
+                 "(camera moved or testbed bumped?); prior off, learning it again\n",
+                 t_s);
+  }
+  std::fflush(log_);
+}
+
 void Pipeline::processFrame(const hal::Frame& frame, std::int64_t acquired_ns) {
   const std::int64_t age_ns = acquired_ns - frame.capture_time_ns;
   const bool on_loop_clock = age_ns >= 0 && age_ns <= kMaxPlausibleFrameAgeNs;
@@ -171,7 +230,8 @@ void Pipeline::processFrame(const hal::Frame& frame, std::int64_t acquired_ns) {
   have_sequence_ = true;
   last_sequence_ = frame.sequence;
   ++stats_.frames;
-  const double t_s = static_cast<double>(frame.capture_time_ns) * 1e-9;
+  // The frame's time: its mid-exposure (the camera's stamp) plus the known constant offset.
+  const double t_s = static_cast<double>(frame.capture_time_ns) * 1e-9 + time_offset_s_;
 
   if (hooks_.before_detect) hooks_.before_detect(hooks_.context);
   const std::int64_t detect_start_ns = clock_->monotonicNs();
@@ -189,9 +249,16 @@ void Pipeline::processFrame(const hal::Frame& frame, std::int64_t acquired_ns) {
     predicted_R_CB.noalias() = R_IC_.transpose() * R_IB_pred;
     prediction = &predicted_R_CB;
   }
+  const core::PivotPrior* pivot_prior = pivot_enabled_ ? pivot_.prior() : nullptr;
   const bool have_pose =
-      detections_.count > 0 && solver_.solve(K_, layout_, detections_, prediction, pose_);
+      detections_.count > 0 && solver_.solve(K_, layout_, rollingShutterCorrected(prediction),
+                                             prediction, pivot_prior, pose_);
   if (!have_pose) pose_.ok = false;
+  if (have_pose) {
+    last_t_CB_ = pose_.t_CB;
+    have_last_t_CB_ = true;
+  }
+  if (pivot_enabled_) reportPivot(pivot_.addFrame(pose_), t_s);
   core::Euler321 measured;
   if (have_pose) {
     measured = core::inertialAttitude(R_IC_, pose_.R_CB);
@@ -256,6 +323,12 @@ void Pipeline::processFrame(const hal::Frame& frame, std::int64_t acquired_ns) {
   if (ekf_step_.outlier) o.flags |= core::kFlagOutlierRejected;
   if (!have_pose) o.flags |= core::kFlagNoTagsSeen;
   if (calibrated_) o.flags |= core::kFlagCalibrated;
+  if (have_pose && pose_.pivot_used) {
+    o.flags |= core::kFlagPivotPrior;
+    ++stats_.pivot_prior;
+  }
+  if (pivot_.state() == core::PivotState::kMoved) o.flags |= core::kFlagPivotMoved;
+  o.pivot_state = static_cast<std::uint8_t>(pivot_.state());
 
   if (frame.name != nullptr) {
     std::snprintf(frame_name_, sizeof(frame_name_), "%s", frame.name);
@@ -282,6 +355,29 @@ void Pipeline::printLatency(std::FILE* out) const {
                  static_cast<double>(h.percentileNs(0.99)) * 1e-6,
                  static_cast<double>(h.maxNs()) * 1e-6);
   }
+}
+
+void Pipeline::printPivot(std::FILE* out) const {
+  if (!pivot_enabled_) {
+    std::fprintf(out, "pivot: off\n");
+    return;
+  }
+  std::fprintf(out, "pivot: %s", core::pivotStateName(pivot_.state()));
+  if (pivot_.fitted()) {
+    const core::Vec3& b = pivot_.pivotInBody();
+    const core::Vec3& c = pivot_.pivotInCamera();
+    const core::Vec3 sb = pivot_.sigmaBody() * 1e3;
+    const core::Vec3 sc = pivot_.sigmaCamera() * 1e3;
+    std::fprintf(out,
+                 ", p_B [%.4f %.4f %.4f] m (sigma %.2f %.2f %.2f mm), p_C [%.4f %.4f %.4f] m "
+                 "(sigma %.2f %.2f %.2f mm), residual sigma %.2f mm, %d frames, chi2/dof %.2f",
+                 b.x(), b.y(), b.z(), sb.x(), sb.y(), sb.z(), c.x(), c.y(), c.z(), sc.x(), sc.y(),
+                 sc.z(), pivot_.residualSigma() * 1e3, pivot_.framesInFit(),
+                 pivot_.fitChi2PerDof());
+  }
+  std::fprintf(out, "; %llu poses used the prior, %llu moves\n",
+               static_cast<unsigned long long>(stats_.pivot_prior),
+               static_cast<unsigned long long>(pivot_.moves()));
 }
 
 void Pipeline::printReadout(std::FILE* out) const {
@@ -377,6 +473,9 @@ bool makePipelineParts(const Config& config, const RunSetup& setup, PipelinePart
   parts.measurement_noise = config.measurement_noise;
   parts.outputs = config.outputs;
   parts.csv_path = setup.csv_path;
+  parts.time_offset_s = config.camera.time_offset_s;
+  parts.readout_s = config.camera.readout_s;
+  parts.pivot = config.pivot;
 
   char line[256];
   banner = "camera: " + cam.description + "\n";

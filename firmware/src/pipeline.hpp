@@ -30,6 +30,7 @@
 #include "tagtruth/core/body_pose.hpp"
 #include "tagtruth/core/camera_model.hpp"
 #include "tagtruth/core/latency_histogram.hpp"
+#include "tagtruth/core/pivot_estimator.hpp"
 #include "tagtruth/core/tag_detection.hpp"
 #include "tagtruth/core/tag_layout.hpp"
 #include "tagtruth/hal/camera.hpp"
@@ -61,6 +62,11 @@ struct PipelineParts {
   MeasurementNoiseConfig measurement_noise;
   std::vector<OutputConfig> outputs;
   std::string csv_path;  // empty: no CSV
+  // [camera] time_offset_s (added to every frame's time) and readout_s (rolling-shutter
+  // correction of the corners, core/rolling_shutter.hpp; 0: off).
+  double time_offset_s = 0.0;
+  double readout_s = 0.0;
+  PivotConfig pivot;  // [pivot]
 };
 
 struct PipelineStats {
@@ -74,6 +80,7 @@ struct PipelineStats {
   std::uint64_t timeouts = 0;     // acquire() timed out
   std::uint64_t device_lost = 0;  // kDeviceLost results
   std::uint64_t stale = 0;        // frames whose time did not advance (filter ignored them)
+  std::uint64_t pivot_prior = 0;  // poses solved with the pivot prior
 };
 
 enum class StepResult { kFrame, kSkipped, kTimeout, kEndOfStream, kDeviceLost, kError };
@@ -165,7 +172,13 @@ class Pipeline {
   [[nodiscard]] OutputSet* outputs() { return outputs_.get(); }
   [[nodiscard]] const TagDetector& detector() const { return *detector_; }
   [[nodiscard]] bool calibrated() const { return calibrated_; }
+  [[nodiscard]] const core::PivotEstimator& pivot() const { return pivot_; }
+  // Where pivot events (learnt, moved) are written; stderr by default, nullptr: nowhere.
+  void setLog(std::FILE* log) { log_ = log; }
 
+  // One line on the air bearing's pivot: off, learning, locked or moved, with p_B, p_C
+  // and their sigma when fitted, and how many frames used the prior.
+  void printPivot(std::FILE* out) const;
   // Writes one read-out line for the last sample.
   void printReadout(std::FILE* out) const;
   // Writes one line per stage, in LatencyStage order, in milliseconds:
@@ -180,6 +193,9 @@ class Pipeline {
   [[nodiscard]] bool measurementNoise(const core::Euler321& measured, core::Mat3& R);
   // Forgetting factor of the pooled corner-noise estimate, per frame.
   static constexpr double kCornerPoolForgetting = 0.97;
+  // Moves the corners to the frame's time (rolling shutter); returns the set to solve on.
+  [[nodiscard]] const core::DetectionSet& rollingShutterCorrected(const core::Mat3* predicted_R_CB);
+  void reportPivot(core::PivotEvent event, double t_s);
 
   const hal::Clock* clock_ = nullptr;
   std::unique_ptr<hal::Camera> camera_;
@@ -202,6 +218,14 @@ class Pipeline {
   StageLatency latency_;
 
   core::DetectionSet detections_;
+  core::DetectionSet corrected_;  // detections_ moved to the frame's time (readout_s > 0)
+  double time_offset_s_ = 0.0;
+  double readout_s_ = 0.0;
+  bool pivot_enabled_ = true;
+  core::PivotEstimator pivot_;
+  std::FILE* log_ = stderr;
+  bool have_last_t_CB_ = false;
+  core::Vec3 last_t_CB_ = core::Vec3::Zero();
   core::BodyPoseResult pose_;
   core::EkfStepResult ekf_step_;
   core::AttitudeSample sample_;

@@ -452,8 +452,74 @@ TEST(V4l2Camera, UnknownDriverTimestampsFallBackToTheDequeueTime) {
   hal::Frame f;
   ASSERT_EQ(cam.acquire(f, 50), hal::Status::kOk);
   EXPECT_FALSE(cam.driverTimestampsMonotonic());
-  EXPECT_GE(f.capture_time_ns, before);
-  EXPECT_LE(f.capture_time_ns, nowNs());
+  // The dequeue time, taken as an end-of-frame stamp: half the exposure earlier.
+  const std::int64_t half_exposure = cam.exposureNs() / 2;
+  EXPECT_EQ(cam.exposureNs(), 25'000'000);  // the device's default, 250 x 100 us
+  EXPECT_GE(f.capture_time_ns, before - half_exposure);
+  EXPECT_LE(f.capture_time_ns, nowNs() - half_exposure);
+}
+
+// The frame's time is the middle of its exposure (DESIGN.md "Time is part of the
+// measurement"), whatever instant the driver stamps. The simulated driver's own clock is
+// the true mid-exposure; its stamps are where a real driver puts them.
+TEST(V4l2Camera, StartOfExposureStampsBecomeMidExposureTimes) {
+  SimV4l2DeviceConfig cfg;
+  cfg.start_of_exposure_stamps = true;
+  SimV4l2Driver driver({cfg});
+  V4l2CameraOptions o = options640(V4l2PixelFormat::kGrey);
+  o.exposure_100us = 100;  // 10 ms
+  V4l2Camera cam(driver, o);
+  ASSERT_EQ(cam.start(), hal::Status::kOk);
+  EXPECT_EQ(cam.exposureNs(), 10'000'000);
+  for (int i = 0; i < 3; ++i) {
+    hal::Frame f;
+    ASSERT_EQ(cam.acquire(f, 50), hal::Status::kOk);
+    EXPECT_TRUE(cam.timestampsAtStartOfExposure());
+    // timeval stamps carry microseconds.
+    EXPECT_NEAR(static_cast<double>(f.capture_time_ns - driver.lastMidExposureNs()), 0.0, 1000.0);
+    cam.release(f);
+  }
+}
+
+TEST(V4l2Camera, EndOfFrameStampsWithARollingShutterBecomeTheMiddleRowsMidExposure) {
+  SimV4l2DeviceConfig cfg;
+  cfg.start_of_exposure_stamps = false;
+  cfg.readout_ns = 20'000'000;
+  SimV4l2Driver driver({cfg});
+  V4l2CameraOptions o = options640(V4l2PixelFormat::kGrey);
+  o.exposure_100us = 80;  // 8 ms
+  o.readout_s = 0.020;
+  V4l2Camera cam(driver, o);
+  ASSERT_EQ(cam.start(), hal::Status::kOk);
+  for (int i = 0; i < 3; ++i) {
+    hal::Frame f;
+    ASSERT_EQ(cam.acquire(f, 50), hal::Status::kOk);
+    EXPECT_FALSE(cam.timestampsAtStartOfExposure());
+    EXPECT_NEAR(static_cast<double>(f.capture_time_ns - driver.lastMidExposureNs()), 0.0, 1000.0);
+    cam.release(f);
+  }
+}
+
+TEST(V4l2Camera, UnderAutoExposureTheExposureIsReadAgainAndTimesFollowIt) {
+  SimV4l2Driver driver;  // auto exposure on, 25 ms
+  V4l2Camera cam(driver, options640(V4l2PixelFormat::kGrey));
+  ASSERT_EQ(cam.start(), hal::Status::kOk);
+  EXPECT_EQ(cam.exposureNs(), 25'000'000);
+  hal::Frame f;
+  ASSERT_EQ(cam.acquire(f, 50), hal::Status::kOk);
+  EXPECT_NEAR(static_cast<double>(f.capture_time_ns - driver.lastMidExposureNs()), 0.0, 1000.0);
+  cam.release(f);
+  // The camera's auto exposure shortens the exposure to 5 ms; within a second of frames
+  // (30 at 30 fps) the times follow.
+  driver.setControlValue("/dev/video0", V4L2_CID_EXPOSURE_ABSOLUTE, 50);
+  for (int i = 0; i < 31; ++i) {
+    ASSERT_EQ(cam.acquire(f, 50), hal::Status::kOk);
+    cam.release(f);
+  }
+  EXPECT_EQ(cam.exposureNs(), 5'000'000);
+  ASSERT_EQ(cam.acquire(f, 50), hal::Status::kOk);
+  EXPECT_NEAR(static_cast<double>(f.capture_time_ns - driver.lastMidExposureNs()), 0.0, 1000.0);
+  cam.release(f);
 }
 
 TEST(V4l2Camera, AMetadataNodeOrAMissingDeviceIsAClearError) {

@@ -7,12 +7,15 @@
 
 #include <array>
 #include <cerrno>
+#include <cmath>
 #include <cstring>
+#include <algorithm>
 #include <ctime>
 
 #include <libcamera/libcamera.h>
 
 #include "tagtruth/core/spsc_queue.hpp"
+#include "tagtruth/platform/frame_time.hpp"
 
 namespace tagtruth::platform {
 
@@ -236,7 +239,17 @@ hal::Status LibcameraCamera::acquire(hal::Frame& frame, int timeout_ms) {
   frame.width = m.options.width;
   frame.height = m.options.height;
   frame.stride = m.stride;
-  frame.capture_time_ns = sensor_ts ? *sensor_ts : static_cast<std::int64_t>(md.timestamp);
+  // SensorTimestamp: "the time when the first row of the image sensor active array is
+  // exposed"; ExposureTime in microseconds (libcamera control_ids.yaml). The frame's time
+  // is the middle row's mid-exposure (platform/frame_time.hpp). Without SensorTimestamp,
+  // the buffer's timestamp (the V4L2 stamp of the pipeline's capture node, end of frame).
+  const std::optional<std::int32_t> exposure_us = request->metadata().get(lc::controls::ExposureTime);
+  const std::int64_t exposure_ns = exposure_us && *exposure_us > 0 ? *exposure_us * 1000LL : 0;
+  const std::int64_t readout_ns = std::llround(std::max(0.0, m.options.readout_s) * 1e9);
+  frame.capture_time_ns =
+      sensor_ts ? midExposureNs(*sensor_ts, TimestampSource::kStartOfExposure, exposure_ns, readout_ns)
+                : midExposureNs(static_cast<std::int64_t>(md.timestamp), TimestampSource::kEndOfFrame,
+                                exposure_ns, readout_ns);
   frame.sequence = md.sequence;
   frame.buffer_index = static_cast<int>(index);
   ++m.stats.delivered;

@@ -13,6 +13,8 @@
 #include <ctime>
 #include <strings.h>
 
+#include "tagtruth/platform/frame_time.hpp"
+
 namespace tagtruth::platform {
 
 namespace {
@@ -139,6 +141,7 @@ hal::Status V4l2Camera::openDevice() {
   hal::Status s = negotiate();
   if (s == hal::Status::kOk) {
     applyControls();
+    readExposure();
     s = mapBuffers();
   }
   if (s == hal::Status::kOk) {
@@ -288,6 +291,30 @@ void V4l2Camera::applyControls() {
     set("exposure_time_absolute", V4L2_CID_EXPOSURE_ABSOLUTE, options_.exposure_100us, false);
   }
   if (options_.gain >= 0) set("gain", V4L2_CID_GAIN, options_.gain, false);
+}
+
+void V4l2Camera::readExposure() {
+  frames_since_exposure_read_ = 0;
+  v4l2_control c{};
+  c.id = V4L2_CID_EXPOSURE_AUTO;
+  const bool was_auto = auto_exposure_;
+  auto_exposure_ = v4l2Ioctl(io_, fd_, VIDIOC_G_CTRL, &c) == 0 &&
+                   c.value != V4L2_EXPOSURE_MANUAL && c.value != V4L2_EXPOSURE_SHUTTER_PRIORITY;
+  c = v4l2_control{};
+  c.id = V4L2_CID_EXPOSURE_ABSOLUTE;
+  // exposure_time_absolute counts 100 us units (V4L2 camera control reference).
+  exposure_ns_ = v4l2Ioctl(io_, fd_, VIDIOC_G_CTRL, &c) == 0 && c.value > 0
+                     ? static_cast<std::int64_t>(c.value) * 100000LL
+                     : 0;
+  if (exposure_ns_ == 0 && !exposure_warned_) {
+    logLine("no exposure_time_absolute to read: frame times are the driver's stamps, not "
+            "mid-exposure");
+    exposure_warned_ = true;
+  }
+  if (auto_exposure_ && !was_auto)
+    logLine("auto exposure is on: the exposure (%.1f ms now) is read again every second for "
+            "mid-exposure times; set exposure_100us to fix it",
+            static_cast<double>(exposure_ns_) * 1e-6);
 }
 
 hal::Status V4l2Camera::mapBuffers() {
@@ -481,10 +508,19 @@ hal::Status V4l2Camera::acquire(hal::Frame& frame, int timeout_ms) {
       timestamp_warned_ = true;
     }
     monotonic_timestamps_ = monotonic;
-    const std::int64_t ts =
+    const std::int64_t stamp =
         monotonic ? static_cast<std::int64_t>(b.timestamp.tv_sec) * 1000000000LL +
                         static_cast<std::int64_t>(b.timestamp.tv_usec) * 1000LL
                   : monotonicNowNs();
+    // Auto exposure moves the exposure time: read it again about once a second (one
+    // ioctl, no allocation).
+    if (auto_exposure_ && ++frames_since_exposure_read_ >= static_cast<int>(fps_ + 0.5))
+      readExposure();
+    // The dequeue time comes after the end of the frame, like an EOF stamp.
+    stamp_soe_ = monotonic && (b.flags & V4L2_BUF_FLAG_TSTAMP_SRC_MASK) == V4L2_BUF_FLAG_TSTAMP_SRC_SOE;
+    const std::int64_t ts = midExposureNs(
+        stamp, stamp_soe_ ? TimestampSource::kStartOfExposure : TimestampSource::kEndOfFrame,
+        exposure_ns_, std::llround(std::max(0.0, options_.readout_s) * 1e9));
     if ((b.flags & V4L2_BUF_FLAG_ERROR) != 0) {
       // The driver says the frame is damaged (USB packet loss): keep the sequence
       // bookkeeping, skip the frame.

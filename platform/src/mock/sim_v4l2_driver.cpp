@@ -589,7 +589,13 @@ int SimV4l2Driver::deviceIoctl(File& f, Device& d, unsigned long request, void* 
         }
         bytesused = static_cast<std::uint32_t>(size);
       }
-      const std::int64_t ts = d.clock_ns;
+      // clock_ns is the middle of this frame's exposure; the stamp is where the driver
+      // takes it (platform/frame_time.hpp states the same relation from the other side).
+      const std::int64_t exposure_ns =
+          std::max(0, controlValueOf(V4L2_CID_EXPOSURE_ABSOLUTE)) * 100000LL;
+      const std::int64_t half = exposure_ns / 2 + cfg.readout_ns / 2;
+      last_mid_exposure_ns_ = d.clock_ns;
+      const std::int64_t ts = cfg.start_of_exposure_stamps ? d.clock_ns - half : d.clock_ns + half;
       d.clock_ns += period;
       std::memset(b, 0, sizeof(*b));
       b->type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
@@ -600,8 +606,11 @@ int SimV4l2Driver::deviceIoctl(File& f, Device& d, unsigned long request, void* 
       b->field = V4L2_FIELD_NONE;
       b->sequence = static_cast<std::uint32_t>(f.sequence);
       b->flags = (buf.mapped ? V4L2_BUF_FLAG_MAPPED : 0u) |
-                 (cfg.monotonic_timestamps ? V4L2_BUF_FLAG_TIMESTAMP_MONOTONIC | V4L2_BUF_FLAG_TSTAMP_SRC_SOE
-                                           : V4L2_BUF_FLAG_TIMESTAMP_UNKNOWN);
+                 (cfg.monotonic_timestamps
+                      ? V4L2_BUF_FLAG_TIMESTAMP_MONOTONIC |
+                            (cfg.start_of_exposure_stamps ? V4L2_BUF_FLAG_TSTAMP_SRC_SOE
+                                                          : V4L2_BUF_FLAG_TSTAMP_SRC_EOF)
+                      : V4L2_BUF_FLAG_TIMESTAMP_UNKNOWN);
       if (buffer_errors_ > 0) {
         --buffer_errors_;
         b->flags |= V4L2_BUF_FLAG_ERROR;
@@ -716,6 +725,19 @@ int SimV4l2Driver::controlValue(const std::string& path, std::uint32_t id) const
       if (d->config.controls[i].id == id) return d->control_values[i];
   }
   return -1;
+}
+
+std::int64_t SimV4l2Driver::lastMidExposureNs() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return last_mid_exposure_ns_;
+}
+void SimV4l2Driver::setControlValue(const std::string& path, std::uint32_t id, int value) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  for (const auto& d : devices_) {
+    if (d->config.path != path) continue;
+    for (std::size_t i = 0; i < d->config.controls.size(); ++i)
+      if (d->config.controls[i].id == id) d->control_values[i] = value;
+  }
 }
 
 }  // namespace tagtruth::platform::mock

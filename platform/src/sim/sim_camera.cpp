@@ -204,10 +204,20 @@ void SimCamera::renderLocked(std::uint64_t seq, std::uint8_t* pixels, int stride
   // Sub-exposure poses centred on t (the middle of the exposure).
   const int n = im.exposure_s > 0.0 ? im.blur_subsamples : 1;
   poses.count = n;
+  poses.rolling = im.readout_s > 0.0;
   for (int k = 0; k < n; ++k) {
     const double tk = t + im.exposure_s * ((k + 0.5) / n - 0.5);
     poses.R_IX[static_cast<std::size_t>(k)] =
         core::rotationFromEuler321(scenario_.motion.at(tk).attitude);
+    if (!poses.rolling) continue;
+    // Rolling shutter: knot j sits at row j h / (knots - 1), exposed
+    // readout_s (row / h - 0.5) after the frame's time.
+    for (int j = 0; j < kRollingKnots; ++j) {
+      const double row_fraction = static_cast<double>(j) / (kRollingKnots - 1);
+      poses.R_IX_rows[static_cast<std::size_t>(k)][static_cast<std::size_t>(j)] =
+          core::rotationFromEuler321(
+              scenario_.motion.at(tk + im.readout_s * (row_fraction - 0.5)).attitude);
+    }
   }
   renderer_.render(scenario_.R_IC, scenario_.p_I_camera, scenario_.layout,
                    testbed_bitmaps_.data(), poses, im.quiet_zone_cells, gain,

@@ -181,9 +181,9 @@ void TagRenderer::buildBackground(std::uint32_t seed) {
   }
 }
 
-void TagRenderer::accumulateTag(const Mat3& R_CT, const Vec3& t_C, double size_m,
-                                const TagBitmap& bitmap, double quiet_cells, double shade,
-                                int supersampling, Rect& bbox) {
+void TagRenderer::accumulateTag(const Mat3* R_CT_knots, const Vec3* t_C_knots, int knots,
+                                double size_m, const TagBitmap& bitmap, double quiet_cells,
+                                double shade, int supersampling, Rect& bbox) {
   const int total = bitmap.total_width;
   if (total <= 0 || bitmap.width_at_border <= 0) return;
   const double cell = size_m / bitmap.width_at_border;
@@ -198,30 +198,54 @@ void TagRenderer::accumulateTag(const Mat3& R_CT, const Vec3& t_C, double size_m
   // The undistorted ray d = (x, y, 1) meets the plane t + a X + b Y where
   // [a b 1]^T is proportional to [X Y t]^-1 d; the cell coordinates are
   // u = a / cell + half, v = half - b / cell (row 0 at the top as printed).
-  Mat3 G;
-  G.col(0) = R_CT.col(0);
-  G.col(1) = R_CT.col(1);
-  G.col(2) = t_C;
-  if (std::abs(G.determinant()) < 1e-12) return;
   Mat3 A;
   A << 1.0 / cell, 0.0, half, 0.0, -1.0 / cell, half, 0.0, 0.0, 1.0;
-  const Mat3 H = A * G.inverse();
+  std::array<Mat3, kRollingKnots> G_knots;
+  knots = std::clamp(knots, 1, kRollingKnots);
+  for (int j = 0; j < knots; ++j) {
+    Mat3& G = G_knots[static_cast<std::size_t>(j)];
+    G.col(0) = R_CT_knots[j].col(0);
+    G.col(1) = R_CT_knots[j].col(1);
+    G.col(2) = t_C_knots[j];
+    if (std::abs(G.determinant()) < 1e-12) return;
+  }
+  // Row y's homography: one for the frame, or (rolling shutter) from the plane's columns
+  // interpolated between the knots around the row.
+  const double knot_rows = knots > 1 ? static_cast<double>(height_) / (knots - 1) : 1.0;
+  auto homographyAtRow = [&](int y, float* h) {
+    Mat3 G = G_knots[0];
+    if (knots > 1) {
+      const double f = std::clamp(static_cast<double>(y) / knot_rows, 0.0, knots - 1.0);
+      const int j = std::min(static_cast<int>(f), knots - 2);
+      const double a = f - j;
+      G = (1.0 - a) * G_knots[static_cast<std::size_t>(j)] +
+          a * G_knots[static_cast<std::size_t>(j + 1)];
+    }
+    const Mat3 H = A * G.inverse();
+    for (int r = 0; r < 3; ++r)
+      for (int c = 0; c < 3; ++c) h[3 * r + c] = static_cast<float>(H(r, c));
+  };
 
   // Bounding box of the quiet zone's outline (corners and edge midpoints, so that the
-  // distortion's curvature of the edges stays inside).
+  // distortion's curvature of the edges stays inside), over every knot's pose.
   double min_x = 1e30, min_y = 1e30, max_x = -1e30, max_y = -1e30;
   const double lo = map.lo, hi = map.hi, mid = half;
   const double outline[8][2] = {{lo, lo}, {mid, lo}, {hi, lo}, {hi, mid},
                                 {hi, hi}, {mid, hi}, {lo, hi}, {lo, mid}};
-  for (const auto& uv : outline) {
-    const Vec3 p_C = t_C + R_CT.col(0) * ((uv[0] - half) * cell) + R_CT.col(1) * ((half - uv[1]) * cell);
-    if (p_C.z() < 1e-3) return;  // partly behind the camera: not drawn
-    Vec2 px;
-    if (!core::projectPoint(intrinsics_, p_C, px)) return;
-    min_x = std::min(min_x, px.x());
-    max_x = std::max(max_x, px.x());
-    min_y = std::min(min_y, px.y());
-    max_y = std::max(max_y, px.y());
+  for (int j = 0; j < knots; ++j) {
+    const Mat3& R_CT = R_CT_knots[j];
+    const Vec3& t_C = t_C_knots[j];
+    for (const auto& uv : outline) {
+      const Vec3 p_C =
+          t_C + R_CT.col(0) * ((uv[0] - half) * cell) + R_CT.col(1) * ((half - uv[1]) * cell);
+      if (p_C.z() < 1e-3) return;  // partly behind the camera: not drawn
+      Vec2 px;
+      if (!core::projectPoint(intrinsics_, p_C, px)) return;
+      min_x = std::min(min_x, px.x());
+      max_x = std::max(max_x, px.x());
+      min_y = std::min(min_y, px.y());
+      max_y = std::max(max_y, px.y());
+    }
   }
   const int x0 = std::max(0, static_cast<int>(std::floor(min_x)) - 1);
   const int y0 = std::max(0, static_cast<int>(std::floor(min_y)) - 1);
@@ -235,11 +259,8 @@ void TagRenderer::accumulateTag(const Mat3& R_CT, const Vec3& t_C, double size_m
             std::max(bbox.y1, y1)};
   }
 
-  const float h[9] = {static_cast<float>(H(0, 0)), static_cast<float>(H(0, 1)),
-                      static_cast<float>(H(0, 2)), static_cast<float>(H(1, 0)),
-                      static_cast<float>(H(1, 1)), static_cast<float>(H(1, 2)),
-                      static_cast<float>(H(2, 0)), static_cast<float>(H(2, 1)),
-                      static_cast<float>(H(2, 2))};
+  float h[9];
+  homographyAtRow((y0 + y1) / 2, h);
   const std::size_t row_len = 2 * static_cast<std::size_t>(width_ + 1);
   // Cell coordinates (u, v) and cell class of every pixel corner of one row.
   auto cornerRow = [&](int j, float* dst, std::int16_t* ids) {
@@ -275,6 +296,11 @@ void TagRenderer::accumulateTag(const Mat3& R_CT, const Vec3& t_C, double size_m
   std::int16_t* bottom_ids = corner_ids_.data() + (width_ + 1);
   cornerRow(y0, top, top_ids);
   for (int y = y0; y <= y1; ++y) {
+    if (knots > 1) {
+      // Rolling shutter: this pixel row's pose, for both of its corner rows.
+      homographyAtRow(y, h);
+      cornerRow(y, top, top_ids);
+    }
     cornerRow(y + 1, bottom, bottom_ids);
     float* acc = accum_.data() + static_cast<std::size_t>(y) * width_;
     float* cov = coverage_.data() + static_cast<std::size_t>(y) * width_;
@@ -338,14 +364,27 @@ void TagRenderer::render(const Mat3& R_IC, const Vec3& p_I_camera, const core::T
       const Mat3& R_IX = poses.R_IX[static_cast<std::size_t>(k)];
       Mat3 R_CX;
       R_CX.noalias() = R_CI * R_IX;
-      Mat3 R_CT;
-      R_CT.noalias() = R_CX * tag.R_BT;
-      Vec3 t_C = p_C_origin;
-      t_C.noalias() += R_CX * tag.p_B;
+      std::array<Mat3, kRollingKnots> R_CT;
+      std::array<Vec3, kRollingKnots> t_C;
+      R_CT[0].noalias() = R_CX * tag.R_BT;
+      t_C[0] = p_C_origin;
+      t_C[0].noalias() += R_CX * tag.p_B;
       // Seen from behind (or edge on): the face hides it.
-      if (R_CT.col(2).dot(-t_C) <= 0.02 * t_C.norm()) continue;
+      if (R_CT[0].col(2).dot(-t_C[0]) <= 0.02 * t_C[0].norm()) continue;
       const double lit = std::max(0.0, (R_IX * tag.R_BT.col(2)).dot(light_I));
-      accumulateTag(R_CT, t_C, tag.size_m, bitmaps[i], quiet_zone_cells,
+      int knots = 1;
+      if (poses.rolling) {
+        knots = kRollingKnots;
+        for (int j = 0; j < kRollingKnots; ++j) {
+          const Mat3& R_IX_j = poses.R_IX_rows[static_cast<std::size_t>(k)][static_cast<std::size_t>(j)];
+          Mat3 R_CX_j;
+          R_CX_j.noalias() = R_CI * R_IX_j;
+          R_CT[static_cast<std::size_t>(j)].noalias() = R_CX_j * tag.R_BT;
+          t_C[static_cast<std::size_t>(j)] = p_C_origin;
+          t_C[static_cast<std::size_t>(j)].noalias() += R_CX_j * tag.p_B;
+        }
+      }
+      accumulateTag(R_CT.data(), t_C.data(), knots, tag.size_m, bitmaps[i], quiet_zone_cells,
                     ambient + (1.0 - ambient) * lit, supersampling, rect);
     }
     tag_rects_[i] = rect;

@@ -14,6 +14,11 @@ enum AttitudeFlags : std::uint32_t {
   kFlagOutlierRejected = 1u << 2,
   kFlagNoTagsSeen = 1u << 3,
   kFlagCalibrated = 1u << 4,  // attitude is in the inertial frame I (else camera frame)
+  // The air bearing's pivot (core/pivot_estimator.hpp): this frame's pose used the pivot
+  // prior; the pivot moved (a moved camera or a bumped testbed: poses disagree with what
+  // was learnt), set from the detection until the pivot is learnt again.
+  kFlagPivotPrior = 1u << 5,
+  kFlagPivotMoved = 1u << 6,
 };
 
 struct AttitudeSample {
@@ -41,6 +46,7 @@ struct AttitudeSample {
   // (chi-square with 3 dof for a consistent filter); valid when nis_valid.
   double nis = 0.0;
   bool nis_valid = false;
+  std::uint8_t pivot_state = 0;  // core::PivotState: 0 learning, 1 locked, 2 moved
 };
 
 }  // namespace tagtruth::core

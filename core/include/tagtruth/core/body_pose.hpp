@@ -23,6 +23,11 @@
 //    as the alternative (BodyPoseResult::unrefined when chosen). With several tags an
 //    alternative that is no minimum is just noise and A stands. The image outranks the
 //    prediction: a hypothesis outside the band is never chosen.
+// 5. Pivot prior (optional, core/pivot_prior.hpp; DESIGN.md "Use what the facility
+//    fixes"). The chosen image-only pose is tested against the pivot (NIS of
+//    R_CB p_B + t_CB - p_C with the pose's own covariance); when it agrees, the pose is
+//    refitted with the prior on the translation, rotation only when the prior is tight.
+//    A pose that disagrees is kept as the image gave it, and says so.
 // Unknown ids (not in the layout) and ids detected more than once in a frame are ignored.
 // Fixed-size throughout: no heap allocation per call.
 #pragma once
@@ -31,6 +36,7 @@
 #include <cstdint>
 
 #include "tagtruth/core/camera_model.hpp"
+#include "tagtruth/core/pivot_prior.hpp"
 #include "tagtruth/core/rotation.hpp"
 #include "tagtruth/core/tag_detection.hpp"
 #include "tagtruth/core/tag_layout.hpp"
@@ -73,6 +79,22 @@ struct BodyPoseResult {
   Mat3 rotation_cov_per_px2 = Mat3::Zero();
   bool has_covariance = false;
   std::uint16_t corners_used = 0;  // 4 x tags_used
+  // The pose the image alone gives (before any pivot prior) and its whole covariance per
+  // 1 px^2 of corner noise (poseCovariance: [w; dt], w in B): what PivotEstimator learns
+  // the pivot from and watches it with.
+  Mat3 R_CB_image = Mat3::Identity();
+  Vec3 t_CB_image = Vec3::Zero();
+  PoseCovariance pose_cov_per_px2 = PoseCovariance::Zero();
+  bool has_pose_cov = false;
+  double corner_sigma_px = 0.0;  // the noise the pivot test assumed (prior given)
+  // With a pivot prior: the image-only pose's NIS against it (pivot_checked), whether it
+  // agreed (pivot_consistent), and whether the prior was then used (pivot_used; rotation
+  // only when it was tight).
+  bool pivot_checked = false;
+  bool pivot_consistent = false;
+  bool pivot_used = false;
+  bool pivot_rotation_only = false;
+  double pivot_nis = 0.0;
 };
 
 class BodyPoseSolver {
@@ -85,6 +107,10 @@ class BodyPoseSolver {
   [[nodiscard]] bool solve(const CameraIntrinsics& K, const TagLayout& layout,
                            const DetectionSet& detections, const Mat3* predicted_R_CB,
                            BodyPoseResult& out);
+  // The same with the pivot prior (may be null: as above).
+  [[nodiscard]] bool solve(const CameraIntrinsics& K, const TagLayout& layout,
+                           const DetectionSet& detections, const Mat3* predicted_R_CB,
+                           const PivotPrior* pivot, BodyPoseResult& out);
 
   [[nodiscard]] const BodyPoseOptions& options() const { return options_; }
 
@@ -103,6 +129,10 @@ class BodyPoseSolver {
   // Refits without each active tag in turn, starting from (R_CB, t_CB); returns the tag
   // whose removal leaves the lowest robust cost and sets (R_CB, t_CB) to that refit.
   // Leaves every tag active; packed corners are stale afterwards. -1 if no refit worked.
+  // Step 5 on the n packed corners: tests (R_CB, t_CB) against the pivot and refits with
+  // the prior when it agrees.
+  void applyPivot(const CameraIntrinsics& K, int n, const PivotPrior& pivot, Mat3& R_CB,
+                  Vec3& t_CB, BodyPoseResult& out);
   int leaveOneOut(const CameraIntrinsics& K, const PoseRefineOptions& refine, Mat3& R_CB,
                   Vec3& t_CB, int& iterations);
   // Index of the active tag with the largest RMS under the pose (there is at least one).

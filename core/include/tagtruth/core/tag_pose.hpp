@@ -77,6 +77,12 @@ struct PoseRefineOptions {
 [[nodiscard]] bool poseRotationCovariance(const CameraIntrinsics& K, const Vec3* points_X, int n,
                                           const Mat3& R_CX, const Vec3& t_CX, Mat3& cov);
 
+// The whole 6x6 covariance of that fit, per 1 px^2 of corner noise: (J^T J)^-1 for the
+// increment [w; dt] (R_CX exp([w]x), t_CX + dt). Same conditions as above.
+using PoseCovariance = Eigen::Matrix<double, 6, 6>;
+[[nodiscard]] bool poseCovariance(const CameraIntrinsics& K, const Vec3* points_X, int n,
+                                  const Mat3& R_CX, const Vec3& t_CX, PoseCovariance& cov);
+
 // Both IPPE poses of one tag, sorted best first. Each is refined by refinePose, except
 // that when both refinements fall into the same minimum (near-frontal views, where the
 // mirrored pose is no local minimum) the one that moved further is reported as IPPE gave

@@ -8,9 +8,11 @@
 // caller's thread through a fixed-capacity SPSC queue and an eventfd. release() reuses
 // the request (Request::ReuseBuffers) and queues it again.
 //
-// Capture time: the request's SensorTimestamp control (start of exposure of the first
-// line, nanoseconds; libcamera takes it from the V4L2 buffer timestamp, CLOCK_MONOTONIC,
-// on the pipelines we know), else the buffer's metadata timestamp. Sequence gaps in the
+// Capture time: the middle of the exposure (of the middle row, with readout_s), from the
+// request's SensorTimestamp control (start of exposure of the first line, nanoseconds;
+// libcamera takes it from the V4L2 buffer timestamp, CLOCK_MONOTONIC, on the pipelines we
+// know) plus half the request's ExposureTime (platform/frame_time.hpp), else from the
+// buffer's metadata timestamp taken as an end-of-frame stamp. Sequence gaps in the
 // buffer metadata count as drops; a buffer that did not complete (FrameError) is an error
 // and acquire() returns kSkipped.
 //
@@ -33,6 +35,9 @@ struct LibcameraCameraOptions {
   int height = 720;
   double fps = 30.0;
   int buffer_count = 4;
+  // Rolling-shutter readout time (first to last row), seconds ([camera] readout_s): the
+  // frame's time is the middle row's mid-exposure. 0: a global shutter, or unknown.
+  double readout_s = 0.0;
   std::FILE* log = stderr;
 };
 

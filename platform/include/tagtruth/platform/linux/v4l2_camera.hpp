@@ -14,8 +14,16 @@
 // - MJPEG frames are decoded to grey with libturbojpeg into a pool buffer (libjpeg
 //   allocates internally per image: only this format allocates per frame). A frame that
 //   does not decode is counted in stats().errors and acquire() returns kSkipped.
-// Capture time is the driver's buffer timestamp when the driver says it is
-// CLOCK_MONOTONIC (V4L2_BUF_FLAG_TIMESTAMP_MONOTONIC); otherwise the dequeue time.
+// Capture time is the middle of the exposure (of the middle row, with readout_s) on
+// CLOCK_MONOTONIC (platform/frame_time.hpp): the driver's buffer timestamp when the driver
+// says it is CLOCK_MONOTONIC (V4L2_BUF_FLAG_TIMESTAMP_MONOTONIC), otherwise the dequeue
+// time (taken as an end-of-frame stamp), moved by half the exposure (and half the
+// readout) forward from a start-of-exposure stamp (V4L2_BUF_FLAG_TSTAMP_SRC_SOE, what
+// uvcvideo reports) or back from an end-of-frame one (V4L2_BUF_FLAG_TSTAMP_SRC_EOF). The
+// exposure is the exposure_time_absolute control, read back at start() and after every
+// reopen; while the device's auto exposure is on it is read again once a second (a truth
+// system should fix it with exposure_100us). A device without that control: exposure 0,
+// said on the log.
 // Sequence: the driver's sequence; gaps are counted as drops. Across a reopen the
 // sequence goes on from the last one plus the frames the outage must have cost
 // (outage / frame period), so the output shows the gap.
@@ -65,6 +73,9 @@ struct V4l2CameraOptions {
   int focus_absolute = -1;   // sets focus_automatic_continuous = 0 first
   int exposure_100us = -1;   // exposure_time_absolute; sets auto_exposure = manual first
   int gain = -1;
+  // Rolling-shutter readout time (first to last row), seconds: the stamp is moved to the
+  // middle row's mid-exposure ([camera] readout_s). 0: a global shutter, or unknown.
+  double readout_s = 0.0;
   bool autofocus_off = true;  // focus_automatic_continuous = 0 even without a focus value
   // Fault handling.
   int stall_ms = 2000;  // no frame for this long while streaming = device lost
@@ -104,6 +115,10 @@ class V4l2Camera final : public hal::Camera {
   [[nodiscard]] double fps() const { return fps_; }
   [[nodiscard]] int bufferCount() const { return buffer_count_; }
   [[nodiscard]] bool driverTimestampsMonotonic() const { return monotonic_timestamps_; }
+  // The exposure time used for the last frame's mid-exposure time (0: unknown), and
+  // whether the driver stamped that frame at the start of exposure (else end of frame).
+  [[nodiscard]] std::int64_t exposureNs() const { return exposure_ns_; }
+  [[nodiscard]] bool timestampsAtStartOfExposure() const { return stamp_soe_; }
   [[nodiscard]] const std::vector<V4l2ControlResult>& controlResults() const {
     return controls_;
   }
@@ -127,6 +142,8 @@ class V4l2Camera final : public hal::Camera {
   void closeDevice(bool lost);    // STREAMOFF, unmap (lent GREY buffers become orphans)
   hal::Status negotiate();
   void applyControls();
+  // Reads the exposure time (exposure_time_absolute) and whether auto exposure is on.
+  void readExposure();
   hal::Status mapBuffers();
   hal::Status loseDevice(const char* why, int err);
   hal::Status waitForReopen(int timeout_ms);
@@ -148,6 +165,11 @@ class V4l2Camera final : public hal::Camera {
   std::int64_t frame_period_ns_ = 0;
   bool monotonic_timestamps_ = false;
   bool timestamp_warned_ = false;
+  std::int64_t exposure_ns_ = 0;
+  bool auto_exposure_ = false;
+  bool exposure_warned_ = false;
+  bool stamp_soe_ = false;
+  int frames_since_exposure_read_ = 0;
   int buffer_count_ = 0;
   int queued_ = 0;  // buffers owned by the driver
   int requeue_failed_errno_ = 0;  // a released buffer's QBUF failed (device gone?)

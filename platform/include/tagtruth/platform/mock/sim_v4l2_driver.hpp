@@ -15,7 +15,11 @@
 // Frames are produced on demand (a queued buffer is always ready: tests run as fast as
 // the code under test; or paced by the clock, see SimV4l2DeviceConfig::paced), rendered by the configured renderer or the default moving
 // pattern simPatternValue(), with sequence numbers from 0 and CLOCK_MONOTONIC timestamps
-// spaced by the frame period (an unplug adds the real time it lasted).
+// spaced by the frame period (an unplug adds the real time it lasted). The device's clock
+// is the middle of each frame's exposure (of its middle row); the buffer is stamped, as a
+// real driver does, at the start of exposure (V4L2_BUF_FLAG_TSTAMP_SRC_SOE, uvcvideo) or
+// at the end of the frame (V4L2_BUF_FLAG_TSTAMP_SRC_EOF), half the exposure time
+// (exposure_time_absolute) and half the readout away from it.
 //
 // Thread-safe (one mutex): a capture thread may stream while a test thread injects faults.
 #pragma once
@@ -62,6 +66,8 @@ struct SimV4l2DeviceConfig {
   std::vector<SimV4l2Format> formats = defaultFormats();
   std::vector<SimV4l2Control> controls = defaultControls();
   bool monotonic_timestamps = true;  // V4L2_BUF_FLAG_TIMESTAMP_MONOTONIC, else _UNKNOWN
+  bool start_of_exposure_stamps = true;  // V4L2_BUF_FLAG_TSTAMP_SRC_SOE, else _EOF
+  std::int64_t readout_ns = 0;           // rolling shutter: first to last row
   int grey_padding = 0;              // extra bytes per GREY row (bytesperline > width)
   int max_buffers = 8;
   int jpeg_quality = 95;
@@ -120,6 +126,10 @@ class SimV4l2Driver final : public V4l2Io {
   [[nodiscard]] int streamOnCalls() const;
   [[nodiscard]] int controlValue(const std::string& path, std::uint32_t id) const;
   [[nodiscard]] std::uint64_t framesProduced() const;
+  // The true mid-exposure time (middle row, CLOCK_MONOTONIC) of the last frame dequeued.
+  [[nodiscard]] std::int64_t lastMidExposureNs() const;
+  // The device changes one of its own controls (auto exposure moving the exposure time).
+  void setControlValue(const std::string& path, std::uint32_t id, int value);
 
  private:
   struct BufferSet;
@@ -146,6 +156,7 @@ class SimV4l2Driver final : public V4l2Io {
   int bad_munmaps_ = 0;
   int stream_on_calls_ = 0;
   std::uint64_t frames_produced_ = 0;
+  std::int64_t last_mid_exposure_ns_ = 0;
   void* jpeg_ = nullptr;  // tjhandle for the MJPEG encoder
 };
 

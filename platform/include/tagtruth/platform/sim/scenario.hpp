@@ -15,6 +15,10 @@ namespace tagtruth::platform::sim {
 struct ImagingConfig {
   double exposure_s = 0.008;       // shutter open time; the frame is blurred over it
   int blur_subsamples = 4;         // sub-frame poses averaged across the exposure (1 = sharp)
+  // Rolling shutter: first to last row, seconds (0: global shutter). Row y is exposed
+  // readout_s * (y / h - 0.5) after the frame's time, which stays the middle row's
+  // mid-exposure (the truth is given at it).
+  double readout_s = 0.0;
   double noise_sigma_dn = 1.5;     // Gaussian sensor noise, 8-bit digital numbers
   double lighting_amplitude = 0.05;  // relative swing of the global gain (0.05 = +-5 %)
   double lighting_period_s = 23.0;   // period of the slow lighting change

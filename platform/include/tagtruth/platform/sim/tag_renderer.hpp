@@ -38,11 +38,20 @@ struct TagBitmap {
 // apriltag_to_image() lays it out. False for an id outside the family.
 [[nodiscard]] bool makeTagBitmap(const apriltag_family& family, int id, TagBitmap& out);
 
+// Rolling shutter: each sub-exposure's pose at kRollingKnots rows spread evenly from the
+// top (row 0) to the bottom (row h) of the image; rows between take the pose interpolated
+// linearly (in the tag plane's [x y t] columns) between the two knots around them.
+inline constexpr int kRollingKnots = 5;
+
 // What render() draws: tags of one layout, seen at up to kMaxBlurSubsamples poses spread
 // over the exposure. p_I = R_IX * p_X for the layout's frame X (B or the plate P).
 struct RenderPoses {
   std::array<core::Mat3, kMaxBlurSubsamples> R_IX{};
   int count = 1;
+  // rolling: sample k's pose at knot j is R_IX_rows[k][j] (R_IX[k] still gives its
+  // shading and visibility).
+  bool rolling = false;
+  std::array<std::array<core::Mat3, kRollingKnots>, kMaxBlurSubsamples> R_IX_rows{};
 };
 
 class TagRenderer {
@@ -72,7 +81,9 @@ class TagRenderer {
   struct Rect {
     int x0 = 0, y0 = 0, x1 = -1, y1 = -1;  // inclusive
   };
-  void accumulateTag(const core::Mat3& R_CT, const core::Vec3& t_C, double size_m,
+  // The tag at `knots` poses (1: one pose for the whole frame; kRollingKnots: rolling
+  // shutter, knot j at row j * h / (kRollingKnots - 1)).
+  void accumulateTag(const core::Mat3* R_CT, const core::Vec3* t_C, int knots, double size_m,
                      const TagBitmap& bitmap, double quiet_cells, double shade,
                      int supersampling, Rect& bbox);
   void buildBackground(std::uint32_t seed);
