@@ -87,7 +87,7 @@ void BodyPoseSolver::applyPivot(const CameraIntrinsics& K, int n, const PivotPri
   if (n >= 8) {
     const double rms =
         std::sqrt(reprojectionCost(K, points_.data(), observed_.data(), n, 0.0, R_CB, t_CB) / n);
-    sigma_px = std::max(sigma_px, rms * std::sqrt(2.0 * n / (2.0 * n - 6.0)));
+    sigma_px = std::max(sigma_px, rms * std::sqrt(n / (2.0 * n - 6.0)));
   }
   out.corner_sigma_px = sigma_px;
   const PoseCovariance pose_cov = (sigma_px * sigma_px) * out.pose_cov_per_px2;

@@ -112,7 +112,7 @@ void PivotEstimator::learn(const BodyPoseResult& pose) {
   if (pose.pivot_used || pose.pivot_checked) {
     sigma_px = std::max(sigma_px, pose.corner_sigma_px);
   } else if (n >= 8) {
-    sigma_px = std::max(sigma_px, pose.reprojection_rms_px * std::sqrt(2.0 * n / (2.0 * n - 6.0)));
+    sigma_px = std::max(sigma_px, pose.reprojection_rms_px * std::sqrt(n / (2.0 * n - 6.0)));
   }
   Sample& s = samples_[static_cast<std::size_t>(next_)];
   s.R_CB = pose.R_CB_image;

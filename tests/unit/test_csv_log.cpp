@@ -65,6 +65,8 @@ TEST(CsvLog, HeaderRowsAndEmptyFields) {
   s.nis = 2.5;
   log.write("frame \"7\",a.pgm", 2.0, s);
   s.has_measurement = false;
+  s.pivot_state = 2;  // moved
+  s.flags |= tagtruth::core::kFlagPivotPrior;
   log.write("b.pgm", 2.1, s);
   EXPECT_EQ(log.rows(), 3u);
   log.close();
@@ -74,7 +76,9 @@ TEST(CsvLog, HeaderRowsAndEmptyFields) {
   std::string line;
   std::getline(in, line);
   const std::vector<std::string> header = split(line);
-  ASSERT_EQ(header.size(), 28u);
+  ASSERT_EQ(header.size(), 30u);
+  EXPECT_EQ(header[28], "pivot_state");
+  EXPECT_EQ(header[29], "pivot_prior");
   EXPECT_EQ(line.rfind("frame,t_s,roll_deg,pitch_deg,yaw_deg,p_dps,q_dps,r_dps,sigma_roll_deg,"
                        "sigma_pitch_deg,sigma_yaw_deg,meas_roll_deg,meas_pitch_deg,meas_yaw_deg,"
                        "tags,outlier,",
@@ -82,7 +86,7 @@ TEST(CsvLog, HeaderRowsAndEmptyFields) {
             0u);
   std::getline(in, line);
   std::vector<std::string> r = split(line);
-  ASSERT_EQ(r.size(), 28u) << line;
+  ASSERT_EQ(r.size(), 30u) << line;
   EXPECT_EQ(r[0], "41");
   EXPECT_DOUBLE_EQ(std::stod(r[1]), 1.5);
   EXPECT_EQ(r[2], "");
@@ -97,9 +101,11 @@ TEST(CsvLog, HeaderRowsAndEmptyFields) {
   EXPECT_EQ(r[24], "");  // no prediction yet: no NIS
   EXPECT_NEAR(std::stod(r[25]), 0.01, 1e-5);
   EXPECT_NEAR(std::stod(r[27]), 0.03, 1e-5);
+  EXPECT_EQ(r[28], "0");
+  EXPECT_EQ(r[29], "0");
   std::getline(in, line);
   r = split(line);
-  ASSERT_EQ(r.size(), 28u) << line;
+  ASSERT_EQ(r.size(), 30u) << line;
   EXPECT_EQ(r[0], "frame \"7\",a.pgm");
   EXPECT_NEAR(std::stod(r[2]), 10, 1e-4);
   EXPECT_NEAR(std::stod(r[4]), -170, 1e-4);
@@ -112,10 +118,12 @@ TEST(CsvLog, HeaderRowsAndEmptyFields) {
   EXPECT_NEAR(std::stod(r[24]), 2.5, 1e-9);
   std::getline(in, line);
   r = split(line);
-  ASSERT_EQ(r.size(), 28u);
+  ASSERT_EQ(r.size(), 30u);
   EXPECT_EQ(r[11], "");
   EXPECT_EQ(r[22], "");
   EXPECT_EQ(r[25], "");
+  EXPECT_EQ(r[28], "2");
+  EXPECT_EQ(r[29], "1");
   EXPECT_FALSE(std::getline(in, line));
   std::filesystem::remove(path);
 }

@@ -1,0 +1,165 @@
+// PivotEstimator (core/pivot_estimator.hpp) fed with real joint-pose fits of synthetic
+// detections: it learns the pivot with an honest sigma, leaves a lone rotation axis loose,
+// and flags a moved camera, then learns the new pivot.
+#include "tagtruth/core/pivot_estimator.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <random>
+
+#include "tagtruth/core/body_pose.hpp"
+#include "tagtruth/core/camera_model.hpp"
+#include "tagtruth/core/rotation.hpp"
+#include "tagtruth/core/tag_pose.hpp"
+
+using namespace tagtruth::core;
+
+namespace {
+
+const Vec3 kPivotB(0.03, -0.02, 0.20);
+
+// Three tags on the camera-facing side and one on top, as on a testbed.
+TagLayout testbedLayout() {
+  TagLayout layout;
+  Mat3 side;
+  side.col(0) = Vec3(0.0, 1.0, 0.0);
+  side.col(1) = Vec3(0.0, 0.0, -1.0);
+  side.col(2) = Vec3(-1.0, 0.0, 0.0);
+  const double pos[3][3] = {{-0.1, -0.12, -0.05}, {-0.1, 0.14, 0.02}, {-0.1, 0.0, 0.10}};
+  for (int i = 0; i < 3; ++i) {
+    TagPlacement t;
+    t.id = 40 + i;
+    t.size_m = 0.1;
+    t.R_BT = side * rotY(deg2rad(10.0 * (i - 1)));
+    t.p_B = Vec3(pos[i][0], pos[i][1], pos[i][2]);
+    EXPECT_TRUE(layout.add(t));
+  }
+  return layout;
+}
+
+Mat3 nominalR_CB() {
+  Mat3 R;
+  R << 0, 1, 0, 0, 0, 1, 1, 0, 0;
+  return R;
+}
+
+struct Scene {
+  CameraIntrinsics K;
+  TagLayout layout = testbedLayout();
+  BodyPoseSolver solver;
+  std::mt19937 rng{21};
+  Vec3 p_C = Vec3(0.04, 0.10, 1.9);
+  Mat3 last_R_CB = Mat3::Identity();  // the truth of the last frame
+  Vec3 last_t_CB = Vec3::Zero();
+
+  // Frame k of a wobbling, slowly yawing testbed (wobble false: yaw only).
+  BodyPoseResult frame(int k, bool wobble, const PivotPrior* prior, Vec3 body_offset_C = Vec3::Zero()) {
+    const double t = k / 30.0;
+    const Euler321 e{wobble ? deg2rad(5.0 * std::sin(2.1 * t)) : 0.0,
+                     wobble ? deg2rad(4.0 * std::sin(1.3 * t + 0.5)) : 0.0,
+                     deg2rad(20.0 * std::sin(0.4 * t))};
+    const Mat3 R_CB = nominalR_CB() * rotationFromEuler321(e);
+    const Vec3 t_CB = p_C - R_CB * kPivotB + body_offset_C;
+    last_R_CB = R_CB;
+    last_t_CB = t_CB;
+    std::normal_distribution<double> noise(0.0, 0.3);
+    DetectionSet det;
+    for (const TagPlacement& tag : layout) {
+      TagDetection d;
+      d.id = tag.id;
+      bool ok = true;
+      for (int i = 0; i < 4; ++i) {
+        Vec2 px;
+        ok = ok && projectPoint(K, R_CB * (tag.p_B + tag.R_BT * tagCornerInTag(i, tag.size_m)) + t_CB, px);
+        d.corners_px[static_cast<std::size_t>(i)] = px + Vec2(noise(rng), noise(rng));
+      }
+      if (ok) {
+        EXPECT_TRUE(det.push(d));
+      }
+    }
+    BodyPoseResult r;
+    EXPECT_TRUE(solver.solve(K, layout, det, &R_CB, prior, r));
+    return r;
+  }
+};
+
+}  // namespace
+
+TEST(PivotEstimator, LearnsThePivotFromTheFirstSecondsWithAnHonestSigma) {
+  Scene scene;
+  PivotEstimator est;
+  int locked_at = -1;
+  for (int k = 0; k < 300 && locked_at < 0; ++k)
+    if (est.addFrame(scene.frame(k, true, est.prior())) == PivotEvent::kLocked) locked_at = k;
+  ASSERT_GE(locked_at, 0) << "never locked";
+  EXPECT_EQ(est.state(), PivotState::kLocked);
+  ASSERT_NE(est.prior(), nullptr);
+  const Vec3 eB = est.pivotInBody() - kPivotB;
+  const Vec3 eC = est.pivotInCamera() - scene.p_C;
+  std::printf("[ pivot ] locked after %d frames: p_B error %.2f %.2f %.2f mm (sigma %.2f %.2f "
+              "%.2f), p_C error %.2f %.2f %.2f mm (sigma %.2f %.2f %.2f), chi2/dof %.2f\n",
+              locked_at + 1, eB.x() * 1e3, eB.y() * 1e3, eB.z() * 1e3, est.sigmaBody().x() * 1e3,
+              est.sigmaBody().y() * 1e3, est.sigmaBody().z() * 1e3, eC.x() * 1e3, eC.y() * 1e3,
+              eC.z() * 1e3, est.sigmaCamera().x() * 1e3, est.sigmaCamera().y() * 1e3,
+              est.sigmaCamera().z() * 1e3, est.fitChi2PerDof());
+  EXPECT_LE(locked_at, 150);  // within 5 s at 30 fps
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_LT(std::abs(eB[i]), 4.0 * est.sigmaBody()[i] + 1e-4) << "axis " << i;
+    EXPECT_LT(std::abs(eC[i]), 4.0 * est.sigmaCamera()[i] + 1e-4) << "axis " << i;
+  }
+  // What the prior is used for: at the attitudes seen, the pivot's residual is small.
+  EXPECT_LT(pivotResidual(*est.prior(), scene.last_R_CB, scene.last_t_CB).norm(),
+            4.0 * est.residualSigma() + 1e-3);
+}
+
+// Yaw alone fixes the pivot's position along the yaw axis (z_B) only through the
+// translation noise: the estimate says so with a large sigma there.
+TEST(PivotEstimator, ALoneRotationAxisLeavesThePivotLooseAlongIt) {
+  Scene scene;
+  PivotEstimator est;
+  for (int k = 0; k < 256; ++k) (void)est.addFrame(scene.frame(k, false, nullptr));
+  ASSERT_TRUE(est.fitted());
+  std::printf("[ pivot ] yaw only: sigma p_B %.2f %.2f %.2f mm\n", est.sigmaBody().x() * 1e3,
+              est.sigmaBody().y() * 1e3, est.sigmaBody().z() * 1e3);
+  EXPECT_GT(est.sigmaBody().z(), 5.0 * est.sigmaBody().x());
+  EXPECT_GT(est.sigmaBody().z(), 5.0 * est.sigmaBody().y());
+}
+
+TEST(PivotEstimator, AMovedCameraIsFlaggedAndThePivotLearntAgain) {
+  Scene scene;
+  PivotEstimatorConfig config;
+  config.moved_frames = 5;
+  PivotEstimator est(config);
+  int k = 0;
+  for (; k < 300 && est.state() != PivotState::kLocked; ++k)
+    (void)est.addFrame(scene.frame(k, true, est.prior()));
+  ASSERT_EQ(est.state(), PivotState::kLocked);
+  // A few more frames: a lone outlier does not count as a move.
+  for (int i = 0; i < 30; ++i, ++k) ASSERT_EQ(est.addFrame(scene.frame(k, true, est.prior())), PivotEvent::kNone);
+  // The camera is knocked 3 cm sideways.
+  scene.p_C += Vec3(0.03, 0.0, 0.0);
+  int moved_after = -1;
+  for (int i = 0; i < 20 && moved_after < 0; ++i, ++k) {
+    const BodyPoseResult r = scene.frame(k, true, est.prior());
+    EXPECT_TRUE(r.pivot_checked);
+    EXPECT_FALSE(r.pivot_used);  // the image-only pose stands
+    if (est.addFrame(r) == PivotEvent::kMoved) moved_after = i + 1;
+  }
+  EXPECT_EQ(moved_after, 5);
+  EXPECT_EQ(est.state(), PivotState::kMoved);
+  EXPECT_EQ(est.prior(), nullptr);
+  EXPECT_EQ(est.moves(), 1u);
+  // Learnt again at the new place; the flag stays up until then.
+  int relocked = -1;
+  for (int i = 0; i < 300 && relocked < 0; ++i, ++k) {
+    if (est.addFrame(scene.frame(k, true, est.prior())) == PivotEvent::kLocked) relocked = i;
+    if (relocked < 0) {
+      EXPECT_EQ(est.state(), PivotState::kMoved);
+    }
+  }
+  ASSERT_GE(relocked, 0);
+  EXPECT_LT(pivotResidual(*est.prior(), scene.last_R_CB, scene.last_t_CB).norm(),
+            4.0 * est.residualSigma() + 1e-3);
+}
