@@ -16,6 +16,7 @@ using Vec6 = Eigen::Matrix<double, 6, 1>;
 // (along a lone rotation axis) gives a large but finite covariance, not a failed solve.
 constexpr double kWeakInformation = 1e-4;
 constexpr int kPasses = 3;
+constexpr int kBlockFrames = 32;  // about a second at 30 fps
 
 }  // namespace
 
@@ -50,6 +51,7 @@ void PivotEstimator::reset() {
   disagreements_ = 0;
   frames_in_fit_ = 0;
   chi2_per_dof_ = 0.0;
+  inflation_ = 1.0;
   residual_sigma_m_ = 0.0;
   prior_ = PivotPrior{};
   prior_.corner_sigma_px = config_.corner_sigma_px;
@@ -189,9 +191,40 @@ bool PivotEstimator::fit() {
   PoseCovariance cov = solver.solve(PoseCovariance::Identity());
   const int dof = 3 * used - 6;
   chi2_per_dof_ = dof > 0 ? chi2 / dof : 0.0;
+  // Consecutive frames see nearly the same view, so their errors (blur, a corner's bias
+  // at that attitude) are alike and carry less information than independent ones. The
+  // batch-means estimate of that (blocks of kBlockFrames consecutive frames): the squared
+  // block sums of the normalised residuals over their plain sum of squares, 1 for
+  // independent errors, up to kBlockFrames for errors that persist across a block.
+  double block_sq = 0.0, total_sq = 0.0;
+  Vec3 block_sum = Vec3::Zero();
+  int in_block = 0;
+  for (int j = 0; j < count_; ++j) {
+    const int k = count_ < config_.capacity ? j : (next_ + j) % config_.capacity;
+    if (inlier_[static_cast<std::size_t>(k)] == 0) continue;
+    const Sample& s = samples_[static_cast<std::size_t>(k)];
+    Mat36 A;
+    A.leftCols<3>().noalias() = -s.R_CB * skew(Vec3(x.head<3>()));
+    A.rightCols<3>() = Mat3::Identity();
+    const Mat3 S = A * s.cov * A.transpose();
+    Vec3 r = s.t_CB - x.tail<3>();
+    r.noalias() += s.R_CB * x.head<3>();
+    const Vec3 z = r.cwiseQuotient(S.diagonal().cwiseMax(1e-18).cwiseSqrt());
+    if (!z.allFinite()) continue;
+    total_sq += z.squaredNorm();
+    block_sum += z;
+    if (++in_block == kBlockFrames) {
+      block_sq += block_sum.squaredNorm();
+      block_sum.setZero();
+      in_block = 0;
+    }
+  }
+  block_sq += block_sum.squaredNorm();
+  inflation_ = total_sq > 0.0 ? std::clamp(block_sq / total_sq, 1.0, double(kBlockFrames)) : 1.0;
   // The per-frame covariances know only the corner noise: a larger scatter (layout,
-  // intrinsics) widens the estimate's sigma so it stays honest.
-  cov *= std::max(1.0, chi2_per_dof_);
+  // intrinsics), or errors shared by consecutive frames, widen the estimate's sigma so it
+  // stays honest; it is never made narrower than they say.
+  cov *= std::max(1.0, chi2_per_dof_ * inflation_);
   if (!cov.allFinite()) return false;
   prior_.p_B = x.head<3>();
   prior_.p_C = x.tail<3>();

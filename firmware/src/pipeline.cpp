@@ -370,10 +370,11 @@ void Pipeline::printPivot(std::FILE* out) const {
     const core::Vec3 sc = pivot_.sigmaCamera() * 1e3;
     std::fprintf(out,
                  ", p_B [%.4f %.4f %.4f] m (sigma %.2f %.2f %.2f mm), p_C [%.4f %.4f %.4f] m "
-                 "(sigma %.2f %.2f %.2f mm), residual sigma %.2f mm, %d frames, chi2/dof %.2f",
+                 "(sigma %.2f %.2f %.2f mm), residual sigma %.2f mm, %d frames, chi2/dof %.2f, "
+                 "error inflation %.1f",
                  b.x(), b.y(), b.z(), sb.x(), sb.y(), sb.z(), c.x(), c.y(), c.z(), sc.x(), sc.y(),
                  sc.z(), pivot_.residualSigma() * 1e3, pivot_.framesInFit(),
-                 pivot_.fitChi2PerDof());
+                 pivot_.fitChi2PerDof(), pivot_.errorInflation());
   }
   std::fprintf(out, "; %llu poses used the prior, %llu moves\n",
                static_cast<unsigned long long>(stats_.pivot_prior),

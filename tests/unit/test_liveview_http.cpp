@@ -265,7 +265,8 @@ TEST_F(LiveViewHttp, EventsCarryChangingReadouts) {
   EXPECT_GT(seqs.back(), seqs.front());
   for (const char* key : {"\"attitude\":[", "\"body_rates\":[", "\"euler_rates\":[", "\"sigma\":[",
                           "\"tags\":1", "\"calibrated\":true", "\"fps\":", "\"latency_ms\":",
-                          "\"drops\":0", "\"outliers\":"})
+                          "\"drops\":0", "\"outliers\":", "\"pivot\":\"learning\"",
+                          "\"pivot_prior\":false"})
     EXPECT_NE(data.find(key), std::string::npos) << key;
 }
 

@@ -5,6 +5,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <random>
@@ -112,6 +113,38 @@ TEST(PivotEstimator, LearnsThePivotFromTheFirstSecondsWithAnHonestSigma) {
   // What the prior is used for: at the attitudes seen, the pivot's residual is small.
   EXPECT_LT(pivotResidual(*est.prior(), scene.last_R_CB, scene.last_t_CB).norm(),
             4.0 * est.residualSigma() + 1e-3);
+}
+
+// Errors that persist from frame to frame (the same view, the same blur) carry less
+// information than independent ones: a slowly wandering 2 mm error on every pose (about a
+// second long) must widen the sigma so the learnt pivot stays within it.
+TEST(PivotEstimator, CorrelatedPoseErrorsWidenTheSigma) {
+  Scene scene;
+  PivotEstimator est;
+  std::mt19937 rng(5);
+  std::normal_distribution<double> step(0.0, 1.0);
+  Vec3 wander = Vec3::Zero();
+  int worst_sigmas = 0;
+  for (int k = 0; k < 256; ++k) {
+    // AR(1), correlation 0.97 per frame, 2 mm stationary sigma.
+    wander = 0.97 * wander + 0.002 * std::sqrt(1.0 - 0.97 * 0.97) *
+                                 Vec3(step(rng), step(rng), step(rng));
+    (void)est.addFrame(scene.frame(k, true, nullptr, wander));
+  }
+  ASSERT_TRUE(est.fitted());
+  const Vec3 eB = est.pivotInBody() - kPivotB;
+  const Vec3 eC = est.pivotInCamera() - scene.p_C;
+  for (int i = 0; i < 3; ++i) {
+    worst_sigmas = std::max(worst_sigmas, static_cast<int>(std::abs(eB[i]) / est.sigmaBody()[i]));
+    worst_sigmas = std::max(worst_sigmas, static_cast<int>(std::abs(eC[i]) / est.sigmaCamera()[i]));
+  }
+  std::printf("[ pivot ] correlated errors: error inflation %.1f, p_C error %.1f %.1f %.1f mm "
+              "(sigma %.1f %.1f %.1f), worst %d sigma\n",
+              est.errorInflation(), eC.x() * 1e3, eC.y() * 1e3, eC.z() * 1e3,
+              est.sigmaCamera().x() * 1e3, est.sigmaCamera().y() * 1e3,
+              est.sigmaCamera().z() * 1e3, worst_sigmas);
+  EXPECT_GT(est.errorInflation(), 2.0);
+  EXPECT_LT(worst_sigmas, 3);
 }
 
 // Yaw alone fixes the pivot's position along the yaw axis (z_B) only through the

@@ -256,18 +256,24 @@ TEST(SimRender, BlurredNoisyDefaultFramesStillDetected) {
 }
 
 // [camera] readout_s in the simulator: row y is exposed readout_s (y/h - 0.5) after the
-// frame's time. At 45 deg/s with a 30 ms readout the tags' corners, found by the real
+// frame's time. At 120 deg/s with a 30 ms readout the tags' corners, found by the real
 // detector, sit where the testbed was when their own row was exposed, not where it was
 // at the frame's time (the truth's time, the middle row's).
 TEST(SimRender, RollingShutterShowsEachRowAtItsOwnTime) {
   TestbedScenario s = sharpSweep();
   s.imaging.readout_s = 0.030;
+  // A fast slew (120 deg/s), so the tags, which span the middle third of the rows, are
+  // seen clearly displaced.
+  MotionSpec m = s.motion.spec();
+  m.yaw_segments[0] = {0.5, deg2rad(120.0)};
+  m.yaw_segments[1] = {100.0, deg2rad(120.0)};
+  s.motion = MotionProfile(m);
   SimCamera cam(s, {});
   AprilTagDetector detector;
   std::vector<std::uint8_t> frame(static_cast<std::size_t>(s.intrinsics.width) * s.intrinsics.height);
   double sum_row_time = 0.0, sum_frame_time = 0.0;
   int corners = 0;
-  for (std::uint64_t seq = 32; seq < 32 + 6 * 25; seq += 25) {
+  for (std::uint64_t seq = 32; seq < 32 + 6 * 9; seq += 9) {
     cam.renderFrame(seq, frame.data(), s.intrinsics.width);
     const double t = cam.timeOfSequence(seq);
     const core::Mat3 R_IB = core::rotationFromEuler321(cam.truthAt(t).attitude);
@@ -275,7 +281,7 @@ TEST(SimRender, RollingShutterShowsEachRowAtItsOwnTime) {
                                          s.intrinsics.width)) {
       const core::TagPlacement* tag = s.layout.find(f.id);
       ASSERT_NE(tag, nullptr);
-      if (tagObliquity(s.p_I_camera, R_IB, *tag) > deg2rad(55.0)) continue;
+      if (tagObliquity(s.p_I_camera, R_IB, *tag) > deg2rad(70.0)) continue;
       std::array<Vec2, 4> at_frame;
       ASSERT_TRUE(projectTagCorners(s.intrinsics, s.R_IC, s.p_I_camera, R_IB, *tag, at_frame));
       for (int c = 0; c < 4; ++c) {
@@ -291,7 +297,7 @@ TEST(SimRender, RollingShutterShowsEachRowAtItsOwnTime) {
     }
   }
   ASSERT_GT(corners, 6 * 4 * 4);
-  std::printf("rolling shutter 30 ms at 45 deg/s: %d corners, mean distance to the row-time "
+  std::printf("rolling shutter 30 ms at 120 deg/s: %d corners, mean distance to the row-time "
               "truth %.3f px, to the frame-time truth %.3f px\n",
               corners, sum_row_time / corners, sum_frame_time / corners);
   EXPECT_LT(sum_row_time / corners, 0.15);

@@ -52,6 +52,7 @@ canvas{width:100%;height:140px;background:#111;display:block;margin-bottom:6px}
 <tr><th>dropped frames</th><td id="drops">-</td></tr>
 <tr><th>reprojection (px)</th><td id="reproj">-</td></tr>
 <tr><th>calibration</th><td id="calibrated">-</td></tr>
+<tr><th>pivot</th><td id="pivot">-</td></tr>
 <tr><th>filter</th><td id="initialised">-</td></tr>
 <tr><th>frame</th><td id="seq">-</td></tr>
 <tr><th>viewers</th><td id="viewers">-</td></tr>
@@ -93,6 +94,10 @@ function show(s) {
   $("reproj").textContent = f(s.reproj_px, 2);
   $("calibrated").textContent = s.calibrated ? "inertial frame" : "camera frame (not calibrated)";
   $("calibrated").className = s.calibrated ? "flag-ok" : "flag-bad";
+  // The air bearing's pivot: "moved" means the camera or the testbed moved.
+  $("pivot").textContent = s.pivot === "moved" ? "MOVED: camera or testbed moved, learning again"
+      : s.pivot === "locked" ? (s.pivot_prior ? "locked, prior in use" : "locked") : s.pivot;
+  $("pivot").className = s.pivot === "moved" ? "flag-bad" : (s.pivot === "locked" ? "flag-ok" : "");
   $("initialised").textContent = s.initialised ? "running" : "initialising";
   $("seq").textContent = s.seq;
   $("viewers").textContent = s.viewers;

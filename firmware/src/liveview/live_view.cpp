@@ -16,6 +16,7 @@
 #include "liveview/control_socket.hpp"
 #include "liveview/live_page.hpp"
 #include "recording/overlay.hpp"
+#include "tagtruth/core/pivot_estimator.hpp"
 
 namespace tagtruth::firmware {
 namespace {
@@ -316,6 +317,9 @@ void LiveView::updateStatus(const TapFrame& f) {
                      ",\"calibrated\":" + ((s.flags & core::kFlagCalibrated) != 0 ? "true" : "false") +
                      ",\"initialised\":" + ((s.flags & core::kFlagFilterInitialised) != 0 ? "true" : "false") +
                      ",\"reproj_px\":" + num(s.reprojection_rms_px, 2) +
+                     ",\"pivot\":\"" +
+                     core::pivotStateName(static_cast<core::PivotState>(s.pivot_state)) +
+                     "\",\"pivot_prior\":" + ((s.flags & core::kFlagPivotPrior) != 0 ? "true" : "false") +
                      ",\"viewers\":" + std::to_string(streams_.load()) + ",\"video\":" + video_json +
                      ",\"raw\":" + raw_json + "}";
   // Plot point: [t, roll, pitch, yaw, meas roll, pitch, yaw (or nulls), outlier].

@@ -11,8 +11,10 @@
 // covariance (BodyPoseResult::pose_cov_per_px2 times the corner noise squared); the
 // weights depend on p_B, so the fit is iterated (three passes), leaving out frames whose
 // residual NIS exceeds outlier_nis. Its covariance is the inverse normal matrix, scaled up
-// by the fit's chi-square per degree of freedom when that exceeds 1 (the per-frame
-// covariances do not know the layout's or the intrinsics' errors).
+// by the fit's chi-square per degree of freedom times a batch-means factor (how much the
+// residuals of consecutive frames are alike, blocks of 32 frames), when that exceeds 1
+// (the per-frame covariances know neither the layout's or the intrinsics' errors nor that
+// consecutive frames' errors are alike).
 //
 // States: kLearning (no prior yet) -> kLocked once the pivot's residual sigma at the
 // latest attitude is at most lock_sigma_m; while locked, frames that agree with it keep
@@ -76,6 +78,9 @@ class PivotEstimator {
   [[nodiscard]] double residualSigma() const { return residual_sigma_m_; }
   [[nodiscard]] int framesInFit() const { return frames_in_fit_; }
   [[nodiscard]] double fitChi2PerDof() const { return chi2_per_dof_; }
+  // How much consecutive frames' errors are alike: the batch-means variance factor of
+  // the fit's normalised residuals (1 independent .. 32 shared over about a second).
+  [[nodiscard]] double errorInflation() const { return inflation_; }
   [[nodiscard]] std::uint64_t moves() const { return moves_; }
 
   // A known pivot (from the configuration): locked at once.
@@ -105,6 +110,7 @@ class PivotEstimator {
   int disagreements_ = 0;
   int frames_in_fit_ = 0;
   double chi2_per_dof_ = 0.0;
+  double inflation_ = 1.0;
   double residual_sigma_m_ = 0.0;
   std::uint64_t moves_ = 0;
   Mat3 latest_R_CB_ = Mat3::Identity();
