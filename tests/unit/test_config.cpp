@@ -221,6 +221,12 @@ TEST(Config, EveryErrorNamesFileLineSectionAndKey) {
       {"[camera]\ndistortion = [0, 0, 0]\n", "[camera] distortion: expected an array of 5 numbers",
        2},
       {"[camera]\nfov = 60\n", "[camera]: unknown key 'fov'", 2},
+      {"[camera]\nreadout_s = -0.01\n", "[camera] readout_s", 2},
+      {"[camera]\ntime_offset_s = \"late\"\n", "[camera] time_offset_s", 2},
+      {"[pivot]\nbody_m = [0, 0, 0]\n", "[pivot] body_m: a known pivot needs both body_m and camera_m", 2},
+      {"[pivot]\nmoved_frames = 0\n", "[pivot] moved_frames", 2},
+      {"[pivot]\nlock_sigma_m = 0\n", "[pivot] lock_sigma_m", 2},
+      {"[pivot]\ncentre = 1\n", "[pivot]: unknown key 'centre'", 2},
       {"[[tags]]\nid = 1\nsize_m = 0.1\nposition_m = [0,0,0]\nrpy_deg = [0,0,0]\n[[tags]]\nid = "
        "1\nsize_m = 0.1\nposition_m = [0,0,0]\nrpy_deg = [0,0,0]\n",
        "[[tags]] id: duplicate tag id 1", 7},
@@ -427,6 +433,30 @@ TEST(Config, DefaultsForTheNewSections) {
   EXPECT_NEAR(c.filter.max_init_rate_radps, core::deg2rad(120.0), 1e-15);
   EXPECT_TRUE(c.measurement_noise.from_pose_fit);
   EXPECT_DOUBLE_EQ(c.measurement_noise.corner_sigma_px, 0.0);  // estimated from the fit
+}
+
+// Time and the pivot: [camera] time_offset_s and readout_s (any source; the simulator
+// then renders the rolling shutter), [pivot] (on by default, learnt unless given).
+TEST(Config, TimeAndPivotKeysAreRead) {
+  const Config d = parseOk("[camera]\nsource = \"sim\"\n");
+  EXPECT_EQ(d.camera.time_offset_s, 0.0);
+  EXPECT_EQ(d.camera.readout_s, 0.0);
+  EXPECT_TRUE(d.pivot.enabled);
+  EXPECT_FALSE(d.pivot.body_m.has_value());
+  const Config c = parseOk(
+      "[camera]\nsource = \"sim\"\ntime_offset_s = -0.0125\nreadout_s = 0.025\n"
+      "[pivot]\nenabled = true\nlock_sigma_m = 0.004\nmoved_frames = 8\n"
+      "body_m = [0, 0, 0.1]\ncamera_m = [0.1, 0.2, 2.0]\nsigma_m = 0.001\n");
+  EXPECT_DOUBLE_EQ(c.camera.time_offset_s, -0.0125);
+  EXPECT_DOUBLE_EQ(c.camera.readout_s, 0.025);
+  EXPECT_DOUBLE_EQ(simScenario(c).imaging.readout_s, 0.025);
+  EXPECT_DOUBLE_EQ(c.pivot.lock_sigma_m, 0.004);
+  EXPECT_EQ(c.pivot.moved_frames, 8);
+  ASSERT_TRUE(c.pivot.body_m && c.pivot.camera_m);
+  EXPECT_EQ(*c.pivot.body_m, core::Vec3(0, 0, 0.1));
+  EXPECT_EQ(*c.pivot.camera_m, core::Vec3(0.1, 0.2, 2.0));
+  EXPECT_DOUBLE_EQ(c.pivot.sigma_m, 0.001);
+  EXPECT_FALSE(parseOk("[pivot]\nenabled = false\n").pivot.enabled);
 }
 
 TEST(Config, MissingFileIsAnError) {
