@@ -10,6 +10,7 @@
 #include "config.hpp"
 #include "pipeline.hpp"
 #include "tagtruth/platform/linux/system_clock.hpp"
+#include "tagtruth/platform/sim/scenario.hpp"
 
 namespace tagtruth::firmware {
 namespace {
@@ -47,6 +48,12 @@ TEST(LoopAlloc, PerFramePathAllocatesOnlyInsideTheAprilTagLibrary) {
   native.format = "native";
   native.destination = "127.0.0.1:47899";
   config.outputs.push_back(native);
+  // Every per-frame path: the rolling-shutter correction, and the pivot prior from the
+  // first frame (the simulator turns about B's origin), with its refits from frame 45.
+  config.camera.readout_s = 0.02;
+  const platform::sim::TestbedScenario scene = simScenario(config);
+  config.pivot.body_m = core::Vec3::Zero();
+  config.pivot.camera_m = -(scene.R_IC.transpose() * scene.p_I_camera);
   RunSetup setup;
   setup.realtime = false;
   setup.csv_path = csv;
@@ -81,6 +88,7 @@ TEST(LoopAlloc, PerFramePathAllocatesOnlyInsideTheAprilTagLibrary) {
   EXPECT_GT(counter.library, 0u) << "the library is known to allocate; the hooks must see it";
   EXPECT_GE(p->stats().measured, 45u);
   EXPECT_EQ(p->csv().rows(), 50u);
+  EXPECT_GE(p->stats().pivot_prior, 40u);  // the prior path ran
   p->stop();
   std::filesystem::remove(csv);
 }

@@ -25,6 +25,9 @@ inline std::uint64_t eigen_assert_failures = 0;
 // clang-format off
 #include "../../core/src/body_pose.cpp"
 #include "../../core/src/camera_model.cpp"
+#include "../../core/src/pivot_estimator.cpp"
+#include "../../core/src/pivot_prior.cpp"
+#include "../../core/src/rolling_shutter.cpp"
 #include "../../core/src/rotation.cpp"
 #include "../../core/src/tag_pose.cpp"
 // clang-format on
@@ -81,6 +84,7 @@ TagLayout sixTagLayout() {
 struct Frame {
   DetectionSet detections;
   Mat3 R_CB;
+  Vec3 t_CB = Vec3::Zero();
   bool with_prediction = false;
 };
 
@@ -102,6 +106,7 @@ std::vector<Frame> makeFrames(const CameraIntrinsics& K, const TagLayout& layout
                                                    deg2rad(40.0 * u(rng))});
     if (kind == 7) f.R_CB = nominalR_CB() * rotY(deg2rad(9.0));  // lone, near-frontal
     const Vec3 t_CB(0.1 * u(rng), 0.1 * u(rng), 1.75);
+    f.t_CB = t_CB;
     bool visible = true;
     for (int k = 0; k < (kind == 7 ? 1 : tags) && visible; ++k) {
       const TagPlacement& tag = layout[static_cast<std::size_t>(kind == 7 ? 2 : k)];
@@ -133,21 +138,37 @@ struct Totals {
   int ok = 0;
   int tags = 0;
   double roll = 0.0;
+  int pivot_used = 0;
+  int corners_moved = 0;
 };
 
 // The per-frame work of the loop: body pose, inertial attitude, and the per-tag
 // candidates that `tagtruth detect` prints.
 void runFrames(const CameraIntrinsics& K, const TagLayout& layout, const std::vector<Frame>& frames,
-               int solves, BodyPoseSolver& solver, Totals& totals) {
+               int solves, BodyPoseSolver& solver, PivotEstimator& pivot, Totals& totals) {
   const Mat3 R_IC = rotY(deg2rad(-25.0));
+  // The pivot's estimation and watch, and (every other solve) its prior, with a pivot the
+  // frame's pose turns about; the rolling-shutter correction of the corners.
+  static DetectionSet corrected;
   for (int i = 0; i < solves; ++i) {
     const Frame& f = frames[static_cast<std::size_t>(i) % frames.size()];
+    PivotPrior prior;
+    prior.p_B = Vec3(0.0, 0.0, 0.1);
+    prior.p_C = f.R_CB * prior.p_B + f.t_CB;
+    prior.cov = 1e-7 * PoseCovariance::Identity();
+    corrected = f.detections;
+    totals.corners_moved += correctRollingShutter(K, layout, 0.02, f.R_CB, f.t_CB, prior.p_B,
+                                                  Vec3(0.1, -0.1, 0.5), corrected);
     BodyPoseResult result;
-    if (solver.solve(K, layout, f.detections, f.with_prediction ? &f.R_CB : nullptr, result)) {
+    if (solver.solve(K, layout, i % 2 == 0 ? f.detections : corrected,
+                     f.with_prediction ? &f.R_CB : nullptr, i % 2 == 0 ? &prior : nullptr,
+                     result)) {
       ++totals.ok;
       totals.tags += result.tags_used;
       totals.roll += inertialAttitude(R_IC, result.R_CB).roll;
+      totals.pivot_used += result.pivot_used ? 1 : 0;
     }
+    (void)pivot.addFrame(result);
     TagPoseCandidates candidates;
     if (solveTagPose(K, f.detections.items[0].corners_px, 0.1, candidates))
       totals.tags += candidates.count;
@@ -173,11 +194,12 @@ TEST(PoseAlloc, TenThousandSolvesAllocateNothing) {
   const TagLayout layout = sixTagLayout();
   const std::vector<Frame> frames = makeFrames(K, layout, 96);
   BodyPoseSolver solver;
+  PivotEstimator pivot;  // its storage is made here, before counting
   Totals totals;
   std::uint64_t allocations = 0;
   {
     AllocationScope scope;
-    runFrames(K, layout, frames, kSolves, solver, totals);
+    runFrames(K, layout, frames, kSolves, solver, pivot, totals);
     allocations = scope.allocations();
   }
   std::printf("[ pose alloc ] %d solves (%d ok, %d tags used in all): %llu allocations\n", kSolves,
@@ -185,6 +207,8 @@ TEST(PoseAlloc, TenThousandSolvesAllocateNothing) {
   EXPECT_EQ(allocations, 0u);
   EXPECT_GT(totals.ok, kSolves * 9 / 10);  // the solves did real work
   EXPECT_GT(totals.tags, 2 * kSolves);
+  EXPECT_GT(totals.pivot_used, kSolves / 4);  // the prior's path ran
+  EXPECT_GT(totals.corners_moved, kSolves);
 }
 
 // Positive control for the Eigen check: a dynamic matrix while malloc is forbidden trips
@@ -205,10 +229,11 @@ TEST(PoseAlloc, EigenRuntimeNoMallocDuringSolves) {
   const TagLayout layout = sixTagLayout();
   const std::vector<Frame> frames = makeFrames(K, layout, 96);
   BodyPoseSolver solver;
+  PivotEstimator pivot;
   Totals totals;
   const std::uint64_t before = eigen_assert_failures;
   Eigen::internal::set_is_malloc_allowed(false);
-  runFrames(K, layout, frames, kSolves, solver, totals);
+  runFrames(K, layout, frames, kSolves, solver, pivot, totals);
   Eigen::internal::set_is_malloc_allowed(true);
   EXPECT_EQ(eigen_assert_failures, before) << "Eigen allocated (or asserted) in the pose path";
   EXPECT_GT(totals.ok, kSolves * 9 / 10);
