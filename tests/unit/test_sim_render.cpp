@@ -255,6 +255,51 @@ TEST(SimRender, BlurredNoisyDefaultFramesStillDetected) {
   EXPECT_LT(max_err, 1.5);
 }
 
+// The simulator's frame time is the middle of the exposure: a long blurred exposure during
+// a steady slew is detected where the testbed was at the frame's time, not where it was
+// when the shutter opened or closed.
+TEST(SimRender, BlurIsCentredOnTheFramesTime) {
+  TestbedScenario s = sharpSweep();
+  s.imaging.exposure_s = 0.030;
+  s.imaging.blur_subsamples = 8;
+  SimCamera cam(s, {});
+  AprilTagDetector detector;
+  std::vector<std::uint8_t> frame(static_cast<std::size_t>(s.intrinsics.width) * s.intrinsics.height);
+  double at_mid = 0.0, at_open = 0.0, at_close = 0.0;
+  int corners = 0;
+  for (std::uint64_t seq = 32; seq < 32 + 4 * 25; seq += 25) {
+    cam.renderFrame(seq, frame.data(), s.intrinsics.width);
+    const double t = cam.timeOfSequence(seq);
+    for (const auto& f : detector.detect(frame.data(), s.intrinsics.width, s.intrinsics.height,
+                                         s.intrinsics.width)) {
+      const core::TagPlacement* tag = s.layout.find(f.id);
+      ASSERT_NE(tag, nullptr);
+      const core::Mat3 R_mid = core::rotationFromEuler321(cam.truthAt(t).attitude);
+      if (tagObliquity(s.p_I_camera, R_mid, *tag) > deg2rad(55.0)) continue;
+      std::array<Vec2, 4> mid, open, close;
+      ASSERT_TRUE(projectTagCorners(s.intrinsics, s.R_IC, s.p_I_camera, R_mid, *tag, mid));
+      ASSERT_TRUE(projectTagCorners(s.intrinsics, s.R_IC, s.p_I_camera,
+                                    core::rotationFromEuler321(cam.truthAt(t - 0.015).attitude),
+                                    *tag, open));
+      ASSERT_TRUE(projectTagCorners(s.intrinsics, s.R_IC, s.p_I_camera,
+                                    core::rotationFromEuler321(cam.truthAt(t + 0.015).attitude),
+                                    *tag, close));
+      for (int c = 0; c < 4; ++c) {
+        at_mid += (f.corners[c] - mid[c]).norm();
+        at_open += (f.corners[c] - open[c]).norm();
+        at_close += (f.corners[c] - close[c]).norm();
+        ++corners;
+      }
+    }
+  }
+  ASSERT_GT(corners, 20);
+  std::printf("30 ms blur at 45 deg/s: mean corner distance to the truth at mid-exposure %.3f px, "
+              "at the shutter's opening %.3f px, closing %.3f px\n",
+              at_mid / corners, at_open / corners, at_close / corners);
+  EXPECT_LT(at_mid, 0.5 * at_open);
+  EXPECT_LT(at_mid, 0.5 * at_close);
+}
+
 // [camera] readout_s in the simulator: row y is exposed readout_s (y/h - 0.5) after the
 // frame's time. At 120 deg/s with a 30 ms readout the tags' corners, found by the real
 // detector, sit where the testbed was when their own row was exposed, not where it was
