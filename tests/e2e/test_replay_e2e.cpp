@@ -140,6 +140,15 @@ TEST(ReplayE2e, RecordedSimFramesReplayDeterministicallyAndMatchTruth) {
   std::getline(smoothed, sl);
   ASSERT_EQ(sl.rfind(fl, 0), 0u) << "the smoothed CSV starts with the forward header";
   EXPECT_NE(sl.find(",smoothed_roll_deg,smoothed_pitch_deg,smoothed_yaw_deg,"), std::string::npos);
+  // The smoothed columns follow every forward column, found by name.
+  std::size_t smoothed_col = 0;
+  {
+    std::stringstream hs(sl);
+    std::string name;
+    for (std::size_t i = 0; std::getline(hs, name, ','); ++i)
+      if (name == "smoothed_roll_deg") smoothed_col = i;
+  }
+  ASSERT_GT(smoothed_col, 0u);
   double sq_forward = 0.0, sq_smoothed = 0.0;
   int both = 0;
   while (std::getline(forward, fl) && std::getline(smoothed, sl)) {
@@ -148,14 +157,14 @@ TEST(ReplayE2e, RecordedSimFramesReplayDeterministicallyAndMatchTruth) {
     std::stringstream ss(sl);
     std::string c;
     while (std::getline(ss, c, ',')) cols.push_back(c);
-    if (cols.size() < 31 || cols[2].empty() || cols[28].empty()) continue;
+    if (cols.size() < smoothed_col + 3 || cols[2].empty() || cols[smoothed_col].empty()) continue;
     int seq = -1;
     ASSERT_EQ(std::sscanf(cols[0].c_str(), "frame_%d.pgm", &seq), 1);
     const platform::sim::Truth truth = cam.truthForSequence(static_cast<std::uint64_t>(seq));
     const double tr[3] = {truth.attitude.roll, truth.attitude.pitch, truth.attitude.yaw};
     for (int i = 0; i < 3; ++i) {
       const double ef = core::rad2deg(core::wrapAngle(core::deg2rad(std::stod(cols[2 + static_cast<std::size_t>(i)])) - tr[i]));
-      const double es = core::rad2deg(core::wrapAngle(core::deg2rad(std::stod(cols[28 + static_cast<std::size_t>(i)])) - tr[i]));
+      const double es = core::rad2deg(core::wrapAngle(core::deg2rad(std::stod(cols[smoothed_col + static_cast<std::size_t>(i)])) - tr[i]));
       sq_forward += ef * ef;
       sq_smoothed += es * es;
     }

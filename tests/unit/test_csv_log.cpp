@@ -162,24 +162,24 @@ TEST(CsvLog, SmoothedColumnsFollowTheForwardOnes) {
   std::string line;
   std::getline(in, line);
   const std::vector<std::string> header = split(line);
-  ASSERT_EQ(header.size(), 28u + 13u);
-  EXPECT_EQ(header[28], "smoothed_roll_deg");
-  EXPECT_EQ(header[33], "smoothed_r_dps");
-  EXPECT_EQ(header[34], "smoothed_sigma_roll_deg");
-  EXPECT_EQ(header[40], "smoothed_outlier");
+  ASSERT_EQ(header.size(), 30u + 13u);
+  EXPECT_EQ(header[30], "smoothed_roll_deg");
+  EXPECT_EQ(header[35], "smoothed_r_dps");
+  EXPECT_EQ(header[36], "smoothed_sigma_roll_deg");
+  EXPECT_EQ(header[42], "smoothed_outlier");
   std::getline(in, line);
   std::vector<std::string> r = split(line);
-  ASSERT_EQ(r.size(), 41u) << line;
-  EXPECT_NEAR(std::stod(r[28]), 1.0, 1e-4);
-  EXPECT_NEAR(std::stod(r[30]), -3.0, 1e-4);
-  EXPECT_NEAR(std::stod(r[33]), 12.0, 1e-4);
-  EXPECT_NEAR(std::stod(r[34]), 0.02, 1e-5);
-  EXPECT_EQ(r[40], "1");
+  ASSERT_EQ(r.size(), 43u) << line;
+  EXPECT_NEAR(std::stod(r[30]), 1.0, 1e-4);
+  EXPECT_NEAR(std::stod(r[32]), -3.0, 1e-4);
+  EXPECT_NEAR(std::stod(r[35]), 12.0, 1e-4);
+  EXPECT_NEAR(std::stod(r[36]), 0.02, 1e-5);
+  EXPECT_EQ(r[42], "1");
   std::getline(in, line);
   r = split(line);
-  ASSERT_EQ(r.size(), 41u) << line;
-  EXPECT_EQ(r[28], "");
-  EXPECT_EQ(r[40], "");
+  ASSERT_EQ(r.size(), 43u) << line;
+  EXPECT_EQ(r[30], "");
+  EXPECT_EQ(r[42], "");
   std::filesystem::remove(path);
 }
 
