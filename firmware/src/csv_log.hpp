@@ -9,6 +9,9 @@
 // then the detector's: tags_tracked (tags found where the filter predicted them),
 // full_search (1: a full-frame search ran), tracking (searching, tracked, lost), empty in
 // rows written without them (replay --smooth's smoothed log).
+// pivot_state,pivot_prior (pivot_state: 0 learning the air bearing's pivot, 1 locked, 2
+// moved -- the camera moved or the testbed was bumped; pivot_prior: 1 when this frame's
+// pose used the pivot prior).
 // Filtered columns are empty until the filter is initialised; meas_*, reproj_rms_px and
 // meas_sigma_* are empty when the frame gave no measurement; nis (the measurement's
 // normalised innovation squared against the prediction) when there was no prediction.

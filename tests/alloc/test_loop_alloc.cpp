@@ -11,6 +11,7 @@
 #include "config.hpp"
 #include "pipeline.hpp"
 #include "tagtruth/platform/linux/system_clock.hpp"
+#include "tagtruth/platform/sim/scenario.hpp"
 
 namespace tagtruth::firmware {
 namespace {
@@ -49,6 +50,12 @@ void expectOnlyTheLibraryAllocates(int threads) {
   config.outputs.push_back(native);
   // The live fixed-lag smoother on: its rings are allocated at start-up too.
   config.lag_frames = 5;
+  // Every per-frame path: the rolling-shutter correction, and the pivot prior from the
+  // first frame (the simulator turns about B's origin), with its refits from frame 45.
+  config.camera.readout_s = 0.02;
+  const platform::sim::TestbedScenario scene = simScenario(config);
+  config.pivot.body_m = core::Vec3::Zero();
+  config.pivot.camera_m = -(scene.R_IC.transpose() * scene.p_I_camera);
   RunSetup setup;
   setup.realtime = false;
   setup.csv_path = csv;
@@ -90,6 +97,7 @@ void expectOnlyTheLibraryAllocates(int threads) {
   EXPECT_GT(p->tracker().stats().full_searches, full_searches_at_start);
   EXPECT_GE(p->stats().measured, 45u);
   EXPECT_EQ(p->csv().rows(), 45u) << "rows wait lag_frames frames";
+  EXPECT_GE(p->stats().pivot_prior, 40u);  // the prior path ran
   p->stop();
   EXPECT_EQ(p->csv().rows(), 50u) << "stop() writes the rows still waiting";
   std::filesystem::remove(csv);

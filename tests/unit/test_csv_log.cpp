@@ -65,6 +65,8 @@ TEST(CsvLog, HeaderRowsAndEmptyFields) {
   s.nis = 2.5;
   log.write("frame \"7\",a.pgm", 2.0, s);
   s.has_measurement = false;
+  s.pivot_state = 2;  // moved
+  s.flags |= tagtruth::core::kFlagPivotPrior;
   log.write("b.pgm", 2.1, s);
   EXPECT_EQ(log.rows(), 3u);
   log.close();
@@ -74,7 +76,9 @@ TEST(CsvLog, HeaderRowsAndEmptyFields) {
   std::string line;
   std::getline(in, line);
   const std::vector<std::string> header = split(line);
-  ASSERT_EQ(header.size(), 31u);
+  ASSERT_EQ(header.size(), 33u);
+  EXPECT_EQ(header[31], "pivot_state");
+  EXPECT_EQ(header[32], "pivot_prior");
   EXPECT_EQ(line.rfind("frame,t_s,roll_deg,pitch_deg,yaw_deg,p_dps,q_dps,r_dps,sigma_roll_deg,"
                        "sigma_pitch_deg,sigma_yaw_deg,meas_roll_deg,meas_pitch_deg,meas_yaw_deg,"
                        "tags,outlier,",
@@ -82,7 +86,7 @@ TEST(CsvLog, HeaderRowsAndEmptyFields) {
             0u);
   std::getline(in, line);
   std::vector<std::string> r = split(line);
-  ASSERT_EQ(r.size(), 31u) << line;
+  ASSERT_EQ(r.size(), 33u) << line;
   EXPECT_EQ(r[0], "41");
   EXPECT_DOUBLE_EQ(std::stod(r[1]), 1.5);
   EXPECT_EQ(r[2], "");
@@ -97,9 +101,11 @@ TEST(CsvLog, HeaderRowsAndEmptyFields) {
   EXPECT_EQ(r[24], "");  // no prediction yet: no NIS
   EXPECT_NEAR(std::stod(r[25]), 0.01, 1e-5);
   EXPECT_NEAR(std::stod(r[27]), 0.03, 1e-5);
+  EXPECT_EQ(r[31], "0");
+  EXPECT_EQ(r[32], "0");
   std::getline(in, line);
   r = split(line);
-  ASSERT_EQ(r.size(), 31u) << line;
+  ASSERT_EQ(r.size(), 33u) << line;
   EXPECT_EQ(r[0], "frame \"7\",a.pgm");
   EXPECT_NEAR(std::stod(r[2]), 10, 1e-4);
   EXPECT_NEAR(std::stod(r[4]), -170, 1e-4);
@@ -112,10 +118,12 @@ TEST(CsvLog, HeaderRowsAndEmptyFields) {
   EXPECT_NEAR(std::stod(r[24]), 2.5, 1e-9);
   std::getline(in, line);
   r = split(line);
-  ASSERT_EQ(r.size(), 31u);
+  ASSERT_EQ(r.size(), 33u);
   EXPECT_EQ(r[11], "");
   EXPECT_EQ(r[22], "");
   EXPECT_EQ(r[25], "");
+  EXPECT_EQ(r[31], "2");
+  EXPECT_EQ(r[32], "1");
   EXPECT_FALSE(std::getline(in, line));
   std::filesystem::remove(path);
 }
@@ -137,19 +145,19 @@ TEST(CsvLog, DetectorColumnsSayHowManyTagsWereTrackedAndWhetherAFullSearchRan) {
   std::string line;
   std::getline(in, line);
   const std::vector<std::string> header = split(line);
-  ASSERT_EQ(header.size(), 31u);
+  ASSERT_EQ(header.size(), 33u);
   EXPECT_EQ(header[28], "tags_tracked");
   EXPECT_EQ(header[29], "full_search");
   EXPECT_EQ(header[30], "tracking");
   std::getline(in, line);
   std::vector<std::string> r = split(line);
-  ASSERT_EQ(r.size(), 31u) << line;
+  ASSERT_EQ(r.size(), 33u) << line;
   EXPECT_EQ(r[28], "6");
   EXPECT_EQ(r[29], "1");
   EXPECT_EQ(r[30], "tracked");
   std::getline(in, line);
   r = split(line);
-  ASSERT_EQ(r.size(), 31u) << line;
+  ASSERT_EQ(r.size(), 33u) << line;
   EXPECT_EQ(r[28], "");
   EXPECT_EQ(r[30], "");
   std::filesystem::remove(path);
@@ -189,24 +197,24 @@ TEST(CsvLog, SmoothedColumnsFollowTheForwardOnes) {
   std::string line;
   std::getline(in, line);
   const std::vector<std::string> header = split(line);
-  ASSERT_EQ(header.size(), 31u + 13u);
-  EXPECT_EQ(header[31], "smoothed_roll_deg");
-  EXPECT_EQ(header[36], "smoothed_r_dps");
-  EXPECT_EQ(header[37], "smoothed_sigma_roll_deg");
-  EXPECT_EQ(header[43], "smoothed_outlier");
+  ASSERT_EQ(header.size(), 33u + 13u);
+  EXPECT_EQ(header[33], "smoothed_roll_deg");
+  EXPECT_EQ(header[38], "smoothed_r_dps");
+  EXPECT_EQ(header[39], "smoothed_sigma_roll_deg");
+  EXPECT_EQ(header[45], "smoothed_outlier");
   std::getline(in, line);
   std::vector<std::string> r = split(line);
-  ASSERT_EQ(r.size(), 44u) << line;
-  EXPECT_NEAR(std::stod(r[31]), 1.0, 1e-4);
-  EXPECT_NEAR(std::stod(r[33]), -3.0, 1e-4);
-  EXPECT_NEAR(std::stod(r[36]), 12.0, 1e-4);
-  EXPECT_NEAR(std::stod(r[37]), 0.02, 1e-5);
-  EXPECT_EQ(r[43], "1");
+  ASSERT_EQ(r.size(), 46u) << line;
+  EXPECT_NEAR(std::stod(r[33]), 1.0, 1e-4);
+  EXPECT_NEAR(std::stod(r[35]), -3.0, 1e-4);
+  EXPECT_NEAR(std::stod(r[38]), 12.0, 1e-4);
+  EXPECT_NEAR(std::stod(r[39]), 0.02, 1e-5);
+  EXPECT_EQ(r[45], "1");
   std::getline(in, line);
   r = split(line);
-  ASSERT_EQ(r.size(), 44u) << line;
-  EXPECT_EQ(r[31], "");
-  EXPECT_EQ(r[43], "");
+  ASSERT_EQ(r.size(), 46u) << line;
+  EXPECT_EQ(r[33], "");
+  EXPECT_EQ(r[45], "");
   std::filesystem::remove(path);
 }
 

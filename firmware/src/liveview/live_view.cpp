@@ -16,6 +16,7 @@
 #include "liveview/control_socket.hpp"
 #include "liveview/live_page.hpp"
 #include "recording/overlay.hpp"
+#include "tagtruth/core/pivot_estimator.hpp"
 
 namespace tagtruth::firmware {
 namespace {
@@ -310,6 +311,9 @@ void LiveView::updateStatus(const TapFrame& f) {
                      ",\"decimate\":" + num(f.detector.decimate, 2) +
                      ",\"tags_too_small\":" + (f.detector.tags_too_small ? "true" : "false") +
                      ",\"tag_size\":\"" + jsonEscape(f.detector.tag_size) + "\"" +
+                     ",\"pivot\":\"" +
+                     core::pivotStateName(static_cast<core::PivotState>(s.pivot_state)) +
+                     "\",\"pivot_prior\":" + ((s.flags & core::kFlagPivotPrior) != 0 ? "true" : "false") +
                      ",\"viewers\":" + std::to_string(streams_.load()) + ",\"video\":" + video_json +
                      ",\"raw\":" + raw_json + "}";
   // Plot point: [t, roll, pitch, yaw, meas roll, pitch, yaw (or nulls), outlier].
