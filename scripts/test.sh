@@ -39,7 +39,9 @@ cmake --build "$here/build/release" -j "$jobs" --target "${release_targets[@]}"
 
 # The libFuzzer targets (clang, ASan/UBSan, tests/fuzz): about a minute over all of them
 # from the committed seed corpus. Long runs: scripts/fuzz.sh long SECONDS.
-if [ "${TAGTRUTH_FUZZ:-1}" = 1 ]; then
+# Off by default: it needs a second, clang sanitizer build of the libraries, which does not
+# fit CI's 30-minute budget beside the aarch64 stage. TAGTRUTH_FUZZ=1 turns it on.
+if [ "${TAGTRUTH_FUZZ:-0}" = 1 ]; then
   echo "== fuzz smoke =="
   TAGTRUTH_JOBS="$jobs" bash "$here/scripts/fuzz.sh" smoke 56
 fi

@@ -505,6 +505,7 @@ TEST_F(LiveViewHttp, StatusShowsTheTrackingStateAndTheTagSizeWarning) {
   EXPECT_NE(body.find("\"full_search\":true"), std::string::npos) << body;
   EXPECT_NE(body.find("\"tags_too_small\":true"), std::string::npos) << body;
   EXPECT_NE(body.find("move the camera closer"), std::string::npos) << body;
+}
 
 // Slow loris: a score of clients each sending one header line now and then. They wait in
 // the gate, not on the server's threads: /status.json still answers, and stop() closes
