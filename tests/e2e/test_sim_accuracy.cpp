@@ -64,12 +64,13 @@ constexpr double kSettle_s = 1.0;
 RunFigures runScenario(const char* preset, double duration_s,
                        const MeasurementNoiseConfig& noise = MeasurementNoiseConfig{},
                        const char* label = nullptr, const core::EkfConfig* filter = nullptr,
-                       const DetectorConfig* detector = nullptr) {
+                       const DetectorConfig* detector = nullptr, bool pivot = true) {
   const char* tag = label != nullptr ? label : preset;
   Config config = defaultConfig();
   config.camera.preset = preset;
   config.measurement_noise = noise;
   if (filter != nullptr) config.filter = *filter;
+  config.pivot.enabled = pivot;
   if (detector != nullptr) config.detector = *detector;
   RunSetup setup;
   setup.realtime = false;
@@ -202,7 +203,9 @@ RunFigures runScenario(const char* preset, double duration_s,
 void expectTruthTargets(const RunFigures& f, double max_deg, double rate_rms_dps) {
   const double n = static_cast<double>(f.filtered.n);
   for (int i = 0; i < 3; ++i) {
-    EXPECT_LE(f.filtered.rms(i), f.raw.rms(i)) << "axis " << i << ": the filter made it worse";
+    // No harm, within truthscore.py's default tolerance (0.005 deg): with the pivot prior
+    // the raw poses of the default geometry are at 0.01 deg, the filter's floor.
+    EXPECT_LE(f.filtered.rms(i), f.raw.rms(i) + 0.005) << "axis " << i << ": the filter made it worse";
     EXPECT_LE(f.filtered.max_abs[i], max_deg) << "axis " << i;
     EXPECT_LE(f.rates.rms(i), rate_rms_dps) << "body rate " << i;
     const double within = static_cast<double>(f.within2sigma[i]) / n;
@@ -276,7 +279,10 @@ TEST(SimAccuracy, HardPresetNeedsPoseFitMeasurementNoise) {
   fixed.from_pose_fit = false;
   core::EkfConfig paper = core::EkfConfig::paper();
   paper.meas_sigma_rad = defaultConfig().filter.meas_sigma_rad;
-  const RunFigures f = runScenario("hard", 60.0, fixed, "hard, paper filter, fixed R", &paper);
+  // Without the pivot prior, which alone makes the hard preset's poses good enough for a
+  // fixed R (14 rejections instead of 216): the point here is the measurement noise.
+  const RunFigures f =
+      runScenario("hard", 60.0, fixed, "hard, paper filter, fixed R, no pivot", &paper, nullptr, false);
   ASSERT_GT(f.filtered.n, 1500u);
   EXPECT_GT(f.filtered.maxAll(), 4.0) << "fixed R coped: the preset no longer shows the point";
   EXPECT_GT(f.stats.outliers, 10u * 20u);
