@@ -466,7 +466,7 @@ void Parser::parseDetector(const toml::table& t) {
   checkKeys(
       t, s,
       {"family", "decimate", "threads", "sigma", "refine_edges", "sharpening", "max_hamming",
-       "min_decision_margin", "tracking", "full_search_period"});
+       "min_decision_margin", "tracking", "full_search_period", "edge_search_px"});
   if (const toml::node* n = t.get("family")) {
     std::string fam;
     if (!string(t, s, "family", fam)) return;
@@ -496,6 +496,7 @@ void Parser::parseDetector(const toml::table& t) {
   }
   integer(t, s, "threads", d.threads, 1, 64);
   number(t, s, "min_decision_margin", d.min_decision_margin, 0.0);
+  number(t, s, "edge_search_px", d.edge_search_px, 0.0, true, kMaxEdgeSearchPx);
   boolean(t, s, "tracking", d.tracking);
   integer(t, s, "full_search_period", d.full_search_period, 1, 10000);
   number(t, s, "sigma", d.sigma, -kMaxAbsSigma, true, kMaxAbsSigma,

@@ -18,6 +18,7 @@
 #include <cstring>
 
 #include "tagtruth/core/camera_model.hpp"
+#include "tagtruth/core/edge_refine.hpp"
 
 namespace tagtruth::firmware {
 
@@ -66,14 +67,16 @@ std::unique_ptr<TagDetector> TagDetector::create(const DetectorConfig& config, s
   if (!((config.decimate >= 1.0 && config.decimate <= kMaxDecimate) ||
         config.decimate == kDecimateAuto) ||
       !(config.threads >= 1) || !(config.min_decision_margin >= 0.0) ||
+      !(config.edge_search_px >= 0.0 && config.edge_search_px <= kMaxEdgeSearchPx) ||
       !(std::abs(config.sigma) <= kMaxAbsSigma) || !(config.sharpening >= 0.0) ||
       config.max_hamming < 0 || config.max_hamming > 2) {
     char msg[200];
     std::snprintf(msg, sizeof(msg),
                   "invalid detector settings (decimate %g: 1..%g, sigma %g: -%g..%g, threads %d: "
-                  ">= 1, sharpening %g: >= 0, max_hamming %d: 0..2)",
+                  ">= 1, sharpening %g: >= 0, max_hamming %d: 0..2, edge_search_px %g: 0..%g)",
                   config.decimate, kMaxDecimate, config.sigma, kMaxAbsSigma, kMaxAbsSigma,
-                  config.threads, config.sharpening, config.max_hamming);
+                  config.threads, config.sharpening, config.max_hamming, config.edge_search_px,
+                  kMaxEdgeSearchPx);
     error = msg;
     return nullptr;
   }
@@ -217,10 +220,18 @@ int TagDetector::run(const std::uint8_t* pixels, int width, int height, int stri
     }
     core::TagDetection t;
     t.id = det->id;
-    // The crop's pixel (0, 0) is the frame's (x0, y0): shift back, then AprilTag's +0.5.
     for (int c = 0; c < 4; ++c)
-      t.corners_px[static_cast<std::size_t>(c)] =
-          core::fromAprilTagPixel(det->p[c][0] + x0, det->p[c][1] + y0);
+      t.corners_px[static_cast<std::size_t>(c)] = core::fromAprilTagPixel(det->p[c][0], det->p[c][1]);
+    if (config_.edge_search_px > 0.0) {
+      // On the crop the library saw: a corner whose edges cannot all be refitted keeps
+      // the library's position.
+      core::EdgeRefineOptions o;
+      o.range_px = config_.edge_search_px;
+      o.border_cells = family_->width_at_border;
+      (void)core::refineTagCorners({pixels, width, height, stride}, o, t.corners_px);
+    }
+    // The crop's pixel (0, 0) is the frame's (x0, y0).
+    for (core::Vec2& c : t.corners_px) c += core::Vec2(x0, y0);
     t.decision_margin = det->decision_margin;
     t.hamming = det->hamming;
     if (!out.push(t)) ++overflow_;

@@ -44,6 +44,11 @@ struct DetectorConfig {
   // Detections with a lower decision margin (the library's measure of how clearly the
   // bits read) are dropped and counted; 0 keeps all.
   double min_decision_margin = 0.0;
+  // Every detection's corners are fitted again on the full-resolution image with edge
+  // searches of +-edge_search_px, at most 0.6 of a cell of the tag and at least the
+  // library's own 2 px (core/edge_refine.hpp: the library's search is too short for a
+  // motion-blurred edge). 0: the library's corners as they come.
+  double edge_search_px = 4.0;
   // Tracking (tracking/tag_tracker.hpp): search each tag of the layout where the filter
   // predicts it, at full resolution, and the whole frame only every full_search_period
   // frames (and at once when a tracked tag goes missing or there is no prediction).
@@ -73,6 +78,7 @@ struct PixelRect {
 // bounded where they enter (config.cpp, create()), the image size against them per image.
 inline constexpr double kMaxDecimate = 16.0;
 inline constexpr double kMaxAbsSigma = 10.0;  // px: a wider blur erases any readable tag
+inline constexpr double kMaxEdgeSearchPx = 20.0;  // px; capped by the cell size anyway
 inline constexpr int kMinQuadImagePx = 16;    // quad-search image (after decimation), each way
 
 // Families the library ships (Debian's libapriltag 3.3), by their library names.

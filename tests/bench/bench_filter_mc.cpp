@@ -6,11 +6,16 @@
 // sigma (68.3 / 95.4 / 99.7 % for a Gaussian), RMS and max error, body-rate RMS; and the
 // raw measurement RMS beside them. A figure harness, not a test: it asserts nothing.
 //
-//   bench_filter_mc [RUNS [SECONDS [PRESET...]]]      defaults: 20 runs, 20 s, all presets
+//   bench_filter_mc [--full-frame=D] [--no-pivot] [RUNS [SECONDS [PRESET...]]]
+//                                     defaults: 20 runs, 20 s, all presets, tracking detector
+//   --full-frame=D   the library's full-frame detection at decimate D instead of tracking
+//   --no-pivot       without the pivot prior ([pivot] enabled = false)
+//   --edge-search=PX [detector] edge_search_px (0: the library's corners as they come)
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <memory>
 #include <string>
 #include <vector>
@@ -64,10 +69,23 @@ core::Vec3 angleError(const core::Euler321& est, const core::Euler321& truth) {
           core::wrapAngle(est.yaw - truth.yaw)};
 }
 
-bool runOnce(const std::string& preset, int run, double seconds, Figures& filtered, Figures& smoothed,
-             double raw_sq[3], std::uint64_t& raw_n) {
+struct Options {
+  double full_frame_decimate = 0.0;  // 0: the default tracking detector
+  bool pivot = true;
+  double edge_search_px = -1.0;  // < 0: the default
+};
+
+bool runOnce(const Options& options, const std::string& preset, int run, double seconds,
+             Figures& filtered, Figures& smoothed, double raw_sq[3], std::uint64_t& raw_n,
+             std::vector<double> raw_abs[3]) {
   firmware::Config config = firmware::defaultConfig();
   config.camera.preset = preset;
+  if (options.full_frame_decimate > 0.0) {
+    config.detector.tracking = false;
+    config.detector.decimate = options.full_frame_decimate;
+  }
+  config.pivot.enabled = options.pivot;
+  if (options.edge_search_px >= 0.0) config.detector.edge_search_px = options.edge_search_px;
   platform::sim::TestbedScenario scenario = firmware::simScenario(config);
   scenario.imaging.seed = 1000u + static_cast<std::uint32_t>(run);
   const double fps = scenario.fps;
@@ -112,7 +130,10 @@ bool runOnce(const std::string& preset, int run, double seconds, Figures& filter
     const core::AttitudeSample& a = recorder.frames()[i].sample;
     if (a.has_measurement) {
       const core::Vec3 e = angleError(a.measured, truth[i].attitude);
-      for (int k = 0; k < 3; ++k) raw_sq[k] += core::rad2deg(e[k]) * core::rad2deg(e[k]);
+      for (int k = 0; k < 3; ++k) {
+        raw_sq[k] += core::rad2deg(e[k]) * core::rad2deg(e[k]);
+        raw_abs[k].push_back(std::abs(core::rad2deg(e[k])));
+      }
       ++raw_n;
     }
     if ((a.flags & core::kFlagFilterInitialised) != 0)
@@ -128,21 +149,51 @@ bool runOnce(const std::string& preset, int run, double seconds, Figures& filter
 }  // namespace
 
 int main(int argc, char** argv) {
-  const int runs = argc > 1 ? std::atoi(argv[1]) : 20;
-  const double seconds = argc > 2 ? std::atof(argv[2]) : 20.0;
+  Options options;
+  std::vector<const char*> args;
+  for (int i = 1; i < argc; ++i) {
+    if (std::strncmp(argv[i], "--full-frame=", 13) == 0) {
+      options.full_frame_decimate = std::atof(argv[i] + 13);
+    } else if (std::strncmp(argv[i], "--edge-search=", 14) == 0) {
+      options.edge_search_px = std::atof(argv[i] + 14);
+    } else if (std::strcmp(argv[i], "--no-pivot") == 0) {
+      options.pivot = false;
+    } else {
+      args.push_back(argv[i]);
+    }
+  }
+  const int runs = !args.empty() ? std::atoi(args[0]) : 20;
+  const double seconds = args.size() > 1 ? std::atof(args[1]) : 20.0;
   std::vector<std::string> presets;
-  for (int i = 3; i < argc; ++i) presets.emplace_back(argv[i]);
+  for (std::size_t i = 2; i < args.size(); ++i) presets.emplace_back(args[i]);
   if (presets.empty()) presets = {"default", "fast", "hard"};
   for (const std::string& preset : presets) {
     Figures filtered, smoothed;
     double raw_sq[3] = {0, 0, 0};
     std::uint64_t raw_n = 0;
+    std::vector<double> raw_abs[3];
     for (int run = 0; run < runs; ++run)
-      if (!runOnce(preset, run, seconds, filtered, smoothed, raw_sq, raw_n)) return 1;
+      if (!runOnce(options, preset, run, seconds, filtered, smoothed, raw_sq, raw_n, raw_abs))
+        return 1;
+    double p50[3] = {0, 0, 0}, p95[3] = {0, 0, 0};
+    for (int k = 0; k < 3; ++k) {
+      std::vector<double>& v = raw_abs[k];
+      if (v.empty()) continue;
+      std::sort(v.begin(), v.end());
+      p50[k] = v[v.size() / 2];
+      p95[k] = v[static_cast<std::size_t>(0.95 * static_cast<double>(v.size() - 1))];
+    }
     const double m = static_cast<double>(raw_n);
-    std::printf("preset %s: %d rendered runs of %.0f s, default configuration; raw RMS %.3f %.3f %.3f deg\n",
-                preset.c_str(), runs, seconds, std::sqrt(raw_sq[0] / m), std::sqrt(raw_sq[1] / m),
+    char detector[48] = "tracking";
+    if (options.full_frame_decimate > 0.0)
+      std::snprintf(detector, sizeof detector, "full-frame decimate %g", options.full_frame_decimate);
+    std::printf("preset %s: %d rendered runs of %.0f s, default configuration (%s, pivot %s, edge "
+                "search %g px); raw RMS %.3f %.3f %.3f deg\n",
+                preset.c_str(), runs, seconds, detector, options.pivot ? "on" : "off",
+                options.edge_search_px >= 0.0 ? options.edge_search_px : firmware::DetectorConfig{}.edge_search_px, std::sqrt(raw_sq[0] / m), std::sqrt(raw_sq[1] / m),
                 std::sqrt(raw_sq[2] / m));
+    std::printf("  raw      |error| median %.3f %.3f %.3f  95th percentile %.3f %.3f %.3f deg\n", p50[0],
+                p50[1], p50[2], p95[0], p95[1], p95[2]);
     filtered.print("filter");
     smoothed.print("smoother");
     std::fflush(stdout);

@@ -21,6 +21,7 @@
 #include <time.h>
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -32,6 +33,7 @@
 
 #include "config.hpp"
 #include "pipeline.hpp"
+#include "tagtruth/core/edge_refine.hpp"
 #include "tagtruth/platform/linux/system_clock.hpp"
 #include "tagtruth/platform/sim/scenario.hpp"
 #include "tagtruth/platform/sim/sim_camera.hpp"
@@ -232,8 +234,10 @@ void printRatios() {
 // Runs the library full frame at decimate 1 on every frame the loop processes.
 class RecallObserver final : public firmware::FrameObserver {
  public:
-  RecallObserver(const core::TagLayout& layout, std::vector<double>* diffs)
+  RecallObserver(const core::TagLayout& layout, double edge_search_px, std::vector<double>* diffs)
       : layout_(layout), diffs_(diffs) {
+    edge_.range_px = edge_search_px;
+    library_diffs.reserve(20000);
     fam_ = tag36h11_create();
     td_ = apriltag_detector_create();
     apriltag_detector_add_family_bits(td_, fam_, 2);
@@ -256,12 +260,22 @@ class RecallObserver final : public firmware::FrameObserver {
       for (const core::TagDetection& t : detections) {
         if (t.id != det->id) continue;
         ++detected_both;
-        double m = 0;
-        for (int c = 0; c < 4; ++c)
-          m = std::max(m, (t.corners_px[static_cast<std::size_t>(c)] -
-                           core::fromAprilTagPixel(det->p[c][0], det->p[c][1]))
-                              .norm());
+        // The library's corners, and those refitted as the loop's detector does
+        // ([detector] edge_search_px): the full-frame detection the loop stands for.
+        std::array<core::Vec2, 4> library, refitted;
+        for (std::size_t c = 0; c < 4; ++c)
+          library[c] = core::fromAprilTagPixel(det->p[c][0], det->p[c][1]);
+        refitted = library;
+        if (edge_.range_px > 0.0)
+          (void)core::refineTagCorners({frame.pixels, frame.width, frame.height, frame.stride},
+                                       edge_, refitted);
+        double m = 0, m_library = 0;
+        for (std::size_t c = 0; c < 4; ++c) {
+          m = std::max(m, (t.corners_px[c] - refitted[c]).norm());
+          m_library = std::max(m_library, (t.corners_px[c] - library[c]).norm());
+        }
         diffs_->push_back(m);
+        library_diffs.push_back(m_library);
       }
     }
     apriltag_detections_destroy(d);
@@ -270,10 +284,12 @@ class RecallObserver final : public firmware::FrameObserver {
     ++frames;
   }
   std::uint64_t library_tags = 0, detected = 0, detected_both = 0, used = 0, frames = 0;
+  std::vector<double> library_diffs;  // against the library's corners as they come
 
  private:
   const core::TagLayout& layout_;
   std::vector<double>* diffs_;
+  core::EdgeRefineOptions edge_;
   apriltag_family_t* fam_ = nullptr;
   apriltag_detector_t* td_ = nullptr;
 };
@@ -294,30 +310,34 @@ void reportRecall(const char* name, firmware::Config config, const firmware::Run
   }
   std::vector<double> diffs;
   diffs.reserve(20000);
-  RecallObserver obs(layout, &diffs);
+  RecallObserver obs(layout, config.detector.edge_search_px, &diffs);
   p->addObserver(&obs);
   if (!p->run(nullptr, setup.max_frames, nullptr, 0.0, error)) {
     std::printf("recall %s: %s\n", name, error.c_str());
     return;
   }
   std::sort(diffs.begin(), diffs.end());
-  auto pct = [&](double q) {
-    return diffs.empty() ? 0.0 : diffs[static_cast<std::size_t>(q * static_cast<double>(diffs.size() - 1))];
+  std::sort(obs.library_diffs.begin(), obs.library_diffs.end());
+  auto pctOf = [](const std::vector<double>& v, double q) {
+    return v.empty() ? 0.0 : v[static_cast<std::size_t>(q * static_cast<double>(v.size() - 1))];
   };
+  auto pct = [&](double q) { return pctOf(diffs, q); };
   const firmware::TrackingStats& ts = p->tracker().stats();
   const double lib = static_cast<double>(std::max<std::uint64_t>(obs.library_tags, 1));
   std::printf(
       "recall %s: %llu frames, %llu measured; library full-frame decimate 1 found %llu layout "
       "tags; the loop detected %llu (%.1f %%), its poses used %llu (%.1f %% of the library's); "
-      "same tag in both: %llu, corner difference max %.4f px, p99 %.4f, median %.4f; "
+      "same tag in both: %llu, corner difference (both refitted, edge search %g px) max %.4f "
+      "px, p99 %.4f, median %.4f (against the library's own: p99 %.4f, median %.4f); "
       "full-frame searches %llu (%.1f %% of frames), tracked tags %llu, lost frames %llu\n",
       name, static_cast<unsigned long long>(obs.frames),
       static_cast<unsigned long long>(p->stats().measured),
       static_cast<unsigned long long>(obs.library_tags), static_cast<unsigned long long>(obs.detected),
       100.0 * static_cast<double>(obs.detected) / lib, static_cast<unsigned long long>(obs.used),
       100.0 * static_cast<double>(obs.used) / lib,
-      static_cast<unsigned long long>(obs.detected_both), diffs.empty() ? 0.0 : diffs.back(),
-      pct(0.99), pct(0.5), static_cast<unsigned long long>(ts.full_searches),
+      static_cast<unsigned long long>(obs.detected_both), config.detector.edge_search_px,
+      diffs.empty() ? 0.0 : diffs.back(), pct(0.99), pct(0.5), pctOf(obs.library_diffs, 0.99),
+      pctOf(obs.library_diffs, 0.5), static_cast<unsigned long long>(ts.full_searches),
       100.0 * static_cast<double>(ts.full_searches) / static_cast<double>(std::max<std::uint64_t>(ts.frames, 1)),
       static_cast<unsigned long long>(ts.tracked_tags),
       static_cast<unsigned long long>(ts.lost_frames));

@@ -48,6 +48,7 @@ sigma = 0.8
 refine_edges = false
 sharpening = 0.5
 max_hamming = 1
+edge_search_px = 6
 
 [[tags]]
 id = 7
@@ -119,6 +120,7 @@ R_plate_tag = [[1, 0, 0], [0, -1, 0], [0, 0, -1]]
   EXPECT_FALSE(c.detector.refine_edges);
   EXPECT_DOUBLE_EQ(c.detector.sharpening, 0.5);
   EXPECT_EQ(c.detector.max_hamming, 1);
+  EXPECT_EQ(c.detector.edge_search_px, 6.0);
   ASSERT_EQ(c.tags.size(), 2u);
   const core::TagPlacement* t7 = c.tags.find(7);
   ASSERT_NE(t7, nullptr);
@@ -147,7 +149,7 @@ R_plate_tag = [[1, 0, 0], [0, -1, 0], [0, 0, -1]]
   EXPECT_EQ(c.outputs[0].interface, "eth0");
   EXPECT_EQ(c.outputs[0].system_id, 9);
   EXPECT_EQ(c.outputs[0].component_id, 42);
-  EXPECT_EQ(c.outputs[0].line, 47);
+  EXPECT_EQ(c.outputs[0].line, 48);
   EXPECT_EQ(c.outputs[1].kind, "serial");
   EXPECT_EQ(c.outputs[1].format, "native");
   EXPECT_EQ(c.outputs[1].baud, 921600);
@@ -204,6 +206,8 @@ TEST(Config, EveryErrorNamesFileLineSectionAndKey) {
        "[detector] max_hamming: expected an integer in 0..2, got 3", 2},
       {"[detector]\nsharpening = -1\n", "[detector] sharpening", 2},
       {"[detector]\nsigma = \"x\"\n", "[detector] sigma", 2},
+      {"[detector]\nedge_search_px = -1\n", "[detector] edge_search_px: expected a number in 0..20", 2},
+      {"[detector]\nedge_search_px = 25\n", "[detector] edge_search_px: expected a number in 0..20", 2},
       {"[detector]\n\nspeed = 3\n", "[detector]: unknown key 'speed'", 3},
       {"[camera]\nsource = \"usb\"\n", "[camera] source: expected \"sim\", \"replay:DIR\"", 2},
       {"[camera]\nsource = \"replay:\"\n", "[camera] source", 2},
