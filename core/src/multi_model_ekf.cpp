@@ -134,4 +134,8 @@ Mat3 MultiModelEkf::attitudeCovariance() const {
   return P_.block<ekf::kAngleSize, ekf::kAngleSize>(ekf::kAngleIndex, ekf::kAngleIndex);
 }
 
+Mat3 MultiModelEkf::rateCovariance() const {
+  return P_.block<ekf::kRateSize, ekf::kRateSize>(ekf::kRateIndex, ekf::kRateIndex);
+}
+
 }  // namespace tagtruth::core

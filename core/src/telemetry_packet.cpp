@@ -1,7 +1,9 @@
 #include "tagtruth/core/telemetry_packet.hpp"
 
 #include <bit>
+#include <cmath>
 #include <cstring>
+#include <limits>
 
 #include "tagtruth/core/crc32.hpp"
 #include "tagtruth/core/little_endian.hpp"
@@ -41,6 +43,23 @@ constexpr std::size_t kOffReserved = 202;
 static_assert(kOffQuaternion + 4 * 8 == kOffTags);
 static_assert(kTelemetryCrcOffset == kOffReserved + 2);
 static_assert(kTelemetryPacketSize == kTelemetryCrcOffset + 4);
+// Version 2: the reserved u16 split in two bytes, then the appended fields.
+constexpr std::size_t kOffTracking = 202;
+constexpr std::size_t kOffPivot = 203;
+constexpr std::size_t kOffMidExposure = 204;
+constexpr std::size_t kOffAttitudeCovariance = 212;
+constexpr std::size_t kOffNis = 260;
+constexpr std::size_t kOffLoopLatency = 268;
+constexpr std::size_t kOffReinitialisations = 272;
+static_assert(kOffAttitudeCovariance + 6 * 8 == kOffNis);
+static_assert(kTelemetryV2CrcOffset == kOffReinitialisations + 4);
+static_assert(kTelemetryV2PacketSize == kTelemetryV2CrcOffset + 4);
+
+std::size_t packetSize(std::uint16_t version) {
+  return version == kTelemetryVersion    ? kTelemetryPacketSize
+         : version == kTelemetryVersion2 ? kTelemetryV2PacketSize
+                                         : 0;
+}
 
 template <std::size_t N>
 void putF64s(std::uint8_t* p, const std::array<double, N>& v) {
@@ -59,8 +78,9 @@ std::array<double, 3> toArray(const Vec3& v) {
 }  // namespace
 
 TelemetryPacket telemetryFromSample(const AttitudeSample& sample, std::uint32_t sequence,
-                                    std::int64_t wall_offset_ns) {
+                                    std::int64_t wall_offset_ns, std::uint16_t version) {
   TelemetryPacket p;
+  p.version = version;
   p.sequence = sequence;
   p.flags = sample.flags;
   p.frame = sample.sequence;
@@ -74,15 +94,26 @@ TelemetryPacket telemetryFromSample(const AttitudeSample& sample, std::uint32_t 
   p.sigma_body_rates = toArray(sample.sigma_body_rates);
   p.q_IB = {sample.q_IB.w(), sample.q_IB.x(), sample.q_IB.y(), sample.q_IB.z()};
   p.tags_used = sample.tags_used;
+  if (version < kTelemetryVersion2) return p;
+  p.tracking_state = sample.tracking_state;
+  p.pivot_state = sample.pivot_state;
+  p.mid_exposure_us = nsToUs(sample.mid_exposure_ns);
+  const Mat3& c = sample.attitude_covariance;
+  p.attitude_covariance = {c(0, 0), c(0, 1), c(0, 2), c(1, 1), c(1, 2), c(2, 2)};
+  p.nis = sample.nis_valid ? sample.nis : std::numeric_limits<double>::quiet_NaN();
+  const std::int64_t latency_us = nsToUs(sample.send_time_ns - sample.acquired_time_ns);
+  p.loop_latency_us = latency_us < 0 ? 0u : static_cast<std::uint32_t>(latency_us);
+  p.reinitialisations = sample.reinitialisations;
   return p;
 }
 
 std::size_t encodeTelemetry(const TelemetryPacket& packet, std::span<std::uint8_t> out) {
-  if (out.size() < kTelemetryPacketSize) return 0;
+  const std::size_t size = packetSize(packet.version);
+  if (size == 0 || out.size() < size) return 0;
   std::uint8_t* b = out.data();
   storeLe<std::uint32_t>(b, kTelemetryMagic);
-  storeLe<std::uint16_t>(b + kOffVersion, kTelemetryVersion);
-  storeLe<std::uint16_t>(b + kOffLength, static_cast<std::uint16_t>(kTelemetryPacketSize));
+  storeLe<std::uint16_t>(b + kOffVersion, packet.version);
+  storeLe<std::uint16_t>(b + kOffLength, static_cast<std::uint16_t>(size));
   storeLe<std::uint32_t>(b + kOffSequence, packet.sequence);
   storeLe<std::uint32_t>(b + kOffFlags, packet.flags);
   storeLe<std::uint64_t>(b + kOffFrame, packet.frame);
@@ -96,9 +127,20 @@ std::size_t encodeTelemetry(const TelemetryPacket& packet, std::span<std::uint8_
   putF64s(b + kOffSigmaBodyRates, packet.sigma_body_rates);
   putF64s(b + kOffQuaternion, packet.q_IB);
   storeLe<std::uint16_t>(b + kOffTags, packet.tags_used);
-  storeLe<std::uint16_t>(b + kOffReserved, 0);
-  storeLe<std::uint32_t>(b + kTelemetryCrcOffset, crc32({b, kTelemetryCrcOffset}));
-  return kTelemetryPacketSize;
+  if (packet.version == kTelemetryVersion) {
+    storeLe<std::uint16_t>(b + kOffReserved, 0);
+  } else {
+    b[kOffTracking] = packet.tracking_state;
+    b[kOffPivot] = packet.pivot_state;
+    storeLe<std::uint64_t>(b + kOffMidExposure, static_cast<std::uint64_t>(packet.mid_exposure_us));
+    putF64s(b + kOffAttitudeCovariance, packet.attitude_covariance);
+    putF64(b + kOffNis, packet.nis);
+    storeLe<std::uint32_t>(b + kOffLoopLatency, packet.loop_latency_us);
+    storeLe<std::uint32_t>(b + kOffReinitialisations, packet.reinitialisations);
+  }
+  const std::size_t crc_at = size - 4;
+  storeLe<std::uint32_t>(b + crc_at, crc32({b, crc_at}));
+  return size;
 }
 
 const char* telemetryDecodeStatusName(TelemetryDecodeStatus s) {
@@ -124,15 +166,16 @@ TelemetryDecodeStatus decodeTelemetry(std::span<const std::uint8_t> bytes, Telem
   const std::uint8_t* b = bytes.data();
   if (loadLe<std::uint32_t>(b) != kTelemetryMagic) return TelemetryDecodeStatus::kBadMagic;
   if (bytes.size() < kOffLength + 2) return TelemetryDecodeStatus::kBadLength;
-  if (loadLe<std::uint16_t>(b + kOffVersion) != kTelemetryVersion)
-    return TelemetryDecodeStatus::kBadVersion;
-  if (loadLe<std::uint16_t>(b + kOffLength) != kTelemetryPacketSize ||
-      bytes.size() != kTelemetryPacketSize)
+  const std::uint16_t version = loadLe<std::uint16_t>(b + kOffVersion);
+  const std::size_t size = packetSize(version);
+  if (size == 0) return TelemetryDecodeStatus::kBadVersion;
+  if (loadLe<std::uint16_t>(b + kOffLength) != size || bytes.size() != size)
     return TelemetryDecodeStatus::kBadLength;
-  if (loadLe<std::uint32_t>(b + kTelemetryCrcOffset) != crc32({b, kTelemetryCrcOffset}))
-    return TelemetryDecodeStatus::kBadCrc;
+  const std::size_t crc_at = size - 4;
+  if (loadLe<std::uint32_t>(b + crc_at) != crc32({b, crc_at})) return TelemetryDecodeStatus::kBadCrc;
 
-  out.version = kTelemetryVersion;
+  out = TelemetryPacket{};
+  out.version = version;
   out.sequence = loadLe<std::uint32_t>(b + kOffSequence);
   out.flags = loadLe<std::uint32_t>(b + kOffFlags);
   out.frame = loadLe<std::uint64_t>(b + kOffFrame);
@@ -146,6 +189,17 @@ TelemetryDecodeStatus decodeTelemetry(std::span<const std::uint8_t> bytes, Telem
   getF64s(b + kOffSigmaBodyRates, out.sigma_body_rates);
   getF64s(b + kOffQuaternion, out.q_IB);
   out.tags_used = loadLe<std::uint16_t>(b + kOffTags);
+  if (version == kTelemetryVersion) {
+    out.nis = std::numeric_limits<double>::quiet_NaN();
+    return TelemetryDecodeStatus::kOk;
+  }
+  out.tracking_state = b[kOffTracking];
+  out.pivot_state = b[kOffPivot];
+  out.mid_exposure_us = static_cast<std::int64_t>(loadLe<std::uint64_t>(b + kOffMidExposure));
+  getF64s(b + kOffAttitudeCovariance, out.attitude_covariance);
+  out.nis = getF64(b + kOffNis);
+  out.loop_latency_us = loadLe<std::uint32_t>(b + kOffLoopLatency);
+  out.reinitialisations = loadLe<std::uint32_t>(b + kOffReinitialisations);
   return TelemetryDecodeStatus::kOk;
 }
 

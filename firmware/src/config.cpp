@@ -282,6 +282,7 @@ class Parser {
                 core::TagLayout& layout);
   void parseFilter(const toml::table& t);
   void parseOutput(const toml::table& t);
+  void parseOutputMessages(const toml::table& t, const std::string& s, OutputConfig& o);
   void parseCalibration(const toml::table& t);
   void parseRealtime(const toml::table& t);
   void parseLiveView(const toml::table& t);
@@ -647,7 +648,7 @@ void Parser::parseOutput(const toml::table& t) {
   const std::string s = "[[outputs]]";
   checkKeys(t, s,
             {"kind", "format", "destination", "baud", "rate_divider", "ttl", "interface",
-             "system_id", "component_id"});
+             "system_id", "component_id", "messages", "packet_version"});
   if (failed()) return;
   OutputConfig o;
   o.line = lineOf(t);
@@ -676,6 +677,14 @@ void Parser::parseOutput(const toml::table& t) {
   string(t, s, "interface", o.interface, true);
   integer(t, s, "system_id", o.system_id, 1, 255);
   integer(t, s, "component_id", o.component_id, 1, 255);
+  if (const toml::node* n = t.get("packet_version"); n != nullptr && !failed()) {
+    if (o.format != "native") {
+      fail(lineOf(*n), s + " packet_version", "only applies to format = \"native\"");
+      return;
+    }
+    integer(t, s, "packet_version", o.packet_version, 1, 2);
+  }
+  parseOutputMessages(t, s, o);
   if (o.kind == "serial" && o.destination.empty() && !failed()) {
     fail(lineOf(t), s, "kind = \"serial\" needs a destination (the device, e.g. /dev/ttyUSB0)");
     return;
@@ -698,6 +707,39 @@ void Parser::parseOutput(const toml::table& t) {
     return;
   }
   out_.outputs.push_back(o);
+}
+
+// messages = ["heartbeat", "odometry", ...]: what a MAVLink output sends.
+void Parser::parseOutputMessages(const toml::table& t, const std::string& s, OutputConfig& o) {
+  const toml::node* n = t.get("messages");
+  if (n == nullptr || failed()) return;
+  const std::string where = s + " messages";
+  if (o.format != "mavlink") {
+    fail(lineOf(*n), where, "only applies to format = \"mavlink\"");
+    return;
+  }
+  std::string known;
+  for (const auto& m : kMavlinkMessageNames) known += std::string(known.empty() ? "" : ", ") + m.name;
+  const auto* a = n->as_array();
+  if (a == nullptr || a->empty()) {
+    failValue(*n, where, "a non-empty array of message names (" + known + ")");
+    return;
+  }
+  o.messages = 0;
+  for (std::size_t i = 0; i < a->size(); ++i) {
+    const toml::node& e = *a->get(i);
+    std::uint32_t bit = 0;
+    if (const auto* str = e.as_string()) {
+      for (const auto& m : kMavlinkMessageNames)
+        if (str->get() == m.name) bit = m.bit;
+    }
+    if (bit == 0) {
+      fail(lineOf(e), where,
+           "expected one of " + known + ", got " + describe(e) + " at index " + std::to_string(i));
+      return;
+    }
+    o.messages |= bit;
+  }
 }
 
 void Parser::parseCalibration(const toml::table& t) {

@@ -84,6 +84,7 @@ std::unique_ptr<Pipeline> Pipeline::create(PipelineParts parts, const hal::Clock
   p->calibrated_ = parts.calibrated;
   p->measurement_noise_ = parts.measurement_noise;
   p->time_offset_s_ = parts.time_offset_s;
+  p->time_offset_ns_ = std::llround(parts.time_offset_s * 1e9);
   p->readout_s_ = parts.readout_s;
   p->pivot_enabled_ = parts.pivot.enabled;
   core::PivotEstimatorConfig pc;
@@ -338,6 +339,7 @@ void Pipeline::processFrame(const hal::Frame& frame, std::int64_t acquired_ns) {
     // Several tags fix the attitude without the mirror ambiguity of a lone tag.
     meas.strong = pose_.tags_used >= 2 && !pose_.unrefined;
   }
+  const std::uint32_t reinitialisations_before = ekf_.reinitialisationCount();
   ekf_step_ = ekf_.step(t_s, have_pose ? &meas : nullptr);
   const std::int64_t send_start_ns = clock_->monotonicNs();
   latency_[LatencyStage::kFilter].record(send_start_ns - filter_start_ns);
@@ -350,8 +352,12 @@ void Pipeline::processFrame(const hal::Frame& frame, std::int64_t acquired_ns) {
   core::AttitudeSample& o = sample_;
   o.sequence = frame.sequence;
   o.capture_time_ns = frame.capture_time_ns;
+  o.mid_exposure_ns = frame.capture_time_ns + time_offset_ns_;
+  o.acquired_time_ns = acquired_ns;
   o.send_time_ns = 0;
   o.flags = 0;
+  o.reinitialisations = ekf_.reinitialisationCount();
+  if (o.reinitialisations != reinitialisations_before) o.flags |= core::kFlagReinitialised;
   if (ekf_.initialised()) {
     o.flags |= core::kFlagFilterInitialised;
     o.attitude = ekf_.attitude();
@@ -360,6 +366,7 @@ void Pipeline::processFrame(const hal::Frame& frame, std::int64_t acquired_ns) {
     o.sigma_attitude = ekf_.sigmaAttitude();
     o.sigma_body_rates = ekf_.sigmaBodyRates();
     o.attitude_covariance = ekf_.attitudeCovariance();
+    o.rate_covariance = ekf_.rateCovariance();
     o.q_IB = core::quaternionFromEuler321(o.attitude);
   } else {
     o.attitude = core::Euler321{};
@@ -368,6 +375,7 @@ void Pipeline::processFrame(const hal::Frame& frame, std::int64_t acquired_ns) {
     o.sigma_attitude.setZero();
     o.sigma_body_rates.setZero();
     o.attitude_covariance.setZero();
+    o.rate_covariance.setZero();
     o.q_IB = core::Quat::Identity();
   }
   o.has_measurement = have_pose;
@@ -400,6 +408,10 @@ void Pipeline::processFrame(const hal::Frame& frame, std::int64_t acquired_ns) {
   detection.tags_tracked = tf.tracked;
   detection.full_search = tf.full_search || tf.background_search;
   detection.tracking = trackingStateName(tf.state);
+  static_assert(static_cast<int>(TrackingState::kSearching) == core::kTrackingSearching &&
+                static_cast<int>(TrackingState::kTracked) == core::kTrackingTracked &&
+                static_cast<int>(TrackingState::kLost) == core::kTrackingLost);
+  o.tracking_state = static_cast<std::uint8_t>(tf.state);
   if (lag_smoother_.lag() > 0) {
     lag_smoother_.push(ekf_, ekf_step_.stale_timestamp);
     const int n = static_cast<int>(pending_rows_.size());

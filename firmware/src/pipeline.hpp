@@ -240,6 +240,7 @@ class Pipeline {
   core::DetectionSet detections_;
   core::DetectionSet corrected_;  // detections_ moved to the frame's time (readout_s > 0)
   double time_offset_s_ = 0.0;
+  std::int64_t time_offset_ns_ = 0;  // the same, for the samples' mid-exposure time
   double readout_s_ = 0.0;
   bool pivot_enabled_ = true;
   core::PivotEstimator pivot_;

@@ -16,9 +16,9 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   const std::span<const std::uint8_t> bytes(data, size);
   TelemetryPacket packet;
   if (decodeTelemetry(bytes, packet) == TelemetryDecodeStatus::kOk) {
-    std::array<std::uint8_t, kTelemetryPacketSize> again{};
+    std::array<std::uint8_t, kTelemetryMaxPacketSize> again{};
     TelemetryPacket back;
-    if (encodeTelemetry(packet, again) != kTelemetryPacketSize ||
+    if (encodeTelemetry(packet, again) != size ||
         decodeTelemetry(again, back) != TelemetryDecodeStatus::kOk)
       std::abort();
   }

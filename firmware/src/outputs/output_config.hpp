@@ -5,9 +5,32 @@
 // every message, so a bad output is reported where the user wrote it.
 #pragma once
 
+#include <cstdint>
 #include <string>
 
 namespace tagtruth::firmware {
+
+// What a MAVLink output sends (`messages = [...]`; README "MAVLink v2"), as bits.
+enum MavlinkMessageBits : std::uint32_t {
+  kSendHeartbeat = 1u << 0,           // "heartbeat", 1 Hz
+  kSendSystemTime = 1u << 1,          // "system_time", 1 Hz
+  kSendAttitude = 1u << 2,            // "attitude", every frame (/ rate_divider)
+  kSendAttitudeQuaternion = 1u << 3,  // "attitude_quaternion", every frame
+  kSendOdometry = 1u << 4,            // "odometry", every frame once the filter has a state
+  kAnswerTimesync = 1u << 5,          // "timesync": answer TIMESYNC requests (UDP)
+};
+inline constexpr std::uint32_t kDefaultMavlinkMessages = kSendHeartbeat | kSendSystemTime |
+                                                         kSendAttitude | kSendAttitudeQuaternion |
+                                                         kSendOdometry | kAnswerTimesync;
+struct MavlinkMessageName {
+  const char* name;
+  std::uint32_t bit;
+};
+inline constexpr MavlinkMessageName kMavlinkMessageNames[] = {
+    {"heartbeat", kSendHeartbeat},   {"system_time", kSendSystemTime},
+    {"attitude", kSendAttitude},     {"attitude_quaternion", kSendAttitudeQuaternion},
+    {"odometry", kSendOdometry},     {"timesync", kAnswerTimesync},
+};
 
 struct OutputConfig {
   std::string kind;         // "udp" | "serial"
@@ -22,6 +45,8 @@ struct OutputConfig {
   std::string interface;    // multicast interface name, e.g. "eth0" (udp only; "" = default)
   int system_id = 1;        // MAVLink system id (1..255)
   int component_id = 197;   // MAVLink component id (1..255; 197 = MAV_COMP_ID_VISUAL_INERTIAL_ODOMETRY)
+  std::uint32_t messages = kDefaultMavlinkMessages;  // MAVLink only: MavlinkMessageBits
+  int packet_version = 1;   // native only: 1 (208 bytes) or 2 (280 bytes)
   int line = 0;             // configuration line of the entry, for messages (0 = unknown)
 };
 

@@ -1,7 +1,12 @@
 #include "outputs/output_set.hpp"
 
+#include <poll.h>
+
+#include <atomic>
 #include <cerrno>
 #include <cstring>
+#include <mutex>
+#include <thread>
 
 #include "outputs/latency_histogram.hpp"
 #include "tagtruth/core/cobs.hpp"
@@ -24,6 +29,7 @@ constexpr std::int64_t kMaxBackoffNs = 2'000 * kNsPerMs;
 constexpr std::int64_t kHealthyAfterNs = 5'000 * kNsPerMs;
 constexpr std::int64_t kSummaryPeriodNs = 10'000 * kNsPerMs;
 constexpr std::size_t kSerialTxCapacity = 8192;
+constexpr int kResponderPollMs = 50;  // how soon the TIMESYNC responder sees a stop
 
 int kindIndex(hal::LinkError e) { return static_cast<int>(e); }
 
@@ -36,12 +42,21 @@ struct OutputSet::Latency {
 // One [[outputs]] entry: its encoder, its link and its error bookkeeping.
 class OutputSink {
  public:
-  OutputSink(const OutputConfig& config, int number) : config_(config), number_(number),
-      mavlink_(static_cast<std::uint8_t>(config.system_id),
-               static_cast<std::uint8_t>(config.component_id)) {}
+  OutputSink(const OutputConfig& config, int number, const hal::Clock& clock)
+      : config_(config), number_(number), clock_(clock),
+        mavlink_(static_cast<std::uint8_t>(config.system_id),
+                 static_cast<std::uint8_t>(config.component_id)) {}
+  ~OutputSink() {
+    stop_ = true;
+    if (responder_.joinable()) responder_.join();
+  }
+  OutputSink(const OutputSink&) = delete;
+  OutputSink& operator=(const OutputSink&) = delete;
 
   bool init(std::string& error) {
     native_ = config_.format == "native";
+    const std::string format =
+        native_ ? "native v" + std::to_string(config_.packet_version) : config_.format;
     const int default_port = native_ ? kNativeDefaultPort : kMavlinkDefaultPort;
     if (config_.kind == "udp") {
       platform::UdpLinkOptions options;
@@ -50,19 +65,19 @@ class OutputSink {
       const std::string dest = config_.destination.empty() ? "127.0.0.1" : config_.destination;
       auto link = platform::UdpLink::create(dest, default_port, options, error);
       if (!link) return false;
-      description_ = std::string(link->isMulticast() ? "udp multicast " : "udp ") +
-                     config_.format + " " + link->address();
+      description_ = std::string(link->isMulticast() ? "udp multicast " : "udp ") + format + " " +
+                     link->address();
       udp_ = std::move(link);
     } else {
       auto port = platform::SerialPort::create(config_.destination, config_.baud,
                                                kSerialTxCapacity, error);
       if (!port) return false;
-      description_ = "serial " + config_.format + " " + config_.destination + " @" +
+      description_ = "serial " + format + " " + config_.destination + " @" +
                      std::to_string(config_.baud);
       serial_ = std::move(port);
     }
-    packet_.resize(core::kMavlinkMaxFrame > core::kTelemetryPacketSize ? core::kMavlinkMaxFrame
-                                                                       : core::kTelemetryPacketSize);
+    packet_.resize(core::kMavlinkMaxFrame > core::kTelemetryMaxPacketSize ? core::kMavlinkMaxFrame
+                                                                          : core::kTelemetryMaxPacketSize);
     framed_.resize(core::cobsMaxEncodedSize(packet_.size()) + 1);
     return true;
   }
@@ -79,16 +94,27 @@ class OutputSink {
     }
     next_summary_ns_ = now_ns + kSummaryPeriodNs;
     next_heartbeat_ns_ = now_ns;
+    // TIMESYNC answers must leave within a few ms of the request (PX4 drops round trips
+    // over 10 ms), far sooner than the next frame: a thread waits for them. The serial
+    // port does not read, so only UDP answers.
+    if (!native_ && udp_ && (config_.messages & kAnswerTimesync) != 0)
+      responder_ = std::thread([this] { respondToTimesync(); });
   }
 
   void publish(const core::AttitudeSample& s, std::int64_t now_ns, std::int64_t wall_offset_ns,
                std::FILE* log) {
     ++counters_.frames_seen;
     maybeSummarise(now_ns, log);
-    const bool heartbeat_due = !native_ && now_ns >= next_heartbeat_ns_;
+    const bool heartbeat_due = !native_ && periodicMessages() > 0 && now_ns >= next_heartbeat_ns_;
     const bool frame_due = (counters_.frames_seen - 1) % static_cast<std::uint64_t>(config_.rate_divider) == 0;
     if (!heartbeat_due && !frame_due) return;
-    const int messages = native_ ? 1 : (frame_due ? 2 : 0) + (heartbeat_due ? 1 : 0);
+    const int messages = native_ ? 1
+                                 : (frame_due ? frameMessages(s) : 0) +
+                                       (heartbeat_due ? periodicMessages() : 0);
+    if (messages == 0) return;
+    // The TIMESYNC responder shares the link and the encoder's sequence byte.
+    std::unique_lock<std::mutex> lock(link_mutex_, std::defer_lock);
+    if (!native_) lock.lock();
     if (heartbeat_due) {
       // Keep a 1 Hz average even though frames come at irregular times; after a long
       // stall send one heartbeat, not a burst.
@@ -117,23 +143,14 @@ class OutputSink {
     if (serial_) (void)serial_->flush();  // errors show on the write below
 
     if (native_) {
-      const core::TelemetryPacket p = core::telemetryFromSample(s, native_sequence_, wall_offset_ns);
+      const core::TelemetryPacket p = core::telemetryFromSample(
+          s, native_sequence_, wall_offset_ns, static_cast<std::uint16_t>(config_.packet_version));
       const std::size_t n = core::encodeTelemetry(p, packet_);
       if (transmit(n, now_ns, log)) ++native_sequence_;
       return;
     }
-    if (heartbeat_due) {
-      core::MavlinkHeartbeat hb;
-      hb.system_status = (s.flags & core::kFlagFilterInitialised) ? core::kMavStateActive
-                                                                  : core::kMavStateStandby;
-      if (!transmit(mavlink_.encode(hb, packet_), now_ns, log)) return;
-    }
-    if (frame_due) {
-      if (!transmit(mavlink_.encode(core::mavlinkAttitudeFromSample(s), packet_), now_ns, log))
-        return;
-      (void)transmit(mavlink_.encode(core::mavlinkAttitudeQuaternionFromSample(s), packet_),
-                     now_ns, log);
-    }
+    if (heartbeat_due && !sendPeriodic(s, now_ns, wall_offset_ns, log)) return;
+    if (frame_due) (void)sendFrame(s, now_ns, log);
   }
 
   void printStats(std::FILE* out) const {
@@ -145,12 +162,110 @@ class OutputSink {
                  static_cast<unsigned long long>(counters_.dropped),
                  static_cast<unsigned long long>(counters_.reopens));
     printErrors(out, counters_.errors);
+    if (responder_.joinable())
+      std::fprintf(out, "; %llu TIMESYNC requests answered",
+                   static_cast<unsigned long long>(timesync_answers_.load()));
     std::fprintf(out, "\n");
   }
 
   [[nodiscard]] const OutputCounters& counters() const { return counters_; }
+  [[nodiscard]] std::uint64_t timesyncAnswers() const { return timesync_answers_.load(); }
 
  private:
+  bool wants(std::uint32_t bit) const { return (config_.messages & bit) != 0; }
+
+  // HEARTBEAT and SYSTEM_TIME, once a second.
+  int periodicMessages() const { return int{wants(kSendHeartbeat)} + int{wants(kSendSystemTime)}; }
+
+  // Messages of one frame. ODOMETRY waits for the filter's first state: a flight stack
+  // must not fuse the identity attitude of a filter that has none.
+  int frameMessages(const core::AttitudeSample& s) const {
+    const bool initialised = (s.flags & core::kFlagFilterInitialised) != 0;
+    return int{wants(kSendAttitude)} + int{wants(kSendAttitudeQuaternion)} +
+           int{wants(kSendOdometry) && initialised};
+  }
+
+  // Each returns false when a message was lost (the link went down: stop this frame).
+  bool sendPeriodic(const core::AttitudeSample& s, std::int64_t now_ns,
+                    std::int64_t wall_offset_ns, std::FILE* log) {
+    if (wants(kSendHeartbeat)) {
+      core::MavlinkHeartbeat hb;
+      hb.system_status = (s.flags & core::kFlagFilterInitialised) ? core::kMavStateActive
+                                                                  : core::kMavStateStandby;
+      if (!transmit(mavlink_.encode(hb, packet_), now_ns, log)) return false;
+    }
+    if (wants(kSendSystemTime)) {
+      // Maps the box's monotonic clock (time_boot_ms, ODOMETRY's time_usec) onto Unix time.
+      core::MavlinkSystemTime st;
+      st.time_unix_usec = static_cast<std::uint64_t>((now_ns + wall_offset_ns) / 1000);
+      st.time_boot_ms = core::mavlinkTimeBootMs(now_ns);
+      if (!transmit(mavlink_.encode(st, packet_), now_ns, log)) return false;
+    }
+    return true;
+  }
+
+  bool sendFrame(const core::AttitudeSample& s, std::int64_t now_ns, std::FILE* log) {
+    if (wants(kSendAttitude) &&
+        !transmit(mavlink_.encode(core::mavlinkAttitudeFromSample(s), packet_), now_ns, log))
+      return false;
+    if (wants(kSendAttitudeQuaternion) &&
+        !transmit(mavlink_.encode(core::mavlinkAttitudeQuaternionFromSample(s), packet_), now_ns,
+                  log))
+      return false;
+    if (wants(kSendOdometry) && (s.flags & core::kFlagFilterInitialised) != 0 &&
+        !transmit(mavlink_.encode(core::mavlinkOdometryFromSample(s), packet_), now_ns, log))
+      return false;
+    return true;
+  }
+
+  // The responder thread: waits for datagrams from the destination and answers every
+  // TIMESYNC request at once. Its buffers are its own; the link is shared under the lock.
+  void respondToTimesync() {
+    std::array<std::uint8_t, 2048> datagram{};
+    std::array<std::uint8_t, core::kMavlinkMaxFrame> reply{};
+    core::MavlinkParser parser;
+    while (!stop_) {
+      int fd = -1;
+      {
+        const std::lock_guard<std::mutex> lock(link_mutex_);
+        fd = down_ ? -1 : udp_->fd();
+      }
+      pollfd p{fd, POLLIN, 0};
+      if (fd < 0) {
+        ::poll(nullptr, 0, kResponderPollMs);  // the link is down: wait for the loop to reopen it
+        continue;
+      }
+      if (::poll(&p, 1, kResponderPollMs) <= 0) continue;
+      const std::lock_guard<std::mutex> lock(link_mutex_);
+      if (down_) continue;
+      std::size_t n = 0;
+      while (udp_->receive(datagram, n) == hal::Status::kOk) {
+        const std::int64_t received_ns = clock_.monotonicNs();
+        for (std::size_t i = 0; i < n; ++i) {
+          if (parser.push(datagram[i])) answerTimesync(parser.message(), received_ns, reply);
+        }
+      }
+    }
+  }
+
+  void answerTimesync(const core::MavlinkMessage& m, std::int64_t received_ns,
+                      std::span<std::uint8_t> reply) {
+    if (m.msgid != core::kMavlinkMsgTimesync) return;
+    const core::MavlinkTimesync request = core::decodeMavlinkTimesync(m);
+    if (request.tc1 != 0) return;  // an answer (to someone else), not a request
+    if (request.target_system != 0 && request.target_system != config_.system_id) return;
+    core::MavlinkTimesync answer;
+    answer.ts1 = request.ts1;
+    answer.target_system = m.sysid;
+    answer.target_component = m.compid;
+    // tc1 = the middle of our hold time: the requester's estimate (tc1 minus the middle
+    // of its round trip) then carries no bias from how long we held the request.
+    const std::int64_t now_ns = clock_.monotonicNs();
+    answer.tc1 = received_ns + (now_ns - received_ns) / 2;
+    const std::size_t len = mavlink_.encode(answer, reply);
+    if (len > 0 && udp_->send({reply.data(), len}) == hal::Status::kOk) ++timesync_answers_;
+  }
+
   hal::Status reopenLink() { return udp_ ? udp_->reopen() : serial_->reopen(); }
   hal::LinkError lastError() const { return udp_ ? udp_->lastError() : serial_->lastError(); }
   int lastErrno() const { return udp_ ? udp_->lastErrno() : serial_->lastErrno(); }
@@ -248,6 +363,7 @@ class OutputSink {
 
   OutputConfig config_;
   int number_;
+  const hal::Clock& clock_;
   bool native_ = true;
   std::string description_;
   std::unique_ptr<platform::UdpLink> udp_;
@@ -266,6 +382,11 @@ class OutputSink {
   std::uint64_t last_summary_errors_[hal::kLinkErrorKinds] = {};
   std::int64_t next_summary_ns_ = 0;
   OutputCounters counters_;
+
+  std::mutex link_mutex_;  // MAVLink: the loop and the TIMESYNC responder share the link
+  std::thread responder_;
+  std::atomic<bool> stop_{false};
+  std::atomic<std::uint64_t> timesync_answers_{0};
 };
 
 OutputSet::OutputSet() : latency_(std::make_unique<Latency>()) {}
@@ -295,7 +416,9 @@ bool OutputSet::open(const std::vector<OutputConfig>& outputs, const hal::Clock&
     if (c.rate_divider < 1) return bad("rate_divider must be 1 or more");
     if (c.system_id < 1 || c.system_id > 255) return bad("system_id must be in 1..255");
     if (c.component_id < 1 || c.component_id > 255) return bad("component_id must be in 1..255");
-    auto sink = std::make_unique<OutputSink>(c, number);
+    if (c.packet_version != 1 && c.packet_version != 2) return bad("packet_version must be 1 or 2");
+    if (c.format == "mavlink" && c.messages == 0) return bad("messages must name at least one message");
+    auto sink = std::make_unique<OutputSink>(c, number, clock);
     std::string why;
     if (!sink->init(why)) return bad(why);
     sinks_.push_back(std::move(sink));
@@ -334,5 +457,8 @@ const OutputCounters& OutputSet::counters(int output) const { return sinks_.at(s
 std::int64_t OutputSet::latencyQuantileNs(double q) const { return latency_->histogram.quantileNs(q); }
 std::int64_t OutputSet::latencyMaxNs() const { return latency_->histogram.maxNs(); }
 std::uint64_t OutputSet::latencyCount() const { return latency_->histogram.count(); }
+std::uint64_t OutputSet::timesyncAnswers(int output) const {
+  return sinks_.at(static_cast<std::size_t>(output))->timesyncAnswers();
+}
 
 }  // namespace tagtruth::firmware

@@ -1,8 +1,10 @@
 // Every configured telemetry output ([[outputs]]), fed once per frame by the loop.
 //
 // open() builds the links and allocates every buffer; publish() stamps the send time,
-// encodes (native packet or MAVLink v2), sends to each output honouring its
-// rate_divider, and never blocks or allocates. Link errors are counted per kind,
+// encodes (native packet v1 or v2, or the MAVLink messages the output names), sends to
+// each output honouring its rate_divider, and never blocks or allocates. A MAVLink UDP
+// output that answers TIMESYNC runs one thread that waits for requests (README
+// "Clock synchronisation"). Link errors are counted per kind,
 // reported once per kind and then periodically, and the link is reopened with
 // exponential backoff (issue 4).
 #pragma once
@@ -60,6 +62,8 @@ class OutputSet {
   [[nodiscard]] std::int64_t latencyQuantileNs(double q) const;
   [[nodiscard]] std::int64_t latencyMaxNs() const;
   [[nodiscard]] std::uint64_t latencyCount() const;
+  // TIMESYNC requests answered by a MAVLink UDP output (its responder thread).
+  [[nodiscard]] std::uint64_t timesyncAnswers(int output) const;
 
  private:
   struct Latency;

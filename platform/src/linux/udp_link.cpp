@@ -204,4 +204,17 @@ hal::Status UdpLink::send(std::span<const std::uint8_t> datagram) {
   return hal::Status::kOk;
 }
 
+hal::Status UdpLink::receive(std::span<std::uint8_t> buffer, std::size_t& received) {
+  received = 0;
+  if (fd_ < 0) return hal::Status::kWouldBlock;
+  const ssize_t n = ::recv(fd_, buffer.data(), buffer.size(), MSG_DONTWAIT | MSG_TRUNC);
+  if (n < 0) {
+    const int err = errno;
+    if (err == EAGAIN || err == EWOULDBLOCK) return hal::Status::kWouldBlock;
+    return fail(err);  // ECONNREFUSED from an earlier send shows here too
+  }
+  received = static_cast<std::size_t>(n) < buffer.size() ? static_cast<std::size_t>(n) : buffer.size();
+  return hal::Status::kOk;
+}
+
 }  // namespace tagtruth::platform

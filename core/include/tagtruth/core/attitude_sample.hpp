@@ -19,12 +19,25 @@ enum AttitudeFlags : std::uint32_t {
   // was learnt), set from the detection until the pivot is learnt again.
   kFlagPivotPrior = 1u << 5,
   kFlagPivotMoved = 1u << 6,
+  // The filter dropped its state or restarted in this frame (a gap, lost track or a
+  // recovery; README "The attitude filter"): estimates before and after do not link.
+  kFlagReinitialised = 1u << 7,
+};
+
+// The tracking detector's state for a frame (firmware TrackingState, same numbers).
+enum SampleTracking : std::uint8_t {
+  kTrackingSearching = 0,  // no prediction, or only the full-frame search found tags
+  kTrackingTracked = 1,    // tags found where the filter predicted them
+  kTrackingLost = 2,       // a prediction, but no tag found
 };
 
 struct AttitudeSample {
   std::uint64_t sequence = 0;       // camera frame sequence number
   std::int64_t capture_time_ns = 0;  // capture timestamp, CLOCK_MONOTONIC
   std::int64_t send_time_ns = 0;     // filled by the output at send time, CLOCK_MONOTONIC
+  // The time of the estimate: mid-exposure plus [camera] time_offset_s (the CSV's t_s).
+  std::int64_t mid_exposure_ns = 0;
+  std::int64_t acquired_time_ns = 0;  // when the loop took the frame, CLOCK_MONOTONIC
 
   Euler321 attitude;       // filtered R_IB as 3-2-1 Euler angles (rad)
   Vec3 euler_rates = Vec3::Zero();        // d/dt [roll pitch yaw] (rad/s), eq. 1
@@ -32,6 +45,7 @@ struct AttitudeSample {
   Vec3 sigma_attitude = Vec3::Zero();     // 1-sigma of roll, pitch, yaw (rad)
   Vec3 sigma_body_rates = Vec3::Zero();   // 1-sigma of p, q, r (rad/s)
   Mat3 attitude_covariance = Mat3::Zero();  // of [roll pitch yaw] (rad^2), full
+  Mat3 rate_covariance = Mat3::Zero();      // of [p q r] ((rad/s)^2), full
   Quat q_IB = Quat::Identity();
 
   bool has_measurement = false;  // a body pose was measured in this frame
@@ -47,6 +61,8 @@ struct AttitudeSample {
   double nis = 0.0;
   bool nis_valid = false;
   std::uint8_t pivot_state = 0;  // core::PivotState: 0 learning, 1 locked, 2 moved
+  std::uint8_t tracking_state = kTrackingSearching;  // SampleTracking
+  std::uint32_t reinitialisations = 0;  // the filter's re-initialisations so far
 };
 
 }  // namespace tagtruth::core

@@ -55,6 +55,7 @@ class MultiModelEkf {
   [[nodiscard]] Vec3 sigmaAttitude() const;
   [[nodiscard]] Vec3 sigmaBodyRates() const;
   [[nodiscard]] Mat3 attitudeCovariance() const;
+  [[nodiscard]] Mat3 rateCovariance() const;  // of [p q r]
 
   [[nodiscard]] const AttitudeEkf& model(int j) const { return models_[static_cast<std::size_t>(j)]; }
   [[nodiscard]] double weight(int j) const { return weights_[static_cast<std::size_t>(j)]; }

@@ -51,6 +51,15 @@ class DatagramLink {
   // destination was resolved when the link was created). kOk or an error as for send().
   [[nodiscard]] virtual Status reopen() = 0;
 
+  // Takes one datagram that arrived from the destination, without blocking, into `buffer`
+  // (a longer one is cut to its size). kOk with its size in `received`, kWouldBlock when
+  // none is waiting, kNotSupported for a send-only link.
+  [[nodiscard]] virtual Status receive(std::span<std::uint8_t> buffer, std::size_t& received) {
+    (void)buffer;
+    received = 0;
+    return Status::kNotSupported;
+  }
+
   [[nodiscard]] virtual bool isOpen() const = 0;
   [[nodiscard]] virtual LinkError lastError() const = 0;
   [[nodiscard]] virtual int lastErrno() const = 0;

@@ -40,6 +40,9 @@ class UdpLink final : public hal::DatagramLink {
 
   [[nodiscard]] hal::Status send(std::span<const std::uint8_t> datagram) override;
   [[nodiscard]] hal::Status reopen() override;
+  // A connected socket receives only from its destination: a ground station answering
+  // from the port we send to (MAVLink's convention), never strangers.
+  [[nodiscard]] hal::Status receive(std::span<std::uint8_t> buffer, std::size_t& received) override;
   [[nodiscard]] bool isOpen() const override { return fd_ >= 0; }
   [[nodiscard]] hal::LinkError lastError() const override { return last_error_; }
   [[nodiscard]] int lastErrno() const override { return last_errno_; }
