@@ -62,7 +62,10 @@ const char* kCsvHeader =
     "seq,version,frame,capture_us,send_us,wall_offset_us,roll_rad,pitch_rad,yaw_rad,"
     "roll_rate_rad_s,pitch_rate_rad_s,yaw_rate_rad_s,p_rad_s,q_rad_s,r_rad_s,"
     "sigma_roll_rad,sigma_pitch_rad,sigma_yaw_rad,sigma_p_rad_s,sigma_q_rad_s,sigma_r_rad_s,"
-    "qw,qx,qy,qz,flags,tags_used\n";
+    "qw,qx,qy,qz,flags,tags_used,"
+    // Version 2 only (empty in the rows of version-1 packets).
+    "tracking,pivot_state,mid_exposure_us,cov_rr,cov_rp,cov_ry,cov_pp,cov_py,cov_yy,nis,"
+    "loop_latency_us,reinitialisations\n";
 
 void writeCsvRow(std::FILE* f, const core::TelemetryPacket& p) {
   std::fprintf(f, "%u,%u,%llu,%lld,%lld,%lld", p.sequence, static_cast<unsigned>(p.version),
@@ -73,7 +76,15 @@ void writeCsvRow(std::FILE* f, const core::TelemetryPacket& p) {
                         &p.sigma_body_rates})
     for (const double v : *a) std::fprintf(f, ",%.17g", v);
   for (const double v : p.q_IB) std::fprintf(f, ",%.17g", v);
-  std::fprintf(f, ",%u,%u\n", p.flags, static_cast<unsigned>(p.tags_used));
+  std::fprintf(f, ",%u,%u", p.flags, static_cast<unsigned>(p.tags_used));
+  if (p.version < core::kTelemetryVersion2) {
+    std::fputs(",,,,,,,,,,,,\n", f);
+    return;
+  }
+  std::fprintf(f, ",%u,%u,%lld", static_cast<unsigned>(p.tracking_state),
+               static_cast<unsigned>(p.pivot_state), static_cast<long long>(p.mid_exposure_us));
+  for (const double v : p.attitude_covariance) std::fprintf(f, ",%.17g", v);
+  std::fprintf(f, ",%.17g,%u,%u\n", p.nis, p.loop_latency_us, p.reinitialisations);
 }
 
 void printLine(const core::TelemetryPacket& p) {

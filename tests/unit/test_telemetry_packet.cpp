@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <array>
 #include <bit>
 #include <cmath>
@@ -104,6 +105,79 @@ TEST(TelemetryPacket, DecodeRoundTripsEveryField) {
   EXPECT_EQ(p.tags_used, 3);
 }
 
+Bytes encodeV2(const AttitudeSample& s, std::uint32_t seq) {
+  Bytes b(kTelemetryV2PacketSize);
+  EXPECT_EQ(encodeTelemetry(telemetryFromSample(s, seq, 0, kTelemetryVersion2), b),
+            kTelemetryV2PacketSize);
+  return b;
+}
+
+AttitudeSample makeV2Sample() {
+  AttitudeSample s = makeSample();
+  s.mid_exposure_ns = s.capture_time_ns + 2'500'000;
+  s.acquired_time_ns = s.send_time_ns - 812'000;
+  s.attitude_covariance << 1e-6, 2e-7, 3e-7, 2e-7, 4e-6, 5e-7, 3e-7, 5e-7, 9e-6;
+  s.nis = 2.75;
+  s.nis_valid = true;
+  s.tracking_state = kTrackingLost;
+  s.pivot_state = 1;
+  s.reinitialisations = 3;
+  s.flags |= kFlagReinitialised | kFlagPivotMoved;
+  return s;
+}
+
+TEST(TelemetryPacketV2, KeepsEveryVersion1FieldAtItsOffsetAndAppendsTheDocumentedOnes) {
+  const AttitudeSample s = makeV2Sample();
+  const Bytes v1 = encodeSample(s, 9, 0);
+  const Bytes v2 = encodeV2(s, 9);
+  EXPECT_EQ(readLe<std::uint16_t>(v2, 4), 2);
+  EXPECT_EQ(readLe<std::uint16_t>(v2, 6), 280);
+  // Bytes 8..201 are the same fields with the same values (the header differs only in
+  // version and length).
+  EXPECT_TRUE(std::equal(v1.begin() + 8, v1.begin() + 202, v2.begin() + 8));
+  EXPECT_EQ(v2[202], kTrackingLost);
+  EXPECT_EQ(v2[203], 1);
+  EXPECT_EQ(readLe<std::int64_t>(v2, 204), s.mid_exposure_ns / 1000);
+  EXPECT_EQ(readLe<double>(v2, 212), 1e-6);      // rr
+  EXPECT_EQ(readLe<double>(v2, 212 + 8), 2e-7);  // rp
+  EXPECT_EQ(readLe<double>(v2, 212 + 16), 3e-7);  // ry
+  EXPECT_EQ(readLe<double>(v2, 212 + 24), 4e-6);  // pp
+  EXPECT_EQ(readLe<double>(v2, 212 + 32), 5e-7);  // py
+  EXPECT_EQ(readLe<double>(v2, 212 + 40), 9e-6);  // yy
+  EXPECT_EQ(readLe<double>(v2, 260), 2.75);
+  EXPECT_EQ(readLe<std::uint32_t>(v2, 268), 812u);
+  EXPECT_EQ(readLe<std::uint32_t>(v2, 272), 3u);
+  EXPECT_EQ(readLe<std::uint32_t>(v2, 276), crc32({v2.data(), 276}));
+  EXPECT_EQ(readLe<std::uint32_t>(v2, 12) & kFlagReinitialised, kFlagReinitialised);
+}
+
+TEST(TelemetryPacketV2, DecodesBothVersionsAndMarksTheMissingNis) {
+  AttitudeSample s = makeV2Sample();
+  TelemetryPacket p;
+  ASSERT_EQ(decodeTelemetry(encodeV2(s, 4), p), TelemetryDecodeStatus::kOk);
+  EXPECT_EQ(p.version, 2);
+  EXPECT_EQ(p.sequence, 4u);
+  EXPECT_EQ(p.attitude_covariance[5], 9e-6);
+  EXPECT_EQ(p.nis, 2.75);
+  EXPECT_EQ(p.loop_latency_us, 812u);
+  EXPECT_EQ(p.tracking_state, kTrackingLost);
+  EXPECT_EQ(p.mid_exposure_us, s.mid_exposure_ns / 1000);
+  s.nis_valid = false;
+  ASSERT_EQ(decodeTelemetry(encodeV2(s, 5), p), TelemetryDecodeStatus::kOk);
+  EXPECT_TRUE(std::isnan(p.nis));
+  ASSERT_EQ(decodeTelemetry(encodeSample(s, 6, 0), p), TelemetryDecodeStatus::kOk);
+  EXPECT_EQ(p.version, 1);
+  EXPECT_EQ(p.mid_exposure_us, 0);  // not in version 1
+  Bytes b = encodeV2(s, 7);
+  b[270] ^= 0x01;
+  EXPECT_EQ(decodeTelemetry(b, p), TelemetryDecodeStatus::kBadCrc);
+  b = encodeV2(s, 7);
+  b.resize(208);  // a version-2 packet cut to the length of version 1
+  EXPECT_EQ(decodeTelemetry(b, p), TelemetryDecodeStatus::kBadLength);
+  std::array<std::uint8_t, kTelemetryV2PacketSize - 1> small{};
+  EXPECT_EQ(encodeTelemetry(telemetryFromSample(s, 0, 0, kTelemetryVersion2), small), 0u);
+}
+
 TEST(TelemetryPacket, EncodeRefusesASmallBuffer) {
   std::array<std::uint8_t, kTelemetryPacketSize - 1> small{};
   EXPECT_EQ(encodeTelemetry(TelemetryPacket{}, small), 0u);
@@ -116,8 +190,11 @@ TEST(TelemetryPacket, RejectsEachKindOfBadInputWithItsReason) {
   b[0] ^= 0x20;
   EXPECT_EQ(decodeTelemetry(b, p), TelemetryDecodeStatus::kBadMagic);
   b = good;
-  b[4] = 2;  // version 2
+  b[4] = 3;  // a version this decoder does not know
   EXPECT_EQ(decodeTelemetry(b, p), TelemetryDecodeStatus::kBadVersion);
+  b = good;
+  b[4] = 2;  // a version-1 body labelled version 2: too short for it
+  EXPECT_EQ(decodeTelemetry(b, p), TelemetryDecodeStatus::kBadLength);
   b = good;
   b.resize(100);  // truncated
   EXPECT_EQ(decodeTelemetry(b, p), TelemetryDecodeStatus::kBadLength);
@@ -176,7 +253,7 @@ TEST(TelemetryPacket, FuzzRejectsRandomAndMutatedInputs) {
       const std::size_t n = 1 + rng() % (input.size() - at);
       for (std::size_t k = 0; k < n; ++k) input[at + k] = static_cast<std::uint8_t>(rng());
     } else if (mode == 5) {  // another version, with a correct CRC (a real future packet)
-      input[4] = static_cast<std::uint8_t>(2 + rng() % 250);
+      input[4] = static_cast<std::uint8_t>(3 + rng() % 250);
       const std::uint32_t c = crc32({input.data(), kTelemetryCrcOffset});
       std::memcpy(input.data() + kTelemetryCrcOffset, &c, 4);
     } else if (mode == 6) {  // the header of a packet, then garbage
