@@ -10,8 +10,11 @@
 #include <sys/socket.h>
 #include <unistd.h>
 
+#include <algorithm>
+#include <array>
 #include <cerrno>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
@@ -20,6 +23,7 @@
 #include <vector>
 
 #include "outputs/output_set.hpp"
+#include "tagtruth/platform/linux/system_clock.hpp"
 #include "tagtruth/core/cobs.hpp"
 #include "tagtruth/core/mavlink.hpp"
 #include "tagtruth/core/telemetry_packet.hpp"
@@ -243,6 +247,7 @@ TEST(OutputSet, MavlinkSendsHeartbeatAt1HzAndBothAttitudeMessagesPerFrame) {
   c.format = "mavlink";
   c.system_id = 7;
   c.component_id = 99;
+  c.messages = kSendHeartbeat | kSendAttitude | kSendAttitudeQuaternion;
   ASSERT_TRUE(set.open({c}, clock, error)) << error;
   for (std::uint64_t f = 0; f < 30; ++f) {  // 3 s at 10 Hz
     core::AttitudeSample s = sampleFor(f, clock.mono);
@@ -273,6 +278,196 @@ TEST(OutputSet, MavlinkSendsHeartbeatAt1HzAndBothAttitudeMessagesPerFrame) {
   EXPECT_EQ(got[0][7], 0);  // the first message is a heartbeat
   EXPECT_EQ(got[1][7], 30);
   EXPECT_EQ(got[2][7], 31);
+}
+
+TEST(OutputSet, MavlinkDefaultAddsSystemTimeAndOdometryOnceTheFilterHasAState) {
+  int port = 0;
+  const int rx = boundUdp("127.0.0.1", 0, port);
+  ManualClock clock;
+  OutputSet set;
+  std::string error;
+  OutputConfig c = udpNative(port);
+  c.format = "mavlink";
+  c.messages = kDefaultMavlinkMessages & ~kAnswerTimesync;  // no responder thread here
+  ASSERT_TRUE(set.open({c}, clock, error)) << error;
+  for (std::uint64_t f = 0; f < 20; ++f) {  // 2 s at 10 Hz; the filter initialises at frame 5
+    core::AttitudeSample s = sampleFor(f, clock.mono);
+    if (f < 5) s.flags = 0;
+    s.mid_exposure_ns = clock.mono + 3 * kMs;
+    set.publish(s);
+    clock.mono += 100 * kMs;
+  }
+  const auto got = receiveAll(rx);
+  ::close(rx);
+  int counts[400] = {};
+  core::MavlinkParser parser;
+  std::uint64_t first_odometry_us = 0;
+  for (const Bytes& m : got) {
+    int messages = 0;
+    for (const std::uint8_t b : m) {
+      if (!parser.push(b)) continue;
+      ++messages;
+      ++counts[parser.message().msgid];
+      if (parser.message().msgid == core::kMavlinkMsgOdometry && first_odometry_us == 0)
+        std::memcpy(&first_odometry_us, parser.message().payload.data(), 8);
+      if (parser.message().msgid == core::kMavlinkMsgSystemTime) {
+        std::uint64_t unix_us = 0;
+        std::memcpy(&unix_us, parser.message().payload.data(), 8);
+        EXPECT_GT(unix_us, 1'700'000'000'000'000ull);
+      }
+    }
+    EXPECT_EQ(messages, 1);  // one message per datagram, each with a good CRC
+  }
+  EXPECT_EQ(parser.crcErrors(), 0u);
+  EXPECT_EQ(counts[core::kMavlinkMsgHeartbeat], 2);
+  EXPECT_EQ(counts[core::kMavlinkMsgSystemTime], 2);
+  EXPECT_EQ(counts[core::kMavlinkMsgAttitude], 20);
+  EXPECT_EQ(counts[core::kMavlinkMsgAttitudeQuaternion], 20);
+  EXPECT_EQ(counts[core::kMavlinkMsgOdometry], 15);  // none before the filter's state
+  // time_usec: the mid-exposure of frame 5 (1.5 s after the start, + 3 ms).
+  EXPECT_EQ(first_odometry_us, static_cast<std::uint64_t>((1'000 + 500 + 3) * 1000));
+}
+
+TEST(OutputSet, MessagesListSendsOnlyWhatItNames) {
+  int port = 0;
+  const int rx = boundUdp("127.0.0.1", 0, port);
+  ManualClock clock;
+  OutputSet set;
+  std::string error;
+  OutputConfig c = udpNative(port);
+  c.format = "mavlink";
+  c.messages = kSendOdometry;
+  ASSERT_TRUE(set.open({c}, clock, error)) << error;
+  for (std::uint64_t f = 0; f < 12; ++f) {
+    core::AttitudeSample s = sampleFor(f, clock.mono);
+    set.publish(s);
+    clock.mono += 100 * kMs;
+  }
+  const auto got = receiveAll(rx);
+  ::close(rx);
+  ASSERT_EQ(got.size(), 12u);
+  for (const Bytes& m : got) EXPECT_EQ(m[7] | (m[8] << 8), 331);
+  EXPECT_EQ(set.counters(0).sent, 12u);
+}
+
+TEST(OutputSet, NativeVersion2CarriesTheCovarianceAndLoopLatency) {
+  int port = 0;
+  const int rx = boundUdp("127.0.0.1", 0, port);
+  ManualClock clock;
+  OutputSet set;
+  std::string error;
+  OutputConfig c = udpNative(port);
+  c.packet_version = 2;
+  ASSERT_TRUE(set.open({c}, clock, error)) << error;
+  core::AttitudeSample s = sampleFor(3, clock.mono - 20 * kMs);
+  s.acquired_time_ns = clock.mono - 2 * kMs;
+  s.attitude_covariance = core::Mat3::Identity() * 1e-6;
+  set.publish(s);
+  const auto got = receiveAll(rx);
+  ::close(rx);
+  ASSERT_EQ(got.size(), 1u);
+  ASSERT_EQ(got[0].size(), core::kTelemetryV2PacketSize);
+  core::TelemetryPacket p;
+  ASSERT_EQ(core::decodeTelemetry(got[0], p), core::TelemetryDecodeStatus::kOk);
+  EXPECT_EQ(p.version, 2);
+  EXPECT_EQ(p.loop_latency_us, 2000u);
+  EXPECT_EQ(p.attitude_covariance[0], 1e-6);
+  EXPECT_EQ(p.attitude_covariance[1], 0.0);
+}
+
+// A ground station on loopback: binds the port the output sends to, and answers from
+// it, as QGroundControl and MAVProxy do. Real sockets, the real clock.
+TEST(OutputSet, TimesyncRequestIsAnsweredAtOnceWithTheRequestersTimeAndOurs) {
+  int port = 0;
+  const int gcs = boundUdp("127.0.0.1", 0, port);
+  platform::SystemClock clock;
+  OutputSet set;
+  std::string error;
+  OutputConfig c = udpNative(port);
+  c.format = "mavlink";
+  c.system_id = 5;
+  ASSERT_TRUE(set.open({c}, clock, error)) << error;
+  core::AttitudeSample s = sampleFor(1, clock.monotonicNs());
+  set.publish(s);  // the ground station learns our address from this datagram
+  sockaddr_storage box{};
+  socklen_t box_len = sizeof box;
+  Bytes first(2048);
+  pollfd pf{gcs, POLLIN, 0};
+  ASSERT_EQ(::poll(&pf, 1, 1000), 1);
+  ASSERT_GT(::recvfrom(gcs, first.data(), first.size(), 0, reinterpret_cast<sockaddr*>(&box), &box_len), 0);
+  while (!receiveAll(gcs, 50).empty()) {
+  }
+
+  core::MavlinkEncoder gcs_encoder(255, 190);
+  std::array<std::uint8_t, core::kMavlinkMaxFrame> frame{};
+  constexpr int kRequests = 200;
+  std::vector<double> rtt_us, offset_us;
+  int answered = 0, wrong = 0;
+  for (int i = 0; i < kRequests; ++i) {
+    core::MavlinkTimesync request;
+    request.ts1 = clock.monotonicNs() + 1'000'000'000'000 * 3;  // the ground station's clock: 3000 s ahead
+    request.target_system = i % 2 ? 5 : 0;  // addressed to us, or broadcast
+    const std::size_t n = gcs_encoder.encode(request, frame);
+    const std::int64_t sent_ns = clock.monotonicNs();
+    ASSERT_EQ(::sendto(gcs, frame.data(), n, 0, reinterpret_cast<sockaddr*>(&box), box_len),
+              static_cast<ssize_t>(n));
+    bool got = false;
+    while (!got) {
+      pollfd p{gcs, POLLIN, 0};
+      if (::poll(&p, 1, 500) != 1) break;
+      Bytes b(2048);
+      const ssize_t m = ::recv(gcs, b.data(), b.size(), 0);
+      const std::int64_t received_ns = clock.monotonicNs();
+      core::MavlinkParser parser;
+      for (ssize_t k = 0; k < m; ++k) {
+        if (!parser.push(b[static_cast<std::size_t>(k)]) ||
+            parser.message().msgid != core::kMavlinkMsgTimesync)
+          continue;
+        const core::MavlinkTimesync answer = core::decodeMavlinkTimesync(parser.message());
+        got = true;
+        ++answered;
+        if (answer.ts1 != request.ts1 || answer.target_system != 255 ||
+            answer.target_component != 190 || parser.message().sysid != 5)
+          ++wrong;
+        rtt_us.push_back(static_cast<double>(received_ns - sent_ns) * 1e-3);
+        // The offset the requester estimates, against the truth (both clocks are one here
+        // except for the 3000 s we added): its error is the sync error.
+        const double estimate = static_cast<double>(answer.tc1) -
+                                0.5 * static_cast<double>(sent_ns + received_ns);
+        offset_us.push_back(estimate * 1e-3);
+      }
+    }
+    // A request for another system and an answer (tc1 != 0) must be ignored.
+    if (i == 0) {
+      core::MavlinkTimesync other = request;
+      other.target_system = 77;
+      std::size_t k = gcs_encoder.encode(other, frame);
+      ::sendto(gcs, frame.data(), k, 0, reinterpret_cast<sockaddr*>(&box), box_len);
+      other.target_system = 0;
+      other.tc1 = 42;
+      k = gcs_encoder.encode(other, frame);
+      ::sendto(gcs, frame.data(), k, 0, reinterpret_cast<sockaddr*>(&box), box_len);
+    }
+  }
+  EXPECT_TRUE(receiveAll(gcs, 200).empty());  // nothing answered the two ignored messages
+  ::close(gcs);
+  ASSERT_EQ(answered, kRequests);
+  EXPECT_EQ(wrong, 0);
+  EXPECT_EQ(set.timesyncAnswers(0), static_cast<std::uint64_t>(kRequests));
+  // tc1 lies between our receive and our send, both inside the requester's round trip:
+  // each estimate is off by at most half of its own round trip.
+  for (std::size_t i = 0; i < offset_us.size(); ++i)
+    EXPECT_LE(std::fabs(offset_us[i]), 0.5 * rtt_us[i] + 1.0) << i;
+  std::sort(rtt_us.begin(), rtt_us.end());
+  std::vector<double> abs_offset;
+  for (const double o : offset_us) abs_offset.push_back(std::fabs(o));
+  std::sort(abs_offset.begin(), abs_offset.end());
+  std::printf("TIMESYNC on loopback, %d requests: round trip p50 %.1f us, p99 %.1f us, max %.1f us; "
+              "|offset error| p50 %.1f us, p99 %.1f us, max %.1f us\n",
+              kRequests, rtt_us[kRequests / 2], rtt_us[kRequests * 99 / 100], rtt_us.back(),
+              abs_offset[kRequests / 2], abs_offset[kRequests * 99 / 100], abs_offset.back());
+  // PX4 uses a round trip only below 10 ms; the median here is far below that.
+  EXPECT_LT(rtt_us[kRequests / 2], 10'000.0);
 }
 
 // A free UDP port on 127.0.0.1 below the kernel's ephemeral range: the test needs it
