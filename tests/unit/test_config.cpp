@@ -148,6 +148,8 @@ R_plate_tag = [[1, 0, 0], [0, -1, 0], [0, 0, -1]]
   EXPECT_EQ(c.outputs[0].system_id, 9);
   EXPECT_EQ(c.outputs[0].component_id, 42);
   EXPECT_EQ(c.outputs[0].line, 47);
+  EXPECT_EQ(c.outputs[0].messages, kDefaultMavlinkMessages);
+  EXPECT_EQ(c.outputs[1].packet_version, 1);
   EXPECT_EQ(c.outputs[1].kind, "serial");
   EXPECT_EQ(c.outputs[1].format, "native");
   EXPECT_EQ(c.outputs[1].baud, 921600);
@@ -289,6 +291,17 @@ TEST(Config, EveryErrorNamesFileLineSectionAndKey) {
       {"[[outputs]]\nkind = \"udp\"\ncomponent_id = 256\n", "[[outputs]] component_id", 3},
       {"[[outputs]]\nkind = \"serial\"\n", "needs a destination", 1},
       {"[[outputs]]\nkind = \"udp\"\nport = 1\n", "[[outputs]]: unknown key 'port'", 3},
+      {"[[outputs]]\nkind = \"udp\"\nformat = \"mavlink\"\nmessages = [\"attitude\",\n  \"odometri\"]\n",
+       "[[outputs]] messages: expected one of heartbeat, system_time, attitude, "
+       "attitude_quaternion, odometry, timesync, got \"odometri\" at index 1", 5},
+      {"[[outputs]]\nkind = \"udp\"\nformat = \"mavlink\"\nmessages = []\n",
+       "[[outputs]] messages: expected a non-empty array", 4},
+      {"[[outputs]]\nkind = \"udp\"\nmessages = [\"odometry\"]\n",
+       "[[outputs]] messages: only applies to format = \"mavlink\"", 3},
+      {"[[outputs]]\nkind = \"udp\"\npacket_version = 3\n",
+       "[[outputs]] packet_version: expected an integer in 1..2, got 3", 3},
+      {"[[outputs]]\nkind = \"udp\"\nformat = \"mavlink\"\npacket_version = 2\n",
+       "[[outputs]] packet_version: only applies to format = \"native\"", 4},
       {"[calibration]\nstore = 3\n", "[calibration] store", 2},
       {"[calibration]\nR_inertial_camera = [[2,0,0],[0,1,0],[0,0,1]]\n",
        "[calibration] R_inertial_camera: not a rotation", 2},
@@ -549,6 +562,23 @@ TEST(Config, RecordingTomlHasNoTokenInAnySpellingAndParsesBack) {
     ASSERT_TRUE(back.camera.fx.has_value());
     EXPECT_EQ(*back.camera.fx, 812.5);
   }
+}
+
+TEST(Config, OutputsNameTheirMavlinkMessagesAndNativeVersion) {
+  const Config c = parseOk(R"(
+[[outputs]]
+kind = "udp"
+format = "mavlink"
+messages = ["odometry", "timesync", "system_time"]
+
+[[outputs]]
+kind = "udp"
+packet_version = 2
+)");
+  ASSERT_EQ(c.outputs.size(), 2u);
+  EXPECT_EQ(c.outputs[0].messages, kSendOdometry | kAnswerTimesync | kSendSystemTime);
+  EXPECT_EQ(c.outputs[1].packet_version, 2);
+  EXPECT_EQ(c.outputs[1].messages, kDefaultMavlinkMessages);  // untouched for native
 }
 
 }  // namespace
