@@ -1,6 +1,8 @@
 // Test-only: decodes a file of raw MAVLink bytes with node-mavlink (an independent
 // implementation) and prints one JSON line per packet whose CRC (with CRC_EXTRA) checks,
-// then a summary line. Used by tests/unit/test_mavlink_node.cpp.
+// then a summary line. Arrays come out as name_0, name_1, ...; 64-bit integers as
+// strings of digits (exact); NaN as null. Used by tests/unit/test_mavlink_node.cpp and
+// tests/e2e/test_clients_e2e.cpp.
 'use strict';
 const fs = require('fs');
 const { PassThrough } = require('stream');
@@ -27,7 +29,12 @@ reader.on('data', (packet) => {
   }
   const data = packet.protocol.data(packet.payload, clazz);
   const fields = {};
-  for (const f of clazz.FIELDS) fields[f.source] = data[f.name];
+  const put = (name, v) => { fields[name] = typeof v === 'bigint' ? v.toString() : v; };
+  for (const f of clazz.FIELDS) {
+    const v = data[f.name];
+    if (Array.isArray(v)) v.forEach((x, i) => put(`${f.source}_${i}`, x));
+    else put(f.source, v);
+  }
   packets++;
   out.push(JSON.stringify({
     magic: packet.header.magic,
