@@ -13,6 +13,9 @@ packages=(
   libcamera-dev
   # The fuzz targets (tests/fuzz, scripts/fuzz.sh): clang and its libFuzzer runtime.
   clang libclang-rt-14-dev
+  # The Octave client's end-to-end test (clients/octave, tests/e2e/test_clients_e2e.cpp):
+  # Octave and its UDP sockets package. 42 s to install here (2026-12-16).
+  octave octave-sockets
 )
 
 missing=()

@@ -3,6 +3,7 @@
 // and a UDP destination nobody listens on (the error path) — under the counting allocator.
 #include <arpa/inet.h>
 #include <fcntl.h>
+#include <poll.h>
 #include <netinet/in.h>
 #include <stdlib.h>
 #include <sys/socket.h>
@@ -10,6 +11,7 @@
 
 #include <gtest/gtest.h>
 
+#include <array>
 #include <chrono>
 #include <string>
 #include <thread>
@@ -17,6 +19,7 @@
 
 #include "alloc_counter.hpp"
 #include "outputs/output_set.hpp"
+#include "tagtruth/core/mavlink.hpp"
 #include "tagtruth/platform/linux/system_clock.hpp"
 
 namespace tagtruth::firmware {
@@ -70,7 +73,8 @@ TEST(SendAlloc, PublishAllocatesNothingPerPacket) {
   outputs[0].kind = "udp";
   outputs[0].format = "native";
   outputs[0].destination = "127.0.0.1:" + std::to_string(native_port);
-  outputs[1].kind = "udp";
+  outputs[0].packet_version = 2;
+  outputs[1].kind = "udp";  // the default messages: ODOMETRY, SYSTEM_TIME, TIMESYNC answers
   outputs[1].format = "mavlink";
   outputs[1].destination = "127.0.0.1:" + std::to_string(mavlink_port);
   outputs[2].kind = "serial";
@@ -85,16 +89,33 @@ TEST(SendAlloc, PublishAllocatesNothingPerPacket) {
   ASSERT_TRUE(set.open(outputs, clock, error)) << error;
 
   core::AttitudeSample s;
+  s.flags = core::kFlagFilterInitialised;  // ODOMETRY is sent only with a filter state
+  s.attitude_covariance.setIdentity();
+  s.rate_covariance.setIdentity();
   s.euler_rates.setConstant(0.1);
   s.body_rates.setConstant(0.2);
   s.sigma_attitude.setConstant(0.01);
   s.sigma_body_rates.setConstant(0.02);
+  // A ground station that sends TIMESYNC requests back to the box's MAVLink socket, so
+  // the responder thread answers inside the counted scope too.
+  sockaddr_storage box{};
+  socklen_t box_len = 0;
+  core::MavlinkEncoder gcs(255, 190);
+  std::array<std::uint8_t, core::kMavlinkMaxFrame> request{};
   auto publishFrames = [&](int n, std::uint64_t first) {
     for (int i = 0; i < n; ++i) {
       s.sequence = first + static_cast<std::uint64_t>(i);
       s.capture_time_ns = clock.monotonicNs();
+      s.mid_exposure_ns = s.capture_time_ns;
+      s.acquired_time_ns = s.capture_time_ns;
       s.attitude.roll = 1e-3 * static_cast<double>(i);
       set.publish(s);
+      if (box_len > 0 && i % 4 == 0) {
+        core::MavlinkTimesync t;
+        t.ts1 = clock.monotonicNs();
+        const std::size_t len = gcs.encode(t, request);
+        (void)::sendto(mavlink_rx, request.data(), len, 0, reinterpret_cast<sockaddr*>(&box), box_len);
+      }
       if (i % 16 == 0) {
         drainUdp(native_rx);
         drainUdp(mavlink_rx);
@@ -104,7 +125,17 @@ TEST(SendAlloc, PublishAllocatesNothingPerPacket) {
     }
   };
   // Warm-up: the first heartbeat, the first error reports (printed once per kind).
-  publishFrames(200, 0);
+  s.capture_time_ns = clock.monotonicNs();
+  set.publish(s);  // the ground station learns the box's address from it
+  box_len = sizeof box;
+  std::array<std::uint8_t, 512> first{};
+  pollfd ready{mavlink_rx, POLLIN, 0};
+  ASSERT_EQ(::poll(&ready, 1, 1000), 1);
+  ASSERT_GT(::recvfrom(mavlink_rx, first.data(), first.size(), 0, reinterpret_cast<sockaddr*>(&box),
+                       &box_len),
+            0);
+  publishFrames(199, 1);
+  const std::uint64_t answers_before = set.timesyncAnswers(1);
 
   constexpr int kFrames = 5000;
   const std::uint64_t sent_before = set.counters(0).sent + set.counters(1).sent +
@@ -125,8 +156,12 @@ TEST(SendAlloc, PublishAllocatesNothingPerPacket) {
               sent > 0 ? static_cast<double>(allocations) / static_cast<double>(sent) : 0.0,
               static_cast<unsigned long long>(refused),
               static_cast<unsigned long long>(set.counters(3).reopens));
+  const std::uint64_t answers = set.timesyncAnswers(1) - answers_before;
+  std::printf("TIMESYNC answers inside the scope: %llu\n", static_cast<unsigned long long>(answers));
   EXPECT_EQ(allocations, 0u);
-  EXPECT_GT(sent, static_cast<std::uint64_t>(kFrames) * 3);  // native + 2 MAVLink + serial
+  // native v2 + 3 MAVLink (ATTITUDE, ATTITUDE_QUATERNION, ODOMETRY) + serial per frame
+  EXPECT_GT(sent, static_cast<std::uint64_t>(kFrames) * 4);
+  EXPECT_GT(answers, static_cast<std::uint64_t>(kFrames) / 8);  // most of the kFrames / 4 asked
   EXPECT_GT(set.counters(3).reopens, 0u);  // the reopen path ran inside the scope too
   ::close(native_rx);
   ::close(mavlink_rx);

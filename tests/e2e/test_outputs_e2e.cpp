@@ -300,16 +300,22 @@ TEST(OutputsE2e, RunFeedsUnicastMulticastSerialAndMavlinkWithEveryPacketEqualToT
   }
   EXPECT_GT(compared, kFrames * 14);
 
-  // MAVLink: a HEARTBEAT a second and ATTITUDE + ATTITUDE_QUATERNION per frame, each
-  // with a correct checksum, one contiguous sequence byte.
-  int attitude = 0, quaternion = 0, heartbeat = 0, bad = 0;
+  // MAVLink (the default message set): a HEARTBEAT and a SYSTEM_TIME a second, ATTITUDE
+  // + ATTITUDE_QUATERNION per frame and ODOMETRY per initialised frame, each with a
+  // correct checksum, one contiguous sequence byte.
+  int attitude = 0, quaternion = 0, heartbeat = 0, system_time = 0, odometry = 0, bad = 0;
   std::uint8_t expect_seq = 0;
   for (const Bytes& m : mavlink.datagrams) {
     if (m.size() < 12 || m[0] != 0xFD || m.size() != 12u + m[1]) {
       ++bad;
       continue;
     }
-    const std::uint8_t extra = m[7] == 0 ? 50 : m[7] == 30 ? 39 : 246;
+    const std::uint32_t msgid = m[7] | (m[8] << 8) | (m[9] << 16);
+    std::uint8_t extra = 0;
+    if (!core::mavlinkCrcExtra(msgid, extra)) {
+      ++bad;
+      continue;
+    }
     Bytes covered(m.begin() + 1, m.end() - 2);
     covered.push_back(extra);
     const std::uint16_t crc = core::crcX25(covered);
@@ -318,7 +324,14 @@ TEST(OutputsE2e, RunFeedsUnicastMulticastSerialAndMavlinkWithEveryPacketEqualToT
     heartbeat += m[7] == 0;
     attitude += m[7] == 30;
     quaternion += m[7] == 31;
+    system_time += msgid == core::kMavlinkMsgSystemTime;
+    odometry += msgid == core::kMavlinkMsgOdometry;
   }
+  int initialised = 0;
+  for (const auto& [frame, cells] : rows)
+    initialised += flags_col >= 0 && (std::stoul(cells[static_cast<std::size_t>(flags_col)]) & 1u) != 0;
+  EXPECT_EQ(odometry, initialised);
+  EXPECT_EQ(system_time, heartbeat);
   EXPECT_EQ(bad, 0);
   EXPECT_EQ(attitude, kFrames);
   EXPECT_EQ(quaternion, kFrames);
