@@ -196,7 +196,8 @@ namespace {
 void putLowerRightBlock(const Mat3& c, std::array<float, kMavlinkCovarianceSize>& out) {
   for (int r = 0; r < 3; ++r)
     for (int k = r; k < 3; ++k)
-      out[static_cast<std::size_t>(mavlinkUpperTriangleIndex(3 + r, 3 + k))] = static_cast<float>(c(r, k));
+      out[static_cast<std::size_t>(mavlinkUpperTriangleIndex(3 + r, 3 + k))] =
+          static_cast<float>(c(r, k));
 }
 
 }  // namespace
@@ -239,13 +240,26 @@ std::int8_t odometryQuality(const AttitudeSample& s) {
 
 bool mavlinkCrcExtra(std::uint32_t msgid, std::uint8_t& crc_extra) {
   switch (msgid) {
-    case kMavlinkMsgHeartbeat: crc_extra = kMavlinkCrcExtraHeartbeat; return true;
-    case kMavlinkMsgSystemTime: crc_extra = kMavlinkCrcExtraSystemTime; return true;
-    case kMavlinkMsgAttitude: crc_extra = kMavlinkCrcExtraAttitude; return true;
-    case kMavlinkMsgAttitudeQuaternion: crc_extra = kMavlinkCrcExtraAttitudeQuaternion; return true;
-    case kMavlinkMsgTimesync: crc_extra = kMavlinkCrcExtraTimesync; return true;
-    case kMavlinkMsgOdometry: crc_extra = kMavlinkCrcExtraOdometry; return true;
-    default: return false;
+    case kMavlinkMsgHeartbeat:
+      crc_extra = kMavlinkCrcExtraHeartbeat;
+      return true;
+    case kMavlinkMsgSystemTime:
+      crc_extra = kMavlinkCrcExtraSystemTime;
+      return true;
+    case kMavlinkMsgAttitude:
+      crc_extra = kMavlinkCrcExtraAttitude;
+      return true;
+    case kMavlinkMsgAttitudeQuaternion:
+      crc_extra = kMavlinkCrcExtraAttitudeQuaternion;
+      return true;
+    case kMavlinkMsgTimesync:
+      crc_extra = kMavlinkCrcExtraTimesync;
+      return true;
+    case kMavlinkMsgOdometry:
+      crc_extra = kMavlinkCrcExtraOdometry;
+      return true;
+    default:
+      return false;
   }
 }
 
@@ -258,7 +272,8 @@ bool MavlinkParser::push(std::uint8_t byte) {
   const bool v2 = frame_[0] == kMavlinkV2Stx;
   if (v2 && have_ == 3) {
     constexpr std::uint8_t kSigned = 0x01;  // MAVLINK_IFLAG_SIGNED
-    need_ = kMavlinkHeaderSize + frame_[1] + kMavlinkChecksumSize + ((frame_[2] & kSigned) ? 13 : 0);
+    need_ =
+        kMavlinkHeaderSize + frame_[1] + kMavlinkChecksumSize + ((frame_[2] & kSigned) ? 13 : 0);
   } else if (!v2 && have_ == 2) {
     need_ = kMavlinkV1HeaderSize + frame_[1] + kMavlinkChecksumSize;
   }

@@ -21,7 +21,8 @@ MultiModelEkf::MultiModelEkf(const EkfConfig& config)
     : config_(config),
       model_count_(config.two_models ? kModels : 1),
       nis_cap_(chiSquareQuantile(std::clamp(config.gate_probability, 1e-6, 1.0 - 1e-12), 3)),
-      models_{AttitudeEkf(modelConfig(config, kManoeuvre)), AttitudeEkf(modelConfig(config, kQuiet))} {
+      models_{AttitudeEkf(modelConfig(config, kManoeuvre)),
+              AttitudeEkf(modelConfig(config, kQuiet))} {
   weights_.fill(0.0);
   weights_[kManoeuvre] = 1.0;
 }
@@ -47,7 +48,8 @@ EkfStepResult MultiModelEkf::step(double t_s, const AttitudeMeasurement* measure
     const auto i = static_cast<std::size_t>(j);
     results[i] = models_[i].step(t_s, measurement);
     if (results[i].stale_timestamp) continue;
-    log_likelihood_[i] = config_.model_memory * log_likelihood_[i] + stepLogLikelihood(results[i], nis_cap_);
+    log_likelihood_[i] =
+        config_.model_memory * log_likelihood_[i] + stepLogLikelihood(results[i], nis_cap_);
     if (results[i].reinitialised || !models_[i].initialised()) log_likelihood_[i] = 0.0;
   }
   combine();
@@ -66,9 +68,8 @@ void MultiModelEkf::combine() {
   double total = 0.0;
   for (int j = 0; j < kModels; ++j) {
     const auto i = static_cast<std::size_t>(j);
-    weights_[i] = (j < model_count_ && models_[i].initialised())
-                      ? std::exp(log_likelihood_[i] - best)
-                      : 0.0;
+    weights_[i] =
+        (j < model_count_ && models_[i].initialised()) ? std::exp(log_likelihood_[i] - best) : 0.0;
     total += weights_[i];
   }
   if (!initialised_ || !(total > 0.0)) {

@@ -172,7 +172,8 @@ TelemetryDecodeStatus decodeTelemetry(std::span<const std::uint8_t> bytes, Telem
   if (loadLe<std::uint16_t>(b + kOffLength) != size || bytes.size() != size)
     return TelemetryDecodeStatus::kBadLength;
   const std::size_t crc_at = size - 4;
-  if (loadLe<std::uint32_t>(b + crc_at) != crc32({b, crc_at})) return TelemetryDecodeStatus::kBadCrc;
+  if (loadLe<std::uint32_t>(b + crc_at) != crc32({b, crc_at}))
+    return TelemetryDecodeStatus::kBadCrc;
 
   out = TelemetryPacket{};
   out.version = version;

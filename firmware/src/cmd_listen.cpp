@@ -28,7 +28,9 @@ namespace tagtruth::firmware {
 namespace {
 
 std::atomic<bool> g_listen_stop{false};
-extern "C" void onListenStop(int) { g_listen_stop.store(true); }
+extern "C" void onListenStop(int) {
+  g_listen_stop.store(true);
+}
 
 void printListenHelp(std::FILE* out) {
   std::fprintf(out,
@@ -72,8 +74,8 @@ void writeCsvRow(std::FILE* f, const core::TelemetryPacket& p) {
                static_cast<unsigned long long>(p.frame), static_cast<long long>(p.capture_time_us),
                static_cast<long long>(p.send_time_us), static_cast<long long>(p.wall_offset_us));
   // %.17g: every double survives the text round trip exactly.
-  for (const auto* a : {&p.attitude, &p.euler_rates, &p.body_rates, &p.sigma_attitude,
-                        &p.sigma_body_rates})
+  for (const auto* a :
+       {&p.attitude, &p.euler_rates, &p.body_rates, &p.sigma_attitude, &p.sigma_body_rates})
     for (const double v : *a) std::fprintf(f, ",%.17g", v);
   for (const double v : p.q_IB) std::fprintf(f, ",%.17g", v);
   std::fprintf(f, ",%u,%u", p.flags, static_cast<unsigned>(p.tags_used));
@@ -88,13 +90,14 @@ void writeCsvRow(std::FILE* f, const core::TelemetryPacket& p) {
 }
 
 void printLine(const core::TelemetryPacket& p) {
-  std::printf("seq %u frame %llu t %.6f s  roll %8.3f pitch %8.3f yaw %8.3f deg  "
-              "p %7.2f q %7.2f r %7.2f deg/s  flags 0x%02x tags %u\n",
-              p.sequence, static_cast<unsigned long long>(p.frame),
-              static_cast<double>(p.capture_time_us) * 1e-6, core::rad2deg(p.attitude[0]),
-              core::rad2deg(p.attitude[1]), core::rad2deg(p.attitude[2]),
-              core::rad2deg(p.body_rates[0]), core::rad2deg(p.body_rates[1]),
-              core::rad2deg(p.body_rates[2]), p.flags, static_cast<unsigned>(p.tags_used));
+  std::printf(
+      "seq %u frame %llu t %.6f s  roll %8.3f pitch %8.3f yaw %8.3f deg  "
+      "p %7.2f q %7.2f r %7.2f deg/s  flags 0x%02x tags %u\n",
+      p.sequence, static_cast<unsigned long long>(p.frame),
+      static_cast<double>(p.capture_time_us) * 1e-6, core::rad2deg(p.attitude[0]),
+      core::rad2deg(p.attitude[1]), core::rad2deg(p.attitude[2]), core::rad2deg(p.body_rates[0]),
+      core::rad2deg(p.body_rates[1]), core::rad2deg(p.body_rates[2]), p.flags,
+      static_cast<unsigned>(p.tags_used));
 }
 
 bool parseUnsigned(const char* text, unsigned long long max, unsigned long long& out) {
@@ -197,7 +200,8 @@ int cmdListen(int argc, char** argv) {
                        std::strcmp(a, "--interface") == 0 || std::strcmp(a, "--csv") == 0 ||
                        std::strcmp(a, "--count") == 0 || std::strcmp(a, "--timeout") == 0;
     if (!known) {
-      std::fprintf(stderr, "tagtruth listen: unknown option '%s' (try tagtruth listen --help)\n", a);
+      std::fprintf(stderr, "tagtruth listen: unknown option '%s' (try tagtruth listen --help)\n",
+                   a);
       return kExitBadConfig;
     }
     const char* v = value();
@@ -214,7 +218,8 @@ int cmdListen(int argc, char** argv) {
       port = static_cast<int>(n);
     } else if (std::strcmp(a, "--count") == 0) {
       if (!parseUnsigned(v, ~0ull, n) || n == 0) {
-        std::fprintf(stderr, "tagtruth listen: --count: expected a positive integer, got '%s'\n", v);
+        std::fprintf(stderr, "tagtruth listen: --count: expected a positive integer, got '%s'\n",
+                     v);
         return kExitBadConfig;
       }
       count = n;
@@ -302,11 +307,12 @@ int cmdListen(int argc, char** argv) {
     }
     ++st.datagrams;
     // MSG_TRUNC returns the real length: an oversized datagram counts as bad length.
-    const std::size_t len = static_cast<std::size_t>(n) > sizeof buf ? sizeof buf + 1 : static_cast<std::size_t>(n);
+    const std::size_t len =
+        static_cast<std::size_t>(n) > sizeof buf ? sizeof buf + 1 : static_cast<std::size_t>(n);
     core::TelemetryPacket pkt;
-    const core::TelemetryDecodeStatus ds =
-        len > sizeof buf ? core::TelemetryDecodeStatus::kBadLength
-                         : core::decodeTelemetry({buf, len}, pkt);
+    const core::TelemetryDecodeStatus ds = len > sizeof buf
+                                               ? core::TelemetryDecodeStatus::kBadLength
+                                               : core::decodeTelemetry({buf, len}, pkt);
     if (ds != core::TelemetryDecodeStatus::kOk) {
       ++st.rejected[static_cast<int>(ds)];
       continue;
@@ -364,20 +370,19 @@ int cmdListen(int argc, char** argv) {
 
   std::uint64_t rejected = 0;
   for (const std::uint64_t r : st.rejected) rejected += r;
-  std::fprintf(stderr,
-               "tagtruth listen: %llu datagrams, %llu packets accepted, %llu rejected "
-               "(bad length %llu, bad magic %llu, bad version %llu, bad CRC %llu); "
-               "sequence gaps %llu (%llu packets missing), out of order %llu, sender "
-               "restarts %llu\n",
-               static_cast<unsigned long long>(st.datagrams),
-               static_cast<unsigned long long>(st.accepted), static_cast<unsigned long long>(rejected),
-               static_cast<unsigned long long>(st.rejected[1]),
-               static_cast<unsigned long long>(st.rejected[2]),
-               static_cast<unsigned long long>(st.rejected[3]),
-               static_cast<unsigned long long>(st.rejected[4]),
-               static_cast<unsigned long long>(st.gaps), static_cast<unsigned long long>(st.missing),
-               static_cast<unsigned long long>(st.out_of_order),
-               static_cast<unsigned long long>(st.restarts));
+  std::fprintf(
+      stderr,
+      "tagtruth listen: %llu datagrams, %llu packets accepted, %llu rejected "
+      "(bad length %llu, bad magic %llu, bad version %llu, bad CRC %llu); "
+      "sequence gaps %llu (%llu packets missing), out of order %llu, sender "
+      "restarts %llu\n",
+      static_cast<unsigned long long>(st.datagrams), static_cast<unsigned long long>(st.accepted),
+      static_cast<unsigned long long>(rejected), static_cast<unsigned long long>(st.rejected[1]),
+      static_cast<unsigned long long>(st.rejected[2]),
+      static_cast<unsigned long long>(st.rejected[3]),
+      static_cast<unsigned long long>(st.rejected[4]), static_cast<unsigned long long>(st.gaps),
+      static_cast<unsigned long long>(st.missing), static_cast<unsigned long long>(st.out_of_order),
+      static_cast<unsigned long long>(st.restarts));
   if (socket_failed || csv_failed) return kExitFailure;
   if (count > 0 && st.accepted < count) {
     std::fprintf(stderr, "tagtruth listen: only %llu of the %llu packets asked for arrived\n",

@@ -1,5 +1,4 @@
 #include "config.hpp"
-#include "smoothing/fixed_lag_smoother.hpp"
 
 #include <toml++/toml.h>
 
@@ -10,6 +9,7 @@
 #include <sstream>
 
 #include "bounded_file.hpp"
+#include "smoothing/fixed_lag_smoother.hpp"
 #include "tagtruth/core/calibration_plate.hpp"
 #include "tagtruth/core/rotation.hpp"
 #include "tagtruth/platform/linux/serial_port.hpp"
@@ -299,8 +299,8 @@ void Parser::parseCamera(const toml::table& t) {
   c.line = lineOf(t);
   checkKeys(t, s,
             {"source", "preset", "width", "height", "fps", "fx", "fy", "cx", "cy", "distortion",
-             "pixel_format", "focus_absolute", "exposure_100us", "gain", "threaded",
-             "max_pixels", "time_offset_s", "readout_s"});
+             "pixel_format", "focus_absolute", "exposure_100us", "gain", "threaded", "max_pixels",
+             "time_offset_s", "readout_s"});
   if (const toml::node* n = t.get("source")) {
     std::string src;
     if (!string(t, s, "source", src)) return;
@@ -464,10 +464,9 @@ void Parser::parseDetector(const toml::table& t) {
   const std::string s = "[detector]";
   DetectorConfig& d = out_.detector;
   out_.detector_given = true;
-  checkKeys(
-      t, s,
-      {"family", "decimate", "threads", "sigma", "refine_edges", "sharpening", "max_hamming",
-       "min_decision_margin", "tracking", "full_search_period"});
+  checkKeys(t, s,
+            {"family", "decimate", "threads", "sigma", "refine_edges", "sharpening", "max_hamming",
+             "min_decision_margin", "tracking", "full_search_period"});
   if (const toml::node* n = t.get("family")) {
     std::string fam;
     if (!string(t, s, "family", fam)) return;
@@ -500,8 +499,7 @@ void Parser::parseDetector(const toml::table& t) {
   boolean(t, s, "tracking", d.tracking);
   integer(t, s, "full_search_period", d.full_search_period, 1, 10000);
   number(t, s, "sigma", d.sigma, -kMaxAbsSigma, true, kMaxAbsSigma,
-         (rangeText("a number", -kMaxAbsSigma, true, kMaxAbsSigma) +
-          " (blur in px; < 0 sharpens)")
+         (rangeText("a number", -kMaxAbsSigma, true, kMaxAbsSigma) + " (blur in px; < 0 sharpens)")
              .c_str());
   boolean(t, s, "refine_edges", d.refine_edges);
   number(t, s, "sharpening", d.sharpening, 0.0);
@@ -562,12 +560,32 @@ void Parser::parseFilter(const toml::table& t) {
   const std::string s = "[filter]";
   core::EkfConfig& f = out_.filter;
   checkKeys(t, s,
-            {"model", "gate", "gate_probability", "inertia_kgm2", "torque_free", "rate_psd",
-             "angle_psd", "accel_psd", "meas_sigma_deg", "gate_sigma", "tower_limit_deg",
-             "reinit_gap_s", "max_consecutive_rejections", "recovery_frames", "init_frames",
-             "init_window_s", "max_substep_s", "init_sigma_angle_deg", "init_sigma_rate_dps",
-             "init_sigma_accel_dps2", "max_init_rate_dps", "measurement_noise",
-             "corner_sigma_px", "two_models", "quiet_accel_ratio", "lag_frames"});
+            {"model",
+             "gate",
+             "gate_probability",
+             "inertia_kgm2",
+             "torque_free",
+             "rate_psd",
+             "angle_psd",
+             "accel_psd",
+             "meas_sigma_deg",
+             "gate_sigma",
+             "tower_limit_deg",
+             "reinit_gap_s",
+             "max_consecutive_rejections",
+             "recovery_frames",
+             "init_frames",
+             "init_window_s",
+             "max_substep_s",
+             "init_sigma_angle_deg",
+             "init_sigma_rate_dps",
+             "init_sigma_accel_dps2",
+             "max_init_rate_dps",
+             "measurement_noise",
+             "corner_sigma_px",
+             "two_models",
+             "quiet_accel_ratio",
+             "lag_frames"});
   constexpr double kDeg2 = core::kRadPerDeg * core::kRadPerDeg;
   core::Vec3 v;
   double d = 0.0;
@@ -700,10 +718,11 @@ void Parser::parseOutput(const toml::table& t) {
     }
   }
   speed_t speed{};
-  if (const toml::node* n = t.get("baud"); n != nullptr && !failed() &&
-                                           !platform::baudToSpeed(o.baud, speed)) {
-    failValue(*n, s + " baud", "a baud rate the serial port supports (9600, 19200, 38400, "
-                               "57600, 115200, 230400, 460800, 921600, ...)");
+  if (const toml::node* n = t.get("baud");
+      n != nullptr && !failed() && !platform::baudToSpeed(o.baud, speed)) {
+    failValue(*n, s + " baud",
+              "a baud rate the serial port supports (9600, 19200, 38400, "
+              "57600, 115200, 230400, 460800, 921600, ...)");
     return;
   }
   out_.outputs.push_back(o);
@@ -719,7 +738,8 @@ void Parser::parseOutputMessages(const toml::table& t, const std::string& s, Out
     return;
   }
   std::string known;
-  for (const auto& m : kMavlinkMessageNames) known += std::string(known.empty() ? "" : ", ") + m.name;
+  for (const auto& m : kMavlinkMessageNames)
+    known += std::string(known.empty() ? "" : ", ") + m.name;
   const auto* a = n->as_array();
   if (a == nullptr || a->empty()) {
     failValue(*n, where, "a non-empty array of message names (" + known + ")");
@@ -802,10 +822,9 @@ bool parseConfig(const std::string& text, const std::string& path, Config& out,
     return false;
   }
   Parser p(path, out);
-  p.checkKeys(
-      root, "top level",
-      {"camera", "detector", "tags", "filter", "outputs", "calibration", "realtime", "liveview",
-       "pivot"});
+  p.checkKeys(root, "top level",
+              {"camera", "detector", "tags", "filter", "outputs", "calibration", "realtime",
+               "liveview", "pivot"});
   if (!p.failed())
     if (const toml::table* t = p.table(root, "camera")) p.parseCamera(*t);
   if (!p.failed())
@@ -857,9 +876,10 @@ bool loadConfig(const std::string& path, Config& out, std::string& error) {
 }
 
 platform::sim::TestbedScenario simScenario(const Config& config) {
-  platform::sim::TestbedScenario s = config.camera.preset == "hard"   ? platform::sim::hardScenario()
-                                     : config.camera.preset == "fast" ? platform::sim::fastScenario()
-                                                                      : platform::sim::defaultScenario();
+  platform::sim::TestbedScenario s = config.camera.preset == "hard" ? platform::sim::hardScenario()
+                                     : config.camera.preset == "fast"
+                                         ? platform::sim::fastScenario()
+                                         : platform::sim::defaultScenario();
   const CameraConfig& c = config.camera;
   core::CameraIntrinsics& K = s.intrinsics;
   // A new size without a new principal point keeps the point at the image centre.

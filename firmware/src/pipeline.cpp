@@ -96,8 +96,8 @@ std::unique_ptr<Pipeline> Pipeline::create(PipelineParts parts, const hal::Clock
     p->pivot_.setKnown(*parts.pivot.body_m, *parts.pivot.camera_m,
                        v * core::PoseCovariance::Identity());
   }
-  if (!TagDetector::checkImageSize(parts.detector, parts.intrinsics.width,
-                                   parts.intrinsics.height, error))
+  if (!TagDetector::checkImageSize(parts.detector, parts.intrinsics.width, parts.intrinsics.height,
+                                   error))
     return nullptr;
   p->tracker_ = TagTracker::create(parts.detector, parts.intrinsics, parts.layout, error);
   if (!p->tracker_) return nullptr;
@@ -150,7 +150,8 @@ void Pipeline::writeOldestPendingRow() {
     c.attitude = core::Euler321::fromVector(st.x.segment<3>(core::ekf::kAngleIndex));
     c.body_rates = st.x.segment<3>(core::ekf::kRateIndex);
     c.sigma_attitude = st.P.diagonal().segment<3>(core::ekf::kAngleIndex).cwiseMax(0.0).cwiseSqrt();
-    c.sigma_body_rates = st.P.diagonal().segment<3>(core::ekf::kRateIndex).cwiseMax(0.0).cwiseSqrt();
+    c.sigma_body_rates =
+        st.P.diagonal().segment<3>(core::ekf::kRateIndex).cwiseMax(0.0).cwiseSqrt();
   }
   c.outlier = (row.sample.flags & core::kFlagOutlierRejected) != 0;
   csv_.write(row.has_name ? row.name : nullptr, row.t_s, row.sample, &c, &row.detection);
@@ -382,7 +383,8 @@ void Pipeline::processFrame(const hal::Frame& frame, std::int64_t acquired_ns) {
   o.measured = have_pose ? measured : core::Euler321{};
   o.tags_used = have_pose ? pose_.tags_used : 0;
   o.reprojection_rms_px = have_pose ? pose_.reprojection_rms_px : 0.0;
-  o.meas_sigma = have_pose ? core::Vec3(meas.R.diagonal().cwiseMax(0.0).cwiseSqrt()) : core::Vec3::Zero();
+  o.meas_sigma =
+      have_pose ? core::Vec3(meas.R.diagonal().cwiseMax(0.0).cwiseSqrt()) : core::Vec3::Zero();
   o.meas_covariance = have_pose ? meas.R : core::Mat3::Zero();
   o.meas_strong = have_pose && meas.strong;
   o.nis_valid = ekf_step_.innovation_valid;
@@ -415,7 +417,8 @@ void Pipeline::processFrame(const hal::Frame& frame, std::int64_t acquired_ns) {
   if (lag_smoother_.lag() > 0) {
     lag_smoother_.push(ekf_, ekf_step_.stale_timestamp);
     const int n = static_cast<int>(pending_rows_.size());
-    PendingRow& row = pending_rows_[static_cast<std::size_t>((pending_head_ + lag_smoother_.size() - 1) % n)];
+    PendingRow& row =
+        pending_rows_[static_cast<std::size_t>((pending_head_ + lag_smoother_.size() - 1) % n)];
     row.has_name = frame.name != nullptr;
     if (row.has_name) std::snprintf(row.name, sizeof(row.name), "%s", frame.name);
     row.t_s = t_s;
@@ -462,8 +465,8 @@ void Pipeline::printPivot(std::FILE* out) const {
                  "(sigma %.2f %.2f %.2f mm), residual sigma %.2f mm, %d frames, chi2/dof %.2f, "
                  "error inflation %.1f",
                  b.x(), b.y(), b.z(), sb.x(), sb.y(), sb.z(), c.x(), c.y(), c.z(), sc.x(), sc.y(),
-                 sc.z(), pivot_.residualSigma() * 1e3, pivot_.framesInFit(),
-                 pivot_.fitChi2PerDof(), pivot_.errorInflation());
+                 sc.z(), pivot_.residualSigma() * 1e3, pivot_.framesInFit(), pivot_.fitChi2PerDof(),
+                 pivot_.errorInflation());
   }
   std::fprintf(out, "; %llu poses used the prior, %llu moves\n",
                static_cast<unsigned long long>(stats_.pivot_prior),

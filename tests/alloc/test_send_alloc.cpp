@@ -3,13 +3,12 @@
 // and a UDP destination nobody listens on (the error path) — under the counting allocator.
 #include <arpa/inet.h>
 #include <fcntl.h>
-#include <poll.h>
+#include <gtest/gtest.h>
 #include <netinet/in.h>
+#include <poll.h>
 #include <stdlib.h>
 #include <sys/socket.h>
 #include <unistd.h>
-
-#include <gtest/gtest.h>
 
 #include <array>
 #include <chrono>
@@ -114,7 +113,8 @@ TEST(SendAlloc, PublishAllocatesNothingPerPacket) {
         core::MavlinkTimesync t;
         t.ts1 = clock.monotonicNs();
         const std::size_t len = gcs.encode(t, request);
-        (void)::sendto(mavlink_rx, request.data(), len, 0, reinterpret_cast<sockaddr*>(&box), box_len);
+        (void)::sendto(mavlink_rx, request.data(), len, 0, reinterpret_cast<sockaddr*>(&box),
+                       box_len);
       }
       if (i % 16 == 0) {
         drainUdp(native_rx);
@@ -138,26 +138,27 @@ TEST(SendAlloc, PublishAllocatesNothingPerPacket) {
   const std::uint64_t answers_before = set.timesyncAnswers(1);
 
   constexpr int kFrames = 5000;
-  const std::uint64_t sent_before = set.counters(0).sent + set.counters(1).sent +
-                                    set.counters(2).sent + set.counters(3).sent;
+  const std::uint64_t sent_before =
+      set.counters(0).sent + set.counters(1).sent + set.counters(2).sent + set.counters(3).sent;
   std::uint64_t allocations = 0;
   {
     testing::AllocationScope scope;
     publishFrames(kFrames, 200);
     allocations = scope.allocations();
   }
-  const std::uint64_t sent = set.counters(0).sent + set.counters(1).sent +
-                             set.counters(2).sent + set.counters(3).sent - sent_before;
+  const std::uint64_t sent = set.counters(0).sent + set.counters(1).sent + set.counters(2).sent +
+                             set.counters(3).sent - sent_before;
   const auto refused = set.counters(3).errors[static_cast<int>(hal::LinkError::kRefused)];
-  std::printf("send path: %llu allocations over %d frames, %llu packets/messages sent "
-              "(%.4f allocations per packet); error path exercised: %llu refused, %llu reopens\n",
-              static_cast<unsigned long long>(allocations), kFrames,
-              static_cast<unsigned long long>(sent),
-              sent > 0 ? static_cast<double>(allocations) / static_cast<double>(sent) : 0.0,
-              static_cast<unsigned long long>(refused),
-              static_cast<unsigned long long>(set.counters(3).reopens));
+  std::printf(
+      "send path: %llu allocations over %d frames, %llu packets/messages sent "
+      "(%.4f allocations per packet); error path exercised: %llu refused, %llu reopens\n",
+      static_cast<unsigned long long>(allocations), kFrames, static_cast<unsigned long long>(sent),
+      sent > 0 ? static_cast<double>(allocations) / static_cast<double>(sent) : 0.0,
+      static_cast<unsigned long long>(refused),
+      static_cast<unsigned long long>(set.counters(3).reopens));
   const std::uint64_t answers = set.timesyncAnswers(1) - answers_before;
-  std::printf("TIMESYNC answers inside the scope: %llu\n", static_cast<unsigned long long>(answers));
+  std::printf("TIMESYNC answers inside the scope: %llu\n",
+              static_cast<unsigned long long>(answers));
   EXPECT_EQ(allocations, 0u);
   // native v2 + 3 MAVLink (ATTITUDE, ATTITUDE_QUATERNION, ODOMETRY) + serial per frame
   EXPECT_GT(sent, static_cast<std::uint64_t>(kFrames) * 4);

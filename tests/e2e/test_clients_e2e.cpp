@@ -10,14 +10,13 @@
 //   the CSV flags a re-initialisation.
 #include <arpa/inet.h>
 #include <fcntl.h>
+#include <gtest/gtest.h>
 #include <netinet/in.h>
 #include <poll.h>
 #include <spawn.h>
 #include <sys/socket.h>
 #include <sys/wait.h>
 #include <unistd.h>
-
-#include <gtest/gtest.h>
 
 #include <algorithm>
 #include <atomic>
@@ -43,7 +42,8 @@ namespace fs = std::filesystem;
 using Row = std::vector<std::string>;
 
 fs::path tempDir(const std::string& name) {
-  const fs::path dir = fs::temp_directory_path() / ("tagtruth_" + name + "_" + std::to_string(::getpid()));
+  const fs::path dir =
+      fs::temp_directory_path() / ("tagtruth_" + name + "_" + std::to_string(::getpid()));
   fs::remove_all(dir);
   fs::create_directories(dir);
   return dir;
@@ -150,11 +150,16 @@ void compareWithCsv(const Table& packets, const Table& run, const std::string& w
     const char* csv;
     const char* packet;
     bool degrees;
-  } fields[] = {{"roll_deg", "roll_rad", true},          {"pitch_deg", "pitch_rad", true},
-                {"yaw_deg", "yaw_rad", true},            {"p_dps", "p_rad_s", true},
-                {"q_dps", "q_rad_s", true},              {"r_dps", "r_rad_s", true},
-                {"sigma_roll_deg", "sigma_roll_rad", true}, {"sigma_pitch_deg", "sigma_pitch_rad", true},
-                {"sigma_yaw_deg", "sigma_yaw_rad", true}, {"tags", "tags_used", false},
+  } fields[] = {{"roll_deg", "roll_rad", true},
+                {"pitch_deg", "pitch_rad", true},
+                {"yaw_deg", "yaw_rad", true},
+                {"p_dps", "p_rad_s", true},
+                {"q_dps", "q_rad_s", true},
+                {"r_dps", "r_rad_s", true},
+                {"sigma_roll_deg", "sigma_roll_rad", true},
+                {"sigma_pitch_deg", "sigma_pitch_rad", true},
+                {"sigma_yaw_deg", "sigma_yaw_rad", true},
+                {"tags", "tags_used", false},
                 {"flags", "flags", false}};
   for (const Row& p : packets.rows) {
     const auto frame = static_cast<long long>(packets.num(p, "frame"));
@@ -172,13 +177,16 @@ void compareWithCsv(const Table& packets, const Table& run, const std::string& w
     for (const auto& f : fields) {
       const double csv = run.num(r, f.csv);
       if (std::isnan(csv)) continue;  // not logged before the filter is initialised
-      const double v = f.degrees ? core::rad2deg(packets.num(p, f.packet)) : packets.num(p, f.packet);
+      const double v =
+          f.degrees ? core::rad2deg(packets.num(p, f.packet)) : packets.num(p, f.packet);
       ASSERT_NEAR(v, csv, f.degrees ? 0.51e-4 : 0.0) << who << " " << f.csv << " frame " << frame;
     }
     if (version == 2 && !std::isnan(run.num(r, "sigma_roll_deg"))) {
       // The covariance's diagonal is the sigmas squared; NIS as logged.
-      EXPECT_NEAR(core::rad2deg(std::sqrt(packets.num(p, "cov_rr"))), run.num(r, "sigma_roll_deg"), 0.51e-4);
-      EXPECT_NEAR(core::rad2deg(std::sqrt(packets.num(p, "cov_yy"))), run.num(r, "sigma_yaw_deg"), 0.51e-4);
+      EXPECT_NEAR(core::rad2deg(std::sqrt(packets.num(p, "cov_rr"))), run.num(r, "sigma_roll_deg"),
+                  0.51e-4);
+      EXPECT_NEAR(core::rad2deg(std::sqrt(packets.num(p, "cov_yy"))), run.num(r, "sigma_yaw_deg"),
+                  0.51e-4);
       const double nis = run.num(r, "nis");
       if (!std::isnan(nis)) {
         EXPECT_NEAR(packets.num(p, "nis"), nis, 1e-3 * std::max(1.0, nis)) << who;
@@ -190,7 +198,8 @@ void compareWithCsv(const Table& packets, const Table& run, const std::string& w
 
 TEST(ClientsE2e, PythonAndOctaveClientsDecodeVersion1And2FromARunWithTheCsvsValues) {
   const fs::path dir = tempDir("clients_e2e");
-  const fs::path client_py = fs::path(TAGTRUTH_SOURCE_DIR) / "clients" / "python" / "tagtruth_client.py";
+  const fs::path client_py =
+      fs::path(TAGTRUTH_SOURCE_DIR) / "clients" / "python" / "tagtruth_client.py";
   const fs::path client_m = fs::path(TAGTRUTH_SOURCE_DIR) / "clients" / "octave";
   ASSERT_EQ(std::system("command -v octave >/dev/null 2>&1"), 0)
       << "octave is not installed: run scripts/setup.sh";
@@ -198,18 +207,20 @@ TEST(ClientsE2e, PythonAndOctaveClientsDecodeVersion1And2FromARunWithTheCsvsValu
   const int py_port = freeUdpPort(), oct_port = freeUdpPort();
   // Each client gets both versions on one port (two outputs): 2 N packets.
   const std::string count = std::to_string(2 * kFrames);
-  const pid_t py = spawnShell("/usr/bin/python3 " + client_py.string() + " --port " +
-                                  std::to_string(py_port) + " --count " + count +
-                                  " --timeout 30 --csv " + (dir / "py.csv").string() +
-                                  " --ready " + (dir / "py.ready").string(),
-                              dir / "py.log");
+  const pid_t py =
+      spawnShell("/usr/bin/python3 " + client_py.string() + " --port " + std::to_string(py_port) +
+                     " --count " + count + " --timeout 30 --csv " + (dir / "py.csv").string() +
+                     " --ready " + (dir / "py.ready").string(),
+                 dir / "py.log");
   const pid_t oct = spawnShell(
       "octave --no-gui -q --no-window-system --eval \"addpath('" + client_m.string() +
           "'); [p, st] = tagtruth_receive(" + std::to_string(oct_port) + ", " + count + ", 30, '" +
-          (dir / "oct.ready").string() + "'); tagtruth_write_csv(p, '" + (dir / "oct.csv").string() +
+          (dir / "oct.ready").string() + "'); tagtruth_write_csv(p, '" +
+          (dir / "oct.csv").string() +
           "'); printf('octave: %d datagrams, %d accepted, %d bad length, %d bad magic, %d bad "
           "version, %d bad CRC\\n', st.datagrams, st.accepted, st.bad_length, st.bad_magic, "
-          "st.bad_version, st.bad_CRC); exit(double(~(st.accepted == " + count + " && st.datagrams == st.accepted)));\"",
+          "st.bad_version, st.bad_CRC); exit(double(~(st.accepted == " +
+          count + " && st.datagrams == st.accepted)));\"",
       dir / "oct.log");
   ASSERT_GT(py, 0);
   ASSERT_GT(oct, 0);
@@ -230,7 +241,8 @@ TEST(ClientsE2e, PythonAndOctaveClientsDecodeVersion1And2FromARunWithTheCsvsValu
   EXPECT_EQ(py_exit, 0) << py_log;
   EXPECT_EQ(oct_exit, 0) << oct_log;
   EXPECT_NE(py_log.find(count + " packets accepted, 0 rejected"), std::string::npos) << py_log;
-  EXPECT_NE(oct_log.find(count + " datagrams, " + count + " accepted, 0 bad length, 0 bad magic, 0 bad version, 0 bad CRC"),
+  EXPECT_NE(oct_log.find(count + " datagrams, " + count +
+                         " accepted, 0 bad length, 0 bad magic, 0 bad version, 0 bad CRC"),
             std::string::npos)
       << oct_log;
 
@@ -393,11 +405,12 @@ TEST(ClientsE2e, NodeMavlinkDecodesOdometryFromARunMatchingAttitudeQuaternionAnd
   }
   for (const Row& r : run.rows)
     initialised_rows += (static_cast<unsigned>(run.num(r, "flags")) & 1u) != 0;
-  std::printf("node-mavlink: %g packets, %g CRC errors; %d ODOMETRY (one per initialised frame: "
-              "%d), quaternion equal to ATTITUDE_QUATERNION %d, covariance = CSV sigma %d, "
-              "reset_counter = CSV re-initialisations %d (%d in the run, %zu distinct values)\n",
-              packets, crc_errors, odometry, initialised_rows, quaternion_equal, covariance_ok,
-              reset_ok, reinit_rows, reset_values.size());
+  std::printf(
+      "node-mavlink: %g packets, %g CRC errors; %d ODOMETRY (one per initialised frame: "
+      "%d), quaternion equal to ATTITUDE_QUATERNION %d, covariance = CSV sigma %d, "
+      "reset_counter = CSV re-initialisations %d (%d in the run, %zu distinct values)\n",
+      packets, crc_errors, odometry, initialised_rows, quaternion_equal, covariance_ok, reset_ok,
+      reinit_rows, reset_values.size());
   EXPECT_EQ(crc_errors, 0);
   EXPECT_EQ(odometry, initialised_rows);
   EXPECT_EQ(quaternion_equal, odometry);

@@ -6,6 +6,7 @@
 // not asserted: the machine is shared).
 #include <arpa/inet.h>
 #include <fcntl.h>
+#include <gtest/gtest.h>
 #include <net/if.h>
 #include <netinet/in.h>
 #include <poll.h>
@@ -14,8 +15,6 @@
 #include <sys/socket.h>
 #include <sys/wait.h>
 #include <unistd.h>
-
-#include <gtest/gtest.h>
 
 #include <algorithm>
 #include <atomic>
@@ -79,8 +78,8 @@ class Collector {
     while (!stop_) {
       pollfd p{fd_, POLLIN, 0};
       if (::poll(&p, 1, 50) <= 0) continue;
-      const ssize_t n = stream_ ? ::read(fd_, buf.data(), buf.size())
-                                : ::recv(fd_, buf.data(), buf.size(), 0);
+      const ssize_t n =
+          stream_ ? ::read(fd_, buf.data(), buf.size()) : ::recv(fd_, buf.data(), buf.size(), 0);
       if (n <= 0) {
         if (stream_) std::this_thread::sleep_for(std::chrono::milliseconds(5));  // pty not open yet
         continue;
@@ -162,7 +161,8 @@ double percentile(std::vector<double> v, double q) {
 TEST(OutputsE2e, RunFeedsUnicastMulticastSerialAndMavlinkWithEveryPacketEqualToTheCsv) {
   const std::string binary = std::string(TAGTRUTH_BINARY_DIR) + "/firmware/tagtruth";
   ASSERT_TRUE(fs::exists(binary)) << binary;
-  const fs::path dir = fs::temp_directory_path() / ("tagtruth_outputs_e2e_" + std::to_string(::getpid()));
+  const fs::path dir =
+      fs::temp_directory_path() / ("tagtruth_outputs_e2e_" + std::to_string(::getpid()));
   fs::create_directories(dir);
 
   int unicast_port = 0, mavlink_port = 0, multicast_port = 0;
@@ -208,8 +208,8 @@ TEST(OutputsE2e, RunFeedsUnicastMulticastSerialAndMavlinkWithEveryPacketEqualToT
   posix_spawn_file_actions_addopen(&fa, 1, out.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
   posix_spawn_file_actions_addopen(&fa, 2, err.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
   const std::string frames = std::to_string(kFrames);
-  std::vector<std::string> args = {binary, "run", "--no-live", "--config", config.string(), "--frames", frames,
-                                   "--csv", csv.string()};
+  std::vector<std::string> args = {binary,     "run",  "--no-live", "--config",  config.string(),
+                                   "--frames", frames, "--csv",     csv.string()};
   std::vector<char*> argv;
   for (auto& a : args) argv.push_back(a.data());
   argv.push_back(nullptr);
@@ -242,8 +242,8 @@ TEST(OutputsE2e, RunFeedsUnicastMulticastSerialAndMavlinkWithEveryPacketEqualToT
   }
   ASSERT_EQ(rows.size(), static_cast<std::size_t>(kFrames));
 
-  const Stream streams[3] = {decodeDatagrams(unicast.datagrams), decodeDatagrams(multicast.datagrams),
-                             decodeSerial(serial.bytes)};
+  const Stream streams[3] = {decodeDatagrams(unicast.datagrams),
+                             decodeDatagrams(multicast.datagrams), decodeSerial(serial.bytes)};
   const char* names[3] = {"unicast", "multicast", "serial"};
   for (int k = 0; k < 3; ++k) {
     const Stream& s = streams[k];
@@ -287,11 +287,13 @@ TEST(OutputsE2e, RunFeedsUnicastMulticastSerialAndMavlinkWithEveryPacketEqualToT
     }
     for (const auto& c : checks) {
       const int ci = col(c.column);
-      if (ci < 0 || cells.size() <= static_cast<std::size_t>(ci) || cells[static_cast<std::size_t>(ci)].empty())
+      if (ci < 0 || cells.size() <= static_cast<std::size_t>(ci) ||
+          cells[static_cast<std::size_t>(ci)].empty())
         continue;  // not logged (e.g. before the filter is initialised)
       const std::array<double, 3>* groups[] = {&p.attitude, &p.body_rates, &p.sigma_attitude,
-                                              &p.euler_rates, &p.sigma_body_rates};
-      const double packet_deg = core::rad2deg((*groups[c.group])[static_cast<std::size_t>(c.index)]);
+                                               &p.euler_rates, &p.sigma_body_rates};
+      const double packet_deg =
+          core::rad2deg((*groups[c.group])[static_cast<std::size_t>(c.index)]);
       ASSERT_NEAR(std::stod(cells[static_cast<std::size_t>(ci)]), packet_deg, 0.51e-4)
           << c.column << " frame " << p.frame;
       ++compared;
@@ -329,14 +331,16 @@ TEST(OutputsE2e, RunFeedsUnicastMulticastSerialAndMavlinkWithEveryPacketEqualToT
   }
   int initialised = 0;
   for (const auto& [frame, cells] : rows)
-    initialised += flags_col >= 0 && (std::stoul(cells[static_cast<std::size_t>(flags_col)]) & 1u) != 0;
+    initialised +=
+        flags_col >= 0 && (std::stoul(cells[static_cast<std::size_t>(flags_col)]) & 1u) != 0;
   EXPECT_EQ(odometry, initialised);
   EXPECT_EQ(system_time, heartbeat);
   EXPECT_EQ(bad, 0);
   EXPECT_EQ(attitude, kFrames);
   EXPECT_EQ(quaternion, kFrames);
   const double run_s = static_cast<double>(streams[0].packets.back().capture_time_us -
-                                           streams[0].packets.front().capture_time_us) * 1e-6;
+                                           streams[0].packets.front().capture_time_us) *
+                       1e-6;
   EXPECT_NEAR(heartbeat, run_s, 3.0 + 0.01 * run_s);  // 1 Hz on average
 
   // Latency, as the run's statistics print it and as the packets carry it.
@@ -344,10 +348,11 @@ TEST(OutputsE2e, RunFeedsUnicastMulticastSerialAndMavlinkWithEveryPacketEqualToT
   ASSERT_NE(at, std::string::npos) << stdout_text;
   std::printf("tagtruth run statistics: %s\n",
               stdout_text.substr(at, stdout_text.find('\n', at) - at).c_str());
-  std::printf("from the packets (send_us - capture_us over %zu frames): p50 %.3f ms, p99 %.3f ms, "
-              "max %.3f ms\n",
-              latency_ms.size(), percentile(latency_ms, 0.5), percentile(latency_ms, 0.99),
-              *std::max_element(latency_ms.begin(), latency_ms.end()));
+  std::printf(
+      "from the packets (send_us - capture_us over %zu frames): p50 %.3f ms, p99 %.3f ms, "
+      "max %.3f ms\n",
+      latency_ms.size(), percentile(latency_ms, 0.5), percentile(latency_ms, 0.99),
+      *std::max_element(latency_ms.begin(), latency_ms.end()));
   ::close(unicast_fd);
   ::close(multicast_fd);
   ::close(mavlink_fd);

@@ -197,7 +197,8 @@ TEST(Config, EveryErrorNamesFileLineSectionAndKey) {
   const BadCase cases[] = {
       {"[detector]\ndecimate = \"two\"\n",
        "t.toml:2: [detector] decimate: expected a number in 1..16 or \"auto\", got \"two\"", 2},
-      {"[detector]\ndecimate = 0.5\n", "[detector] decimate: expected a number in 1..16 or \"auto\", got 0.5", 2},
+      {"[detector]\ndecimate = 0.5\n",
+       "[detector] decimate: expected a number in 1..16 or \"auto\", got 0.5", 2},
       {"[detector]\nthreads = 1.5\n", "[detector] threads: expected an integer", 2},
       {"[detector]\nfamily = \"tag99h1\"\n", "[detector] family: expected one of tag36h11", 2},
       {"[detector]\nrefine_edges = 1\n", "[detector] refine_edges: expected true or false, got 1",
@@ -212,14 +213,16 @@ TEST(Config, EveryErrorNamesFileLineSectionAndKey) {
       {"[camera]\nsource = \"libcamera:x\"\n", "[camera] source", 2},
       {"[camera]\nsource = \"v4l2:/dev/video0\"\npreset = \"hard\"\n",
        "[camera] preset: only applies", 3},
-      {"[camera]\npreset = \"easy\"\n", "[camera] preset: expected \"default\", \"hard\" or \"fast\"", 2},
+      {"[camera]\npreset = \"easy\"\n",
+       "[camera] preset: expected \"default\", \"hard\" or \"fast\"", 2},
       {"[camera]\nwidth = 0\n", "[camera] width: expected an integer in 1..16384, got 0", 2},
       {"[camera]\nheight = \"480\"\n", "[camera] height", 2},
       {"[camera]\nfps = 0\n", "[camera] fps", 2},
       {"[camera]\nfx = -5\n", "[camera] fx: expected a number in 1..1e+06", 2},
-      {"[[outputs]]\nkind = \"udp\"\ndestination = \"127.0.0.1:0\"\n", "[[outputs]] destination", 3},
-      {"[[outputs]]\nkind = \"udp\"\ndestination = \"127.0.0.1:99999\"\n", "[[outputs]] destination",
+      {"[[outputs]]\nkind = \"udp\"\ndestination = \"127.0.0.1:0\"\n", "[[outputs]] destination",
        3},
+      {"[[outputs]]\nkind = \"udp\"\ndestination = \"127.0.0.1:99999\"\n",
+       "[[outputs]] destination", 3},
       {"[[outputs]]\nkind = \"serial\"\ndestination = \"/dev/ttyUSB0\"\nbaud = 12345\n",
        "[[outputs]] baud: expected a baud rate the serial port supports", 4},
       {"[camera]\nfx = 1e-300\n", "[camera] fx: expected a number in 1..1e+06, got 1e-300", 2},
@@ -233,7 +236,8 @@ TEST(Config, EveryErrorNamesFileLineSectionAndKey) {
       {"[camera]\nfov = 60\n", "[camera]: unknown key 'fov'", 2},
       {"[camera]\nreadout_s = -0.01\n", "[camera] readout_s", 2},
       {"[camera]\ntime_offset_s = \"late\"\n", "[camera] time_offset_s", 2},
-      {"[pivot]\nbody_m = [0, 0, 0]\n", "[pivot] body_m: a known pivot needs both body_m and camera_m", 2},
+      {"[pivot]\nbody_m = [0, 0, 0]\n",
+       "[pivot] body_m: a known pivot needs both body_m and camera_m", 2},
       {"[pivot]\nmoved_frames = 0\n", "[pivot] moved_frames", 2},
       {"[pivot]\nlock_sigma_m = 0\n", "[pivot] lock_sigma_m", 2},
       {"[pivot]\ncentre = 1\n", "[pivot]: unknown key 'centre'", 2},
@@ -291,9 +295,11 @@ TEST(Config, EveryErrorNamesFileLineSectionAndKey) {
       {"[[outputs]]\nkind = \"udp\"\ncomponent_id = 256\n", "[[outputs]] component_id", 3},
       {"[[outputs]]\nkind = \"serial\"\n", "needs a destination", 1},
       {"[[outputs]]\nkind = \"udp\"\nport = 1\n", "[[outputs]]: unknown key 'port'", 3},
-      {"[[outputs]]\nkind = \"udp\"\nformat = \"mavlink\"\nmessages = [\"attitude\",\n  \"odometri\"]\n",
+      {"[[outputs]]\nkind = \"udp\"\nformat = \"mavlink\"\nmessages = [\"attitude\",\n  "
+       "\"odometri\"]\n",
        "[[outputs]] messages: expected one of heartbeat, system_time, attitude, "
-       "attitude_quaternion, odometry, timesync, got \"odometri\" at index 1", 5},
+       "attitude_quaternion, odometry, timesync, got \"odometri\" at index 1",
+       5},
       {"[[outputs]]\nkind = \"udp\"\nformat = \"mavlink\"\nmessages = []\n",
        "[[outputs]] messages: expected a non-empty array", 4},
       {"[[outputs]]\nkind = \"udp\"\nmessages = [\"odometry\"]\n",
@@ -504,7 +510,8 @@ TEST(Config, LoadsFromAFile) {
 TEST(Config, FilterModelPaperAndTheNewKeys) {
   Config c;
   std::string error;
-  ASSERT_TRUE(parseConfig("[filter]\nmodel = \"paper\"\ngate_sigma = 3\n", "t.toml", c, error)) << error;
+  ASSERT_TRUE(parseConfig("[filter]\nmodel = \"paper\"\ngate_sigma = 3\n", "t.toml", c, error))
+      << error;
   EXPECT_FALSE(c.filter.acceleration_state);
   EXPECT_FALSE(c.filter.two_models);
   EXPECT_TRUE(c.filter.torque_free);
@@ -556,7 +563,8 @@ TEST(Config, RecordingTomlHasNoTokenInAnySpellingAndParsesBack) {
     EXPECT_EQ(c.recording_toml.find("s3cr3t"), std::string::npos) << text << c.recording_toml;
     Config back;
     ASSERT_TRUE(parseConfig(c.recording_toml, "config.toml", back, error))
-        << text << ": " << error << "\n" << c.recording_toml;
+        << text << ": " << error << "\n"
+        << c.recording_toml;
     EXPECT_EQ(back.liveview.token, "");
     EXPECT_EQ(back.liveview.port, 9091);
     ASSERT_TRUE(back.camera.fx.has_value());

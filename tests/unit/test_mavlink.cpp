@@ -1,5 +1,3 @@
-#include "tagtruth/core/mavlink.hpp"
-
 #include <gtest/gtest.h>
 
 #include <array>
@@ -8,6 +6,7 @@
 #include <cstring>
 #include <vector>
 
+#include "tagtruth/core/mavlink.hpp"
 #include "tagtruth/core/rotation.hpp"
 
 namespace tagtruth::core {
@@ -31,7 +30,8 @@ bool checksumOk(const Frame& f, std::size_t n, std::uint8_t crc_extra) {
 
 float floatAt(const Frame& f, std::size_t payload_offset) {
   std::uint32_t u = 0;
-  for (int i = 0; i < 4; ++i) u |= static_cast<std::uint32_t>(f[10 + payload_offset + i]) << (8 * i);
+  for (int i = 0; i < 4; ++i)
+    u |= static_cast<std::uint32_t>(f[10 + payload_offset + i]) << (8 * i);
   return std::bit_cast<float>(u);
 }
 
@@ -49,7 +49,7 @@ TEST(Mavlink, HeartbeatFrameHasTheV2HeaderAndPayloadOrder) {
   EXPECT_EQ(f[4], 0);   // first sequence number
   EXPECT_EQ(f[5], 42);  // system id
   EXPECT_EQ(f[6], 197);
-  EXPECT_EQ(f[7], 0);   // msgid 0, 24 bit LE
+  EXPECT_EQ(f[7], 0);  // msgid 0, 24 bit LE
   EXPECT_EQ(f[8], 0);
   EXPECT_EQ(f[9], 0);
   // custom_mode (uint32) first, then type, autopilot, base_mode, system_status, version.
@@ -115,7 +115,8 @@ TEST(Mavlink, TrailingZeroBytesOfThePayloadAreTruncated) {
 
 std::uint64_t u64At(const Frame& f, std::size_t payload_offset) {
   std::uint64_t u = 0;
-  for (int i = 0; i < 8; ++i) u |= static_cast<std::uint64_t>(f[10 + payload_offset + i]) << (8 * i);
+  for (int i = 0; i < 8; ++i)
+    u |= static_cast<std::uint64_t>(f[10 + payload_offset + i]) << (8 * i);
   return u;
 }
 
@@ -189,10 +190,10 @@ TEST(MavlinkOdometry, FrameHasTheCommonXmlLayoutAndChecksum) {
   EXPECT_EQ(f[7] | (f[8] << 8) | (f[9] << 16), 331);
   EXPECT_TRUE(checksumOk(f, n, 91));
   EXPECT_EQ(u64At(f, 0), m.time_usec);
-  EXPECT_TRUE(std::isnan(floatAt(f, 8)));       // x
-  EXPECT_EQ(floatAt(f, 20), m.q[0]);            // q[4] after x, y, z
-  EXPECT_EQ(floatAt(f, 48), m.rollspeed);       // after vx, vy, vz
-  EXPECT_EQ(floatAt(f, 60 + 4 * 15), m.pose_covariance[15]);  // roll variance
+  EXPECT_TRUE(std::isnan(floatAt(f, 8)));                          // x
+  EXPECT_EQ(floatAt(f, 20), m.q[0]);                               // q[4] after x, y, z
+  EXPECT_EQ(floatAt(f, 48), m.rollspeed);                          // after vx, vy, vz
+  EXPECT_EQ(floatAt(f, 60 + 4 * 15), m.pose_covariance[15]);       // roll variance
   EXPECT_EQ(floatAt(f, 144 + 4 * 20), m.velocity_covariance[20]);  // r variance
   EXPECT_EQ(f[10 + 228], kMavFrameLocalFrd);
   EXPECT_EQ(f[10 + 229], kMavFrameBodyFrd);

@@ -23,10 +23,10 @@
 #include <vector>
 
 #include "outputs/output_set.hpp"
-#include "tagtruth/platform/linux/system_clock.hpp"
 #include "tagtruth/core/cobs.hpp"
 #include "tagtruth/core/mavlink.hpp"
 #include "tagtruth/core/telemetry_packet.hpp"
+#include "tagtruth/platform/linux/system_clock.hpp"
 
 namespace tagtruth::firmware {
 namespace {
@@ -394,7 +394,9 @@ TEST(OutputSet, TimesyncRequestIsAnsweredAtOnceWithTheRequestersTimeAndOurs) {
   Bytes first(2048);
   pollfd pf{gcs, POLLIN, 0};
   ASSERT_EQ(::poll(&pf, 1, 1000), 1);
-  ASSERT_GT(::recvfrom(gcs, first.data(), first.size(), 0, reinterpret_cast<sockaddr*>(&box), &box_len), 0);
+  ASSERT_GT(
+      ::recvfrom(gcs, first.data(), first.size(), 0, reinterpret_cast<sockaddr*>(&box), &box_len),
+      0);
   while (!receiveAll(gcs, 50).empty()) {
   }
 
@@ -405,8 +407,9 @@ TEST(OutputSet, TimesyncRequestIsAnsweredAtOnceWithTheRequestersTimeAndOurs) {
   int answered = 0, wrong = 0;
   for (int i = 0; i < kRequests; ++i) {
     core::MavlinkTimesync request;
-    request.ts1 = clock.monotonicNs() + 1'000'000'000'000 * 3;  // the ground station's clock: 3000 s ahead
-    request.target_system = i % 2 ? 5 : 0;  // addressed to us, or broadcast
+    request.ts1 =
+        clock.monotonicNs() + 1'000'000'000'000 * 3;  // the ground station's clock: 3000 s ahead
+    request.target_system = i % 2 ? 5 : 0;            // addressed to us, or broadcast
     const std::size_t n = gcs_encoder.encode(request, frame);
     const std::int64_t sent_ns = clock.monotonicNs();
     ASSERT_EQ(::sendto(gcs, frame.data(), n, 0, reinterpret_cast<sockaddr*>(&box), box_len),
@@ -432,8 +435,8 @@ TEST(OutputSet, TimesyncRequestIsAnsweredAtOnceWithTheRequestersTimeAndOurs) {
         rtt_us.push_back(static_cast<double>(received_ns - sent_ns) * 1e-3);
         // The offset the requester estimates, against the truth (both clocks are one here
         // except for the 3000 s we added): its error is the sync error.
-        const double estimate = static_cast<double>(answer.tc1) -
-                                0.5 * static_cast<double>(sent_ns + received_ns);
+        const double estimate =
+            static_cast<double>(answer.tc1) - 0.5 * static_cast<double>(sent_ns + received_ns);
         offset_us.push_back(estimate * 1e-3);
       }
     }
@@ -462,10 +465,11 @@ TEST(OutputSet, TimesyncRequestIsAnsweredAtOnceWithTheRequestersTimeAndOurs) {
   std::vector<double> abs_offset;
   for (const double o : offset_us) abs_offset.push_back(std::fabs(o));
   std::sort(abs_offset.begin(), abs_offset.end());
-  std::printf("TIMESYNC on loopback, %d requests: round trip p50 %.1f us, p99 %.1f us, max %.1f us; "
-              "|offset error| p50 %.1f us, p99 %.1f us, max %.1f us\n",
-              kRequests, rtt_us[kRequests / 2], rtt_us[kRequests * 99 / 100], rtt_us.back(),
-              abs_offset[kRequests / 2], abs_offset[kRequests * 99 / 100], abs_offset.back());
+  std::printf(
+      "TIMESYNC on loopback, %d requests: round trip p50 %.1f us, p99 %.1f us, max %.1f us; "
+      "|offset error| p50 %.1f us, p99 %.1f us, max %.1f us\n",
+      kRequests, rtt_us[kRequests / 2], rtt_us[kRequests * 99 / 100], rtt_us.back(),
+      abs_offset[kRequests / 2], abs_offset[kRequests * 99 / 100], abs_offset.back());
   // PX4 uses a round trip only below 10 ms; the median here is far below that.
   EXPECT_LT(rtt_us[kRequests / 2], 10'000.0);
 }

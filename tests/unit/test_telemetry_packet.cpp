@@ -1,5 +1,3 @@
-#include "tagtruth/core/telemetry_packet.hpp"
-
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -12,6 +10,7 @@
 #include <vector>
 
 #include "tagtruth/core/crc32.hpp"
+#include "tagtruth/core/telemetry_packet.hpp"
 
 namespace tagtruth::core {
 namespace {
@@ -138,8 +137,8 @@ TEST(TelemetryPacketV2, KeepsEveryVersion1FieldAtItsOffsetAndAppendsTheDocumente
   EXPECT_EQ(v2[202], kTrackingLost);
   EXPECT_EQ(v2[203], 1);
   EXPECT_EQ(readLe<std::int64_t>(v2, 204), s.mid_exposure_ns / 1000);
-  EXPECT_EQ(readLe<double>(v2, 212), 1e-6);      // rr
-  EXPECT_EQ(readLe<double>(v2, 212 + 8), 2e-7);  // rp
+  EXPECT_EQ(readLe<double>(v2, 212), 1e-6);       // rr
+  EXPECT_EQ(readLe<double>(v2, 212 + 8), 2e-7);   // rp
   EXPECT_EQ(readLe<double>(v2, 212 + 16), 3e-7);  // ry
   EXPECT_EQ(readLe<double>(v2, 212 + 24), 4e-6);  // pp
   EXPECT_EQ(readLe<double>(v2, 212 + 32), 5e-7);  // py
@@ -270,14 +269,15 @@ TEST(TelemetryPacket, FuzzRejectsRandomAndMutatedInputs) {
       }
     }
   }
-  std::printf("decoder fuzz over %d inputs: ok %llu (all unmodified packets: %llu), "
-              "bad length %llu, bad magic %llu, bad version %llu, bad CRC %llu, "
-              "accepted mutants %llu\n",
-              kInputs, static_cast<unsigned long long>(counts[0]),
-              static_cast<unsigned long long>(accepted_originals),
-              static_cast<unsigned long long>(counts[1]), static_cast<unsigned long long>(counts[2]),
-              static_cast<unsigned long long>(counts[3]), static_cast<unsigned long long>(counts[4]),
-              static_cast<unsigned long long>(accepted_mutants));
+  std::printf(
+      "decoder fuzz over %d inputs: ok %llu (all unmodified packets: %llu), "
+      "bad length %llu, bad magic %llu, bad version %llu, bad CRC %llu, "
+      "accepted mutants %llu\n",
+      kInputs, static_cast<unsigned long long>(counts[0]),
+      static_cast<unsigned long long>(accepted_originals),
+      static_cast<unsigned long long>(counts[1]), static_cast<unsigned long long>(counts[2]),
+      static_cast<unsigned long long>(counts[3]), static_cast<unsigned long long>(counts[4]),
+      static_cast<unsigned long long>(accepted_mutants));
   EXPECT_EQ(accepted_mutants, 0u);
   EXPECT_EQ(counts[0], accepted_originals);
   // Every rejection reason is exercised, and unmodified packets (1 in 8) all pass.

@@ -27,27 +27,28 @@ struct MavlinkMessageName {
   std::uint32_t bit;
 };
 inline constexpr MavlinkMessageName kMavlinkMessageNames[] = {
-    {"heartbeat", kSendHeartbeat},   {"system_time", kSendSystemTime},
-    {"attitude", kSendAttitude},     {"attitude_quaternion", kSendAttitudeQuaternion},
-    {"odometry", kSendOdometry},     {"timesync", kAnswerTimesync},
+    {"heartbeat", kSendHeartbeat}, {"system_time", kSendSystemTime},
+    {"attitude", kSendAttitude},   {"attitude_quaternion", kSendAttitudeQuaternion},
+    {"odometry", kSendOdometry},   {"timesync", kAnswerTimesync},
 };
 
 struct OutputConfig {
-  std::string kind;         // "udp" | "serial"
-  std::string format;       // "native" | "mavlink"
+  std::string kind;    // "udp" | "serial"
+  std::string format;  // "native" | "mavlink"
   // udp: "host:port", "[v6addr]:port" or "group:port" for a multicast group;
   // an empty destination takes the format's default (native 127.0.0.1:47800,
   // mavlink 127.0.0.1:14550). serial: the device path, e.g. "/dev/ttyUSB0".
   std::string destination;
-  int baud = 115200;        // serial only
-  int rate_divider = 1;     // send every Nth frame (1 = every frame)
-  int ttl = 1;              // multicast hop limit (udp only)
-  std::string interface;    // multicast interface name, e.g. "eth0" (udp only; "" = default)
-  int system_id = 1;        // MAVLink system id (1..255)
-  int component_id = 197;   // MAVLink component id (1..255; 197 = MAV_COMP_ID_VISUAL_INERTIAL_ODOMETRY)
+  int baud = 115200;      // serial only
+  int rate_divider = 1;   // send every Nth frame (1 = every frame)
+  int ttl = 1;            // multicast hop limit (udp only)
+  std::string interface;  // multicast interface name, e.g. "eth0" (udp only; "" = default)
+  int system_id = 1;      // MAVLink system id (1..255)
+  int component_id =
+      197;  // MAVLink component id (1..255; 197 = MAV_COMP_ID_VISUAL_INERTIAL_ODOMETRY)
   std::uint32_t messages = kDefaultMavlinkMessages;  // MAVLink only: MavlinkMessageBits
-  int packet_version = 1;   // native only: 1 (208 bytes) or 2 (280 bytes)
-  int line = 0;             // configuration line of the entry, for messages (0 = unknown)
+  int packet_version = 1;                            // native only: 1 (208 bytes) or 2 (280 bytes)
+  int line = 0;  // configuration line of the entry, for messages (0 = unknown)
 };
 
 // Default UDP ports (DESIGN.md): our native packet and MAVLink's ground-station port.

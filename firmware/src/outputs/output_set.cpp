@@ -31,7 +31,9 @@ constexpr std::int64_t kSummaryPeriodNs = 10'000 * kNsPerMs;
 constexpr std::size_t kSerialTxCapacity = 8192;
 constexpr int kResponderPollMs = 50;  // how soon the TIMESYNC responder sees a stop
 
-int kindIndex(hal::LinkError e) { return static_cast<int>(e); }
+int kindIndex(hal::LinkError e) {
+  return static_cast<int>(e);
+}
 
 }  // namespace
 
@@ -43,7 +45,9 @@ struct OutputSet::Latency {
 class OutputSink {
  public:
   OutputSink(const OutputConfig& config, int number, const hal::Clock& clock)
-      : config_(config), number_(number), clock_(clock),
+      : config_(config),
+        number_(number),
+        clock_(clock),
         mavlink_(static_cast<std::uint8_t>(config.system_id),
                  static_cast<std::uint8_t>(config.component_id)) {}
   ~OutputSink() {
@@ -69,15 +73,16 @@ class OutputSink {
                      link->address();
       udp_ = std::move(link);
     } else {
-      auto port = platform::SerialPort::create(config_.destination, config_.baud,
-                                               kSerialTxCapacity, error);
+      auto port =
+          platform::SerialPort::create(config_.destination, config_.baud, kSerialTxCapacity, error);
       if (!port) return false;
-      description_ = "serial " + format + " " + config_.destination + " @" +
-                     std::to_string(config_.baud);
+      description_ =
+          "serial " + format + " " + config_.destination + " @" + std::to_string(config_.baud);
       serial_ = std::move(port);
     }
-    packet_.resize(core::kMavlinkMaxFrame > core::kTelemetryMaxPacketSize ? core::kMavlinkMaxFrame
-                                                                          : core::kTelemetryMaxPacketSize);
+    packet_.resize(core::kMavlinkMaxFrame > core::kTelemetryMaxPacketSize
+                       ? core::kMavlinkMaxFrame
+                       : core::kTelemetryMaxPacketSize);
     framed_.resize(core::cobsMaxEncodedSize(packet_.size()) + 1);
     return true;
   }
@@ -106,11 +111,11 @@ class OutputSink {
     ++counters_.frames_seen;
     maybeSummarise(now_ns, log);
     const bool heartbeat_due = !native_ && periodicMessages() > 0 && now_ns >= next_heartbeat_ns_;
-    const bool frame_due = (counters_.frames_seen - 1) % static_cast<std::uint64_t>(config_.rate_divider) == 0;
+    const bool frame_due =
+        (counters_.frames_seen - 1) % static_cast<std::uint64_t>(config_.rate_divider) == 0;
     if (!heartbeat_due && !frame_due) return;
-    const int messages = native_ ? 1
-                                 : (frame_due ? frameMessages(s) : 0) +
-                                       (heartbeat_due ? periodicMessages() : 0);
+    const int messages =
+        native_ ? 1 : (frame_due ? frameMessages(s) : 0) + (heartbeat_due ? periodicMessages() : 0);
     if (messages == 0) return;
     // The TIMESYNC responder shares the link and the encoder's sequence byte.
     std::unique_lock<std::mutex> lock(link_mutex_, std::defer_lock);
@@ -186,12 +191,12 @@ class OutputSink {
   }
 
   // Each returns false when a message was lost (the link went down: stop this frame).
-  bool sendPeriodic(const core::AttitudeSample& s, std::int64_t now_ns,
-                    std::int64_t wall_offset_ns, std::FILE* log) {
+  bool sendPeriodic(const core::AttitudeSample& s, std::int64_t now_ns, std::int64_t wall_offset_ns,
+                    std::FILE* log) {
     if (wants(kSendHeartbeat)) {
       core::MavlinkHeartbeat hb;
-      hb.system_status = (s.flags & core::kFlagFilterInitialised) ? core::kMavStateActive
-                                                                  : core::kMavStateStandby;
+      hb.system_status =
+          (s.flags & core::kFlagFilterInitialised) ? core::kMavStateActive : core::kMavStateStandby;
       if (!transmit(mavlink_.encode(hb, packet_), now_ns, log)) return false;
     }
     if (wants(kSendSystemTime)) {
@@ -353,8 +358,8 @@ class OutputSink {
     bool any = false;
     for (int k = 1; k < hal::kLinkErrorKinds; ++k) {
       if (errors[k] == 0) continue;
-      std::fprintf(out, "%s %s %llu", any ? "," : "; errors:",
-                   hal::linkErrorName(static_cast<hal::LinkError>(k)),
+      std::fprintf(out, "%s %s %llu",
+                   any ? "," : "; errors:", hal::linkErrorName(static_cast<hal::LinkError>(k)),
                    static_cast<unsigned long long>(errors[k]));
       any = true;
     }
@@ -417,7 +422,8 @@ bool OutputSet::open(const std::vector<OutputConfig>& outputs, const hal::Clock&
     if (c.system_id < 1 || c.system_id > 255) return bad("system_id must be in 1..255");
     if (c.component_id < 1 || c.component_id > 255) return bad("component_id must be in 1..255");
     if (c.packet_version != 1 && c.packet_version != 2) return bad("packet_version must be 1 or 2");
-    if (c.format == "mavlink" && c.messages == 0) return bad("messages must name at least one message");
+    if (c.format == "mavlink" && c.messages == 0)
+      return bad("messages must name at least one message");
     auto sink = std::make_unique<OutputSink>(c, number, clock);
     std::string why;
     if (!sink->init(why)) return bad(why);
@@ -441,22 +447,29 @@ void OutputSet::printStats(std::FILE* out) const {
   std::fprintf(out, "outputs: %d\n", size());
   for (const auto& s : sinks_) s->printStats(out);
   const LatencyHistogram& h = latency_->histogram;
-  std::fprintf(out,
-               "latency capture->send over %llu frames: p50 %.3f ms, p99 %.3f ms, max %.3f ms "
-               "(histogram bucket bounds, within 3 %%)\n",
-               static_cast<unsigned long long>(h.count()),
-               static_cast<double>(h.quantileNs(0.50)) * 1e-6,
-               static_cast<double>(h.quantileNs(0.99)) * 1e-6,
-               static_cast<double>(h.maxNs()) * 1e-6);
+  std::fprintf(
+      out,
+      "latency capture->send over %llu frames: p50 %.3f ms, p99 %.3f ms, max %.3f ms "
+      "(histogram bucket bounds, within 3 %%)\n",
+      static_cast<unsigned long long>(h.count()), static_cast<double>(h.quantileNs(0.50)) * 1e-6,
+      static_cast<double>(h.quantileNs(0.99)) * 1e-6, static_cast<double>(h.maxNs()) * 1e-6);
   if (h.negative() > 0)
     std::fprintf(out, "  %llu frames had a capture time after their send time (clock mismatch)\n",
                  static_cast<unsigned long long>(h.negative()));
 }
 
-const OutputCounters& OutputSet::counters(int output) const { return sinks_.at(static_cast<std::size_t>(output))->counters(); }
-std::int64_t OutputSet::latencyQuantileNs(double q) const { return latency_->histogram.quantileNs(q); }
-std::int64_t OutputSet::latencyMaxNs() const { return latency_->histogram.maxNs(); }
-std::uint64_t OutputSet::latencyCount() const { return latency_->histogram.count(); }
+const OutputCounters& OutputSet::counters(int output) const {
+  return sinks_.at(static_cast<std::size_t>(output))->counters();
+}
+std::int64_t OutputSet::latencyQuantileNs(double q) const {
+  return latency_->histogram.quantileNs(q);
+}
+std::int64_t OutputSet::latencyMaxNs() const {
+  return latency_->histogram.maxNs();
+}
+std::uint64_t OutputSet::latencyCount() const {
+  return latency_->histogram.count();
+}
 std::uint64_t OutputSet::timesyncAnswers(int output) const {
   return sinks_.at(static_cast<std::size_t>(output))->timesyncAnswers();
 }

@@ -26,10 +26,10 @@ class OutputSink;
 
 // Per-output counters, for the run's statistics and the tests.
 struct OutputCounters {
-  std::uint64_t frames_seen = 0;      // publish() calls
-  std::uint64_t sent = 0;             // packets (native) or messages (MAVLink) accepted
-  std::uint64_t dropped = 0;          // lost to errors or while the link was down
-  std::uint64_t reopens = 0;          // successful reopen() calls after an error
+  std::uint64_t frames_seen = 0;  // publish() calls
+  std::uint64_t sent = 0;         // packets (native) or messages (MAVLink) accepted
+  std::uint64_t dropped = 0;      // lost to errors or while the link was down
+  std::uint64_t reopens = 0;      // successful reopen() calls after an error
   std::uint64_t errors[hal::kLinkErrorKinds] = {};  // indexed by hal::LinkError
 };
 
@@ -43,8 +43,7 @@ class OutputSet {
   // Validates the entries and opens every link. On a configuration error returns false
   // and sets `error` to a message naming the entry (and its line). A destination that
   // is merely not reachable yet is not an error: it is retried with backoff.
-  bool open(const std::vector<OutputConfig>& outputs, const hal::Clock& clock,
-            std::string& error);
+  bool open(const std::vector<OutputConfig>& outputs, const hal::Clock& clock, std::string& error);
 
   // Sets sample.send_time_ns, encodes and sends to every output. Never blocks, never
   // allocates.

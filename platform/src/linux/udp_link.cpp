@@ -14,25 +14,32 @@ namespace tagtruth::platform {
 
 hal::LinkError linkErrorFromErrno(int err) {
   switch (err) {
-    case 0: return hal::LinkError::kNone;
-    case ECONNREFUSED: return hal::LinkError::kRefused;
+    case 0:
+      return hal::LinkError::kNone;
+    case ECONNREFUSED:
+      return hal::LinkError::kRefused;
     case ENETUNREACH:
     case EHOSTUNREACH:
     case ENETDOWN:
     case EHOSTDOWN:
-    case EADDRNOTAVAIL: return hal::LinkError::kUnreachable;
+    case EADDRNOTAVAIL:
+      return hal::LinkError::kUnreachable;
     case EAGAIN:
 #if EWOULDBLOCK != EAGAIN
     case EWOULDBLOCK:
 #endif
-    case ENOBUFS: return hal::LinkError::kWouldBlock;
+    case ENOBUFS:
+      return hal::LinkError::kWouldBlock;
     case ENODEV:
     case ENXIO:
     case ENOENT:
     case EBADF:
-    case EPIPE: return hal::LinkError::kDeviceGone;
-    case EIO: return hal::LinkError::kIo;
-    default: return hal::LinkError::kOther;
+    case EPIPE:
+      return hal::LinkError::kDeviceGone;
+    case EIO:
+      return hal::LinkError::kIo;
+    default:
+      return hal::LinkError::kOther;
   }
 }
 
@@ -131,16 +138,20 @@ std::unique_ptr<UdpLink> UdpLink::create(std::string_view destination, int defau
   }
   char buf[INET6_ADDRSTRLEN] = {};
   if (link->addr_.ss_family == AF_INET) {
-    ::inet_ntop(AF_INET, &reinterpret_cast<const sockaddr_in*>(&link->addr_)->sin_addr, buf, sizeof buf);
+    ::inet_ntop(AF_INET, &reinterpret_cast<const sockaddr_in*>(&link->addr_)->sin_addr, buf,
+                sizeof buf);
     link->text_ = std::string(buf) + ":" + service;
   } else {
-    ::inet_ntop(AF_INET6, &reinterpret_cast<const sockaddr_in6*>(&link->addr_)->sin6_addr, buf, sizeof buf);
+    ::inet_ntop(AF_INET6, &reinterpret_cast<const sockaddr_in6*>(&link->addr_)->sin6_addr, buf,
+                sizeof buf);
     link->text_ = "[" + std::string(buf) + "]:" + service;
   }
   return link;
 }
 
-UdpLink::~UdpLink() { close(); }
+UdpLink::~UdpLink() {
+  close();
+}
 
 void UdpLink::close() {
   if (fd_ >= 0) ::close(fd_);
@@ -213,7 +224,8 @@ hal::Status UdpLink::receive(std::span<std::uint8_t> buffer, std::size_t& receiv
     if (err == EAGAIN || err == EWOULDBLOCK) return hal::Status::kWouldBlock;
     return fail(err);  // ECONNREFUSED from an earlier send shows here too
   }
-  received = static_cast<std::size_t>(n) < buffer.size() ? static_cast<std::size_t>(n) : buffer.size();
+  received =
+      static_cast<std::size_t>(n) < buffer.size() ? static_cast<std::size_t>(n) : buffer.size();
   return hal::Status::kOk;
 }
 

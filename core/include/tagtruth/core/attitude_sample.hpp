@@ -32,18 +32,18 @@ enum SampleTracking : std::uint8_t {
 };
 
 struct AttitudeSample {
-  std::uint64_t sequence = 0;       // camera frame sequence number
+  std::uint64_t sequence = 0;        // camera frame sequence number
   std::int64_t capture_time_ns = 0;  // capture timestamp, CLOCK_MONOTONIC
   std::int64_t send_time_ns = 0;     // filled by the output at send time, CLOCK_MONOTONIC
   // The time of the estimate: mid-exposure plus [camera] time_offset_s (the CSV's t_s).
   std::int64_t mid_exposure_ns = 0;
   std::int64_t acquired_time_ns = 0;  // when the loop took the frame, CLOCK_MONOTONIC
 
-  Euler321 attitude;       // filtered R_IB as 3-2-1 Euler angles (rad)
-  Vec3 euler_rates = Vec3::Zero();        // d/dt [roll pitch yaw] (rad/s), eq. 1
-  Vec3 body_rates = Vec3::Zero();         // [p q r] in B (rad/s)
-  Vec3 sigma_attitude = Vec3::Zero();     // 1-sigma of roll, pitch, yaw (rad)
-  Vec3 sigma_body_rates = Vec3::Zero();   // 1-sigma of p, q, r (rad/s)
+  Euler321 attitude;                        // filtered R_IB as 3-2-1 Euler angles (rad)
+  Vec3 euler_rates = Vec3::Zero();          // d/dt [roll pitch yaw] (rad/s), eq. 1
+  Vec3 body_rates = Vec3::Zero();           // [p q r] in B (rad/s)
+  Vec3 sigma_attitude = Vec3::Zero();       // 1-sigma of roll, pitch, yaw (rad)
+  Vec3 sigma_body_rates = Vec3::Zero();     // 1-sigma of p, q, r (rad/s)
   Mat3 attitude_covariance = Mat3::Zero();  // of [roll pitch yaw] (rad^2), full
   Mat3 rate_covariance = Mat3::Zero();      // of [p q r] ((rad/s)^2), full
   Quat q_IB = Quat::Identity();
@@ -53,7 +53,7 @@ struct AttitudeSample {
   std::uint32_t flags = 0;
   std::uint16_t tags_used = 0;
   double reprojection_rms_px = 0.0;
-  Vec3 meas_sigma = Vec3::Zero();  // sqrt(diag R) of the measurement (rad), if has_measurement
+  Vec3 meas_sigma = Vec3::Zero();       // sqrt(diag R) of the measurement (rad), if has_measurement
   Mat3 meas_covariance = Mat3::Zero();  // R (rad^2), if has_measurement
   bool meas_strong = false;             // AttitudeMeasurement::strong, if has_measurement
   // Normalised innovation squared r^T S^-1 r of the measurement against the prediction
@@ -62,7 +62,7 @@ struct AttitudeSample {
   bool nis_valid = false;
   std::uint8_t pivot_state = 0;  // core::PivotState: 0 learning, 1 locked, 2 moved
   std::uint8_t tracking_state = kTrackingSearching;  // SampleTracking
-  std::uint32_t reinitialisations = 0;  // the filter's re-initialisations so far
+  std::uint32_t reinitialisations = 0;               // the filter's re-initialisations so far
 };
 
 }  // namespace tagtruth::core

@@ -25,7 +25,8 @@ inline constexpr std::uint8_t kMavlinkV2Stx = 0xFD;
 inline constexpr std::size_t kMavlinkHeaderSize = 10;
 inline constexpr std::size_t kMavlinkChecksumSize = 2;
 inline constexpr std::size_t kMavlinkMaxPayload = 255;
-inline constexpr std::size_t kMavlinkMaxFrame = kMavlinkHeaderSize + kMavlinkMaxPayload + kMavlinkChecksumSize;
+inline constexpr std::size_t kMavlinkMaxFrame =
+    kMavlinkHeaderSize + kMavlinkMaxPayload + kMavlinkChecksumSize;
 
 inline constexpr std::uint32_t kMavlinkMsgHeartbeat = 0;
 inline constexpr std::uint32_t kMavlinkMsgAttitude = 30;
@@ -44,13 +45,14 @@ inline constexpr std::size_t kMavlinkV1HeaderSize = 6;
 
 // Enumerations from minimal.xml / common.xml used in our HEARTBEAT.
 inline constexpr std::uint8_t kMavTypeOnboardController = 18;  // MAV_TYPE_ONBOARD_CONTROLLER
-inline constexpr std::uint8_t kMavAutopilotInvalid = 8;       // MAV_AUTOPILOT_INVALID: not a flight controller
-inline constexpr std::uint8_t kMavStateStandby = 3;           // MAV_STATE_STANDBY
-inline constexpr std::uint8_t kMavStateActive = 4;            // MAV_STATE_ACTIVE
-inline constexpr std::uint8_t kMavlinkVersion = 3;            // HEARTBEAT.mavlink_version
-inline constexpr std::uint8_t kMavFrameLocalFrd = 20;         // MAV_FRAME_LOCAL_FRD: our I
-inline constexpr std::uint8_t kMavFrameBodyFrd = 12;          // MAV_FRAME_BODY_FRD: our B
-inline constexpr std::uint8_t kMavEstimatorTypeVision = 2;    // MAV_ESTIMATOR_TYPE_VISION
+inline constexpr std::uint8_t kMavAutopilotInvalid =
+    8;  // MAV_AUTOPILOT_INVALID: not a flight controller
+inline constexpr std::uint8_t kMavStateStandby = 3;         // MAV_STATE_STANDBY
+inline constexpr std::uint8_t kMavStateActive = 4;          // MAV_STATE_ACTIVE
+inline constexpr std::uint8_t kMavlinkVersion = 3;          // HEARTBEAT.mavlink_version
+inline constexpr std::uint8_t kMavFrameLocalFrd = 20;       // MAV_FRAME_LOCAL_FRD: our I
+inline constexpr std::uint8_t kMavFrameBodyFrd = 12;        // MAV_FRAME_BODY_FRD: our B
+inline constexpr std::uint8_t kMavEstimatorTypeVision = 2;  // MAV_ESTIMATOR_TYPE_VISION
 
 // CRC-16/MCRF4XX (MAVLink's "X.25" checksum), continuing from `crc`.
 [[nodiscard]] std::uint16_t crcX25(std::span<const std::uint8_t> bytes, std::uint16_t crc = 0xFFFF);
@@ -66,15 +68,15 @@ struct MavlinkHeartbeat {
 
 struct MavlinkAttitude {
   std::uint32_t time_boot_ms = 0;
-  float roll = 0, pitch = 0, yaw = 0;                     // rad
-  float rollspeed = 0, pitchspeed = 0, yawspeed = 0;      // body rates p, q, r (rad/s)
+  float roll = 0, pitch = 0, yaw = 0;                 // rad
+  float rollspeed = 0, pitchspeed = 0, yawspeed = 0;  // body rates p, q, r (rad/s)
 };
 
 struct MavlinkAttitudeQuaternion {
   std::uint32_t time_boot_ms = 0;
-  float q1 = 1, q2 = 0, q3 = 0, q4 = 0;                   // w, x, y, z
-  float rollspeed = 0, pitchspeed = 0, yawspeed = 0;      // body rates p, q, r (rad/s)
-  std::array<float, 4> repr_offset_q{};                   // extension; zeros = "not supported"
+  float q1 = 1, q2 = 0, q3 = 0, q4 = 0;               // w, x, y, z
+  float rollspeed = 0, pitchspeed = 0, yawspeed = 0;  // body rates p, q, r (rad/s)
+  std::array<float, 4> repr_offset_q{};               // extension; zeros = "not supported"
 };
 
 struct MavlinkSystemTime {
@@ -97,17 +99,17 @@ struct MavlinkTimesync {
 inline constexpr int kMavlinkCovarianceSize = 21;
 struct MavlinkOdometry {
   std::uint64_t time_usec = 0;
-  float x = 0, y = 0, z = 0;  // m
-  std::array<float, 4> q{1, 0, 0, 0};  // w, x, y, z
-  float vx = 0, vy = 0, vz = 0;        // m/s
+  float x = 0, y = 0, z = 0;                          // m
+  std::array<float, 4> q{1, 0, 0, 0};                 // w, x, y, z
+  float vx = 0, vy = 0, vz = 0;                       // m/s
   float rollspeed = 0, pitchspeed = 0, yawspeed = 0;  // body rates p, q, r (rad/s)
   std::array<float, kMavlinkCovarianceSize> pose_covariance{};
   std::array<float, kMavlinkCovarianceSize> velocity_covariance{};
   std::uint8_t frame_id = kMavFrameLocalFrd;
   std::uint8_t child_frame_id = kMavFrameBodyFrd;
-  std::uint8_t reset_counter = 0;                        // extension
+  std::uint8_t reset_counter = 0;                         // extension
   std::uint8_t estimator_type = kMavEstimatorTypeVision;  // extension
-  std::int8_t quality = 0;                               // extension, percent
+  std::int8_t quality = 0;                                // extension, percent
 };
 
 // Index of element (row, col), row <= col, of a 6x6 upper triangle stored row-major.
@@ -145,7 +147,8 @@ class MavlinkEncoder {
 [[nodiscard]] std::uint32_t mavlinkTimeBootMs(std::int64_t monotonic_ns);
 
 [[nodiscard]] MavlinkAttitude mavlinkAttitudeFromSample(const AttitudeSample& s);
-[[nodiscard]] MavlinkAttitudeQuaternion mavlinkAttitudeQuaternionFromSample(const AttitudeSample& s);
+[[nodiscard]] MavlinkAttitudeQuaternion mavlinkAttitudeQuaternionFromSample(
+    const AttitudeSample& s);
 
 // ODOMETRY from a sample (README "MAVLink v2"): the quaternion of ATTITUDE_QUATERNION,
 // body rates, time_usec at mid-exposure; position and linear velocity unknown (NaN, and

@@ -46,7 +46,9 @@ class MultiModelEkf {
   [[nodiscard]] bool initialised() const { return initialised_; }
   [[nodiscard]] const ekf::StateVector& state() const { return x_; }
   [[nodiscard]] const ekf::StateMatrix& covariance() const { return P_; }
-  [[nodiscard]] double stateTime() const { return models_[static_cast<std::size_t>(dominant_)].stateTime(); }
+  [[nodiscard]] double stateTime() const {
+    return models_[static_cast<std::size_t>(dominant_)].stateTime();
+  }
   [[nodiscard]] const EkfConfig& config() const { return config_; }
 
   [[nodiscard]] Euler321 attitude() const;
@@ -57,10 +59,14 @@ class MultiModelEkf {
   [[nodiscard]] Mat3 attitudeCovariance() const;
   [[nodiscard]] Mat3 rateCovariance() const;  // of [p q r]
 
-  [[nodiscard]] const AttitudeEkf& model(int j) const { return models_[static_cast<std::size_t>(j)]; }
+  [[nodiscard]] const AttitudeEkf& model(int j) const {
+    return models_[static_cast<std::size_t>(j)];
+  }
   [[nodiscard]] double weight(int j) const { return weights_[static_cast<std::size_t>(j)]; }
   [[nodiscard]] int dominantModel() const { return dominant_; }
-  [[nodiscard]] std::uint32_t staleTimestampCount() const { return model(kManoeuvre).staleTimestampCount(); }
+  [[nodiscard]] std::uint32_t staleTimestampCount() const {
+    return model(kManoeuvre).staleTimestampCount();
+  }
   // Re-initialisations of the manoeuvring model (the quiet model's own: model(kQuiet)).
   [[nodiscard]] std::uint32_t reinitialisationCount() const;
 

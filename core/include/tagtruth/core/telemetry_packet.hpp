@@ -65,11 +65,11 @@ struct TelemetryPacket {
   std::int64_t capture_time_us = 0;
   std::int64_t send_time_us = 0;
   std::int64_t wall_offset_us = 0;
-  std::array<double, 3> attitude{};          // roll, pitch, yaw (rad)
-  std::array<double, 3> euler_rates{};       // rad/s
-  std::array<double, 3> body_rates{};        // p, q, r (rad/s)
-  std::array<double, 3> sigma_attitude{};    // rad
-  std::array<double, 3> sigma_body_rates{};  // rad/s
+  std::array<double, 3> attitude{};                // roll, pitch, yaw (rad)
+  std::array<double, 3> euler_rates{};             // rad/s
+  std::array<double, 3> body_rates{};              // p, q, r (rad/s)
+  std::array<double, 3> sigma_attitude{};          // rad
+  std::array<double, 3> sigma_body_rates{};        // rad/s
   std::array<double, 4> q_IB{1.0, 0.0, 0.0, 0.0};  // w, x, y, z
   std::uint16_t tags_used = 0;
   // Version 2 only (zero / NaN when decoded from version 1).
@@ -91,7 +91,8 @@ struct TelemetryPacket {
 
 // Writes the packet of packet.version (1: 208 bytes, 2: 280; CRC included). Returns
 // the size written, or 0 if `out` is too small or the version unknown.
-[[nodiscard]] std::size_t encodeTelemetry(const TelemetryPacket& packet, std::span<std::uint8_t> out);
+[[nodiscard]] std::size_t encodeTelemetry(const TelemetryPacket& packet,
+                                          std::span<std::uint8_t> out);
 
 enum class TelemetryDecodeStatus {
   kOk = 0,

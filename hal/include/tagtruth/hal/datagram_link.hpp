@@ -27,13 +27,20 @@ inline constexpr int kLinkErrorKinds = 7;
 
 [[nodiscard]] constexpr const char* linkErrorName(LinkError e) {
   switch (e) {
-    case LinkError::kNone: return "none";
-    case LinkError::kRefused: return "connection refused (nobody listening)";
-    case LinkError::kUnreachable: return "network unreachable or down";
-    case LinkError::kWouldBlock: return "buffer full (would block, dropped)";
-    case LinkError::kDeviceGone: return "device gone";
-    case LinkError::kIo: return "I/O error";
-    case LinkError::kOther: return "other error";
+    case LinkError::kNone:
+      return "none";
+    case LinkError::kRefused:
+      return "connection refused (nobody listening)";
+    case LinkError::kUnreachable:
+      return "network unreachable or down";
+    case LinkError::kWouldBlock:
+      return "buffer full (would block, dropped)";
+    case LinkError::kDeviceGone:
+      return "device gone";
+    case LinkError::kIo:
+      return "I/O error";
+    case LinkError::kOther:
+      return "other error";
   }
   return "unknown";
 }

@@ -18,8 +18,8 @@
 namespace tagtruth::platform {
 
 struct UdpLinkOptions {
-  int multicast_ttl = 1;      // hop limit for multicast destinations (0..255)
-  std::string interface;      // outgoing interface for multicast ("" = the routing table's)
+  int multicast_ttl = 1;  // hop limit for multicast destinations (0..255)
+  std::string interface;  // outgoing interface for multicast ("" = the routing table's)
 };
 
 // Splits "host:port", "[v6addr]:port" or "host" (then default_port). Returns false
