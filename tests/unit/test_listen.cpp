@@ -109,12 +109,23 @@ TelemetryPacket packetFor(std::uint32_t seq) {
   p.sigma_body_rates = {0.04, 0.05, 0.06};
   p.q_IB = {0.9, 0.1, -0.3, std::sqrt(1 - 0.81 - 0.01 - 0.09)};
   p.tags_used = static_cast<std::uint16_t>(seq % 4);
+  if (seq % 3 == 0) {  // every third packet of the stream is version 2: listen reads both
+    p.version = kTelemetryVersion2;
+    p.tracking_state = kTrackingTracked;
+    p.pivot_state = 1;
+    p.mid_exposure_us = p.capture_time_us + 7;
+    p.attitude_covariance = {1e-4, 1e-6, -2e-6, 4e-4, 3e-6, 9e-4};
+    p.nis = seq % 2 ? 2.5 : std::nan("");
+    p.loop_latency_us = 800 + seq;
+    p.reinitialisations = seq / 100;
+  }
   return p;
 }
 
 Bytes encoded(const TelemetryPacket& p) {
-  Bytes b(kTelemetryPacketSize);
-  EXPECT_EQ(encodeTelemetry(p, b), kTelemetryPacketSize);
+  Bytes b(kTelemetryMaxPacketSize);
+  b.resize(encodeTelemetry(p, b));
+  EXPECT_EQ(b.size(), p.version == 1 ? kTelemetryPacketSize : kTelemetryV2PacketSize);
   return b;
 }
 
@@ -146,23 +157,23 @@ TEST(Listen, CountsEveryKindOfBadDatagramAndTheSequenceGapsAndLogsExactCsv) {
     tx.send(encoded(packetFor(seq)));
     valid.push_back(seq);
     if (seq % 20 == 0) {
-      Bytes g(1 + rng() % 300);
+      Bytes g(4 + rng() % 300);  // at least the size of a magic: garbage, not a stub
       for (auto& x : g) x = static_cast<std::uint8_t>(rng());
       tx.send(g);
       ++garbage;
     }
     if (seq % 30 == 0) {
       Bytes t = encoded(packetFor(seq));
-      t.resize(rng() % 207 + 1);
+      t.resize(rng() % (t.size() - 1) + 1);
       if (t.size() < 4) t.resize(4);  // keep the magic so it is a truncated packet, not garbage
       tx.send(t);
       ++truncated;
     }
     if (seq % 40 == 0) {
       Bytes v = encoded(packetFor(seq));
-      v[4] = 2;
-      const std::uint32_t c = crc32({v.data(), kTelemetryCrcOffset});
-      std::memcpy(v.data() + kTelemetryCrcOffset, &c, 4);
+      v[4] = 3;  // a version listen does not know, with a correct CRC
+      const std::uint32_t c = crc32({v.data(), v.size() - 4});
+      std::memcpy(v.data() + v.size() - 4, &c, 4);
       tx.send(v);
       ++version;
     }
@@ -193,7 +204,7 @@ TEST(Listen, CountsEveryKindOfBadDatagramAndTheSequenceGapsAndLogsExactCsv) {
   ASSERT_TRUE(std::getline(f, line));
   EXPECT_EQ(line.rfind("seq,version,frame,capture_us,send_us,wall_offset_us,roll_rad,", 0), 0u);
   EXPECT_NE(line.find(",qw,qx,qy,qz,flags,tags_used"), std::string::npos);
-  std::size_t rows = 0;
+  std::size_t rows = 0, v2_rows = 0;
   while (std::getline(f, line)) {
     ASSERT_LT(rows, valid.size());
     const TelemetryPacket p = packetFor(valid[rows]);
@@ -201,9 +212,10 @@ TEST(Listen, CountsEveryKindOfBadDatagramAndTheSequenceGapsAndLogsExactCsv) {
     std::stringstream ss(line);
     std::string cell;
     while (std::getline(ss, cell, ',')) cells.push_back(cell);
-    ASSERT_EQ(cells.size(), 27u) << line;
+    // 39 columns; a version-1 row ends in 12 empty cells, which this split drops but one.
+    ASSERT_EQ(cells.size(), p.version == 1 ? 38u : 39u) << line;
     EXPECT_EQ(std::stoul(cells[0]), p.sequence);
-    EXPECT_EQ(cells[1], "1");
+    EXPECT_EQ(cells[1], std::to_string(p.version));
     EXPECT_EQ(std::stoull(cells[2]), p.frame);
     EXPECT_EQ(std::stoll(cells[3]), p.capture_time_us);
     EXPECT_EQ(std::stoll(cells[4]), p.send_time_us);
@@ -218,9 +230,25 @@ TEST(Listen, CountsEveryKindOfBadDatagramAndTheSequenceGapsAndLogsExactCsv) {
       EXPECT_EQ(std::stod(cells[6 + static_cast<std::size_t>(k)]), expect_doubles[k]) << "column " << 6 + k;
     EXPECT_EQ(std::stoul(cells[25]), p.flags);
     EXPECT_EQ(std::stoul(cells[26]), p.tags_used);
+    if (p.version == 2) {
+      EXPECT_EQ(std::stoul(cells[27]), p.tracking_state);
+      EXPECT_EQ(std::stoul(cells[28]), p.pivot_state);
+      EXPECT_EQ(std::stoll(cells[29]), p.mid_exposure_us);
+      for (int k = 0; k < 6; ++k)
+        EXPECT_EQ(std::stod(cells[30 + static_cast<std::size_t>(k)]), p.attitude_covariance[static_cast<std::size_t>(k)]);
+      if (std::isnan(p.nis)) {
+        EXPECT_EQ(cells[36], "nan");
+      } else {
+        EXPECT_EQ(std::stod(cells[36]), p.nis);
+      }
+      EXPECT_EQ(std::stoul(cells[37]), p.loop_latency_us);
+      EXPECT_EQ(std::stoul(cells[38]), p.reinitialisations);
+      ++v2_rows;
+    }
     ++rows;
   }
   EXPECT_EQ(rows, valid.size());
+  EXPECT_GT(v2_rows, 100u);
   fs::remove(csv);
   fs::remove(out);
   fs::remove(err);
@@ -296,6 +324,8 @@ TEST(Listen, TheReadmePythonReaderDecodesRealPackets) {
     ASSERT_TRUE(static_cast<bool>(ls >> s >> frame >> roll >> pitch >> yaw)) << line;
     const TelemetryPacket p = packetFor(s);
     EXPECT_EQ(frame, p.frame);  // only the valid packet of each triple got through
+    // The version rule: this version-1 reader drops the version-2 packets, never misreads them.
+    EXPECT_EQ(p.version, 1) << "the version-1 reader took a version-2 packet: " << line;
     EXPECT_NEAR(roll, rad2deg(p.attitude[0]), 1e-4);
     EXPECT_NEAR(pitch, rad2deg(p.attitude[1]), 1e-4);
     EXPECT_NEAR(yaw, rad2deg(p.attitude[2]), 1e-4);
