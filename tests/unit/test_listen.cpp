@@ -3,14 +3,13 @@
 // CRCs must be told apart and counted; the CSV must carry every field exactly.
 #include <arpa/inet.h>
 #include <fcntl.h>
+#include <gtest/gtest.h>
 #include <netinet/in.h>
 #include <signal.h>
 #include <spawn.h>
 #include <sys/socket.h>
 #include <sys/wait.h>
 #include <unistd.h>
-
-#include <gtest/gtest.h>
 
 #include <chrono>
 #include <cmath>
@@ -142,9 +141,9 @@ TEST(Listen, CountsEveryKindOfBadDatagramAndTheSequenceGapsAndLogsExactCsv) {
   ASSERT_TRUE(fs::exists(binary)) << binary << " is not built";
   const int port = freeUdpPort();
   const fs::path csv = tempPath("out.csv"), out = tempPath("stdout"), err = tempPath("stderr");
-  const pid_t pid = spawn({binary, "listen", "--port", std::to_string(port), "--csv", csv.string(),
-                           "--timeout", "1.5"},
-                          out, err);
+  const pid_t pid = spawn(
+      {binary, "listen", "--port", std::to_string(port), "--csv", csv.string(), "--timeout", "1.5"},
+      out, err);
   ASSERT_GT(pid, 0);
   ASSERT_TRUE(waitFor(err, "listening on UDP port", 5000)) << slurp(err);
 
@@ -196,7 +195,8 @@ TEST(Listen, CountsEveryKindOfBadDatagramAndTheSequenceGapsAndLogsExactCsv) {
                 "bad version %d, bad CRC %d); sequence gaps 2 (4 packets missing), out of order 0",
                 datagrams, valid.size(), garbage + truncated + version + crc, truncated, garbage,
                 version, crc);
-  EXPECT_NE(summary.find(expect), std::string::npos) << "expected: " << expect << "\ngot: " << summary;
+  EXPECT_NE(summary.find(expect), std::string::npos)
+      << "expected: " << expect << "\ngot: " << summary;
 
   // The CSV: a header and one exact row per valid packet.
   std::ifstream f(csv);
@@ -220,14 +220,28 @@ TEST(Listen, CountsEveryKindOfBadDatagramAndTheSequenceGapsAndLogsExactCsv) {
     EXPECT_EQ(std::stoll(cells[3]), p.capture_time_us);
     EXPECT_EQ(std::stoll(cells[4]), p.send_time_us);
     EXPECT_EQ(std::stoll(cells[5]), p.wall_offset_us);
-    const double expect_doubles[] = {p.attitude[0], p.attitude[1], p.attitude[2],
-                                     p.euler_rates[0], p.euler_rates[1], p.euler_rates[2],
-                                     p.body_rates[0], p.body_rates[1], p.body_rates[2],
-                                     p.sigma_attitude[0], p.sigma_attitude[1], p.sigma_attitude[2],
-                                     p.sigma_body_rates[0], p.sigma_body_rates[1], p.sigma_body_rates[2],
-                                     p.q_IB[0], p.q_IB[1], p.q_IB[2], p.q_IB[3]};
+    const double expect_doubles[] = {p.attitude[0],
+                                     p.attitude[1],
+                                     p.attitude[2],
+                                     p.euler_rates[0],
+                                     p.euler_rates[1],
+                                     p.euler_rates[2],
+                                     p.body_rates[0],
+                                     p.body_rates[1],
+                                     p.body_rates[2],
+                                     p.sigma_attitude[0],
+                                     p.sigma_attitude[1],
+                                     p.sigma_attitude[2],
+                                     p.sigma_body_rates[0],
+                                     p.sigma_body_rates[1],
+                                     p.sigma_body_rates[2],
+                                     p.q_IB[0],
+                                     p.q_IB[1],
+                                     p.q_IB[2],
+                                     p.q_IB[3]};
     for (int k = 0; k < 19; ++k)
-      EXPECT_EQ(std::stod(cells[6 + static_cast<std::size_t>(k)]), expect_doubles[k]) << "column " << 6 + k;
+      EXPECT_EQ(std::stod(cells[6 + static_cast<std::size_t>(k)]), expect_doubles[k])
+          << "column " << 6 + k;
     EXPECT_EQ(std::stoul(cells[25]), p.flags);
     EXPECT_EQ(std::stoul(cells[26]), p.tags_used);
     if (p.version == 2) {
@@ -235,7 +249,8 @@ TEST(Listen, CountsEveryKindOfBadDatagramAndTheSequenceGapsAndLogsExactCsv) {
       EXPECT_EQ(std::stoul(cells[28]), p.pivot_state);
       EXPECT_EQ(std::stoll(cells[29]), p.mid_exposure_us);
       for (int k = 0; k < 6; ++k)
-        EXPECT_EQ(std::stod(cells[30 + static_cast<std::size_t>(k)]), p.attitude_covariance[static_cast<std::size_t>(k)]);
+        EXPECT_EQ(std::stod(cells[30 + static_cast<std::size_t>(k)]),
+                  p.attitude_covariance[static_cast<std::size_t>(k)]);
       if (std::isnan(p.nis)) {
         EXPECT_EQ(cells[36], "nan");
       } else {

@@ -1,6 +1,7 @@
 // Our hand-made MAVLink v2 stream, decoded by an independent implementation: the npm
-// package node-mavlink 2.3.0 (tests/node). 20,000 messages with random values; at least
-// 99.9 % must come back with a correct CRC and every field equal to what was sent.
+// package node-mavlink 2.3.0 (tests/node). 20,000 messages with random values (HEARTBEAT,
+// SYSTEM_TIME, ATTITUDE, ATTITUDE_QUATERNION, TIMESYNC, ODOMETRY); at least 99.9 % must
+// come back with a correct CRC and every field equal to what was sent.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -26,11 +27,40 @@ struct Sent {
 const std::vector<std::string>& fieldNames(std::uint32_t msgid) {
   static const std::vector<std::string> hb = {"custom_mode", "type", "autopilot", "base_mode",
                                               "system_status"};
-  static const std::vector<std::string> att = {"time_boot_ms", "roll", "pitch", "yaw",
-                                               "rollspeed", "pitchspeed", "yawspeed"};
-  static const std::vector<std::string> quat = {"time_boot_ms", "q1", "q2", "q3", "q4",
-                                                "rollspeed", "pitchspeed", "yawspeed"};
-  return msgid == 0 ? hb : msgid == 30 ? att : quat;
+  static const std::vector<std::string> att = {"time_boot_ms", "roll",       "pitch",   "yaw",
+                                               "rollspeed",    "pitchspeed", "yawspeed"};
+  static const std::vector<std::string> quat = {"time_boot_ms", "q1",         "q2",      "q3", "q4",
+                                                "rollspeed",    "pitchspeed", "yawspeed"};
+  static const std::vector<std::string> system_time = {"time_unix_usec", "time_boot_ms"};
+  static const std::vector<std::string> timesync = {"tc1", "ts1", "target_system",
+                                                    "target_component"};
+  static const std::vector<std::string> odometry = [] {
+    std::vector<std::string> n = {"time_usec", "x", "y", "z"};
+    for (int i = 0; i < 4; ++i) n.push_back("q_" + std::to_string(i));
+    for (const char* f : {"vx", "vy", "vz", "rollspeed", "pitchspeed", "yawspeed"}) n.push_back(f);
+    for (int i = 0; i < kMavlinkCovarianceSize; ++i)
+      n.push_back("pose_covariance_" + std::to_string(i));
+    for (int i = 0; i < kMavlinkCovarianceSize; ++i)
+      n.push_back("velocity_covariance_" + std::to_string(i));
+    for (const char* f :
+         {"frame_id", "child_frame_id", "reset_counter", "estimator_type", "quality"})
+      n.push_back(f);
+    return n;
+  }();
+  switch (msgid) {
+    case 0:
+      return hb;
+    case 2:
+      return system_time;
+    case 30:
+      return att;
+    case 111:
+      return timesync;
+    case 331:
+      return odometry;
+    default:
+      return quat;
+  }
 }
 
 // Value of "key": in a flat JSON line (our decoder script prints numbers only).
@@ -39,6 +69,7 @@ bool jsonNumber(const std::string& line, const std::string& key, double& out) {
   const std::size_t at = line.find(k);
   if (at == std::string::npos) return false;
   const char* p = line.c_str() + at + k.size();
+  if (*p == '"') ++p;  // 64-bit integers come as strings of digits (exact)
   char* end = nullptr;
   out = std::strtod(p, &end);
   return end != p;
@@ -59,7 +90,8 @@ std::string runCommand(const std::string& cmd, int& status) {
 }
 
 TEST(MavlinkNode, NodeMavlinkDecodesOurStreamFieldForField) {
-  const std::filesystem::path node_dir = std::filesystem::path(TAGTRUTH_SOURCE_DIR) / "tests" / "node";
+  const std::filesystem::path node_dir =
+      std::filesystem::path(TAGTRUTH_SOURCE_DIR) / "tests" / "node";
   int status = 0;
   runCommand("command -v node >/dev/null 2>&1", status);
   ASSERT_EQ(status, 0) << "node (Node.js) is not installed: run scripts/setup.sh";
@@ -81,8 +113,69 @@ TEST(MavlinkNode, NodeMavlinkDecodesOurStreamFieldForField) {
     // Every 10th message has zero rates, so its payload is truncated on the wire.
     const bool zeros = rng() % 10 == 0;
     std::size_t n = 0;
-    const int kind = i % 25 == 0 ? 0 : (i % 2 ? 30 : 31);
-    if (kind == 0) {
+    const int kinds[] = {30, 31, 331, 30, 31, 331, 111, 2};
+    const int kind = i % 25 == 0 ? 0 : kinds[i % 8];
+    if (kind == 2) {
+      MavlinkSystemTime m;
+      m.time_unix_usec =
+          (static_cast<std::uint64_t>(rng()) << 20) ^ rng();  // < 2^53: exact in JSON
+      m.time_boot_ms = static_cast<std::uint32_t>(rng());
+      s.msgid = 2;
+      s.values = {double(m.time_unix_usec), double(m.time_boot_ms)};
+      n = enc.encode(m, frame);
+    } else if (kind == 111) {
+      MavlinkTimesync m;
+      m.tc1 =
+          zeros ? 0 : static_cast<std::int64_t>((static_cast<std::uint64_t>(rng()) << 20) ^ rng());
+      m.ts1 = -static_cast<std::int64_t>((static_cast<std::uint64_t>(rng()) << 20) ^ rng());
+      m.target_system = static_cast<std::uint8_t>(rng());
+      m.target_component = zeros ? 0 : static_cast<std::uint8_t>(rng());
+      s.msgid = 111;
+      s.values = {double(m.tc1), double(m.ts1), double(m.target_system),
+                  double(m.target_component)};
+      n = enc.encode(m, frame);
+    } else if (kind == 331) {
+      MavlinkOdometry m;
+      m.time_usec = (static_cast<std::uint64_t>(rng()) << 20) ^ rng();
+      m.x = unit(rng);
+      m.y = unit(rng);
+      m.z = unit(rng);
+      for (float& q : m.q) q = unit(rng);
+      m.vx = rate(rng);
+      m.vy = rate(rng);
+      m.vz = rate(rng);
+      m.rollspeed = rate(rng);
+      m.pitchspeed = rate(rng);
+      m.yawspeed = rate(rng);
+      for (float& c : m.pose_covariance) c = unit(rng);
+      for (float& c : m.velocity_covariance) c = unit(rng);
+      m.frame_id = static_cast<std::uint8_t>(rng() % 30);
+      m.child_frame_id = static_cast<std::uint8_t>(rng() % 30);
+      m.reset_counter = static_cast<std::uint8_t>(rng());
+      m.estimator_type = static_cast<std::uint8_t>(rng() % 9);
+      m.quality = zeros ? 0 : static_cast<std::int8_t>(static_cast<int>(rng() % 201) - 100);
+      s.msgid = 331;
+      s.values = {double(m.time_usec),
+                  m.x,
+                  m.y,
+                  m.z,
+                  m.q[0],
+                  m.q[1],
+                  m.q[2],
+                  m.q[3],
+                  m.vx,
+                  m.vy,
+                  m.vz,
+                  m.rollspeed,
+                  m.pitchspeed,
+                  m.yawspeed};
+      for (const float c : m.pose_covariance) s.values.push_back(c);
+      for (const float c : m.velocity_covariance) s.values.push_back(c);
+      for (const int v : {int{m.frame_id}, int{m.child_frame_id}, int{m.reset_counter},
+                          int{m.estimator_type}, int{m.quality}})
+        s.values.push_back(v);
+      n = enc.encode(m, frame);
+    } else if (kind == 0) {
       MavlinkHeartbeat m;
       m.custom_mode = static_cast<std::uint32_t>(rng());
       m.type = static_cast<std::uint8_t>(rng() % 40);
@@ -103,8 +196,8 @@ TEST(MavlinkNode, NodeMavlinkDecodesOurStreamFieldForField) {
       m.pitchspeed = zeros ? 0.0f : rate(rng);
       m.yawspeed = zeros ? 0.0f : rate(rng);
       s.msgid = 30;
-      s.values = {double(m.time_boot_ms), m.roll, m.pitch, m.yaw, m.rollspeed, m.pitchspeed,
-                  m.yawspeed};
+      s.values = {double(m.time_boot_ms), m.roll,    m.pitch, m.yaw, m.rollspeed,
+                  m.pitchspeed,           m.yawspeed};
       n = enc.encode(m, frame);
     } else {
       MavlinkAttitudeQuaternion m;
@@ -117,8 +210,8 @@ TEST(MavlinkNode, NodeMavlinkDecodesOurStreamFieldForField) {
       m.pitchspeed = zeros ? 0.0f : rate(rng);
       m.yawspeed = zeros ? 0.0f : rate(rng);
       s.msgid = 31;
-      s.values = {double(m.time_boot_ms), m.q1, m.q2, m.q3, m.q4, m.rollspeed, m.pitchspeed,
-                  m.yawspeed};
+      s.values = {double(m.time_boot_ms), m.q1,      m.q2, m.q3, m.q4, m.rollspeed,
+                  m.pitchspeed,           m.yawspeed};
       n = enc.encode(m, frame);
     }
     ASSERT_GT(n, 0u);
@@ -129,10 +222,11 @@ TEST(MavlinkNode, NodeMavlinkDecodesOurStreamFieldForField) {
                                      ("tagtruth_mavlink_" + std::to_string(::getpid()) + ".bin");
   {
     std::ofstream f(file, std::ios::binary);
-    f.write(reinterpret_cast<const char*>(stream.data()), static_cast<std::streamsize>(stream.size()));
+    f.write(reinterpret_cast<const char*>(stream.data()),
+            static_cast<std::streamsize>(stream.size()));
   }
-  const std::string out =
-      runCommand("node " + (node_dir / "decode_mavlink.cjs").string() + " " + file.string(), status);
+  const std::string out = runCommand(
+      "node " + (node_dir / "decode_mavlink.cjs").string() + " " + file.string(), status);
   std::filesystem::remove(file);
   ASSERT_EQ(status, 0) << out.substr(0, 2000);
 
@@ -177,9 +271,10 @@ TEST(MavlinkNode, NodeMavlinkDecodesOurStreamFieldForField) {
     }
   }
   const double fraction = static_cast<double>(matched) / kMessages;
-  std::printf("node-mavlink 2.3.0 decoded %d of %d messages (%.3f %%) with correct CRC and "
-              "fields; %d mismatched; decoder reports %g packets, %g CRC errors\n",
-              matched, kMessages, 100.0 * fraction, mismatched, packets, crc_errors);
+  std::printf(
+      "node-mavlink 2.3.0 decoded %d of %d messages (%.3f %%) with correct CRC and "
+      "fields; %d mismatched; decoder reports %g packets, %g CRC errors\n",
+      matched, kMessages, 100.0 * fraction, mismatched, packets, crc_errors);
   EXPECT_GE(fraction, 0.999);
   EXPECT_EQ(crc_errors, 0);
   EXPECT_EQ(mismatched, 0);
