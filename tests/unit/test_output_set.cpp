@@ -474,6 +474,31 @@ TEST(OutputSet, TimesyncRequestIsAnsweredAtOnceWithTheRequestersTimeAndOurs) {
   EXPECT_LT(rtt_us[kRequests / 2], 10'000.0);
 }
 
+// With the TIMESYNC responder reading the socket, "nobody listening" (ICMP port
+// unreachable) may surface on its read instead of the next send: it must still be
+// counted and backed off like a send error.
+TEST(OutputSet, MavlinkWithTimesyncStillCountsNobodyListeningAndReopens) {
+  int port = 0;
+  ::close(boundUdp("127.0.0.1", 0, port));  // nobody listens there
+  ManualClock clock;
+  OutputSet set;
+  set.setLog(nullptr);
+  std::string error;
+  OutputConfig c = udpNative(port);
+  c.format = "mavlink";
+  ASSERT_TRUE(set.open({c}, clock, error)) << error;
+  for (std::uint64_t f = 0; f < 60; ++f) {
+    core::AttitudeSample s = sampleFor(f, clock.mono);
+    set.publish(s);
+    clock.mono += 100 * kMs;
+    std::this_thread::sleep_for(std::chrono::milliseconds(3));  // the ICMP error comes back
+  }
+  const OutputCounters& k = set.counters(0);
+  EXPECT_GT(k.errors[static_cast<int>(hal::LinkError::kRefused)], 2u);
+  EXPECT_GT(k.reopens, 2u);
+  EXPECT_GT(k.dropped, 0u);
+}
+
 // A free UDP port on 127.0.0.1 below the kernel's ephemeral range: the test needs it
 // closed for 30 s and then binds it, and other tests (run in parallel) bind port 0, which
 // the kernel serves from the ephemeral range only, so they cannot take it meanwhile.

@@ -30,6 +30,7 @@ constexpr std::int64_t kHealthyAfterNs = 5'000 * kNsPerMs;
 constexpr std::int64_t kSummaryPeriodNs = 10'000 * kNsPerMs;
 constexpr std::size_t kSerialTxCapacity = 8192;
 constexpr int kResponderPollMs = 50;  // how soon the TIMESYNC responder sees a stop
+constexpr int kResponderBatch = 16;   // datagrams read per lock
 
 int kindIndex(hal::LinkError e) {
   return static_cast<int>(e);
@@ -243,8 +244,16 @@ class OutputSink {
       if (::poll(&p, 1, kResponderPollMs) <= 0) continue;
       const std::lock_guard<std::mutex> lock(link_mutex_);
       if (down_) continue;
-      std::size_t n = 0;
-      while (udp_->receive(datagram, n) == hal::Status::kOk) {
+      // A bounded batch per lock, so a flood of datagrams cannot hold up the loop.
+      for (int k = 0; k < kResponderBatch; ++k) {
+        std::size_t n = 0;
+        const hal::Status st = udp_->receive(datagram, n);
+        if (st != hal::Status::kOk) {
+          // An ICMP error meant for the sender (nobody listening) surfaces here when we
+          // read first: hand it to the loop, which counts it and backs off as for a send.
+          if (st != hal::Status::kWouldBlock) receive_error_ = st;
+          break;
+        }
         const std::int64_t received_ns = clock_.monotonicNs();
         for (std::size_t i = 0; i < n; ++i) {
           if (parser.push(datagram[i])) answerTimesync(parser.message(), received_ns, reply);
@@ -293,7 +302,10 @@ class OutputSink {
   // Sends one encoded message of n bytes. Returns false if the message was lost.
   bool transmit(std::size_t n, std::int64_t now_ns, std::FILE* log) {
     hal::Status st = hal::Status::kInvalidArgument;
-    if (n > 0 && udp_) {
+    if (receive_error_ != hal::Status::kOk) {
+      st = receive_error_;  // the responder saw the link fail (lastError() says how)
+      receive_error_ = hal::Status::kOk;
+    } else if (n > 0 && udp_) {
       st = udp_->send({packet_.data(), n});
     } else if (n > 0 && native_) {
       const std::size_t m = core::cobsEncode({packet_.data(), n}, framed_);
@@ -392,6 +404,7 @@ class OutputSink {
   std::thread responder_;
   std::atomic<bool> stop_{false};
   std::atomic<std::uint64_t> timesync_answers_{0};
+  hal::Status receive_error_ = hal::Status::kOk;  // under link_mutex_
 };
 
 OutputSet::OutputSet() : latency_(std::make_unique<Latency>()) {}
