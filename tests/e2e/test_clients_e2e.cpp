@@ -20,6 +20,7 @@
 
 #include <algorithm>
 #include <atomic>
+#include <cctype>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -31,7 +32,9 @@
 #include <thread>
 #include <vector>
 
+#include "tagtruth/core/crc32.hpp"
 #include "tagtruth/core/rotation.hpp"
+#include "tagtruth/core/telemetry_packet.hpp"
 
 extern char** environ;
 
@@ -257,6 +260,116 @@ TEST(ClientsE2e, PythonAndOctaveClientsDecodeVersion1And2FromARunWithTheCsvsValu
   EXPECT_EQ(py_counts[2], kFrames);
   EXPECT_EQ(oct_counts[1], kFrames);
   EXPECT_EQ(oct_counts[2], kFrames);
+  fs::remove_all(dir);
+}
+
+// Both clients judge damaged datagrams as tagtruth's own decoder does (the reasons
+// tagtruth listen counts), and decode both versions' fields exactly.
+TEST(ClientsE2e, BothClientsRejectWhatTheDecoderRejectsWithTheSameReason) {
+  ASSERT_EQ(std::system("command -v octave >/dev/null 2>&1"), 0) << "octave is not installed";
+  const fs::path dir = tempDir("clients_decode");
+  core::AttitudeSample s;
+  s.sequence = 77;
+  s.capture_time_ns = 5'000'000'123'000;
+  s.mid_exposure_ns = s.capture_time_ns + 1'000;
+  s.attitude = {0.25, -0.125, 3.0};
+  s.q_IB = core::quaternionFromEuler321(s.attitude);
+  s.sigma_attitude = {1e-3, 2e-3, 3e-3};
+  s.attitude_covariance << 1e-6, 2e-8, 3e-8, 2e-8, 4e-6, 5e-8, 3e-8, 5e-8, 9e-6;
+  s.nis = 1.5;
+  s.nis_valid = true;
+  s.flags = core::kFlagFilterInitialised | core::kFlagReinitialised;
+  s.tags_used = 5;
+  s.reinitialisations = 4;
+  using Bytes = std::vector<std::uint8_t>;
+  auto packet = [&](std::uint16_t version) {
+    Bytes b(core::kTelemetryMaxPacketSize);
+    b.resize(core::encodeTelemetry(core::telemetryFromSample(s, 9, 0, version), b));
+    return b;
+  };
+  auto recrc = [](Bytes b) {
+    const std::uint32_t c = core::crc32({b.data(), b.size() - 4});
+    std::memcpy(b.data() + b.size() - 4, &c, 4);
+    return b;
+  };
+  std::vector<Bytes> cases;
+  cases.push_back(packet(1));
+  cases.push_back(packet(2));
+  Bytes b = packet(2);
+  b[0] ^= 1;
+  cases.push_back(b);  // bad magic
+  b = packet(2);
+  b[4] = 3;
+  cases.push_back(recrc(b));  // bad version, with a correct CRC
+  b = packet(2);
+  b.resize(208);
+  cases.push_back(b);  // bad length: a version-2 packet cut to version 1's length
+  b = packet(1);
+  b[4] = 2;
+  cases.push_back(recrc(b));  // bad length: a version-1 body labelled version 2
+  b = packet(2);
+  b[230] ^= 4;
+  cases.push_back(b);               // bad CRC (in the covariance)
+  cases.push_back(Bytes(3, 0x54));  // bad length: shorter than a header
+  std::string expected;
+  for (std::size_t i = 0; i < cases.size(); ++i) {
+    std::ofstream(dir / ("d" + std::to_string(i) + ".bin"), std::ios::binary)
+        .write(reinterpret_cast<const char*>(cases[i].data()),
+               static_cast<std::streamsize>(cases[i].size()));
+    core::TelemetryPacket p;
+    const core::TelemetryDecodeStatus st = core::decodeTelemetry(cases[i], p);
+    expected += st == core::TelemetryDecodeStatus::kOk ? std::string("ok")
+                                                       : core::telemetryDecodeStatusName(st);
+    if (st == core::TelemetryDecodeStatus::kOk) {
+      char fields[160];
+      std::snprintf(fields, sizeof fields, " v%u frame %llu yaw %.17g nis %.17g cov_py %.17g",
+                    p.version, static_cast<unsigned long long>(p.frame), p.attitude[2], p.nis,
+                    p.version == 2 ? p.attitude_covariance[4] : 0.0);
+      expected += fields;
+    }
+    expected += "\n";
+  }
+  const std::string n = std::to_string(cases.size());
+  const fs::path py_script = dir / "decode.py";
+  std::ofstream(py_script)
+      << "import sys\nsys.path.insert(0, '" << TAGTRUTH_SOURCE_DIR
+      << "/clients/python')\nimport tagtruth_client as c\n"
+      << "for i in range(" << n << "):\n"
+      << "    d = open('" << dir.string() << "/d%d.bin' % i, 'rb').read()\n"
+      << "    try:\n        p = c.decode(d)\n"
+      << "        print('ok v%d frame %d yaw %.17g nis %.17g cov_py %.17g' % (p['version'], "
+         "p['frame'], p['yaw_rad'], p.get('nis', float('nan')), p.get('cov_py', 0.0)))\n"
+      << "    except c.DecodeError as e:\n        print(e.reason)\n";
+  const fs::path m_script = dir / "decode_m.m";
+  std::ofstream(m_script)
+      << "addpath('" << TAGTRUTH_SOURCE_DIR << "/clients/octave');\n"
+      << "for i = 0:" << cases.size() - 1 << "\n"
+      << "  f = fopen(sprintf('" << dir.string() << "/d%d.bin', i), 'r');\n"
+      << "  d = fread(f, Inf, 'uint8=>uint8')'; fclose(f);\n"
+      << "  [p, reason] = tagtruth_decode(d);\n"
+      << "  if isempty(p)\n    printf('%s\\n', reason);\n  else\n"
+      << "    cov = 0; if p.version == 2, cov = p.attitude_covariance(2, 3); end\n"
+      << "    printf('ok v%d frame %d yaw %.17g nis %.17g cov_py %.17g\\n', p.version, "
+         "p.frame, p.attitude_rad(3), p.nis, cov);\n  end\nend\n";
+  ASSERT_EQ(waitExit(spawnShell(
+                "/usr/bin/python3 " + py_script.string() + " > " + (dir / "py.out").string(),
+                dir / "py.log")),
+            0)
+      << slurp(dir / "py.log");
+  ASSERT_EQ(waitExit(spawnShell("octave --no-gui -q --no-window-system " + m_script.string() +
+                                    " > " + (dir / "oct.out").string(),
+                                dir / "oct.log")),
+            0)
+      << slurp(dir / "oct.log");
+  // Octave prints NaN as "NaN", Python as "nan": compare case-blind.
+  auto lower = [](std::string t) {
+    for (char& ch : t) ch = static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
+    return t;
+  };
+  EXPECT_EQ(lower(slurp(dir / "py.out")), lower(expected));
+  EXPECT_EQ(lower(slurp(dir / "oct.out")), lower(expected));
+  std::printf("decoder, Python and Octave agree on %zu datagrams:\n%s", cases.size(),
+              expected.c_str());
   fs::remove_all(dir);
 }
 
