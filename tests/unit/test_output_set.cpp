@@ -596,6 +596,9 @@ class LabSerial {
     master_ = -1;
   }
   [[nodiscard]] std::string path() const { return link_.string(); }
+  ssize_t write(std::span<const std::uint8_t> bytes) {
+    return ::write(master_, bytes.data(), bytes.size());
+  }
   Bytes drain(int quiet_ms = 100) {
     Bytes out;
     std::uint8_t buf[4096];
@@ -788,6 +791,55 @@ TEST(OutputSet, NetworkUnreachableIsRetriedWithBackoffUntilTheRouteAppears) {
   EXPECT_EQ(reopens, 1u);
   EXPECT_GE(received, 100u);
   EXPECT_EQ(countOf(text, "): network unreachable"), 1) << text;
+}
+
+// MAVLink over a serial line (a pty): the output reads the line and answers TIMESYNC on it.
+TEST(OutputSet, SerialMavlinkAnswersTimesyncOnTheLine) {
+  LabSerial lab;
+  platform::SystemClock clock;
+  OutputSet set;
+  std::string error;
+  OutputConfig c = udpNative(0);
+  c.kind = "serial";
+  c.format = "mavlink";
+  c.destination = lab.path();
+  c.baud = 921600;
+  ASSERT_TRUE(set.open({c}, clock, error)) << error;
+  core::AttitudeSample s = sampleFor(1, clock.monotonicNs());
+  set.publish(s);
+  (void)lab.drain(50);
+  core::MavlinkEncoder gcs(255, 190);
+  std::array<std::uint8_t, core::kMavlinkMaxFrame> frame{};
+  constexpr int kRequests = 50;
+  int answered = 0;
+  std::vector<double> rtt_us;
+  for (int i = 0; i < kRequests; ++i) {
+    core::MavlinkTimesync request;
+    request.ts1 = 1'000'000 + i;
+    const std::size_t n = gcs.encode(request, frame);
+    const std::int64_t sent_ns = clock.monotonicNs();
+    ASSERT_EQ(lab.write({frame.data(), n}), static_cast<ssize_t>(n));
+    core::MavlinkParser parser;
+    bool got = false;
+    for (int tries = 0; tries < 50 && !got; ++tries) {
+      for (const std::uint8_t b : lab.drain(2)) {
+        if (parser.push(b) && parser.message().msgid == core::kMavlinkMsgTimesync) {
+          const core::MavlinkTimesync a = core::decodeMavlinkTimesync(parser.message());
+          got = a.ts1 == request.ts1 && a.tc1 != 0 && a.target_system == 255;
+        }
+      }
+    }
+    if (got) {
+      ++answered;
+      rtt_us.push_back(static_cast<double>(clock.monotonicNs() - sent_ns) * 1e-3);
+    }
+  }
+  ASSERT_EQ(answered, kRequests);
+  std::sort(rtt_us.begin(), rtt_us.end());
+  std::printf(
+      "TIMESYNC over a pty, %d requests: round trip p50 %.1f us, max %.1f us "
+      "(includes this test's 2 ms quiet wait)\n",
+      kRequests, rtt_us[kRequests / 2], rtt_us.back());
 }
 
 }  // namespace

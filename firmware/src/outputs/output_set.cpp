@@ -101,9 +101,8 @@ class OutputSink {
     next_summary_ns_ = now_ns + kSummaryPeriodNs;
     next_heartbeat_ns_ = now_ns;
     // TIMESYNC answers must leave within a few ms of the request (PX4 drops round trips
-    // over 10 ms), far sooner than the next frame: a thread waits for them. The serial
-    // port does not read, so only UDP answers.
-    if (!native_ && udp_ && (config_.messages & kAnswerTimesync) != 0)
+    // over 10 ms), far sooner than the next frame: a thread waits for them.
+    if (!native_ && (config_.messages & kAnswerTimesync) != 0)
       responder_ = std::thread([this] { respondToTimesync(); });
   }
 
@@ -224,8 +223,9 @@ class OutputSink {
     return true;
   }
 
-  // The responder thread: waits for datagrams from the destination and answers every
-  // TIMESYNC request at once. Its buffers are its own; the link is shared under the lock.
+  // The responder thread: waits for datagrams from the destination (UDP) or bytes from
+  // the device (serial), and answers every TIMESYNC request at once. Its buffers are its
+  // own; the link is shared under the lock.
   void respondToTimesync() {
     std::array<std::uint8_t, 2048> datagram{};
     std::array<std::uint8_t, core::kMavlinkMaxFrame> reply{};
@@ -234,7 +234,7 @@ class OutputSink {
       int fd = -1;
       {
         const std::lock_guard<std::mutex> lock(link_mutex_);
-        fd = down_ ? -1 : udp_->fd();
+        fd = down_ ? -1 : (udp_ ? udp_->fd() : serial_->fd());
       }
       pollfd p{fd, POLLIN, 0};
       if (fd < 0) {
@@ -242,12 +242,17 @@ class OutputSink {
         continue;
       }
       if (::poll(&p, 1, kResponderPollMs) <= 0) continue;
+      if ((p.revents & POLLIN) == 0 && serial_) {
+        // A hung-up tty polls as ready for ever: the loop's next write finds the error.
+        ::poll(nullptr, 0, kResponderPollMs);
+        continue;
+      }
       const std::lock_guard<std::mutex> lock(link_mutex_);
       if (down_) continue;
       // A bounded batch per lock, so a flood of datagrams cannot hold up the loop.
       for (int k = 0; k < kResponderBatch; ++k) {
         std::size_t n = 0;
-        const hal::Status st = udp_->receive(datagram, n);
+        const hal::Status st = udp_ ? udp_->receive(datagram, n) : serial_->read(datagram, n);
         if (st != hal::Status::kOk) {
           // An ICMP error meant for the sender (nobody listening) surfaces here when we
           // read first: hand it to the loop, which counts it and backs off as for a send.
@@ -277,7 +282,9 @@ class OutputSink {
     const std::int64_t now_ns = clock_.monotonicNs();
     answer.tc1 = received_ns + (now_ns - received_ns) / 2;
     const std::size_t len = mavlink_.encode(answer, reply);
-    if (len > 0 && udp_->send({reply.data(), len}) == hal::Status::kOk) ++timesync_answers_;
+    const std::span<const std::uint8_t> frame(reply.data(), len);
+    const hal::Status st = udp_ ? udp_->send(frame) : serial_->write(frame);
+    if (len > 0 && st == hal::Status::kOk) ++timesync_answers_;
   }
 
   hal::Status reopenLink() { return udp_ ? udp_->reopen() : serial_->reopen(); }

@@ -32,16 +32,17 @@ bool baudToSpeed(int baud, speed_t& speed) {
   return false;
 }
 
-std::unique_ptr<SerialPort> SerialPort::create(std::string path, int baud,
-                                               std::size_t tx_capacity, std::string& error) {
+std::unique_ptr<SerialPort> SerialPort::create(std::string path, int baud, std::size_t tx_capacity,
+                                               std::string& error) {
   std::unique_ptr<SerialPort> port(new SerialPort());
   if (path.empty()) {
     error = "no serial device path";
     return nullptr;
   }
   if (!baudToSpeed(baud, port->speed_)) {
-    error = "baud " + std::to_string(baud) +
-            " is not a supported rate (1200, 2400, ..., 115200, 230400, 460800, 921600, ... 4000000)";
+    error =
+        "baud " + std::to_string(baud) +
+        " is not a supported rate (1200, 2400, ..., 115200, 230400, 460800, 921600, ... 4000000)";
     return nullptr;
   }
   if (tx_capacity == 0) {
@@ -53,7 +54,9 @@ std::unique_ptr<SerialPort> SerialPort::create(std::string path, int baud,
   return port;
 }
 
-SerialPort::~SerialPort() { close(); }
+SerialPort::~SerialPort() {
+  close();
+}
 
 void SerialPort::close() {
   if (fd_ >= 0) ::close(fd_);
@@ -110,6 +113,22 @@ hal::Status SerialPort::flush() {
   }
   begin_ = end_ = 0;
   return hal::Status::kOk;
+}
+
+hal::Status SerialPort::read(std::span<std::uint8_t> buffer, std::size_t& received) {
+  received = 0;
+  if (fd_ < 0) return fail(EBADF);
+  for (;;) {
+    const ssize_t n = ::read(fd_, buffer.data(), buffer.size());
+    if (n > 0) {
+      received = static_cast<std::size_t>(n);
+      return hal::Status::kOk;
+    }
+    if (n == 0) return hal::Status::kWouldBlock;  // VMIN = 0: nothing waiting
+    if (errno == EINTR) continue;
+    if (errno == EAGAIN || errno == EWOULDBLOCK) return hal::Status::kWouldBlock;
+    return fail(errno);  // EIO: the other end hung up
+  }
 }
 
 hal::Status SerialPort::write(std::span<const std::uint8_t> frame) {

@@ -31,6 +31,15 @@ class SerialLink {
   // the old connection are discarded (a half-sent frame would be garbage anyway).
   [[nodiscard]] virtual Status reopen() = 0;
 
+  // Takes the bytes that arrived from the device, without blocking. kOk with their number
+  // in `received` (at least 1), kWouldBlock when none are waiting, kNotSupported for a
+  // write-only link; kDeviceLost / kIoError as for write().
+  [[nodiscard]] virtual Status read(std::span<std::uint8_t> buffer, std::size_t& received) {
+    (void)buffer;
+    received = 0;
+    return Status::kNotSupported;
+  }
+
   [[nodiscard]] virtual bool isOpen() const = 0;
   [[nodiscard]] virtual std::size_t pendingBytes() const = 0;
   [[nodiscard]] virtual LinkError lastError() const = 0;

@@ -33,12 +33,14 @@ class SerialPort final : public hal::SerialLink {
   [[nodiscard]] hal::Status write(std::span<const std::uint8_t> frame) override;
   [[nodiscard]] hal::Status flush() override;
   [[nodiscard]] hal::Status reopen() override;
+  [[nodiscard]] hal::Status read(std::span<std::uint8_t> buffer, std::size_t& received) override;
   [[nodiscard]] bool isOpen() const override { return fd_ >= 0; }
   [[nodiscard]] std::size_t pendingBytes() const override { return end_ - begin_; }
   [[nodiscard]] hal::LinkError lastError() const override { return last_error_; }
   [[nodiscard]] int lastErrno() const override { return last_errno_; }
 
   [[nodiscard]] const std::string& path() const { return path_; }
+  [[nodiscard]] int fd() const { return fd_; }
 
  private:
   SerialPort() = default;
