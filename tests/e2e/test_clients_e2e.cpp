@@ -495,13 +495,16 @@ TEST(ClientsE2e, NodeMavlinkDecodesOdometryFromARunMatchingAttitudeQuaternionAnd
     const Row& r = *it->second;
     bool cov = std::isnan(jsonValue(line, "pose_covariance_0")) && std::isnan(jsonValue(line, "x"));
     const char* sigma_cols[3] = {"sigma_roll_deg", "sigma_pitch_deg", "sigma_yaw_deg"};
+    const char* rate_sigma_cols[3] = {"sigma_p_dps", "sigma_q_dps", "sigma_r_dps"};
     const int diag[3] = {15, 18, 20};
     for (int k = 0; k < 3; ++k) {
       const double var = jsonValue(line, "pose_covariance_" + std::to_string(diag[k]));
       cov = cov && std::isfinite(var) && var > 0.0 &&
             std::fabs(core::rad2deg(std::sqrt(var)) - run.num(r, sigma_cols[k])) <= 0.51e-4 + 1e-6;
       const double rate_var = jsonValue(line, "velocity_covariance_" + std::to_string(diag[k]));
-      cov = cov && std::isfinite(rate_var) && rate_var > 0.0;
+      cov = cov && std::isfinite(rate_var) && rate_var > 0.0 &&
+            std::fabs(core::rad2deg(std::sqrt(rate_var)) - run.num(r, rate_sigma_cols[k])) <=
+                0.51e-4 + 1e-6 * run.num(r, rate_sigma_cols[k]);
     }
     covariance_ok += cov;
     const int reset = static_cast<int>(jsonValue(line, "reset_counter"));
