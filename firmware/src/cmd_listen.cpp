@@ -28,7 +28,9 @@ namespace tagtruth::firmware {
 namespace {
 
 std::atomic<bool> g_listen_stop{false};
-extern "C" void onListenStop(int) { g_listen_stop.store(true); }
+extern "C" void onListenStop(int) {
+  g_listen_stop.store(true);
+}
 
 void printListenHelp(std::FILE* out) {
   std::fprintf(out,
@@ -62,28 +64,40 @@ const char* kCsvHeader =
     "seq,version,frame,capture_us,send_us,wall_offset_us,roll_rad,pitch_rad,yaw_rad,"
     "roll_rate_rad_s,pitch_rate_rad_s,yaw_rate_rad_s,p_rad_s,q_rad_s,r_rad_s,"
     "sigma_roll_rad,sigma_pitch_rad,sigma_yaw_rad,sigma_p_rad_s,sigma_q_rad_s,sigma_r_rad_s,"
-    "qw,qx,qy,qz,flags,tags_used\n";
+    "qw,qx,qy,qz,flags,tags_used,"
+    // Version 2 only (empty in the rows of version-1 packets).
+    "tracking,pivot_state,mid_exposure_us,cov_rr,cov_rp,cov_ry,cov_pp,cov_py,cov_yy,nis,"
+    "loop_latency_us,reinitialisations\n";
 
 void writeCsvRow(std::FILE* f, const core::TelemetryPacket& p) {
   std::fprintf(f, "%u,%u,%llu,%lld,%lld,%lld", p.sequence, static_cast<unsigned>(p.version),
                static_cast<unsigned long long>(p.frame), static_cast<long long>(p.capture_time_us),
                static_cast<long long>(p.send_time_us), static_cast<long long>(p.wall_offset_us));
   // %.17g: every double survives the text round trip exactly.
-  for (const auto* a : {&p.attitude, &p.euler_rates, &p.body_rates, &p.sigma_attitude,
-                        &p.sigma_body_rates})
+  for (const auto* a :
+       {&p.attitude, &p.euler_rates, &p.body_rates, &p.sigma_attitude, &p.sigma_body_rates})
     for (const double v : *a) std::fprintf(f, ",%.17g", v);
   for (const double v : p.q_IB) std::fprintf(f, ",%.17g", v);
-  std::fprintf(f, ",%u,%u\n", p.flags, static_cast<unsigned>(p.tags_used));
+  std::fprintf(f, ",%u,%u", p.flags, static_cast<unsigned>(p.tags_used));
+  if (p.version < core::kTelemetryVersion2) {
+    std::fputs(",,,,,,,,,,,,\n", f);
+    return;
+  }
+  std::fprintf(f, ",%u,%u,%lld", static_cast<unsigned>(p.tracking_state),
+               static_cast<unsigned>(p.pivot_state), static_cast<long long>(p.mid_exposure_us));
+  for (const double v : p.attitude_covariance) std::fprintf(f, ",%.17g", v);
+  std::fprintf(f, ",%.17g,%u,%u\n", p.nis, p.loop_latency_us, p.reinitialisations);
 }
 
 void printLine(const core::TelemetryPacket& p) {
-  std::printf("seq %u frame %llu t %.6f s  roll %8.3f pitch %8.3f yaw %8.3f deg  "
-              "p %7.2f q %7.2f r %7.2f deg/s  flags 0x%02x tags %u\n",
-              p.sequence, static_cast<unsigned long long>(p.frame),
-              static_cast<double>(p.capture_time_us) * 1e-6, core::rad2deg(p.attitude[0]),
-              core::rad2deg(p.attitude[1]), core::rad2deg(p.attitude[2]),
-              core::rad2deg(p.body_rates[0]), core::rad2deg(p.body_rates[1]),
-              core::rad2deg(p.body_rates[2]), p.flags, static_cast<unsigned>(p.tags_used));
+  std::printf(
+      "seq %u frame %llu t %.6f s  roll %8.3f pitch %8.3f yaw %8.3f deg  "
+      "p %7.2f q %7.2f r %7.2f deg/s  flags 0x%02x tags %u\n",
+      p.sequence, static_cast<unsigned long long>(p.frame),
+      static_cast<double>(p.capture_time_us) * 1e-6, core::rad2deg(p.attitude[0]),
+      core::rad2deg(p.attitude[1]), core::rad2deg(p.attitude[2]), core::rad2deg(p.body_rates[0]),
+      core::rad2deg(p.body_rates[1]), core::rad2deg(p.body_rates[2]), p.flags,
+      static_cast<unsigned>(p.tags_used));
 }
 
 bool parseUnsigned(const char* text, unsigned long long max, unsigned long long& out) {
@@ -186,7 +200,8 @@ int cmdListen(int argc, char** argv) {
                        std::strcmp(a, "--interface") == 0 || std::strcmp(a, "--csv") == 0 ||
                        std::strcmp(a, "--count") == 0 || std::strcmp(a, "--timeout") == 0;
     if (!known) {
-      std::fprintf(stderr, "tagtruth listen: unknown option '%s' (try tagtruth listen --help)\n", a);
+      std::fprintf(stderr, "tagtruth listen: unknown option '%s' (try tagtruth listen --help)\n",
+                   a);
       return kExitBadConfig;
     }
     const char* v = value();
@@ -203,7 +218,8 @@ int cmdListen(int argc, char** argv) {
       port = static_cast<int>(n);
     } else if (std::strcmp(a, "--count") == 0) {
       if (!parseUnsigned(v, ~0ull, n) || n == 0) {
-        std::fprintf(stderr, "tagtruth listen: --count: expected a positive integer, got '%s'\n", v);
+        std::fprintf(stderr, "tagtruth listen: --count: expected a positive integer, got '%s'\n",
+                     v);
         return kExitBadConfig;
       }
       count = n;
@@ -291,11 +307,12 @@ int cmdListen(int argc, char** argv) {
     }
     ++st.datagrams;
     // MSG_TRUNC returns the real length: an oversized datagram counts as bad length.
-    const std::size_t len = static_cast<std::size_t>(n) > sizeof buf ? sizeof buf + 1 : static_cast<std::size_t>(n);
+    const std::size_t len =
+        static_cast<std::size_t>(n) > sizeof buf ? sizeof buf + 1 : static_cast<std::size_t>(n);
     core::TelemetryPacket pkt;
-    const core::TelemetryDecodeStatus ds =
-        len > sizeof buf ? core::TelemetryDecodeStatus::kBadLength
-                         : core::decodeTelemetry({buf, len}, pkt);
+    const core::TelemetryDecodeStatus ds = len > sizeof buf
+                                               ? core::TelemetryDecodeStatus::kBadLength
+                                               : core::decodeTelemetry({buf, len}, pkt);
     if (ds != core::TelemetryDecodeStatus::kOk) {
       ++st.rejected[static_cast<int>(ds)];
       continue;
@@ -353,20 +370,19 @@ int cmdListen(int argc, char** argv) {
 
   std::uint64_t rejected = 0;
   for (const std::uint64_t r : st.rejected) rejected += r;
-  std::fprintf(stderr,
-               "tagtruth listen: %llu datagrams, %llu packets accepted, %llu rejected "
-               "(bad length %llu, bad magic %llu, bad version %llu, bad CRC %llu); "
-               "sequence gaps %llu (%llu packets missing), out of order %llu, sender "
-               "restarts %llu\n",
-               static_cast<unsigned long long>(st.datagrams),
-               static_cast<unsigned long long>(st.accepted), static_cast<unsigned long long>(rejected),
-               static_cast<unsigned long long>(st.rejected[1]),
-               static_cast<unsigned long long>(st.rejected[2]),
-               static_cast<unsigned long long>(st.rejected[3]),
-               static_cast<unsigned long long>(st.rejected[4]),
-               static_cast<unsigned long long>(st.gaps), static_cast<unsigned long long>(st.missing),
-               static_cast<unsigned long long>(st.out_of_order),
-               static_cast<unsigned long long>(st.restarts));
+  std::fprintf(
+      stderr,
+      "tagtruth listen: %llu datagrams, %llu packets accepted, %llu rejected "
+      "(bad length %llu, bad magic %llu, bad version %llu, bad CRC %llu); "
+      "sequence gaps %llu (%llu packets missing), out of order %llu, sender "
+      "restarts %llu\n",
+      static_cast<unsigned long long>(st.datagrams), static_cast<unsigned long long>(st.accepted),
+      static_cast<unsigned long long>(rejected), static_cast<unsigned long long>(st.rejected[1]),
+      static_cast<unsigned long long>(st.rejected[2]),
+      static_cast<unsigned long long>(st.rejected[3]),
+      static_cast<unsigned long long>(st.rejected[4]), static_cast<unsigned long long>(st.gaps),
+      static_cast<unsigned long long>(st.missing), static_cast<unsigned long long>(st.out_of_order),
+      static_cast<unsigned long long>(st.restarts));
   if (socket_failed || csv_failed) return kExitFailure;
   if (count > 0 && st.accepted < count) {
     std::fprintf(stderr, "tagtruth listen: only %llu of the %llu packets asked for arrived\n",

@@ -1,5 +1,4 @@
 #include "config.hpp"
-#include "smoothing/fixed_lag_smoother.hpp"
 
 #include <toml++/toml.h>
 
@@ -10,6 +9,7 @@
 #include <sstream>
 
 #include "bounded_file.hpp"
+#include "smoothing/fixed_lag_smoother.hpp"
 #include "tagtruth/core/calibration_plate.hpp"
 #include "tagtruth/core/rotation.hpp"
 #include "tagtruth/platform/linux/serial_port.hpp"
@@ -282,6 +282,7 @@ class Parser {
                 core::TagLayout& layout);
   void parseFilter(const toml::table& t);
   void parseOutput(const toml::table& t);
+  void parseOutputMessages(const toml::table& t, const std::string& s, OutputConfig& o);
   void parseCalibration(const toml::table& t);
   void parseRealtime(const toml::table& t);
   void parseLiveView(const toml::table& t);
@@ -298,8 +299,8 @@ void Parser::parseCamera(const toml::table& t) {
   c.line = lineOf(t);
   checkKeys(t, s,
             {"source", "preset", "width", "height", "fps", "fx", "fy", "cx", "cy", "distortion",
-             "pixel_format", "focus_absolute", "exposure_100us", "gain", "threaded",
-             "max_pixels", "time_offset_s", "readout_s"});
+             "pixel_format", "focus_absolute", "exposure_100us", "gain", "threaded", "max_pixels",
+             "time_offset_s", "readout_s"});
   if (const toml::node* n = t.get("source")) {
     std::string src;
     if (!string(t, s, "source", src)) return;
@@ -500,8 +501,7 @@ void Parser::parseDetector(const toml::table& t) {
   boolean(t, s, "tracking", d.tracking);
   integer(t, s, "full_search_period", d.full_search_period, 1, 10000);
   number(t, s, "sigma", d.sigma, -kMaxAbsSigma, true, kMaxAbsSigma,
-         (rangeText("a number", -kMaxAbsSigma, true, kMaxAbsSigma) +
-          " (blur in px; < 0 sharpens)")
+         (rangeText("a number", -kMaxAbsSigma, true, kMaxAbsSigma) + " (blur in px; < 0 sharpens)")
              .c_str());
   boolean(t, s, "refine_edges", d.refine_edges);
   number(t, s, "sharpening", d.sharpening, 0.0);
@@ -562,12 +562,32 @@ void Parser::parseFilter(const toml::table& t) {
   const std::string s = "[filter]";
   core::EkfConfig& f = out_.filter;
   checkKeys(t, s,
-            {"model", "gate", "gate_probability", "inertia_kgm2", "torque_free", "rate_psd",
-             "angle_psd", "accel_psd", "meas_sigma_deg", "gate_sigma", "tower_limit_deg",
-             "reinit_gap_s", "max_consecutive_rejections", "recovery_frames", "init_frames",
-             "init_window_s", "max_substep_s", "init_sigma_angle_deg", "init_sigma_rate_dps",
-             "init_sigma_accel_dps2", "max_init_rate_dps", "measurement_noise",
-             "corner_sigma_px", "two_models", "quiet_accel_ratio", "lag_frames"});
+            {"model",
+             "gate",
+             "gate_probability",
+             "inertia_kgm2",
+             "torque_free",
+             "rate_psd",
+             "angle_psd",
+             "accel_psd",
+             "meas_sigma_deg",
+             "gate_sigma",
+             "tower_limit_deg",
+             "reinit_gap_s",
+             "max_consecutive_rejections",
+             "recovery_frames",
+             "init_frames",
+             "init_window_s",
+             "max_substep_s",
+             "init_sigma_angle_deg",
+             "init_sigma_rate_dps",
+             "init_sigma_accel_dps2",
+             "max_init_rate_dps",
+             "measurement_noise",
+             "corner_sigma_px",
+             "two_models",
+             "quiet_accel_ratio",
+             "lag_frames"});
   constexpr double kDeg2 = core::kRadPerDeg * core::kRadPerDeg;
   core::Vec3 v;
   double d = 0.0;
@@ -648,7 +668,7 @@ void Parser::parseOutput(const toml::table& t) {
   const std::string s = "[[outputs]]";
   checkKeys(t, s,
             {"kind", "format", "destination", "baud", "rate_divider", "ttl", "interface",
-             "system_id", "component_id"});
+             "system_id", "component_id", "messages", "packet_version"});
   if (failed()) return;
   OutputConfig o;
   o.line = lineOf(t);
@@ -677,6 +697,14 @@ void Parser::parseOutput(const toml::table& t) {
   string(t, s, "interface", o.interface, true);
   integer(t, s, "system_id", o.system_id, 1, 255);
   integer(t, s, "component_id", o.component_id, 1, 255);
+  if (const toml::node* n = t.get("packet_version"); n != nullptr && !failed()) {
+    if (o.format != "native") {
+      fail(lineOf(*n), s + " packet_version", "only applies to format = \"native\"");
+      return;
+    }
+    integer(t, s, "packet_version", o.packet_version, 1, 2);
+  }
+  parseOutputMessages(t, s, o);
   if (o.kind == "serial" && o.destination.empty() && !failed()) {
     fail(lineOf(t), s, "kind = \"serial\" needs a destination (the device, e.g. /dev/ttyUSB0)");
     return;
@@ -692,13 +720,48 @@ void Parser::parseOutput(const toml::table& t) {
     }
   }
   speed_t speed{};
-  if (const toml::node* n = t.get("baud"); n != nullptr && !failed() &&
-                                           !platform::baudToSpeed(o.baud, speed)) {
-    failValue(*n, s + " baud", "a baud rate the serial port supports (9600, 19200, 38400, "
-                               "57600, 115200, 230400, 460800, 921600, ...)");
+  if (const toml::node* n = t.get("baud");
+      n != nullptr && !failed() && !platform::baudToSpeed(o.baud, speed)) {
+    failValue(*n, s + " baud",
+              "a baud rate the serial port supports (9600, 19200, 38400, "
+              "57600, 115200, 230400, 460800, 921600, ...)");
     return;
   }
   out_.outputs.push_back(o);
+}
+
+// messages = ["heartbeat", "odometry", ...]: what a MAVLink output sends.
+void Parser::parseOutputMessages(const toml::table& t, const std::string& s, OutputConfig& o) {
+  const toml::node* n = t.get("messages");
+  if (n == nullptr || failed()) return;
+  const std::string where = s + " messages";
+  if (o.format != "mavlink") {
+    fail(lineOf(*n), where, "only applies to format = \"mavlink\"");
+    return;
+  }
+  std::string known;
+  for (const auto& m : kMavlinkMessageNames)
+    known += std::string(known.empty() ? "" : ", ") + m.name;
+  const auto* a = n->as_array();
+  if (a == nullptr || a->empty()) {
+    failValue(*n, where, "a non-empty array of message names (" + known + ")");
+    return;
+  }
+  o.messages = 0;
+  for (std::size_t i = 0; i < a->size(); ++i) {
+    const toml::node& e = *a->get(i);
+    std::uint32_t bit = 0;
+    if (const auto* str = e.as_string()) {
+      for (const auto& m : kMavlinkMessageNames)
+        if (str->get() == m.name) bit = m.bit;
+    }
+    if (bit == 0) {
+      fail(lineOf(e), where,
+           "expected one of " + known + ", got " + describe(e) + " at index " + std::to_string(i));
+      return;
+    }
+    o.messages |= bit;
+  }
 }
 
 void Parser::parseCalibration(const toml::table& t) {
@@ -761,10 +824,9 @@ bool parseConfig(const std::string& text, const std::string& path, Config& out,
     return false;
   }
   Parser p(path, out);
-  p.checkKeys(
-      root, "top level",
-      {"camera", "detector", "tags", "filter", "outputs", "calibration", "realtime", "liveview",
-       "pivot"});
+  p.checkKeys(root, "top level",
+              {"camera", "detector", "tags", "filter", "outputs", "calibration", "realtime",
+               "liveview", "pivot"});
   if (!p.failed())
     if (const toml::table* t = p.table(root, "camera")) p.parseCamera(*t);
   if (!p.failed())
@@ -816,9 +878,10 @@ bool loadConfig(const std::string& path, Config& out, std::string& error) {
 }
 
 platform::sim::TestbedScenario simScenario(const Config& config) {
-  platform::sim::TestbedScenario s = config.camera.preset == "hard"   ? platform::sim::hardScenario()
-                                     : config.camera.preset == "fast" ? platform::sim::fastScenario()
-                                                                      : platform::sim::defaultScenario();
+  platform::sim::TestbedScenario s = config.camera.preset == "hard" ? platform::sim::hardScenario()
+                                     : config.camera.preset == "fast"
+                                         ? platform::sim::fastScenario()
+                                         : platform::sim::defaultScenario();
   const CameraConfig& c = config.camera;
   core::CameraIntrinsics& K = s.intrinsics;
   // A new size without a new principal point keeps the point at the image centre.

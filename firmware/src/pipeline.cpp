@@ -84,6 +84,7 @@ std::unique_ptr<Pipeline> Pipeline::create(PipelineParts parts, const hal::Clock
   p->calibrated_ = parts.calibrated;
   p->measurement_noise_ = parts.measurement_noise;
   p->time_offset_s_ = parts.time_offset_s;
+  p->time_offset_ns_ = std::llround(parts.time_offset_s * 1e9);
   p->readout_s_ = parts.readout_s;
   p->pivot_enabled_ = parts.pivot.enabled;
   core::PivotEstimatorConfig pc;
@@ -95,8 +96,8 @@ std::unique_ptr<Pipeline> Pipeline::create(PipelineParts parts, const hal::Clock
     p->pivot_.setKnown(*parts.pivot.body_m, *parts.pivot.camera_m,
                        v * core::PoseCovariance::Identity());
   }
-  if (!TagDetector::checkImageSize(parts.detector, parts.intrinsics.width,
-                                   parts.intrinsics.height, error))
+  if (!TagDetector::checkImageSize(parts.detector, parts.intrinsics.width, parts.intrinsics.height,
+                                   error))
     return nullptr;
   p->tracker_ = TagTracker::create(parts.detector, parts.intrinsics, parts.layout, error);
   if (!p->tracker_) return nullptr;
@@ -149,7 +150,8 @@ void Pipeline::writeOldestPendingRow() {
     c.attitude = core::Euler321::fromVector(st.x.segment<3>(core::ekf::kAngleIndex));
     c.body_rates = st.x.segment<3>(core::ekf::kRateIndex);
     c.sigma_attitude = st.P.diagonal().segment<3>(core::ekf::kAngleIndex).cwiseMax(0.0).cwiseSqrt();
-    c.sigma_body_rates = st.P.diagonal().segment<3>(core::ekf::kRateIndex).cwiseMax(0.0).cwiseSqrt();
+    c.sigma_body_rates =
+        st.P.diagonal().segment<3>(core::ekf::kRateIndex).cwiseMax(0.0).cwiseSqrt();
   }
   c.outlier = (row.sample.flags & core::kFlagOutlierRejected) != 0;
   csv_.write(row.has_name ? row.name : nullptr, row.t_s, row.sample, &c, &row.detection);
@@ -338,6 +340,7 @@ void Pipeline::processFrame(const hal::Frame& frame, std::int64_t acquired_ns) {
     // Several tags fix the attitude without the mirror ambiguity of a lone tag.
     meas.strong = pose_.tags_used >= 2 && !pose_.unrefined;
   }
+  const std::uint32_t reinitialisations_before = ekf_.reinitialisationCount();
   ekf_step_ = ekf_.step(t_s, have_pose ? &meas : nullptr);
   const std::int64_t send_start_ns = clock_->monotonicNs();
   latency_[LatencyStage::kFilter].record(send_start_ns - filter_start_ns);
@@ -350,8 +353,12 @@ void Pipeline::processFrame(const hal::Frame& frame, std::int64_t acquired_ns) {
   core::AttitudeSample& o = sample_;
   o.sequence = frame.sequence;
   o.capture_time_ns = frame.capture_time_ns;
+  o.mid_exposure_ns = frame.capture_time_ns + time_offset_ns_;
+  o.acquired_time_ns = acquired_ns;
   o.send_time_ns = 0;
   o.flags = 0;
+  o.reinitialisations = ekf_.reinitialisationCount();
+  if (o.reinitialisations != reinitialisations_before) o.flags |= core::kFlagReinitialised;
   if (ekf_.initialised()) {
     o.flags |= core::kFlagFilterInitialised;
     o.attitude = ekf_.attitude();
@@ -360,6 +367,7 @@ void Pipeline::processFrame(const hal::Frame& frame, std::int64_t acquired_ns) {
     o.sigma_attitude = ekf_.sigmaAttitude();
     o.sigma_body_rates = ekf_.sigmaBodyRates();
     o.attitude_covariance = ekf_.attitudeCovariance();
+    o.rate_covariance = ekf_.rateCovariance();
     o.q_IB = core::quaternionFromEuler321(o.attitude);
   } else {
     o.attitude = core::Euler321{};
@@ -368,13 +376,15 @@ void Pipeline::processFrame(const hal::Frame& frame, std::int64_t acquired_ns) {
     o.sigma_attitude.setZero();
     o.sigma_body_rates.setZero();
     o.attitude_covariance.setZero();
+    o.rate_covariance.setZero();
     o.q_IB = core::Quat::Identity();
   }
   o.has_measurement = have_pose;
   o.measured = have_pose ? measured : core::Euler321{};
   o.tags_used = have_pose ? pose_.tags_used : 0;
   o.reprojection_rms_px = have_pose ? pose_.reprojection_rms_px : 0.0;
-  o.meas_sigma = have_pose ? core::Vec3(meas.R.diagonal().cwiseMax(0.0).cwiseSqrt()) : core::Vec3::Zero();
+  o.meas_sigma =
+      have_pose ? core::Vec3(meas.R.diagonal().cwiseMax(0.0).cwiseSqrt()) : core::Vec3::Zero();
   o.meas_covariance = have_pose ? meas.R : core::Mat3::Zero();
   o.meas_strong = have_pose && meas.strong;
   o.nis_valid = ekf_step_.innovation_valid;
@@ -400,10 +410,15 @@ void Pipeline::processFrame(const hal::Frame& frame, std::int64_t acquired_ns) {
   detection.tags_tracked = tf.tracked;
   detection.full_search = tf.full_search || tf.background_search;
   detection.tracking = trackingStateName(tf.state);
+  static_assert(static_cast<int>(TrackingState::kSearching) == core::kTrackingSearching &&
+                static_cast<int>(TrackingState::kTracked) == core::kTrackingTracked &&
+                static_cast<int>(TrackingState::kLost) == core::kTrackingLost);
+  o.tracking_state = static_cast<std::uint8_t>(tf.state);
   if (lag_smoother_.lag() > 0) {
     lag_smoother_.push(ekf_, ekf_step_.stale_timestamp);
     const int n = static_cast<int>(pending_rows_.size());
-    PendingRow& row = pending_rows_[static_cast<std::size_t>((pending_head_ + lag_smoother_.size() - 1) % n)];
+    PendingRow& row =
+        pending_rows_[static_cast<std::size_t>((pending_head_ + lag_smoother_.size() - 1) % n)];
     row.has_name = frame.name != nullptr;
     if (row.has_name) std::snprintf(row.name, sizeof(row.name), "%s", frame.name);
     row.t_s = t_s;
@@ -450,8 +465,8 @@ void Pipeline::printPivot(std::FILE* out) const {
                  "(sigma %.2f %.2f %.2f mm), residual sigma %.2f mm, %d frames, chi2/dof %.2f, "
                  "error inflation %.1f",
                  b.x(), b.y(), b.z(), sb.x(), sb.y(), sb.z(), c.x(), c.y(), c.z(), sc.x(), sc.y(),
-                 sc.z(), pivot_.residualSigma() * 1e3, pivot_.framesInFit(),
-                 pivot_.fitChi2PerDof(), pivot_.errorInflation());
+                 sc.z(), pivot_.residualSigma() * 1e3, pivot_.framesInFit(), pivot_.fitChi2PerDof(),
+                 pivot_.errorInflation());
   }
   std::fprintf(out, "; %llu poses used the prior, %llu moves\n",
                static_cast<unsigned long long>(stats_.pivot_prior),

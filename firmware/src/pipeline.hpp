@@ -26,11 +26,11 @@
 #include "detector.hpp"
 #include "smoothing/fixed_lag_smoother.hpp"
 #include "tagtruth/core/attitude_ekf.hpp"
-#include "tagtruth/core/multi_model_ekf.hpp"
 #include "tagtruth/core/attitude_sample.hpp"
 #include "tagtruth/core/body_pose.hpp"
 #include "tagtruth/core/camera_model.hpp"
 #include "tagtruth/core/latency_histogram.hpp"
+#include "tagtruth/core/multi_model_ekf.hpp"
 #include "tagtruth/core/pivot_estimator.hpp"
 #include "tagtruth/core/tag_detection.hpp"
 #include "tagtruth/core/tag_layout.hpp"
@@ -240,6 +240,7 @@ class Pipeline {
   core::DetectionSet detections_;
   core::DetectionSet corrected_;  // detections_ moved to the frame's time (readout_s > 0)
   double time_offset_s_ = 0.0;
+  std::int64_t time_offset_ns_ = 0;  // the same, for the samples' mid-exposure time
   double readout_s_ = 0.0;
   bool pivot_enabled_ = true;
   core::PivotEstimator pivot_;

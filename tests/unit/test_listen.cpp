@@ -3,14 +3,13 @@
 // CRCs must be told apart and counted; the CSV must carry every field exactly.
 #include <arpa/inet.h>
 #include <fcntl.h>
+#include <gtest/gtest.h>
 #include <netinet/in.h>
 #include <signal.h>
 #include <spawn.h>
 #include <sys/socket.h>
 #include <sys/wait.h>
 #include <unistd.h>
-
-#include <gtest/gtest.h>
 
 #include <chrono>
 #include <cmath>
@@ -109,12 +108,23 @@ TelemetryPacket packetFor(std::uint32_t seq) {
   p.sigma_body_rates = {0.04, 0.05, 0.06};
   p.q_IB = {0.9, 0.1, -0.3, std::sqrt(1 - 0.81 - 0.01 - 0.09)};
   p.tags_used = static_cast<std::uint16_t>(seq % 4);
+  if (seq % 3 == 0) {  // every third packet of the stream is version 2: listen reads both
+    p.version = kTelemetryVersion2;
+    p.tracking_state = kTrackingTracked;
+    p.pivot_state = 1;
+    p.mid_exposure_us = p.capture_time_us + 7;
+    p.attitude_covariance = {1e-4, 1e-6, -2e-6, 4e-4, 3e-6, 9e-4};
+    p.nis = seq % 2 ? 2.5 : std::nan("");
+    p.loop_latency_us = 800 + seq;
+    p.reinitialisations = seq / 100;
+  }
   return p;
 }
 
 Bytes encoded(const TelemetryPacket& p) {
-  Bytes b(kTelemetryPacketSize);
-  EXPECT_EQ(encodeTelemetry(p, b), kTelemetryPacketSize);
+  Bytes b(kTelemetryMaxPacketSize);
+  b.resize(encodeTelemetry(p, b));
+  EXPECT_EQ(b.size(), p.version == 1 ? kTelemetryPacketSize : kTelemetryV2PacketSize);
   return b;
 }
 
@@ -131,9 +141,9 @@ TEST(Listen, CountsEveryKindOfBadDatagramAndTheSequenceGapsAndLogsExactCsv) {
   ASSERT_TRUE(fs::exists(binary)) << binary << " is not built";
   const int port = freeUdpPort();
   const fs::path csv = tempPath("out.csv"), out = tempPath("stdout"), err = tempPath("stderr");
-  const pid_t pid = spawn({binary, "listen", "--port", std::to_string(port), "--csv", csv.string(),
-                           "--timeout", "1.5"},
-                          out, err);
+  const pid_t pid = spawn(
+      {binary, "listen", "--port", std::to_string(port), "--csv", csv.string(), "--timeout", "1.5"},
+      out, err);
   ASSERT_GT(pid, 0);
   ASSERT_TRUE(waitFor(err, "listening on UDP port", 5000)) << slurp(err);
 
@@ -146,23 +156,23 @@ TEST(Listen, CountsEveryKindOfBadDatagramAndTheSequenceGapsAndLogsExactCsv) {
     tx.send(encoded(packetFor(seq)));
     valid.push_back(seq);
     if (seq % 20 == 0) {
-      Bytes g(1 + rng() % 300);
+      Bytes g(4 + rng() % 300);  // at least the size of a magic: garbage, not a stub
       for (auto& x : g) x = static_cast<std::uint8_t>(rng());
       tx.send(g);
       ++garbage;
     }
     if (seq % 30 == 0) {
       Bytes t = encoded(packetFor(seq));
-      t.resize(rng() % 207 + 1);
+      t.resize(rng() % (t.size() - 1) + 1);
       if (t.size() < 4) t.resize(4);  // keep the magic so it is a truncated packet, not garbage
       tx.send(t);
       ++truncated;
     }
     if (seq % 40 == 0) {
       Bytes v = encoded(packetFor(seq));
-      v[4] = 2;
-      const std::uint32_t c = crc32({v.data(), kTelemetryCrcOffset});
-      std::memcpy(v.data() + kTelemetryCrcOffset, &c, 4);
+      v[4] = 3;  // a version listen does not know, with a correct CRC
+      const std::uint32_t c = crc32({v.data(), v.size() - 4});
+      std::memcpy(v.data() + v.size() - 4, &c, 4);
       tx.send(v);
       ++version;
     }
@@ -185,7 +195,8 @@ TEST(Listen, CountsEveryKindOfBadDatagramAndTheSequenceGapsAndLogsExactCsv) {
                 "bad version %d, bad CRC %d); sequence gaps 2 (4 packets missing), out of order 0",
                 datagrams, valid.size(), garbage + truncated + version + crc, truncated, garbage,
                 version, crc);
-  EXPECT_NE(summary.find(expect), std::string::npos) << "expected: " << expect << "\ngot: " << summary;
+  EXPECT_NE(summary.find(expect), std::string::npos)
+      << "expected: " << expect << "\ngot: " << summary;
 
   // The CSV: a header and one exact row per valid packet.
   std::ifstream f(csv);
@@ -193,7 +204,7 @@ TEST(Listen, CountsEveryKindOfBadDatagramAndTheSequenceGapsAndLogsExactCsv) {
   ASSERT_TRUE(std::getline(f, line));
   EXPECT_EQ(line.rfind("seq,version,frame,capture_us,send_us,wall_offset_us,roll_rad,", 0), 0u);
   EXPECT_NE(line.find(",qw,qx,qy,qz,flags,tags_used"), std::string::npos);
-  std::size_t rows = 0;
+  std::size_t rows = 0, v2_rows = 0;
   while (std::getline(f, line)) {
     ASSERT_LT(rows, valid.size());
     const TelemetryPacket p = packetFor(valid[rows]);
@@ -201,26 +212,58 @@ TEST(Listen, CountsEveryKindOfBadDatagramAndTheSequenceGapsAndLogsExactCsv) {
     std::stringstream ss(line);
     std::string cell;
     while (std::getline(ss, cell, ',')) cells.push_back(cell);
-    ASSERT_EQ(cells.size(), 27u) << line;
+    // 39 columns; a version-1 row ends in 12 empty cells, which this split drops but one.
+    ASSERT_EQ(cells.size(), p.version == 1 ? 38u : 39u) << line;
     EXPECT_EQ(std::stoul(cells[0]), p.sequence);
-    EXPECT_EQ(cells[1], "1");
+    EXPECT_EQ(cells[1], std::to_string(p.version));
     EXPECT_EQ(std::stoull(cells[2]), p.frame);
     EXPECT_EQ(std::stoll(cells[3]), p.capture_time_us);
     EXPECT_EQ(std::stoll(cells[4]), p.send_time_us);
     EXPECT_EQ(std::stoll(cells[5]), p.wall_offset_us);
-    const double expect_doubles[] = {p.attitude[0], p.attitude[1], p.attitude[2],
-                                     p.euler_rates[0], p.euler_rates[1], p.euler_rates[2],
-                                     p.body_rates[0], p.body_rates[1], p.body_rates[2],
-                                     p.sigma_attitude[0], p.sigma_attitude[1], p.sigma_attitude[2],
-                                     p.sigma_body_rates[0], p.sigma_body_rates[1], p.sigma_body_rates[2],
-                                     p.q_IB[0], p.q_IB[1], p.q_IB[2], p.q_IB[3]};
+    const double expect_doubles[] = {p.attitude[0],
+                                     p.attitude[1],
+                                     p.attitude[2],
+                                     p.euler_rates[0],
+                                     p.euler_rates[1],
+                                     p.euler_rates[2],
+                                     p.body_rates[0],
+                                     p.body_rates[1],
+                                     p.body_rates[2],
+                                     p.sigma_attitude[0],
+                                     p.sigma_attitude[1],
+                                     p.sigma_attitude[2],
+                                     p.sigma_body_rates[0],
+                                     p.sigma_body_rates[1],
+                                     p.sigma_body_rates[2],
+                                     p.q_IB[0],
+                                     p.q_IB[1],
+                                     p.q_IB[2],
+                                     p.q_IB[3]};
     for (int k = 0; k < 19; ++k)
-      EXPECT_EQ(std::stod(cells[6 + static_cast<std::size_t>(k)]), expect_doubles[k]) << "column " << 6 + k;
+      EXPECT_EQ(std::stod(cells[6 + static_cast<std::size_t>(k)]), expect_doubles[k])
+          << "column " << 6 + k;
     EXPECT_EQ(std::stoul(cells[25]), p.flags);
     EXPECT_EQ(std::stoul(cells[26]), p.tags_used);
+    if (p.version == 2) {
+      EXPECT_EQ(std::stoul(cells[27]), p.tracking_state);
+      EXPECT_EQ(std::stoul(cells[28]), p.pivot_state);
+      EXPECT_EQ(std::stoll(cells[29]), p.mid_exposure_us);
+      for (int k = 0; k < 6; ++k)
+        EXPECT_EQ(std::stod(cells[30 + static_cast<std::size_t>(k)]),
+                  p.attitude_covariance[static_cast<std::size_t>(k)]);
+      if (std::isnan(p.nis)) {
+        EXPECT_EQ(cells[36], "nan");
+      } else {
+        EXPECT_EQ(std::stod(cells[36]), p.nis);
+      }
+      EXPECT_EQ(std::stoul(cells[37]), p.loop_latency_us);
+      EXPECT_EQ(std::stoul(cells[38]), p.reinitialisations);
+      ++v2_rows;
+    }
     ++rows;
   }
   EXPECT_EQ(rows, valid.size());
+  EXPECT_GT(v2_rows, 100u);
   fs::remove(csv);
   fs::remove(out);
   fs::remove(err);
@@ -296,6 +339,8 @@ TEST(Listen, TheReadmePythonReaderDecodesRealPackets) {
     ASSERT_TRUE(static_cast<bool>(ls >> s >> frame >> roll >> pitch >> yaw)) << line;
     const TelemetryPacket p = packetFor(s);
     EXPECT_EQ(frame, p.frame);  // only the valid packet of each triple got through
+    // The version rule: this version-1 reader drops the version-2 packets, never misreads them.
+    EXPECT_EQ(p.version, 1) << "the version-1 reader took a version-2 packet: " << line;
     EXPECT_NEAR(roll, rad2deg(p.attitude[0]), 1e-4);
     EXPECT_NEAR(pitch, rad2deg(p.attitude[1]), 1e-4);
     EXPECT_NEAR(yaw, rad2deg(p.attitude[2]), 1e-4);

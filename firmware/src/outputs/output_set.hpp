@@ -1,8 +1,10 @@
 // Every configured telemetry output ([[outputs]]), fed once per frame by the loop.
 //
 // open() builds the links and allocates every buffer; publish() stamps the send time,
-// encodes (native packet or MAVLink v2), sends to each output honouring its
-// rate_divider, and never blocks or allocates. Link errors are counted per kind,
+// encodes (native packet v1 or v2, or the MAVLink messages the output names), sends to
+// each output honouring its rate_divider, and never blocks or allocates. A MAVLink UDP
+// output that answers TIMESYNC runs one thread that waits for requests (README
+// "Clock synchronisation"). Link errors are counted per kind,
 // reported once per kind and then periodically, and the link is reopened with
 // exponential backoff (issue 4).
 #pragma once
@@ -24,10 +26,10 @@ class OutputSink;
 
 // Per-output counters, for the run's statistics and the tests.
 struct OutputCounters {
-  std::uint64_t frames_seen = 0;      // publish() calls
-  std::uint64_t sent = 0;             // packets (native) or messages (MAVLink) accepted
-  std::uint64_t dropped = 0;          // lost to errors or while the link was down
-  std::uint64_t reopens = 0;          // successful reopen() calls after an error
+  std::uint64_t frames_seen = 0;  // publish() calls
+  std::uint64_t sent = 0;         // packets (native) or messages (MAVLink) accepted
+  std::uint64_t dropped = 0;      // lost to errors or while the link was down
+  std::uint64_t reopens = 0;      // successful reopen() calls after an error
   std::uint64_t errors[hal::kLinkErrorKinds] = {};  // indexed by hal::LinkError
 };
 
@@ -41,8 +43,7 @@ class OutputSet {
   // Validates the entries and opens every link. On a configuration error returns false
   // and sets `error` to a message naming the entry (and its line). A destination that
   // is merely not reachable yet is not an error: it is retried with backoff.
-  bool open(const std::vector<OutputConfig>& outputs, const hal::Clock& clock,
-            std::string& error);
+  bool open(const std::vector<OutputConfig>& outputs, const hal::Clock& clock, std::string& error);
 
   // Sets sample.send_time_ns, encodes and sends to every output. Never blocks, never
   // allocates.
@@ -60,6 +61,8 @@ class OutputSet {
   [[nodiscard]] std::int64_t latencyQuantileNs(double q) const;
   [[nodiscard]] std::int64_t latencyMaxNs() const;
   [[nodiscard]] std::uint64_t latencyCount() const;
+  // TIMESYNC requests answered by a MAVLink UDP output (its responder thread).
+  [[nodiscard]] std::uint64_t timesyncAnswers(int output) const;
 
  private:
   struct Latency;

@@ -27,13 +27,20 @@ inline constexpr int kLinkErrorKinds = 7;
 
 [[nodiscard]] constexpr const char* linkErrorName(LinkError e) {
   switch (e) {
-    case LinkError::kNone: return "none";
-    case LinkError::kRefused: return "connection refused (nobody listening)";
-    case LinkError::kUnreachable: return "network unreachable or down";
-    case LinkError::kWouldBlock: return "buffer full (would block, dropped)";
-    case LinkError::kDeviceGone: return "device gone";
-    case LinkError::kIo: return "I/O error";
-    case LinkError::kOther: return "other error";
+    case LinkError::kNone:
+      return "none";
+    case LinkError::kRefused:
+      return "connection refused (nobody listening)";
+    case LinkError::kUnreachable:
+      return "network unreachable or down";
+    case LinkError::kWouldBlock:
+      return "buffer full (would block, dropped)";
+    case LinkError::kDeviceGone:
+      return "device gone";
+    case LinkError::kIo:
+      return "I/O error";
+    case LinkError::kOther:
+      return "other error";
   }
   return "unknown";
 }
@@ -50,6 +57,15 @@ class DatagramLink {
   // Closes (if open) and opens the link again; never blocks (no name resolution: the
   // destination was resolved when the link was created). kOk or an error as for send().
   [[nodiscard]] virtual Status reopen() = 0;
+
+  // Takes one datagram that arrived from the destination, without blocking, into `buffer`
+  // (a longer one is cut to its size). kOk with its size in `received`, kWouldBlock when
+  // none is waiting, kNotSupported for a send-only link.
+  [[nodiscard]] virtual Status receive(std::span<std::uint8_t> buffer, std::size_t& received) {
+    (void)buffer;
+    received = 0;
+    return Status::kNotSupported;
+  }
 
   [[nodiscard]] virtual bool isOpen() const = 0;
   [[nodiscard]] virtual LinkError lastError() const = 0;

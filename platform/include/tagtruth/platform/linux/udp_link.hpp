@@ -18,8 +18,8 @@
 namespace tagtruth::platform {
 
 struct UdpLinkOptions {
-  int multicast_ttl = 1;      // hop limit for multicast destinations (0..255)
-  std::string interface;      // outgoing interface for multicast ("" = the routing table's)
+  int multicast_ttl = 1;  // hop limit for multicast destinations (0..255)
+  std::string interface;  // outgoing interface for multicast ("" = the routing table's)
 };
 
 // Splits "host:port", "[v6addr]:port" or "host" (then default_port). Returns false
@@ -40,6 +40,9 @@ class UdpLink final : public hal::DatagramLink {
 
   [[nodiscard]] hal::Status send(std::span<const std::uint8_t> datagram) override;
   [[nodiscard]] hal::Status reopen() override;
+  // A connected socket receives only from its destination: a ground station answering
+  // from the port we send to (MAVLink's convention), never strangers.
+  [[nodiscard]] hal::Status receive(std::span<std::uint8_t> buffer, std::size_t& received) override;
   [[nodiscard]] bool isOpen() const override { return fd_ >= 0; }
   [[nodiscard]] hal::LinkError lastError() const override { return last_error_; }
   [[nodiscard]] int lastErrno() const override { return last_errno_; }
