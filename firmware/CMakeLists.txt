@@ -10,6 +10,10 @@ target_link_libraries(tagtruth_firmware
          PkgConfig::TOMLPP apriltag::apriltag Threads::Threads
   PRIVATE PkgConfig::TURBOJPEG ZLIB::ZLIB PkgConfig::HTTPLIB)
 add_library(tagtruth::firmware ALIAS tagtruth_firmware)
+# JSON (compare's output, the run metadata beside each CSV log): Debian's
+# nlohmann-json3-dev, header-only.
+find_package(nlohmann_json 3.10 REQUIRED)
+target_link_libraries(tagtruth_firmware PRIVATE nlohmann_json::nlohmann_json)
 
 add_executable(tagtruth ${CMAKE_CURRENT_SOURCE_DIR}/src/main.cpp)
 target_link_libraries(tagtruth PRIVATE tagtruth::firmware)

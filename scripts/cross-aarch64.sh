@@ -50,7 +50,7 @@ phase "host tools" "$t0"
 # What the project links (CMakeLists.txt) plus the target's runtime for QEMU; apt adds
 # the dependencies. libcamera is left out (Raspberry Pi OS ships a different one).
 arm64_packages=(libc6 libstdc++6 libgcc-s1 libapriltag-dev libeigen3-dev libtomlplusplus-dev
-  libturbojpeg0-dev libpng-dev zlib1g-dev libcpp-httplib-dev libyaml-cpp-dev
+  libturbojpeg0-dev libpng-dev zlib1g-dev libcpp-httplib-dev libyaml-cpp-dev nlohmann-json3-dev
   libgtest-dev libgmock-dev)
 stamp="$sysroot/.tagtruth-sysroot"
 want="packages: ${arm64_packages[*]}"

@@ -7,7 +7,7 @@ packages=(
   build-essential cmake ninja-build pkg-config git
   libeigen3-dev libapriltag-dev libtomlplusplus-dev libturbojpeg0-dev libpng-dev zlib1g-dev
   libgtest-dev libgmock-dev libbenchmark-dev
-  libyaml-cpp-dev
+  libyaml-cpp-dev nlohmann-json3-dev
   python3 iproute2
   libcpp-httplib-dev chromium ffmpeg
   libcamera-dev

@@ -14,6 +14,7 @@ namespace {
 // Column indices into a row, -1 when absent.
 struct Columns {
   int t_s = -1;
+  int utc_s = -1;
   int attitude[3] = {-1, -1, -1};
   int rates[3] = {-1, -1, -1};
   int sigma[3] = {-1, -1, -1};
@@ -28,7 +29,9 @@ struct Columns {
 
 // Fields of one line. A quoted field (RFC 4180: the CSV log quotes a frame file name
 // holding a comma or a quote) is returned with its quotes; unquote() removes them.
-std::vector<std::string_view> splitFields(std::string_view line) {
+}  // namespace
+
+std::vector<std::string_view> splitCsvFields(std::string_view line) {
   std::vector<std::string_view> fields;
   std::size_t start = 0;
   bool quoted = false;
@@ -42,15 +45,15 @@ std::vector<std::string_view> splitFields(std::string_view line) {
   return fields;
 }
 
-std::string_view trim(std::string_view s) {
+std::string_view trimCsvField(std::string_view s) {
   while (!s.empty() && (s.front() == ' ' || s.front() == '\t')) s.remove_prefix(1);
   while (!s.empty() && (s.back() == ' ' || s.back() == '\t' || s.back() == '\r'))
     s.remove_suffix(1);
   return s;
 }
 
-bool parseNumber(std::string_view field, double& value) {
-  const std::string s(trim(field));
+bool parseCsvNumber(std::string_view field, double& value) {
+  const std::string s(trimCsvField(field));
   if (s.empty()) return false;
   errno = 0;
   char* end = nullptr;
@@ -58,21 +61,33 @@ bool parseNumber(std::string_view field, double& value) {
   return end == s.c_str() + s.size() && errno != ERANGE && std::isfinite(value);
 }
 
+std::vector<std::string_view> splitLines(std::string_view rest) {
+  std::vector<std::string_view> lines;
+  while (!rest.empty()) {
+    const std::size_t nl = rest.find('\n');
+    lines.push_back(nl == std::string_view::npos ? rest : rest.substr(0, nl));
+    if (nl == std::string_view::npos) break;
+    rest.remove_prefix(nl + 1);
+  }
+  return lines;
+}
+
+namespace {
+std::string_view trim(std::string_view s) {
+  return trimCsvField(s);
+}
+std::vector<std::string_view> splitFields(std::string_view line) {
+  return splitCsvFields(line);
+}
+bool parseNumber(std::string_view field, double& value) {
+  return parseCsvNumber(field, value);
+}
 }  // namespace
 
 bool parseFlightLog(const std::string& text, const std::string& name, FlightLog& log,
                     std::string& error) {
   log = FlightLog{};
-  std::vector<std::string_view> lines;
-  {
-    std::string_view rest(text);
-    while (!rest.empty()) {
-      const std::size_t nl = rest.find('\n');
-      lines.push_back(nl == std::string_view::npos ? rest : rest.substr(0, nl));
-      if (nl == std::string_view::npos) break;
-      rest.remove_prefix(nl + 1);
-    }
-  }
+  const std::vector<std::string_view> lines = splitLines(text);
   if (lines.empty() || trim(lines[0]).empty()) {
     error = name + ":1: empty file (expected a header row starting with 'frame,t_s,...')";
     return false;
@@ -88,11 +103,14 @@ bool parseFlightLog(const std::string& text, const std::string& name, FlightLog&
   const char* kAxes[3] = {"roll", "pitch", "yaw"};
   const char* kRates[3] = {"p", "q", "r"};
   c.t_s = find("t_s");
+  c.utc_s = find("utc_s");
+  log.has_utc = c.utc_s >= 0;
   c.tags = find("tags");
   c.outlier = find("outlier");
   c.reprojection = find("reproj_rms_px");
   c.flags = find("flags");
-  int smoothed[3] = {-1, -1, -1}, smoothed_rates[3] = {-1, -1, -1}, smoothed_sigma[3] = {-1, -1, -1};
+  int smoothed[3] = {-1, -1, -1}, smoothed_rates[3] = {-1, -1, -1},
+      smoothed_sigma[3] = {-1, -1, -1};
   for (int i = 0; i < 3; ++i) {
     const std::string axis = kAxes[i];
     const std::string rate = kRates[i];
@@ -107,22 +125,21 @@ bool parseFlightLog(const std::string& text, const std::string& name, FlightLog&
     smoothed_sigma[i] = find(("smoothed_sigma_" + axis + "_deg").c_str());
   }
   // The columns DESIGN.md promises in every log; the rest are optional.
-  const std::pair<const char*, int> required[] = {
-      {"t_s", c.t_s},
-      {"roll_deg", c.attitude[0]},
-      {"pitch_deg", c.attitude[1]},
-      {"yaw_deg", c.attitude[2]},
-      {"p_dps", c.rates[0]},
-      {"q_dps", c.rates[1]},
-      {"r_dps", c.rates[2]},
-      {"sigma_roll_deg", c.sigma[0]},
-      {"sigma_pitch_deg", c.sigma[1]},
-      {"sigma_yaw_deg", c.sigma[2]},
-      {"meas_roll_deg", c.meas[0]},
-      {"meas_pitch_deg", c.meas[1]},
-      {"meas_yaw_deg", c.meas[2]},
-      {"tags", c.tags},
-      {"outlier", c.outlier}};
+  const std::pair<const char*, int> required[] = {{"t_s", c.t_s},
+                                                  {"roll_deg", c.attitude[0]},
+                                                  {"pitch_deg", c.attitude[1]},
+                                                  {"yaw_deg", c.attitude[2]},
+                                                  {"p_dps", c.rates[0]},
+                                                  {"q_dps", c.rates[1]},
+                                                  {"r_dps", c.rates[2]},
+                                                  {"sigma_roll_deg", c.sigma[0]},
+                                                  {"sigma_pitch_deg", c.sigma[1]},
+                                                  {"sigma_yaw_deg", c.sigma[2]},
+                                                  {"meas_roll_deg", c.meas[0]},
+                                                  {"meas_pitch_deg", c.meas[1]},
+                                                  {"meas_yaw_deg", c.meas[2]},
+                                                  {"tags", c.tags},
+                                                  {"outlier", c.outlier}};
   for (const auto& [column, index] : required) {
     if (index < 0) {
       error = name + ":1: header has no column '" + column + "'";
@@ -135,7 +152,8 @@ bool parseFlightLog(const std::string& text, const std::string& name, FlightLog&
   log.has_flags = c.flags >= 0;
   log.has_smoothed = true;
   for (int i = 0; i < 3; ++i)
-    log.has_smoothed = log.has_smoothed && smoothed[i] >= 0 && smoothed_rates[i] >= 0 && smoothed_sigma[i] >= 0;
+    log.has_smoothed =
+        log.has_smoothed && smoothed[i] >= 0 && smoothed_rates[i] >= 0 && smoothed_sigma[i] >= 0;
 
   log.rows.reserve(lines.size());
   for (std::size_t n = 1; n < lines.size(); ++n) {
@@ -158,19 +176,22 @@ bool parseFlightLog(const std::string& text, const std::string& name, FlightLog&
     LogRow row;
     row.line = line_no;
     if (!number(c.t_s, row.t_s)) return false;
+    row.has_utc = log.has_utc && !trim(f[c.utc_s]).empty();
+    if (row.has_utc && !number(c.utc_s, row.utc_s)) return false;
     // Filtered columns: all empty (filter not yet initialised) or all numbers.
     int filtered_cells = 0, empty_filtered = 0;
     for (int i = 0; i < 3; ++i)
-      for (int index : {c.attitude[i], c.rates[i], c.sigma[i],
-                        log.has_euler_rates ? c.euler_rates[i] : -1,
-                        log.has_sigma_rates ? c.sigma_rates[i] : -1})
+      for (int index :
+           {c.attitude[i], c.rates[i], c.sigma[i], log.has_euler_rates ? c.euler_rates[i] : -1,
+            log.has_sigma_rates ? c.sigma_rates[i] : -1})
         if (index >= 0) {
           ++filtered_cells;
           empty_filtered += trim(f[index]).empty() ? 1 : 0;
         }
     if (empty_filtered != 0 && empty_filtered != filtered_cells) {
-      error = where + "the filtered columns (roll_deg ... sigma_yaw_deg) must be all empty "
-                      "(filter not initialised) or all numbers";
+      error = where +
+              "the filtered columns (roll_deg ... sigma_yaw_deg) must be all empty "
+              "(filter not initialised) or all numbers";
       return false;
     }
     row.has_estimate = empty_filtered == 0;
@@ -185,8 +206,9 @@ bool parseFlightLog(const std::string& text, const std::string& name, FlightLog&
     int empty_meas = 0;
     for (int i = 0; i < 3; ++i) empty_meas += trim(f[c.meas[i]]).empty() ? 1 : 0;
     if (empty_meas != 0 && empty_meas != 3) {
-      error = where + "meas_roll_deg, meas_pitch_deg and meas_yaw_deg must be all empty or "
-                      "all numbers";
+      error = where +
+              "meas_roll_deg, meas_pitch_deg and meas_yaw_deg must be all empty or "
+              "all numbers";
       return false;
     }
     row.has_measurement = empty_meas == 0;

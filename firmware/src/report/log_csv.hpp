@@ -7,6 +7,7 @@
 
 #include <cstdint>
 #include <string>
+#include <string_view>
 #include <vector>
 
 namespace tagtruth::firmware {
@@ -15,6 +16,10 @@ namespace tagtruth::firmware {
 struct LogRow {
   int line = 0;  // line in the file, for messages
   double t_s = 0.0;
+  // utc_s (Unix seconds of the same instant); logs before it, and rows of sources with
+  // their own time base, leave it out (has_utc false).
+  bool has_utc = false;
+  double utc_s = 0.0;
   // The filtered columns are empty until the filter is initialised.
   bool has_estimate = false;
   double attitude_deg[3] = {0, 0, 0};  // filtered roll, pitch, yaw
@@ -44,14 +49,25 @@ struct FlightLog {
   bool has_reprojection = false;
   bool has_flags = false;
   bool has_smoothed = false;  // the smoothed_* columns are present
+  bool has_utc = false;       // the utc_s column is present (cells may still be empty)
 };
+
+// CSV helpers shared with the other readers (compare/estimate_log.cpp).
+// Fields of one line; a quoted field (RFC 4180) is returned with its quotes.
+[[nodiscard]] std::vector<std::string_view> splitCsvFields(std::string_view line);
+// Without surrounding blanks (and a trailing carriage return).
+[[nodiscard]] std::string_view trimCsvField(std::string_view s);
+// A finite number filling the whole field; false for "", "abc", "nan", "inf", 1e999.
+[[nodiscard]] bool parseCsvNumber(std::string_view field, double& value);
+// Lines of a text (without their '\n').
+[[nodiscard]] std::vector<std::string_view> splitLines(std::string_view text);
 
 // Reads the whole log. Returns false and fills `error` ("LOG.csv:12: column 'roll_deg':
 // 'abc' is not a number") on the first bad line; `log` is then incomplete.
 [[nodiscard]] bool readFlightLog(const std::string& path, FlightLog& log, std::string& error);
 
 // Same, from text already in memory (`name` is used in messages).
-[[nodiscard]] bool parseFlightLog(const std::string& text, const std::string& name,
-                                  FlightLog& log, std::string& error);
+[[nodiscard]] bool parseFlightLog(const std::string& text, const std::string& name, FlightLog& log,
+                                  std::string& error);
 
 }  // namespace tagtruth::firmware

@@ -1,0 +1,56 @@
+// Reading the two logs of `tagtruth compare` (README "Comparing an attitude log with the
+// truth"): the estimate (THEIRS.csv, any CSV with a header row, its columns named on the
+// command line) and the truth (tagtruth's own CSV log, report/log_csv.hpp).
+//
+// Every bad input names the file and the line: an unknown column, a cell that is not a
+// finite number, a quaternion whose norm is not 1 within kQuaternionNormTolerance, a time
+// that repeats or goes backwards.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "compare/attitude_compare.hpp"
+
+namespace tagtruth::firmware {
+
+// --attitude FORMAT:COLUMNS. FORMAT: q_wxyz, q_xyzw (a quaternion q_IB, body to inertial,
+// scalar first or last), or eulerABC_deg / eulerABC_rad (ABC an axis sequence such as 321,
+// 123, 313: R_IB = R_A(c3)·R_B(c2)·R_C(c1) for columns c1, c2, c3 -- euler321 takes
+// roll, pitch, yaw as tagtruth's own log).
+struct AttitudeFormat {
+  enum class Kind { kQuaternionWxyz, kQuaternionXyzw, kEuler };
+  Kind kind = Kind::kQuaternionWxyz;
+  std::string sequence;  // kEuler: "321", ...
+  bool degrees = true;   // kEuler
+  std::vector<std::string> columns;
+};
+
+inline constexpr double kQuaternionNormTolerance = 1e-3;
+
+// False with a message for an unknown format or the wrong number of columns.
+[[nodiscard]] bool parseAttitudeFormat(const std::string& spec, AttitudeFormat& format,
+                                       std::string& error);
+
+// The estimate's samples from a CSV with a header row. error: "FILE:LINE: ...".
+[[nodiscard]] bool readEstimateLog(const std::string& path, const std::string& time_column,
+                                   const AttitudeFormat& format,
+                                   std::vector<EstimateSample>& samples, std::string& error);
+[[nodiscard]] bool parseEstimateLog(const std::string& text, const std::string& name,
+                                    const std::string& time_column, const AttitudeFormat& format,
+                                    std::vector<EstimateSample>& samples, std::string& error);
+
+enum class TruthTime { kUtc, kLoop };  // --truth-time utc_s | t_s
+
+struct TruthLog {
+  std::vector<TruthSample> samples;
+  bool smoothed = false;  // from the smoothed_* columns (replay --smooth)
+};
+
+// The truth from a tagtruth CSV log: the smoothed columns when the log has them, else the
+// filtered ones; rows without an estimate are left out. utc_s: a log without the column,
+// or rows without a value, are an error naming the line.
+[[nodiscard]] bool readTruthLog(const std::string& path, TruthTime time, TruthLog& truth,
+                                std::string& error);
+
+}  // namespace tagtruth::firmware
