@@ -160,7 +160,8 @@ int cmdReplay(int argc, char** argv) {
       c.outlier = smoothed[i].outlier;
       const CsvDetectionColumns* d =
           i < detection_columns.columns.size() ? &detection_columns.columns[i] : nullptr;
-      smoothed_csv.write(f.name.empty() ? nullptr : f.name.c_str(), f.t_s, f.sample, &c, d);
+      smoothed_csv.write(f.name.empty() ? nullptr : f.name.c_str(), f.t_s, f.utc_s, f.sample, &c,
+                         d);
     }
     smoothed_csv.close();
     std::printf(

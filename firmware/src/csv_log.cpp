@@ -5,6 +5,7 @@
 #include <time.h>
 
 #include <cerrno>
+#include <cmath>
 #include <cstring>
 
 #include "tagtruth/core/rotation.hpp"
@@ -63,7 +64,7 @@ std::int64_t monotonicNs() {
 
 namespace {
 #define TAGTRUTH_CSV_COLUMNS                                                                  \
-  "frame,t_s,roll_deg,pitch_deg,yaw_deg,p_dps,q_dps,r_dps,sigma_roll_deg,"                     \
+  "frame,t_s,utc_s,roll_deg,pitch_deg,yaw_deg,p_dps,q_dps,r_dps,sigma_roll_deg,"               \
   "sigma_pitch_deg,sigma_yaw_deg,meas_roll_deg,meas_pitch_deg,meas_yaw_deg,tags,"              \
   "outlier,roll_rate_dps,pitch_rate_dps,yaw_rate_dps,sigma_p_dps,sigma_q_dps,"                 \
   "sigma_r_dps,reproj_rms_px,flags,nis,meas_sigma_roll_deg,meas_sigma_pitch_deg,"              \
@@ -139,7 +140,7 @@ void CsvLog::put(const char* data, std::size_t n) {
   }
 }
 
-void CsvLog::write(const char* frame, double t_s, const core::AttitudeSample& s,
+void CsvLog::write(const char* frame, double t_s, double utc_s, const core::AttitudeSample& s,
                    const SmoothedColumns* smoothed, const CsvDetectionColumns* detection) {
   if (file_ == nullptr) return;
   constexpr std::size_t cap = sizeof(line_);
@@ -151,6 +152,7 @@ void CsvLog::write(const char* frame, double t_s, const core::AttitudeSample& s,
     p = appendUint(l, p, cap, s.sequence);
   }
   p = append(l, p, cap, ",%.6f", t_s);
+  p = std::isfinite(utc_s) ? append(l, p, cap, ",%.6f", utc_s) : appendText(l, p, cap, ",");
   const bool filtered = (s.flags & core::kFlagFilterInitialised) != 0;
   auto deg3 = [&](const core::Vec3& v, bool valid, const char* fmt) {
     for (int i = 0; i < 3; ++i)

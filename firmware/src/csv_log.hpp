@@ -1,8 +1,8 @@
 // The CSV log (DESIGN.md "Interfaces users see"; README.md): a header row, then
 // one row per frame.
 //
-// Columns: the DESIGN.md set
-//   frame,t_s,roll_deg,pitch_deg,yaw_deg,p_dps,q_dps,r_dps,sigma_roll_deg,
+// Columns: the DESIGN.md set, with utc_s beside t_s
+//   frame,t_s,utc_s,roll_deg,pitch_deg,yaw_deg,p_dps,q_dps,r_dps,sigma_roll_deg,
 //   sigma_pitch_deg,sigma_yaw_deg,meas_roll_deg,meas_pitch_deg,meas_yaw_deg,tags,outlier
 // then roll_rate_dps,pitch_rate_dps,yaw_rate_dps,sigma_p_dps,sigma_q_dps,sigma_r_dps,
 // reproj_rms_px,flags,nis,meas_sigma_roll_deg,meas_sigma_pitch_deg,meas_sigma_yaw_deg,
@@ -65,11 +65,12 @@ class CsvLog {
   void attach(std::FILE* stream);
 
   // frame: the image file name (replay), or nullptr to print sample.sequence. t_s: the
-  // capture time in seconds.
+  // capture time in seconds; utc_s: the same instant in Unix seconds (NaN: unknown, the
+  // cell is left empty; timebase/wall_clock_mapping.hpp).
   // smoothed: this row's smoothed columns (a log opened with smoothed = true; null leaves
   // them empty).
   // detection: the tracking columns; nullptr leaves them empty.
-  void write(const char* frame, double t_s, const core::AttitudeSample& sample,
+  void write(const char* frame, double t_s, double utc_s, const core::AttitudeSample& sample,
              const SmoothedColumns* smoothed = nullptr,
              const CsvDetectionColumns* detection = nullptr);
   void flush();

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <limits>
 
 #include "calibration_resolve.hpp"
 #include "camera_factory.hpp"
@@ -85,6 +86,10 @@ std::unique_ptr<Pipeline> Pipeline::create(PipelineParts parts, const hal::Clock
   p->measurement_noise_ = parts.measurement_noise;
   p->time_offset_s_ = parts.time_offset_s;
   p->readout_s_ = parts.readout_s;
+  p->capture_on_loop_clock_ = parts.capture_on_loop_clock;
+  // Taken now so that the outputs and the CSV share it from the first frame; start()
+  // takes it again.
+  p->wall_clock_.start(clock);
   p->pivot_enabled_ = parts.pivot.enabled;
   core::PivotEstimatorConfig pc;
   pc.lock_sigma_m = parts.pivot.lock_sigma_m;
@@ -108,7 +113,7 @@ std::unique_ptr<Pipeline> Pipeline::create(PipelineParts parts, const hal::Clock
     return nullptr;
 #ifndef TAGTRUTH_NO_OUTPUT_SET
   p->outputs_ = std::make_unique<OutputSet>();
-  if (!p->outputs_->open(parts.outputs, clock, error)) return nullptr;
+  if (!p->outputs_->open(parts.outputs, clock, error, &p->wall_clock_)) return nullptr;
 #else
   if (!parts.outputs.empty()) {
     error = "[[outputs]] are not available in this build yet";
@@ -129,7 +134,23 @@ bool Pipeline::start(std::string& error) {
     return false;
   }
   started_ = true;
+  wall_clock_.start(*clock_);
   return true;
+}
+
+double Pipeline::frameUtcSeconds(const hal::Frame& frame) {
+  if (wall_clock_.follow(*clock_) && log_ != nullptr) {
+    const ClockStep& st = wall_clock_.lastStep();
+    std::fprintf(log_,
+                 "tagtruth: warning: the realtime clock stepped by %+.6f s at t_s %.6f; not "
+                 "applied: utc_s keeps the run's start mapping (recorded in the run metadata)\n",
+                 static_cast<double>(st.step_ns) * 1e-9, static_cast<double>(st.monotonic_ns) * 1e-9);
+  }
+  sample_.capture_utc_ns = frame.utc_ns != 0             ? frame.utc_ns
+                           : capture_on_loop_clock_ ? frame.capture_time_ns + wall_clock_.offsetNs()
+                                                    : 0;
+  if (sample_.capture_utc_ns == 0) return std::numeric_limits<double>::quiet_NaN();
+  return static_cast<double>(sample_.capture_utc_ns) * 1e-9 + time_offset_s_;
 }
 
 void Pipeline::stop() {
@@ -152,7 +173,7 @@ void Pipeline::writeOldestPendingRow() {
     c.sigma_body_rates = st.P.diagonal().segment<3>(core::ekf::kRateIndex).cwiseMax(0.0).cwiseSqrt();
   }
   c.outlier = (row.sample.flags & core::kFlagOutlierRejected) != 0;
-  csv_.write(row.has_name ? row.name : nullptr, row.t_s, row.sample, &c, &row.detection);
+  csv_.write(row.has_name ? row.name : nullptr, row.t_s, row.utc_s, row.sample, &c, &row.detection);
   lag_smoother_.pop();
   pending_head_ = (pending_head_ + 1) % static_cast<int>(pending_rows_.size());
 }
@@ -272,6 +293,8 @@ void Pipeline::processFrame(const hal::Frame& frame, std::int64_t acquired_ns) {
   ++stats_.frames;
   // The frame's time: its mid-exposure (the camera's stamp) plus the known constant offset.
   const double t_s = static_cast<double>(frame.capture_time_ns) * 1e-9 + time_offset_s_;
+  const double utc_s = frameUtcSeconds(frame);
+  last_utc_s_ = utc_s;
 
   // The filter's prediction at the capture time, R_CB = R_IC^T R_IB: where the tracking
   // detector looks for each tag, and what picks between mirror-ambiguous poses.
@@ -407,11 +430,12 @@ void Pipeline::processFrame(const hal::Frame& frame, std::int64_t acquired_ns) {
     row.has_name = frame.name != nullptr;
     if (row.has_name) std::snprintf(row.name, sizeof(row.name), "%s", frame.name);
     row.t_s = t_s;
+    row.utc_s = utc_s;
     row.sample = o;
     row.detection = detection;
     if (lag_smoother_.size() > lag_smoother_.lag()) writeOldestPendingRow();
   } else {
-    csv_.write(frame.name, t_s, o, nullptr, &detection);
+    csv_.write(frame.name, t_s, utc_s, o, nullptr, &detection);
   }
 #ifndef TAGTRUTH_NO_OUTPUT_SET
   outputs_->publish(o);
@@ -555,6 +579,9 @@ bool makePipelineParts(const Config& config, const RunSetup& setup, PipelinePart
   parts.time_offset_s = config.camera.time_offset_s;
   parts.readout_s = config.camera.readout_s;
   parts.pivot = config.pivot;
+  parts.capture_on_loop_clock =
+      setup.replay_directory.empty() && config.camera.kind != SourceKind::kReplay &&
+      (config.camera.kind != SourceKind::kSim || setup.realtime);
 
   char line[256];
   banner = "camera: " + cam.description + "\n";

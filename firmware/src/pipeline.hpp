@@ -25,6 +25,7 @@
 #include "csv_log.hpp"
 #include "detector.hpp"
 #include "smoothing/fixed_lag_smoother.hpp"
+#include "timebase/wall_clock_mapping.hpp"
 #include "tagtruth/core/attitude_ekf.hpp"
 #include "tagtruth/core/multi_model_ekf.hpp"
 #include "tagtruth/core/attitude_sample.hpp"
@@ -70,6 +71,10 @@ struct PipelineParts {
   double time_offset_s = 0.0;
   double readout_s = 0.0;
   PivotConfig pivot;  // [pivot]
+  // The camera stamps frames on the loop's monotonic clock (V4L2, libcamera, the simulator
+  // in real time): utc_s then comes from the run's WallClockMapping. Otherwise (replay,
+  // the simulator's own time) only a frame's own utc_ns gives one.
+  bool capture_on_loop_clock = false;
 };
 
 struct PipelineStats {
@@ -179,6 +184,11 @@ class Pipeline {
   [[nodiscard]] const char* tagSizeText() const { return advice_text_; }
   [[nodiscard]] bool calibrated() const { return calibrated_; }
   [[nodiscard]] const core::PivotEstimator& pivot() const { return pivot_; }
+  // The loop clock's mapping to UTC, started by start() (timebase/wall_clock_mapping.hpp).
+  [[nodiscard]] const WallClockMapping& wallClock() const { return wall_clock_; }
+  [[nodiscard]] bool captureOnLoopClock() const { return capture_on_loop_clock_; }
+  // Unix seconds of the last frame, NaN when its source gives none.
+  [[nodiscard]] double lastUtcSeconds() const { return last_utc_s_; }
   // Where pivot events (learnt, moved) are written; stderr by default, nullptr: nowhere.
   void setLog(std::FILE* log) { log_ = log; }
 
@@ -223,6 +233,7 @@ class Pipeline {
     char name[256] = "";
     bool has_name = false;
     double t_s = 0.0;
+    double utc_s = 0.0;
     core::AttitudeSample sample;
     CsvDetectionColumns detection;
   };
@@ -241,6 +252,12 @@ class Pipeline {
   core::DetectionSet corrected_;  // detections_ moved to the frame's time (readout_s > 0)
   double time_offset_s_ = 0.0;
   double readout_s_ = 0.0;
+  bool capture_on_loop_clock_ = false;
+  WallClockMapping wall_clock_;
+  double last_utc_s_ = 0.0;
+  // The frame's Unix time plus time_offset_s (frame.utc_ns, else the mapping when on the
+  // loop clock; NaN when neither); sets sample_.capture_utc_ns. Follows the mapping.
+  [[nodiscard]] double frameUtcSeconds(const hal::Frame& frame);
   bool pivot_enabled_ = true;
   core::PivotEstimator pivot_;
   std::FILE* log_ = stderr;

@@ -47,8 +47,8 @@ class RawRecordObserver final : public FrameObserver {
  public:
   explicit RawRecordObserver(RawRecorder& recorder) : recorder_(recorder) {}
   void onFrame(const hal::Frame& frame, const core::DetectionSet&, const core::BodyPoseResult&,
-               const core::AttitudeSample&) override {
-    recorder_.offer(frame);
+               const core::AttitudeSample& sample) override {
+    recorder_.offer(frame, sample.capture_utc_ns);
   }
 
  private:

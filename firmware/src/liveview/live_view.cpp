@@ -93,7 +93,7 @@ void LiveView::offer(const hal::Frame& frame, const core::AttitudeSample& sample
                      const core::DetectionSet& detections, const OverlayPose* pose,
                      const DetectorStatus* detector) {
   tap_.offer(frame, sample, detections, pose, detector);
-  raw_.offer(frame);
+  raw_.offer(frame, sample.capture_utc_ns);
 }
 
 bool LiveView::start(std::string& error) {

@@ -272,8 +272,10 @@ OutputSet::OutputSet() : latency_(std::make_unique<Latency>()) {}
 OutputSet::~OutputSet() = default;
 
 bool OutputSet::open(const std::vector<OutputConfig>& outputs, const hal::Clock& clock,
-                     std::string& error) {
+                     std::string& error, const WallClockMapping* wall) {
   clock_ = &clock;
+  wall_ = wall;
+  if (wall_ == nullptr) own_wall_.start(clock);
   sinks_.clear();
   latency_ = std::make_unique<Latency>();
   for (std::size_t i = 0; i < outputs.size(); ++i) {
@@ -308,7 +310,9 @@ bool OutputSet::open(const std::vector<OutputConfig>& outputs, const hal::Clock&
 void OutputSet::publish(core::AttitudeSample& sample) {
   if (clock_ == nullptr) return;
   const std::int64_t now = clock_->monotonicNs();
-  const std::int64_t wall_offset = clock_->wallNs() - now;
+  // The run's one mapping of the loop clock to UTC (a step is recorded, not applied).
+  if (wall_ == nullptr) (void)own_wall_.follow(*clock_);
+  const std::int64_t wall_offset = (wall_ != nullptr ? *wall_ : own_wall_).offsetNs();
   sample.send_time_ns = now;
   for (auto& s : sinks_) s->publish(sample, now, wall_offset, log_);
   latency_->histogram.record(sample.send_time_ns - sample.capture_time_ns);

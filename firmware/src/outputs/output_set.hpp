@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "outputs/output_config.hpp"
+#include "timebase/wall_clock_mapping.hpp"
 #include "tagtruth/core/attitude_sample.hpp"
 #include "tagtruth/hal/clock.hpp"
 #include "tagtruth/hal/datagram_link.hpp"
@@ -41,8 +42,10 @@ class OutputSet {
   // Validates the entries and opens every link. On a configuration error returns false
   // and sets `error` to a message naming the entry (and its line). A destination that
   // is merely not reachable yet is not an error: it is retried with backoff.
+  // wall: the run's loop-clock-to-UTC mapping, whose offset the native packet carries
+  // (borrowed; must outlive the set). nullptr: the set keeps one of its own.
   bool open(const std::vector<OutputConfig>& outputs, const hal::Clock& clock,
-            std::string& error);
+            std::string& error, const WallClockMapping* wall = nullptr);
 
   // Sets sample.send_time_ns, encodes and sends to every output. Never blocks, never
   // allocates.
@@ -64,6 +67,8 @@ class OutputSet {
  private:
   struct Latency;
   const hal::Clock* clock_ = nullptr;
+  const WallClockMapping* wall_ = nullptr;
+  WallClockMapping own_wall_;  // when open() was given none
   std::FILE* log_ = stderr;
   std::vector<std::unique_ptr<OutputSink>> sinks_;
   std::unique_ptr<Latency> latency_;

@@ -88,7 +88,7 @@ bool RawRecorder::start(const std::string& directory, const std::string& config_
                  error))
     return false;
   timestamps_fd_ = ::open(listing.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0644);
-  static const char kHeader[] = "frame,t_s\n";
+  static const char kHeader[] = "frame,t_s,utc_s\n";
   if (timestamps_fd_ < 0 || !writeAll(timestamps_fd_, kHeader, sizeof kHeader - 1)) {
     error = "cannot write " + listing + ": " + std::strerror(errno);
     if (timestamps_fd_ >= 0) ::close(timestamps_fd_);
@@ -126,7 +126,7 @@ std::uint64_t RawRecorder::stop() {
   return written_;
 }
 
-void RawRecorder::offer(const hal::Frame& frame) {
+void RawRecorder::offer(const hal::Frame& frame, std::int64_t capture_utc_ns) {
   if (!active_.load(std::memory_order_acquire) || stopping_.load(std::memory_order_relaxed))
     return;
   const std::uint64_t head = head_.load(std::memory_order_relaxed);
@@ -143,6 +143,7 @@ void RawRecorder::offer(const hal::Frame& frame) {
   slot.width = frame.width;
   slot.height = frame.height;
   slot.capture_time_ns = frame.capture_time_ns;
+  slot.capture_utc_ns = capture_utc_ns;
   head_.store(head + 1, std::memory_order_release);
   pending_.release();
 }
@@ -190,9 +191,12 @@ bool RawRecorder::writeOne(const Slot& slot) {
     fail("writing " + path + " failed: " + why);
     return false;
   }
-  char line[64];
-  const int line_len = std::snprintf(line, sizeof line, "%s,%.9f\n", name,
-                                     static_cast<double>(slot.capture_time_ns) * 1e-9);
+  char line[96];
+  char utc[32] = "";
+  if (slot.capture_utc_ns != 0)
+    std::snprintf(utc, sizeof utc, "%.6f", static_cast<double>(slot.capture_utc_ns) * 1e-9);
+  const int line_len = std::snprintf(line, sizeof line, "%s,%.9f,%s\n", name,
+                                     static_cast<double>(slot.capture_time_ns) * 1e-9, utc);
   if (!pwriteAll(timestamps_fd_, line, static_cast<std::size_t>(line_len), timestamps_size_)) {
     const std::string why = std::strerror(errno);
     // Nothing half-listed: cut the listing back and remove the image it would name.

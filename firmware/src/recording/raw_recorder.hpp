@@ -1,5 +1,5 @@
 // Recording of raw frames in the replay format of DESIGN.md ("Recorded frames"): a
-// folder of PGM images in lexical order, timestamps.csv with the header `frame,t_s`,
+// folder of PGM images in lexical order, timestamps.csv with the header `frame,t_s,utc_s`,
 // and config.toml, the configuration the run used, so the session can be replayed with
 // `tagtruth replay DIR` and other filter settings.
 //
@@ -49,7 +49,8 @@ class RawRecorder {
   std::uint64_t stop();
 
   // Loop thread: never blocks. Does nothing when not recording.
-  void offer(const hal::Frame& frame);
+  // capture_utc_ns: the frame's Unix time (AttitudeSample::capture_utc_ns), 0 unknown.
+  void offer(const hal::Frame& frame, std::int64_t capture_utc_ns = 0);
 
   [[nodiscard]] bool active() const { return active_.load(std::memory_order_acquire); }
   [[nodiscard]] RawRecorderStatus status() const;
@@ -59,6 +60,7 @@ class RawRecorder {
     std::vector<std::uint8_t> pixels;
     int width = 0, height = 0;
     std::int64_t capture_time_ns = 0;
+    std::int64_t capture_utc_ns = 0;
   };
   void writerLoop();
   bool writeOne(const Slot& slot);

@@ -1,6 +1,7 @@
 #include "smoothing/run_smoother.hpp"
 
 #include <cmath>
+#include <limits>
 
 #include <Eigen/Cholesky>
 
@@ -165,6 +166,8 @@ void RunRecorder::onFrame(const hal::Frame& frame, const core::DetectionSet& /*d
   RecordedFrame f;
   if (frame.name != nullptr) f.name = frame.name;
   f.t_s = static_cast<double>(frame.capture_time_ns) * 1e-9;
+  f.utc_s = frame.utc_ns != 0 ? static_cast<double>(frame.utc_ns) * 1e-9
+                              : std::numeric_limits<double>::quiet_NaN();
   f.sample = sample;
   frames_.push_back(std::move(f));
 }

@@ -25,6 +25,7 @@ namespace tagtruth::firmware {
 struct RecordedFrame {
   std::string name;  // image file name (replay), empty live
   double t_s = 0.0;
+  double utc_s = 0.0;  // the frame's own Unix time (replay: timestamps.csv's utc_s), else NaN
   core::AttitudeSample sample;
 };
 

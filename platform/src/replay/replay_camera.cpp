@@ -69,7 +69,23 @@ bool readInto(const char* path, std::uint8_t* buf, std::size_t capacity, std::si
   return true;
 }
 
-bool parseTimestamps(const fs::path& file, std::map<std::string, double>& times,
+// timestamps.csv: `frame,t_s` or, as recordings write it since UTC was added,
+// `frame,t_s,utc_s` (utc_s: Unix seconds of the same instant; an empty cell: unknown).
+struct ListedTime {
+  double t_s = 0.0;
+  double utc_s = 0.0;
+  bool has_utc = false;
+};
+
+// A time cell: false when it is not a finite number.
+bool parseTime(const std::string& value, double& out) {
+  char* end = nullptr;
+  errno = 0;
+  out = std::strtod(value.c_str(), &end);
+  return !value.empty() && end != value.c_str() && *end == '\0' && errno == 0 && std::isfinite(out);
+}
+
+bool parseTimestamps(const fs::path& file, std::map<std::string, ListedTime>& times,
                      std::vector<std::string>& order, std::string& error) {
   // A listing of 40 bytes a frame: 64 MiB is a day at 20 fps. Larger, or not a file
   // (a link to /dev/zero), is not a listing worth reading line by line.
@@ -92,6 +108,7 @@ bool parseTimestamps(const fs::path& file, std::map<std::string, double>& times,
   std::string line;
   int line_no = 0;
   bool header = false;
+  bool with_utc = false;
   while (std::getline(in, line)) {
     ++line_no;
     const std::string t = trim(line);
@@ -100,11 +117,12 @@ bool parseTimestamps(const fs::path& file, std::map<std::string, double>& times,
       std::string compact;
       for (char c : t)
         if (!std::isspace(static_cast<unsigned char>(c))) compact += c;
-      if (compact != "frame,t_s") {
+      if (compact != "frame,t_s" && compact != "frame,t_s,utc_s") {
         error = file.string() + ":" + std::to_string(line_no) +
-                ": expected the header 'frame,t_s', got '" + t + "'";
+                ": expected the header 'frame,t_s' or 'frame,t_s,utc_s', got '" + t + "'";
         return false;
       }
+      with_utc = compact == "frame,t_s,utc_s";
       header = true;
       continue;
     }
@@ -115,16 +133,24 @@ bool parseTimestamps(const fs::path& file, std::map<std::string, double>& times,
       return false;
     }
     const std::string name = trim(t.substr(0, comma));
-    const std::string value = trim(t.substr(comma + 1));
-    char* end = nullptr;
-    errno = 0;
-    const double ts = std::strtod(value.c_str(), &end);
-    if (name.empty() || value.empty() || end == value.c_str() || *end != '\0' || errno != 0 ||
-        !std::isfinite(ts)) {
+    std::string value = trim(t.substr(comma + 1));
+    ListedTime listed;
+    const std::size_t second = value.find(',');
+    const std::string utc_value = second == std::string::npos ? "" : trim(value.substr(second + 1));
+    if (second != std::string::npos) value = trim(value.substr(0, second));
+    double ts = 0.0;
+    if (name.empty() || !parseTime(value, ts) || (second != std::string::npos && !with_utc)) {
       error = file.string() + ":" + std::to_string(line_no) + ": bad row '" + t +
               "' (expected a file name and a time in seconds)";
       return false;
     }
+    listed.has_utc = !utc_value.empty();
+    if (listed.has_utc && (!parseTime(utc_value, listed.utc_s) || listed.utc_s < 0.0)) {
+      error = file.string() + ":" + std::to_string(line_no) + ": bad utc_s '" + utc_value +
+              "' (expected Unix seconds, or an empty cell)";
+      return false;
+    }
+    listed.t_s = ts;
     if (!(ts >= 0.0 && ts <= kMaxReplayTimeS)) {
       char range[200];
       std::snprintf(range, sizeof(range),
@@ -137,7 +163,7 @@ bool parseTimestamps(const fs::path& file, std::map<std::string, double>& times,
       error = file.string() + ":" + std::to_string(line_no) + ": '" + name + "' is listed twice";
       return false;
     }
-    times[name] = ts;
+    times[name] = listed;
     order.push_back(name);
   }
   if (!header) {
@@ -183,7 +209,7 @@ std::unique_ptr<ReplayCamera> ReplayCamera::open(const ReplayCameraOptions& opti
   cam->fps_ = options.fps;
   cam->log_ = options.log;
 
-  std::map<std::string, double> times;
+  std::map<std::string, ListedTime> times;
   std::vector<std::string> csv_order;
   const fs::path ts_file = dir / kTimestampsFile;
   if (fs::exists(ts_file, ec)) {
@@ -223,7 +249,9 @@ std::unique_ptr<ReplayCamera> ReplayCamera::open(const ReplayCameraOptions& opti
       item.listed_only = true;
       found = items.emplace(name, item).first;
     }
-    found->second.t_s = times[name];
+    found->second.t_s = times[name].t_s;
+    found->second.utc_s = times[name].utc_s;
+    found->second.has_utc = times[name].has_utc;
     found->second.has_time = true;
   }
   for (auto& [name, item] : items) cam->items_.push_back(item);
@@ -356,6 +384,7 @@ hal::Status ReplayCamera::acquire(hal::Frame& frame, int /*timeout_ms*/) {
   frame.stride = width_;
   frame.format = hal::PixelFormat::kGrey8;
   frame.capture_time_ns = t_ns;
+  frame.utc_ns = item.has_utc ? static_cast<std::int64_t>(std::llround(item.utc_s * 1e9)) : 0;
   frame.sequence = sequence_++;
   frame.buffer_index = slot;
   frame.name = item.name.c_str();

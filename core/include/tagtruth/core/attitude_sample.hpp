@@ -24,6 +24,9 @@ enum AttitudeFlags : std::uint32_t {
 struct AttitudeSample {
   std::uint64_t sequence = 0;       // camera frame sequence number
   std::int64_t capture_time_ns = 0;  // capture timestamp, CLOCK_MONOTONIC
+  // The same instant in Unix time (ns; 0: unknown): the source's own (replay's
+  // timestamps.csv utc_s) or the loop clock mapped to UTC.
+  std::int64_t capture_utc_ns = 0;
   std::int64_t send_time_ns = 0;     // filled by the output at send time, CLOCK_MONOTONIC
 
   Euler321 attitude;       // filtered R_IB as 3-2-1 Euler angles (rad)

@@ -19,6 +19,9 @@ struct Frame {
   int stride = 0;  // bytes between rows
   PixelFormat format = PixelFormat::kGrey8;
   std::int64_t capture_time_ns = 0;  // CLOCK_MONOTONIC (simulated time for sim/replay)
+  // Unix time (ns) of the same instant when the source carries it (replay: timestamps.csv's
+  // utc_s); 0: the source does not say (live sources: the loop maps its clock to UTC).
+  std::int64_t utc_ns = 0;
   std::uint64_t sequence = 0;        // increments per delivered frame; gaps = drops
   int buffer_index = -1;             // the camera's own bookkeeping
   const char* name = nullptr;        // replay: image file name; else nullptr
