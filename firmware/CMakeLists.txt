@@ -31,3 +31,5 @@ else()
   target_include_directories(tagtruth_firmware PRIVATE ${TAGTRUTH_YAMLCPP_INCLUDE_DIR})
   target_link_libraries(tagtruth_firmware PRIVATE ${TAGTRUTH_YAMLCPP_LIBRARY})
 endif()
+# The version the run metadata records (run_metadata.cpp).
+target_compile_definitions(tagtruth_firmware PRIVATE TAGTRUTH_VERSION="${PROJECT_VERSION}")

@@ -14,6 +14,7 @@ bool resolveCalibration(const Config& config, bool camera_frame_requested, Resol
     out.calibrated = true;
     out.R_IC = *config.calibration.R_inertial_camera;
     out.origin = "R_inertial_camera from " + file;
+    out.source = ResolvedCalibration::Source::kConfig;
     return true;
   }
   const bool store_named = config.calibration.line != 0;
@@ -21,6 +22,7 @@ bool resolveCalibration(const Config& config, bool camera_frame_requested, Resol
     out.calibrated = true;
     out.R_IC = simScenario(config).R_IC;
     out.origin = "the simulator's own camera placement";
+    out.source = ResolvedCalibration::Source::kSimulator;
     return true;
   }
   std::string message;
@@ -30,6 +32,8 @@ bool resolveCalibration(const Config& config, bool camera_frame_requested, Resol
     out.R_IC = stored->R_IC;
     if (stored->has_intrinsics) out.stored_intrinsics = stored->intrinsics;
     out.origin = "store " + config.calibration.store + ": " + message;
+    out.source = ResolvedCalibration::Source::kStore;
+    out.stored = stored;
     return true;
   }
   if (camera_frame_requested || config.calibration.camera_frame) {

@@ -12,6 +12,7 @@
 #include <optional>
 #include <string>
 
+#include "calibration_store_access.hpp"
 #include "config.hpp"
 #include "tagtruth/core/camera_model.hpp"
 #include "tagtruth/core/rotation.hpp"
@@ -23,6 +24,10 @@ struct ResolvedCalibration {
   core::Mat3 R_IC = core::Mat3::Identity();
   std::string origin;                                       // one line for the start-up banner
   std::optional<core::CameraIntrinsics> stored_intrinsics;  // from the store's record
+  // Which of the sources above (for the run metadata), and the store's record when used.
+  enum class Source { kConfig, kSimulator, kStore, kNone };
+  Source source = Source::kNone;
+  std::optional<StoredCalibration> stored;
 };
 
 // False with a one-line message when there is no calibration and the camera frame was

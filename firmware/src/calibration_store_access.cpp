@@ -53,7 +53,8 @@ std::unique_ptr<hal::FlashDevice> openCalibrationFlash(const std::string& store_
 }
 
 StoreReadResult readCalibrationRecord(const std::string& store_path,
-                                      core::CalibrationRecord& record, std::string& message) {
+                                      core::CalibrationRecord& record, std::string& message,
+                                      std::uint64_t* sequence) {
   // A missing image file is an empty store, not an error (nothing calibrated yet).
   struct stat st {};
   if (store_path.rfind(kMtdPrefix, 0) != 0 && ::stat(store_path.c_str(), &st) != 0 &&
@@ -97,12 +98,14 @@ StoreReadResult readCalibrationRecord(const std::string& store_path,
       message = "calibration store '" + store_path + "': newest record (sequence " +
                 std::to_string(info.sequence) + ") unreadable (" + core::recordCodecStatusName(c) +
                 "), using the previous one, sequence " + std::to_string(older.sequence);
+      if (sequence != nullptr) *sequence = older.sequence;
       return StoreReadResult::kOk;
     }
     message = "calibration store '" + store_path + "': record sequence " +
               std::to_string(info.sequence) + ": " + core::recordCodecStatusName(c);
     return StoreReadResult::kError;
   }
+  if (sequence != nullptr) *sequence = info.sequence;
   message = std::string("record ") + (info.slot == 0 ? "A" : "B") + " sequence " +
             std::to_string(info.sequence) + ", calibrated " + timeText(record.time_unix_s) +
             (record.camera.length() > 0 ? std::string(" with ") + record.camera.c_str() : "");
@@ -162,13 +165,15 @@ StoredCalibration toStoredCalibration(const core::CalibrationRecord& record) {
   s.rms_deg = record.rms_deg;
   s.time_unix_s = record.time_unix_s;
   s.camera = record.camera.c_str();
+  s.intrinsics_source = record.intrinsics_source.c_str();
   return s;
 }
 
 std::optional<StoredCalibration> loadStoredCalibration(const std::string& store_path,
                                                        std::string& message) {
   core::CalibrationRecord record;
-  if (readCalibrationRecord(store_path, record, message) != StoreReadResult::kOk)
+  std::uint64_t sequence = 0;
+  if (readCalibrationRecord(store_path, record, message, &sequence) != StoreReadResult::kOk)
     return std::nullopt;
   if (!record.has_extrinsics) {
     message = "calibration store '" + store_path +
@@ -178,7 +183,9 @@ std::optional<StoredCalibration> loadStoredCalibration(const std::string& store_
   char rms[32];
   std::snprintf(rms, sizeof(rms), ", RMS residual %.3f deg", record.rms_deg);
   message += rms;
-  return toStoredCalibration(record);
+  StoredCalibration stored = toStoredCalibration(record);
+  stored.sequence = sequence;
+  return stored;
 }
 
 }  // namespace tagtruth::firmware

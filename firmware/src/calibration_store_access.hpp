@@ -26,6 +26,8 @@ struct StoredCalibration {
   double rms_deg = 0.0;          // RMS placement residual of the calibration
   std::int64_t time_unix_s = 0;  // when it was calibrated (wall clock)
   std::string camera;            // camera identity (source string / device name)
+  std::uint64_t sequence = 0;    // the record's sequence number in the store
+  std::string intrinsics_source;  // where the record's intrinsics came from
 };
 
 // The newest valid calibration with an R_IC, or nullopt with `message` saying why
@@ -49,7 +51,8 @@ enum class StoreReadResult { kOk, kEmpty, kError };
 // what the slots hold); kError: I/O error, foreign or undecodable contents.
 [[nodiscard]] StoreReadResult readCalibrationRecord(const std::string& store_path,
                                                     core::CalibrationRecord& record,
-                                                    std::string& message);
+                                                    std::string& message,
+                                                    std::uint64_t* sequence = nullptr);
 
 // Saves a record (A/B, power-loss safe). false with message on failure; the previous
 // record is then still the one loaded.

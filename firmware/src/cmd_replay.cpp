@@ -8,6 +8,7 @@
 #include "commands.hpp"
 #include "config.hpp"
 #include "pipeline.hpp"
+#include "run_metadata.hpp"
 #include "smoothing/run_smoother.hpp"
 #include "tagtruth/platform/linux/system_clock.hpp"
 
@@ -112,8 +113,15 @@ int cmdReplay(int argc, char** argv) {
     return kExitFailure;
   }
   platform::SystemClock clock;
+  std::unique_ptr<RunMetadata> metadata;
+  if (!csv_path.empty())
+    metadata = std::make_unique<RunMetadata>("replay", csv_path, config, parts);
   std::unique_ptr<Pipeline> pipeline = Pipeline::create(std::move(parts), clock, error);
   if (!pipeline) {
+    std::fprintf(stderr, "tagtruth replay: %s\n", error.c_str());
+    return kExitFailure;
+  }
+  if (metadata && !metadata->writeStart(*pipeline, clock, error)) {
     std::fprintf(stderr, "tagtruth replay: %s\n", error.c_str());
     return kExitFailure;
   }
@@ -183,9 +191,14 @@ int cmdReplay(int argc, char** argv) {
       wall_s > 0 ? static_cast<double>(st.frames) / wall_s : 0.0, wall_s);
   pipeline->printPivot(stdout);
   CsvLog& written = smooth ? smoothed_csv : pipeline->csv();
+  if (metadata && !metadata->writeStop(*pipeline, clock, written.rows(), error)) {
+    std::fprintf(stderr, "tagtruth replay: %s\n", error.c_str());
+    return kExitFailure;
+  }
   if (!csv_path.empty())
-    std::printf("csv: %llu rows in %s\n", static_cast<unsigned long long>(written.rows()),
-                csv_path.c_str());
+    std::printf("csv: %llu rows in %s (metadata %s)\n",
+                static_cast<unsigned long long>(written.rows()), csv_path.c_str(),
+                metadata->path().c_str());
   if (!ok) {
     std::fprintf(stderr, "tagtruth replay: %s\n", error.c_str());
     return kExitFailure;

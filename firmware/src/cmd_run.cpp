@@ -17,6 +17,7 @@
 #include "outputs/output_set.hpp"
 #include "pipeline.hpp"
 #include "recording/raw_recorder.hpp"
+#include "run_metadata.hpp"
 #include "systemd_notify.hpp"
 #include "tagtruth/platform/linux/realtime.hpp"
 #include "tagtruth/platform/linux/system_clock.hpp"
@@ -210,8 +211,15 @@ int cmdRun(int argc, char** argv) {
   }
   const core::CameraIntrinsics K = parts.intrinsics;
   platform::SystemClock clock;
+  // LOG.csv.json beside the CSV log (run_metadata.hpp), copied from the parts now.
+  std::unique_ptr<RunMetadata> metadata;
+  if (!csv_path.empty()) metadata = std::make_unique<RunMetadata>("run", csv_path, config, parts);
   std::unique_ptr<Pipeline> pipeline = Pipeline::create(std::move(parts), clock, error);
   if (!pipeline) {
+    std::fprintf(stderr, "tagtruth run: %s\n", error.c_str());
+    return kExitFailure;
+  }
+  if (metadata && !metadata->writeStart(*pipeline, clock, error)) {
     std::fprintf(stderr, "tagtruth run: %s\n", error.c_str());
     return kExitFailure;
   }
@@ -299,6 +307,10 @@ int cmdRun(int argc, char** argv) {
   const double wall_s = static_cast<double>(clock.monotonicNs() - t0) * 1e-9;
   notifier.stopping();
   pipeline->csv().close();
+  std::string metadata_error;
+  const bool metadata_ok =
+      !metadata || metadata->writeStop(*pipeline, clock, pipeline->csv().rows(), metadata_error);
+  if (!metadata_ok) std::fprintf(stderr, "tagtruth run: %s\n", metadata_error.c_str());
 
   const PipelineStats& st = pipeline->stats();
   std::printf(
@@ -311,8 +323,9 @@ int cmdRun(int argc, char** argv) {
   if (st.frames > 0) pipeline->printLatency(stdout);
   if (st.frames > 0) pipeline->printPivot(stdout);
   if (!csv_path.empty())
-    std::printf("csv: %llu rows in %s\n", static_cast<unsigned long long>(pipeline->csv().rows()),
-                csv_path.c_str());
+    std::printf("csv: %llu rows in %s (metadata %s)\n",
+                static_cast<unsigned long long>(pipeline->csv().rows()), csv_path.c_str(),
+                metadata->path().c_str());
   if (pipeline->outputs() != nullptr && pipeline->outputs()->size() > 0)
     pipeline->outputs()->printStats(stdout);
 
@@ -346,7 +359,7 @@ int cmdRun(int argc, char** argv) {
     std::fprintf(stderr, "tagtruth run: %s\n", error.c_str());
     return kExitFailure;
   }
-  return pipeline->csv().writeFailed() || record_failed ? kExitFailure : kExitOk;
+  return pipeline->csv().writeFailed() || record_failed || !metadata_ok ? kExitFailure : kExitOk;
 }
 
 }  // namespace tagtruth::firmware

@@ -583,6 +583,9 @@ bool makePipelineParts(const Config& config, const RunSetup& setup, PipelinePart
       setup.replay_directory.empty() && config.camera.kind != SourceKind::kReplay &&
       (config.camera.kind != SourceKind::kSim || setup.realtime);
 
+  parts.description.calibration = cal;
+  parts.description.intrinsics_origin = intrinsics_origin;
+  parts.description.camera = cam.description;
   char line[256];
   banner = "camera: " + cam.description + "\n";
   std::snprintf(line, sizeof(line), "intrinsics: %dx%d fx %.1f fy %.1f cx %.1f cy %.1f (%s)\n",

@@ -21,6 +21,7 @@
 #include <string>
 #include <vector>
 
+#include "calibration_resolve.hpp"
 #include "config.hpp"
 #include "csv_log.hpp"
 #include "detector.hpp"
@@ -52,6 +53,13 @@ class FrameObserver {
                        const core::BodyPoseResult& pose, const core::AttitudeSample& sample) = 0;
 };
 
+// Where the calibration, the intrinsics and the camera came from.
+struct RunDescription {
+  ResolvedCalibration calibration;
+  std::string intrinsics_origin;
+  std::string camera;  // camera_factory's description
+};
+
 // What the loop is built from. The commands fill it from the Config (makePipelineParts);
 // tests may fill it directly.
 struct PipelineParts {
@@ -75,6 +83,9 @@ struct PipelineParts {
   // in real time): utc_s then comes from the run's WallClockMapping. Otherwise (replay,
   // the simulator's own time) only a frame's own utc_ns gives one.
   bool capture_on_loop_clock = false;
+  // What makePipelineParts chose, for the run metadata (run_metadata.hpp); create()
+  // does not use it.
+  RunDescription description;
 };
 
 struct PipelineStats {

@@ -1,5 +1,6 @@
 #include "tagtruth/platform/linux/system_clock.hpp"
 
+#include <sys/timex.h>
 #include <time.h>
 
 namespace tagtruth::platform {
@@ -17,6 +18,21 @@ std::int64_t SystemClock::monotonicNs() const {
 }
 std::int64_t SystemClock::wallNs() const {
   return readClock(CLOCK_REALTIME);
+}
+
+hal::ClockSyncState SystemClock::syncState() const {
+  timex tx{};
+  tx.modes = 0;
+  const int state = ::adjtimex(&tx);
+  hal::ClockSyncState s;
+  if (state < 0) return s;
+  s.known = true;
+  s.state = state;
+  s.status = tx.status;
+  s.synchronised = state != TIME_ERROR && (tx.status & STA_UNSYNC) == 0;
+  s.estimated_error_s = static_cast<double>(tx.esterror) * 1e-6;  // microseconds
+  s.max_error_s = static_cast<double>(tx.maxerror) * 1e-6;
+  return s;
 }
 
 }  // namespace tagtruth::platform
