@@ -6,6 +6,7 @@
 #include <limits>
 #include <vector>
 
+#include "report/run_metadata_view.hpp"
 #include "report/svg_plot.hpp"
 
 namespace tagtruth::firmware {
@@ -61,6 +62,8 @@ std::string renderReport(const FlightLog& log, const std::string& source_name) {
           "th{background:#f3f3f3}svg.plot{display:block;margin:0.6em 0;background:#fff}"
           "h2{margin-top:1.4em}\n</style></head><body>\n";
   html += "<h1>tagtruth report</h1>\n<p>Log: <code>" + xmlEscape(source_name) + "</code></p>\n";
+  // The run metadata beside the log (LOG.csv.json), when there is one.
+  html += runMetadataHtml(source_name + ".json");
 
   if (rows.empty()) {
     html += "<p class=\"empty\">The log has no rows: nothing to plot.</p>\n</body></html>\n";
