@@ -1,6 +1,7 @@
 // The CSV log: header, one row per sample, empty fields where there is nothing to say.
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -54,7 +55,7 @@ TEST(CsvLog, HeaderRowsAndEmptyFields) {
   s.reprojection_rms_px = 0.25;
   s.meas_sigma = core::Vec3(core::deg2rad(0.01), core::deg2rad(0.02), core::deg2rad(0.03));
   s.flags = core::kFlagCalibrated;
-  log.write(nullptr, 1.5, s);  // filter not initialised: filtered columns empty
+  log.write(nullptr, 1.5, 1797400000.123456, s);  // filter not initialised: filtered columns empty
   s.flags = core::kFlagFilterInitialised | core::kFlagOutlierRejected | core::kFlagCalibrated;
   s.attitude = {core::deg2rad(10), core::deg2rad(-20), core::deg2rad(-170)};
   s.body_rates = core::Vec3(core::deg2rad(1), core::deg2rad(2), core::deg2rad(30));
@@ -63,11 +64,11 @@ TEST(CsvLog, HeaderRowsAndEmptyFields) {
   s.sigma_body_rates = core::Vec3::Constant(core::deg2rad(2));
   s.nis_valid = true;
   s.nis = 2.5;
-  log.write("frame \"7\",a.pgm", 2.0, s);
+  log.write("frame \"7\",a.pgm", 2.0, std::nan(""), s);  // no UTC: an empty cell
   s.has_measurement = false;
   s.pivot_state = 2;  // moved
   s.flags |= tagtruth::core::kFlagPivotPrior;
-  log.write("b.pgm", 2.1, s);
+  log.write("b.pgm", 2.1, 1797400000.723456, s);
   EXPECT_EQ(log.rows(), 3u);
   log.close();
   EXPECT_FALSE(log.writeFailed());
@@ -76,54 +77,57 @@ TEST(CsvLog, HeaderRowsAndEmptyFields) {
   std::string line;
   std::getline(in, line);
   const std::vector<std::string> header = split(line);
-  ASSERT_EQ(header.size(), 33u);
-  EXPECT_EQ(header[31], "pivot_state");
-  EXPECT_EQ(header[32], "pivot_prior");
-  EXPECT_EQ(line.rfind("frame,t_s,roll_deg,pitch_deg,yaw_deg,p_dps,q_dps,r_dps,sigma_roll_deg,"
+  ASSERT_EQ(header.size(), 34u);
+  EXPECT_EQ(header[32], "pivot_state");
+  EXPECT_EQ(header[33], "pivot_prior");
+  EXPECT_EQ(line.rfind("frame,t_s,utc_s,roll_deg,pitch_deg,yaw_deg,p_dps,q_dps,r_dps,sigma_roll_deg,"
                        "sigma_pitch_deg,sigma_yaw_deg,meas_roll_deg,meas_pitch_deg,meas_yaw_deg,"
                        "tags,outlier,",
                        0),
             0u);
   std::getline(in, line);
   std::vector<std::string> r = split(line);
-  ASSERT_EQ(r.size(), 33u) << line;
+  ASSERT_EQ(r.size(), 34u) << line;
   EXPECT_EQ(r[0], "41");
   EXPECT_DOUBLE_EQ(std::stod(r[1]), 1.5);
-  EXPECT_EQ(r[2], "");
-  EXPECT_EQ(r[10], "");
-  EXPECT_NEAR(std::stod(r[11]), 1.5, 1e-4);
-  EXPECT_NEAR(std::stod(r[12]), -2.25, 1e-4);
-  EXPECT_NEAR(std::stod(r[13]), 179.0, 1e-4);
-  EXPECT_EQ(r[14], "5");
-  EXPECT_EQ(r[15], "0");
-  EXPECT_NEAR(std::stod(r[22]), 0.25, 1e-3);
-  EXPECT_EQ(r[23], "16");
-  EXPECT_EQ(r[24], "");  // no prediction yet: no NIS
-  EXPECT_NEAR(std::stod(r[25]), 0.01, 1e-5);
-  EXPECT_NEAR(std::stod(r[27]), 0.03, 1e-5);
-  EXPECT_EQ(r[31], "0");
-  EXPECT_EQ(r[32], "0");
-  std::getline(in, line);
-  r = split(line);
-  ASSERT_EQ(r.size(), 33u) << line;
-  EXPECT_EQ(r[0], "frame \"7\",a.pgm");
-  EXPECT_NEAR(std::stod(r[2]), 10, 1e-4);
-  EXPECT_NEAR(std::stod(r[4]), -170, 1e-4);
-  EXPECT_NEAR(std::stod(r[7]), 30, 1e-4);
-  EXPECT_NEAR(std::stod(r[8]), 0.5, 1e-4);
-  EXPECT_EQ(r[15], "1");
-  EXPECT_NEAR(std::stod(r[18]), 31, 1e-4);
-  EXPECT_NEAR(std::stod(r[21]), 2, 1e-4);
-  EXPECT_EQ(r[23], "21");
-  EXPECT_NEAR(std::stod(r[24]), 2.5, 1e-9);
-  std::getline(in, line);
-  r = split(line);
-  ASSERT_EQ(r.size(), 33u);
+  EXPECT_EQ(header[2], "utc_s");
+  EXPECT_EQ(r[2], "1797400000.123456");  // Unix seconds to the microsecond
+  EXPECT_EQ(r[3], "");
   EXPECT_EQ(r[11], "");
-  EXPECT_EQ(r[22], "");
-  EXPECT_EQ(r[25], "");
-  EXPECT_EQ(r[31], "2");
-  EXPECT_EQ(r[32], "1");
+  EXPECT_NEAR(std::stod(r[12]), 1.5, 1e-4);
+  EXPECT_NEAR(std::stod(r[13]), -2.25, 1e-4);
+  EXPECT_NEAR(std::stod(r[14]), 179.0, 1e-4);
+  EXPECT_EQ(r[15], "5");
+  EXPECT_EQ(r[16], "0");
+  EXPECT_NEAR(std::stod(r[23]), 0.25, 1e-3);
+  EXPECT_EQ(r[24], "16");
+  EXPECT_EQ(r[25], "");  // no prediction yet: no NIS
+  EXPECT_NEAR(std::stod(r[26]), 0.01, 1e-5);
+  EXPECT_NEAR(std::stod(r[28]), 0.03, 1e-5);
+  EXPECT_EQ(r[32], "0");
+  EXPECT_EQ(r[33], "0");
+  std::getline(in, line);
+  r = split(line);
+  ASSERT_EQ(r.size(), 34u) << line;
+  EXPECT_EQ(r[0], "frame \"7\",a.pgm");
+  EXPECT_EQ(r[2], "");
+  EXPECT_NEAR(std::stod(r[3]), 10, 1e-4);
+  EXPECT_NEAR(std::stod(r[5]), -170, 1e-4);
+  EXPECT_NEAR(std::stod(r[8]), 30, 1e-4);
+  EXPECT_NEAR(std::stod(r[9]), 0.5, 1e-4);
+  EXPECT_EQ(r[16], "1");
+  EXPECT_NEAR(std::stod(r[19]), 31, 1e-4);
+  EXPECT_NEAR(std::stod(r[22]), 2, 1e-4);
+  EXPECT_EQ(r[24], "21");
+  EXPECT_NEAR(std::stod(r[25]), 2.5, 1e-9);
+  std::getline(in, line);
+  r = split(line);
+  ASSERT_EQ(r.size(), 34u);
+  EXPECT_EQ(r[12], "");
+  EXPECT_EQ(r[23], "");
+  EXPECT_EQ(r[26], "");
+  EXPECT_EQ(r[32], "2");
+  EXPECT_EQ(r[33], "1");
   EXPECT_FALSE(std::getline(in, line));
   std::filesystem::remove(path);
 }
@@ -138,28 +142,28 @@ TEST(CsvLog, DetectorColumnsSayHowManyTagsWereTrackedAndWhetherAFullSearchRan) {
   d.tags_tracked = 6;
   d.full_search = true;
   d.tracking = "tracked";
-  log.write(nullptr, 1.0, s, nullptr, &d);
-  log.write(nullptr, 1.1, s);  // without them: empty
+  log.write(nullptr, 1.0, std::nan(""), s, nullptr, &d);
+  log.write(nullptr, 1.1, std::nan(""), s);  // without them: empty
   log.close();
   std::ifstream in(path);
   std::string line;
   std::getline(in, line);
   const std::vector<std::string> header = split(line);
-  ASSERT_EQ(header.size(), 33u);
-  EXPECT_EQ(header[28], "tags_tracked");
-  EXPECT_EQ(header[29], "full_search");
-  EXPECT_EQ(header[30], "tracking");
+  ASSERT_EQ(header.size(), 34u);
+  EXPECT_EQ(header[29], "tags_tracked");
+  EXPECT_EQ(header[30], "full_search");
+  EXPECT_EQ(header[31], "tracking");
   std::getline(in, line);
   std::vector<std::string> r = split(line);
-  ASSERT_EQ(r.size(), 33u) << line;
-  EXPECT_EQ(r[28], "6");
-  EXPECT_EQ(r[29], "1");
-  EXPECT_EQ(r[30], "tracked");
+  ASSERT_EQ(r.size(), 34u) << line;
+  EXPECT_EQ(r[29], "6");
+  EXPECT_EQ(r[30], "1");
+  EXPECT_EQ(r[31], "tracked");
   std::getline(in, line);
   r = split(line);
-  ASSERT_EQ(r.size(), 33u) << line;
-  EXPECT_EQ(r[28], "");
-  EXPECT_EQ(r[30], "");
+  ASSERT_EQ(r.size(), 34u) << line;
+  EXPECT_EQ(r[29], "");
+  EXPECT_EQ(r[31], "");
   std::filesystem::remove(path);
 }
 
@@ -190,31 +194,31 @@ TEST(CsvLog, SmoothedColumnsFollowTheForwardOnes) {
   c.sigma_attitude = core::Vec3::Constant(core::deg2rad(0.02));
   c.sigma_body_rates = core::Vec3::Constant(core::deg2rad(0.2));
   c.outlier = true;
-  log.write("a.pgm", 1.0, s, &c);
-  log.write("b.pgm", 1.1, s, nullptr);
+  log.write("a.pgm", 1.0, std::nan(""), s, &c);
+  log.write("b.pgm", 1.1, std::nan(""), s, nullptr);
   log.close();
   std::ifstream in(path);
   std::string line;
   std::getline(in, line);
   const std::vector<std::string> header = split(line);
-  ASSERT_EQ(header.size(), 33u + 13u);
-  EXPECT_EQ(header[33], "smoothed_roll_deg");
-  EXPECT_EQ(header[38], "smoothed_r_dps");
-  EXPECT_EQ(header[39], "smoothed_sigma_roll_deg");
-  EXPECT_EQ(header[45], "smoothed_outlier");
+  ASSERT_EQ(header.size(), 34u + 13u);
+  EXPECT_EQ(header[34], "smoothed_roll_deg");
+  EXPECT_EQ(header[39], "smoothed_r_dps");
+  EXPECT_EQ(header[40], "smoothed_sigma_roll_deg");
+  EXPECT_EQ(header[46], "smoothed_outlier");
   std::getline(in, line);
   std::vector<std::string> r = split(line);
-  ASSERT_EQ(r.size(), 46u) << line;
-  EXPECT_NEAR(std::stod(r[33]), 1.0, 1e-4);
-  EXPECT_NEAR(std::stod(r[35]), -3.0, 1e-4);
-  EXPECT_NEAR(std::stod(r[38]), 12.0, 1e-4);
-  EXPECT_NEAR(std::stod(r[39]), 0.02, 1e-5);
-  EXPECT_EQ(r[45], "1");
+  ASSERT_EQ(r.size(), 47u) << line;
+  EXPECT_NEAR(std::stod(r[34]), 1.0, 1e-4);
+  EXPECT_NEAR(std::stod(r[36]), -3.0, 1e-4);
+  EXPECT_NEAR(std::stod(r[39]), 12.0, 1e-4);
+  EXPECT_NEAR(std::stod(r[40]), 0.02, 1e-5);
+  EXPECT_EQ(r[46], "1");
   std::getline(in, line);
   r = split(line);
-  ASSERT_EQ(r.size(), 46u) << line;
-  EXPECT_EQ(r[33], "");
-  EXPECT_EQ(r[45], "");
+  ASSERT_EQ(r.size(), 47u) << line;
+  EXPECT_EQ(r[34], "");
+  EXPECT_EQ(r[46], "");
   std::filesystem::remove(path);
 }
 

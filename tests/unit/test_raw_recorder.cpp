@@ -68,7 +68,7 @@ int checkRecording(const std::string& dir, int w, int h) {
   std::istringstream in(listing);
   std::string line;
   std::getline(in, line);
-  EXPECT_EQ(line, "frame,t_s");
+  EXPECT_EQ(line, "frame,t_s,utc_s");
   int n = 0;
   std::set<std::string> listed;
   while (std::getline(in, line)) {
@@ -105,7 +105,8 @@ TEST(RawRecorder, WritesTheReplayFormat) {
   ASSERT_TRUE(rec.start(rec_dir, "[camera]\nsource = \"sim\"\n", error)) << error;
   for (int k = 0; k < 10; ++k) {
     TestFrame f(64, 48, k);
-    rec.offer(f.frame);
+    // The frame's UTC (AttitudeSample::capture_utc_ns) when the loop knows it; frame 5 not.
+    rec.offer(f.frame, k == 5 ? 0 : 1'797'400'000'000'000'000LL + f.frame.capture_time_ns);
     waitWritten(rec, static_cast<std::uint64_t>(k + 1));  // the ring holds 4: keep up
   }
   EXPECT_EQ(rec.stop(), 10u);
@@ -116,7 +117,9 @@ TEST(RawRecorder, WritesTheReplayFormat) {
   const std::size_t off = std::string("P5\n64 48\n255\n").size();
   EXPECT_EQ(static_cast<std::uint8_t>(pgm[off + 5 * 64 + 2]), static_cast<std::uint8_t>(3 * 31 + 2 + 15));
   const std::string listing = readText(rec_dir + "/timestamps.csv");
-  EXPECT_NE(listing.find("frame_00000003.pgm,1.099999999\n"), std::string::npos) << listing;
+  EXPECT_NE(listing.find("frame_00000003.pgm,1.099999999,1797400001.100000\n"), std::string::npos)
+      << listing;
+  EXPECT_NE(listing.find("frame_00000005.pgm,1.166666665,\n"), std::string::npos) << listing;
   // An existing recording is not overwritten.
   EXPECT_FALSE(rec.start(rec_dir, "", error));
   EXPECT_NE(error.find("already holds a recording"), std::string::npos) << error;

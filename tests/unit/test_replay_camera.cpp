@@ -155,6 +155,34 @@ TEST_F(ReplayDir, TimestampsCsvGivesTheCaptureTimes) {
   cam->release(f);
 }
 
+TEST_F(ReplayDir, TimestampsCsvWithUtcGivesEachFrameItsUnixTime) {
+  writePgm(dir_ / "f0.pgm", pattern(0));
+  writePgm(dir_ / "f1.pgm", pattern(1));
+  const std::string listing =
+      "frame,t_s,utc_s\nf0.pgm,12.5,1797400000.250000\nf1.pgm,12.5333,\n";
+  writeBytes(dir_ / "timestamps.csv", listing.data(), listing.size());
+  std::string error;
+  auto cam = open(error);
+  ASSERT_TRUE(cam) << error;
+  hal::Frame f;
+  ASSERT_EQ(cam->acquire(f, 0), hal::Status::kOk);
+  EXPECT_EQ(f.capture_time_ns, 12500000000LL);
+  EXPECT_NEAR(static_cast<double>(f.utc_ns), 1797400000.25e9, 1e3);
+  cam->release(f);
+  ASSERT_EQ(cam->acquire(f, 0), hal::Status::kOk);
+  EXPECT_EQ(f.utc_ns, 0) << "an empty utc_s cell: unknown";
+  cam->release(f);
+}
+
+TEST_F(ReplayDir, ABadUtcCellNamesTheFileAndLine) {
+  writePgm(dir_ / "f0.pgm", pattern(0));
+  const std::string listing = "frame,t_s,utc_s\nf0.pgm,12.5,soon\n";
+  writeBytes(dir_ / "timestamps.csv", listing.data(), listing.size());
+  std::string error;
+  EXPECT_FALSE(open(error));
+  EXPECT_NE(error.find("timestamps.csv:2: bad utc_s 'soon'"), std::string::npos) << error;
+}
+
 TEST_F(ReplayDir, EveryFaultIsReportedCountedAndSkipped) {
   writePgm(dir_ / "00.pgm", pattern(0));
   writeBytes(dir_ / "01.png", "this is not a png at all", 24);  // corrupt

@@ -141,13 +141,19 @@ void estimateOffset(const std::vector<TruthSample>& truth, const std::vector<Est
   result.scan_offset_s = taus;
   result.scan_cost = costs;
 
-  // The fine scan over every sample, with the set compared at the coarse best held fixed
-  // (a set that changed with τ would put steps into J).
-  evaluate(truth, est, all, best_tau, gap_s, ev, false);
-  const std::vector<std::size_t> fixed = ev.index;
-  std::vector<double> fx, fy;
+  // The fine scan over every sample compared anywhere in its window, that set held fixed
+  // (a set that changed with τ would put steps into J). A sample compared at both ends of
+  // the window is compared throughout: a truth gap is longer than the window.
   const int n_fine =
       static_cast<int>(std::ceil(kFineHalfWidthSteps * o.coarse_step_s / o.fine_step_s));
+  const double half_width = n_fine * o.fine_step_s;
+  evaluate(truth, est, all, best_tau - half_width, gap_s, ev, true);
+  const std::vector<SampleFlag> low = ev.flags;
+  evaluate(truth, est, all, best_tau + half_width, gap_s, ev, true);
+  std::vector<std::size_t> fixed;
+  for (std::size_t j = 0; j < est.size(); ++j)
+    if (low[j] == SampleFlag::kCompared && ev.flags[j] == SampleFlag::kCompared) fixed.push_back(j);
+  std::vector<double> fx, fy;
   for (int k = -n_fine; k <= n_fine; ++k) {
     const double tau = best_tau + k * o.fine_step_s;
     evaluate(truth, est, fixed, tau, gap_s, ev, false);

@@ -33,6 +33,12 @@ std::string formatNumber(double v) {
   return text;
 }
 
+std::string formatTime(double t) {
+  char text[64];
+  std::snprintf(text, sizeof text, "%.6f", t);
+  return text;
+}
+
 bool readText(const std::string& path, std::string& text, std::string& error) {
   std::ifstream in(path, std::ios::binary);
   if (!in) {
@@ -162,9 +168,9 @@ bool parseEstimateLog(const std::string& text, const std::string& name,
       s.q_IB.normalize();
     }
     if (!samples.empty() && !(s.t_s > samples.back().t_s)) {
-      error = where + "column '" + time_column + "': " + formatNumber(s.t_s) +
+      error = where + "column '" + time_column + "': " + formatTime(s.t_s) +
               (s.t_s == samples.back().t_s ? " repeats" : " is before") + " the time of line " +
-              std::to_string(samples.back().line) + " (" + formatNumber(samples.back().t_s) +
+              std::to_string(samples.back().line) + " (" + formatTime(samples.back().t_s) +
               "): times must increase";
       return false;
     }
