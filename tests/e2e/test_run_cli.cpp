@@ -111,18 +111,23 @@ TEST_F(RunCli, RecordThenReplayGivesTheSameFilteredAttitude) {
   std::map<std::string, std::size_t> col;
   for (std::size_t i = 0; i < header.size(); ++i) col[header[i]] = i;
   int compared = 0;
-  for (const char* name : {"t_s", "roll_deg", "pitch_deg", "yaw_deg", "p_dps", "q_dps", "r_dps",
-                           "sigma_roll_deg", "meas_yaw_deg"}) {
+  // utc_s: the recording's timestamps.csv carries it, so the replay gives each frame the
+  // same Unix time as the live run.
+  for (const char* name : {"t_s", "utc_s", "roll_deg", "pitch_deg", "yaw_deg", "p_dps", "q_dps",
+                           "r_dps", "sigma_roll_deg", "meas_yaw_deg"}) {
     if (col.count(name) == 0) continue;
     ++compared;
     const std::size_t c = col[name];
     for (std::size_t r = 1; r < live.size(); ++r) {
       if (live[r][c].empty() && again[r][c].empty()) continue;
+      if (std::string(name) == "utc_s") {
+        EXPECT_FALSE(live[r][c].empty()) << "row " << r;
+      }
       EXPECT_NEAR(std::atof(live[r][c].c_str()), std::atof(again[r][c].c_str()), 1e-6)
           << name << " row " << r;
     }
   }
-  EXPECT_EQ(compared, 9) << "CSV columns changed? header has " << header.size();
+  EXPECT_EQ(compared, 10) << "CSV columns changed? header has " << header.size();
 }
 
 TEST_F(RunCli, LivePageAndControlSocketComeFromTheConfig) {
