@@ -1,9 +1,9 @@
 #include "csv_log.hpp"
 
-#include <algorithm>
 #include <sys/stat.h>
 #include <time.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <cmath>
 #include <cstring>
@@ -63,11 +63,11 @@ std::int64_t monotonicNs() {
 }  // namespace
 
 namespace {
-#define TAGTRUTH_CSV_COLUMNS                                                                  \
-  "frame,t_s,utc_s,roll_deg,pitch_deg,yaw_deg,p_dps,q_dps,r_dps,sigma_roll_deg,"               \
-  "sigma_pitch_deg,sigma_yaw_deg,meas_roll_deg,meas_pitch_deg,meas_yaw_deg,tags,"              \
-  "outlier,roll_rate_dps,pitch_rate_dps,yaw_rate_dps,sigma_p_dps,sigma_q_dps,"                 \
-  "sigma_r_dps,reproj_rms_px,flags,nis,meas_sigma_roll_deg,meas_sigma_pitch_deg,"              \
+#define TAGTRUTH_CSV_COLUMNS                                                      \
+  "frame,t_s,utc_s,roll_deg,pitch_deg,yaw_deg,p_dps,q_dps,r_dps,sigma_roll_deg,"  \
+  "sigma_pitch_deg,sigma_yaw_deg,meas_roll_deg,meas_pitch_deg,meas_yaw_deg,tags," \
+  "outlier,roll_rate_dps,pitch_rate_dps,yaw_rate_dps,sigma_p_dps,sigma_q_dps,"    \
+  "sigma_r_dps,reproj_rms_px,flags,nis,meas_sigma_roll_deg,meas_sigma_pitch_deg," \
   "meas_sigma_yaw_deg,tags_tracked,full_search,tracking,pivot_state,pivot_prior"
 constexpr const char* kHeader = TAGTRUTH_CSV_COLUMNS "\n";
 constexpr const char* kSmoothedHeader =

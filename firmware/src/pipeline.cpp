@@ -144,9 +144,10 @@ double Pipeline::frameUtcSeconds(const hal::Frame& frame) {
     std::fprintf(log_,
                  "tagtruth: warning: the realtime clock stepped by %+.6f s at t_s %.6f; not "
                  "applied: utc_s keeps the run's start mapping (recorded in the run metadata)\n",
-                 static_cast<double>(st.step_ns) * 1e-9, static_cast<double>(st.monotonic_ns) * 1e-9);
+                 static_cast<double>(st.step_ns) * 1e-9,
+                 static_cast<double>(st.monotonic_ns) * 1e-9);
   }
-  sample_.capture_utc_ns = frame.utc_ns != 0             ? frame.utc_ns
+  sample_.capture_utc_ns = frame.utc_ns != 0        ? frame.utc_ns
                            : capture_on_loop_clock_ ? frame.capture_time_ns + wall_clock_.offsetNs()
                                                     : 0;
   if (sample_.capture_utc_ns == 0) return std::numeric_limits<double>::quiet_NaN();
@@ -579,9 +580,9 @@ bool makePipelineParts(const Config& config, const RunSetup& setup, PipelinePart
   parts.time_offset_s = config.camera.time_offset_s;
   parts.readout_s = config.camera.readout_s;
   parts.pivot = config.pivot;
-  parts.capture_on_loop_clock =
-      setup.replay_directory.empty() && config.camera.kind != SourceKind::kReplay &&
-      (config.camera.kind != SourceKind::kSim || setup.realtime);
+  parts.capture_on_loop_clock = setup.replay_directory.empty() &&
+                                config.camera.kind != SourceKind::kReplay &&
+                                (config.camera.kind != SourceKind::kSim || setup.realtime);
 
   parts.description.calibration = cal;
   parts.description.intrinsics_origin = intrinsics_origin;

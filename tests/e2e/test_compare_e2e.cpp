@@ -259,7 +259,7 @@ TEST_F(CompareE2e, AMinuteOfRunCarriesUtcMetadataAndComparesAgainstATestbedLog) 
   EXPECT_EQ(j.at("calibration").at("source"), "simulator");
   EXPECT_EQ(j.at("tags").size(), at_start.at("tags").size());
 
-  // The testbed's log: every other row of the truth with a filtered attitude, 0.5 deg
+  // The testbed's log: every row of the truth with a filtered attitude, 0.5 deg
   // misaligned, 0.2 deg noise per axis, on a clock 37 ms behind, a 3 s hole, as
   // quaternions (scalar last).
   const Mat3 misalign =
@@ -269,7 +269,7 @@ TEST_F(CompareE2e, AMinuteOfRunCarriesUtcMetadataAndComparesAgainstATestbedLog) 
   std::ofstream theirs(path("theirs.csv"));
   theirs << "x,y,z,w,clock\n";
   std::size_t written = 0;
-  for (std::size_t i = 0; i < rows.size(); i += 2) {
+  for (std::size_t i = 0; i < rows.size(); ++i) {
     const auto& r = rows[i];
     if (r.at("roll_deg").empty()) continue;
     const double utc = std::stod(r.at("utc_s"));
@@ -311,6 +311,26 @@ TEST_F(CompareE2e, AMinuteOfRunCarriesUtcMetadataAndComparesAgainstATestbedLog) 
   EXPECT_NE(html.find("<table class=\"metadata\">"), std::string::npos);
   EXPECT_NE(html.find("clock at start"), std::string::npos);
   EXPECT_EQ(html.find(kToken), std::string::npos);
+}
+
+}  // namespace
+
+namespace {
+
+TEST_F(CompareE2e, AKilledRunLeavesTheStartVersionOfTheMetadata) {
+  Child run({"run", "--no-live", "--csv", path("k.csv")});
+  ASSERT_TRUE(run.waitFor("tagtruth run", 30000)) << run.output();
+  const std::string meta = path("k.csv.json");
+  for (int i = 0; i < 100 && !fs::exists(meta); ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  std::this_thread::sleep_for(std::chrono::seconds(2));
+  run.signal(SIGKILL);
+  EXPECT_EQ(run.wait(), 128 + SIGKILL);
+  const Json j = Json::parse(readAll(meta));  // whole, not torn
+  expectDocumentedFields(j, "after SIGKILL");
+  EXPECT_EQ(j.at("state"), "running");
+  EXPECT_TRUE(j.at("stop_utc").is_null());
+  EXPECT_FALSE(fs::exists(meta + ".tmp"));
 }
 
 }  // namespace

@@ -95,8 +95,9 @@ TEST(ReplayE2e, RecordedSimFramesReplayDeterministicallyAndMatchTruth) {
   std::istringstream in(a);
   std::string line;
   std::getline(in, line);
-  EXPECT_EQ(line.rfind("frame,t_s,utc_s,roll_deg,pitch_deg,yaw_deg,p_dps,q_dps,r_dps,sigma_roll_deg,", 0),
-            0u);
+  EXPECT_EQ(
+      line.rfind("frame,t_s,utc_s,roll_deg,pitch_deg,yaw_deg,p_dps,q_dps,r_dps,sigma_roll_deg,", 0),
+      0u);
   int rows = 0, compared = 0;
   double worst = 0.0;
   while (std::getline(in, line)) {

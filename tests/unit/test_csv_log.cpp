@@ -80,11 +80,12 @@ TEST(CsvLog, HeaderRowsAndEmptyFields) {
   ASSERT_EQ(header.size(), 34u);
   EXPECT_EQ(header[32], "pivot_state");
   EXPECT_EQ(header[33], "pivot_prior");
-  EXPECT_EQ(line.rfind("frame,t_s,utc_s,roll_deg,pitch_deg,yaw_deg,p_dps,q_dps,r_dps,sigma_roll_deg,"
-                       "sigma_pitch_deg,sigma_yaw_deg,meas_roll_deg,meas_pitch_deg,meas_yaw_deg,"
-                       "tags,outlier,",
-                       0),
-            0u);
+  EXPECT_EQ(
+      line.rfind("frame,t_s,utc_s,roll_deg,pitch_deg,yaw_deg,p_dps,q_dps,r_dps,sigma_roll_deg,"
+                 "sigma_pitch_deg,sigma_yaw_deg,meas_roll_deg,meas_pitch_deg,meas_yaw_deg,"
+                 "tags,outlier,",
+                 0),
+      0u);
   std::getline(in, line);
   std::vector<std::string> r = split(line);
   ASSERT_EQ(r.size(), 34u) << line;

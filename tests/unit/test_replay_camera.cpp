@@ -158,8 +158,7 @@ TEST_F(ReplayDir, TimestampsCsvGivesTheCaptureTimes) {
 TEST_F(ReplayDir, TimestampsCsvWithUtcGivesEachFrameItsUnixTime) {
   writePgm(dir_ / "f0.pgm", pattern(0));
   writePgm(dir_ / "f1.pgm", pattern(1));
-  const std::string listing =
-      "frame,t_s,utc_s\nf0.pgm,12.5,1797400000.250000\nf1.pgm,12.5333,\n";
+  const std::string listing = "frame,t_s,utc_s\nf0.pgm,12.5,1797400000.250000\nf1.pgm,12.5333,\n";
   writeBytes(dir_ / "timestamps.csv", listing.data(), listing.size());
   std::string error;
   auto cam = open(error);

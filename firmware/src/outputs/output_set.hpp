@@ -14,10 +14,10 @@
 #include <vector>
 
 #include "outputs/output_config.hpp"
-#include "timebase/wall_clock_mapping.hpp"
 #include "tagtruth/core/attitude_sample.hpp"
 #include "tagtruth/hal/clock.hpp"
 #include "tagtruth/hal/datagram_link.hpp"
+#include "timebase/wall_clock_mapping.hpp"
 
 namespace tagtruth::firmware {
 
@@ -44,8 +44,8 @@ class OutputSet {
   // is merely not reachable yet is not an error: it is retried with backoff.
   // wall: the run's loop-clock-to-UTC mapping, whose offset the native packet carries
   // (borrowed; must outlive the set). nullptr: the set keeps one of its own.
-  bool open(const std::vector<OutputConfig>& outputs, const hal::Clock& clock,
-            std::string& error, const WallClockMapping* wall = nullptr);
+  bool open(const std::vector<OutputConfig>& outputs, const hal::Clock& clock, std::string& error,
+            const WallClockMapping* wall = nullptr);
 
   // Sets sample.send_time_ns, encodes and sends to every output. Never blocks, never
   // allocates.

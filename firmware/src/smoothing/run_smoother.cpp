@@ -1,9 +1,8 @@
 #include "smoothing/run_smoother.hpp"
 
+#include <Eigen/Cholesky>
 #include <cmath>
 #include <limits>
-
-#include <Eigen/Cholesky>
 
 #include "tagtruth/core/mm_euler_attitude.hpp"
 #include "tagtruth/core/multi_model_ekf.hpp"

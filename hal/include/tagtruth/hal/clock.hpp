@@ -8,8 +8,8 @@ namespace tagtruth::hal {
 // Whether the realtime clock is disciplined (NTP, PTP, chrony): the kernel's view, as
 // adjtimex(2) reports it.
 struct ClockSyncState {
-  bool known = false;         // false: the clock cannot say (a simulated clock, an error)
-  bool synchronised = false;  // STA_UNSYNC clear and the state not TIME_ERROR
+  bool known = false;              // false: the clock cannot say (a simulated clock, an error)
+  bool synchronised = false;       // STA_UNSYNC clear and the state not TIME_ERROR
   double estimated_error_s = 0.0;  // timex.esterror
   double max_error_s = 0.0;        // timex.maxerror
   int state = 0;                   // adjtimex's return value: TIME_OK 0 ... TIME_ERROR 5

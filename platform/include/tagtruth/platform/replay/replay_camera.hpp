@@ -72,7 +72,7 @@ class ReplayCamera final : public hal::Camera {
     std::string name;  // file name inside the folder
     std::string path;  // full path
     double t_s = 0.0;
-    double utc_s = 0.0;        // timestamps.csv's utc_s, when has_utc
+    double utc_s = 0.0;  // timestamps.csv's utc_s, when has_utc
     bool has_utc = false;
     bool has_time = false;     // timestamps.csv gave this file a time
     bool listed_only = false;  // named in timestamps.csv but not present in the folder
