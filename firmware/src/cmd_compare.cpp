@@ -157,6 +157,17 @@ int cmdCompare(int argc, char** argv) {
     return kExitBadConfig;
   }
 
+  // A log that cannot be read at all is a runtime failure (exit 1, as a missing folder is
+  // for replay); everything wrong inside one is bad input (exit 2).
+  for (const std::string& file : {truth_path, estimate_path}) {
+    if (std::FILE* f = std::fopen(file.c_str(), "rb")) {
+      std::fclose(f);
+    } else {
+      std::fprintf(stderr, "tagtruth compare: %s: cannot open: %s\n", file.c_str(),
+                   std::strerror(errno));
+      return kExitFailure;
+    }
+  }
   std::string error;
   AttitudeFormat format;
   if (!parseAttitudeFormat(attitude_spec, format, error)) {

@@ -296,6 +296,14 @@ TEST_F(CompareBadInput, EachIsAClearErrorNamingFileAndLine) {
     EXPECT_NE(out.find(file.substr(0, file.size() - c.name.size()) + c.expect), std::string::npos)
         << c.name << ": " << out;
   }
+  // A file that is not there: a runtime failure, exit 1, with its name.
+  {
+    testing::TagtruthProcess missing(
+        {"compare", truth_, path("missing.csv"), "--time-column", "t", "--attitude", q});
+    EXPECT_EQ(missing.wait(60000), 1);
+    EXPECT_NE(missing.output().find(path("missing.csv") + ": cannot open"), std::string::npos)
+        << missing.output();
+  }
   // The truth itself: a log without utc_s for --truth-time utc_s.
   const std::string old = write("old.csv",
                                 "frame,t_s,roll_deg,pitch_deg,yaw_deg,p_dps,q_dps,r_dps,"

@@ -57,10 +57,15 @@ void evaluate(const std::vector<TruthSample>& truth, const std::vector<EstimateS
   }
 }
 
-// J = mean |log(Mᵀ E_j)|² with M the mean rotation: the spread the offset minimises.
+// J = mean |log(Mᵀ E_j)|² with M the mean rotation: the spread the offset minimises. For
+// the scans M is the chordal mean (the rotation nearest to the mean matrix, Hartley et al.,
+// "Rotation Averaging", IJCV 2013, §5.3): one pass instead of the Karcher iteration, and
+// the same to second order in the spread, so the minimum does not move.
 double spread(const std::vector<Mat3>& E) {
   if (E.empty()) return std::numeric_limits<double>::infinity();
-  const Mat3 M = core::expSO3(meanRotation(E));
+  Mat3 sum = Mat3::Zero();
+  for (const Mat3& e : E) sum += e;
+  const Mat3 M = core::orthonormalize(sum / static_cast<double>(E.size()));
   double s = 0.0;
   for (const Mat3& e : E) s += core::logSO3(M.transpose() * e).squaredNorm();
   return s / static_cast<double>(E.size());
