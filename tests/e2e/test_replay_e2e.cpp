@@ -103,8 +103,13 @@ TEST(ReplayE2e, RecordedSimFramesReplayDeterministicallyAndMatchTruth) {
   while (std::getline(in, line)) {
     char name[64];
     double t = 0, roll = 0, pitch = 0, yaw = 0;
-    const int n =
-        std::sscanf(line.c_str(), "%63[^,],%lf,%lf,%lf,%lf", name, &t, &roll, &pitch, &yaw);
+    // utc_s, the third column, is empty: this recording's timestamps.csv has none.
+    const std::size_t c1 = line.find(','), c2 = line.find(',', c1 + 1);
+    const std::size_t c3 = line.find(',', c2 + 1);
+    EXPECT_EQ(c3, c2 + 1) << "utc_s without a UTC source: " << line;
+    const std::string without_utc = line.substr(0, c2) + line.substr(c3);
+    const int n = std::sscanf(without_utc.c_str(), "%63[^,],%lf,%lf,%lf,%lf", name, &t, &roll,
+                              &pitch, &yaw);
     ASSERT_GE(n, 2) << line;
     int seq = -1;
     ASSERT_EQ(std::sscanf(name, "frame_%d.pgm", &seq), 1) << line;
@@ -158,13 +163,13 @@ TEST(ReplayE2e, RecordedSimFramesReplayDeterministicallyAndMatchTruth) {
     std::stringstream ss(sl);
     std::string c;
     while (std::getline(ss, c, ',')) cols.push_back(c);
-    if (cols.size() < smoothed_col + 3 || cols[2].empty() || cols[smoothed_col].empty()) continue;
+    if (cols.size() < smoothed_col + 3 || cols[3].empty() || cols[smoothed_col].empty()) continue;
     int seq = -1;
     ASSERT_EQ(std::sscanf(cols[0].c_str(), "frame_%d.pgm", &seq), 1);
     const platform::sim::Truth truth = cam.truthForSequence(static_cast<std::uint64_t>(seq));
     const double tr[3] = {truth.attitude.roll, truth.attitude.pitch, truth.attitude.yaw};
     for (int i = 0; i < 3; ++i) {
-      const double ef = core::rad2deg(core::wrapAngle(core::deg2rad(std::stod(cols[2 + static_cast<std::size_t>(i)])) - tr[i]));
+      const double ef = core::rad2deg(core::wrapAngle(core::deg2rad(std::stod(cols[3 + static_cast<std::size_t>(i)])) - tr[i]));
       const double es = core::rad2deg(core::wrapAngle(core::deg2rad(std::stod(cols[smoothed_col + static_cast<std::size_t>(i)])) - tr[i]));
       sq_forward += ef * ef;
       sq_smoothed += es * es;
