@@ -1,12 +1,12 @@
 // tagtruth report: CSV reading (good and bad input) and the SVG figures it draws.
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <cmath>
 #include <cstdio>
 #include <fstream>
 #include <sstream>
 #include <string>
-#include <unistd.h>
 
 #include "report/log_csv.hpp"
 #include "report/report_html.hpp"
@@ -61,7 +61,8 @@ Generated generate() {
 
 // The <svg id="..."> element of a figure, as text.
 std::string figure(const std::string& html, const std::string& id) {
-  const std::size_t start = html.find("<svg xmlns=\"http://www.w3.org/2000/svg\" class=\"plot\" id=\"" + id + "\"");
+  const std::size_t start =
+      html.find("<svg xmlns=\"http://www.w3.org/2000/svg\" class=\"plot\" id=\"" + id + "\"");
   if (start == std::string::npos) return {};
   const std::size_t end = html.find("</svg>", start);
   return html.substr(start, end - start);
@@ -132,7 +133,8 @@ TEST(FlightLog, BadInputNamesLineAndColumn) {
   struct Case {
     std::string body, expect;
   } cases[] = {
-      {good + "1,1.1,abc,2,3,4,5,6,1,1,1,,,,0,0,1,2,3,4,5,6,,0\n", "x.csv:3: column 'roll_deg': 'abc'"},
+      {good + "1,1.1,abc,2,3,4,5,6,1,1,1,,,,0,0,1,2,3,4,5,6,,0\n",
+       "x.csv:3: column 'roll_deg': 'abc'"},
       {good + "1,1.1,1,2,3\n", "x.csv:3: expected 24 fields, found 5"},
       {good + "1,1.1,1,2,3,4,5,6,1,1,1,5,,,1,0,1,2,3,4,5,6,,0\n", "x.csv:3: meas_roll_deg"},
       {good + "1,1.1,1,2,3,4,5,6,1,1,1,,,,0,2,1,2,3,4,5,6,,0\n", "x.csv:3: column 'outlier'"},
@@ -182,9 +184,10 @@ TEST(FlightLog, SmoothedColumnsAreReadAndPlotted) {
       "sigma_yaw_deg,meas_roll_deg,meas_pitch_deg,meas_yaw_deg,tags,outlier,smoothed_roll_deg,"
       "smoothed_pitch_deg,smoothed_yaw_deg,smoothed_p_dps,smoothed_q_dps,smoothed_r_dps,"
       "smoothed_sigma_roll_deg,smoothed_sigma_pitch_deg,smoothed_sigma_yaw_deg,smoothed_outlier\n";
-  const std::string csv = header +
-                          "a,1.0,1,2,3,0,0,1,0.1,0.1,0.1,1,2,3,4,0,1.5,2.5,3.5,0,0,2,0.05,0.06,0.07,0\n"
-                          "b,1.1,1,2,3,0,0,1,0.1,0.1,0.1,,,,0,0,,,,,,,,,,\n";
+  const std::string csv =
+      header +
+      "a,1.0,1,2,3,0,0,1,0.1,0.1,0.1,1,2,3,4,0,1.5,2.5,3.5,0,0,2,0.05,0.06,0.07,0\n"
+      "b,1.1,1,2,3,0,0,1,0.1,0.1,0.1,,,,0,0,,,,,,,,,,\n";
   FlightLog log;
   std::string error;
   ASSERT_TRUE(parseFlightLog(csv, "s.csv", log, error)) << error;
@@ -199,7 +202,8 @@ TEST(FlightLog, SmoothedColumnsAreReadAndPlotted) {
   EXPECT_NE(html.find("smoothed attitude sigma"), std::string::npos);
   EXPECT_NE(html.find("smoothed body rates"), std::string::npos);
   // Half a smoothed row is an error that names the line.
-  const std::string bad = header + "a,1.0,1,2,3,0,0,1,0.1,0.1,0.1,1,2,3,4,0,1.5,,3.5,0,0,2,0.05,0.06,0.07,0\n";
+  const std::string bad =
+      header + "a,1.0,1,2,3,0,0,1,0.1,0.1,0.1,1,2,3,4,0,1.5,,3.5,0,0,2,0.05,0.06,0.07,0\n";
   EXPECT_FALSE(parseFlightLog(bad, "s.csv", log, error));
   EXPECT_NE(error.find("s.csv:2:"), std::string::npos) << error;
   // A forward-only log has no smoothed figures.
@@ -298,11 +302,10 @@ TEST(ReportCommand, WritesFileAndReportsBadLine) {
   char dir_template[] = "/tmp/tagtruth_report_XXXXXX";
   ASSERT_NE(mkdtemp(dir_template), nullptr);
   const std::string dir = dir_template;
-  {
-    std::ofstream(dir + "/log.csv") << generate().csv;
-  }
+  { std::ofstream(dir + "/log.csv") << generate().csv; }
   const std::string exe = std::string(TAGTRUTH_BINARY_DIR) + "/firmware/tagtruth";
-  if (access(exe.c_str(), X_OK) != 0) GTEST_SKIP() << exe << " not built (build the tagtruth target)";
+  if (access(exe.c_str(), X_OK) != 0)
+    GTEST_SKIP() << exe << " not built (build the tagtruth target)";
   const std::string ok_cmd = exe + " report " + dir + "/log.csv -o " + dir + "/r.html 2>&1";
   EXPECT_EQ(std::system(ok_cmd.c_str()), 0);
   std::ifstream page(dir + "/r.html");
@@ -314,15 +317,50 @@ TEST(ReportCommand, WritesFileAndReportsBadLine) {
     std::ofstream(dir + "/bad.csv") << kHeader << "0,1.0,1,2,3,4,5,6,1,1,1,,,,0,0,1,2,3,4,5,6,,0\n"
                                     << "1,1.1,1,2,3,4,5,6,1,1,1,,,,zero,0,1,2,3,4,5,6,,0\n";
   }
-  const std::string bad_cmd = exe + " report " + dir + "/bad.csv -o " + dir + "/b.html 2>" + dir + "/err.txt";
+  const std::string bad_cmd =
+      exe + " report " + dir + "/bad.csv -o " + dir + "/b.html 2>" + dir + "/err.txt";
   EXPECT_EQ(WEXITSTATUS(std::system(bad_cmd.c_str())), 1);
   std::ifstream err(dir + "/err.txt");
   std::stringstream err_text;
   err_text << err.rdbuf();
-  EXPECT_NE(err_text.str().find("bad.csv:3: column 'tags': 'zero' is not a number"), std::string::npos)
+  EXPECT_NE(err_text.str().find("bad.csv:3: column 'tags': 'zero' is not a number"),
+            std::string::npos)
       << err_text.str();
   EXPECT_NE(access((dir + "/b.html").c_str(), F_OK), 0);  // no page for a bad log
   std::system(("rm -rf " + dir).c_str());
+}
+
+}  // namespace
+}  // namespace tagtruth::firmware
+
+namespace tagtruth::firmware {
+namespace {
+
+// The run metadata beside a log (run_metadata.hpp) is shown as the report's "Run" table;
+// a broken one is said to be broken and the figures still come.
+TEST(Report, ShowsTheRunMetadataBesideTheLog) {
+  const std::string dir = ::testing::TempDir();
+  const std::string csv = dir + "/tagtruth_report_meta_" + std::to_string(::getpid()) + ".csv";
+  FlightLog log;
+  std::string error;
+  ASSERT_TRUE(parseFlightLog(generate().csv, csv, log, error)) << error;
+  EXPECT_EQ(renderReport(log, csv).find("<table class=\"metadata\">"), std::string::npos)
+      << "no metadata file: no table";
+  std::ofstream(csv + ".json")
+      << R"({"state":"stopped","software":{"name":"tagtruth","version":"0.1.0"},)"
+      << R"("start_utc":"2026-12-16T10:00:00.000000Z","counts":{"frames":200},)"
+      << R"("clock":{"start":{"known":true,"synchronised":false,"estimated_error_s":16.0,)"
+      << R"("max_error_s":16.0},"steps_seen":1},"configuration":{"toml":"[filter]\n"}})";
+  std::string html = renderReport(log, csv);
+  EXPECT_NE(html.find("<table class=\"metadata\">"), std::string::npos);
+  EXPECT_NE(html.find("tagtruth 0.1.0"), std::string::npos);
+  EXPECT_NE(html.find("NOT synchronised, estimated error 16.0 s"), std::string::npos) << html;
+  EXPECT_NE(html.find("clock steps seen (not applied): 1"), std::string::npos);
+  std::ofstream(csv + ".json") << "{\"state\": \"runn";  // torn
+  html = renderReport(log, csv);
+  EXPECT_NE(html.find("not valid JSON: not shown"), std::string::npos);
+  EXPECT_NE(html.find("id=\"attitude-roll\""), std::string::npos);
+  std::remove((csv + ".json").c_str());
 }
 
 }  // namespace
