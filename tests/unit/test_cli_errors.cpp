@@ -105,7 +105,7 @@ TEST_F(Cli, CorruptImagesAreCountedSkipsNotCrashes) {
 }
 
 TEST_F(Cli, UsageErrorsAndHelp) {
-  for (const char* cmd : {"run", "replay", "detect"}) {
+  for (const char* cmd : {"run", "replay", "detect", "compare"}) {
     const Result help = runTagtruth(std::string(cmd) + " --help");
     EXPECT_EQ(help.code, 0) << cmd;
     EXPECT_NE(help.out.find(std::string("usage: tagtruth ") + cmd), std::string::npos) << help.out;
