@@ -1,7 +1,6 @@
 // The frame's time in the loop: [camera] time_offset_s is added to every frame's time (the
 // filter's and the CSV's), on real files through the replay camera.
 #include <gtest/gtest.h>
-
 #include <unistd.h>
 
 #include <cstdio>
@@ -47,10 +46,10 @@ std::vector<double> csvTimes(const fs::path& csv) {
 }
 
 std::vector<double> replayTimes(const fs::path& dir, double offset_s) {
-  const std::string text = "[camera]\nwidth = 64\nheight = 48\ntime_offset_s = " +
-                           std::to_string(offset_s) +
-                           "\n[[tags]]\nid = 0\nsize_m = 0.1\nposition_m = [0, 0, 0]\n"
-                           "rpy_deg = [180, 0, 0]\n[calibration]\ncamera_frame = true\n";
+  const std::string text =
+      "[camera]\nwidth = 64\nheight = 48\ntime_offset_s = " + std::to_string(offset_s) +
+      "\n[[tags]]\nid = 0\nsize_m = 0.1\nposition_m = [0, 0, 0]\n"
+      "rpy_deg = [180, 0, 0]\n[calibration]\ncamera_frame = true\n";
   Config config;
   std::string error;
   EXPECT_TRUE(parseConfig(text, "t.toml", config, error)) << error;
@@ -80,6 +79,78 @@ TEST(PipelineTime, TimeOffsetIsAddedToEveryFramesTime) {
   EXPECT_NEAR(plain[0], 1.0, 1e-6);
   EXPECT_NEAR(plain[2], 1.07, 1e-6);
   for (std::size_t i = 0; i < 3; ++i) EXPECT_NEAR(shifted[i] - plain[i], -0.0125, 1e-6);
+  fs::remove_all(dir);
+}
+
+// A clock the test moves: realtime = monotonic + offset, both set by hand.
+class SteppedClock final : public hal::Clock {
+ public:
+  std::int64_t mono = 1'000'000'000;
+  std::int64_t offset = 1'797'400'000'000'000'000;
+  [[nodiscard]] std::int64_t monotonicNs() const override { return mono; }
+  [[nodiscard]] std::int64_t wallNs() const override { return mono + offset; }
+};
+
+// The frames' times taken as the loop clock's (as a live camera's are): utc_s = t_s + the
+// run's mapping; a 20 ms step of the realtime clock half way is reported and recorded,
+// and the rows after it keep the start mapping.
+TEST(PipelineTime, UtcFollowsTheLoopClocksMappingAndAStepIsReportedNotApplied) {
+  const fs::path dir = makeRecording({1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0});
+  const std::string text =
+      "[camera]\nwidth = 64\nheight = 48\n[[tags]]\nid = 0\nsize_m = 0.1\n"
+      "position_m = [0, 0, 0]\nrpy_deg = [180, 0, 0]\n[calibration]\n"
+      "camera_frame = true\n";
+  Config config;
+  std::string error;
+  ASSERT_TRUE(parseConfig(text, "t.toml", config, error)) << error;
+  RunSetup setup;
+  setup.realtime = false;
+  setup.replay_directory = dir.string();
+  setup.camera_frame = true;
+  setup.csv_path = (dir / "utc.csv").string();
+  PipelineParts parts;
+  std::string banner;
+  ASSERT_TRUE(makePipelineParts(config, setup, parts, banner, error)) << error;
+  EXPECT_FALSE(parts.capture_on_loop_clock) << "a replay is not on the loop clock";
+  parts.capture_on_loop_clock = true;  // stand in for a live camera
+  SteppedClock clock;
+  std::unique_ptr<Pipeline> p = Pipeline::create(std::move(parts), clock, error);
+  ASSERT_NE(p, nullptr) << error;
+  std::FILE* log = std::tmpfile();
+  p->setLog(log);
+  ASSERT_TRUE(p->start(error)) << error;
+  const std::int64_t start_offset = clock.offset;
+  for (int k = 0; k < 7; ++k) {
+    clock.mono += 500'000'000;
+    if (k == 4) clock.offset += 20'000'000;  // NTP steps the realtime clock
+    ASSERT_EQ(p->step(0), StepResult::kFrame);
+  }
+  p->stop();
+  p->csv().close();
+  EXPECT_EQ(p->wallClock().stepCount(), 1u);
+  EXPECT_NEAR(static_cast<double>(p->wallClock().step(0).step_ns), 20e6, 1.0);
+  EXPECT_EQ(p->wallClock().offsetNs(), start_offset);
+  std::rewind(log);
+  char buf[512] = "";
+  const std::size_t n = std::fread(buf, 1, sizeof buf - 1, log);
+  buf[n] = '\0';
+  std::fclose(log);
+  EXPECT_NE(std::string(buf).find("warning: the realtime clock stepped by +0.020000 s"),
+            std::string::npos)
+      << buf;
+  std::ifstream in(dir / "utc.csv");
+  std::string line;
+  std::getline(in, line);
+  ASSERT_EQ(line.rfind("frame,t_s,utc_s,", 0), 0u) << line;
+  int rows = 0;
+  while (std::getline(in, line)) {
+    const std::size_t a = line.find(','), b = line.find(',', a + 1), c = line.find(',', b + 1);
+    const double t = std::stod(line.substr(a + 1, b - a - 1));
+    const double utc = std::stod(line.substr(b + 1, c - b - 1));
+    EXPECT_NEAR(utc - t, static_cast<double>(start_offset) * 1e-9, 1e-6) << line;
+    ++rows;
+  }
+  EXPECT_EQ(rows, 7);
   fs::remove_all(dir);
 }
 
