@@ -58,9 +58,10 @@ void evaluate(const std::vector<TruthSample>& truth, const std::vector<EstimateS
 }
 
 // J = mean |log(Mᵀ E_j)|² with M the mean rotation: the spread the offset minimises. For
-// the scans M is the chordal mean (the rotation nearest to the mean matrix, Hartley et al.,
-// "Rotation Averaging", IJCV 2013, §5.3): one pass instead of the Karcher iteration, and
-// the same to second order in the spread, so the minimum does not move.
+// the scans M is the chordal mean (the rotation nearest to the mean matrix; Hartley et al.,
+// "Rotation Averaging", IJCV 2013): one pass instead of the Karcher iteration. For spreads
+// of a degree or so the two agree far below the noise (on the unit test's log the offset
+// came out the same to the microsecond with either).
 double spread(const std::vector<Mat3>& E) {
   if (E.empty()) return std::numeric_limits<double>::infinity();
   Mat3 sum = Mat3::Zero();

@@ -20,7 +20,7 @@
 // the fine points near the best one. Its 1-sigma is from the curvature: for the
 // linearised residuals r_j(τ) = r_j + g_j (τ - τ̂), J'' = 2 mean |g_j|², and with the
 // residual variance σ² per component, var τ̂ = σ² / Σ|g_j|² = 2σ² / (n J'')
-// (Gauss-Newton's covariance, Nocedal & Wright, Numerical Optimization, §10.3). Only
+// (the Gauss-Newton covariance of a least-squares parameter). Only
 // changes of the rate inform the offset: under a constant rate a clock offset is a
 // constant rotation, indistinguishable from the bias.
 #pragma once
@@ -107,8 +107,9 @@ struct CompareResult {
                                           double gap_threshold_s, core::Quat& q,
                                           core::Vec3& sigma_rad);
 
-// The Karcher mean of rotations given as rotation matrices (Buss & Fillmore 2001's
-// fixed-point iteration). Returns log of the mean.
+// The Karcher (geodesic L2) mean of rotations given as rotation matrices, by the
+// fixed-point iteration M ← M exp(mean log(Mᵀ R)) (Buss & Fillmore, "Spherical averages",
+// ACM TOG 2001). Returns log of the mean.
 [[nodiscard]] core::Vec3 meanRotation(const std::vector<core::Mat3>& rotations);
 
 // The rotation of a 3-axis Euler sequence ("321", "313", ...): R = R_a(c3)·R_b(c2)·R_c(c1)
