@@ -337,7 +337,8 @@ TEST_F(CompareBadInput, JsonCarriesTheDocumentedFieldsAndTheFiguresMatch) {
   // The report and the per-sample errors.
   std::ifstream html(path("c.html"));
   const std::string page((std::istreambuf_iterator<char>(html)), std::istreambuf_iterator<char>());
-  for (const char* id : {"error-angle", "error-axes", "error-histogram", "offset-scan"})
+  for (const char* id :
+       {"error-angle", "error-axes", "error-histogram", "offset-scan", "offset-scan-fine"})
     EXPECT_NE(page.find(std::string("id=\"") + id + "\""), std::string::npos) << id;
   EXPECT_EQ(page.find("<script"), std::string::npos);
   std::ifstream errors(path("e.csv"));

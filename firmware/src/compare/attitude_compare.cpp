@@ -178,8 +178,8 @@ void estimateOffset(const std::vector<TruthSample>& truth, const std::vector<Est
       py.push_back(fy[k]);
     }
   }
-  result.scan_offset_s.insert(result.scan_offset_s.end(), fx.begin(), fx.end());
-  result.scan_cost.insert(result.scan_cost.end(), fy.begin(), fy.end());
+  result.fine_offset_s = fx;
+  result.fine_cost = fy;
   const Parabola p = fitParabola(px, py, fx[fine_best]);
   result.offset_estimated = true;
   const double lo = px.empty() ? fx[fine_best] : px.front();

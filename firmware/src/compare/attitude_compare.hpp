@@ -80,8 +80,10 @@ struct CompareResult {
   double offset_s = 0.0;
   bool offset_estimated = false;
   double offset_sigma_s = 0.0;  // valid when offset_estimated
-  // The offset scan (estimate_offset): τ and J(τ) in rad², coarse then fine points.
+  // The offset scan (estimate_offset): τ and J(τ) in rad², the coarse scan (on at most
+  // kCoarseScanSamples samples) and the fine one (every sample compared near its minimum).
   std::vector<double> scan_offset_s, scan_cost;
+  std::vector<double> fine_offset_s, fine_cost;
 
   core::Vec3 bias_rad = core::Vec3::Zero();    // log M, body axes
   double bias_angle = 0.0;                     // |log M|

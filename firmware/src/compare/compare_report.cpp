@@ -151,9 +151,11 @@ std::string renderCompareReport(const CompareResult& r, const CompareSources& sr
 
   std::vector<double> t, angle, sigma1, sigma2, axis[3];
   const double nan = std::numeric_limits<double>::quiet_NaN();
+  // Times from the first sample on (absolute UTC seconds make unreadable ticks).
+  const double origin = r.samples.empty() ? 0.0 : r.samples.front().truth_t_s;
   for (const SampleError& s : r.samples) {
     const bool ok = s.flag == SampleFlag::kCompared;
-    t.push_back(s.truth_t_s);
+    t.push_back(s.truth_t_s - origin);
     angle.push_back(ok ? core::rad2deg(s.error_rad.norm()) : nan);
     sigma1.push_back(ok ? core::rad2deg(s.truth_sigma_rad.norm()) : nan);
     sigma2.push_back(ok ? 2.0 * core::rad2deg(s.truth_sigma_rad.norm()) : nan);
@@ -163,14 +165,19 @@ std::string renderCompareReport(const CompareResult& r, const CompareSources& sr
   const double t0 = t.front(), t1 = std::max(t.back(), t.front() + 1e-9);
   html +=
       "<h2>Error over time</h2>\n<p>Error angle |log(R<sub>truth</sub><sup>T</sup> "
-      "R<sub>estimate</sub>)| against the truth's time, beside the truth's own 1-&sigma; and "
-      "2-&sigma; (root sum of squares of its three angles). Flagged samples are gaps.</p>\n";
+      "R<sub>estimate</sub>)| against the truth's time (seconds after " +
+      fmt("%.6f", origin) + " on its " + xmlEscape(src.truth_time) +
+      " clock), beside the truth's own 1-&sigma; and 2-&sigma; (root sum of squares of its "
+      "three angles). Flagged samples are gaps.</p>\n";
+  const std::string time_label = "time since the first sample (s)";
   SvgPlot ap("error-angle", "error angle", "deg");
+  ap.setXLabel(time_label);
   ap.addLine("error", "error", "#222", t, angle);
   ap.addLine("truth 1-sigma", "sigma1", kSigmaColour, t, sigma1);
   ap.addLine("truth 2-sigma", "sigma2", "#d62728", t, sigma2);
   html += ap.render(t0, t1);
   SvgPlot xp("error-axes", "error about the body axes", "deg");
+  xp.setXLabel(time_label);
   for (int a = 0; a < 3; ++a)
     xp.addLine(kAxisNames[a], std::string("line-") + kAxisNames[a], kColours[a], t, axis[a]);
   html += xp.render(t0, t1);
@@ -192,28 +199,34 @@ std::string renderCompareReport(const CompareResult& r, const CompareSources& sr
       hx.push_back((b + 1) * w);
       hy.push_back(counts[static_cast<std::size_t>(b)]);
     }
-    html += "<h2>Histogram</h2>\n<p>Samples per bin of the error angle (x axis: degrees).</p>\n";
+    html += "<h2>Histogram</h2>\n<p>Samples per bin of the error angle.</p>\n";
     SvgPlot hp("error-histogram", "error angle histogram", "samples");
+    hp.setXLabel("error angle (deg)");
     hp.addLine("samples", "histogram", "#1f77b4", hx, hy);
     html += hp.render(0.0, top);
   }
   if (r.offset_estimated && !r.scan_offset_s.empty()) {
-    std::vector<double> x, y;
-    std::vector<std::size_t> order(r.scan_offset_s.size());
-    for (std::size_t k = 0; k < order.size(); ++k) order[k] = k;
-    std::sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) {
-      return r.scan_offset_s[a] < r.scan_offset_s[b];
-    });
-    for (const std::size_t k : order) {
-      x.push_back(r.scan_offset_s[k]);
-      y.push_back(std::isfinite(r.scan_cost[k]) ? core::rad2deg(std::sqrt(r.scan_cost[k])) : nan);
-    }
+    auto rmsDeg = [&](const std::vector<double>& cost) {
+      std::vector<double> v;
+      for (const double c : cost) v.push_back(std::isfinite(c) ? core::rad2deg(std::sqrt(c)) : nan);
+      return v;
+    };
     html +=
         "<h2>Clock offset</h2>\n<p>RMS error with the bias removed, against the offset added "
-        "to the estimate's times (x axis: seconds); the estimate is its minimum.</p>\n";
-    SvgPlot op("offset-scan", "spread against offset", "deg");
-    op.addLine("spread", "scan", "#222", x, y);
+        "to the estimate's times; the estimate is the minimum of the fine scan's parabola.</p>\n";
+    const std::vector<double>& x = r.scan_offset_s;
+    SvgPlot op("offset-scan", "spread against offset (coarse scan)", "deg");
+    op.setXLabel("offset (s)");
+    op.addLine("spread", "scan", "#222", x, rmsDeg(r.scan_cost));
     html += op.render(x.front(), std::max(x.back(), x.front() + 1e-9));
+    if (r.fine_offset_s.size() >= 2) {
+      std::vector<double> fx;
+      for (const double v : r.fine_offset_s) fx.push_back((v - r.offset_s) * 1e3);
+      SvgPlot fp("offset-scan-fine", "near the minimum (fine scan, every sample)", "deg");
+      fp.setXLabel("offset minus " + fmt("%.6f", r.offset_s) + " s (ms)");
+      fp.addLine("spread", "scan", "#222", fx, rmsDeg(r.fine_cost));
+      html += fp.render(fx.front(), fx.back());
+    }
   }
   html += "</body></html>\n";
   return html;

@@ -31,7 +31,8 @@ struct CompareSources {
 [[nodiscard]] std::string compareErrorsCsv(const CompareResult& result);
 
 // Figures by the id of their <svg>: error-angle (with the truth's 1-sigma and 2-sigma),
-// error-axes (x, y, z), error-histogram, offset-scan (when the offset was estimated).
+// error-axes (x, y, z), error-histogram, offset-scan and offset-scan-fine (when the offset
+// was estimated).
 [[nodiscard]] std::string renderCompareReport(const CompareResult& result,
                                               const CompareSources& sources);
 

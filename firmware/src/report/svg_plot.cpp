@@ -121,7 +121,7 @@ std::string SvgPlot::render(double x_min, double x_max) const {
          "\" text-anchor=\"middle\">" + tickLabel(v, xa.step) + "</text>\n";
   o += "</g>\n";
   o += "<text x=\"" + num(kLeft + pw / 2) + "\" y=\"" + num(kHeight - 4) +
-       "\" font-size=\"11\" text-anchor=\"middle\">time (s)</text>\n";
+       "\" font-size=\"11\" text-anchor=\"middle\">" + xmlEscape(x_label_) + "</text>\n";
   o += "<text transform=\"translate(14," + num(kTop + ph / 2) +
        ") rotate(-90)\" font-size=\"11\" text-anchor=\"middle\">" + xmlEscape(y_label_) +
        "</text>\n";

@@ -9,6 +9,7 @@
 
 #include <limits>
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace tagtruth::firmware {
@@ -29,13 +30,14 @@ class SvgPlot {
   void addDots(const std::string& label, const std::string& css_class, const std::string& colour,
                const std::vector<double>& x, const std::vector<double>& y);
   // One cross per point (class="outlier" on each).
-  void addCrosses(const std::string& label, const std::string& css_class,
-                  const std::string& colour, const std::vector<double>& x,
-                  const std::vector<double>& y);
+  void addCrosses(const std::string& label, const std::string& css_class, const std::string& colour,
+                  const std::vector<double>& x, const std::vector<double>& y);
 
   // x range is shared by all figures of a report; y range is fitted to the data
   // (rounded out to tick steps).
   [[nodiscard]] std::string render(double x_min, double x_max) const;
+  // The x axis's label; "time (s)" unless set.
+  void setXLabel(std::string label) { x_label_ = std::move(label); }
 
   static constexpr int kWidth = 900;
   static constexpr int kHeight = 240;
@@ -49,6 +51,7 @@ class SvgPlot {
     double break_jump;
   };
   std::string id_, title_, y_label_;
+  std::string x_label_ = "time (s)";
   std::vector<Series> series_;
 };
 
