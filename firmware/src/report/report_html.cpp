@@ -60,7 +60,7 @@ std::string renderReport(const FlightLog& log, const std::string& source_name) {
           "body{font-family:sans-serif;margin:1.5em;color:#222}"
           "table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:3px 8px;text-align:right}"
           "th{background:#f3f3f3}svg.plot{display:block;margin:0.6em 0;background:#fff}"
-          "h2{margin-top:1.4em}\n</style></head><body>\n";
+          "h2{margin-top:1.4em}td.meta{text-align:left}\n</style></head><body>\n";
   html += "<h1>tagtruth report</h1>\n<p>Log: <code>" + xmlEscape(source_name) + "</code></p>\n";
   // The run metadata beside the log (LOG.csv.json), when there is one.
   html += runMetadataHtml(source_name + ".json");
