@@ -8,6 +8,7 @@
 #include "commands.hpp"
 #include "config.hpp"
 #include "pipeline.hpp"
+#include "run_metadata.hpp"
 #include "smoothing/run_smoother.hpp"
 #include "tagtruth/platform/linux/system_clock.hpp"
 
@@ -26,7 +27,8 @@ void printReplayHelp(std::FILE* out) {
       "  --config FILE  the configuration of the recording (camera intrinsics, tags,\n"
       "                 [calibration] R_inertial_camera, filter); default DIR/config.toml\n"
       "                 when present, else the built-in simulated testbed's geometry\n"
-      "  --csv OUT      write the CSV log (one row per frame, frame = file name)\n"
+      "  --csv OUT      write the CSV log (one row per frame, frame = file name), and\n"
+      "                 the run metadata to OUT.json\n"
       "  --smooth       also smooth the whole run (Rauch-Tung-Striebel) and add the\n"
       "                 smoothed_* columns to the CSV; outlier decisions are revisited\n"
       "                 against the smoothed estimate (the CSV is written at the end)\n\n"
@@ -112,8 +114,15 @@ int cmdReplay(int argc, char** argv) {
     return kExitFailure;
   }
   platform::SystemClock clock;
+  std::unique_ptr<RunMetadata> metadata;
+  if (!csv_path.empty())
+    metadata = std::make_unique<RunMetadata>("replay", csv_path, config, parts);
   std::unique_ptr<Pipeline> pipeline = Pipeline::create(std::move(parts), clock, error);
   if (!pipeline) {
+    std::fprintf(stderr, "tagtruth replay: %s\n", error.c_str());
+    return kExitFailure;
+  }
+  if (metadata && !metadata->writeStart(*pipeline, clock, error)) {
     std::fprintf(stderr, "tagtruth replay: %s\n", error.c_str());
     return kExitFailure;
   }
@@ -160,7 +169,8 @@ int cmdReplay(int argc, char** argv) {
       c.outlier = smoothed[i].outlier;
       const CsvDetectionColumns* d =
           i < detection_columns.columns.size() ? &detection_columns.columns[i] : nullptr;
-      smoothed_csv.write(f.name.empty() ? nullptr : f.name.c_str(), f.t_s, f.sample, &c, d);
+      smoothed_csv.write(f.name.empty() ? nullptr : f.name.c_str(), f.t_s, f.utc_s, f.sample, &c,
+                         d);
     }
     smoothed_csv.close();
     std::printf(
@@ -182,9 +192,14 @@ int cmdReplay(int argc, char** argv) {
       wall_s > 0 ? static_cast<double>(st.frames) / wall_s : 0.0, wall_s);
   pipeline->printPivot(stdout);
   CsvLog& written = smooth ? smoothed_csv : pipeline->csv();
+  if (metadata && !metadata->writeStop(*pipeline, clock, written.rows(), error)) {
+    std::fprintf(stderr, "tagtruth replay: %s\n", error.c_str());
+    return kExitFailure;
+  }
   if (!csv_path.empty())
-    std::printf("csv: %llu rows in %s\n", static_cast<unsigned long long>(written.rows()),
-                csv_path.c_str());
+    std::printf("csv: %llu rows in %s (metadata %s)\n",
+                static_cast<unsigned long long>(written.rows()), csv_path.c_str(),
+                metadata->path().c_str());
   if (!ok) {
     std::fprintf(stderr, "tagtruth replay: %s\n", error.c_str());
     return kExitFailure;

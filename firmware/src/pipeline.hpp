@@ -21,6 +21,7 @@
 #include <string>
 #include <vector>
 
+#include "calibration_resolve.hpp"
 #include "config.hpp"
 #include "csv_log.hpp"
 #include "detector.hpp"
@@ -36,6 +37,7 @@
 #include "tagtruth/core/tag_layout.hpp"
 #include "tagtruth/hal/camera.hpp"
 #include "tagtruth/hal/clock.hpp"
+#include "timebase/wall_clock_mapping.hpp"
 #include "tracking/tag_tracker.hpp"
 
 namespace tagtruth::firmware {
@@ -49,6 +51,13 @@ class FrameObserver {
   virtual ~FrameObserver() = default;
   virtual void onFrame(const hal::Frame& frame, const core::DetectionSet& detections,
                        const core::BodyPoseResult& pose, const core::AttitudeSample& sample) = 0;
+};
+
+// Where the calibration, the intrinsics and the camera came from.
+struct RunDescription {
+  ResolvedCalibration calibration;
+  std::string intrinsics_origin;
+  std::string camera;  // camera_factory's description
 };
 
 // What the loop is built from. The commands fill it from the Config (makePipelineParts);
@@ -70,6 +79,13 @@ struct PipelineParts {
   double time_offset_s = 0.0;
   double readout_s = 0.0;
   PivotConfig pivot;  // [pivot]
+  // The camera stamps frames on the loop's monotonic clock (V4L2, libcamera, the simulator
+  // in real time): utc_s then comes from the run's WallClockMapping. Otherwise (replay,
+  // the simulator's own time) only a frame's own utc_ns gives one.
+  bool capture_on_loop_clock = false;
+  // What makePipelineParts chose, for the run metadata (run_metadata.hpp); create()
+  // does not use it.
+  RunDescription description;
 };
 
 struct PipelineStats {
@@ -179,6 +195,11 @@ class Pipeline {
   [[nodiscard]] const char* tagSizeText() const { return advice_text_; }
   [[nodiscard]] bool calibrated() const { return calibrated_; }
   [[nodiscard]] const core::PivotEstimator& pivot() const { return pivot_; }
+  // The loop clock's mapping to UTC, started by start() (timebase/wall_clock_mapping.hpp).
+  [[nodiscard]] const WallClockMapping& wallClock() const { return wall_clock_; }
+  [[nodiscard]] bool captureOnLoopClock() const { return capture_on_loop_clock_; }
+  // Unix seconds of the last frame, NaN when its source gives none.
+  [[nodiscard]] double lastUtcSeconds() const { return last_utc_s_; }
   // Where pivot events (learnt, moved) are written; stderr by default, nullptr: nowhere.
   void setLog(std::FILE* log) { log_ = log; }
 
@@ -223,6 +244,7 @@ class Pipeline {
     char name[256] = "";
     bool has_name = false;
     double t_s = 0.0;
+    double utc_s = 0.0;
     core::AttitudeSample sample;
     CsvDetectionColumns detection;
   };
@@ -242,6 +264,12 @@ class Pipeline {
   double time_offset_s_ = 0.0;
   std::int64_t time_offset_ns_ = 0;  // the same, for the samples' mid-exposure time
   double readout_s_ = 0.0;
+  bool capture_on_loop_clock_ = false;
+  WallClockMapping wall_clock_;
+  double last_utc_s_ = 0.0;
+  // The frame's Unix time plus time_offset_s (frame.utc_ns, else the mapping when on the
+  // loop clock; NaN when neither); sets sample_.capture_utc_ns. Follows the mapping.
+  [[nodiscard]] double frameUtcSeconds(const hal::Frame& frame);
   bool pivot_enabled_ = true;
   core::PivotEstimator pivot_;
   std::FILE* log_ = stderr;

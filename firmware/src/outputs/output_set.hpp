@@ -19,6 +19,7 @@
 #include "tagtruth/core/attitude_sample.hpp"
 #include "tagtruth/hal/clock.hpp"
 #include "tagtruth/hal/datagram_link.hpp"
+#include "timebase/wall_clock_mapping.hpp"
 
 namespace tagtruth::firmware {
 
@@ -43,7 +44,10 @@ class OutputSet {
   // Validates the entries and opens every link. On a configuration error returns false
   // and sets `error` to a message naming the entry (and its line). A destination that
   // is merely not reachable yet is not an error: it is retried with backoff.
-  bool open(const std::vector<OutputConfig>& outputs, const hal::Clock& clock, std::string& error);
+  // wall: the run's loop-clock-to-UTC mapping, whose offset the native packet carries
+  // (borrowed; must outlive the set). nullptr: the set keeps one of its own.
+  bool open(const std::vector<OutputConfig>& outputs, const hal::Clock& clock, std::string& error,
+            const WallClockMapping* wall = nullptr);
 
   // Sets sample.send_time_ns, encodes and sends to every output. Never blocks, never
   // allocates.
@@ -67,6 +71,8 @@ class OutputSet {
  private:
   struct Latency;
   const hal::Clock* clock_ = nullptr;
+  const WallClockMapping* wall_ = nullptr;
+  WallClockMapping own_wall_;  // when open() was given none
   std::FILE* log_ = stderr;
   std::vector<std::unique_ptr<OutputSink>> sinks_;
   std::unique_ptr<Latency> latency_;
