@@ -82,29 +82,49 @@ void MultiModelEkf::combine() {
   }
   for (double& w : weights_) w /= total;
   dominant_ = weights_[kQuiet] > weights_[kManoeuvre] ? kQuiet : kManoeuvre;
-  // Moment-matched mixture; angle differences taken about the dominant model's state.
-  const ekf::StateVector& ref = models_[static_cast<std::size_t>(dominant_)].state();
-  std::array<ekf::StateVector, kModels> d{};
-  ekf::StateVector mean_offset = ekf::StateVector::Zero();
+  std::array<ModelMoments, kModels> m{};
   for (int j = 0; j < model_count_; ++j) {
     const auto i = static_cast<std::size_t>(j);
-    if (weights_[i] == 0.0) continue;
-    d[i] = models_[i].state() - ref;
-    d[i](ekf::kRoll) = wrapAngle(d[i](ekf::kRoll));
-    d[i](ekf::kYaw) = wrapAngle(d[i](ekf::kYaw));
-    mean_offset += weights_[i] * d[i];
+    m[i] = {&models_[i].state(), &models_[i].covariance(), weights_[i]};
   }
-  x_ = ref + mean_offset;
-  x_(ekf::kRoll) = wrapAngle(x_(ekf::kRoll));
-  x_(ekf::kYaw) = wrapAngle(x_(ekf::kYaw));
-  P_.setZero();
-  for (int j = 0; j < model_count_; ++j) {
-    const auto i = static_cast<std::size_t>(j);
-    if (weights_[i] == 0.0) continue;
-    const ekf::StateVector e = d[i] - mean_offset;
-    P_ += weights_[i] * models_[i].covariance();
-    P_.noalias() += weights_[i] * (e * e.transpose());
+  (void)mixModelStates(m.data(), model_count_, x_, P_);
+}
+
+bool mixModelStates(const ModelMoments* models, int count, ekf::StateVector& x,
+                    ekf::StateMatrix& P) {
+  double total = 0.0;
+  int ref = -1;
+  for (int j = 0; j < count; ++j) {
+    if (!(models[j].weight > 0.0)) continue;
+    total += models[j].weight;
+    if (ref < 0 || models[j].weight > models[ref].weight) ref = j;
   }
+  if (ref < 0) return false;
+  const ekf::StateVector& origin = *models[ref].x;
+  ekf::StateVector mean = ekf::StateVector::Zero();
+  for (int j = 0; j < count; ++j) {
+    if (!(models[j].weight > 0.0)) continue;
+    ekf::StateVector d = *models[j].x - origin;
+    d(ekf::kRoll) = wrapAngle(d(ekf::kRoll));
+    d(ekf::kYaw) = wrapAngle(d(ekf::kYaw));
+    mean += (models[j].weight / total) * d;
+  }
+  ekf::StateMatrix cov = ekf::StateMatrix::Zero();
+  for (int j = 0; j < count; ++j) {
+    if (!(models[j].weight > 0.0)) continue;
+    const double w = models[j].weight / total;
+    ekf::StateVector e = *models[j].x - origin;
+    e(ekf::kRoll) = wrapAngle(e(ekf::kRoll));
+    e(ekf::kYaw) = wrapAngle(e(ekf::kYaw));
+    e -= mean;
+    cov += w * *models[j].P;
+    cov.noalias() += w * (e * e.transpose());
+  }
+  x = origin + mean;
+  x(ekf::kRoll) = wrapAngle(x(ekf::kRoll));
+  x(ekf::kYaw) = wrapAngle(x(ekf::kYaw));
+  P = cov;
+  return true;
 }
 
 Euler321 MultiModelEkf::predictAttitude(double t_s) const {

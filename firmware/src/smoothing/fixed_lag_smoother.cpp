@@ -42,10 +42,7 @@ void FixedLagSmoother::push(const core::MultiModelEkf& estimator, bool stale) {
 core::SmoothedState FixedLagSmoother::oldest() {
   core::SmoothedState blended;
   if (count_ == 0) return blended;
-  int ref = 0;
   const Entry& first = at(0);
-  for (int j = 1; j < models_; ++j)
-    if (first.weights[static_cast<std::size_t>(j)] > first.weights[static_cast<std::size_t>(ref)]) ref = j;
   core::SmoothedState per_model[core::MultiModelEkf::kModels];
   for (int j = 0; j < models_; ++j) {
     const auto m = static_cast<std::size_t>(j);
@@ -57,50 +54,26 @@ core::SmoothedState FixedLagSmoother::oldest() {
         s = core::SmoothedState{};
         continue;
       }
-      const bool last = i == count_ - 1 || !at(i + 1).records[m].valid || at(i + 1).records[m].segment_start;
+      const bool last =
+          i == count_ - 1 || !at(i + 1).records[m].valid || at(i + 1).records[m].segment_start;
       if (last) {
         s.valid = true;
         s.x = r.x_post;
         s.P = r.P_post;
       } else {
-        core::rtsBackwardStep(r, at(i + 1).records[m], scratch_[static_cast<std::size_t>(i + 1)], s);
+        core::rtsBackwardStep(r, at(i + 1).records[m], scratch_[static_cast<std::size_t>(i + 1)],
+                              s);
       }
     }
     per_model[m] = scratch_[0];
   }
-  // Blend with the oldest frame's forward weights (moment matching, as MultiModelEkf).
-  if (!per_model[ref].valid) return blended;
-  core::ekf::StateVector mean = core::ekf::StateVector::Zero();
-  core::ekf::StateVector d[core::MultiModelEkf::kModels];
-  double total = 0.0;
+  // Blend with the oldest frame's forward weights (the same mixture as MultiModelEkf).
+  core::ModelMoments m[core::MultiModelEkf::kModels];
   for (int j = 0; j < models_; ++j) {
-    const auto m = static_cast<std::size_t>(j);
-    const double w = per_model[m].valid ? first.weights[m] : 0.0;
-    total += w;
+    const auto k = static_cast<std::size_t>(j);
+    m[k] = {&per_model[k].x, &per_model[k].P, per_model[k].valid ? first.weights[k] : 0.0};
   }
-  if (!(total > 0.0)) return per_model[ref];
-  for (int j = 0; j < models_; ++j) {
-    const auto m = static_cast<std::size_t>(j);
-    d[m] = core::ekf::StateVector::Zero();
-    if (!per_model[m].valid) continue;
-    d[m] = per_model[m].x - per_model[ref].x;
-    d[m](core::ekf::kRoll) = core::wrapAngle(d[m](core::ekf::kRoll));
-    d[m](core::ekf::kYaw) = core::wrapAngle(d[m](core::ekf::kYaw));
-    mean += (first.weights[m] / total) * d[m];
-  }
-  blended.valid = true;
-  blended.x = per_model[ref].x + mean;
-  blended.x(core::ekf::kRoll) = core::wrapAngle(blended.x(core::ekf::kRoll));
-  blended.x(core::ekf::kYaw) = core::wrapAngle(blended.x(core::ekf::kYaw));
-  blended.P.setZero();
-  for (int j = 0; j < models_; ++j) {
-    const auto m = static_cast<std::size_t>(j);
-    if (!per_model[m].valid) continue;
-    const double w = first.weights[m] / total;
-    const core::ekf::StateVector e = d[m] - mean;
-    blended.P += w * per_model[m].P;
-    blended.P.noalias() += w * (e * e.transpose());
-  }
+  blended.valid = core::mixModelStates(m, models_, blended.x, blended.P);
   return blended;
 }
 

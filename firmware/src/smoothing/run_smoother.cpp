@@ -54,7 +54,8 @@ void forwardPass(const std::vector<RecordedFrame>& frames, const core::EkfConfig
       continue;
     }
     records[i] = ekf.lastRecord();
-    pass.log_likelihood[i] = r.reinitialised ? 0.0 : core::MultiModelEkf::stepLogLikelihood(r, nis_cap);
+    pass.log_likelihood[i] =
+        r.reinitialised ? 0.0 : core::MultiModelEkf::stepLogLikelihood(r, nis_cap);
     if (r.previous_revoked && previous_used < frames.size()) rejected[previous_used] = true;
     rejected[i] = s.has_measurement && !r.measurement_used;
     if (r.measurement_used) previous_used = i;
@@ -84,9 +85,9 @@ std::vector<core::SmoothedState> smooth(const Pass& pass) {
 
 // The models' smoothed states blended by their likelihoods over the whole run around each
 // frame: the forward fading sum (as the live estimator has it) plus the backward one.
-std::vector<core::SmoothedState> blend(const std::vector<Pass>& passes,
-                                       const std::vector<std::vector<core::SmoothedState>>& smoothed,
-                                       double memory) {
+std::vector<core::SmoothedState> blend(
+    const std::vector<Pass>& passes, const std::vector<std::vector<core::SmoothedState>>& smoothed,
+    double memory) {
   const std::size_t n = smoothed[0].size();
   const std::size_t models = passes.size();
   std::vector<std::vector<double>> total(models, std::vector<double>(n, 0.0));
@@ -104,40 +105,17 @@ std::vector<core::SmoothedState> blend(const std::vector<Pass>& passes,
     }
   }
   std::vector<core::SmoothedState> out(n);
+  std::vector<core::ModelMoments> m(models);
   for (std::size_t i = 0; i < n; ++i) {
     double best = -INFINITY;
-    std::size_t ref = 0;
     for (std::size_t j = 0; j < models; ++j)
-      if (smoothed[j][i].valid && total[j][i] > best) {
-        best = total[j][i];
-        ref = j;
-      }
+      if (smoothed[j][i].valid) best = std::max(best, total[j][i]);
     if (!std::isfinite(best)) continue;
-    double wsum = 0.0;
-    std::vector<double> w(models, 0.0);
     for (std::size_t j = 0; j < models; ++j)
-      if (smoothed[j][i].valid) wsum += (w[j] = std::exp(total[j][i] - best));
-    core::ekf::StateVector mean = core::ekf::StateVector::Zero();
-    std::vector<core::ekf::StateVector> d(models, core::ekf::StateVector::Zero());
-    for (std::size_t j = 0; j < models; ++j) {
-      if (w[j] == 0.0) continue;
-      w[j] /= wsum;
-      d[j] = smoothed[j][i].x - smoothed[ref][i].x;
-      d[j](core::ekf::kRoll) = core::wrapAngle(d[j](core::ekf::kRoll));
-      d[j](core::ekf::kYaw) = core::wrapAngle(d[j](core::ekf::kYaw));
-      mean += w[j] * d[j];
-    }
+      m[j] = {&smoothed[j][i].x, &smoothed[j][i].P,
+              smoothed[j][i].valid ? std::exp(total[j][i] - best) : 0.0};
     core::SmoothedState& o = out[i];
-    o.valid = true;
-    o.x = smoothed[ref][i].x + mean;
-    o.x(core::ekf::kRoll) = core::wrapAngle(o.x(core::ekf::kRoll));
-    o.x(core::ekf::kYaw) = core::wrapAngle(o.x(core::ekf::kYaw));
-    o.P.setZero();
-    for (std::size_t j = 0; j < models; ++j) {
-      if (w[j] == 0.0) continue;
-      const core::ekf::StateVector e = d[j] - mean;
-      o.P += w[j] * (smoothed[j][i].P + e * e.transpose());
-    }
+    o.valid = core::mixModelStates(m.data(), static_cast<int>(models), o.x, o.P);
   }
   return out;
 }
@@ -161,7 +139,8 @@ std::vector<core::SmoothedState> smoothModels(const std::vector<RecordedFrame>& 
 }  // namespace
 
 void RunRecorder::onFrame(const hal::Frame& frame, const core::DetectionSet& /*detections*/,
-                          const core::BodyPoseResult& /*pose*/, const core::AttitudeSample& sample) {
+                          const core::BodyPoseResult& /*pose*/,
+                          const core::AttitudeSample& sample) {
   RecordedFrame f;
   if (frame.name != nullptr) f.name = frame.name;
   f.t_s = static_cast<double>(frame.capture_time_ns) * 1e-9;
@@ -192,7 +171,8 @@ std::vector<SmoothedEstimate> smoothRun(const std::vector<RecordedFrame>& frames
     if (was_rejected) ++stats.forward_outliers;
     if (!smoothed[i].valid) continue;
     if (core::checkMeasurementRange(s.measured, range) != core::OutlierReason::kNone) continue;
-    const core::Vec3 r = core::EulerAttitudeMeasurementModel::residual(s.measured.asVector(), smoothed[i].x);
+    const core::Vec3 r =
+        core::EulerAttitudeMeasurementModel::residual(s.measured.asVector(), smoothed[i].x);
     const core::Mat3 S = s.meas_covariance + smoothed[i].P.topLeftCorner<3, 3>();
     const bool agrees = core::normalisedInnovationSquared(r, S) <= threshold;
     if (was_rejected && agrees) {
@@ -220,8 +200,10 @@ std::vector<SmoothedEstimate> smoothRun(const std::vector<RecordedFrame>& frames
     e.body_rates = st.x.segment<3>(core::ekf::kRateIndex);
     e.attitude_covariance = st.P.block<3, 3>(core::ekf::kAngleIndex, core::ekf::kAngleIndex);
     e.sigma_attitude = e.attitude_covariance.diagonal().cwiseMax(0.0).cwiseSqrt();
-    e.sigma_body_rates =
-        st.P.block<3, 3>(core::ekf::kRateIndex, core::ekf::kRateIndex).diagonal().cwiseMax(0.0).cwiseSqrt();
+    e.sigma_body_rates = st.P.block<3, 3>(core::ekf::kRateIndex, core::ekf::kRateIndex)
+                             .diagonal()
+                             .cwiseMax(0.0)
+                             .cwiseSqrt();
   }
   return out;
 }

@@ -24,6 +24,21 @@
 
 namespace tagtruth::core {
 
+// One model's state in a mixture: its mean, covariance and (unnormalised) weight; a model
+// with weight 0 (or no state) is left out.
+struct ModelMoments {
+  const ekf::StateVector* x = nullptr;
+  const ekf::StateMatrix* P = nullptr;
+  double weight = 0.0;
+};
+
+// The moment-matched mixture of the models: x = sum w_j x_j, P = sum w_j (P_j + d_j d_j^T)
+// with the weights normalised and d_j = x_j - x, the angle differences taken about the
+// heaviest model's state and wrapped. Used by the live blend, the replay smoother and the
+// fixed-lag smoother alike. False (x, P untouched) when no weight is positive.
+bool mixModelStates(const ModelMoments* models, int count, ekf::StateVector& x,
+                    ekf::StateMatrix& P);
+
 class MultiModelEkf {
  public:
   static constexpr int kModels = 2;
