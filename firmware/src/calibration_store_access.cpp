@@ -1,10 +1,12 @@
 #include "calibration_store_access.hpp"
 
 #include <sys/stat.h>
+#include <unistd.h>
 
 #include <array>
 #include <cerrno>
 #include <cstdio>
+#include <cstring>
 #include <ctime>
 
 #include "tagtruth/core/flash_record_store.hpp"
@@ -144,7 +146,40 @@ bool writeCalibrationRecord(const std::string& store_path, const core::Calibrati
   return true;
 }
 
+namespace {
+
+// An image file of the wrong size (not a store of this geometry, or cut short) is
+// replaced by a blank one: written under another name, then renamed over it.
+bool reinitialiseImage(const std::string& store_path, std::string& message) {
+  const std::string fresh = store_path + ".new";
+  ::unlink(fresh.c_str());
+  std::unique_ptr<platform::flash::FileFlash> blank = platform::flash::FileFlash::open(
+      fresh, platform::flash::kDefaultImageGeometry, true, message);
+  if (!blank) return false;
+  blank.reset();
+  if (::rename(fresh.c_str(), store_path.c_str()) != 0) {
+    message = "cannot replace '" + store_path + "': " + std::strerror(errno);
+    ::unlink(fresh.c_str());
+    return false;
+  }
+  return true;
+}
+
+}  // namespace
+
 bool eraseCalibrationStore(const std::string& store_path, std::string& message) {
+  struct stat st {};
+  const bool wrong_size_file =
+      store_path.rfind(kMtdPrefix, 0) != 0 && ::stat(store_path.c_str(), &st) == 0 &&
+      S_ISREG(st.st_mode) &&
+      static_cast<std::uint64_t>(st.st_size) != platform::flash::kDefaultImageGeometry.totalBytes();
+  if (wrong_size_file) {
+    if (!reinitialiseImage(store_path, message)) return false;
+    message = "'" + store_path + "' had " + std::to_string(st.st_size) +
+              " bytes, not a store of this geometry: replaced by a blank store of " +
+              std::to_string(platform::flash::kDefaultImageGeometry.totalBytes()) + " bytes";
+    return true;
+  }
   std::unique_ptr<hal::FlashDevice> flash = openCalibrationFlash(store_path, false, message);
   if (!flash) return false;
   core::FlashRecordStore store(*flash, layoutFor(flash->geometry()));

@@ -264,6 +264,16 @@ TEST(CalibCli, CorruptForeignAndWrongSizeStores) {
   EXPECT_EQ(r.status, 1);
   EXPECT_NE(r.output.find("has 5 bytes, expected 16384"), std::string::npos) << r.output;
   EXPECT_FALSE(firmware::loadStoredCalibration(d / "small.img", msg).has_value());
+  // calib erase re-initialises it (README "Calibration store"): a blank store of the right
+  // size that a calibration can then be written to.
+  r = run("calib erase --yes --store " + (d / "small.img"));
+  EXPECT_EQ(r.status, 0) << r.output;
+  EXPECT_NE(r.output.find("replaced by a blank store of 16384 bytes"), std::string::npos)
+      << r.output;
+  EXPECT_EQ(fs::file_size(d.path / "small.img"), 16384u);
+  EXPECT_FALSE(fs::exists(d.path / "small.img.new"));
+  EXPECT_TRUE(firmware::writeCalibrationRecord(d / "small.img", sampleRecord(), msg)) << msg;
+  EXPECT_TRUE(firmware::loadStoredCalibration(d / "small.img", msg).has_value()) << msg;
 }
 
 TEST(CalibrateCli, BadArgumentsAndUnseenPlateStoreNothing) {
