@@ -155,6 +155,29 @@ TEST_F(ReplayDir, TimestampsCsvGivesTheCaptureTimes) {
   cam->release(f);
 }
 
+TEST_F(ReplayDir, TimestampsCsvSetsTheOrderNotTheNames) {
+  // Names that sort against time (a counter that wrapped, a renamed file): the listed
+  // times decide the order, so nothing is reported as a time going backwards.
+  writePgm(dir_ / "b.pgm", pattern(0));
+  writePgm(dir_ / "a.pgm", pattern(1));
+  writePgm(dir_ / "c.pgm", pattern(2));
+  const std::string csv = "frame,t_s\nb.pgm,1.0\na.pgm,1.1\nc.pgm,1.2\n";
+  writeBytes(dir_ / "timestamps.csv", csv.data(), csv.size());
+  std::string error;
+  auto cam = open(error);
+  ASSERT_TRUE(cam) << error;
+  hal::Frame f;
+  const char* names[] = {"b.pgm", "a.pgm", "c.pgm"};
+  for (int i = 0; i < 3; ++i) {
+    ASSERT_EQ(cam->acquire(f, 0), hal::Status::kOk) << cam->lastError();
+    EXPECT_STREQ(f.name, names[i]);
+    EXPECT_EQ(f.capture_time_ns, 1000000000LL + i * 100000000LL);
+    cam->release(f);
+  }
+  EXPECT_EQ(cam->acquire(f, 0), hal::Status::kEndOfStream);
+  EXPECT_EQ(cam->stats().errors, 0u);
+}
+
 TEST_F(ReplayDir, TimestampsCsvWithUtcGivesEachFrameItsUnixTime) {
   writePgm(dir_ / "f0.pgm", pattern(0));
   writePgm(dir_ / "f1.pgm", pattern(1));
@@ -188,11 +211,11 @@ TEST_F(ReplayDir, EveryFaultIsReportedCountedAndSkipped) {
   const auto jpg = jpegBytes(pattern(2));
   writeBytes(dir_ / "02.jpg", jpg.data(), jpg.size() / 2);                // truncated
   writePgm(dir_ / "03.pgm", std::vector<std::uint8_t>(32 * 32), 32, 32);  // wrong size
-  writePgm(dir_ / "04.pgm", pattern(4));                                  // time goes back
+  writePgm(dir_ / "04.pgm", pattern(4));                                  // time repeats
   writeBytes(dir_ / "05.pgm", "", 0);                                     // empty
   writePgm(dir_ / "07.pgm", pattern(7));
   const std::string csv =
-      "frame,t_s\n00.pgm,1.0\n01.png,1.1\n02.jpg,1.2\n03.pgm,1.3\n04.pgm,0.5\n05.pgm,1.5\n"
+      "frame,t_s\n00.pgm,1.0\n01.png,1.1\n02.jpg,1.2\n03.pgm,1.3\n04.pgm,1.0\n05.pgm,1.5\n"
       "06.pgm,1.6\n07.pgm,1.7\n";  // 06.pgm is listed but missing
   writeBytes(dir_ / "timestamps.csv", csv.data(), csv.size());
   std::string error;
@@ -202,7 +225,8 @@ TEST_F(ReplayDir, EveryFaultIsReportedCountedAndSkipped) {
   ASSERT_EQ(cam->acquire(f, 0), hal::Status::kOk);
   EXPECT_STREQ(f.name, "00.pgm");
   cam->release(f);
-  const char* skipped[] = {"01.png", "02.jpg", "03.pgm", "04.pgm", "05.pgm", "06.pgm"};
+  // In time order (timestamps.csv sets it): 04.pgm right after 00.pgm, at the same time.
+  const char* skipped[] = {"04.pgm", "01.png", "02.jpg", "03.pgm", "05.pgm", "06.pgm"};
   for (const char* name : skipped) {
     ASSERT_EQ(cam->acquire(f, 0), hal::Status::kSkipped) << name;
     EXPECT_EQ(std::string(cam->lastError()).rfind(name, 0), 0u) << cam->lastError();

@@ -217,8 +217,9 @@ std::unique_ptr<ReplayCamera> ReplayCamera::open(const ReplayCameraOptions& opti
     cam->has_timestamps_ = true;
   }
 
-  // The folder's images, and (with timestamps.csv) the names it lists: lexical order of
-  // the union, so a listed-but-missing file is skipped at its place in the sequence.
+  // The folder's images, and (with timestamps.csv) the names it lists: the union, in
+  // lexical order without timestamps.csv and in time order with it, so a listed-but-
+  // missing file is skipped at its place in the sequence.
   std::map<std::string, Item> items;
   std::size_t max_file = 0;
   fs::directory_iterator it(dir, ec);
@@ -255,6 +256,13 @@ std::unique_ptr<ReplayCamera> ReplayCamera::open(const ReplayCameraOptions& opti
     found->second.has_time = true;
   }
   for (auto& [name, item] : items) cam->items_.push_back(item);
+  // With timestamps.csv the frames play in the order of their times (names break ties
+  // and place the unlisted ones, which are skipped, after them).
+  if (cam->has_timestamps_)
+    std::stable_sort(cam->items_.begin(), cam->items_.end(), [](const Item& a, const Item& b) {
+      if (a.has_time != b.has_time) return a.has_time;
+      return a.has_time && a.t_s < b.t_s;
+    });
   if (cam->items_.empty()) {
     error = "replay: folder '" + options.directory +
             "' holds no images (.pgm .ppm .png .jpg, 8-bit grey or colour)";
