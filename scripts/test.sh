@@ -15,9 +15,23 @@ echo "== sanitizer build (address, undefined), warnings as errors =="
 cmake -S "$here" -B "$here/build/asan" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
   -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g1 -DNDEBUG" -DCMAKE_C_FLAGS_RELWITHDEBINFO="-O1 -g1 -DNDEBUG" \
   -DTAGTRUTH_SANITIZE=ON -DTAGTRUTH_WERROR=ON -DTAGTRUTH_BUILD_BENCH=OFF
-cmake --build "$here/build/asan" -j "$jobs"
+# Only what this stage runs: the program (the CLI tests start it), the unit tests and the
+# fuzz targets' corpus replay; the e2e tests are built and run by the release stage.
+asan_targets=(tagtruth)
+for f in "$here"/tests/unit/test_*.cpp; do
+  stem="${f##*/}"
+  stem="${stem%.cpp}"
+  asan_targets+=("unit_${stem#test_}")
+done
+# ... and the fuzz targets replaying their seed corpus (tests/fuzz/replay_main.cpp).
+for f in "$here"/tests/fuzz/fuzz_*.cpp; do
+  stem="${f##*/}"
+  stem="${stem%.cpp}"
+  asan_targets+=("fuzz_replay_${stem#fuzz_}")
+done
+cmake --build "$here/build/asan" -j "$jobs" --target "${asan_targets[@]}"
 (cd "$here/build/asan" && ASAN_OPTIONS=detect_leaks=1 UBSAN_OPTIONS=print_stacktrace=1 \
-  ctest --output-on-failure -j "$jobs" -L unit)
+  ctest --output-on-failure -j "$jobs" -L "unit|fuzz")
 
 echo "== release build, warnings as errors =="
 cmake -S "$here" -B "$here/build/release" -G Ninja -DCMAKE_BUILD_TYPE=Release \

@@ -54,3 +54,23 @@ if(TAGTRUTH_BUILD_BENCH)
     target_link_libraries(${name} PRIVATE tagtruth_test_support benchmark::benchmark)
   endforeach()
 endif()
+
+# The fuzz targets' seed corpus replayed by the ordinary compiler (tests/fuzz/replay_main.cpp;
+# the fuzzing itself is clang's, scripts/fuzz.sh): fuzz_replay_NAME, label fuzz.
+if(NOT TAGTRUTH_BUILD_FUZZ)
+  file(GLOB fuzz_files CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/tests/fuzz/fuzz_*.cpp)
+  foreach(f ${fuzz_files})
+    get_filename_component(stem ${f} NAME_WE)
+    string(REPLACE "fuzz_" "" name ${stem})
+    add_executable(fuzz_replay_${name} ${f} ${PROJECT_SOURCE_DIR}/tests/fuzz/replay_main.cpp)
+    target_include_directories(fuzz_replay_${name} PRIVATE ${PROJECT_SOURCE_DIR}/firmware/src)
+    target_link_libraries(fuzz_replay_${name} PRIVATE tagtruth::firmware tagtruth_options)
+    add_test(NAME FuzzCorpus.${name}
+             COMMAND fuzz_replay_${name} ${PROJECT_SOURCE_DIR}/tests/fuzz/corpus/${name})
+    set_tests_properties(FuzzCorpus.${name} PROPERTIES LABELS fuzz TIMEOUT 300)
+    # The live view's threads hold allocations across inputs (as in scripts/fuzz.sh).
+    if(name STREQUAL "http")
+      set_tests_properties(FuzzCorpus.${name} PROPERTIES ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0")
+    endif()
+  endforeach()
+endif()

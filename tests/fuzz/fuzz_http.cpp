@@ -11,6 +11,7 @@
 #include <sys/socket.h>
 #include <unistd.h>
 
+#include <chrono>
 #include <cstddef>
 #include <cstdint>
 #include <cstdlib>
@@ -31,8 +32,10 @@ int connectTo(int port) {
   return fd;
 }
 
-// Sends, half-closes, reads until the peer closes or 2 s pass without data.
+// Sends, half-closes, reads until the peer closes, 2 s pass without data, or 3 s in all
+// (an event stream never closes).
 std::string exchange(int port, const std::uint8_t* data, std::size_t size) {
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(3);
   const int fd = connectTo(port);
   std::size_t sent = 0;
   while (sent < size) {
@@ -50,6 +53,7 @@ std::string exchange(int port, const std::uint8_t* data, std::size_t size) {
     if (n <= 0) break;
     reply.append(buf, static_cast<std::size_t>(n));
     if (reply.size() > (1u << 20)) break;  // a stream: enough of it
+    if (std::chrono::steady_clock::now() > deadline) break;
   }
   ::close(fd);
   return reply;

@@ -18,8 +18,9 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   if (decodeTelemetry(bytes, packet) == TelemetryDecodeStatus::kOk) {
     std::array<std::uint8_t, kTelemetryMaxPacketSize> again{};
     TelemetryPacket back;
-    if (encodeTelemetry(packet, again) != size ||
-        decodeTelemetry(again, back) != TelemetryDecodeStatus::kOk)
+    const std::size_t n = encodeTelemetry(packet, again);
+    if (n != size || decodeTelemetry(std::span<const std::uint8_t>(again.data(), n), back) !=
+                         TelemetryDecodeStatus::kOk)
       std::abort();
   }
   std::array<std::uint8_t, 512> frame{};
