@@ -44,11 +44,13 @@ struct DetectorConfig {
   // Detections with a lower decision margin (the library's measure of how clearly the
   // bits read) are dropped and counted; 0 keeps all.
   double min_decision_margin = 0.0;
-  // Every detection's corners are fitted again on the full-resolution image with edge
-  // searches of +-edge_search_px, at most 0.6 of a cell of the tag and at least the
-  // library's own 2 px (core/edge_refine.hpp: the library's search is too short for a
-  // motion-blurred edge). 0: the library's corners as they come.
-  double edge_search_px = 4.0;
+  // > 0: every detection's corners are fitted again on the full-resolution image with
+  // edge searches of +-edge_search_px, at most 0.6 of a cell of the tag, edges with no
+  // more room than the library's own 2 px keeping its line (core/edge_refine.hpp: the
+  // library's search is too short for a motion-blurred edge). Off by default: on sharp
+  // frames the refit moves corners outwards by a few hundredths of a pixel, which the
+  // pivot prior turns into attitude error (README "Finding the tags").
+  double edge_search_px = 0.0;
   // Tracking (tracking/tag_tracker.hpp): search each tag of the layout where the filter
   // predicts it, at full resolution, and the whole frame only every full_search_period
   // frames (and at once when a tracked tag goes missing or there is no prediction).
