@@ -19,12 +19,12 @@ constexpr int kSize = 96;
 constexpr double kDark = 30.0;
 constexpr double kLight = 220.0;
 
-// A dark square (the tag's black border) of side `side` centred at `centre`, rotated by
-// `angle`, on a light ground; anti-aliased by 8x8 supersampling. Motion blur: the square
+// A dark width x height rectangle (the tag's black border) centred at `centre`, rotated by
+// `angle`, on a light ground; anti-aliased by 8x8 supersampling. Motion blur: the rectangle
 // moves by `smear` px along x during the exposure, rendered at 16 positions centred on
 // `centre` (the mid-exposure position). OpenCV convention: pixel (i, j)'s centre at (i, j).
-std::vector<std::uint8_t> render(const Vec2& centre, double side, double angle, double smear,
-                                 bool dark_square = true) {
+std::vector<std::uint8_t> renderRect(const Vec2& centre, double width, double height, double angle,
+                                     double smear, bool dark_square = true) {
   std::vector<double> acc(kSize * kSize, 0.0);
   const int positions = smear > 0.0 ? 16 : 1;
   const double c = std::cos(angle), s = std::sin(angle);
@@ -38,7 +38,7 @@ std::vector<std::uint8_t> render(const Vec2& centre, double side, double angle, 
             const double px = x - 0.5 + (sx + 0.5) / 8.0 - centre.x() - shift;
             const double py = y - 0.5 + (sy + 0.5) / 8.0 - centre.y();
             const double u = c * px + s * py, v = -s * px + c * py;
-            if (std::abs(u) <= side / 2 && std::abs(v) <= side / 2) ++inside;
+            if (std::abs(u) <= width / 2 && std::abs(v) <= height / 2) ++inside;
           }
         const double f = inside / 64.0;
         const double in = dark_square ? kDark : kLight, out = dark_square ? kLight : kDark;
@@ -49,6 +49,11 @@ std::vector<std::uint8_t> render(const Vec2& centre, double side, double angle, 
   for (std::size_t i = 0; i < acc.size(); ++i)
     im[i] = static_cast<std::uint8_t>(std::lround(acc[i] / positions));
   return im;
+}
+
+std::vector<std::uint8_t> render(const Vec2& centre, double side, double angle, double smear,
+                                 bool dark_square = true) {
+  return renderRect(centre, side, side, angle, smear, dark_square);
 }
 
 std::array<Vec2, 4> corners(const Vec2& centre, double side, double angle) {
@@ -123,21 +128,8 @@ TEST(EdgeRefine, AForeshortenedTagRefitsOnlyTheEdgesWithRoomToSearch) {
   // 40 x 14 px (a tag seen at 70 deg): the long edges' searches would cross cells of
   // 14/8 px and keep the detector's lines; the short edges (cells of 5 px) are refitted.
   const Vec2 centre(47.3, 48.4);
-  std::vector<std::uint8_t> im(kSize * kSize);
   const double hx = 20.0, hy = 7.0;
-  for (int y = 0; y < kSize; ++y)
-    for (int x = 0; x < kSize; ++x) {
-      int inside = 0;
-      for (int sy = 0; sy < 8; ++sy)
-        for (int sx = 0; sx < 8; ++sx) {
-          const double px = x - 0.5 + (sx + 0.5) / 8.0 - centre.x();
-          const double py = y - 0.5 + (sy + 0.5) / 8.0 - centre.y();
-          if (std::abs(px) <= hx && std::abs(py) <= hy) ++inside;
-        }
-      const double f = inside / 64.0;
-      im[static_cast<std::size_t>(y * kSize + x)] =
-          static_cast<std::uint8_t>(std::lround(f * kDark + (1 - f) * kLight));
-    }
+  const std::vector<std::uint8_t> im = renderRect(centre, 2 * hx, 2 * hy, 0.0, 0.0);
   const std::array<Vec2, 4> truth{centre + Vec2(-hx, -hy), centre + Vec2(hx, -hy),
                                   centre + Vec2(hx, hy), centre + Vec2(-hx, hy)};
   // The detector's corners 0.8 px too far out along x (short edges off) and 0.4 px along y
