@@ -1,6 +1,6 @@
 # firmware: the tagtruth program. Everything but main() is a library so tests can drive it.
 file(GLOB_RECURSE TAGTRUTH_FIRMWARE_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp)
-list(REMOVE_ITEM TAGTRUTH_FIRMWARE_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/src/main.cpp)
+list(REMOVE_ITEM TAGTRUTH_FIRMWARE_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/src/app/main.cpp)
 # Live view HTTP server: Debian's cpp-httplib 0.11.4 is a shared library (DESIGN.md).
 pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
 add_library(tagtruth_firmware STATIC ${TAGTRUTH_FIRMWARE_SOURCES})
@@ -15,7 +15,7 @@ add_library(tagtruth::firmware ALIAS tagtruth_firmware)
 find_package(nlohmann_json 3.10 REQUIRED)
 target_link_libraries(tagtruth_firmware PRIVATE nlohmann_json::nlohmann_json)
 
-add_executable(tagtruth ${CMAKE_CURRENT_SOURCE_DIR}/src/main.cpp)
+add_executable(tagtruth ${CMAKE_CURRENT_SOURCE_DIR}/src/app/main.cpp)
 target_link_libraries(tagtruth PRIVATE tagtruth::firmware)
 
 # YAML (camera intrinsics import: ROS camera_info and OpenCV calibration files).
@@ -31,5 +31,5 @@ else()
   target_include_directories(tagtruth_firmware PRIVATE ${TAGTRUTH_YAMLCPP_INCLUDE_DIR})
   target_link_libraries(tagtruth_firmware PRIVATE ${TAGTRUTH_YAMLCPP_LIBRARY})
 endif()
-# The version the run metadata records (run_metadata.cpp).
+# The version the run metadata records (logging/run_metadata.cpp).
 target_compile_definitions(tagtruth_firmware PRIVATE TAGTRUTH_VERSION="${PROJECT_VERSION}")

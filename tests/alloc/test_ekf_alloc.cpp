@@ -27,11 +27,11 @@ std::uint64_t gEigenAssertFailures = 0;
 
 // The EKF and everything it calls, compiled with the checks above.
 // clang-format off
-#include "../../core/src/attitude_ekf.cpp"
-#include "../../core/src/mm_euler_attitude.cpp"
-#include "../../core/src/outlier_gate.cpp"
-#include "../../core/src/rigid_body_model.cpp"
-#include "../../core/src/rotation.cpp"
+#include "../../core/src/estimation/attitude_ekf.cpp"
+#include "../../core/src/estimation/mm_euler_attitude.cpp"
+#include "../../core/src/estimation/outlier_gate.cpp"
+#include "../../core/src/estimation/rigid_body_model.cpp"
+#include "../../core/src/geometry/rotation.cpp"
 // clang-format on
 
 #include <gtest/gtest.h>

@@ -8,8 +8,8 @@
 #include <vector>
 
 #include "alloc_counter.hpp"
-#include "config.hpp"
-#include "pipeline.hpp"
+#include "config/config.hpp"
+#include "loop/pipeline.hpp"
 #include "tagtruth/platform/linux/system_clock.hpp"
 #include "tagtruth/platform/sim/scenario.hpp"
 

@@ -23,13 +23,13 @@ inline std::uint64_t eigen_assert_failures = 0;
 
 // The core sources under test, compiled in this unit (see above).
 // clang-format off
-#include "../../core/src/body_pose.cpp"
-#include "../../core/src/camera_model.cpp"
-#include "../../core/src/pivot_estimator.cpp"
-#include "../../core/src/pivot_prior.cpp"
-#include "../../core/src/rolling_shutter.cpp"
-#include "../../core/src/rotation.cpp"
-#include "../../core/src/tag_pose.cpp"
+#include "../../core/src/vision/body_pose.cpp"
+#include "../../core/src/geometry/camera_model.cpp"
+#include "../../core/src/estimation/pivot_estimator.cpp"
+#include "../../core/src/estimation/pivot_prior.cpp"
+#include "../../core/src/geometry/rolling_shutter.cpp"
+#include "../../core/src/geometry/rotation.cpp"
+#include "../../core/src/vision/tag_pose.cpp"
 // clang-format on
 
 #include <gtest/gtest.h>

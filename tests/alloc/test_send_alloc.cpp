@@ -18,7 +18,7 @@
 
 #include "alloc_counter.hpp"
 #include "outputs/output_set.hpp"
-#include "tagtruth/core/mavlink.hpp"
+#include "tagtruth/core/wire/mavlink.hpp"
 #include "tagtruth/platform/linux/system_clock.hpp"
 
 namespace tagtruth::firmware {

@@ -13,8 +13,8 @@
 #include <limits>
 #include <random>
 
-#include "tagtruth/core/attitude_ekf.hpp"
-#include "tagtruth/core/rotation.hpp"
+#include "tagtruth/core/estimation/attitude_ekf.hpp"
+#include "tagtruth/core/geometry/rotation.hpp"
 
 using namespace tagtruth::core;
 

@@ -20,10 +20,10 @@
 #include <string>
 #include <vector>
 
-#include "config.hpp"
-#include "pipeline.hpp"
+#include "config/config.hpp"
+#include "loop/pipeline.hpp"
 #include "smoothing/run_smoother.hpp"
-#include "tagtruth/core/rotation.hpp"
+#include "tagtruth/core/geometry/rotation.hpp"
 #include "tagtruth/platform/linux/system_clock.hpp"
 #include "tagtruth/platform/sim/scenario.hpp"
 #include "tagtruth/platform/sim/sim_camera.hpp"

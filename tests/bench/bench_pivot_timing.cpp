@@ -17,9 +17,9 @@
 #include <memory>
 #include <string>
 
-#include "config.hpp"
-#include "pipeline.hpp"
-#include "tagtruth/core/rotation.hpp"
+#include "config/config.hpp"
+#include "loop/pipeline.hpp"
+#include "tagtruth/core/geometry/rotation.hpp"
 #include "tagtruth/platform/linux/system_clock.hpp"
 #include "tagtruth/platform/sim/scenario.hpp"
 #include "tagtruth/platform/sim/sim_camera.hpp"

@@ -14,8 +14,8 @@
 #include <string>
 #include <vector>
 
-#include "config.hpp"
-#include "pipeline.hpp"
+#include "config/config.hpp"
+#include "loop/pipeline.hpp"
 #include "tagtruth/platform/linux/system_clock.hpp"
 #include "tagtruth/platform/sim/scenario.hpp"
 #include "tagtruth/platform/sim/sim_camera.hpp"

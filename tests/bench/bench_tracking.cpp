@@ -31,9 +31,9 @@
 #include <string>
 #include <vector>
 
-#include "config.hpp"
-#include "pipeline.hpp"
-#include "tagtruth/core/edge_refine.hpp"
+#include "config/config.hpp"
+#include "loop/pipeline.hpp"
+#include "tagtruth/core/vision/edge_refine.hpp"
 #include "tagtruth/platform/linux/system_clock.hpp"
 #include "tagtruth/platform/sim/scenario.hpp"
 #include "tagtruth/platform/sim/sim_camera.hpp"

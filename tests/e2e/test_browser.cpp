@@ -16,7 +16,7 @@
 #include <string>
 #include <vector>
 
-#include "config.hpp"
+#include "config/config.hpp"
 #include "recording/jpeg_codec.hpp"
 #include "tagtruth_process.hpp"
 

@@ -21,9 +21,9 @@
 #include <string>
 #include <vector>
 
-#include "calibration_store_access.hpp"
-#include "tagtruth/core/calibration_plate.hpp"
-#include "tagtruth/core/rotation.hpp"
+#include "calibration/calibration_store_access.hpp"
+#include "tagtruth/core/calibration/calibration_plate.hpp"
+#include "tagtruth/core/geometry/rotation.hpp"
 #include "tagtruth/platform/sim/scenario.hpp"
 #include "tagtruth/platform/sim/sim_camera.hpp"
 

@@ -32,9 +32,9 @@
 #include <thread>
 #include <vector>
 
-#include "tagtruth/core/crc32.hpp"
-#include "tagtruth/core/rotation.hpp"
-#include "tagtruth/core/telemetry_packet.hpp"
+#include "tagtruth/core/wire/crc32.hpp"
+#include "tagtruth/core/geometry/rotation.hpp"
+#include "tagtruth/core/wire/telemetry_packet.hpp"
 
 extern char** environ;
 

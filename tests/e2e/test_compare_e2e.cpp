@@ -21,7 +21,7 @@
 #include <thread>
 #include <vector>
 
-#include "tagtruth/core/rotation.hpp"
+#include "tagtruth/core/geometry/rotation.hpp"
 #include "tagtruth_process.hpp"
 
 namespace {

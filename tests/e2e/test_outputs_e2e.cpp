@@ -28,10 +28,10 @@
 #include <thread>
 #include <vector>
 
-#include "tagtruth/core/cobs.hpp"
-#include "tagtruth/core/mavlink.hpp"
-#include "tagtruth/core/rotation.hpp"
-#include "tagtruth/core/telemetry_packet.hpp"
+#include "tagtruth/core/wire/cobs.hpp"
+#include "tagtruth/core/wire/mavlink.hpp"
+#include "tagtruth/core/geometry/rotation.hpp"
+#include "tagtruth/core/wire/telemetry_packet.hpp"
 
 extern char** environ;
 

@@ -12,7 +12,7 @@
 #include <string>
 #include <vector>
 
-#include "tagtruth/core/rotation.hpp"
+#include "tagtruth/core/geometry/rotation.hpp"
 #include "tagtruth/platform/sim/scenario.hpp"
 #include "tagtruth/platform/sim/sim_camera.hpp"
 

@@ -15,8 +15,8 @@
 #include <thread>
 #include <vector>
 
-#include "pipeline.hpp"
-#include "tagtruth/core/calibration_plate.hpp"
+#include "loop/pipeline.hpp"
+#include "tagtruth/core/calibration/calibration_plate.hpp"
 #include "tagtruth/platform/linux/system_clock.hpp"
 #include "tagtruth/platform/linux/threaded_camera.hpp"
 #include "tagtruth/platform/linux/v4l2_camera.hpp"

@@ -12,8 +12,8 @@
 #include <string>
 #include <vector>
 
-#include "calibration_store_access.hpp"
-#include "tagtruth/core/calibration_record.hpp"
+#include "calibration/calibration_store_access.hpp"
+#include "tagtruth/core/storage/calibration_record.hpp"
 #include "tagtruth/platform/flash/file_flash.hpp"
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {

@@ -10,7 +10,7 @@
 #include <string>
 #include <vector>
 
-#include "detector.hpp"
+#include "detection/detector.hpp"
 
 namespace {
 

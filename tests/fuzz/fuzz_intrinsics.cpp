@@ -6,7 +6,7 @@
 #include <cstdlib>
 #include <string>
 
-#include "intrinsics_import.hpp"
+#include "config/intrinsics_import.hpp"
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   using namespace tagtruth::firmware;

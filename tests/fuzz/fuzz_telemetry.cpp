@@ -8,8 +8,8 @@
 #include <cstring>
 #include <span>
 
-#include "tagtruth/core/cobs.hpp"
-#include "tagtruth/core/telemetry_packet.hpp"
+#include "tagtruth/core/wire/cobs.hpp"
+#include "tagtruth/core/wire/telemetry_packet.hpp"
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   using namespace tagtruth::core;

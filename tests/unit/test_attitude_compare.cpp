@@ -17,8 +17,8 @@
 
 #include "compare/attitude_compare.hpp"
 #include "compare/estimate_log.hpp"
-#include "csv_log.hpp"
-#include "tagtruth/core/rotation.hpp"
+#include "logging/csv_log_writer.hpp"
+#include "tagtruth/core/geometry/rotation.hpp"
 #include "tagtruth/platform/sim/motion_profile.hpp"
 #include "tagtruth_process.hpp"
 

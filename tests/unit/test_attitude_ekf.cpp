@@ -15,9 +15,9 @@
 #include <random>
 #include <string>
 
-#include "tagtruth/core/attitude_ekf.hpp"
-#include "tagtruth/core/mm_euler_attitude.hpp"
-#include "tagtruth/core/rigid_body_model.hpp"
+#include "tagtruth/core/estimation/attitude_ekf.hpp"
+#include "tagtruth/core/estimation/mm_euler_attitude.hpp"
+#include "tagtruth/core/estimation/rigid_body_model.hpp"
 
 using namespace tagtruth::core;
 using ekf::StateMatrix;

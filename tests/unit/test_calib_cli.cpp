@@ -11,8 +11,8 @@
 #include <random>
 #include <string>
 
-#include "calibration_store_access.hpp"
-#include "tagtruth/core/rotation.hpp"
+#include "calibration/calibration_store_access.hpp"
+#include "tagtruth/core/geometry/rotation.hpp"
 
 using namespace tagtruth;
 namespace fs = std::filesystem;

@@ -4,7 +4,7 @@
 #include <limits>
 #include <vector>
 
-#include "tagtruth/core/calibration_record.hpp"
+#include "tagtruth/core/storage/calibration_record.hpp"
 
 using namespace tagtruth::core;
 

@@ -4,8 +4,8 @@
 
 #include <string>
 
-#include "camera_factory.hpp"
-#include "config.hpp"
+#include "app/camera_factory.hpp"
+#include "config/config.hpp"
 
 namespace tagtruth::firmware {
 namespace {

@@ -6,8 +6,8 @@
 #include <cmath>
 #include <random>
 
-#include "tagtruth/core/camera_model.hpp"
-#include "tagtruth/core/tag_pose.hpp"
+#include "tagtruth/core/geometry/camera_model.hpp"
+#include "tagtruth/core/vision/tag_pose.hpp"
 
 using namespace tagtruth::core;
 

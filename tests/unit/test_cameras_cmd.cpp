@@ -1,6 +1,6 @@
 // `tagtruth cameras` against the simulated V4L2 driver (a UVC camera's capture node and
 // its metadata node), the real /dev listing, and libcamera's camera manager.
-#include "cmd_cameras.hpp"
+#include "commands/cmd_cameras.hpp"
 
 #include <gtest/gtest.h>
 #include <linux/videodev2.h>

@@ -1,4 +1,4 @@
-#include "tagtruth/core/cobs.hpp"
+#include "tagtruth/core/wire/cobs.hpp"
 
 #include <gtest/gtest.h>
 

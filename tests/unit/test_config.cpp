@@ -6,8 +6,8 @@
 #include <fstream>
 #include <string>
 
-#include "config.hpp"
-#include "tagtruth/core/rotation.hpp"
+#include "config/config.hpp"
+#include "tagtruth/core/geometry/rotation.hpp"
 #include "tagtruth/platform/sim/scenario.hpp"
 
 namespace tagtruth::firmware {

@@ -1,4 +1,4 @@
-#include "tagtruth/core/crc32.hpp"
+#include "tagtruth/core/wire/crc32.hpp"
 
 #include <gtest/gtest.h>
 

@@ -8,8 +8,8 @@
 #include <string>
 #include <vector>
 
-#include "csv_log.hpp"
-#include "tagtruth/core/rotation.hpp"
+#include "logging/csv_log_writer.hpp"
+#include "tagtruth/core/geometry/rotation.hpp"
 
 namespace tagtruth::firmware {
 namespace {

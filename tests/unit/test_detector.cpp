@@ -7,8 +7,8 @@
 #include <utility>
 #include <vector>
 
-#include "detector.hpp"
-#include "tagtruth/core/rotation.hpp"
+#include "detection/detector.hpp"
+#include "tagtruth/core/geometry/rotation.hpp"
 #include "tagtruth/platform/sim/scenario.hpp"
 #include "tagtruth/platform/sim/sim_camera.hpp"
 

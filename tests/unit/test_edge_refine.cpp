@@ -6,7 +6,7 @@
 #include <cmath>
 #include <vector>
 
-#include "tagtruth/core/edge_refine.hpp"
+#include "tagtruth/core/vision/edge_refine.hpp"
 
 namespace {
 

@@ -12,10 +12,10 @@
 #include <random>
 #include <vector>
 
-#include "tagtruth/core/attitude_ekf.hpp"
-#include "tagtruth/core/multi_model_ekf.hpp"
-#include "tagtruth/core/rigid_body_model.hpp"
-#include "tagtruth/core/rotation.hpp"
+#include "tagtruth/core/estimation/attitude_ekf.hpp"
+#include "tagtruth/core/estimation/multi_model_ekf.hpp"
+#include "tagtruth/core/estimation/rigid_body_model.hpp"
+#include "tagtruth/core/geometry/rotation.hpp"
 
 using namespace tagtruth::core;
 

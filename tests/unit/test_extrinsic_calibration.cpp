@@ -4,7 +4,7 @@
 #include <random>
 #include <vector>
 
-#include "tagtruth/core/extrinsic_calibration.hpp"
+#include "tagtruth/core/calibration/extrinsic_calibration.hpp"
 
 using namespace tagtruth::core;
 

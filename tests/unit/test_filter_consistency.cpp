@@ -19,11 +19,11 @@
 #include <random>
 #include <vector>
 
-#include "tagtruth/core/attitude_ekf.hpp"
-#include "tagtruth/core/outlier_gate.hpp"
-#include "tagtruth/core/rigid_body_model.hpp"
-#include "tagtruth/core/rotation.hpp"
-#include "tagtruth/core/rts_smoother.hpp"
+#include "tagtruth/core/estimation/attitude_ekf.hpp"
+#include "tagtruth/core/estimation/outlier_gate.hpp"
+#include "tagtruth/core/estimation/rigid_body_model.hpp"
+#include "tagtruth/core/geometry/rotation.hpp"
+#include "tagtruth/core/estimation/rts_smoother.hpp"
 
 using namespace tagtruth::core;
 

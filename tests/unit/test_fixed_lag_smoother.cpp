@@ -10,8 +10,8 @@
 #include <vector>
 
 #include "smoothing/fixed_lag_smoother.hpp"
-#include "tagtruth/core/multi_model_ekf.hpp"
-#include "tagtruth/core/rts_smoother.hpp"
+#include "tagtruth/core/estimation/multi_model_ekf.hpp"
+#include "tagtruth/core/estimation/rts_smoother.hpp"
 
 namespace tagtruth::firmware {
 namespace {

@@ -9,7 +9,7 @@
 #include <fstream>
 #include <vector>
 
-#include "tagtruth/core/flash_record_store.hpp"
+#include "tagtruth/core/storage/flash_record_store.hpp"
 #include "tagtruth/platform/flash/file_flash.hpp"
 #include "tagtruth/platform/flash/mtd_flash.hpp"
 

@@ -4,7 +4,7 @@
 #include <filesystem>
 #include <fstream>
 
-#include "intrinsics_import.hpp"
+#include "config/intrinsics_import.hpp"
 
 using namespace tagtruth::firmware;
 

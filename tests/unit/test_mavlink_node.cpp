@@ -13,7 +13,7 @@
 #include <string>
 #include <vector>
 
-#include "tagtruth/core/mavlink.hpp"
+#include "tagtruth/core/wire/mavlink.hpp"
 
 namespace tagtruth::core {
 namespace {

@@ -4,8 +4,8 @@
 
 #include <cmath>
 
-#include "tagtruth/core/multi_model_ekf.hpp"
-#include "tagtruth/core/rotation.hpp"
+#include "tagtruth/core/estimation/multi_model_ekf.hpp"
+#include "tagtruth/core/geometry/rotation.hpp"
 
 namespace {
 

@@ -5,7 +5,7 @@
 #include <cmath>
 #include <limits>
 
-#include "tagtruth/core/outlier_gate.hpp"
+#include "tagtruth/core/estimation/outlier_gate.hpp"
 
 using namespace tagtruth::core;
 

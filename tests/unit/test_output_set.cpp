@@ -23,9 +23,9 @@
 #include <vector>
 
 #include "outputs/output_set.hpp"
-#include "tagtruth/core/cobs.hpp"
-#include "tagtruth/core/mavlink.hpp"
-#include "tagtruth/core/telemetry_packet.hpp"
+#include "tagtruth/core/wire/cobs.hpp"
+#include "tagtruth/core/wire/mavlink.hpp"
+#include "tagtruth/core/wire/telemetry_packet.hpp"
 #include "tagtruth/platform/linux/system_clock.hpp"
 
 namespace tagtruth::firmware {

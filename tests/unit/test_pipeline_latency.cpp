@@ -9,8 +9,8 @@
 #include <map>
 #include <string>
 
-#include "config.hpp"
-#include "pipeline.hpp"
+#include "config/config.hpp"
+#include "loop/pipeline.hpp"
 #include "tagtruth/platform/linux/system_clock.hpp"
 
 namespace tagtruth::firmware {

@@ -1,7 +1,7 @@
 // PivotEstimator (core/pivot_estimator.hpp) fed with real joint-pose fits of synthetic
 // detections: it learns the pivot with an honest sigma, leaves a lone rotation axis loose,
 // and flags a moved camera, then learns the new pivot.
-#include "tagtruth/core/pivot_estimator.hpp"
+#include "tagtruth/core/estimation/pivot_estimator.hpp"
 
 #include <gtest/gtest.h>
 
@@ -10,10 +10,10 @@
 #include <cstdio>
 #include <random>
 
-#include "tagtruth/core/body_pose.hpp"
-#include "tagtruth/core/camera_model.hpp"
-#include "tagtruth/core/rotation.hpp"
-#include "tagtruth/core/tag_pose.hpp"
+#include "tagtruth/core/vision/body_pose.hpp"
+#include "tagtruth/core/geometry/camera_model.hpp"
+#include "tagtruth/core/geometry/rotation.hpp"
+#include "tagtruth/core/vision/tag_pose.hpp"
 
 using namespace tagtruth::core;
 

@@ -6,11 +6,11 @@
 #include <cmath>
 #include <string>
 
-#include "config.hpp"
+#include "config/config.hpp"
 #include "liveview/live_observer.hpp"
-#include "pipeline.hpp"
+#include "loop/pipeline.hpp"
 #include "recording/raw_recorder.hpp"
-#include "report/log_csv.hpp"
+#include "report/csv_log_reader.hpp"
 #include "tagtruth/platform/linux/system_clock.hpp"
 
 namespace tagtruth::firmware {

@@ -11,7 +11,7 @@
 #include <string>
 #include <thread>
 
-#include "tagtruth/core/latency_histogram.hpp"
+#include "tagtruth/core/realtime/latency_histogram.hpp"
 
 namespace tagtruth::platform {
 namespace {

@@ -8,7 +8,7 @@
 #include <random>
 #include <vector>
 
-#include "tagtruth/core/flash_record_store.hpp"
+#include "tagtruth/core/storage/flash_record_store.hpp"
 #include "tagtruth/platform/flash/ram_flash.hpp"
 
 using namespace tagtruth;

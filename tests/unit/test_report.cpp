@@ -8,7 +8,7 @@
 #include <sstream>
 #include <string>
 
-#include "report/log_csv.hpp"
+#include "report/csv_log_reader.hpp"
 #include "report/report_html.hpp"
 #include "report/svg_plot.hpp"
 

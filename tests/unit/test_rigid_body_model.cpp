@@ -6,9 +6,9 @@
 #include <cmath>
 #include <random>
 
-#include "tagtruth/core/ekf_state.hpp"
-#include "tagtruth/core/rigid_body_model.hpp"
-#include "tagtruth/core/rotation.hpp"
+#include "tagtruth/core/estimation/ekf_state.hpp"
+#include "tagtruth/core/estimation/rigid_body_model.hpp"
+#include "tagtruth/core/geometry/rotation.hpp"
 
 using namespace tagtruth::core;
 using ekf::StateMatrix;

@@ -1,16 +1,16 @@
 // Rolling-shutter correction (core/rolling_shutter.hpp) on synthetic corners, each imaged
 // at its own row's time while the body turns about a pivot.
-#include "tagtruth/core/rolling_shutter.hpp"
+#include "tagtruth/core/geometry/rolling_shutter.hpp"
 
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <cstdio>
 
-#include "tagtruth/core/body_pose.hpp"
-#include "tagtruth/core/camera_model.hpp"
-#include "tagtruth/core/rotation.hpp"
-#include "tagtruth/core/tag_pose.hpp"
+#include "tagtruth/core/vision/body_pose.hpp"
+#include "tagtruth/core/geometry/camera_model.hpp"
+#include "tagtruth/core/geometry/rotation.hpp"
+#include "tagtruth/core/vision/tag_pose.hpp"
 
 using namespace tagtruth::core;
 

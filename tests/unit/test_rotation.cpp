@@ -5,7 +5,7 @@
 #include <random>
 #include <vector>
 
-#include "tagtruth/core/rotation.hpp"
+#include "tagtruth/core/geometry/rotation.hpp"
 
 using namespace tagtruth::core;
 

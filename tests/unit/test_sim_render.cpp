@@ -11,7 +11,7 @@
 #include <cstdlib>
 #include <vector>
 
-#include "tagtruth/core/calibration_plate.hpp"
+#include "tagtruth/core/calibration/calibration_plate.hpp"
 #include "tagtruth/platform/sim/sim_camera.hpp"
 
 namespace {

@@ -1,4 +1,4 @@
-#include "tagtruth/core/spsc_queue.hpp"
+#include "tagtruth/core/realtime/spsc_queue.hpp"
 
 #include <gtest/gtest.h>
 

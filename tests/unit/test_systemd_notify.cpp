@@ -1,5 +1,5 @@
 // SystemdNotifier against a real unix datagram socket standing in for systemd's.
-#include "systemd_notify.hpp"
+#include "app/systemd_notify.hpp"
 
 #include <gtest/gtest.h>
 #include <sys/socket.h>

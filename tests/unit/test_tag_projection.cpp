@@ -2,7 +2,7 @@
 // the detector's order, and the facing test tells the printed face from the back.
 #include <gtest/gtest.h>
 
-#include "tagtruth/core/tag_projection.hpp"
+#include "tagtruth/core/geometry/tag_projection.hpp"
 
 namespace tagtruth::core {
 namespace {

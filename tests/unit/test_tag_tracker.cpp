@@ -12,15 +12,15 @@
 #include <thread>
 #include <vector>
 
-#include "config.hpp"
-#include "detector.hpp"
-#include "pipeline.hpp"
+#include "config/config.hpp"
+#include "detection/detector.hpp"
+#include "loop/pipeline.hpp"
 #include "tagtruth/platform/linux/system_clock.hpp"
 #include "tagtruth/platform/sim/scenario.hpp"
 #include "tagtruth/platform/sim/sim_camera.hpp"
-#include "tagtruth/core/tag_projection.hpp"
-#include "tracking/decimation.hpp"
-#include "tracking/tag_tracker.hpp"
+#include "tagtruth/core/geometry/tag_projection.hpp"
+#include "detection/decimation.hpp"
+#include "detection/tag_tracker.hpp"
 
 namespace tagtruth::firmware {
 namespace {

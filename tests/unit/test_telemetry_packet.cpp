@@ -9,8 +9,8 @@
 #include <random>
 #include <vector>
 
-#include "tagtruth/core/crc32.hpp"
-#include "tagtruth/core/telemetry_packet.hpp"
+#include "tagtruth/core/wire/crc32.hpp"
+#include "tagtruth/core/wire/telemetry_packet.hpp"
 
 namespace tagtruth::core {
 namespace {

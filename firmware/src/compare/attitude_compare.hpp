@@ -29,7 +29,7 @@
 #include <string>
 #include <vector>
 
-#include "tagtruth/core/rotation.hpp"
+#include "tagtruth/core/geometry/rotation.hpp"
 
 namespace tagtruth::firmware {
 

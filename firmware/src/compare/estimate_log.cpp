@@ -8,7 +8,7 @@
 #include <limits>
 #include <sstream>
 
-#include "report/log_csv.hpp"
+#include "report/csv_log_reader.hpp"
 
 namespace tagtruth::firmware {
 

@@ -17,8 +17,8 @@
 #include <vector>
 
 #include "recording/overlay.hpp"
-#include "tagtruth/core/attitude_sample.hpp"
-#include "tagtruth/core/tag_detection.hpp"
+#include "tagtruth/core/estimation/attitude_sample.hpp"
+#include "tagtruth/core/vision/tag_detection.hpp"
 #include "tagtruth/hal/camera.hpp"
 
 namespace tagtruth::firmware {

@@ -6,7 +6,7 @@
 #include <cstdio>
 
 #include "liveview/live_view.hpp"
-#include "pipeline.hpp"
+#include "loop/pipeline.hpp"
 #include "recording/raw_recorder.hpp"
 
 namespace tagtruth::firmware {

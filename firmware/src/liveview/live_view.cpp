@@ -16,7 +16,7 @@
 #include "liveview/control_socket.hpp"
 #include "liveview/live_page.hpp"
 #include "recording/overlay.hpp"
-#include "tagtruth/core/pivot_estimator.hpp"
+#include "tagtruth/core/estimation/pivot_estimator.hpp"
 
 namespace tagtruth::firmware {
 namespace {

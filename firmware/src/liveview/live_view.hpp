@@ -34,7 +34,7 @@
 #include "recording/jpeg_codec.hpp"
 #include "recording/raw_recorder.hpp"
 #include "recording/video_recorder.hpp"
-#include "tagtruth/core/camera_model.hpp"
+#include "tagtruth/core/geometry/camera_model.hpp"
 
 namespace httplib {
 class Server;

@@ -9,9 +9,9 @@
 #include <thread>
 
 #include "outputs/latency_histogram.hpp"
-#include "tagtruth/core/cobs.hpp"
-#include "tagtruth/core/mavlink.hpp"
-#include "tagtruth/core/telemetry_packet.hpp"
+#include "tagtruth/core/wire/cobs.hpp"
+#include "tagtruth/core/wire/mavlink.hpp"
+#include "tagtruth/core/wire/telemetry_packet.hpp"
 #include "tagtruth/platform/linux/serial_port.hpp"
 #include "tagtruth/platform/linux/udp_link.hpp"
 

@@ -16,7 +16,7 @@
 #include <vector>
 
 #include "outputs/output_config.hpp"
-#include "tagtruth/core/attitude_sample.hpp"
+#include "tagtruth/core/estimation/attitude_sample.hpp"
 #include "tagtruth/hal/clock.hpp"
 #include "tagtruth/hal/datagram_link.hpp"
 #include "timebase/wall_clock_mapping.hpp"

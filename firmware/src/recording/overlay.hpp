@@ -6,9 +6,9 @@
 #include <cstdint>
 
 #include "recording/bitmap_font.hpp"
-#include "tagtruth/core/attitude_sample.hpp"
-#include "tagtruth/core/camera_model.hpp"
-#include "tagtruth/core/tag_detection.hpp"
+#include "tagtruth/core/estimation/attitude_sample.hpp"
+#include "tagtruth/core/geometry/camera_model.hpp"
+#include "tagtruth/core/vision/tag_detection.hpp"
 
 namespace tagtruth::firmware {
 

@@ -8,7 +8,7 @@
 
 #include "recording/avi_writer.hpp"
 #include "recording/jpeg_codec.hpp"
-#include "tagtruth/core/attitude_sample.hpp"
+#include "tagtruth/core/estimation/attitude_sample.hpp"
 
 namespace tagtruth::firmware {
 

@@ -4,7 +4,7 @@
 
 #include <string>
 
-#include "report/log_csv.hpp"
+#include "report/csv_log_reader.hpp"
 
 namespace tagtruth::firmware {
 

@@ -14,9 +14,9 @@
 #include <cstdint>
 #include <vector>
 
-#include "tagtruth/core/attitude_ekf.hpp"
-#include "tagtruth/core/multi_model_ekf.hpp"
-#include "tagtruth/core/rts_smoother.hpp"
+#include "tagtruth/core/estimation/attitude_ekf.hpp"
+#include "tagtruth/core/estimation/multi_model_ekf.hpp"
+#include "tagtruth/core/estimation/rts_smoother.hpp"
 
 namespace tagtruth::firmware {
 

@@ -4,10 +4,10 @@
 #include <cmath>
 #include <limits>
 
-#include "tagtruth/core/mm_euler_attitude.hpp"
-#include "tagtruth/core/multi_model_ekf.hpp"
-#include "tagtruth/core/outlier_gate.hpp"
-#include "tagtruth/core/rts_smoother.hpp"
+#include "tagtruth/core/estimation/mm_euler_attitude.hpp"
+#include "tagtruth/core/estimation/multi_model_ekf.hpp"
+#include "tagtruth/core/estimation/outlier_gate.hpp"
+#include "tagtruth/core/estimation/rts_smoother.hpp"
 
 namespace tagtruth::firmware {
 

@@ -16,9 +16,9 @@
 #include <string>
 #include <vector>
 
-#include "pipeline.hpp"
-#include "tagtruth/core/attitude_ekf.hpp"
-#include "tagtruth/core/attitude_sample.hpp"
+#include "loop/pipeline.hpp"
+#include "tagtruth/core/estimation/attitude_ekf.hpp"
+#include "tagtruth/core/estimation/attitude_sample.hpp"
 
 namespace tagtruth::firmware {
 

@@ -14,7 +14,7 @@
 
 #include <libcamera/libcamera.h>
 
-#include "tagtruth/core/spsc_queue.hpp"
+#include "tagtruth/core/realtime/spsc_queue.hpp"
 #include "tagtruth/platform/frame_time.hpp"
 
 namespace tagtruth::platform {

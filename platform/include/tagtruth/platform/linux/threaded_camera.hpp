@@ -24,7 +24,7 @@
 #include <string>
 #include <thread>
 
-#include "tagtruth/core/spsc_queue.hpp"
+#include "tagtruth/core/realtime/spsc_queue.hpp"
 #include "tagtruth/hal/camera.hpp"
 #include "tagtruth/platform/linux/realtime.hpp"
 

@@ -7,7 +7,7 @@
 #include <array>
 #include <cstddef>
 
-#include "tagtruth/core/rotation.hpp"
+#include "tagtruth/core/geometry/rotation.hpp"
 
 namespace tagtruth::platform::sim {
 

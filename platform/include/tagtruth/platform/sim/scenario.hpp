@@ -6,8 +6,8 @@
 #include <array>
 #include <cstdint>
 
-#include "tagtruth/core/camera_model.hpp"
-#include "tagtruth/core/tag_layout.hpp"
+#include "tagtruth/core/geometry/camera_model.hpp"
+#include "tagtruth/core/vision/tag_layout.hpp"
 #include "tagtruth/platform/sim/motion_profile.hpp"
 
 namespace tagtruth::platform::sim {

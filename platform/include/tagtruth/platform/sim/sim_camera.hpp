@@ -14,7 +14,7 @@
 #include <mutex>
 #include <vector>
 
-#include "tagtruth/core/tag_layout.hpp"
+#include "tagtruth/core/vision/tag_layout.hpp"
 #include "tagtruth/hal/camera.hpp"
 #include "tagtruth/platform/sim/motion_profile.hpp"
 #include "tagtruth/platform/sim/scenario.hpp"

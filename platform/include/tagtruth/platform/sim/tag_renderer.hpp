@@ -10,8 +10,8 @@
 #include <cstdint>
 #include <vector>
 
-#include "tagtruth/core/camera_model.hpp"
-#include "tagtruth/core/tag_layout.hpp"
+#include "tagtruth/core/geometry/camera_model.hpp"
+#include "tagtruth/core/vision/tag_layout.hpp"
 #include "tagtruth/platform/sim/scenario.hpp"
 
 struct apriltag_family;

@@ -1,0 +1,119 @@
+// Learns the air bearing's pivot from the joint poses of the first seconds of motion, and
+// watches it afterwards (DESIGN.md "Use what the facility fixes").
+//
+// The testbed turns about a point fixed in B (p_B) and in C (p_C): every frame k gives
+//   R_CB,k p_B - p_C = -t_CB,k,
+// three linear equations in the six unknowns x = [p_B; p_C]. Over frames of different
+// attitudes they fix x (a single rotation axis leaves x free along that axis; the
+// estimate's covariance then says so and the prior stays loose for tilts not yet seen).
+// Each frame's equations are weighed by the inverse covariance of its residual,
+// A_k Sigma_k A_k^T with A_k = [-R_k [p_B]x, I] and Sigma_k the image-only pose's
+// covariance (BodyPoseResult::pose_cov_per_px2 times the corner noise squared); the
+// weights depend on p_B, so the fit is iterated (three passes), leaving out frames whose
+// residual NIS exceeds outlier_nis. Its covariance is the inverse normal matrix, scaled up
+// by the fit's chi-square per degree of freedom times a batch-means factor (how much the
+// residuals of consecutive frames are alike, blocks of 32 frames), when that exceeds 1
+// (the per-frame covariances know neither the layout's or the intrinsics' errors nor that
+// consecutive frames' errors are alike).
+//
+// States: kLearning (no prior yet) -> kLocked once the pivot's residual sigma at the
+// latest attitude is at most lock_sigma_m; while locked, frames that agree with it keep
+// refining it. kMoved: moved_frames poses in a row disagreed with the pivot (their NIS,
+// from BodyPoseSolver, above PivotPrior::gate_nis) -- a moved camera or a bumped testbed.
+// The prior is dropped and the pivot learnt again from the frames after the move; the
+// state stays kMoved until it locks again, so the flag stays visible.
+//
+// Fixed storage: capacity frames, allocated at construction; addFrame() allocates nothing.
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include "tagtruth/core/vision/body_pose.hpp"
+#include "tagtruth/core/estimation/pivot_prior.hpp"
+
+namespace tagtruth::core {
+
+struct PivotEstimatorConfig {
+  int capacity = 256;             // frames kept for the fit (the newest)
+  int min_frames = 45;            // frames before the first fit (1.5 s at 30 fps)
+  int refit_every = 15;           // frames between fits
+  double lock_sigma_m = 0.002;    // lock when the pivot residual's sigma is at most this
+  int min_tags = 1;               // frames from fewer tags are not learnt from
+  double outlier_nis = 16.27;     // chi-square 3 dof, 0.999: a frame left out of the fit
+  int moved_frames = 5;           // poses in a row that disagree: the pivot moved
+  double corner_sigma_px = 0.3;   // corner noise floor (the fit's residual when larger)
+  double gate_nis = 21.11;        // PivotPrior::gate_nis of the prior handed out
+  double tight_ratio = 0.1;       // PivotPrior::tight_ratio
+};
+
+enum class PivotState : std::uint8_t { kLearning = 0, kLocked = 1, kMoved = 2 };
+[[nodiscard]] const char* pivotStateName(PivotState state);
+
+enum class PivotEvent : std::uint8_t { kNone, kLocked, kMoved };
+
+class PivotEstimator {
+ public:
+  explicit PivotEstimator(const PivotEstimatorConfig& config = {});
+
+  // One frame's pose (ok or not). Learns from the image-only pose when it may, counts
+  // disagreements while locked. Returns what changed.
+  PivotEvent addFrame(const BodyPoseResult& pose);
+
+  // The prior for the next frame's pose solve; null unless locked.
+  [[nodiscard]] const PivotPrior* prior() const {
+    return state_ == PivotState::kLocked ? &prior_ : nullptr;
+  }
+  [[nodiscard]] PivotState state() const { return state_; }
+  // The last fit (valid once fitted() is true, also after a move until the next fit).
+  [[nodiscard]] bool fitted() const { return fitted_; }
+  [[nodiscard]] const Vec3& pivotInBody() const { return prior_.p_B; }
+  [[nodiscard]] const Vec3& pivotInCamera() const { return prior_.p_C; }
+  [[nodiscard]] const PoseCovariance& covariance() const { return prior_.cov; }
+  // 1-sigma of p_B and p_C per axis, metres.
+  [[nodiscard]] Vec3 sigmaBody() const;
+  [[nodiscard]] Vec3 sigmaCamera() const;
+  // The pivot residual's largest sigma at the latest learnt attitude (what lock_sigma_m
+  // is compared with), metres.
+  [[nodiscard]] double residualSigma() const { return residual_sigma_m_; }
+  [[nodiscard]] int framesInFit() const { return frames_in_fit_; }
+  [[nodiscard]] double fitChi2PerDof() const { return chi2_per_dof_; }
+  // How much consecutive frames' errors are alike: the batch-means variance factor of
+  // the fit's normalised residuals (1 independent .. 32 shared over about a second).
+  [[nodiscard]] double errorInflation() const { return inflation_; }
+  [[nodiscard]] std::uint64_t moves() const { return moves_; }
+
+  // A known pivot (from the configuration): locked at once.
+  void setKnown(const Vec3& p_B, const Vec3& p_C, const PoseCovariance& cov);
+  // Forgets everything learnt (state kLearning).
+  void reset();
+
+ private:
+  struct Sample {
+    Mat3 R_CB = Mat3::Identity();
+    Vec3 t_CB = Vec3::Zero();
+    PoseCovariance cov = PoseCovariance::Zero();  // rad^2, m^2
+  };
+  void learn(const BodyPoseResult& pose);
+  // Fits x over the stored samples; true when the fit worked (prior_ updated).
+  bool fit();
+
+  PivotEstimatorConfig config_;
+  PivotState state_ = PivotState::kLearning;
+  PivotPrior prior_;
+  bool fitted_ = false;
+  std::vector<Sample> samples_;  // ring of capacity, sized at construction
+  std::vector<unsigned char> inlier_;
+  int count_ = 0;
+  int next_ = 0;
+  int since_fit_ = 0;
+  int disagreements_ = 0;
+  int frames_in_fit_ = 0;
+  double chi2_per_dof_ = 0.0;
+  double inflation_ = 1.0;
+  double residual_sigma_m_ = 0.0;
+  std::uint64_t moves_ = 0;
+  Mat3 latest_R_CB_ = Mat3::Identity();
+};
+
+}  // namespace tagtruth::core

@@ -1,0 +1,247 @@
+#include "tagtruth/core/estimation/pivot_prior.hpp"
+
+#include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+namespace tagtruth::core {
+
+namespace {
+
+using Mat36 = Eigen::Matrix<double, 3, 6>;
+using Mat26 = Eigen::Matrix<double, 2, 6>;
+using Vec6 = Eigen::Matrix<double, 6, 1>;
+
+// Keeps C_r invertible for a pivot given exactly (its covariance zero): 1 um.
+constexpr double kMinResidualVariance = 1e-12;
+
+double huberRho(double r2, double huber_px) {
+  if (huber_px <= 0.0 || r2 <= huber_px * huber_px) return r2;
+  return 2.0 * huber_px * std::sqrt(r2) - huber_px * huber_px;
+}
+
+// dr/d[w; dt] for r = R exp([w]x) p_B + t + dt - p_C.
+Mat36 residualJacobian(const PivotPrior& prior, const Mat3& R_CB) {
+  Mat36 A;
+  A.leftCols<3>().noalias() = -R_CB * skew(prior.p_B);
+  A.rightCols<3>() = Mat3::Identity();
+  return A;
+}
+
+Mat3 residualInformation(const PivotPrior& prior, const Mat3& R_CB) {
+  Mat3 C = pivotResidualCovariance(prior, R_CB);
+  C.diagonal().array() += kMinResidualVariance;
+  return C.inverse();
+}
+
+// Pixel cost plus the prior's (6-parameter form) or pixel cost alone (rotation only,
+// where the prior holds exactly). +inf when a point is behind the camera.
+double totalCost(const CameraIntrinsics& K, const Vec3* points_B, const Vec2* observed_px, int n,
+                 double huber_px, const PivotPrior& prior, double sigma2, bool rotation_only,
+                 const Mat3& R_CB, const Vec3& t_CB) {
+  double cost = 0.0;
+  for (int i = 0; i < n; ++i) {
+    Vec3 p_C = t_CB;
+    p_C.noalias() += R_CB * points_B[i];
+    Vec2 px;
+    if (!projectPoint(K, p_C, px)) return std::numeric_limits<double>::infinity();
+    cost += huberRho((px - observed_px[i]).squaredNorm(), huber_px);
+  }
+  if (!rotation_only) {
+    const Vec3 r = pivotResidual(prior, R_CB, t_CB);
+    cost += sigma2 * r.dot(residualInformation(prior, R_CB) * r);
+  }
+  return cost;
+}
+
+// Per-point Jacobian for [w; dt]: [-J_proj R [p]x, J_proj]. False behind the camera.
+bool pointJacobian6(const CameraIntrinsics& K, const Mat3& R_CB, const Vec3& t_CB, const Vec3& p_B,
+                    Vec2& px, Mat26& J) {
+  Vec3 p_C = t_CB;
+  p_C.noalias() += R_CB * p_B;
+  Mat23 Jp;
+  if (!projectPointWithJacobian(K, p_C, px, Jp)) return false;
+  J.leftCols<3>().noalias() = -Jp * R_CB * skew(p_B);
+  J.rightCols<3>() = Jp;
+  return true;
+}
+
+// Normal equations of the constrained problem. Rotation only: the 3x3 block in w, with
+// t = p_C - R p_B, so a point's Jacobian is -J_proj R [P - p_B]x.
+template <int N>
+bool normalEquations(const CameraIntrinsics& K, const Vec3* points_B, const Vec2* observed_px,
+                     int n, double huber_px, const PivotPrior& prior, double sigma2,
+                     const Mat3& R_CB, const Vec3& t_CB, bool weighted,
+                     Eigen::Matrix<double, N, N>& H, Eigen::Matrix<double, N, 1>& g) {
+  H.setZero();
+  g.setZero();
+  for (int i = 0; i < n; ++i) {
+    Vec2 px;
+    Mat26 J6;
+    if (!pointJacobian6(K, R_CB, t_CB, points_B[i], px, J6)) return false;
+    Eigen::Matrix<double, 2, N> J;
+    if constexpr (N == 3) {
+      J.noalias() = J6.rightCols<3>() * (-R_CB * skew(points_B[i] - prior.p_B));
+    } else {
+      J = J6;
+    }
+    // observed_px null: the information alone (covariance), unweighted.
+    const Vec2 e = observed_px != nullptr ? Vec2(px - observed_px[i]) : Vec2::Zero();
+    const double r = e.norm();
+    const double w =
+        weighted && huber_px > 0.0 && r > huber_px ? huber_px / r : 1.0;  // Huber IRLS
+    H.noalias() += w * (J.transpose() * J);
+    g.noalias() += w * (J.transpose() * e);
+  }
+  if constexpr (N == 6) {
+    const Mat36 A = residualJacobian(prior, R_CB);
+    const Mat3 W = sigma2 * residualInformation(prior, R_CB);
+    const Vec3 r = pivotResidual(prior, R_CB, t_CB);
+    H.noalias() += A.transpose() * W * A;
+    g.noalias() += A.transpose() * (W * r);
+  }
+  return true;
+}
+
+template <int N>
+int refine(const CameraIntrinsics& K, const Vec3* points_B, const Vec2* observed_px, int n,
+           double huber_px, int max_iterations, const PivotPrior& prior, double sigma_px,
+           Mat3& R_CB, Vec3& t_CB) {
+  constexpr bool kRotationOnly = N == 3;
+  const double sigma2 = sigma_px * sigma_px;
+  if (kRotationOnly) t_CB = prior.p_C - R_CB * prior.p_B;
+  double cost =
+      totalCost(K, points_B, observed_px, n, huber_px, prior, sigma2, kRotationOnly, R_CB, t_CB);
+  if (!std::isfinite(cost)) return -1;
+  double lambda = 1e-4;
+  int solves = 0;
+  Eigen::Matrix<double, N, N> H;
+  Eigen::Matrix<double, N, 1> g;
+  bool rebuild = true;
+  while (solves < max_iterations) {
+    if (rebuild) {
+      if (!normalEquations<N>(K, points_B, observed_px, n, huber_px, prior, sigma2, R_CB, t_CB,
+                              true, H, g))
+        return -1;
+      rebuild = false;
+    }
+    Eigen::Matrix<double, N, N> A = H;
+    for (int k = 0; k < N; ++k) A(k, k) += lambda * std::max(H(k, k), 1e-12);
+    const Eigen::LLT<Eigen::Matrix<double, N, N>> llt(A);
+    ++solves;
+    if (llt.info() != Eigen::Success) break;
+    const Eigen::Matrix<double, N, 1> delta = -llt.solve(g);
+    if (!delta.allFinite()) break;
+    const Mat3 R_new = R_CB * expSO3(delta.template head<3>());
+    Vec3 t_new;
+    if constexpr (kRotationOnly) {
+      t_new = prior.p_C - R_new * prior.p_B;
+    } else {
+      t_new = t_CB + delta.template tail<3>();
+    }
+    const double cost_new = totalCost(K, points_B, observed_px, n, huber_px, prior, sigma2,
+                                      kRotationOnly, R_new, t_new);
+    if (cost_new < cost) {
+      R_CB = R_new;
+      t_CB = t_new;
+      const double decrease = cost - cost_new;
+      cost = cost_new;
+      lambda = std::max(lambda * 0.1, 1e-10);
+      rebuild = true;
+      if (delta.norm() < 1e-9 || decrease <= 1e-10 * cost) break;
+    } else {
+      lambda *= 10.0;
+      if (lambda > 1e8) break;
+    }
+  }
+  // Re-orthonormalise what the products accumulate.
+  Quat q(R_CB);
+  q.normalize();
+  R_CB = q.toRotationMatrix();
+  if (kRotationOnly) t_CB = prior.p_C - R_CB * prior.p_B;
+  return solves;
+}
+
+}  // namespace
+
+Vec3 pivotResidual(const PivotPrior& prior, const Mat3& R_CB, const Vec3& t_CB) {
+  Vec3 r = t_CB - prior.p_C;
+  r.noalias() += R_CB * prior.p_B;
+  return r;
+}
+
+Mat3 pivotResidualCovariance(const PivotPrior& prior, const Mat3& R_CB) {
+  Mat36 J;
+  J.leftCols<3>() = R_CB;
+  J.rightCols<3>() = -Mat3::Identity();
+  return J * prior.cov * J.transpose();
+}
+
+bool pivotNis(const PivotPrior& prior, const Mat3& R_CB, const Vec3& t_CB,
+              const PoseCovariance& pose_cov, double& nis) {
+  const Mat36 A = residualJacobian(prior, R_CB);
+  Mat3 S = A * pose_cov * A.transpose();
+  S.noalias() += pivotResidualCovariance(prior, R_CB);
+  S.diagonal().array() += kMinResidualVariance;
+  const Eigen::LDLT<Mat3> ldlt(S);
+  if (ldlt.info() != Eigen::Success || !ldlt.isPositive()) return false;
+  const Vec3 r = pivotResidual(prior, R_CB, t_CB);
+  nis = r.dot(ldlt.solve(r));
+  return std::isfinite(nis);
+}
+
+bool pivotPriorIsTight(const PivotPrior& prior, const Mat3& R_CB, const PoseCovariance& pose_cov) {
+  // Image: the translation block; prior: C_r. Tight when C_r <= ratio^2 * the image's
+  // smallest translation variance in every direction (the largest eigenvalue of C_r
+  // against the smallest of the image's).
+  const Eigen::SelfAdjointEigenSolver<Mat3> image(pose_cov.bottomRightCorner<3, 3>(),
+                                                  Eigen::EigenvaluesOnly);
+  const Eigen::SelfAdjointEigenSolver<Mat3> pivot(pivotResidualCovariance(prior, R_CB),
+                                                  Eigen::EigenvaluesOnly);
+  const double image_min = image.eigenvalues().minCoeff();
+  const double pivot_max = pivot.eigenvalues().maxCoeff();
+  return pivot_max <= prior.tight_ratio * prior.tight_ratio * image_min;
+}
+
+int refinePoseWithPivot(const CameraIntrinsics& K, const Vec3* points_B, const Vec2* observed_px,
+                        int n, double huber_px, int max_iterations, const PivotPrior& prior,
+                        double sigma_px, bool rotation_only, Mat3& R_CB, Vec3& t_CB) {
+  if (rotation_only)
+    return refine<3>(K, points_B, observed_px, n, huber_px, max_iterations, prior, sigma_px, R_CB,
+                     t_CB);
+  return refine<6>(K, points_B, observed_px, n, huber_px, max_iterations, prior, sigma_px, R_CB,
+                   t_CB);
+}
+
+bool pivotRotationCovariance(const CameraIntrinsics& K, const Vec3* points_B, int n,
+                             const Mat3& R_CB, const Vec3& t_CB, const PivotPrior& prior,
+                             double sigma_px, bool rotation_only, Mat3& cov) {
+  if (n < 3) return false;
+  const double sigma2 = sigma_px * sigma_px;
+  Mat3 result;
+  if (rotation_only) {
+    Mat3 H;
+    Vec3 g;
+    if (!normalEquations<3>(K, points_B, nullptr, n, 0.0, prior, sigma2, R_CB, t_CB, false, H, g))
+      return false;
+    const Eigen::LDLT<Mat3> ldlt(H);
+    if (ldlt.info() != Eigen::Success || !ldlt.isPositive()) return false;
+    result = ldlt.solve(Mat3::Identity());
+  } else {
+    PoseCovariance H;
+    Vec6 g;
+    if (!normalEquations<6>(K, points_B, nullptr, n, 0.0, prior, sigma2, R_CB, t_CB, false, H, g))
+      return false;
+    const Eigen::LDLT<PoseCovariance> ldlt(H);
+    if (ldlt.info() != Eigen::Success || !ldlt.isPositive()) return false;
+    const PoseCovariance inverse = ldlt.solve(PoseCovariance::Identity());
+    result = inverse.topLeftCorner<3, 3>();
+  }
+  if (!result.allFinite()) return false;
+  cov = 0.5 * (result + result.transpose());
+  return true;
+}
+
+}  // namespace tagtruth::core

@@ -1,0 +1,325 @@
+#include "tagtruth/core/vision/body_pose.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+namespace tagtruth::core {
+
+namespace {
+
+// (Names here differ from tag_pose.cpp's: tests/alloc compiles both into one unit.)
+constexpr double kNoCost = std::numeric_limits<double>::infinity();
+
+bool idIsUnique(const DetectionSet& detections, int id) {
+  int seen = 0;
+  for (const TagDetection& d : detections)
+    if (d.id == id) ++seen;
+  return seen == 1;
+}
+
+}  // namespace
+
+BodyPoseSolver::BodyPoseSolver(const BodyPoseOptions& options) : options_(options) {}
+
+int BodyPoseSolver::packActiveCorners() {
+  int n = 0;
+  for (int k = 0; k < tag_count_; ++k) {
+    const Tag& tag = tags_[static_cast<std::size_t>(k)];
+    if (!tag.active) continue;
+    for (std::size_t i = 0; i < 4; ++i) {
+      points_[static_cast<std::size_t>(n)] = tag.corners_B[i];
+      observed_[static_cast<std::size_t>(n)] = tag.corners_px[i];
+      ++n;
+    }
+  }
+  return n;
+}
+
+double BodyPoseSolver::tagRmsPx(const CameraIntrinsics& K, int tag, const Mat3& R_CB,
+                                const Vec3& t_CB) const {
+  const Tag& t = tags_[static_cast<std::size_t>(tag)];
+  const double cost =
+      reprojectionCost(K, t.corners_B.data(), t.corners_px.data(), 4, 0.0, R_CB, t_CB);
+  return std::sqrt(cost / 4.0);
+}
+
+int BodyPoseSolver::scoreHypotheses(const CameraIntrinsics& K, int n) {
+  // Consistency across tags: each hypothesis is judged by all active tags' corners.
+  int best = -1;
+  for (int h = 0; h < hypothesis_count_; ++h) {
+    Hypothesis& hyp = hypotheses_[static_cast<std::size_t>(h)];
+    hyp.cost = kNoCost;
+    if (!tags_[static_cast<std::size_t>(hyp.tag)].active) continue;
+    hyp.cost = reprojectionCost(K, points_.data(), observed_.data(), n, options_.huber_px, hyp.R_CB,
+                                hyp.t_CB);
+    if (std::isfinite(hyp.cost) &&
+        (best < 0 || hyp.cost < hypotheses_[static_cast<std::size_t>(best)].cost))
+      best = h;
+  }
+  return best;
+}
+
+int BodyPoseSolver::findCompetitor(double band_cost, const Mat3& R_CB) const {
+  int competitor = -1;
+  for (int h = 0; h < hypothesis_count_; ++h) {
+    const Hypothesis& hyp = hypotheses_[static_cast<std::size_t>(h)];
+    if (!(hyp.cost <= band_cost)) continue;
+    if (competitor >= 0 && !(hyp.cost < hypotheses_[static_cast<std::size_t>(competitor)].cost))
+      continue;
+    if (rotationAngleBetween(R_CB, hyp.R_CB) > options_.distinct_attitude_rad) competitor = h;
+  }
+  return competitor;
+}
+
+bool BodyPoseSolver::solve(const CameraIntrinsics& K, const TagLayout& layout,
+                           const DetectionSet& detections, const Mat3* predicted_R_CB,
+                           BodyPoseResult& out) {
+  return solve(K, layout, detections, predicted_R_CB, nullptr, out);
+}
+
+void BodyPoseSolver::applyPivot(const CameraIntrinsics& K, int n, const PivotPrior& pivot,
+                                Mat3& R_CB, Vec3& t_CB, BodyPoseResult& out) {
+  if (!out.has_pose_cov) return;
+  // Corner noise: the prior's figure, or the fit's residual per degree of freedom when
+  // there are enough corners to tell and it says worse (2n coordinates, 6 parameters).
+  double sigma_px = pivot.corner_sigma_px;
+  if (n >= 8) {
+    const double rms =
+        std::sqrt(reprojectionCost(K, points_.data(), observed_.data(), n, 0.0, R_CB, t_CB) / n);
+    sigma_px = std::max(sigma_px, rms * std::sqrt(n / (2.0 * n - 6.0)));
+  }
+  out.corner_sigma_px = sigma_px;
+  const PoseCovariance pose_cov = (sigma_px * sigma_px) * out.pose_cov_per_px2;
+  double nis = 0.0;
+  if (!pivotNis(pivot, R_CB, t_CB, pose_cov, nis)) return;
+  out.pivot_checked = true;
+  out.pivot_nis = nis;
+  out.pivot_consistent = nis <= pivot.gate_nis;
+  if (!out.pivot_consistent) return;
+  const bool rotation_only = pivotPriorIsTight(pivot, R_CB, pose_cov);
+  Mat3 R = R_CB;
+  Vec3 t = t_CB;
+  const int solves = refinePoseWithPivot(K, points_.data(), observed_.data(), n, options_.huber_px,
+                                         options_.max_iterations, pivot, sigma_px, rotation_only,
+                                         R, t);
+  if (solves < 0) return;
+  out.iterations += solves;
+  R_CB = R;
+  t_CB = t;
+  out.pivot_used = true;
+  out.pivot_rotation_only = rotation_only;
+}
+
+bool BodyPoseSolver::solve(const CameraIntrinsics& K, const TagLayout& layout,
+                           const DetectionSet& detections, const Mat3* predicted_R_CB,
+                           const PivotPrior* pivot, BodyPoseResult& out) {
+  out = BodyPoseResult{};
+  tag_count_ = 0;
+  hypothesis_count_ = 0;
+
+  // Hypotheses from every tag of the layout, each from its own corners alone.
+  for (const TagDetection& d : detections) {
+    const TagPlacement* placement = layout.find(d.id);
+    if (placement == nullptr || !idIsUnique(detections, d.id)) continue;
+    if (tag_count_ >= static_cast<int>(kMaxTags)) break;
+    TagPoseCandidates candidates;
+    if (!solveTagPose(K, d.corners_px, placement->size_m, candidates) ||
+        candidates.candidates[0].reprojection_rms_px > options_.max_tag_rms_px) {
+      ++out.tags_dropped;  // not a square in front of the camera: misdetected or blurred
+      continue;
+    }
+    Tag& tag = tags_[static_cast<std::size_t>(tag_count_)];
+    tag.id = d.id;
+    tag.active = true;
+    tag.corners_px = d.corners_px;
+    for (std::size_t i = 0; i < 4; ++i) {
+      tag.corners_B[i] = placement->p_B;
+      tag.corners_B[i].noalias() +=
+          placement->R_BT * tagCornerInTag(static_cast<int>(i), placement->size_m);
+    }
+    for (int c = 0; c < candidates.count; ++c) {
+      const TagPoseCandidate& cand = candidates.candidates[static_cast<std::size_t>(c)];
+      if (cand.reprojection_rms_px > options_.max_tag_rms_px) continue;
+      Hypothesis& hyp = hypotheses_[static_cast<std::size_t>(hypothesis_count_++)];
+      hyp.tag = tag_count_;
+      // R_CB = R_CT R_TB, t_CB = t_CT - R_CB p_B (p_B: the tag centre in B).
+      hyp.R_CB.noalias() = cand.R_CT * placement->R_BT.transpose();
+      hyp.t_CB = cand.t_CT;
+      hyp.t_CB.noalias() -= hyp.R_CB * placement->p_B;
+    }
+    ++tag_count_;
+  }
+
+  PoseRefineOptions refine;
+  refine.max_iterations = options_.max_iterations;
+  refine.huber_px = options_.huber_px;
+  // Seed and joint fit (pose A).
+  int active = tag_count_;
+  int n = 0;
+  Mat3 R_CB;
+  Vec3 t_CB;
+  bool fitted = false;
+  while (active > 0 && !fitted) {
+    n = packActiveCorners();
+    const int seed = scoreHypotheses(K, n);
+    if (seed < 0) break;
+    R_CB = hypotheses_[static_cast<std::size_t>(seed)].R_CB;
+    t_CB = hypotheses_[static_cast<std::size_t>(seed)].t_CB;
+    const int solves = refinePose(K, points_.data(), observed_.data(), n, refine, R_CB, t_CB);
+    if (solves < 0) break;
+    out.iterations += solves;
+    fitted = true;
+
+    // Tags that disagree with the fit. Huber bounds an outlier's pull but does not ignore
+    // it: a tag misplaced by ~10 px can drag the fit into a compromise where every tag is
+    // off by a pixel or two, the worst of them possibly a good one. So with three tags or
+    // more, each is left out in turn and the one that the best of those refits leaves
+    // beyond max_tag_rms_px is the culprit. With fewer, the worst tag goes when it is
+    // beyond max_tag_rms_px, and the seed is chosen again without it.
+    while (true) {
+      const int worst = worstTag(K, R_CB, t_CB);
+      const double worst_rms = tagRmsPx(K, worst, R_CB, t_CB);
+      if (!(worst_rms > options_.consistency_px)) break;
+      if (active >= 3) {
+        Mat3 R_best = R_CB;
+        Vec3 t_best = t_CB;
+        const int culprit = leaveOneOut(K, refine, R_best, t_best, out.iterations);
+        if (culprit >= 0 && tagRmsPx(K, culprit, R_best, t_best) > options_.max_tag_rms_px) {
+          tags_[static_cast<std::size_t>(culprit)].active = false;
+          ++out.tags_dropped;
+          --active;
+          R_CB = R_best;
+          t_CB = t_best;
+          continue;
+        }
+      }
+      if (worst_rms > options_.max_tag_rms_px) {
+        tags_[static_cast<std::size_t>(worst)].active = false;
+        ++out.tags_dropped;
+        --active;
+        fitted = false;  // seed again from the remaining tags
+      }
+      break;
+    }
+  }
+  if (!fitted) return false;
+  n = packActiveCorners();
+  // The tag set may have changed: every hypothesis is re-scored on it.
+  (void)scoreHypotheses(K, n);
+
+  // Is there a second explanation of the image, as good as this one (pose A)?
+  const double cost_A =
+      reprojectionCost(K, points_.data(), observed_.data(), n, options_.huber_px, R_CB, t_CB);
+  const double band_rms = std::sqrt(cost_A / n) + options_.ambiguity_margin_px;
+  const double band_cost = band_rms * band_rms * n;
+  const int competitor = findCompetitor(band_cost, R_CB);
+  if (competitor >= 0) {
+    const Hypothesis& alt = hypotheses_[static_cast<std::size_t>(competitor)];
+    Mat3 R_B = alt.R_CB;
+    Vec3 t_B = alt.t_CB;
+    const int solves = refinePose(K, points_.data(), observed_.data(), n, refine, R_B, t_B);
+    out.iterations += solves > 0 ? solves : 0;
+    const double cost_B = solves < 0 ? kNoCost
+                                     : reprojectionCost(K, points_.data(), observed_.data(), n,
+                                                        options_.huber_px, R_B, t_B);
+    const bool distinct_minimum =
+        rotationAngleBetween(R_B, R_CB) > options_.distinct_attitude_rad && cost_B <= band_cost;
+    bool take_B = false;
+    if (distinct_minimum) {
+      out.ambiguous = true;
+      take_B = predicted_R_CB != nullptr ? rotationAngleBetween(*predicted_R_CB, R_B) <
+                                               rotationAngleBetween(*predicted_R_CB, R_CB)
+                                         : cost_B < cost_A;
+    } else if (active == 1) {
+      // A lone tag's mirrored candidate, no minimum under this noise: still a rival.
+      out.ambiguous = true;
+      R_B = alt.R_CB;
+      t_B = alt.t_CB;
+      take_B = predicted_R_CB != nullptr && rotationAngleBetween(*predicted_R_CB, R_B) <
+                                                rotationAngleBetween(*predicted_R_CB, R_CB);
+      out.unrefined = take_B;
+    }
+    out.used_prediction = out.ambiguous && predicted_R_CB != nullptr;
+    // B must pass the same per-tag test as A did.
+    if (take_B && tagRmsPx(K, worstTag(K, R_B, t_B), R_B, t_B) <= options_.max_tag_rms_px) {
+      R_CB = R_B;
+      t_CB = t_B;
+    } else {
+      out.unrefined = false;
+    }
+  }
+
+  out.R_CB_image = R_CB;
+  out.t_CB_image = t_CB;
+  out.has_pose_cov = poseCovariance(K, points_.data(), n, R_CB, t_CB, out.pose_cov_per_px2);
+  if (pivot != nullptr) applyPivot(K, n, *pivot, R_CB, t_CB, out);
+
+  const double cost = reprojectionCost(K, points_.data(), observed_.data(), n, 0.0, R_CB, t_CB);
+  out.R_CB = R_CB;
+  out.t_CB = t_CB;
+  out.reprojection_rms_px = std::sqrt(cost / n);
+  for (int k = 0; k < tag_count_; ++k) {
+    const Tag& tag = tags_[static_cast<std::size_t>(k)];
+    if (tag.active) out.used_ids[out.tags_used++] = tag.id;
+  }
+  out.corners_used = static_cast<std::uint16_t>(n);
+  out.has_covariance =
+      poseRotationCovariance(K, points_.data(), n, R_CB, t_CB, out.rotation_cov_per_px2);
+  if (out.pivot_used)
+    out.has_covariance =
+        pivotRotationCovariance(K, points_.data(), n, R_CB, t_CB, *pivot, out.corner_sigma_px,
+                                out.pivot_rotation_only, out.rotation_cov_per_px2);
+  out.ok = std::isfinite(out.reprojection_rms_px);
+  return out.ok;
+}
+
+int BodyPoseSolver::leaveOneOut(const CameraIntrinsics& K, const PoseRefineOptions& refine,
+                                Mat3& R_CB, Vec3& t_CB, int& iterations) {
+  int culprit = -1;
+  double best_score = kNoCost;
+  const Mat3 R_start = R_CB;
+  const Vec3 t_start = t_CB;
+  for (int k = 0; k < tag_count_; ++k) {
+    Tag& tag = tags_[static_cast<std::size_t>(k)];
+    if (!tag.active) continue;
+    tag.active = false;
+    const int m = packActiveCorners();
+    Mat3 R = R_start;
+    Vec3 t = t_start;
+    const int solves = refinePose(K, points_.data(), observed_.data(), m, refine, R, t);
+    tag.active = true;
+    if (solves < 0) continue;
+    iterations += solves;
+    const double score =
+        reprojectionCost(K, points_.data(), observed_.data(), m, options_.huber_px, R, t) / m;
+    if (score < best_score) {
+      best_score = score;
+      culprit = k;
+      R_CB = R;
+      t_CB = t;
+    }
+  }
+  return culprit;
+}
+
+int BodyPoseSolver::worstTag(const CameraIntrinsics& K, const Mat3& R_CB, const Vec3& t_CB) const {
+  int worst = -1;
+  double worst_rms = 0.0;
+  for (int k = 0; k < tag_count_; ++k) {
+    if (!tags_[static_cast<std::size_t>(k)].active) continue;
+    const double rms = tagRmsPx(K, k, R_CB, t_CB);
+    if (worst < 0 || !(rms <= worst_rms)) {
+      worst = k;
+      worst_rms = rms;
+    }
+  }
+  return worst;
+}
+
+Euler321 inertialAttitude(const Mat3& R_IC, const Mat3& R_CB) {
+  const Mat3 R_IB = R_IC * R_CB;
+  return euler321FromRotation(R_IB);
+}
+
+}  // namespace tagtruth::core

@@ -1,0 +1,214 @@
+// tagtruth replay DIR [--config FILE] [--csv OUT]: every recorded frame, as fast as it
+// goes, deterministically (the filter runs on the recorded capture times).
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <string>
+
+#include "app/commands.hpp"
+#include "config/config.hpp"
+#include "loop/pipeline.hpp"
+#include "logging/run_metadata.hpp"
+#include "smoothing/run_smoother.hpp"
+#include "tagtruth/platform/linux/system_clock.hpp"
+
+namespace tagtruth::firmware {
+
+namespace {
+
+void printReplayHelp(std::FILE* out) {
+  std::fprintf(
+      out,
+      "usage: tagtruth replay DIR [--config FILE] [--csv OUT] [--smooth]\n\n"
+      "Processes a folder of recorded frames (8-bit grey or colour PGM/PPM, PNG or\n"
+      "JPEG, lexical order; optional timestamps.csv with the header frame,t_s) as\n"
+      "fast as possible, and prints a summary. The same folder and configuration\n"
+      "always give the same CSV.\n\n"
+      "  --config FILE  the configuration of the recording (camera intrinsics, tags,\n"
+      "                 [calibration] R_inertial_camera, filter); default DIR/config.toml\n"
+      "                 when present, else the built-in simulated testbed's geometry\n"
+      "  --csv OUT      write the CSV log (one row per frame, frame = file name), and\n"
+      "                 the run metadata to OUT.json\n"
+      "  --smooth       also smooth the whole run (Rauch-Tung-Striebel) and add the\n"
+      "                 smoothed_* columns to the CSV; outlier decisions are revisited\n"
+      "                 against the smoothed estimate (the CSV is written at the end)\n\n"
+      "Unreadable, corrupt or wrong-sized images and timestamps that go backwards are\n"
+      "reported with the file name, counted and skipped.\n");
+}
+
+}  // namespace
+
+int cmdReplay(int argc, char** argv) {
+  std::string dir, config_path, csv_path;
+  bool smooth = false;
+  for (int i = 1; i < argc; ++i) {
+    const char* a = argv[i];
+    if (std::strcmp(a, "--help") == 0 || std::strcmp(a, "-h") == 0) {
+      printReplayHelp(stdout);
+      return kExitOk;
+    }
+    if (std::strcmp(a, "--smooth") == 0) {
+      smooth = true;
+      continue;
+    }
+    if (std::strcmp(a, "--config") == 0 || std::strcmp(a, "--csv") == 0) {
+      if (i + 1 >= argc) {
+        std::fprintf(stderr, "tagtruth replay: %s needs a value\n", a);
+        return kExitBadConfig;
+      }
+      (std::strcmp(a, "--config") == 0 ? config_path : csv_path) = argv[++i];
+    } else if (a[0] == '-' && a[1] != '\0') {
+      std::fprintf(stderr, "tagtruth replay: unknown option '%s' (try tagtruth replay --help)\n",
+                   a);
+      return kExitBadConfig;
+    } else if (dir.empty()) {
+      dir = a;
+    } else {
+      std::fprintf(stderr, "tagtruth replay: one folder only (got '%s' and '%s')\n", dir.c_str(),
+                   a);
+      return kExitBadConfig;
+    }
+  }
+  if (dir.empty()) {
+    std::fprintf(stderr,
+                 "tagtruth replay: missing the folder of recorded frames "
+                 "(usage: tagtruth replay DIR [--config FILE] [--csv OUT])\n");
+    return kExitBadConfig;
+  }
+  std::error_code ec;
+  if (config_path.empty()) {
+    const std::filesystem::path recorded = std::filesystem::path(dir) / "config.toml";
+    if (std::filesystem::is_regular_file(recorded, ec)) config_path = recorded.string();
+  }
+  Config config = defaultConfig();
+  std::string error;
+  if (!config_path.empty()) {
+    if (!loadConfig(config_path, config, error)) {
+      std::fprintf(stderr, "tagtruth replay: %s\n", error.c_str());
+      return kExitBadConfig;
+    }
+  } else {
+    std::fprintf(stderr,
+                 "tagtruth replay: no --config and no %s/config.toml: using the "
+                 "built-in simulated testbed's camera, tags and calibration\n",
+                 dir.c_str());
+  }
+  RunSetup setup;
+  setup.realtime = false;
+  setup.replay_directory = dir;
+  // Smoothing writes the CSV itself at the end; it is opened now so a bad path fails
+  // before the run.
+  setup.csv_path = smooth ? std::string() : csv_path;
+  CsvLog smoothed_csv;
+  if (smooth && !csv_path.empty() && !smoothed_csv.open(csv_path, error, true)) {
+    std::fprintf(stderr, "tagtruth replay: %s\n", error.c_str());
+    return kExitFailure;
+  }
+  // A recording is replayed as it was recorded: in the camera frame if there is no
+  // calibration at all (camera_frame in the file still decides for run).
+  setup.camera_frame = config.calibration.camera_frame;
+  PipelineParts parts;
+  std::string banner;
+  if (!makePipelineParts(config, setup, parts, banner, error)) {
+    std::fprintf(stderr, "tagtruth replay: %s\n", error.c_str());
+    return kExitFailure;
+  }
+  platform::SystemClock clock;
+  std::unique_ptr<RunMetadata> metadata;
+  if (!csv_path.empty())
+    metadata = std::make_unique<RunMetadata>("replay", csv_path, config, parts);
+  std::unique_ptr<Pipeline> pipeline = Pipeline::create(std::move(parts), clock, error);
+  if (!pipeline) {
+    std::fprintf(stderr, "tagtruth replay: %s\n", error.c_str());
+    return kExitFailure;
+  }
+  if (metadata && !metadata->writeStart(*pipeline, clock, error)) {
+    std::fprintf(stderr, "tagtruth replay: %s\n", error.c_str());
+    return kExitFailure;
+  }
+  std::fprintf(stderr, "%s", banner.c_str());
+  RunRecorder recorder;
+  // The detector's columns of each frame, for the smoothed log's forward part.
+  class DetectionColumnsRecorder final : public FrameObserver {
+   public:
+    explicit DetectionColumnsRecorder(const Pipeline& p) : pipeline_(p) {}
+    void onFrame(const hal::Frame&, const core::DetectionSet&, const core::BodyPoseResult&,
+                 const core::AttitudeSample&) override {
+      const TrackingFrame& tf = pipeline_.tracker().lastFrame();
+      CsvDetectionColumns d;
+      d.tags_tracked = tf.tracked;
+      d.full_search = tf.full_search || tf.background_search;
+      d.tracking = trackingStateName(tf.state);
+      columns.push_back(d);
+    }
+    std::vector<CsvDetectionColumns> columns;
+
+   private:
+    const Pipeline& pipeline_;
+  } detection_columns(*pipeline);
+  if (smooth) {
+    pipeline->addObserver(&recorder);
+    pipeline->addObserver(&detection_columns);
+  }
+  const std::int64_t t0 = clock.monotonicNs();
+  const bool ok = pipeline->run(nullptr, 0, nullptr, 0.0, error);
+  const double wall_s = static_cast<double>(clock.monotonicNs() - t0) * 1e-9;
+  pipeline->csv().close();
+  if (smooth) {
+    SmoothingStats ss;
+    const std::vector<SmoothedEstimate> smoothed =
+        smoothRun(recorder.frames(), pipeline->ekf().config(), ss);
+    for (std::size_t i = 0; i < smoothed.size(); ++i) {
+      const RecordedFrame& f = recorder.frames()[i];
+      SmoothedColumns c;
+      c.valid = smoothed[i].valid;
+      c.attitude = smoothed[i].attitude;
+      c.body_rates = smoothed[i].body_rates;
+      c.sigma_attitude = smoothed[i].sigma_attitude;
+      c.sigma_body_rates = smoothed[i].sigma_body_rates;
+      c.outlier = smoothed[i].outlier;
+      const CsvDetectionColumns* d =
+          i < detection_columns.columns.size() ? &detection_columns.columns[i] : nullptr;
+      smoothed_csv.write(f.name.empty() ? nullptr : f.name.c_str(), f.t_s, f.utc_s, f.sample, &c,
+                         d);
+    }
+    smoothed_csv.close();
+    std::printf(
+        "smoothed: %llu measurements, %llu rejected forward, %llu taken back, %llu newly "
+        "rejected, %llu rejected in the smoothed run\n",
+        static_cast<unsigned long long>(ss.measurements),
+        static_cast<unsigned long long>(ss.forward_outliers),
+        static_cast<unsigned long long>(ss.taken_back),
+        static_cast<unsigned long long>(ss.newly_rejected),
+        static_cast<unsigned long long>(ss.smoothed_outliers));
+  }
+  const PipelineStats& st = pipeline->stats();
+  std::printf(
+      "replay %s: %llu frames, %llu measured, %llu outliers, %llu skipped, %.1f fps "
+      "(%.2f s)\n",
+      dir.c_str(), static_cast<unsigned long long>(st.frames),
+      static_cast<unsigned long long>(st.measured), static_cast<unsigned long long>(st.outliers),
+      static_cast<unsigned long long>(st.skipped),
+      wall_s > 0 ? static_cast<double>(st.frames) / wall_s : 0.0, wall_s);
+  pipeline->printPivot(stdout);
+  CsvLog& written = smooth ? smoothed_csv : pipeline->csv();
+  if (metadata && !metadata->writeStop(*pipeline, clock, written.rows(), error)) {
+    std::fprintf(stderr, "tagtruth replay: %s\n", error.c_str());
+    return kExitFailure;
+  }
+  if (!csv_path.empty())
+    std::printf("csv: %llu rows in %s (metadata %s)\n",
+                static_cast<unsigned long long>(written.rows()), csv_path.c_str(),
+                metadata->path().c_str());
+  if (!ok) {
+    std::fprintf(stderr, "tagtruth replay: %s\n", error.c_str());
+    return kExitFailure;
+  }
+  if (st.frames == 0) {
+    std::fprintf(stderr, "tagtruth replay: no frame of %s could be read\n", dir.c_str());
+    return kExitFailure;
+  }
+  return written.writeFailed() ? kExitFailure : kExitOk;
+}
+
+}  // namespace tagtruth::firmware

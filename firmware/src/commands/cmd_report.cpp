@@ -1,0 +1,85 @@
+// `tagtruth report LOG.csv -o report.html`: plots of a CSV log (report/report_html.hpp).
+#include <cerrno>
+#include <cstdio>
+#include <cstring>
+#include <string>
+
+#include "report/csv_log_reader.hpp"
+#include "report/report_html.hpp"
+
+namespace tagtruth::firmware {
+
+namespace {
+void printReportUsage(std::FILE* out) {
+  std::fprintf(out,
+               "usage: tagtruth report LOG.csv [-o report.html]\n\n"
+               "Writes a self-contained HTML page with SVG figures of a CSV log written by\n"
+               "`tagtruth run` or `tagtruth replay`: filtered attitude with the raw tag\n"
+               "measurements and rejected outliers, residuals, sigma and rates.\n"
+               "Without -o the page goes to LOG.html beside the log.\n");
+}
+}  // namespace
+
+int reportMain(int argc, char** argv) {
+  std::string input, output;
+  for (int i = 1; i < argc; ++i) {
+    const std::string arg = argv[i];
+    if (arg == "-h" || arg == "--help") {
+      printReportUsage(stdout);
+      return 0;
+    }
+    if (arg == "-o" || arg == "--output") {
+      if (i + 1 >= argc) {
+        std::fprintf(stderr, "tagtruth report: %s needs a file name\n", arg.c_str());
+        return 2;
+      }
+      output = argv[++i];
+    } else if (!arg.empty() && arg[0] == '-') {
+      std::fprintf(stderr, "tagtruth report: unknown option '%s'\n", arg.c_str());
+      return 2;
+    } else if (input.empty()) {
+      input = arg;
+    } else {
+      std::fprintf(stderr, "tagtruth report: one log at a time (got '%s' and '%s')\n",
+                   input.c_str(), arg.c_str());
+      return 2;
+    }
+  }
+  if (input.empty()) {
+    printReportUsage(stderr);
+    return 2;
+  }
+  if (output.empty()) {
+    const std::size_t dot = input.find_last_of('.');
+    const std::size_t slash = input.find_last_of('/');
+    output = (dot != std::string::npos && (slash == std::string::npos || dot > slash)
+                  ? input.substr(0, dot)
+                  : input) +
+             ".html";
+  }
+
+  FlightLog log;
+  std::string error;
+  if (!readFlightLog(input, log, error)) {
+    std::fprintf(stderr, "tagtruth report: %s\n", error.c_str());
+    return 1;
+  }
+  const std::string html = renderReport(log, input);
+  std::FILE* f = std::fopen(output.c_str(), "wb");
+  if (f == nullptr) {
+    std::fprintf(stderr, "tagtruth report: cannot write %s: %s\n", output.c_str(),
+                 std::strerror(errno));
+    return 1;
+  }
+  const bool ok = std::fwrite(html.data(), 1, html.size(), f) == html.size();
+  const int saved = errno;
+  if (std::fclose(f) != 0 || !ok) {
+    std::fprintf(stderr, "tagtruth report: writing %s failed: %s\n", output.c_str(),
+                 std::strerror(ok ? errno : saved));
+    return 1;
+  }
+  std::printf("tagtruth report: %zu rows -> %s\n", log.rows.size(), output.c_str());
+  return 0;
+}
+
+}  // namespace tagtruth::firmware

@@ -1,0 +1,366 @@
+// tagtruth run: the real-time loop, with the live page, raw recording, real-time
+// scheduling and the systemd notifications around it.
+#include <algorithm>
+#include <atomic>
+#include <cerrno>
+#include <csignal>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <memory>
+#include <string>
+
+#include "app/commands.hpp"
+#include "config/config.hpp"
+#include "liveview/live_observer.hpp"
+#include "liveview/live_view.hpp"
+#include "outputs/output_set.hpp"
+#include "loop/pipeline.hpp"
+#include "recording/raw_recorder.hpp"
+#include "logging/run_metadata.hpp"
+#include "app/systemd_notify.hpp"
+#include "tagtruth/platform/linux/realtime.hpp"
+#include "tagtruth/platform/linux/system_clock.hpp"
+
+namespace tagtruth::firmware {
+
+namespace {
+
+// Set by SIGINT, SIGTERM, SIGHUP (the terminal or ssh session closed) and SIGPIPE (the
+// reader of stdout went away, `| head`); the loop checks it every frame and then stops
+// cleanly, closing the CSV log and any recording. A second SIGINT/SIGTERM/SIGHUP while
+// stopping restores the default action, so a stuck process still dies. SIGPIPE never
+// does: it comes again at every later write to the closed pipe, not from the operator.
+std::atomic<bool> g_stop_requested{false};
+
+extern "C" void onStopSignal(int signal_number) {
+  if (g_stop_requested.exchange(true) && signal_number != SIGPIPE) {
+    std::signal(signal_number, SIG_DFL);
+    std::raise(signal_number);
+  }
+}
+
+void printRunHelp(std::FILE* out) {
+  std::fprintf(out,
+               "usage: tagtruth run [--config FILE] [--frames N] [--csv OUT] [--camera-frame]\n"
+               "                    [--record DIR] [--live [ADDR:]PORT | --no-live]\n\n"
+               "The real-time loop: frames from [camera] source, tag detection, body pose,\n"
+               "inertial attitude, EKF, outputs. Without --config it runs the built-in\n"
+               "simulated testbed in real time at 30 fps. Prints a read-out of attitude,\n"
+               "body rates and sigma twice a second and per-stage latency every 10 s and at\n"
+               "exit; Ctrl-C (SIGINT), SIGTERM, SIGHUP or SIGPIPE (stdout closed) stops cleanly\n"
+               "and flushes the CSV log and any recording (a second Ctrl-C kills). CSV rows\n"
+               "reach the kernel at least twice a second, row by row when OUT is a pipe.\n\n"
+               "  --config FILE    TOML configuration (docs: README, Configuration)\n"
+               "  --frames N       stop after N processed frames\n"
+               "  --csv OUT        write the CSV log (one row per frame) to OUT, and the run\n"
+               "                   metadata to OUT.json (README: The run metadata)\n"
+               "  --camera-frame   without a calibration, report attitude in the camera frame\n"
+               "                   (otherwise run refuses to start without one)\n"
+               "  --record DIR     record the raw frames into DIR in the replay format (images,\n"
+               "                   timestamps.csv, config.toml); replay with tagtruth replay DIR\n"
+               "  --live [ADDR:]PORT  serve the live page there (default [liveview] bind and\n"
+               "                   port: 0.0.0.0:8080); [::1]:PORT for IPv6\n"
+               "  --no-live        no live page\n");
+}
+
+bool parseCount(const char* text, std::uint64_t& out) {
+  char* end = nullptr;
+  errno = 0;
+  const unsigned long long v = std::strtoull(text, &end, 10);
+  // ERANGE: a count past 64 bits is an error, not "forever" (strtoull's ULLONG_MAX).
+  if (end == text || *end != '\0' || text[0] == '-' || errno == ERANGE) return false;
+  out = v;
+  return true;
+}
+
+// "PORT", "ADDR:PORT" or "[ADDR]:PORT" (IPv6).
+bool parseListen(const std::string& text, std::string& address, int& port) {
+  std::string host, port_text = text;
+  if (!text.empty() && text.front() == '[') {
+    const std::size_t close = text.find("]:");
+    if (close == std::string::npos) return false;
+    host = text.substr(1, close - 1);
+    port_text = text.substr(close + 2);
+  } else if (const std::size_t colon = text.rfind(':'); colon != std::string::npos) {
+    host = text.substr(0, colon);
+    port_text = text.substr(colon + 1);
+    if (host.find(':') != std::string::npos) return false;  // bare IPv6: needs brackets
+  }
+  std::uint64_t p = 0;
+  if (!parseCount(port_text.c_str(), p) || p > 65535) return false;
+  if (!host.empty()) address = host;
+  port = static_cast<int>(p);
+  return true;
+}
+
+// Feeds the systemd watchdog while the loop iterates and keeps `systemctl status` current.
+// Runs on the loop thread: fixed buffers, no allocation.
+class SystemdLoopListener final : public LoopListener {
+ public:
+  SystemdLoopListener(SystemdNotifier& notifier, const Pipeline& pipeline)
+      : notifier_(notifier), pipeline_(pipeline) {}
+
+  void onStep(StepResult result, std::int64_t now_ns) override {
+    // A camera error ends the loop; every other result is the loop doing its job (an
+    // unplugged camera is handled inside it, predict-only, with the device reopened).
+    notifier_.feedIfHealthy(result == StepResult::kError ? 0 : 1, now_ns);
+    if (now_ns - last_status_ns_ < 5'000'000'000LL) return;
+    last_status_ns_ = now_ns;
+    const PipelineStats& st = pipeline_.stats();
+    char text[200];
+    std::snprintf(
+        text, sizeof(text),
+        "%llu frames, %llu measured, %llu outliers, %llu dropped, %llu device lost",
+        static_cast<unsigned long long>(st.frames), static_cast<unsigned long long>(st.measured),
+        static_cast<unsigned long long>(st.outliers), static_cast<unsigned long long>(st.dropped),
+        static_cast<unsigned long long>(st.device_lost));
+    notifier_.status(text);
+  }
+
+ private:
+  SystemdNotifier& notifier_;
+  const Pipeline& pipeline_;
+  std::int64_t last_status_ns_ = 0;
+};
+
+}  // namespace
+
+int cmdRun(int argc, char** argv) {
+  std::string config_path, csv_path, record_dir, live_spec;
+  std::uint64_t frames = 0;
+  bool camera_frame = false, no_live = false;
+  for (int i = 1; i < argc; ++i) {
+    const char* a = argv[i];
+    auto value = [&](const char* name) -> const char* {
+      if (i + 1 >= argc) {
+        std::fprintf(stderr, "tagtruth run: %s needs a value\n", name);
+        return nullptr;
+      }
+      return argv[++i];
+    };
+    auto stringOption = [&](std::string& out) {
+      const char* v = value(a);
+      if (v == nullptr) return false;
+      out = v;
+      return true;
+    };
+    if (std::strcmp(a, "--help") == 0 || std::strcmp(a, "-h") == 0) {
+      printRunHelp(stdout);
+      return kExitOk;
+    } else if (std::strcmp(a, "--config") == 0) {
+      if (!stringOption(config_path)) return kExitBadConfig;
+    } else if (std::strcmp(a, "--csv") == 0) {
+      if (!stringOption(csv_path)) return kExitBadConfig;
+    } else if (std::strcmp(a, "--record") == 0) {
+      if (!stringOption(record_dir)) return kExitBadConfig;
+    } else if (std::strcmp(a, "--live") == 0) {
+      if (!stringOption(live_spec)) return kExitBadConfig;
+    } else if (std::strcmp(a, "--no-live") == 0) {
+      no_live = true;
+    } else if (std::strcmp(a, "--frames") == 0) {
+      const char* v = value(a);
+      if (v == nullptr) return kExitBadConfig;
+      if (!parseCount(v, frames) || frames == 0) {
+        std::fprintf(stderr, "tagtruth run: --frames: expected a positive integer, got '%s'\n", v);
+        return kExitBadConfig;
+      }
+    } else if (std::strcmp(a, "--camera-frame") == 0) {
+      camera_frame = true;
+    } else {
+      std::fprintf(stderr, "tagtruth run: unknown option '%s' (try tagtruth run --help)\n", a);
+      return kExitBadConfig;
+    }
+  }
+  if (no_live && !live_spec.empty()) {
+    std::fprintf(stderr, "tagtruth run: --live and --no-live contradict each other\n");
+    return kExitBadConfig;
+  }
+
+  Config config = defaultConfig();
+  std::string error;
+  if (!config_path.empty() && !loadConfig(config_path, config, error)) {
+    std::fprintf(stderr, "tagtruth run: %s\n", error.c_str());
+    return kExitBadConfig;
+  }
+  if (no_live) config.liveview.enabled = false;
+  if (!live_spec.empty()) {
+    if (!parseListen(live_spec, config.liveview.bind_address, config.liveview.port)) {
+      std::fprintf(stderr,
+                   "tagtruth run: --live: expected PORT, ADDR:PORT or [ADDR]:PORT, got '%s'\n",
+                   live_spec.c_str());
+      return kExitBadConfig;
+    }
+    config.liveview.enabled = true;
+  }
+  // What a raw recording carries as config.toml: the file as read, or a note that the
+  // built-in configuration (which `tagtruth replay` uses without a file) was running.
+  const std::string config_text =
+      config_path.empty()
+          ? std::string("# tagtruth run without --config: the built-in simulated testbed.\n")
+          : config.recording_toml;
+
+  RunSetup setup;
+  setup.realtime = true;
+  setup.camera_frame = camera_frame;
+  setup.csv_path = csv_path;
+  PipelineParts parts;
+  std::string banner;
+  if (!makePipelineParts(config, setup, parts, banner, error)) {
+    std::fprintf(stderr, "tagtruth run: %s\n", error.c_str());
+    return kExitFailure;
+  }
+  const core::CameraIntrinsics K = parts.intrinsics;
+  platform::SystemClock clock;
+  // LOG.csv.json beside the CSV log (run_metadata.hpp), copied from the parts now.
+  std::unique_ptr<RunMetadata> metadata;
+  if (!csv_path.empty()) metadata = std::make_unique<RunMetadata>("run", csv_path, config, parts);
+  std::unique_ptr<Pipeline> pipeline = Pipeline::create(std::move(parts), clock, error);
+  if (!pipeline) {
+    std::fprintf(stderr, "tagtruth run: %s\n", error.c_str());
+    return kExitFailure;
+  }
+  if (metadata && !metadata->writeStart(*pipeline, clock, error)) {
+    std::fprintf(stderr, "tagtruth run: %s\n", error.c_str());
+    return kExitFailure;
+  }
+  std::printf("tagtruth run%s%s\n%s",
+              config_path.empty() ? " (no --config: built-in simulated testbed)" : " with ",
+              config_path.c_str(), banner.c_str());
+
+  // The live page. It is the operator's window, not the measurement: if it cannot start
+  // (port taken, bad address), say so and run without it.
+  std::unique_ptr<LiveView> live;
+  std::unique_ptr<LiveViewObserver> live_observer;
+  if (config.liveview.enabled) {
+    LiveViewConfig lv = config.liveview;
+    lv.max_width = std::max(lv.max_width, K.width);
+    lv.max_height = std::max(lv.max_height, K.height);
+    live = std::make_unique<LiveView>(lv, K, config_text);
+    if (live->start(error)) {
+      live_observer = std::make_unique<LiveViewObserver>(*live, pipeline.get());
+      pipeline->addObserver(live_observer.get());
+      const bool any = lv.bind_address == "0.0.0.0" || lv.bind_address == "::";
+      const bool v6 = lv.bind_address.find(':') != std::string::npos;
+      std::printf("live view: http://%s%s%s:%d/%s\n", v6 ? "[" : "",
+                  any ? "localhost" : lv.bind_address.c_str(), v6 ? "]" : "", live->port(),
+                  any ? " (and this machine's address: listening on all interfaces)" : "");
+      if (lv.token.empty())
+        std::printf("live view: no [liveview] token: photo, video and recording buttons are off\n");
+    } else {
+      std::fprintf(stderr,
+                   "tagtruth run: live view not started: %s; running without it "
+                   "(--live [ADDR:]PORT for another port, --no-live to silence)\n",
+                   error.c_str());
+      live.reset();
+    }
+  }
+
+  // --record DIR: through the live view's recorder when there is one (the page then
+  // shows the recording), else a recorder of its own.
+  std::unique_ptr<RawRecorder> recorder;
+  std::unique_ptr<RawRecordObserver> record_observer;
+  if (!record_dir.empty()) {
+    if (live) {
+      const ActionResult r = live->startRaw(record_dir);
+      if (!r.ok) {
+        std::fprintf(stderr, "tagtruth run: --record: %s\n", r.message.c_str());
+        return kExitFailure;
+      }
+    } else {
+      recorder = std::make_unique<RawRecorder>(K.width, K.height, 32);
+      if (!recorder->start(record_dir, config_text, error)) {
+        std::fprintf(stderr, "tagtruth run: --record: %s\n", error.c_str());
+        return kExitFailure;
+      }
+      record_observer = std::make_unique<RawRecordObserver>(*recorder);
+      pipeline->addObserver(record_observer.get());
+    }
+    std::printf("recording raw frames into %s\n", record_dir.c_str());
+  }
+
+  // Real-time scheduling of the loop thread (the capture thread inherits it, then applies
+  // [realtime] capture_priority / capture_cpu itself). Failures are reported, not fatal.
+  const platform::RealtimeOptions& rt = config.realtime.loop;
+  if (rt.fifo_priority > 0 || rt.lock_memory || rt.cpu >= 0) {
+    std::string report;
+    const bool all = platform::applyRealtime(rt, report);
+    std::printf("%s\n%s", report.c_str(),
+                all ? "" : "realtime: not every [realtime] option applied; running without it\n");
+  }
+
+  SystemdNotifier notifier = SystemdNotifier::fromEnvironment();
+  SystemdLoopListener listener(notifier, *pipeline);
+  if (notifier.active()) pipeline->setLoopListener(&listener);
+  std::fflush(stdout);
+
+  g_stop_requested.store(false);
+  struct sigaction sa {};
+  sa.sa_handler = onStopSignal;
+  sigemptyset(&sa.sa_mask);
+  for (const int signal_number : {SIGINT, SIGTERM, SIGHUP, SIGPIPE})
+    sigaction(signal_number, &sa, nullptr);
+
+  // READY=1 once everything is built; the camera starts inside run().
+  notifier.ready();
+  const std::int64_t t0 = clock.monotonicNs();
+  const bool ok = pipeline->run(&g_stop_requested, frames, stdout, 0.5, error);
+  const double wall_s = static_cast<double>(clock.monotonicNs() - t0) * 1e-9;
+  notifier.stopping();
+  pipeline->csv().close();
+  std::string metadata_error;
+  const bool metadata_ok =
+      !metadata || metadata->writeStop(*pipeline, clock, pipeline->csv().rows(), metadata_error);
+  if (!metadata_ok) std::fprintf(stderr, "tagtruth run: %s\n", metadata_error.c_str());
+
+  const PipelineStats& st = pipeline->stats();
+  std::printf(
+      "%s: %llu frames in %.1f s (%.1f fps), %llu measured, %llu outliers, %llu dropped, "
+      "%llu skipped\n",
+      g_stop_requested.load() ? "stopped" : "done", static_cast<unsigned long long>(st.frames),
+      wall_s, wall_s > 0 ? static_cast<double>(st.frames) / wall_s : 0.0,
+      static_cast<unsigned long long>(st.measured), static_cast<unsigned long long>(st.outliers),
+      static_cast<unsigned long long>(st.dropped), static_cast<unsigned long long>(st.skipped));
+  if (st.frames > 0) pipeline->printLatency(stdout);
+  if (st.frames > 0) pipeline->printPivot(stdout);
+  if (!csv_path.empty())
+    std::printf("csv: %llu rows in %s (metadata %s)\n",
+                static_cast<unsigned long long>(pipeline->csv().rows()), csv_path.c_str(),
+                metadata->path().c_str());
+  if (pipeline->outputs() != nullptr && pipeline->outputs()->size() > 0)
+    pipeline->outputs()->printStats(stdout);
+
+  // Finish the recording: every frame still queued is written before we exit.
+  bool record_failed = false;
+  if (live) {
+    if (!record_dir.empty()) {
+      const ActionResult r = live->stopRaw();
+      // 409: the operator already stopped it from the page (its result was shown there).
+      std::printf("record: %s\n", r.message.c_str());
+      record_failed = !r.ok && r.http_status != 409;
+    }
+    live->stop();
+  } else if (recorder) {
+    const std::uint64_t written = recorder->stop();
+    const RawRecorderStatus rs = recorder->status();
+    std::printf("record: %llu frames in %s, %llu dropped (writer behind)%s%s\n",
+                static_cast<unsigned long long>(written), record_dir.c_str(),
+                static_cast<unsigned long long>(rs.dropped), rs.error.empty() ? "" : ": ",
+                rs.error.c_str());
+    record_failed = !rs.error.empty();
+  }
+  std::fflush(stdout);
+  signal(SIGINT, SIG_DFL);
+  signal(SIGTERM, SIG_DFL);
+  signal(SIGHUP, SIG_DFL);
+  // stdout may be a closed pipe: the exit's own flush must not kill us with SIGPIPE.
+  signal(SIGPIPE, SIG_IGN);
+
+  if (!ok) {
+    std::fprintf(stderr, "tagtruth run: %s\n", error.c_str());
+    return kExitFailure;
+  }
+  return pipeline->csv().writeFailed() || record_failed || !metadata_ok ? kExitFailure : kExitOk;
+}
+
+}  // namespace tagtruth::firmware
