@@ -62,8 +62,12 @@ void expectNoAllocationsPerFrame(V4l2PixelFormat format) {
   EXPECT_EQ(cam.stats().dropped, 15u);
 }
 
-TEST(CaptureAlloc, V4l2GreyAllocatesNothingPerFrame) { expectNoAllocationsPerFrame(V4l2PixelFormat::kGrey); }
-TEST(CaptureAlloc, V4l2YuyvAllocatesNothingPerFrame) { expectNoAllocationsPerFrame(V4l2PixelFormat::kYuyv); }
+TEST(CaptureAlloc, V4l2GreyAllocatesNothingPerFrame) {
+  expectNoAllocationsPerFrame(V4l2PixelFormat::kGrey);
+}
+TEST(CaptureAlloc, V4l2YuyvAllocatesNothingPerFrame) {
+  expectNoAllocationsPerFrame(V4l2PixelFormat::kYuyv);
+}
 
 TEST(CaptureAlloc, ThreadedV4l2CaptureAllocatesNothingPerFrame) {
   mock::SimV4l2Driver driver;

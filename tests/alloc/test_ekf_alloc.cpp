@@ -122,8 +122,8 @@ AllocRun runTenThousandSteps(const EkfConfig& config) {
   AttitudeEkf ekf(config);
   const Vec3 loose = Vec3::Constant(deg2rad(2.0));
   AttitudeMeasurement full;  // a frame with its own full covariance
-  full.R << 0.5, 0.1, 0.0,  //
-      0.1, 0.6, -0.05,      //
+  full.R << 0.5, 0.1, 0.0,   //
+      0.1, 0.6, -0.05,       //
       0.0, -0.05, 0.4;
   full.R *= deg2rad(1.0) * deg2rad(1.0);
 
@@ -152,7 +152,8 @@ AllocRun runTenThousandSteps(const EkfConfig& config) {
     if (has_measurement && k % 5 == 0) {
       full.angles = y;
       full.strong = (k % 10) != 0;
-      r = ekf.step(t_step, &full, (k % 1500 == 5) ? GateDecision::kForceAccept : GateDecision::kAuto);
+      r = ekf.step(t_step, &full,
+                   (k % 1500 == 5) ? GateDecision::kForceAccept : GateDecision::kAuto);
     } else {
       r = ekf.step(t_step, has_measurement ? &y : nullptr, (k % 7 == 0) ? &loose : nullptr);
     }

@@ -105,7 +105,8 @@ bool runOnce(const Options& options, const std::string& preset, int run, double 
   platform::sim::SimCamera* sim = camera.get();
   parts.camera = std::move(camera);
   platform::SystemClock clock;
-  std::unique_ptr<firmware::Pipeline> p = firmware::Pipeline::create(std::move(parts), clock, error);
+  std::unique_ptr<firmware::Pipeline> p =
+      firmware::Pipeline::create(std::move(parts), clock, error);
   if (!p || !p->start(error)) {
     std::fprintf(stderr, "%s\n", error.c_str());
     return false;
@@ -186,14 +187,17 @@ int main(int argc, char** argv) {
     const double m = static_cast<double>(raw_n);
     char detector[48] = "tracking";
     if (options.full_frame_decimate > 0.0)
-      std::snprintf(detector, sizeof detector, "full-frame decimate %g", options.full_frame_decimate);
-    std::printf("preset %s: %d rendered runs of %.0f s, default configuration (%s, pivot %s, edge "
-                "search %g px); raw RMS %.3f %.3f %.3f deg\n",
-                preset.c_str(), runs, seconds, detector, options.pivot ? "on" : "off",
-                options.edge_search_px >= 0.0 ? options.edge_search_px : firmware::DetectorConfig{}.edge_search_px, std::sqrt(raw_sq[0] / m), std::sqrt(raw_sq[1] / m),
-                std::sqrt(raw_sq[2] / m));
-    std::printf("  raw      |error| median %.3f %.3f %.3f  95th percentile %.3f %.3f %.3f deg\n", p50[0],
-                p50[1], p50[2], p95[0], p95[1], p95[2]);
+      std::snprintf(detector, sizeof detector, "full-frame decimate %g",
+                    options.full_frame_decimate);
+    std::printf(
+        "preset %s: %d rendered runs of %.0f s, default configuration (%s, pivot %s, edge "
+        "search %g px); raw RMS %.3f %.3f %.3f deg\n",
+        preset.c_str(), runs, seconds, detector, options.pivot ? "on" : "off",
+        options.edge_search_px >= 0.0 ? options.edge_search_px
+                                      : firmware::DetectorConfig{}.edge_search_px,
+        std::sqrt(raw_sq[0] / m), std::sqrt(raw_sq[1] / m), std::sqrt(raw_sq[2] / m));
+    std::printf("  raw      |error| median %.3f %.3f %.3f  95th percentile %.3f %.3f %.3f deg\n",
+                p50[0], p50[1], p50[2], p95[0], p95[1], p95[2]);
     filtered.print("filter");
     smoothed.print("smoother");
     std::fflush(stdout);

@@ -4,9 +4,8 @@
 // LiveView::offer(). Viewers are real HTTP clients on 127.0.0.1 reading the MJPEG stream.
 // The machine is shared: read the ratios, not the absolute numbers.
 //   build/<dir>/tests/bench_liveview
-#include <benchmark/benchmark.h>
-
 #include <arpa/inet.h>
+#include <benchmark/benchmark.h>
 #include <netinet/in.h>
 #include <poll.h>
 #include <sys/socket.h>
@@ -30,14 +29,16 @@ namespace {
 constexpr int kW = 640, kH = 480;
 
 // ~ a few milliseconds of memory-bound work, like a detector's passes over the image.
-std::uint32_t detectionStandIn(const std::vector<std::uint8_t>& img, std::vector<std::uint8_t>& tmp) {
+std::uint32_t detectionStandIn(const std::vector<std::uint8_t>& img,
+                               std::vector<std::uint8_t>& tmp) {
   std::uint32_t acc = 0;
   for (int pass = 0; pass < 6; ++pass) {
     for (int y = 1; y < kH - 1; ++y)
       for (int x = 1; x < kW - 1; ++x) {
         const int i = y * kW + x;
         const int gx = img[i + 1] - img[i - 1], gy = img[i + kW] - img[i - kW];
-        tmp[i] = static_cast<std::uint8_t>((img[i - 1] + img[i + 1] + img[i - kW] + img[i + kW]) / 4);
+        tmp[i] =
+            static_cast<std::uint8_t>((img[i - 1] + img[i + 1] + img[i - kW] + img[i + kW]) / 4);
         acc += static_cast<std::uint32_t>(gx * gx + gy * gy) >> 8;
       }
   }
@@ -98,7 +99,8 @@ void runLoop(benchmark::State& state, int viewers, bool reading) {
     return;
   }
   std::vector<std::unique_ptr<Viewer>> clients;
-  for (int i = 0; i < viewers; ++i) clients.push_back(std::make_unique<Viewer>(view.port(), reading));
+  for (int i = 0; i < viewers; ++i)
+    clients.push_back(std::make_unique<Viewer>(view.port(), reading));
   std::this_thread::sleep_for(std::chrono::milliseconds(300));
 
   std::vector<std::uint8_t> img(kW * kH), tmp(kW * kH);
@@ -120,16 +122,27 @@ void runLoop(benchmark::State& state, int viewers, bool reading) {
     s.attitude.roll = 0.01 * static_cast<double>(seq);
     view.offer(f, s, d);
   }
-  state.counters["loop_fps"] = benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
+  state.counters["loop_fps"] =
+      benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
   state.counters["viewers"] = view.streamViewers();
   clients.clear();
   view.stop();
 }
 
-void BM_LoopWithViewers(benchmark::State& state) { runLoop(state, static_cast<int>(state.range(0)), true); }
-void BM_LoopWithStuckViewer(benchmark::State& state) { runLoop(state, 1, false); }
+void BM_LoopWithViewers(benchmark::State& state) {
+  runLoop(state, static_cast<int>(state.range(0)), true);
+}
+void BM_LoopWithStuckViewer(benchmark::State& state) {
+  runLoop(state, 1, false);
+}
 
-BENCHMARK(BM_LoopWithViewers)->Arg(0)->Arg(1)->Arg(5)->UseRealTime()->MinTime(3.0)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_LoopWithViewers)
+    ->Arg(0)
+    ->Arg(1)
+    ->Arg(5)
+    ->UseRealTime()
+    ->MinTime(3.0)
+    ->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_LoopWithStuckViewer)->UseRealTime()->MinTime(3.0)->Unit(benchmark::kMillisecond);
 
 // Prints the frame-rate ratios against the no-viewer run after the table.
@@ -139,7 +152,8 @@ class RatioReporter : public benchmark::ConsoleReporter {
     ConsoleReporter::ReportRuns(runs);
     for (const Run& r : runs) {
       auto it = r.counters.find("loop_fps");
-      if (it != r.counters.end()) fps_.emplace_back(r.benchmark_name(), static_cast<double>(it->second));
+      if (it != r.counters.end())
+        fps_.emplace_back(r.benchmark_name(), static_cast<double>(it->second));
     }
   }
   void Finalize() override {
@@ -147,7 +161,8 @@ class RatioReporter : public benchmark::ConsoleReporter {
     if (fps_.empty()) return;
     const double base = fps_.front().second;
     std::printf("\nloop frame rate relative to %s (%.1f fps):\n", fps_.front().first.c_str(), base);
-    for (const auto& [name, fps] : fps_) std::printf("  %-45s %8.1f fps  ratio %.3f\n", name.c_str(), fps, fps / base);
+    for (const auto& [name, fps] : fps_)
+      std::printf("  %-45s %8.1f fps  ratio %.3f\n", name.c_str(), fps, fps / base);
   }
 
  private:

@@ -54,10 +54,11 @@ struct Run {
 };
 
 void print(const char* label, const Run& r) {
-  std::printf("%-28s raw RMS r/p/y %.3f %.3f %.3f deg (max %.2f, %ld frames); filtered %.3f %.3f "
-              "%.3f\n",
-              label, r.raw.rms(0), r.raw.rms(1), r.raw.rms(2), r.raw.max, r.raw.n,
-              r.filtered.rms(0), r.filtered.rms(1), r.filtered.rms(2));
+  std::printf(
+      "%-28s raw RMS r/p/y %.3f %.3f %.3f deg (max %.2f, %ld frames); filtered %.3f %.3f "
+      "%.3f\n",
+      label, r.raw.rms(0), r.raw.rms(1), r.raw.rms(2), r.raw.max, r.raw.n, r.filtered.rms(0),
+      r.filtered.rms(1), r.filtered.rms(2));
   const char* names[3] = {"1 tag", "2 tags", "3+ tags"};
   for (int k = 0; k < 3; ++k)
     if (r.raw_by_tags[k].n > 0)
@@ -76,7 +77,8 @@ Run runSim(const char* preset, double seconds, bool pivot, double readout_render
   config.pivot.enabled = pivot;
   firmware::RunSetup setup;
   setup.realtime = false;
-  setup.max_frames = static_cast<std::uint64_t>(std::llround(seconds * firmware::cameraFps(config)));
+  setup.max_frames =
+      static_cast<std::uint64_t>(std::llround(seconds * firmware::cameraFps(config)));
   firmware::PipelineParts parts;
   std::string banner, error;
   Run run;
@@ -86,7 +88,8 @@ Run runSim(const char* preset, double seconds, bool pivot, double readout_render
   }
   if (!correct_readout) parts.readout_s = 0.0;
   platform::SystemClock clock;
-  std::unique_ptr<firmware::Pipeline> p = firmware::Pipeline::create(std::move(parts), clock, error);
+  std::unique_ptr<firmware::Pipeline> p =
+      firmware::Pipeline::create(std::move(parts), clock, error);
   if (!p || !p->start(error)) {
     std::fprintf(stderr, "%s\n", error.c_str());
     std::exit(1);

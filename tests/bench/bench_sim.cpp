@@ -24,7 +24,9 @@ void renderLoop(benchmark::State& state, const TestbedScenario& s) {
   }
 }
 
-void BM_RenderDefault1280x720(benchmark::State& state) { renderLoop(state, defaultScenario()); }
+void BM_RenderDefault1280x720(benchmark::State& state) {
+  renderLoop(state, defaultScenario());
+}
 void BM_RenderDefaultSharpNoNoise(benchmark::State& state) {
   TestbedScenario s = defaultScenario();
   s.imaging.blur_subsamples = 1;
@@ -33,7 +35,9 @@ void BM_RenderDefaultSharpNoNoise(benchmark::State& state) {
   s.imaging.lighting_amplitude = 0.0;
   renderLoop(state, s);
 }
-void BM_RenderHard640x480(benchmark::State& state) { renderLoop(state, hardScenario()); }
+void BM_RenderHard640x480(benchmark::State& state) {
+  renderLoop(state, hardScenario());
+}
 
 void BM_AcquireReleaseDefault(benchmark::State& state) {
   SimCamera cam(defaultScenario(), {});

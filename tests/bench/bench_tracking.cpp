@@ -107,8 +107,8 @@ double processCpuSeconds() {
 }
 
 struct Cost {
-  double cpu_s = 0;   // process CPU per frame
-  double wall_s = 0;  // wall clock per frame
+  double cpu_s = 0;          // process CPU per frame
+  double wall_s = 0;         // wall clock per frame
   double detect_wall_s = 0;  // the loop's detection stage (mean), wall
 };
 std::map<std::string, Cost> g_cost;
@@ -132,7 +132,8 @@ void BM_Tracking(benchmark::State& state, const char* preset) {
   parts.detector = c.detector;
   parts.filter = c.filter;
   parts.measurement_noise = c.measurement_noise;
-  parts.csv_path = (std::filesystem::temp_directory_path() / "tagtruth_bench_tracking.csv").string();
+  parts.csv_path =
+      (std::filesystem::temp_directory_path() / "tagtruth_bench_tracking.csv").string();
   platform::SystemClock clock;
   std::string error;
   auto p = firmware::Pipeline::create(std::move(parts), clock, error);
@@ -145,8 +146,8 @@ void BM_Tracking(benchmark::State& state, const char* preset) {
   const std::uint64_t frames0 = p->stats().frames;
   const std::uint64_t measured0 = p->stats().measured;
   const std::uint64_t detect_n0 = p->latency()[firmware::LatencyStage::kDetect].count();
-  const double detect_sum0 = p->latency()[firmware::LatencyStage::kDetect].meanNs() *
-                             static_cast<double>(detect_n0);
+  const double detect_sum0 =
+      p->latency()[firmware::LatencyStage::kDetect].meanNs() * static_cast<double>(detect_n0);
   const auto w0 = std::chrono::steady_clock::now();
   const double c0 = processCpuSeconds();
   for (auto _ : state) benchmark::DoNotOptimize(p->step(0));
@@ -155,9 +156,8 @@ void BM_Tracking(benchmark::State& state, const char* preset) {
   cost.cpu_s = (processCpuSeconds() - c0) / n;
   cost.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - w0).count() / n;
   const core::LatencyHistogram& dh = p->latency()[firmware::LatencyStage::kDetect];
-  cost.detect_wall_s =
-      (dh.meanNs() * static_cast<double>(dh.count()) - detect_sum0) * 1e-9 /
-      static_cast<double>(dh.count() - detect_n0);
+  cost.detect_wall_s = (dh.meanNs() * static_cast<double>(dh.count()) - detect_sum0) * 1e-9 /
+                       static_cast<double>(dh.count() - detect_n0);
   const firmware::TrackingStats& ts = p->tracker().stats();
   const double frames = static_cast<double>(p->stats().frames - frames0);
   state.counters["measured"] = static_cast<double>(p->stats().measured - measured0) / frames;
@@ -199,20 +199,33 @@ void BM_LibraryFullFrame(benchmark::State& state, const char* preset, double dec
 }
 
 BENCHMARK_CAPTURE(BM_Tracking, 1280x720_default, "default")
-    ->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->MinTime(3.0);
+    ->Arg(1)
+    ->Arg(2)
+    ->Unit(benchmark::kMillisecond)
+    ->MinTime(3.0);
 BENCHMARK_CAPTURE(BM_LibraryFullFrame, 1280x720_default_decimate2, "default", 2.0)
-    ->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->MinTime(3.0);
+    ->Arg(1)
+    ->Arg(2)
+    ->Unit(benchmark::kMillisecond)
+    ->MinTime(3.0);
 BENCHMARK_CAPTURE(BM_Tracking, 640x480_hard, "hard")
-    ->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->MinTime(3.0);
+    ->Arg(1)
+    ->Arg(2)
+    ->Unit(benchmark::kMillisecond)
+    ->MinTime(3.0);
 BENCHMARK_CAPTURE(BM_LibraryFullFrame, 640x480_hard_decimate1, "hard", 1.0)
-    ->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond)->MinTime(3.0);
+    ->Arg(1)
+    ->Arg(2)
+    ->Unit(benchmark::kMillisecond)
+    ->MinTime(3.0);
 
 void printRatios() {
   struct Pair {
     const char* preset;
     const char* library;
   };
-  for (const Pair& pr : {Pair{"default", "library decimate 2"}, Pair{"hard", "library decimate 1"}}) {
+  for (const Pair& pr :
+       {Pair{"default", "library decimate 2"}, Pair{"hard", "library decimate 1"}}) {
     for (int threads : {1, 2}) {
       const auto t = g_cost.find(key("tracking", pr.preset, threads));
       const auto l = g_cost.find(key(pr.library, pr.preset, threads));
@@ -222,9 +235,9 @@ void printRatios() {
           "%s %.2f ms CPU/frame (wall %.2f): loop/library = %.3f CPU, %.3f wall, "
           "detection/library %.3f wall\n",
           pr.preset, threads, t->second.cpu_s * 1e3, t->second.wall_s * 1e3,
-          t->second.detect_wall_s * 1e3, pr.library, l->second.cpu_s * 1e3,
-          l->second.wall_s * 1e3, t->second.cpu_s / l->second.cpu_s,
-          t->second.wall_s / l->second.wall_s, t->second.detect_wall_s / l->second.wall_s);
+          t->second.detect_wall_s * 1e3, pr.library, l->second.cpu_s * 1e3, l->second.wall_s * 1e3,
+          t->second.cpu_s / l->second.cpu_s, t->second.wall_s / l->second.wall_s,
+          t->second.detect_wall_s / l->second.wall_s);
     }
   }
 }
@@ -332,13 +345,15 @@ void reportRecall(const char* name, firmware::Config config, const firmware::Run
       "full-frame searches %llu (%.1f %% of frames), tracked tags %llu, lost frames %llu\n",
       name, static_cast<unsigned long long>(obs.frames),
       static_cast<unsigned long long>(p->stats().measured),
-      static_cast<unsigned long long>(obs.library_tags), static_cast<unsigned long long>(obs.detected),
+      static_cast<unsigned long long>(obs.library_tags),
+      static_cast<unsigned long long>(obs.detected),
       100.0 * static_cast<double>(obs.detected) / lib, static_cast<unsigned long long>(obs.used),
       100.0 * static_cast<double>(obs.used) / lib,
       static_cast<unsigned long long>(obs.detected_both), config.detector.edge_search_px,
       diffs.empty() ? 0.0 : diffs.back(), pct(0.99), pct(0.5), pctOf(obs.library_diffs, 0.99),
       pctOf(obs.library_diffs, 0.5), static_cast<unsigned long long>(ts.full_searches),
-      100.0 * static_cast<double>(ts.full_searches) / static_cast<double>(std::max<std::uint64_t>(ts.frames, 1)),
+      100.0 * static_cast<double>(ts.full_searches) /
+          static_cast<double>(std::max<std::uint64_t>(ts.frames, 1)),
       static_cast<unsigned long long>(ts.tracked_tags),
       static_cast<unsigned long long>(ts.lost_frames));
   std::fflush(stdout);

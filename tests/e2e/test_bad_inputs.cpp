@@ -21,12 +21,12 @@
 namespace {
 
 namespace fs = std::filesystem;
-using tagtruth::testing::TagtruthProcess;
 using tagtruth::testing::tagtruthBinary;
+using tagtruth::testing::TagtruthProcess;
 
 struct Result {
-  int code = -1;      // exit code, or 128 + signal
-  std::string out;    // stdout and stderr
+  int code = -1;    // exit code, or 128 + signal
+  std::string out;  // stdout and stderr
 };
 
 // Runs `sh -c` so that a test can use pipes and redirections as a user would.
@@ -87,9 +87,12 @@ TEST_F(BadInput, DetectorSettingsOutOfTheLibrarysRangeAreConfigErrors) {
     const char* text;
     const char* expected;
   } const cases[] = {
-      {"s.toml", "[detector]\nsigma = 1000\n", "s.toml:2: [detector] sigma: expected a number in -10..10"},
-      {"n.toml", "[detector]\nsigma = -200\n", "n.toml:2: [detector] sigma: expected a number in -10..10"},
-      {"d.toml", "[detector]\ndecimate = 400\n", "d.toml:2: [detector] decimate: expected a number in 1..16"},
+      {"s.toml", "[detector]\nsigma = 1000\n",
+       "s.toml:2: [detector] sigma: expected a number in -10..10"},
+      {"n.toml", "[detector]\nsigma = -200\n",
+       "n.toml:2: [detector] sigma: expected a number in -10..10"},
+      {"d.toml", "[detector]\ndecimate = 400\n",
+       "d.toml:2: [detector] decimate: expected a number in 1..16"},
   };
   for (const Case& c : cases) {
     write(c.file, c.text);
@@ -224,7 +227,8 @@ TEST_F(BadInput, ReplayTimestampsOutOfRangeAreRefusedWithTheLine) {
   for (int i = 0; i < 5; ++i) {
     const std::string name = "f" + std::to_string(i) + ".pgm";
     std::ofstream(dir_ / "us" / name, std::ios::binary)
-        << "P5\n64 64\n255\n" << std::string(64 * 64, static_cast<char>(40 * i));
+        << "P5\n64 64\n255\n"
+        << std::string(64 * 64, static_cast<char>(40 * i));
     listing += name + "," + std::to_string(1700000000000000LL + 33333LL * i) + "\n";
   }
   write("us/timestamps.csv", listing);
@@ -245,8 +249,9 @@ TEST_F(BadInput, ImageHeadersClaimingHugeSizesAreRefusedBeforeAllocation) {
       << r.out;
   fs::create_directories(dir_ / "rep");
   write("rep/a.pgm", "P5\n100000 100000\n255\n" + std::string(64, '\0'));
-  write("rep.toml", "[camera]\nsource = \"replay:rep\"\n[[tags]]\nid = 0\nsize_m = 0.1\n"
-                    "position_m = [0, 0, 0]\nrpy_deg = [0, 0, 0]\n[calibration]\ncamera_frame = true\n");
+  write("rep.toml",
+        "[camera]\nsource = \"replay:rep\"\n[[tags]]\nid = 0\nsize_m = 0.1\n"
+        "position_m = [0, 0, 0]\nrpy_deg = [0, 0, 0]\n[calibration]\ncamera_frame = true\n");
   r = run("replay rep --config rep.toml");
   EXPECT_NE(r.code, 0) << r.out;
   EXPECT_LT(r.code, 128) << r.out;

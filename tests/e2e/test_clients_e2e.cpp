@@ -32,8 +32,8 @@
 #include <thread>
 #include <vector>
 
-#include "tagtruth/core/wire/crc32.hpp"
 #include "tagtruth/core/geometry/rotation.hpp"
+#include "tagtruth/core/wire/crc32.hpp"
 #include "tagtruth/core/wire/telemetry_packet.hpp"
 
 extern char** environ;

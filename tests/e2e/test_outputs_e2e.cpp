@@ -28,9 +28,9 @@
 #include <thread>
 #include <vector>
 
+#include "tagtruth/core/geometry/rotation.hpp"
 #include "tagtruth/core/wire/cobs.hpp"
 #include "tagtruth/core/wire/mavlink.hpp"
-#include "tagtruth/core/geometry/rotation.hpp"
 #include "tagtruth/core/wire/telemetry_packet.hpp"
 
 extern char** environ;

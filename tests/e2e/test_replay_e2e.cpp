@@ -108,8 +108,8 @@ TEST(ReplayE2e, RecordedSimFramesReplayDeterministicallyAndMatchTruth) {
     const std::size_t c3 = line.find(',', c2 + 1);
     EXPECT_EQ(c3, c2 + 1) << "utc_s without a UTC source: " << line;
     const std::string without_utc = line.substr(0, c2) + line.substr(c3);
-    const int n = std::sscanf(without_utc.c_str(), "%63[^,],%lf,%lf,%lf,%lf", name, &t, &roll,
-                              &pitch, &yaw);
+    const int n =
+        std::sscanf(without_utc.c_str(), "%63[^,],%lf,%lf,%lf,%lf", name, &t, &roll, &pitch, &yaw);
     ASSERT_GE(n, 2) << line;
     int seq = -1;
     ASSERT_EQ(std::sscanf(name, "frame_%d.pgm", &seq), 1) << line;
@@ -169,8 +169,10 @@ TEST(ReplayE2e, RecordedSimFramesReplayDeterministicallyAndMatchTruth) {
     const platform::sim::Truth truth = cam.truthForSequence(static_cast<std::uint64_t>(seq));
     const double tr[3] = {truth.attitude.roll, truth.attitude.pitch, truth.attitude.yaw};
     for (int i = 0; i < 3; ++i) {
-      const double ef = core::rad2deg(core::wrapAngle(core::deg2rad(std::stod(cols[3 + static_cast<std::size_t>(i)])) - tr[i]));
-      const double es = core::rad2deg(core::wrapAngle(core::deg2rad(std::stod(cols[smoothed_col + static_cast<std::size_t>(i)])) - tr[i]));
+      const double ef = core::rad2deg(
+          core::wrapAngle(core::deg2rad(std::stod(cols[3 + static_cast<std::size_t>(i)])) - tr[i]));
+      const double es = core::rad2deg(core::wrapAngle(
+          core::deg2rad(std::stod(cols[smoothed_col + static_cast<std::size_t>(i)])) - tr[i]));
       sq_forward += ef * ef;
       sq_smoothed += es * es;
     }

@@ -45,8 +45,8 @@ constexpr double kLargeRawError_deg = 10.0;
 
 struct RunFigures {
   ErrorStats filtered, rates, raw;
-  std::uint64_t within2sigma[3] = {0, 0, 0};  // filtered samples with |error| <= 2 sigma
-  double nees_sum = 0.0;                       // attitude NEES (3 dof) summed over samples
+  std::uint64_t within2sigma[3] = {0, 0, 0};       // filtered samples with |error| <= 2 sigma
+  double nees_sum = 0.0;                           // attitude NEES (3 dof) summed over samples
   std::uint64_t good_meas = 0, good_rejected = 0;  // raw error within 3 sigma of its own R
   PipelineStats stats;
   std::uint64_t frames = 0;
@@ -99,7 +99,9 @@ RunFigures runScenario(const char* preset, double duration_s,
   if (const char* dir = std::getenv("TAGTRUTH_E2E_DUMP")) {
     dump = std::fopen((std::string(dir) + "/" + tag + ".csv").c_str(), "w");
     if (dump != nullptr)
-      std::fprintf(dump, "t,tr,tp,ty,tpp,tq,tr_,fr,fp,fy,fpp,fq,fr_,sr,sp,sy,mr,mp,my,msr,msp,msy,nis,out,tags\n");
+      std::fprintf(
+          dump,
+          "t,tr,tp,ty,tpp,tq,tr_,fr,fp,fy,fpp,fq,fr_,sr,sp,sy,mr,mp,my,msr,msp,msy,nis,out,tags\n");
   }
   for (;;) {
     const StepResult r = p->step(1000);
@@ -112,18 +114,17 @@ RunFigures runScenario(const char* preset, double duration_s,
       using core::rad2deg;
       const core::Vec3 ta = truth.attitude.asVector(), fa = s.attitude.asVector(),
                        ma = s.measured.asVector();
-      std::fprintf(dump,
-                   "%.4f,%.5f,%.5f,%.5f,%.4f,%.4f,%.4f,%.5f,%.5f,%.5f,%.4f,%.4f,%.4f,%.5f,%.5f,%.5f,"
-                   "%.5f,%.5f,%.5f,%.5f,%.5f,%.5f,%.3f,%d,%u\n",
-                   truth.t_s, rad2deg(ta[0]), rad2deg(ta[1]), rad2deg(ta[2]),
-                   rad2deg(truth.body_rates[0]), rad2deg(truth.body_rates[1]),
-                   rad2deg(truth.body_rates[2]), rad2deg(fa[0]), rad2deg(fa[1]), rad2deg(fa[2]),
-                   rad2deg(s.body_rates[0]), rad2deg(s.body_rates[1]), rad2deg(s.body_rates[2]),
-                   rad2deg(s.sigma_attitude[0]), rad2deg(s.sigma_attitude[1]),
-                   rad2deg(s.sigma_attitude[2]), rad2deg(ma[0]), rad2deg(ma[1]), rad2deg(ma[2]),
-                   rad2deg(s.meas_sigma[0]), rad2deg(s.meas_sigma[1]), rad2deg(s.meas_sigma[2]),
-                   s.nis_valid ? s.nis : -1.0, (s.flags & core::kFlagOutlierRejected) ? 1 : 0,
-                   s.tags_used);
+      std::fprintf(
+          dump,
+          "%.4f,%.5f,%.5f,%.5f,%.4f,%.4f,%.4f,%.5f,%.5f,%.5f,%.4f,%.4f,%.4f,%.5f,%.5f,%.5f,"
+          "%.5f,%.5f,%.5f,%.5f,%.5f,%.5f,%.3f,%d,%u\n",
+          truth.t_s, rad2deg(ta[0]), rad2deg(ta[1]), rad2deg(ta[2]), rad2deg(truth.body_rates[0]),
+          rad2deg(truth.body_rates[1]), rad2deg(truth.body_rates[2]), rad2deg(fa[0]),
+          rad2deg(fa[1]), rad2deg(fa[2]), rad2deg(s.body_rates[0]), rad2deg(s.body_rates[1]),
+          rad2deg(s.body_rates[2]), rad2deg(s.sigma_attitude[0]), rad2deg(s.sigma_attitude[1]),
+          rad2deg(s.sigma_attitude[2]), rad2deg(ma[0]), rad2deg(ma[1]), rad2deg(ma[2]),
+          rad2deg(s.meas_sigma[0]), rad2deg(s.meas_sigma[1]), rad2deg(s.meas_sigma[2]),
+          s.nis_valid ? s.nis : -1.0, (s.flags & core::kFlagOutlierRejected) ? 1 : 0, s.tags_used);
     }
     if (truth.t_s < kSettle_s) continue;
     if (s.has_measurement) {
@@ -194,7 +195,8 @@ RunFigures runScenario(const char* preset, double duration_s,
       "good measurements rejected %llu of %llu\n",
       tag, static_cast<double>(f.within2sigma[0]) / n, static_cast<double>(f.within2sigma[1]) / n,
       static_cast<double>(f.within2sigma[2]) / n, f.nees_sum / n,
-      static_cast<unsigned long long>(f.good_rejected), static_cast<unsigned long long>(f.good_meas));
+      static_cast<unsigned long long>(f.good_rejected),
+      static_cast<unsigned long long>(f.good_meas));
   return f;
 }
 
@@ -205,7 +207,8 @@ void expectTruthTargets(const RunFigures& f, double max_deg, double rate_rms_dps
   for (int i = 0; i < 3; ++i) {
     // No harm, within truthscore.py's default tolerance (0.005 deg): with the pivot prior
     // the raw poses of the default geometry are at 0.01 deg, the filter's floor.
-    EXPECT_LE(f.filtered.rms(i), f.raw.rms(i) + 0.005) << "axis " << i << ": the filter made it worse";
+    EXPECT_LE(f.filtered.rms(i), f.raw.rms(i) + 0.005)
+        << "axis " << i << ": the filter made it worse";
     EXPECT_LE(f.filtered.max_abs[i], max_deg) << "axis " << i;
     EXPECT_LE(f.rates.rms(i), rate_rms_dps) << "body rate " << i;
     const double within = static_cast<double>(f.within2sigma[i]) / n;
@@ -245,9 +248,8 @@ TEST(SimAccuracy, HardPresetFilterBoundsLargeRawErrors) {
   DetectorConfig library_alone;
   library_alone.tracking = false;
   library_alone.decimate = 2.0;
-  const RunFigures f =
-      runScenario("hard", 60.0, MeasurementNoiseConfig{}, "hard, decimate 2, no tracking",
-                  nullptr, &library_alone);
+  const RunFigures f = runScenario("hard", 60.0, MeasurementNoiseConfig{},
+                                   "hard, decimate 2, no tracking", nullptr, &library_alone);
   ASSERT_GT(f.filtered.n, 1500u);
   // The preset's promise: raw poses wrong by more than 10 deg at times ...
   EXPECT_GT(f.raw.maxAll(), kLargeRawError_deg);
@@ -267,13 +269,15 @@ TEST(SimAccuracy, HardPresetFilterBoundsLargeRawErrors) {
   EXPECT_LE(t.filtered.maxAll(), t.raw.maxAll() + 0.5) << "the filter must not add error";
   EXPECT_EQ(t.reinitialisations, 0u) << "the filter lost track";
   for (int i = 0; i < 3; ++i)
-    EXPECT_LE(t.filtered.rms(i), f.filtered.rms(i) + 0.02) << "tracking made axis " << i << " worse";
+    EXPECT_LE(t.filtered.rms(i), f.filtered.rms(i) + 0.02)
+        << "tracking made axis " << i << " worse";
 }
 
 // Why the loop weighs each frame by its pose fit ([filter] measurement_noise = "pose_fit"):
-// with the paper's filter and fixed R ([filter] model = "paper", gate "paper") it gates out the many honest but poor two-tag and
-// one-tag poses of the hard preset as outliers, loses track, re-initialises from poor poses
-// and ends up many degrees off. The same frames, weighed by the fit, stay within 2 deg.
+// with the paper's filter and fixed R ([filter] model = "paper", gate "paper") it gates out the
+// many honest but poor two-tag and one-tag poses of the hard preset as outliers, loses track,
+// re-initialises from poor poses and ends up many degrees off. The same frames, weighed by the fit,
+// stay within 2 deg.
 TEST(SimAccuracy, HardPresetNeedsPoseFitMeasurementNoise) {
   MeasurementNoiseConfig fixed;
   fixed.from_pose_fit = false;
@@ -281,8 +285,8 @@ TEST(SimAccuracy, HardPresetNeedsPoseFitMeasurementNoise) {
   paper.meas_sigma_rad = defaultConfig().filter.meas_sigma_rad;
   // Without the pivot prior, which alone makes the hard preset's poses good enough for a
   // fixed R (14 rejections instead of 216): the point here is the measurement noise.
-  const RunFigures f =
-      runScenario("hard", 60.0, fixed, "hard, paper filter, fixed R, no pivot", &paper, nullptr, false);
+  const RunFigures f = runScenario("hard", 60.0, fixed, "hard, paper filter, fixed R, no pivot",
+                                   &paper, nullptr, false);
   ASSERT_GT(f.filtered.n, 1500u);
   EXPECT_GT(f.filtered.maxAll(), 4.0) << "fixed R coped: the preset no longer shows the point";
   EXPECT_GT(f.stats.outliers, 10u * 20u);

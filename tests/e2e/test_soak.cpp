@@ -4,8 +4,8 @@
 // (VmRSS) is sampled every 10,000 frames and must stay flat.
 //
 // The frames are small (160x120 GREY, 2000 fps paced by the clock) with a moving square
-// and no tags, so detection is cheap and the test takes about a minute; the loop runs predict-only throughout (no tag
-// measurement), which exercises every stage but the filter update.
+// and no tags, so detection is cheap and the test takes about a minute; the loop runs predict-only
+// throughout (no tag measurement), which exercises every stage but the filter update.
 #include <gtest/gtest.h>
 
 #include <chrono>
@@ -45,7 +45,9 @@ class SimulatedV4l2Chain final : public hal::Camera {
   SimulatedV4l2Chain() : driver_({config()}), v4l2_(driver_, options()), threaded_(v4l2_, {}) {}
   hal::Status start() override { return threaded_.start(); }
   void stop() override { threaded_.stop(); }
-  hal::Status acquire(hal::Frame& f, int timeout_ms) override { return threaded_.acquire(f, timeout_ms); }
+  hal::Status acquire(hal::Frame& f, int timeout_ms) override {
+    return threaded_.acquire(f, timeout_ms);
+  }
   void release(const hal::Frame& f) override { threaded_.release(f); }
   hal::CameraStats stats() const override { return threaded_.stats(); }
   const char* lastError() const override { return threaded_.lastError(); }
@@ -97,7 +99,8 @@ TEST(Soak, HundredThousandFramesFlatMemoryAndAnUnplugSurvived) {
   parts.detector.decimate = 1.0;
   platform::SystemClock clock;
   std::string error;
-  std::unique_ptr<firmware::Pipeline> loop = firmware::Pipeline::create(std::move(parts), clock, error);
+  std::unique_ptr<firmware::Pipeline> loop =
+      firmware::Pipeline::create(std::move(parts), clock, error);
   ASSERT_NE(loop, nullptr) << error;
   ASSERT_TRUE(loop->start(error)) << error;
 
@@ -143,12 +146,13 @@ TEST(Soak, HundredThousandFramesFlatMemoryAndAnUnplugSurvived) {
   std::printf("soak: %llu frames; VmRSS kB every 10000 frames:",
               static_cast<unsigned long long>(frames));
   for (long kb : rss) std::printf(" %ld", kb);
-  std::printf("\nsoak: device-lost results %llu, reconnects %d, reopen attempts %d, sequence "
-              "gap across the outage %llu frames, loop stats dropped %llu, newest-wins drops %llu\n",
-              static_cast<unsigned long long>(lost_results), cam->v4l2().reconnects(),
-              cam->v4l2().reopenAttempts(), static_cast<unsigned long long>(outage_gap),
-              static_cast<unsigned long long>(loop->stats().dropped),
-              static_cast<unsigned long long>(cam->threaded().newestWinsDrops()));
+  std::printf(
+      "\nsoak: device-lost results %llu, reconnects %d, reopen attempts %d, sequence "
+      "gap across the outage %llu frames, loop stats dropped %llu, newest-wins drops %llu\n",
+      static_cast<unsigned long long>(lost_results), cam->v4l2().reconnects(),
+      cam->v4l2().reopenAttempts(), static_cast<unsigned long long>(outage_gap),
+      static_cast<unsigned long long>(loop->stats().dropped),
+      static_cast<unsigned long long>(cam->threaded().newestWinsDrops()));
   ASSERT_EQ(rss.size(), 10u);
   // Flat: after the first 10,000 frames (allocator warm-up), resident memory grows by
   // less than 256 kB over the remaining 90,000 frames.

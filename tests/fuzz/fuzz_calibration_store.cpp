@@ -21,8 +21,8 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   if (size == 0) return 0;
   if ((data[0] & 1) == 0) {
     core::CalibrationRecord record;
-    static_cast<void>(core::decodeCalibrationRecord(std::span<const std::uint8_t>(data + 1, size - 1),
-                                                    record));
+    static_cast<void>(
+        core::decodeCalibrationRecord(std::span<const std::uint8_t>(data + 1, size - 1), record));
     return 0;
   }
   // A store image of the default geometry: the input, then erased flash (0xFF).

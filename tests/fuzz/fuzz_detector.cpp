@@ -14,9 +14,10 @@
 
 namespace {
 
-constexpr std::array<double, 7> kDecimate = {1.0, 1.5, 2.0, 3.0, 4.0, 8.0, tagtruth::firmware::kMaxDecimate};
-constexpr std::array<double, 7> kSigma = {0.0, 0.8, 2.0, 5.0, tagtruth::firmware::kMaxAbsSigma, -1.0,
-                                          -tagtruth::firmware::kMaxAbsSigma};
+constexpr std::array<double, 7> kDecimate = {
+    1.0, 1.5, 2.0, 3.0, 4.0, 8.0, tagtruth::firmware::kMaxDecimate};
+constexpr std::array<double, 7> kSigma = {
+    0.0, 0.8, 2.0, 5.0, tagtruth::firmware::kMaxAbsSigma, -1.0, -tagtruth::firmware::kMaxAbsSigma};
 
 tagtruth::firmware::TagDetector& detectorFor(std::size_t d, std::size_t s) {
   using namespace tagtruth::firmware;
@@ -43,10 +44,10 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   const int height = 1 + data[1] % 128;
   firmware::TagDetector& det = detectorFor(data[2] % kDecimate.size(), data[3] % kSigma.size());
   // Exactly the image's bytes on the heap, so that ASan sees a read past its end.
-  std::vector<std::uint8_t> pixels(static_cast<std::size_t>(width) * static_cast<std::size_t>(height));
+  std::vector<std::uint8_t> pixels(static_cast<std::size_t>(width) *
+                                   static_cast<std::size_t>(height));
   const std::size_t n = size - 4;
-  for (std::size_t i = 0; i < pixels.size(); ++i)
-    pixels[i] = n == 0 ? 0x80 : data[4 + i % n];
+  for (std::size_t i = 0; i < pixels.size(); ++i) pixels[i] = n == 0 ? 0x80 : data[4 + i % n];
   core::DetectionSet set;
   static_cast<void>(det.detect(pixels.data(), width, height, width, set));
   return 0;

@@ -237,7 +237,8 @@ TEST(AttitudeEkf, DefaultInitialisationIsTheWeightedLeastSquaresFit) {
   // The angles' covariance is the fit's (init_sigma_angle_rad is zero by default).
   const Mat3 cov_a = cov.block<3, 3>(0, 0);
   EXPECT_TRUE(ekf.attitudeCovariance().isApprox(cov_a, 1e-7))
-      << ekf.attitudeCovariance() << "\nvs\n" << cov_a;
+      << ekf.attitudeCovariance() << "\nvs\n"
+      << cov_a;
   const Mat3 P_angles = ekf.covariance().block<3, 3>(0, 0);
   EXPECT_EQ(ekf.attitudeCovariance(), P_angles);
 }
@@ -465,7 +466,7 @@ TEST(AttitudeEkf, YawCrossingPlusMinus180HasNoJump) {
       truth.advance(kDt);
       t += kDt;
     }
-    EXPECT_EQ(crossings, 1);  // the wrapped output did cross, once
+    EXPECT_EQ(crossings, 1);                         // the wrapped output did cross, once
     EXPECT_LE(crossing_rate_step, other_rate_step);  // and its rate step is an ordinary one
     EXPECT_NEAR(rad2deg(ekf.bodyRates().z()), 30.0, 2.0);
     EXPECT_NEAR(rad2deg(ekf.eulerRates().z()), 30.0, 2.0);
@@ -487,19 +488,21 @@ TEST(AttitudeEkf, PaperConfigHoldsTheAccelerationStatesAtExactlyZero) {
   double t = 0.0;
   for (int k = 0; k < 600; ++k) {
     t += kDt;
-    if (k == 300) t += 2.5;  // a gap: re-initialisation
+    if (k == 300) t += 2.5;                                // a gap: re-initialisation
     const double yaw = deg2rad(30.0) * std::sin(0.5 * t);  // up to 7.5 deg/s^2
-    Euler321 y{deg2rad(3.0) * std::sin(t) + noise(rng), deg2rad(2.0) * std::cos(0.7 * t) + noise(rng),
-               wrapAngle(yaw + noise(rng))};
+    Euler321 y{deg2rad(3.0) * std::sin(t) + noise(rng),
+               deg2rad(2.0) * std::cos(0.7 * t) + noise(rng), wrapAngle(yaw + noise(rng))};
     if (uniform(rng) < 0.05) y.yaw = wrapAngle(y.yaw + deg2rad(20.0));
     if (k >= 450 && k < 470) y.roll += deg2rad(6.0);  // lost track for the paper's filter
     const bool has = uniform(rng) > 0.05;
     paper.step(t, has ? &y : nullptr);
     full.step(t, has ? &y : nullptr);
     ASSERT_EQ(paper.state().segment<3>(ekf::kAccelIndex), Vec3::Zero()) << "k=" << k;
-    ASSERT_TRUE(paper.covariance().middleRows<3>(ekf::kAccelIndex).isZero(0.0) || !paper.initialised())
+    ASSERT_TRUE(paper.covariance().middleRows<3>(ekf::kAccelIndex).isZero(0.0) ||
+                !paper.initialised())
         << "k=" << k;
-    ASSERT_TRUE(paper.covariance().middleCols<3>(ekf::kAccelIndex).isZero(0.0) || !paper.initialised())
+    ASSERT_TRUE(paper.covariance().middleCols<3>(ekf::kAccelIndex).isZero(0.0) ||
+                !paper.initialised())
         << "k=" << k;
     ASSERT_EQ(paper.lastRecord().x_prior.segment<3>(ekf::kAccelIndex), Vec3::Zero());
     ASSERT_EQ(paper.lastRecord().x_post.segment<3>(ekf::kAccelIndex), Vec3::Zero());
@@ -584,9 +587,9 @@ TEST(AttitudeEkf, GrossOutliersAreFlaggedAndDoNotMoveTheEstimate) {
 
 TEST(AttitudeEkf, ChiSquareGateUsesTheFullInnovationCovariance) {
   // A measurement whose own covariance R correlates roll and pitch strongly (rho = 0.95,
-  // 2 deg each, dominating S after precise frames): an innovation of 1.5 sigma on each axis in opposite
-  // directions is inside the paper's per-axis 2-sigma box but far outside the joint ellipse,
-  // and 3 sigma along the correlation the other way round. The default gate decides on the
+  // 2 deg each, dominating S after precise frames): an innovation of 1.5 sigma on each axis in
+  // opposite directions is inside the paper's per-axis 2-sigma box but far outside the joint
+  // ellipse, and 3 sigma along the correlation the other way round. The default gate decides on the
   // whole innovation, the paper's per axis; the reported NIS is r^T S^-1 r with
   // S = P- (angles) + R.
   const double s = deg2rad(2.0), rho = 0.95;
@@ -633,7 +636,8 @@ TEST(AttitudeEkf, ChiSquareGateUsesTheFullInnovationCovariance) {
       EXPECT_EQ(res.outlier, !expect_accept) << "NIS " << res.nis;
       EXPECT_EQ(res.measurement_used, expect_accept);
       // And the probes mean what they say about S (P- is small beside R).
-      const bool inside_box = (r.cwiseAbs().array() <= 2.0 * S.diagonal().cwiseSqrt().array()).all();
+      const bool inside_box =
+          (r.cwiseAbs().array() <= 2.0 * S.diagonal().cwiseSqrt().array()).all();
       EXPECT_EQ(inside_box, probe.paper_accepts);
       EXPECT_EQ(res.nis <= chiSquareQuantile(0.999, 3), probe.chi2_accepts);
     }

@@ -1,7 +1,6 @@
 // AVI (MJPEG) recording: structure, playability by ffprobe, the burned-in attitude, and
 // what happens when the file cannot grow (file-size limit, as a full disk would).
 #include <gtest/gtest.h>
-
 #include <sys/resource.h>
 #include <sys/stat.h>
 #include <unistd.h>
@@ -37,7 +36,8 @@ std::vector<std::uint8_t> readFile(const std::string& path) {
 }
 
 std::uint32_t u32(const std::vector<std::uint8_t>& b, std::size_t at) {
-  return b[at] | (b[at + 1] << 8) | (b[at + 2] << 16) | (static_cast<std::uint32_t>(b[at + 3]) << 24);
+  return b[at] | (b[at + 1] << 8) | (b[at + 2] << 16) |
+         (static_cast<std::uint32_t>(b[at + 3]) << 24);
 }
 
 bool fourcc(const std::vector<std::uint8_t>& b, std::size_t at, const char* c) {
@@ -60,8 +60,10 @@ std::vector<std::uint8_t> pattern(int w, int h, int k) {
 // ffprobe's decoded frame count, or -1 when ffprobe is not installed (-2 if it failed).
 int ffprobeFrames(const std::string& path) {
   if (std::system("command -v ffprobe >/dev/null 2>&1") != 0) return -1;
-  const std::string cmd = "ffprobe -v error -count_frames -select_streams v:0 -show_entries "
-                          "stream=nb_read_frames,codec_name -of csv=p=0 '" + path + "' 2>&1";
+  const std::string cmd =
+      "ffprobe -v error -count_frames -select_streams v:0 -show_entries "
+      "stream=nb_read_frames,codec_name -of csv=p=0 '" +
+      path + "' 2>&1";
   FILE* p = popen(cmd.c_str(), "r");
   char buf[256] = {0};
   const std::size_t n = std::fread(buf, 1, sizeof buf - 1, p);
@@ -220,13 +222,16 @@ TEST(VideoRecorder, BurnsTheAttitudeIntoTheCorner) {
     for (int x = 0; x < w; ++x) {
       const std::uint8_t e = expected[y * w + x];
       const double d = decoded[y * w + x];
-      if (e == 255) ink += d, ++n_ink;
-      else if (e == 0) bg += d, ++n_bg;
-      else far += d, ++n_far;
+      if (e == 255)
+        ink += d, ++n_ink;
+      else if (e == 0)
+        bg += d, ++n_bg;
+      else
+        far += d, ++n_far;
     }
   ASSERT_GT(n_ink, 200);
-  EXPECT_GT(ink / n_ink, 200.0);  // the glyphs are there, bright
-  EXPECT_LT(bg / n_bg, 60.0);     // on their dark box
+  EXPECT_GT(ink / n_ink, 200.0);         // the glyphs are there, bright
+  EXPECT_LT(bg / n_bg, 60.0);            // on their dark box
   EXPECT_NEAR(far / n_far, 128.0, 3.0);  // and the rest of the frame is untouched
 }
 

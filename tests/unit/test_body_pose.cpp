@@ -7,9 +7,9 @@
 #include <cstdio>
 #include <random>
 
-#include "tagtruth/core/vision/body_pose.hpp"
 #include "tagtruth/core/geometry/camera_model.hpp"
 #include "tagtruth/core/geometry/rotation.hpp"
+#include "tagtruth/core/vision/body_pose.hpp"
 #include "tagtruth/core/vision/tag_pose.hpp"
 
 using namespace tagtruth::core;

@@ -1,7 +1,5 @@
 // `tagtruth cameras` against the simulated V4L2 driver (a UVC camera's capture node and
 // its metadata node), the real /dev listing, and libcamera's camera manager.
-#include "commands/cmd_cameras.hpp"
-
 #include <gtest/gtest.h>
 #include <linux/videodev2.h>
 #include <sys/stat.h>
@@ -12,6 +10,7 @@
 #include <functional>
 #include <string>
 
+#include "commands/cmd_cameras.hpp"
 #include "tagtruth/platform/linux/device_list.hpp"
 #include "tagtruth/platform/mock/sim_v4l2_driver.hpp"
 #ifdef TAGTRUTH_HAVE_LIBCAMERA
@@ -60,8 +59,9 @@ TEST(CamerasCommand, ListsFormatsSizesRatesAndControlsOfEachDevice) {
   EXPECT_TRUE(contains(out, "Interval: Discrete 0.067s (15.000 fps)")) << out;
   EXPECT_TRUE(contains(out, "focus_automatic_continuous 0x009a090c (bool) : default=1 value=1"))
       << out;
-  EXPECT_TRUE(contains(out, "exposure_time_absolute 0x009a0902 (int) : min=3 max=2047 step=1 "
-                            "default=250 value=250"))
+  EXPECT_TRUE(contains(out,
+                       "exposure_time_absolute 0x009a0902 (int) : min=3 max=2047 step=1 "
+                       "default=250 value=250"))
       << out;
   EXPECT_TRUE(contains(out, "auto_exposure 0x009a0901 (menu)")) << out;
   EXPECT_TRUE(contains(out, "1: Manual Mode")) << out;
@@ -91,8 +91,7 @@ TEST(CamerasCommand, CurrentControlValuesAreShown) {
 TEST(CamerasCommand, NoDevicesIsSaidClearlyAndIsNotAnError) {
   platform::mock::SimV4l2Driver driver;
   int rc = -1;
-  const std::string out =
-      captured([&](std::FILE* f) { rc = listCameras(driver, {}, false, f); });
+  const std::string out = captured([&](std::FILE* f) { rc = listCameras(driver, {}, false, f); });
   EXPECT_EQ(rc, 0);
   EXPECT_TRUE(contains(out, "none: no /dev/video* device on this machine")) << out;
 }

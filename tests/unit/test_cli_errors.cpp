@@ -55,8 +55,10 @@ TEST_F(Cli, MalformedConfigIsExitCodeTwoWithFileAndLine) {
   for (const char* cmd : {"run --frames 1 --config ", "detect x.pgm --config "}) {
     const Result r = runTagtruth(cmd + cfg);
     EXPECT_EQ(r.code, 2) << r.out;
-    EXPECT_NE(r.out.find("bad.toml:2: [detector] decimate: expected a number in 1..16 or \"auto\", got \"two\""),
-              std::string::npos)
+    EXPECT_NE(
+        r.out.find(
+            "bad.toml:2: [detector] decimate: expected a number in 1..16 or \"auto\", got \"two\""),
+        std::string::npos)
         << r.out;
   }
   const std::string broken = write("broken.toml", "[camera\n");

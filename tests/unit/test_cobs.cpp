@@ -1,9 +1,9 @@
-#include "tagtruth/core/wire/cobs.hpp"
-
 #include <gtest/gtest.h>
 
 #include <random>
 #include <vector>
+
+#include "tagtruth/core/wire/cobs.hpp"
 
 namespace tagtruth::core {
 namespace {
@@ -52,8 +52,9 @@ TEST(Cobs, RoundTripsRandomDataWithoutZerosInTheEncoding) {
   for (int trial = 0; trial < 3000; ++trial) {
     Bytes in(rng() % 700);
     const bool sparse = trial % 2 == 0;  // mostly zeros, or mostly non-zeros
-    for (auto& b : in) b = sparse ? (rng() % 4 == 0 ? static_cast<std::uint8_t>(rng()) : 0)
-                                  : static_cast<std::uint8_t>(rng());
+    for (auto& b : in)
+      b = sparse ? (rng() % 4 == 0 ? static_cast<std::uint8_t>(rng()) : 0)
+                 : static_cast<std::uint8_t>(rng());
     const Bytes enc = encode(in);
     for (const std::uint8_t b : enc) ASSERT_NE(b, 0);
     bool ok = false;

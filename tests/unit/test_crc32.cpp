@@ -1,9 +1,9 @@
-#include "tagtruth/core/wire/crc32.hpp"
-
 #include <gtest/gtest.h>
 
 #include <cstring>
 #include <vector>
+
+#include "tagtruth/core/wire/crc32.hpp"
 
 namespace tagtruth::core {
 namespace {

@@ -1,6 +1,7 @@
 // `tagtruth detect` on real photographs (shared/testdata/apriltag-nasa, see its README):
-// tag36h11, decimate 1, refine_edges off and no refit of the corners (edge_search_px 0: the library's as they come); the reference corners are in AprilTag's pixel
-// convention, so after the 0.5 px shift to OpenCV's they must match ours within 0.1 px.
+// tag36h11, decimate 1, refine_edges off and no refit of the corners (edge_search_px 0: the
+// library's as they come); the reference corners are in AprilTag's pixel convention, so after the
+// 0.5 px shift to OpenCV's they must match ours within 0.1 px.
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -44,7 +45,8 @@ TEST(DetectNasa, ReproducesTheLibrarysReferenceCorners) {
   const fs::path cfg = fs::temp_directory_path() / "tagtruth_nasa_detect.toml";
   {
     std::ofstream f(cfg);
-    f << "[detector]\nfamily = \"tag36h11\"\ndecimate = 1\nrefine_edges = false\nedge_search_px = 0\n";
+    f << "[detector]\nfamily = \"tag36h11\"\ndecimate = 1\nrefine_edges = false\nedge_search_px = "
+         "0\n";
   }
   std::vector<fs::path> images;
   for (const auto& e : fs::directory_iterator(data))

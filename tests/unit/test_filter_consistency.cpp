@@ -2,9 +2,9 @@
 // (DESIGN.md "Honest sigma"; Bar-Shalom, Li and Kirubarajan 2001, sec. 5.4): trajectories
 // drawn from the filter's own process model (white angular jerk at accel_psd, small rate
 // and angle noise; kept gentle so that roll and pitch stay within the tower's range, far
-// from the 3-2-1 singularity at pitch +-90 deg), measured at about 30 Hz with jittered times, dropped frames and a
-// full, correlated R that changes every frame, as the pose fit's does. No rendering: it
-// runs in well under a second.
+// from the 3-2-1 singularity at pitch +-90 deg), measured at about 30 Hz with jittered times,
+// dropped frames and a full, correlated R that changes every frame, as the pose fit's does. No
+// rendering: it runs in well under a second.
 //
 // For a consistent estimator the attitude NEES e^T P^-1 e (3 dof) averaged over M runs at
 // one time lies in the chi-square 95 % band [chi2_3M(0.025), chi2_3M(0.975)] / M at about
@@ -22,8 +22,8 @@
 #include "tagtruth/core/estimation/attitude_ekf.hpp"
 #include "tagtruth/core/estimation/outlier_gate.hpp"
 #include "tagtruth/core/estimation/rigid_body_model.hpp"
-#include "tagtruth/core/geometry/rotation.hpp"
 #include "tagtruth/core/estimation/rts_smoother.hpp"
+#include "tagtruth/core/geometry/rotation.hpp"
 
 using namespace tagtruth::core;
 
@@ -128,7 +128,8 @@ ekf::StateVector stateError(const ekf::StateVector& est, const ekf::StateVector&
   return e;
 }
 
-void addNees(NeesSeries& series, std::size_t k, const ekf::StateVector& e, const ekf::StateMatrix& P) {
+void addNees(NeesSeries& series, std::size_t k, const ekf::StateVector& e,
+             const ekf::StateMatrix& P) {
   const Vec3 ea = e.segment<3>(ekf::kAngleIndex), er = e.segment<3>(ekf::kRateIndex);
   const Mat3 Pa = P.block<3, 3>(ekf::kAngleIndex, ekf::kAngleIndex);
   const Mat3 Pr = P.block<3, 3>(ekf::kRateIndex, ekf::kRateIndex);
@@ -161,7 +162,8 @@ void monteCarlo(double sigma_scale, NeesSeries& filter, NeesSeries& smoother) {
     for (std::size_t k = 0; k < samples.size(); ++k) {
       if (samples[k].t < kWarmUp_s || !records[k].valid) continue;
       const ekf::StateVector es = stateError(smoothed[k].x, samples[k].truth);
-      const double ns = es.head<3>().dot(smoothed[k].P.topLeftCorner<3, 3>().ldlt().solve(es.head<3>()));
+      const double ns =
+          es.head<3>().dot(smoothed[k].P.topLeftCorner<3, 3>().ldlt().solve(es.head<3>()));
       if (ns > worst) {
         worst = ns;
         worst_k = k;
@@ -172,12 +174,14 @@ void monteCarlo(double sigma_scale, NeesSeries& filter, NeesSeries& smoother) {
     if (std::getenv("TAGTRUTH_MC_VERBOSE") != nullptr) {
       std::printf("  worst smoother NEES %.1f at %zu\n", worst, worst_k);
       if (worst > 50)
-        for (std::size_t k = worst_k > 5 ? worst_k - 5 : 0; k < worst_k + 3 && k < records.size(); ++k)
-          std::printf("    k %zu seg %d rev %d meas %d filt err %.4f sm err %.4f deg, truth pitch %.2f\n", k,
-                      records[k].segment_start, records[k].revokes_previous, samples[k].measured,
-                      rad2deg(stateError(records[k].x_post, samples[k].truth).head<3>().norm()),
-                      rad2deg(stateError(smoothed[k].x, samples[k].truth).head<3>().norm()),
-                      rad2deg(samples[k].truth(1)));
+        for (std::size_t k = worst_k > 5 ? worst_k - 5 : 0; k < worst_k + 3 && k < records.size();
+             ++k)
+          std::printf(
+              "    k %zu seg %d rev %d meas %d filt err %.4f sm err %.4f deg, truth pitch %.2f\n",
+              k, records[k].segment_start, records[k].revokes_previous, samples[k].measured,
+              rad2deg(stateError(records[k].x_post, samples[k].truth).head<3>().norm()),
+              rad2deg(stateError(smoothed[k].x, samples[k].truth).head<3>().norm()),
+              rad2deg(samples[k].truth(1)));
     }
   }
 }
@@ -205,7 +209,8 @@ BandFigures band(const std::vector<double>& sums, const std::vector<int>& counts
   b.mean = n > 0 ? total / n : NAN;
   if (std::getenv("TAGTRUTH_MC_VERBOSE") != nullptr)
     for (std::size_t k = 0; k < sums.size(); k += 10)
-      std::printf("  frame %zu: mean NEES %.2f over %d runs\n", k, counts[k] ? sums[k] / counts[k] : 0.0, counts[k]);
+      std::printf("  frame %zu: mean NEES %.2f over %d runs\n", k,
+                  counts[k] ? sums[k] / counts[k] : 0.0, counts[k]);
   b.fraction_in_band = frames > 0 ? static_cast<double>(inside) / frames : 0.0;
   return b;
 }
@@ -226,7 +231,8 @@ TEST(FilterConsistency, FilterAndSmootherNeesInTheChiSquareBand) {
   NeesSeries filter, smoother;
   monteCarlo(1.0, filter, smoother);
   const BandFigures fa = band(filter.angle, filter.count), fr = band(filter.rate, filter.count);
-  const BandFigures sa = band(smoother.angle, smoother.count), sr = band(smoother.rate, smoother.count);
+  const BandFigures sa = band(smoother.angle, smoother.count),
+                    sr = band(smoother.rate, smoother.count);
   std::printf(
       "%d runs: 95%% band [%.2f, %.2f]; mean NEES (fraction of frames in band): filter attitude "
       "%.2f (%.2f), rates %.2f (%.2f); smoother attitude %.2f (%.2f), rates %.2f (%.2f)\n",

@@ -16,8 +16,11 @@ struct Source {
   hal::Frame frame;
   core::AttitudeSample sample;
   core::DetectionSet detections;
-  Source(int width, int height, int pad = 0) : w(width), h(height), stride(width + pad),
-      pixels(static_cast<std::size_t>(stride) * height, 0) {
+  Source(int width, int height, int pad = 0)
+      : w(width),
+        h(height),
+        stride(width + pad),
+        pixels(static_cast<std::size_t>(stride) * height, 0) {
     frame.pixels = pixels.data();
     frame.width = w;
     frame.height = h;
@@ -144,7 +147,8 @@ TEST(FrameTap, ConcurrentUseNeverTearsAFrame) {
     last = f->sequence;
     const std::uint8_t v = static_cast<std::uint8_t>(f->sequence);
     if (f->sample.sequence != f->sequence || f->pixels[0] != v || f->pixels[128 * 96 - 1] != v ||
-        f->pixels[50 * 128 + 64] != v || f->detections.items[0].id != static_cast<int>(f->sequence % 50))
+        f->pixels[50 * 128 + 64] != v ||
+        f->detections.items[0].id != static_cast<int>(f->sequence % 50))
       ++torn;
   }
   producer.join();

@@ -154,8 +154,7 @@ TEST(IntrinsicsImport, MissingFileIsNamed) {
   ImportedIntrinsics out;
   std::string err;
   EXPECT_FALSE(importIntrinsicsFile("/nonexistent/cam.yaml", out, err));
-  EXPECT_NE(err.find("/nonexistent/cam.yaml: cannot read the intrinsics file"),
-            std::string::npos)
+  EXPECT_NE(err.find("/nonexistent/cam.yaml: cannot read the intrinsics file"), std::string::npos)
       << err;
   const std::string path = "/tmp/tagtruth-intrinsics-" + std::to_string(::getpid()) + ".yaml";
   std::ofstream(path) << kOpenCvYaml;

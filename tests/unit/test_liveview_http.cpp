@@ -1,9 +1,8 @@
 // The live view over real HTTP on 127.0.0.1 (ephemeral port), fed by a synthetic loop:
 // page, server-sent read-outs, MJPEG parts, tokens, malformed requests, viewer limits,
 // a client that never reads, video and raw recording through HTTP and the control socket.
-#include <gtest/gtest.h>
-
 #include <arpa/inet.h>
+#include <gtest/gtest.h>
 #include <netinet/in.h>
 #include <poll.h>
 #include <sys/socket.h>
@@ -50,7 +49,8 @@ class SyntheticLoop {
         ++seq;
         for (int y = 0; y < h_; ++y)
           for (int x = 0; x < w_; ++x)
-            pixels_[y * w_ + x] = static_cast<std::uint8_t>(((x + static_cast<int>(seq)) / 20 + y / 20) % 2 ? 200 : 40);
+            pixels_[y * w_ + x] = static_cast<std::uint8_t>(
+                ((x + static_cast<int>(seq)) / 20 + y / 20) % 2 ? 200 : 40);
         hal::Frame f;
         f.pixels = pixels_.data();
         f.width = w_;
@@ -71,7 +71,8 @@ class SyntheticLoop {
         core::DetectionSet d;
         core::TagDetection t;
         t.id = 7;
-        t.corners_px = {core::Vec2(40, 40), core::Vec2(120, 40), core::Vec2(120, 120), core::Vec2(40, 120)};
+        t.corners_px = {core::Vec2(40, 40), core::Vec2(120, 40), core::Vec2(120, 120),
+                        core::Vec2(40, 120)};
         (void)d.push(t);
         view_.offer(f, s, d);
         offers_.fetch_add(1);
@@ -135,13 +136,16 @@ Reply request(int port, const std::string& raw) {
   if (fd < 0) return r;
   (void)!write(fd, raw.data(), raw.size());
   // Until the peer closes or the response is complete (keep-alive leaves it open).
-  const std::string data = readUntil(fd, [](const std::string& d) {
-    const std::size_t split = d.find("\r\n\r\n");
-    if (split == std::string::npos) return false;
-    const std::size_t cl = d.find("Content-Length: ");
-    if (cl == std::string::npos || cl > split) return false;
-    return d.size() >= split + 4 + std::stoul(d.substr(cl + 16));
-  }, 12000ms);  // longer than the server's 5 s read timeout, which some bad requests wait out
+  const std::string data = readUntil(
+      fd,
+      [](const std::string& d) {
+        const std::size_t split = d.find("\r\n\r\n");
+        if (split == std::string::npos) return false;
+        const std::size_t cl = d.find("Content-Length: ");
+        if (cl == std::string::npos || cl > split) return false;
+        return d.size() >= split + 4 + std::stoul(d.substr(cl + 16));
+      },
+      12000ms);  // longer than the server's 5 s read timeout, which some bad requests wait out
   close(fd);
   const std::size_t split = data.find("\r\n\r\n");
   if (data.rfind("HTTP/1.1 ", 0) == 0) r.status = std::atoi(data.c_str() + 9);
@@ -166,7 +170,8 @@ std::string readFile(const std::string& path) {
 
 // The text after `key` up to the next `end` (std::regex is avoided: GCC 12 warns inside
 // it under the sanitizers).
-std::string between(const std::string& text, const std::string& key, char end, std::size_t from = 0) {
+std::string between(const std::string& text, const std::string& key, char end,
+                    std::size_t from = 0) {
   const std::size_t k = text.find(key, from);
   if (k == std::string::npos) return {};
   const std::size_t start = k + key.size();
@@ -174,7 +179,9 @@ std::string between(const std::string& text, const std::string& key, char end, s
 }
 
 // The JSON "message" of an action reply.
-std::string message(const Reply& r) { return between(r.body, "\"message\":\"", '"'); }
+std::string message(const Reply& r) {
+  return between(r.body, "\"message\":\"", '"');
+}
 
 const char* const kRecordingToml = "[camera]\nsource = \"sim\"\n";
 
@@ -218,7 +225,8 @@ class LiveViewHttp : public ::testing::Test {
       return "connect failed";
     }
     (void)!write(fd, (line + "\n").data(), line.size() + 1);
-    const std::string reply = readUntil(fd, [](const std::string& d) { return d.find('\n') != std::string::npos; });
+    const std::string reply =
+        readUntil(fd, [](const std::string& d) { return d.find('\n') != std::string::npos; });
     close(fd);
     return reply;
   }
@@ -251,7 +259,9 @@ TEST_F(LiveViewHttp, EventsCarryChangingReadouts) {
   (void)!write(fd, req.data(), req.size());
   auto count = [](const std::string& d) {
     int n = 0;
-    for (std::size_t p = d.find("\ndata: {"); p != std::string::npos; p = d.find("\ndata: {", p + 1)) ++n;
+    for (std::size_t p = d.find("\ndata: {"); p != std::string::npos;
+         p = d.find("\ndata: {", p + 1))
+      ++n;
     return n;
   };
   const std::string data = readUntil(fd, [&](const std::string& d) { return count(d) >= 4; });
@@ -261,14 +271,15 @@ TEST_F(LiveViewHttp, EventsCarryChangingReadouts) {
   ASSERT_GE(count(data), 4) << data.substr(0, 500);
   // The frame sequence and the roll read-out advance from event to event.
   std::vector<long> seqs;
-  for (std::size_t p = data.find("\"seq\":"); p != std::string::npos; p = data.find("\"seq\":", p + 1))
+  for (std::size_t p = data.find("\"seq\":"); p != std::string::npos;
+       p = data.find("\"seq\":", p + 1))
     seqs.push_back(std::stol(data.substr(p + 6)));
   ASSERT_GE(seqs.size(), 4u);
   EXPECT_GT(seqs.back(), seqs.front());
-  for (const char* key : {"\"attitude\":[", "\"body_rates\":[", "\"euler_rates\":[", "\"sigma\":[",
-                          "\"tags\":1", "\"calibrated\":true", "\"fps\":", "\"latency_ms\":",
-                          "\"drops\":0", "\"outliers\":", "\"pivot\":\"learning\"",
-                          "\"pivot_prior\":false"})
+  for (const char* key :
+       {"\"attitude\":[", "\"body_rates\":[", "\"euler_rates\":[", "\"sigma\":[", "\"tags\":1",
+        "\"calibrated\":true", "\"fps\":", "\"latency_ms\":", "\"drops\":0",
+        "\"outliers\":", "\"pivot\":\"learning\"", "\"pivot_prior\":false"})
     EXPECT_NE(data.find(key), std::string::npos) << key;
 }
 
@@ -279,12 +290,15 @@ TEST_F(LiveViewHttp, StreamPartsAreJpegsOfTheConfiguredSize) {
   (void)!write(fd, req.data(), req.size());
   auto parts = [](const std::string& d) {
     int n = 0;
-    for (std::size_t p = d.find("--tagtruthframe\r\n"); p != std::string::npos; p = d.find("--tagtruthframe\r\n", p + 1)) ++n;
+    for (std::size_t p = d.find("--tagtruthframe\r\n"); p != std::string::npos;
+         p = d.find("--tagtruthframe\r\n", p + 1))
+      ++n;
     return n;
   };
   const std::string data = readUntil(fd, [&](const std::string& d) { return parts(d) >= 4; });
   close(fd);
-  EXPECT_NE(data.find("Content-Type: multipart/x-mixed-replace; boundary=tagtruthframe"), std::string::npos);
+  EXPECT_NE(data.find("Content-Type: multipart/x-mixed-replace; boundary=tagtruthframe"),
+            std::string::npos);
   // Check each complete part: its Content-Length bytes are a decodable 160x120 JPEG.
   int checked = 0;
   std::size_t p = data.find("--tagtruthframe\r\n");
@@ -297,7 +311,8 @@ TEST_F(LiveViewHttp, StreamPartsAreJpegsOfTheConfiguredSize) {
     if (body + 4 + len + 2 > data.size()) break;
     std::vector<std::uint8_t> grey;
     int w = 0, h = 0;
-    ASSERT_TRUE(decodeJpegGrey(reinterpret_cast<const std::uint8_t*>(data.data() + body + 4), len, grey, w, h));
+    ASSERT_TRUE(decodeJpegGrey(reinterpret_cast<const std::uint8_t*>(data.data() + body + 4), len,
+                               grey, w, h));
     EXPECT_EQ(w, 160);
     EXPECT_EQ(h, 120);
     EXPECT_EQ(data.substr(body + 4 + len, 2), "\r\n");
@@ -327,7 +342,8 @@ TEST_F(LiveViewHttp, ActionsNeedTheToken) {
   EXPECT_EQ(path.rfind(config_.capture_dir + "/photo_overlay_", 0), 0u) << path;
   const std::string jpeg = readFile(path);
   int w = 0, h = 0;
-  ASSERT_TRUE(jpegDimensions(reinterpret_cast<const std::uint8_t*>(jpeg.data()), jpeg.size(), w, h));
+  ASSERT_TRUE(
+      jpegDimensions(reinterpret_cast<const std::uint8_t*>(jpeg.data()), jpeg.size(), w, h));
   EXPECT_EQ(w, 320);  // photos are full size
   r = post(port_, "/api/photo?overlay=0&path=/etc/passwd", "X-Tagtruth-Token: s3cret-token\r\n");
   ASSERT_EQ(r.status, 200) << r.body;
@@ -347,8 +363,11 @@ TEST_F(LiveViewHttp, MalformedRequestsGet4xx) {
   EXPECT_EQ(request(port_, "GARBAGE\r\n\r\n").status, 400);
   EXPECT_EQ(request(port_, "GET / HTTP/9.9 extra\r\n\r\n").status, 400);
   EXPECT_EQ(request(port_, "POST /api/photo HTTP/1.1\r\nHost: x\r\n" + auth_ +
-                               "Content-Length: 10000000\r\n\r\n").status, 413);
-  std::string huge_header = "GET / HTTP/1.1\r\nHost: x\r\nX-Long: " + std::string(20000, 'a') + "\r\n\r\n";
+                               "Content-Length: 10000000\r\n\r\n")
+                .status,
+            413);
+  std::string huge_header =
+      "GET / HTTP/1.1\r\nHost: x\r\nX-Long: " + std::string(20000, 'a') + "\r\n\r\n";
   const int status = request(port_, huge_header).status;
   EXPECT_TRUE(status == 0 || (status >= 400 && status < 500)) << status;  // refused or closed
   // The server still answers after all that.
@@ -362,7 +381,8 @@ TEST_F(LiveViewHttp, TooManyViewersGet503) {
     const int fd = connectTo(port_);
     const std::string req = "GET /stream.mjpg HTTP/1.1\r\nHost: x\r\n\r\n";
     (void)!write(fd, req.data(), req.size());
-    const std::string head = readUntil(fd, [](const std::string& d) { return d.find("\r\n\r\n") != std::string::npos; });
+    const std::string head =
+        readUntil(fd, [](const std::string& d) { return d.find("\r\n\r\n") != std::string::npos; });
     EXPECT_EQ(head.rfind("HTTP/1.1 200", 0), 0u) << head;
     fds.push_back(fd);
   }
@@ -398,15 +418,18 @@ TEST_F(LiveViewHttp, AClientThatNeverReadsIsDroppedAndDoesNotStallTheLoop) {
   // And a fresh viewer gets frames.
   const int fd2 = connectTo(port_);
   (void)!write(fd2, req.data(), req.size());
-  const std::string data = readUntil(fd2, [](const std::string& d) { return d.find("Content-Length") != std::string::npos; });
+  const std::string data = readUntil(
+      fd2, [](const std::string& d) { return d.find("Content-Length") != std::string::npos; });
   close(fd2);
   EXPECT_NE(data.find("Content-Type: image/jpeg"), std::string::npos);
 }
 
 int ffprobeFrames(const std::string& path) {
   if (std::system("command -v ffprobe >/dev/null 2>&1") != 0) return -1;
-  const std::string cmd = "ffprobe -v error -count_frames -select_streams v:0 -show_entries "
-                          "stream=nb_read_frames -of csv=p=0 '" + path + "' 2>&1";
+  const std::string cmd =
+      "ffprobe -v error -count_frames -select_streams v:0 -show_entries "
+      "stream=nb_read_frames -of csv=p=0 '" +
+      path + "' 2>&1";
   FILE* p = popen(cmd.c_str(), "r");
   char buf[128] = {0};
   const std::size_t n = std::fread(buf, 1, sizeof buf - 1, p);
@@ -465,7 +488,8 @@ TEST_F(LiveViewHttp, PortInUseIsAClearError) {
   LiveView other(second, K_, "");
   std::string error;
   EXPECT_FALSE(other.start(error));
-  EXPECT_NE(error.find("cannot listen on 127.0.0.1:" + std::to_string(port_)), std::string::npos) << error;
+  EXPECT_NE(error.find("cannot listen on 127.0.0.1:" + std::to_string(port_)), std::string::npos)
+      << error;
 }
 
 // The read-outs carry the tracking detector's state and the tag-size warning, as the
@@ -552,7 +576,8 @@ TEST_F(LiveViewHttp, AHeadNotCompleteInTimeGets408AndIsClosed) {
   const int fd = connectTo(port_);
   ASSERT_GE(fd, 0);
   (void)!write(fd, "GET /status.json HTTP/1.1\r\nHost: x\r\n", 36);
-  const std::string data = readUntil(fd, [](const std::string&) { return false; }, 4000ms);
+  const std::string data = readUntil(
+      fd, [](const std::string&) { return false; }, 4000ms);
   close(fd);
   EXPECT_EQ(data.rfind("HTTP/1.1 408", 0), 0u) << data;
   EXPECT_EQ(get(port_, "/status.json").status, 200);
@@ -589,7 +614,8 @@ TEST_F(LiveViewHttp, AHalfClosedRequestStillGetsItsReply) {
     const std::string req = "GET /status.json HTTP/1.1\r\nHost: x\r\n\r\n";
     (void)!write(fd, req.data(), req.size());
     shutdown(fd, SHUT_WR);
-    const std::string data = readUntil(fd, [](const std::string&) { return false; }, 5000ms);
+    const std::string data = readUntil(
+        fd, [](const std::string&) { return false; }, 5000ms);
     close(fd);
     EXPECT_EQ(data.rfind("HTTP/1.1 200", 0), 0u) << "attempt " << i << ": " << data;
   }

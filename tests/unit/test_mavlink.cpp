@@ -6,8 +6,8 @@
 #include <cstring>
 #include <vector>
 
-#include "tagtruth/core/wire/mavlink.hpp"
 #include "tagtruth/core/geometry/rotation.hpp"
+#include "tagtruth/core/wire/mavlink.hpp"
 
 namespace tagtruth::core {
 namespace {

@@ -1,8 +1,6 @@
 // PivotEstimator (core/pivot_estimator.hpp) fed with real joint-pose fits of synthetic
 // detections: it learns the pivot with an honest sigma, leaves a lone rotation axis loose,
 // and flags a moved camera, then learns the new pivot.
-#include "tagtruth/core/estimation/pivot_estimator.hpp"
-
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -10,9 +8,10 @@
 #include <cstdio>
 #include <random>
 
-#include "tagtruth/core/vision/body_pose.hpp"
+#include "tagtruth/core/estimation/pivot_estimator.hpp"
 #include "tagtruth/core/geometry/camera_model.hpp"
 #include "tagtruth/core/geometry/rotation.hpp"
+#include "tagtruth/core/vision/body_pose.hpp"
 #include "tagtruth/core/vision/tag_pose.hpp"
 
 using namespace tagtruth::core;
@@ -56,7 +55,8 @@ struct Scene {
   Vec3 last_t_CB = Vec3::Zero();
 
   // Frame k of a wobbling, slowly yawing testbed (wobble false: yaw only).
-  BodyPoseResult frame(int k, bool wobble, const PivotPrior* prior, Vec3 body_offset_C = Vec3::Zero()) {
+  BodyPoseResult frame(int k, bool wobble, const PivotPrior* prior,
+                       Vec3 body_offset_C = Vec3::Zero()) {
     const double t = k / 30.0;
     const Euler321 e{wobble ? deg2rad(5.0 * std::sin(2.1 * t)) : 0.0,
                      wobble ? deg2rad(4.0 * std::sin(1.3 * t + 0.5)) : 0.0,
@@ -73,7 +73,8 @@ struct Scene {
       bool ok = true;
       for (int i = 0; i < 4; ++i) {
         Vec2 px;
-        ok = ok && projectPoint(K, R_CB * (tag.p_B + tag.R_BT * tagCornerInTag(i, tag.size_m)) + t_CB, px);
+        ok = ok && projectPoint(
+                       K, R_CB * (tag.p_B + tag.R_BT * tagCornerInTag(i, tag.size_m)) + t_CB, px);
         d.corners_px[static_cast<std::size_t>(i)] = px + Vec2(noise(rng), noise(rng));
       }
       if (ok) {
@@ -99,12 +100,13 @@ TEST(PivotEstimator, LearnsThePivotFromTheFirstSecondsWithAnHonestSigma) {
   ASSERT_NE(est.prior(), nullptr);
   const Vec3 eB = est.pivotInBody() - kPivotB;
   const Vec3 eC = est.pivotInCamera() - scene.p_C;
-  std::printf("[ pivot ] locked after %d frames: p_B error %.2f %.2f %.2f mm (sigma %.2f %.2f "
-              "%.2f), p_C error %.2f %.2f %.2f mm (sigma %.2f %.2f %.2f), chi2/dof %.2f\n",
-              locked_at + 1, eB.x() * 1e3, eB.y() * 1e3, eB.z() * 1e3, est.sigmaBody().x() * 1e3,
-              est.sigmaBody().y() * 1e3, est.sigmaBody().z() * 1e3, eC.x() * 1e3, eC.y() * 1e3,
-              eC.z() * 1e3, est.sigmaCamera().x() * 1e3, est.sigmaCamera().y() * 1e3,
-              est.sigmaCamera().z() * 1e3, est.fitChi2PerDof());
+  std::printf(
+      "[ pivot ] locked after %d frames: p_B error %.2f %.2f %.2f mm (sigma %.2f %.2f "
+      "%.2f), p_C error %.2f %.2f %.2f mm (sigma %.2f %.2f %.2f), chi2/dof %.2f\n",
+      locked_at + 1, eB.x() * 1e3, eB.y() * 1e3, eB.z() * 1e3, est.sigmaBody().x() * 1e3,
+      est.sigmaBody().y() * 1e3, est.sigmaBody().z() * 1e3, eC.x() * 1e3, eC.y() * 1e3,
+      eC.z() * 1e3, est.sigmaCamera().x() * 1e3, est.sigmaCamera().y() * 1e3,
+      est.sigmaCamera().z() * 1e3, est.fitChi2PerDof());
   EXPECT_LE(locked_at, 150);  // within 5 s at 30 fps
   for (int i = 0; i < 3; ++i) {
     EXPECT_LT(std::abs(eB[i]), 4.0 * est.sigmaBody()[i] + 1e-4) << "axis " << i;
@@ -127,8 +129,8 @@ TEST(PivotEstimator, CorrelatedPoseErrorsWidenTheSigma) {
   int worst_sigmas = 0;
   for (int k = 0; k < 256; ++k) {
     // AR(1), correlation 0.97 per frame, 2 mm stationary sigma.
-    wander = 0.97 * wander + 0.002 * std::sqrt(1.0 - 0.97 * 0.97) *
-                                 Vec3(step(rng), step(rng), step(rng));
+    wander = 0.97 * wander +
+             0.002 * std::sqrt(1.0 - 0.97 * 0.97) * Vec3(step(rng), step(rng), step(rng));
     (void)est.addFrame(scene.frame(k, true, nullptr, wander));
   }
   ASSERT_TRUE(est.fitted());
@@ -138,11 +140,11 @@ TEST(PivotEstimator, CorrelatedPoseErrorsWidenTheSigma) {
     worst_sigmas = std::max(worst_sigmas, static_cast<int>(std::abs(eB[i]) / est.sigmaBody()[i]));
     worst_sigmas = std::max(worst_sigmas, static_cast<int>(std::abs(eC[i]) / est.sigmaCamera()[i]));
   }
-  std::printf("[ pivot ] correlated errors: error inflation %.1f, p_C error %.1f %.1f %.1f mm "
-              "(sigma %.1f %.1f %.1f), worst %d sigma\n",
-              est.errorInflation(), eC.x() * 1e3, eC.y() * 1e3, eC.z() * 1e3,
-              est.sigmaCamera().x() * 1e3, est.sigmaCamera().y() * 1e3,
-              est.sigmaCamera().z() * 1e3, worst_sigmas);
+  std::printf(
+      "[ pivot ] correlated errors: error inflation %.1f, p_C error %.1f %.1f %.1f mm "
+      "(sigma %.1f %.1f %.1f), worst %d sigma\n",
+      est.errorInflation(), eC.x() * 1e3, eC.y() * 1e3, eC.z() * 1e3, est.sigmaCamera().x() * 1e3,
+      est.sigmaCamera().y() * 1e3, est.sigmaCamera().z() * 1e3, worst_sigmas);
   EXPECT_GT(est.errorInflation(), 2.0);
   EXPECT_LT(worst_sigmas, 3);
 }
@@ -170,7 +172,8 @@ TEST(PivotEstimator, AMovedCameraIsFlaggedAndThePivotLearntAgain) {
     (void)est.addFrame(scene.frame(k, true, est.prior()));
   ASSERT_EQ(est.state(), PivotState::kLocked);
   // A few more frames: a lone outlier does not count as a move.
-  for (int i = 0; i < 30; ++i, ++k) ASSERT_EQ(est.addFrame(scene.frame(k, true, est.prior())), PivotEvent::kNone);
+  for (int i = 0; i < 30; ++i, ++k)
+    ASSERT_EQ(est.addFrame(scene.frame(k, true, est.prior())), PivotEvent::kNone);
   // The camera is knocked 3 cm sideways.
   scene.p_C += Vec3(0.03, 0.0, 0.0);
   int moved_after = -1;

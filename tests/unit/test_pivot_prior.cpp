@@ -1,17 +1,16 @@
 // The pivot prior in the joint pose solve (core/pivot_prior.hpp, BodyPoseSolver step 5):
 // synthetic detections of a testbed that turns about a pivot off B's origin, seen by the
 // DESIGN.md camera. Measures single- and two-tag attitude accuracy with and without it.
-#include "tagtruth/core/estimation/pivot_prior.hpp"
-
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <cstdio>
 #include <random>
 
-#include "tagtruth/core/vision/body_pose.hpp"
+#include "tagtruth/core/estimation/pivot_prior.hpp"
 #include "tagtruth/core/geometry/camera_model.hpp"
 #include "tagtruth/core/geometry/rotation.hpp"
+#include "tagtruth/core/vision/body_pose.hpp"
 #include "tagtruth/core/vision/tag_pose.hpp"
 
 using namespace tagtruth::core;

@@ -1,8 +1,7 @@
 // Raw frame recording in the replay format: images + timestamps.csv + config.toml, and
 // consistency when the files cannot grow.
-#include <gtest/gtest.h>
-
 #include <dirent.h>
+#include <gtest/gtest.h>
 #include <sys/resource.h>
 #include <unistd.h>
 
@@ -52,7 +51,8 @@ struct TestFrame {
   hal::Frame frame;
   TestFrame(int w, int h, int k) : pixels(static_cast<std::size_t>(w + 7) * h, 0xEE) {
     for (int y = 0; y < h; ++y)
-      for (int x = 0; x < w; ++x) pixels[y * (w + 7) + x] = static_cast<std::uint8_t>(k * 31 + x + 3 * y);
+      for (int x = 0; x < w; ++x)
+        pixels[y * (w + 7) + x] = static_cast<std::uint8_t>(k * 31 + x + 3 * y);
     frame.pixels = pixels.data();
     frame.width = w;
     frame.height = h;
@@ -78,7 +78,8 @@ int checkRecording(const std::string& dir, int w, int h) {
     listed.insert(name);
     const std::string pgm = readText(dir + "/" + name);
     const std::string header = "P5\n" + std::to_string(w) + " " + std::to_string(h) + "\n255\n";
-    EXPECT_EQ(pgm.size(), header.size() + static_cast<std::size_t>(w) * h) << name << " is incomplete";
+    EXPECT_EQ(pgm.size(), header.size() + static_cast<std::size_t>(w) * h)
+        << name << " is incomplete";
     EXPECT_EQ(pgm.substr(0, header.size()), header);
     ++n;
   }
@@ -115,7 +116,8 @@ TEST(RawRecorder, WritesTheReplayFormat) {
   // Pixels are the frame's, without the stride padding; times in seconds.
   const std::string pgm = readText(rec_dir + "/frame_00000003.pgm");
   const std::size_t off = std::string("P5\n64 48\n255\n").size();
-  EXPECT_EQ(static_cast<std::uint8_t>(pgm[off + 5 * 64 + 2]), static_cast<std::uint8_t>(3 * 31 + 2 + 15));
+  EXPECT_EQ(static_cast<std::uint8_t>(pgm[off + 5 * 64 + 2]),
+            static_cast<std::uint8_t>(3 * 31 + 2 + 15));
   const std::string listing = readText(rec_dir + "/timestamps.csv");
   EXPECT_NE(listing.find("frame_00000003.pgm,1.099999999,1797400001.100000\n"), std::string::npos)
       << listing;
@@ -125,7 +127,8 @@ TEST(RawRecorder, WritesTheReplayFormat) {
   EXPECT_NE(error.find("already holds a recording"), std::string::npos) << error;
   EXPECT_FALSE(rec.start("/nonexistent_parent_for_test/x", "", error));
   EXPECT_NE(error.find("cannot create the recording folder /nonexistent_parent_for_test/x"),
-            std::string::npos) << error;
+            std::string::npos)
+      << error;
 }
 
 TEST(RawRecorder, FullRingDropsAndCountsWithoutBlocking) {
@@ -168,7 +171,8 @@ TEST(RawRecorder, FailedImageWriteLeavesAConsistentRecording) {
   }
   TestFrame big(400, 400, 5);  // 160 kB > the limit
   rec.offer(big.frame);
-  for (int i = 0; i < 500 && rec.active(); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(2));
+  for (int i = 0; i < 500 && rec.active(); ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(2));
   TestFrame after(64, 64, 6);
   rec.offer(after.frame);  // ignored: recording has stopped
   const std::uint64_t written = rec.stop();
@@ -176,7 +180,8 @@ TEST(RawRecorder, FailedImageWriteLeavesAConsistentRecording) {
   EXPECT_EQ(written, 5u);
   const RawRecorderStatus s = rec.status();
   EXPECT_FALSE(s.active);
-  EXPECT_NE(s.error.find("frame_00000005.pgm failed: File too large"), std::string::npos) << s.error;
+  EXPECT_NE(s.error.find("frame_00000005.pgm failed: File too large"), std::string::npos)
+      << s.error;
   EXPECT_EQ(checkRecording(rec_dir, 64, 64), 5);
 }
 
@@ -202,7 +207,8 @@ TEST(RawRecorder, FailedListingWriteRemovesTheUnlistedImage) {
   ASSERT_EQ(setrlimit(RLIMIT_FSIZE, &old), 0);
   EXPECT_EQ(written, 4u);
   EXPECT_NE(rec.status().error.find("timestamps.csv in " + rec_dir + " failed: File too large"),
-            std::string::npos) << rec.status().error;
+            std::string::npos)
+      << rec.status().error;
   EXPECT_EQ(checkRecording(rec_dir, 8, 8), 4);
 }
 

@@ -1,7 +1,5 @@
 // Real-time helpers: each either does what it says (checked through the kernel's own
 // view) or fails with a message naming the cause; the shutdown flag; latency statistics.
-#include "tagtruth/platform/linux/realtime.hpp"
-
 #include <gtest/gtest.h>
 #include <pthread.h>
 #include <sched.h>
@@ -12,6 +10,7 @@
 #include <thread>
 
 #include "tagtruth/core/realtime/latency_histogram.hpp"
+#include "tagtruth/platform/linux/realtime.hpp"
 
 namespace tagtruth::platform {
 namespace {

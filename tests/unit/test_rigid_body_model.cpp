@@ -126,8 +126,8 @@ TEST(RigidBodyModel, TorqueFreeIsTheDefaultAndCanBeSwitchedOff) {
   EXPECT_EQ(dd.segment<3>(ekf::kAccelIndex), Vec3::Zero());
   // The kinematics do not depend on the dynamics.
   EXPECT_EQ(de.segment<3>(ekf::kAngleIndex), dd.segment<3>(ekf::kAngleIndex));
-  EXPECT_TRUE(de.segment<3>(ekf::kAngleIndex)
-                  .isApprox(eulerRatesFromBodyRates(x.head<3>(), w), 1e-15));
+  EXPECT_TRUE(
+      de.segment<3>(ekf::kAngleIndex).isApprox(eulerRatesFromBodyRates(x.head<3>(), w), 1e-15));
 }
 
 TEST(RigidBodyModel, AnalyticJacobianMatchesNumerical) {
@@ -139,8 +139,9 @@ TEST(RigidBodyModel, AnalyticJacobianMatchesNumerical) {
     std::uniform_real_distribution<double> angle(-1.3, 1.3), rate(-1.5, 1.5), accel(-3.0, 3.0);
     const RigidBodyModel model(kAsymmetricInertia, torque_free);
     for (int trial = 0; trial < 300; ++trial) {
-      const StateVector x = makeState(angle(rng), angle(rng), 2.0 * angle(rng), rate(rng),
-                                      rate(rng), rate(rng), Vec3(accel(rng), accel(rng), accel(rng)));
+      const StateVector x =
+          makeState(angle(rng), angle(rng), 2.0 * angle(rng), rate(rng), rate(rng), rate(rng),
+                    Vec3(accel(rng), accel(rng), accel(rng)));
       const StateMatrix F = model.jacobian(x);
       StateMatrix numeric;
       for (int j = 0; j < ekf::kStateSize; ++j) {
@@ -151,8 +152,9 @@ TEST(RigidBodyModel, AnalyticJacobianMatchesNumerical) {
         numeric.col(j) = (model.derivative(xp) - model.derivative(xm)) / (2 * h);
       }
       const double scale = std::max(1.0, numeric.cwiseAbs().maxCoeff());
-      ASSERT_LT((F - numeric).cwiseAbs().maxCoeff(), 1e-7 * scale)
-          << "trial " << trial << "\nF=\n" << F << "\nnumeric=\n" << numeric;
+      ASSERT_LT((F - numeric).cwiseAbs().maxCoeff(), 1e-7 * scale) << "trial " << trial << "\nF=\n"
+                                                                   << F << "\nnumeric=\n"
+                                                                   << numeric;
       // The structure the filter relies on: omega' = g + alpha (identity block), alpha' = 0.
       const Mat3 rate_accel = F.block<3, 3>(ekf::kRateIndex, ekf::kAccelIndex);
       const Mat3 angle_accel = F.block<3, 3>(ekf::kAngleIndex, ekf::kAccelIndex);

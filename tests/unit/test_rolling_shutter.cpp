@@ -1,15 +1,14 @@
 // Rolling-shutter correction (core/rolling_shutter.hpp) on synthetic corners, each imaged
 // at its own row's time while the body turns about a pivot.
-#include "tagtruth/core/geometry/rolling_shutter.hpp"
-
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <cstdio>
 
-#include "tagtruth/core/vision/body_pose.hpp"
 #include "tagtruth/core/geometry/camera_model.hpp"
+#include "tagtruth/core/geometry/rolling_shutter.hpp"
 #include "tagtruth/core/geometry/rotation.hpp"
+#include "tagtruth/core/vision/body_pose.hpp"
 #include "tagtruth/core/vision/tag_pose.hpp"
 
 using namespace tagtruth::core;
@@ -22,8 +21,8 @@ TagLayout sideLayout() {
   side.col(0) = Vec3(0.0, 1.0, 0.0);
   side.col(1) = Vec3(0.0, 0.0, -1.0);
   side.col(2) = Vec3(-1.0, 0.0, 0.0);
-  const double pos[4][3] = {{-0.1, -0.15, -0.12}, {-0.1, 0.15, -0.10}, {-0.1, 0.0, 0.13},
-                            {-0.05, 0.2, 0.1}};
+  const double pos[4][3] = {
+      {-0.1, -0.15, -0.12}, {-0.1, 0.15, -0.10}, {-0.1, 0.0, 0.13}, {-0.05, 0.2, 0.1}};
   for (int i = 0; i < 4; ++i) {
     TagPlacement t;
     t.id = i;
@@ -87,8 +86,10 @@ TEST(RollingShutter, CornersAreMovedToTheFramesTimeAndThePoseFollows) {
   double before = 0.0, after = 0.0;
   for (std::size_t k = 0; k < corrected.count; ++k)
     for (std::size_t i = 0; i < 4; ++i) {
-      before = std::max(before, (observed.items[k].corners_px[i] - at_frame_time.items[k].corners_px[i]).norm());
-      after = std::max(after, (corrected.items[k].corners_px[i] - at_frame_time.items[k].corners_px[i]).norm());
+      before = std::max(
+          before, (observed.items[k].corners_px[i] - at_frame_time.items[k].corners_px[i]).norm());
+      after = std::max(
+          after, (corrected.items[k].corners_px[i] - at_frame_time.items[k].corners_px[i]).norm());
     }
   BodyPoseSolver solver;
   BodyPoseResult raw, fixed;
@@ -96,9 +97,10 @@ TEST(RollingShutter, CornersAreMovedToTheFramesTimeAndThePoseFollows) {
   ASSERT_TRUE(solver.solve(K, layout, corrected, &R_CB, fixed));
   const double raw_deg = rad2deg(rotationAngleBetween(raw.R_CB, R_CB));
   const double fixed_deg = rad2deg(rotationAngleBetween(fixed.R_CB, R_CB));
-  std::printf("[ rolling shutter ] 30 ms readout at 50 deg/s: worst corner %.3f px -> %.4f px, "
-              "pose error %.4f -> %.5f deg\n",
-              before, after, raw_deg, fixed_deg);
+  std::printf(
+      "[ rolling shutter ] 30 ms readout at 50 deg/s: worst corner %.3f px -> %.4f px, "
+      "pose error %.4f -> %.5f deg\n",
+      before, after, raw_deg, fixed_deg);
   // The tags span ~200 of 720 rows: +-4 ms about the middle row, a quarter pixel.
   EXPECT_GT(before, 0.2);
   EXPECT_LT(after, 0.1 * before);
@@ -114,12 +116,11 @@ TEST(RollingShutter, NoReadoutOrUnknownTagsLeaveCornersAlone) {
   d.corners_px = {Vec2(10, 20), Vec2(30, 20), Vec2(30, 40), Vec2(10, 40)};
   ASSERT_TRUE(det.push(d));
   const Mat3 R = Mat3::Identity();
-  EXPECT_EQ(correctRollingShutter(K, layout, 0.03, R, Vec3(0, 0, 2), Vec3::Zero(),
-                                  Vec3(0, 0, 1), det),
-            0);
+  EXPECT_EQ(
+      correctRollingShutter(K, layout, 0.03, R, Vec3(0, 0, 2), Vec3::Zero(), Vec3(0, 0, 1), det),
+      0);
   EXPECT_EQ(det.items[0].corners_px[0], Vec2(10, 20));
   det.items[0].id = 0;
-  EXPECT_EQ(correctRollingShutter(K, layout, 0.0, R, Vec3(0, 0, 2), Vec3::Zero(),
-                                  Vec3(0, 0, 1), det),
-            0);
+  EXPECT_EQ(
+      correctRollingShutter(K, layout, 0.0, R, Vec3(0, 0, 2), Vec3::Zero(), Vec3(0, 0, 1), det), 0);
 }

@@ -1,19 +1,18 @@
 // SerialPort on real ptys: raw bytes arrive unchanged, a reader that stops draining
 // never blocks the writer and never gets a cut frame, a vanished device is reported
 // and the port comes back when the device does.
-#include "tagtruth/platform/linux/serial_port.hpp"
-
 #include <fcntl.h>
+#include <gtest/gtest.h>
 #include <poll.h>
 #include <stdlib.h>
 #include <termios.h>
 #include <unistd.h>
 
-#include <gtest/gtest.h>
-
 #include <filesystem>
 #include <string>
 #include <vector>
+
+#include "tagtruth/platform/linux/serial_port.hpp"
 
 namespace tagtruth::platform {
 namespace {
@@ -132,8 +131,9 @@ TEST(SerialPort, AReaderThatStopsDrainingNeverBlocksAndFramesStayWhole) {
   ASSERT_EQ(got.size(), static_cast<std::size_t>(accepted) * kFrame);
   for (std::size_t f = 0; f + kFrame <= got.size(); f += kFrame) {
     const std::uint8_t seed = got[f];
-    ASSERT_EQ(Bytes(got.begin() + static_cast<long>(f), got.begin() + static_cast<long>(f + kFrame)),
-              frame(seed, kFrame))
+    ASSERT_EQ(
+        Bytes(got.begin() + static_cast<long>(f), got.begin() + static_cast<long>(f + kFrame)),
+        frame(seed, kFrame))
         << "frame at byte " << f;
   }
   // After draining, writes are accepted again.
@@ -177,7 +177,11 @@ TEST(SerialPort, DeviceGoneIsReportedAndTheDeviceComesBackThroughReopen) {
 TEST(SerialPort, APlainFileIsNotASerialDevice) {
   const std::filesystem::path f =
       std::filesystem::temp_directory_path() / ("tagtruth_notatty_" + std::to_string(::getpid()));
-  { std::FILE* fp = std::fopen(f.c_str(), "w"); ASSERT_NE(fp, nullptr); std::fclose(fp); }
+  {
+    std::FILE* fp = std::fopen(f.c_str(), "w");
+    ASSERT_NE(fp, nullptr);
+    std::fclose(fp);
+  }
   std::string error;
   auto port = SerialPort::create(f.string(), 115200, 64, error);
   ASSERT_NE(port, nullptr);

@@ -52,7 +52,8 @@ TEST(SimCamera, FramesCarrySequenceSimulatedTimeAndGeometry) {
     hal::Frame f;
     ASSERT_EQ(cam.acquire(f, 100), Status::kOk);
     EXPECT_EQ(f.sequence, k);
-    EXPECT_EQ(f.capture_time_ns, static_cast<std::int64_t>(std::llround(static_cast<double>(k) * 1e9 / 30.0)));
+    EXPECT_EQ(f.capture_time_ns,
+              static_cast<std::int64_t>(std::llround(static_cast<double>(k) * 1e9 / 30.0)));
     EXPECT_EQ(f.width, 320);
     EXPECT_EQ(f.height, 180);
     EXPECT_GE(f.stride, f.width);

@@ -24,7 +24,8 @@ Vec3 eulerRatesFromBodyRates(const core::Euler321& e, const Vec3& w) {
 }
 
 TEST(SimMotion, EulerRatesAreTheDerivativeOfTheAttitude) {
-  for (const MotionProfile& m : {MotionProfile::paperManeuvers(), MotionProfile::vigorousManeuvers()}) {
+  for (const MotionProfile& m :
+       {MotionProfile::paperManeuvers(), MotionProfile::vigorousManeuvers()}) {
     const double h = 1e-5;
     double worst = 0.0;
     for (double t = -1.0; t < 2.2 * m.schedulePeriod_s(); t += 0.0731) {
@@ -70,7 +71,8 @@ TEST(SimMotion, BodyRatesMatchTheRotationMatrixDerivative) {
 }
 
 TEST(SimMotion, PaperManoeuvres) {
-  for (const MotionProfile& m : {MotionProfile::paperManeuvers(), MotionProfile::vigorousManeuvers()}) {
+  for (const MotionProfile& m :
+       {MotionProfile::paperManeuvers(), MotionProfile::vigorousManeuvers()}) {
     double max_rate = 0.0, min_rate = 0.0, max_roll = 0.0, max_pitch = 0.0, max_jump = 0.0;
     int crossings = 0;
     Truth prev = m.at(0.0);
@@ -86,13 +88,13 @@ TEST(SimMotion, PaperManoeuvres) {
       if (std::abs(s.attitude.yaw - prev.attitude.yaw) > core::kPi) ++crossings;
       prev = s;
     }
-    EXPECT_NEAR(max_rate, 30.0, 1e-6);   // reaches and holds 30 deg/s, never more
-    EXPECT_LT(min_rate, -19.9);          // and turns back
-    EXPECT_GE(crossings, 1);             // through +-180 deg within the first minute
-    EXPECT_LT(max_jump, 0.2);            // smooth ramps: < 0.2 deg/s change per 10 ms
+    EXPECT_NEAR(max_rate, 30.0, 1e-6);  // reaches and holds 30 deg/s, never more
+    EXPECT_LT(min_rate, -19.9);         // and turns back
+    EXPECT_GE(crossings, 1);            // through +-180 deg within the first minute
+    EXPECT_LT(max_jump, 0.2);           // smooth ramps: < 0.2 deg/s change per 10 ms
     EXPECT_GT(max_roll, 1.0);
     EXPECT_GT(max_pitch, 1.0);
-    EXPECT_LT(max_roll, 12.0);           // well inside the tower's 15 deg limits
+    EXPECT_LT(max_roll, 12.0);  // well inside the tower's 15 deg limits
     EXPECT_LT(max_pitch, 12.0);
   }
   // The default wobble is "a few degrees".
@@ -118,7 +120,8 @@ TEST(SimMotion, PausesAtRestAndRepeatsTheSchedule) {
     EXPECT_NEAR(d1, d2, 1e-9) << t;
   }
   // Yaw is continuous across the repeat.
-  EXPECT_NEAR(core::wrapAngle(m.at(T + 1e-7).attitude.yaw - m.at(T - 1e-7).attitude.yaw), 0.0, 1e-6);
+  EXPECT_NEAR(core::wrapAngle(m.at(T + 1e-7).attitude.yaw - m.at(T - 1e-7).attitude.yaw), 0.0,
+              1e-6);
 }
 
 TEST(SimMotion, StationaryProfileHoldsItsAttitude) {

@@ -66,7 +66,8 @@ class AprilTagDetector {
 
 // A tag the camera should certainly see: all corners (and the white margin) inside the
 // image and facing the camera within 70 deg.
-bool clearlyVisible(const TestbedScenario& s, const core::Mat3& R_IB, const core::TagPlacement& tag) {
+bool clearlyVisible(const TestbedScenario& s, const core::Mat3& R_IB,
+                    const core::TagPlacement& tag) {
   core::TagPlacement margin = tag;
   margin.size_m = tag.size_m * 12.0 / 8.0;
   std::array<Vec2, 4> c;
@@ -212,7 +213,8 @@ TEST(SimRender, SharpFramesDetectedWithTruthCornersAtSeveralYaws) {
   const TestbedScenario s = sharpSweep();
   SimCamera cam(s, {});
   AprilTagDetector detector;
-  std::vector<std::uint8_t> frame(static_cast<std::size_t>(s.intrinsics.width) * s.intrinsics.height);
+  std::vector<std::uint8_t> frame(static_cast<std::size_t>(s.intrinsics.width) *
+                                  s.intrinsics.height);
   CornerStats stats;
   // Yaw -177 .. +123 deg in steps of 37.5 deg.
   for (std::uint64_t seq = 32; seq < 32 + 9 * 25; seq += 25) {
@@ -234,7 +236,8 @@ TEST(SimRender, BlurredNoisyDefaultFramesStillDetected) {
   const TestbedScenario s = defaultScenario();
   SimCamera cam(s, {});
   AprilTagDetector detector;
-  std::vector<std::uint8_t> frame(static_cast<std::size_t>(s.intrinsics.width) * s.intrinsics.height);
+  std::vector<std::uint8_t> frame(static_cast<std::size_t>(s.intrinsics.width) *
+                                  s.intrinsics.height);
   int tags = 0;
   double max_err = 0.0;
   for (std::uint64_t seq : {30u, 500u, 520u, 900u, 1500u}) {
@@ -264,7 +267,8 @@ TEST(SimRender, BlurIsCentredOnTheFramesTime) {
   s.imaging.blur_subsamples = 8;
   SimCamera cam(s, {});
   AprilTagDetector detector;
-  std::vector<std::uint8_t> frame(static_cast<std::size_t>(s.intrinsics.width) * s.intrinsics.height);
+  std::vector<std::uint8_t> frame(static_cast<std::size_t>(s.intrinsics.width) *
+                                  s.intrinsics.height);
   double at_mid = 0.0, at_open = 0.0, at_close = 0.0;
   int corners = 0;
   for (std::uint64_t seq = 32; seq < 32 + 4 * 25; seq += 25) {
@@ -293,9 +297,10 @@ TEST(SimRender, BlurIsCentredOnTheFramesTime) {
     }
   }
   ASSERT_GT(corners, 20);
-  std::printf("30 ms blur at 45 deg/s: mean corner distance to the truth at mid-exposure %.3f px, "
-              "at the shutter's opening %.3f px, closing %.3f px\n",
-              at_mid / corners, at_open / corners, at_close / corners);
+  std::printf(
+      "30 ms blur at 45 deg/s: mean corner distance to the truth at mid-exposure %.3f px, "
+      "at the shutter's opening %.3f px, closing %.3f px\n",
+      at_mid / corners, at_open / corners, at_close / corners);
   EXPECT_LT(at_mid, 0.5 * at_open);
   EXPECT_LT(at_mid, 0.5 * at_close);
 }
@@ -315,7 +320,8 @@ TEST(SimRender, RollingShutterShowsEachRowAtItsOwnTime) {
   s.motion = MotionProfile(m);
   SimCamera cam(s, {});
   AprilTagDetector detector;
-  std::vector<std::uint8_t> frame(static_cast<std::size_t>(s.intrinsics.width) * s.intrinsics.height);
+  std::vector<std::uint8_t> frame(static_cast<std::size_t>(s.intrinsics.width) *
+                                  s.intrinsics.height);
   double sum_row_time = 0.0, sum_frame_time = 0.0;
   int corners = 0;
   for (std::uint64_t seq = 32; seq < 32 + 6 * 9; seq += 9) {
@@ -330,11 +336,12 @@ TEST(SimRender, RollingShutterShowsEachRowAtItsOwnTime) {
       std::array<Vec2, 4> at_frame;
       ASSERT_TRUE(projectTagCorners(s.intrinsics, s.R_IC, s.p_I_camera, R_IB, *tag, at_frame));
       for (int c = 0; c < 4; ++c) {
-        const double t_row = t + s.imaging.readout_s * (f.corners[c].y() / s.intrinsics.height - 0.5);
+        const double t_row =
+            t + s.imaging.readout_s * (f.corners[c].y() / s.intrinsics.height - 0.5);
         std::array<Vec2, 4> at_row;
         ASSERT_TRUE(projectTagCorners(s.intrinsics, s.R_IC, s.p_I_camera,
-                                      core::rotationFromEuler321(cam.truthAt(t_row).attitude),
-                                      *tag, at_row));
+                                      core::rotationFromEuler321(cam.truthAt(t_row).attitude), *tag,
+                                      at_row));
         sum_row_time += (f.corners[c] - at_row[c]).norm();
         sum_frame_time += (f.corners[c] - at_frame[c]).norm();
         ++corners;
@@ -342,9 +349,10 @@ TEST(SimRender, RollingShutterShowsEachRowAtItsOwnTime) {
     }
   }
   ASSERT_GT(corners, 6 * 4 * 4);
-  std::printf("rolling shutter 30 ms at 120 deg/s: %d corners, mean distance to the row-time "
-              "truth %.3f px, to the frame-time truth %.3f px\n",
-              corners, sum_row_time / corners, sum_frame_time / corners);
+  std::printf(
+      "rolling shutter 30 ms at 120 deg/s: %d corners, mean distance to the row-time "
+      "truth %.3f px, to the frame-time truth %.3f px\n",
+      corners, sum_row_time / corners, sum_frame_time / corners);
   EXPECT_LT(sum_row_time / corners, 0.15);
   EXPECT_GT(sum_frame_time / corners, 3.0 * (sum_row_time / corners));
 }
@@ -354,7 +362,8 @@ TEST(SimRender, CalibrationPlateDetectedInAllSixSlots) {
   SimCamera cam(s, {});
   const core::TagLayout plate = core::defaultCalibrationPlate();
   AprilTagDetector detector;
-  std::vector<std::uint8_t> frame(static_cast<std::size_t>(s.intrinsics.width) * s.intrinsics.height);
+  std::vector<std::uint8_t> frame(static_cast<std::size_t>(s.intrinsics.width) *
+                                  s.intrinsics.height);
   CornerStats stats;
   for (int slot = 0; slot < kCalibrationSlots; ++slot) {
     cam.showCalibrationPlate(slot, plate);

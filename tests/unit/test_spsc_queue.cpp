@@ -1,9 +1,9 @@
-#include "tagtruth/core/realtime/spsc_queue.hpp"
-
 #include <gtest/gtest.h>
 
 #include <cstdint>
 #include <thread>
+
+#include "tagtruth/core/realtime/spsc_queue.hpp"
 
 namespace tagtruth::core {
 namespace {
@@ -51,8 +51,10 @@ TEST(SpscQueue, TwoThreadStressDeliversEveryValueInOrder) {
   constexpr std::uint64_t kCount = 200000;
   std::thread producer([&] {
     for (std::uint64_t i = 0; i < kCount;) {
-      if (q.push(Item{i, ~i * 0x9E3779B97F4A7C15ull})) ++i;
-      else std::this_thread::yield();
+      if (q.push(Item{i, ~i * 0x9E3779B97F4A7C15ull}))
+        ++i;
+      else
+        std::this_thread::yield();
     }
   });
   std::uint64_t expected = 0;

@@ -1,6 +1,4 @@
 // SystemdNotifier against a real unix datagram socket standing in for systemd's.
-#include "app/systemd_notify.hpp"
-
 #include <gtest/gtest.h>
 #include <sys/socket.h>
 #include <sys/un.h>
@@ -9,6 +7,8 @@
 #include <cstdlib>
 #include <cstring>
 #include <string>
+
+#include "app/systemd_notify.hpp"
 
 namespace tagtruth::firmware {
 namespace {

@@ -13,14 +13,14 @@
 #include <vector>
 
 #include "config/config.hpp"
+#include "detection/decimation.hpp"
 #include "detection/detector.hpp"
+#include "detection/tag_tracker.hpp"
 #include "loop/pipeline.hpp"
+#include "tagtruth/core/geometry/tag_projection.hpp"
 #include "tagtruth/platform/linux/system_clock.hpp"
 #include "tagtruth/platform/sim/scenario.hpp"
 #include "tagtruth/platform/sim/sim_camera.hpp"
-#include "tagtruth/core/geometry/tag_projection.hpp"
-#include "detection/decimation.hpp"
-#include "detection/tag_tracker.hpp"
 
 namespace tagtruth::firmware {
 namespace {
@@ -117,7 +117,8 @@ Agreement compareWithLibrary(const char* preset, int frames, int step) {
       if (t == nullptr) continue;
       ++a.tracked_tags;
       double diff = 0.0;
-      for (std::size_t i = 0; i < 4; ++i) diff = std::max(diff, (t->corners_px[i] - d.corners_px[i]).norm());
+      for (std::size_t i = 0; i < 4; ++i)
+        diff = std::max(diff, (t->corners_px[i] - d.corners_px[i]).norm());
       a.max_corner_diff_px = std::max(a.max_corner_diff_px, diff);
       if (diff > 0.1) {
         // Not the same answer: then the tracked corners must be no farther from the truth.
@@ -129,10 +130,10 @@ Agreement compareWithLibrary(const char* preset, int frames, int step) {
             tracked_err += 0.25 * (t->corners_px[i] - truth.corners_px[i]).norm();
             library_err += 0.25 * (d.corners_px[i] - truth.corners_px[i]).norm();
           }
-          std::printf("%s frame %llu tag %d: %.3f px from the library's corners; from the "
-                      "truth: tracked %.3f px, library %.3f px\n",
-                      preset, static_cast<unsigned long long>(seq), d.id, diff, tracked_err,
-                      library_err);
+          std::printf(
+              "%s frame %llu tag %d: %.3f px from the library's corners; from the "
+              "truth: tracked %.3f px, library %.3f px\n",
+              preset, static_cast<unsigned long long>(seq), d.id, diff, tracked_err, library_err);
           if (tracked_err > library_err + 0.05) ++a.worse_than_library;
         }
       }
@@ -151,10 +152,11 @@ Agreement compareWithLibrary(const char* preset, int frames, int step) {
 // worse against the true corners. A wrong +0.5 px convention or misaligned tiles
 // (0.05-0.15 px on most tags) fail this.
 void expectAgreement(const char* preset, const Agreement& a, int min_frames, int min_tags) {
-  std::printf("%s: %d of %d library tags tracked in %d frames; corners within 0.02 px: %d, "
-              "max difference %.4f px\n",
-              preset, a.tracked_tags, a.library_tags, a.frames_tracked_only, a.within_002_px,
-              a.max_corner_diff_px);
+  std::printf(
+      "%s: %d of %d library tags tracked in %d frames; corners within 0.02 px: %d, "
+      "max difference %.4f px\n",
+      preset, a.tracked_tags, a.library_tags, a.frames_tracked_only, a.within_002_px,
+      a.max_corner_diff_px);
   EXPECT_GE(a.frames_tracked_only, min_frames);
   EXPECT_GT(a.library_tags, min_tags);
   EXPECT_GE(a.tracked_tags * 100, a.library_tags * 98);
@@ -183,7 +185,8 @@ TEST(TagTracker, KeepsOnlyTheLayoutsTagsAndCountsTheOthers) {
       ASSERT_TRUE(sides.add(t));
     }
   std::string error;
-  std::unique_ptr<TagTracker> tracker = TagTracker::create(DetectorConfig{}, s.intrinsics, sides, error);
+  std::unique_ptr<TagTracker> tracker =
+      TagTracker::create(DetectorConfig{}, s.intrinsics, sides, error);
   ASSERT_TRUE(tracker) << error;
   core::DetectionSet out;
   int kept = 0;
@@ -302,7 +305,9 @@ TEST(TagSize, AutoDecimationKeepsTheSmallestTagLargeEnoughAndWarnsWhenNothingCan
 class HidingCamera final : public hal::Camera {
  public:
   HidingCamera(const TestbedScenario& s, std::uint64_t hide_from, std::uint64_t hide_to)
-      : sim_(s, {}), hide_from_(hide_from), hide_to_(hide_to),
+      : sim_(s, {}),
+        hide_from_(hide_from),
+        hide_to_(hide_to),
         pixels_(static_cast<std::size_t>(s.intrinsics.width * s.intrinsics.height)) {}
   hal::Status start() override { return hal::Status::kOk; }
   void stop() override {}

@@ -1,17 +1,14 @@
 // UdpLink on real loopback sockets: unicast IPv4 and IPv6, multicast, and the faults a
 // lab network produces (nobody listening, no route).
-#include "tagtruth/platform/linux/udp_link.hpp"
-
 #include <arpa/inet.h>
+#include <fcntl.h>
+#include <gtest/gtest.h>
 #include <net/if.h>
 #include <netinet/in.h>
 #include <poll.h>
 #include <sched.h>
 #include <sys/socket.h>
-#include <fcntl.h>
 #include <unistd.h>
-
-#include <gtest/gtest.h>
 
 #include <array>
 #include <cerrno>
@@ -19,6 +16,8 @@
 #include <cstring>
 #include <thread>
 #include <vector>
+
+#include "tagtruth/platform/linux/udp_link.hpp"
 
 namespace tagtruth::platform {
 namespace {

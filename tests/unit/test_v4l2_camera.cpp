@@ -1,8 +1,6 @@
 // V4l2Camera against the simulated V4L2 driver: negotiation, lending, controls, and
 // every injected fault (EAGAIN, poll timeouts, stalls, sequence gaps, corrupt MJPEG,
 // driver-flagged buffers, unplug/replug).
-#include "tagtruth/platform/linux/v4l2_camera.hpp"
-
 #include <gtest/gtest.h>
 #include <linux/videodev2.h>
 
@@ -13,14 +11,15 @@
 #include <ctime>
 #include <string>
 
+#include "tagtruth/platform/linux/v4l2_camera.hpp"
 #include "tagtruth/platform/mock/sim_v4l2_driver.hpp"
 
 namespace tagtruth::platform {
 namespace {
 
+using mock::simPatternValue;
 using mock::SimV4l2DeviceConfig;
 using mock::SimV4l2Driver;
-using mock::simPatternValue;
 
 // Reads back everything written to a temporary log stream.
 class LogCapture {
@@ -240,11 +239,10 @@ TEST(V4l2Camera, ControlReadBackMismatchesAreReported) {
   SimV4l2DeviceConfig cfg;
   for (auto& c : cfg.controls)
     if (c.id == V4L2_CID_GAIN) c.stuck_value = 0;  // firmware ignores the gain
-  cfg.controls.erase(std::remove_if(cfg.controls.begin(), cfg.controls.end(),
-                                    [](const mock::SimV4l2Control& c) {
-                                      return c.id == V4L2_CID_FOCUS_ABSOLUTE;
-                                    }),
-                     cfg.controls.end());
+  cfg.controls.erase(
+      std::remove_if(cfg.controls.begin(), cfg.controls.end(),
+                     [](const mock::SimV4l2Control& c) { return c.id == V4L2_CID_FOCUS_ABSOLUTE; }),
+      cfg.controls.end());
   SimV4l2Driver driver({cfg});
   LogCapture log;
   V4l2CameraOptions o = options640(V4l2PixelFormat::kGrey, log.file());

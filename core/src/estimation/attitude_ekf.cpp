@@ -1,9 +1,8 @@
 #include "tagtruth/core/estimation/attitude_ekf.hpp"
 
+#include <Eigen/Cholesky>
 #include <algorithm>
 #include <cmath>
-
-#include <Eigen/Cholesky>
 
 #include "tagtruth/core/estimation/mm_euler_attitude.hpp"
 
@@ -25,8 +24,8 @@ constexpr int kSeriesTerms = 5;
 // The initialising fit's parameters: angle, angle rate and angle acceleration at the
 // newest measurement's time, three each.
 constexpr int kMaxFitParams = 9;
-using FitMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kMaxFitParams,
-                                kMaxFitParams>;
+using FitMatrix =
+    Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kMaxFitParams, kMaxFitParams>;
 using FitVector = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxFitParams, 1>;
 using FitParams = Eigen::Matrix<double, kMaxFitParams, 1>;
 
@@ -66,7 +65,8 @@ StateVector stateFromFit(const FitParams& theta, bool with_accel, const RigidBod
     constexpr double kH = 1e-3;  // s
     const Vec3 plus = bodyRatesFromEulerRates(a + kH * b + 0.5 * kH * kH * c, b + kH * c);
     const Vec3 minus = bodyRatesFromEulerRates(a - kH * b + 0.5 * kH * kH * c, b - kH * c);
-    x.segment<3>(ekf::kAccelIndex) = (plus - minus) / (2.0 * kH) - model.gyroscopicAcceleration(omega);
+    x.segment<3>(ekf::kAccelIndex) =
+        (plus - minus) / (2.0 * kH) - model.gyroscopicAcceleration(omega);
   }
   return x;
 }
@@ -99,7 +99,8 @@ EkfConfig EkfConfig::paper() {
 
 void AttitudeEkf::PendingBuffer::dropOldest() {
   if (count == 0) return;
-  for (int i = 1; i < count; ++i) items[static_cast<std::size_t>(i - 1)] = items[static_cast<std::size_t>(i)];
+  for (int i = 1; i < count; ++i)
+    items[static_cast<std::size_t>(i - 1)] = items[static_cast<std::size_t>(i)];
   --count;
 }
 
@@ -247,7 +248,8 @@ bool AttitudeEkf::initialiseFrom(const PendingBuffer& buffer) {
   double chi2 = 0.0;
   for (int k = 0; k < n; ++k) {
     const double tau = buffer.items[static_cast<std::size_t>(k)].t_s - t_ref;
-    const Vec3 fitted = theta.segment<3>(0) + tau * theta.segment<3>(3) + 0.5 * tau * tau * theta.segment<3>(6);
+    const Vec3 fitted =
+        theta.segment<3>(0) + tau * theta.segment<3>(3) + 0.5 * tau * tau * theta.segment<3>(6);
     const Vec3 r = ys[static_cast<std::size_t>(k)] - fitted;
     chi2 += r.dot(weights[static_cast<std::size_t>(k)] * r);
   }
@@ -413,7 +415,8 @@ EkfStepResult AttitudeEkf::step(double t_s, const AttitudeMeasurement* measureme
     S_alt.noalias() += P_.block<3, 3>(ekf::kAngleIndex, ekf::kAngleIndex);
     const Vec3 r_alt = Mm::residual(y, x_);
     const double nis_alt = normalisedInnovationSquared(r_alt, S_alt);
-    if (checkMeasurement(measurement->angles, r_alt, S_alt, nis_alt, gate_) == OutlierReason::kNone) {
+    if (checkMeasurement(measurement->angles, r_alt, S_alt, nis_alt, gate_) ==
+        OutlierReason::kNone) {
       ++revocations_;
       result.previous_revoked = true;
       record_.revokes_previous = true;
@@ -442,9 +445,11 @@ EkfStepResult AttitudeEkf::step(double t_s, const AttitudeMeasurement* measureme
       return finish();
     ++consecutive_innovation_rejections_;
     fading_rejections_ += 1.0;
-    if (config_.gate == GateKind::kChiSquare && config_.recovery_frames > 0 && measurement->strong) {
+    if (config_.gate == GateKind::kChiSquare && config_.recovery_frames > 0 &&
+        measurement->strong) {
       rejected_.push(pending);
-      if (rejected_.count >= static_cast<int>(config_.recovery_frames) && initialiseFrom(rejected_)) {
+      if (rejected_.count >= static_cast<int>(config_.recovery_frames) &&
+          initialiseFrom(rejected_)) {
         // The rejected measurements agree with each other: the prediction was wrong. The
         // filter restarts from their fit, which uses this measurement.
         rejected_.clear();
@@ -459,8 +464,9 @@ EkfStepResult AttitudeEkf::step(double t_s, const AttitudeMeasurement* measureme
         return finish();
       }
     }
-    const bool fading_lost = config_.fading_rejection_count && config_.gate == GateKind::kChiSquare &&
-                             fading_rejections_ >= 0.5 * config_.max_consecutive_innovation_rejections;
+    const bool fading_lost =
+        config_.fading_rejection_count && config_.gate == GateKind::kChiSquare &&
+        fading_rejections_ >= 0.5 * config_.max_consecutive_innovation_rejections;
     if (consecutive_innovation_rejections_ >= config_.max_consecutive_innovation_rejections ||
         fading_lost) {
       // Lost track: the measurements keep disagreeing with a filter that is sure of
@@ -505,8 +511,9 @@ EkfStepResult AttitudeEkf::step(double t_s, const AttitudeMeasurement* measureme
 
 Euler321 AttitudeEkf::predictAttitude(double t_s) const {
   if (!initialised_) {
-    return init_.count > 0 ? Euler321::fromVector(init_.items[static_cast<std::size_t>(init_.count - 1)].y)
-                           : Euler321{};
+    return init_.count > 0
+               ? Euler321::fromVector(init_.items[static_cast<std::size_t>(init_.count - 1)].y)
+               : Euler321{};
   }
   StateVector x = x_;
   const double dt = t_s - t_;

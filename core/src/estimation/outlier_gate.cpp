@@ -1,10 +1,9 @@
 #include "tagtruth/core/estimation/outlier_gate.hpp"
 
+#include <Eigen/Cholesky>
 #include <algorithm>
 #include <cmath>
 #include <limits>
-
-#include <Eigen/Cholesky>
 
 namespace tagtruth::core {
 

@@ -90,8 +90,7 @@ bool normalEquations(const CameraIntrinsics& K, const Vec3* points_B, const Vec2
     // observed_px null: the information alone (covariance), unweighted.
     const Vec2 e = observed_px != nullptr ? Vec2(px - observed_px[i]) : Vec2::Zero();
     const double r = e.norm();
-    const double w =
-        weighted && huber_px > 0.0 && r > huber_px ? huber_px / r : 1.0;  // Huber IRLS
+    const double w = weighted && huber_px > 0.0 && r > huber_px ? huber_px / r : 1.0;  // Huber IRLS
     H.noalias() += w * (J.transpose() * J);
     g.noalias() += w * (J.transpose() * e);
   }

@@ -65,7 +65,8 @@ void rtsSmooth(const EkfStepRecord* records, std::size_t n, SmoothedState* out) 
       out[i] = SmoothedState{};
       continue;
     }
-    const bool last_of_segment = i + 1 == n || !records[i + 1].valid || records[i + 1].segment_start;
+    const bool last_of_segment =
+        i + 1 == n || !records[i + 1].valid || records[i + 1].segment_start;
     if (last_of_segment) {
       out[i].valid = true;
       out[i].x = r.x_post;

@@ -38,8 +38,10 @@ Vec2 undistortPixel(const CameraIntrinsics& K, const Vec2& px) {
     // Numerical Jacobian of the forward model (2x2, cheap and robust).
     constexpr double h = 1e-7;
     Eigen::Matrix2d J;
-    J.col(0) = (distortNormalized(K, x + Vec2(h, 0)) - distortNormalized(K, x - Vec2(h, 0))) / (2 * h);
-    J.col(1) = (distortNormalized(K, x + Vec2(0, h)) - distortNormalized(K, x - Vec2(0, h))) / (2 * h);
+    J.col(0) =
+        (distortNormalized(K, x + Vec2(h, 0)) - distortNormalized(K, x - Vec2(h, 0))) / (2 * h);
+    J.col(1) =
+        (distortNormalized(K, x + Vec2(0, h)) - distortNormalized(K, x - Vec2(0, h))) / (2 * h);
     const double det = J.determinant();
     if (std::abs(det) < 1e-12) break;
     x -= J.inverse() * err;

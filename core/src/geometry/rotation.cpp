@@ -9,7 +9,7 @@ namespace tagtruth::core {
 double wrapAngle(double rad) {
   if (!std::isfinite(rad)) return rad;
   double w = std::remainder(rad, 2.0 * kPi);  // [-pi, pi]
-  if (w <= -kPi) w += 2.0 * kPi;               // map -pi to +pi
+  if (w <= -kPi) w += 2.0 * kPi;              // map -pi to +pi
   return w;
 }
 

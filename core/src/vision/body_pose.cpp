@@ -100,9 +100,9 @@ void BodyPoseSolver::applyPivot(const CameraIntrinsics& K, int n, const PivotPri
   const bool rotation_only = pivotPriorIsTight(pivot, R_CB, pose_cov);
   Mat3 R = R_CB;
   Vec3 t = t_CB;
-  const int solves = refinePoseWithPivot(K, points_.data(), observed_.data(), n, options_.huber_px,
-                                         options_.max_iterations, pivot, sigma_px, rotation_only,
-                                         R, t);
+  const int solves =
+      refinePoseWithPivot(K, points_.data(), observed_.data(), n, options_.huber_px,
+                          options_.max_iterations, pivot, sigma_px, rotation_only, R, t);
   if (solves < 0) return;
   out.iterations += solves;
   R_CB = R;

@@ -1,3 +1,5 @@
 #include "app/commands.hpp"
 
-int main(int argc, char** argv) { return tagtruth::firmware::dispatch(argc, argv); }
+int main(int argc, char** argv) {
+  return tagtruth::firmware::dispatch(argc, argv);
+}

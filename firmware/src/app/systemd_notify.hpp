@@ -30,8 +30,8 @@ class SystemdNotifier {
   [[nodiscard]] bool watchdogEnabled() const { return active() && watchdog_ns_ > 0; }
   [[nodiscard]] std::int64_t watchdogIntervalNs() const { return watchdog_ns_; }
 
-  bool ready();     // READY=1
-  bool stopping();  // STOPPING=1
+  bool ready();                   // READY=1
+  bool stopping();                // STOPPING=1
   bool status(const char* text);  // STATUS=<text> (shown by systemctl status)
   // Call once per loop iteration with the iterations completed since the previous call
   // (frames processed, predict-only steps included). Sends WATCHDOG=1 at most every half

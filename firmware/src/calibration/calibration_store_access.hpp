@@ -9,9 +9,9 @@
 #include <optional>
 #include <string>
 
-#include "tagtruth/core/storage/calibration_record.hpp"
 #include "tagtruth/core/geometry/camera_model.hpp"
 #include "tagtruth/core/geometry/rotation.hpp"
+#include "tagtruth/core/storage/calibration_record.hpp"
 #include "tagtruth/hal/flash.hpp"
 
 namespace tagtruth::firmware {
@@ -23,10 +23,10 @@ struct StoredCalibration {
   core::Mat3 R_IC = core::Mat3::Identity();  // camera frame C -> inertial frame I
   bool has_intrinsics = false;
   core::CameraIntrinsics intrinsics;
-  double rms_deg = 0.0;          // RMS placement residual of the calibration
-  std::int64_t time_unix_s = 0;  // when it was calibrated (wall clock)
-  std::string camera;            // camera identity (source string / device name)
-  std::uint64_t sequence = 0;    // the record's sequence number in the store
+  double rms_deg = 0.0;           // RMS placement residual of the calibration
+  std::int64_t time_unix_s = 0;   // when it was calibrated (wall clock)
+  std::string camera;             // camera identity (source string / device name)
+  std::uint64_t sequence = 0;     // the record's sequence number in the store
   std::string intrinsics_source;  // where the record's intrinsics came from
 };
 

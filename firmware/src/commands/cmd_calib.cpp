@@ -16,9 +16,9 @@
 #include <string>
 #include <vector>
 
-#include "config/bounded_file.hpp"
-#include "calibration/calibration_store_access.hpp"
 #include "app/commands.hpp"
+#include "calibration/calibration_store_access.hpp"
+#include "config/bounded_file.hpp"
 #include "config/config.hpp"
 #include "config/intrinsics_import.hpp"
 #include "tagtruth/core/storage/calibration_record.hpp"
@@ -360,8 +360,8 @@ class ImportParser {
         return false;
       K.width = static_cast<int>(w);
       K.height = static_cast<int>(h);
-      if (!(K.fx >= core::kMinFocalPx && K.fx <= core::kMaxFocalPx &&
-            K.fy >= core::kMinFocalPx && K.fy <= core::kMaxFocalPx))
+      if (!(K.fx >= core::kMinFocalPx && K.fx <= core::kMaxFocalPx && K.fy >= core::kMinFocalPx &&
+            K.fy <= core::kMaxFocalPx))
         return fail(t, "intrinsics.fx", "focal lengths must be within 1..1e6 px");
       K.distortion = {0, 0, 0, 0, 0};
       if (const toml::node* d = t->get("distortion")) {

@@ -24,15 +24,15 @@
 #include <string>
 #include <vector>
 
-#include "calibration/calibration_store_access.hpp"
 #include "app/camera_factory.hpp"
 #include "app/commands.hpp"
+#include "calibration/calibration_store_access.hpp"
 #include "config/config.hpp"
-#include "detection/detector.hpp"
 #include "config/intrinsics_import.hpp"
-#include "tagtruth/core/vision/body_pose.hpp"
-#include "tagtruth/core/storage/calibration_record.hpp"
+#include "detection/detector.hpp"
 #include "tagtruth/core/calibration/extrinsic_calibration.hpp"
+#include "tagtruth/core/storage/calibration_record.hpp"
+#include "tagtruth/core/vision/body_pose.hpp"
 #include "tagtruth/platform/sim/scenario.hpp"
 #include "tagtruth/platform/sim/sim_camera.hpp"
 

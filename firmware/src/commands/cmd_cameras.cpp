@@ -13,8 +13,9 @@ int listCameras(platform::V4l2Io& io, const std::vector<std::string>& paths, boo
                 std::FILE* out) {
   std::fprintf(out, "V4L2 devices:\n");
   if (paths.empty()) {
-    std::fprintf(out, "  none: no /dev/video* device on this machine (no camera plugged in, "
-                      "or the driver is not loaded)\n");
+    std::fprintf(out,
+                 "  none: no /dev/video* device on this machine (no camera plugged in, "
+                 "or the driver is not loaded)\n");
   }
   for (const std::string& path : paths) {
     const platform::V4l2DeviceInfo info = platform::describeV4l2Device(io, path);

@@ -7,8 +7,8 @@
 
 #include "app/commands.hpp"
 #include "config/config.hpp"
-#include "loop/pipeline.hpp"
 #include "logging/run_metadata.hpp"
+#include "loop/pipeline.hpp"
 #include "smoothing/run_smoother.hpp"
 #include "tagtruth/platform/linux/system_clock.hpp"
 

@@ -11,14 +11,14 @@
 #include <string>
 
 #include "app/commands.hpp"
+#include "app/systemd_notify.hpp"
 #include "config/config.hpp"
 #include "liveview/live_observer.hpp"
 #include "liveview/live_view.hpp"
-#include "outputs/output_set.hpp"
-#include "loop/pipeline.hpp"
-#include "recording/raw_recorder.hpp"
 #include "logging/run_metadata.hpp"
-#include "app/systemd_notify.hpp"
+#include "loop/pipeline.hpp"
+#include "outputs/output_set.hpp"
+#include "recording/raw_recorder.hpp"
 #include "tagtruth/platform/linux/realtime.hpp"
 #include "tagtruth/platform/linux/system_clock.hpp"
 

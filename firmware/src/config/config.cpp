@@ -464,10 +464,9 @@ void Parser::parseDetector(const toml::table& t) {
   const std::string s = "[detector]";
   DetectorConfig& d = out_.detector;
   out_.detector_given = true;
-  checkKeys(
-      t, s,
-      {"family", "decimate", "threads", "sigma", "refine_edges", "sharpening", "max_hamming",
-       "min_decision_margin", "tracking", "full_search_period", "edge_search_px"});
+  checkKeys(t, s,
+            {"family", "decimate", "threads", "sigma", "refine_edges", "sharpening", "max_hamming",
+             "min_decision_margin", "tracking", "full_search_period", "edge_search_px"});
   if (const toml::node* n = t.get("family")) {
     std::string fam;
     if (!string(t, s, "family", fam)) return;

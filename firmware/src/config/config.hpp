@@ -126,7 +126,7 @@ struct Config {
   // TOML library (so every spelling of a key is the same key), without [liveview] token.
   // Secrets never leave the box; comments and layout are not kept.
   std::string recording_toml;
-  PivotConfig pivot;        // [pivot]
+  PivotConfig pivot;  // [pivot]
 };
 
 // The built-in configuration: the default simulated testbed.

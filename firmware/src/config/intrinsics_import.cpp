@@ -130,7 +130,8 @@ void parseRoot(const YAML::Node& root, const std::string& path, bool opencv,
   if (!(K.fx >= core::kMinFocalPx && K.fx <= core::kMaxFocalPx && K.fy >= core::kMinFocalPx &&
         K.fy <= core::kMaxFocalPx))
     in.fail(km, key, "focal lengths must be within 1..1e6 px");
-  if (!(std::abs(K.cx) <= core::kMaxPrincipalPointPx && std::abs(K.cy) <= core::kMaxPrincipalPointPx))
+  if (!(std::abs(K.cx) <= core::kMaxPrincipalPointPx &&
+        std::abs(K.cy) <= core::kMaxPrincipalPointPx))
     in.fail(km, key, "principal point must be within 1e6 px of the image");
   if (std::abs(k[1]) > 1e-9 * K.fx)
     in.fail(km, key, "non-zero skew (K[0][1]) is not supported by the pinhole model");

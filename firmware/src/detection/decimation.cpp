@@ -39,8 +39,9 @@ TagSizeAdvice adviseTagSize(const core::CameraIntrinsics& K, const core::TagLayo
 void describeTagSize(const TagSizeAdvice& a, char* out, std::size_t capacity) {
   if (capacity == 0) return;
   if (!a.known) {
-    std::snprintf(out, capacity, "tag sizes not known yet (no pose): full-frame search at full "
-                                 "resolution");
+    std::snprintf(out, capacity,
+                  "tag sizes not known yet (no pose): full-frame search at full "
+                  "resolution");
     return;
   }
   const int n = std::snprintf(out, capacity,

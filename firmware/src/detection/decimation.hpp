@@ -22,13 +22,13 @@ inline constexpr double kMinDecimatedTagPx = 16.0;
 inline constexpr double kMinDetectableTagPx = 12.0;
 
 struct TagSizeAdvice {
-  bool known = false;         // computed from a pose
-  int smallest_id = -1;       // the layout tag that is smallest in the image, face on
-  double smallest_px = 0.0;   // its edge, face on, at its distance (px)
-  double distance_m = 0.0;    // its distance along the optical axis
-  double size_m = 0.0;        // its printed size
-  double decimate = 1.0;      // for the full-frame search
-  bool too_small = false;     // smallest_px < kMinDetectableTagPx
+  bool known = false;        // computed from a pose
+  int smallest_id = -1;      // the layout tag that is smallest in the image, face on
+  double smallest_px = 0.0;  // its edge, face on, at its distance (px)
+  double distance_m = 0.0;   // its distance along the optical axis
+  double size_m = 0.0;       // its printed size
+  double decimate = 1.0;     // for the full-frame search
+  bool too_small = false;    // smallest_px < kMinDetectableTagPx
 };
 
 // From the body pose (R_CB, t_CB): the smallest tag's face-on size and the decimation.

@@ -178,14 +178,14 @@ int TagDetector::detectRegion(const std::uint8_t* pixels, int width, int height,
   const int x1 = std::clamp(rect.x0 + rect.width, 0, width);
   const int y1 = std::clamp(rect.y0 + rect.height, 0, height);
   if (x1 - x0 < 8 || y1 - y0 < 8) return 0;
-  const std::uint8_t* origin =
-      pixels + static_cast<std::size_t>(y0) * static_cast<std::size_t>(stride) +
-      static_cast<std::size_t>(x0);
+  const std::uint8_t* origin = pixels +
+                               static_cast<std::size_t>(y0) * static_cast<std::size_t>(stride) +
+                               static_cast<std::size_t>(x0);
   return run(origin, x1 - x0, y1 - y0, stride, x0, y0, out);
 }
 
-int TagDetector::run(const std::uint8_t* pixels, int width, int height, int stride, int x0,
-                     int y0, core::DetectionSet& out) {
+int TagDetector::run(const std::uint8_t* pixels, int width, int height, int stride, int x0, int y0,
+                     core::DetectionSet& out) {
   // Too small for the library at the decimation in effect (it reads and writes outside
   // such an image): nothing to find. No message is built, nothing allocated.
   {
@@ -221,7 +221,8 @@ int TagDetector::run(const std::uint8_t* pixels, int width, int height, int stri
     core::TagDetection t;
     t.id = det->id;
     for (int c = 0; c < 4; ++c)
-      t.corners_px[static_cast<std::size_t>(c)] = core::fromAprilTagPixel(det->p[c][0], det->p[c][1]);
+      t.corners_px[static_cast<std::size_t>(c)] =
+          core::fromAprilTagPixel(det->p[c][0], det->p[c][1]);
     if (config_.edge_search_px > 0.0) {
       // On the crop the library saw: a corner whose edges cannot all be refitted keeps
       // the library's position.

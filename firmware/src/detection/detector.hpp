@@ -36,11 +36,11 @@ inline constexpr double kDecimateAuto = 0.0;
 struct DetectorConfig {
   std::string family = "tag36h11";
   double decimate = kDecimateAuto;  // quad_decimate: quad search on a 1/decimate image
-  int threads = 1;           // nthreads
-  double sigma = 0.0;        // quad_sigma: Gaussian blur (px) before the quad search
-  bool refine_edges = true;  // snap edges to gradients (matters when decimate > 1)
-  double sharpening = 0.25;  // decode_sharpening
-  int max_hamming = 2;       // bits corrected when decoding (0..2); more = more false ids
+  int threads = 1;                  // nthreads
+  double sigma = 0.0;               // quad_sigma: Gaussian blur (px) before the quad search
+  bool refine_edges = true;         // snap edges to gradients (matters when decimate > 1)
+  double sharpening = 0.25;         // decode_sharpening
+  int max_hamming = 2;              // bits corrected when decoding (0..2); more = more false ids
   // Detections with a lower decision margin (the library's measure of how clearly the
   // bits read) are dropped and counted; 0 keeps all.
   double min_decision_margin = 0.0;
@@ -79,9 +79,9 @@ struct PixelRect {
 // the image; its threshold step needs a few tiles of 4 px each way. The settings are
 // bounded where they enter (config.cpp, create()), the image size against them per image.
 inline constexpr double kMaxDecimate = 16.0;
-inline constexpr double kMaxAbsSigma = 10.0;  // px: a wider blur erases any readable tag
+inline constexpr double kMaxAbsSigma = 10.0;      // px: a wider blur erases any readable tag
 inline constexpr double kMaxEdgeSearchPx = 20.0;  // px; capped by the cell size anyway
-inline constexpr int kMinQuadImagePx = 16;    // quad-search image (after decimation), each way
+inline constexpr int kMinQuadImagePx = 16;        // quad-search image (after decimation), each way
 
 // Families the library ships (Debian's libapriltag 3.3), by their library names.
 [[nodiscard]] const std::vector<std::string>& supportedTagFamilies();

@@ -39,8 +39,8 @@ PixelRect unite(const PixelRect& a, const PixelRect& b) {
 double clearance(const core::TagDetection& d, const PixelRect& r) {
   double c = INFINITY;
   for (const core::Vec2& p : d.corners_px) {
-    c = std::min({c, p.x() - r.x0, r.x0 + r.width - 1 - p.x(), p.y() - r.y0,
-                  r.y0 + r.height - 1 - p.y()});
+    c = std::min(
+        {c, p.x() - r.x0, r.x0 + r.width - 1 - p.x(), p.y() - r.y0, r.y0 + r.height - 1 - p.y()});
   }
   return c;
 }
@@ -66,8 +66,7 @@ const char* trackingStateName(TrackingState state) {
 
 std::unique_ptr<TagTracker> TagTracker::create(const DetectorConfig& config,
                                                const core::CameraIntrinsics& K,
-                                               const core::TagLayout& layout,
-                                               std::string& error) {
+                                               const core::TagLayout& layout, std::string& error) {
   if (config.full_search_period < 1) {
     error = "[detector] full_search_period must be >= 1";
     return nullptr;
@@ -94,7 +93,8 @@ std::unique_ptr<TagTracker> TagTracker::create(const DetectorConfig& config,
     t->background_ = TagDetector::create(background, error, t->full_.get());
     if (!t->background_) return nullptr;
     t->background_->reserveFrame(K.width, K.height);
-    t->search_pixels_.resize(static_cast<std::size_t>(K.width) * static_cast<std::size_t>(K.height));
+    t->search_pixels_.resize(static_cast<std::size_t>(K.width) *
+                             static_cast<std::size_t>(K.height));
     TagTracker* self = t.get();
     t->search_thread_ = std::thread([self] { self->backgroundLoop(); });
   }
@@ -294,12 +294,14 @@ bool TagTracker::startBackgroundSearch(const hal::Frame& frame) {
     if (search_busy_) return false;
   }
   // Not busy: the search thread does not touch the buffer until told to.
-  const std::size_t need = static_cast<std::size_t>(frame.width) * static_cast<std::size_t>(frame.height);
+  const std::size_t need =
+      static_cast<std::size_t>(frame.width) * static_cast<std::size_t>(frame.height);
   if (search_pixels_.size() < need) return false;  // a frame larger than the camera's
   for (int y = 0; y < frame.height; ++y)
-    std::memcpy(search_pixels_.data() + static_cast<std::size_t>(y) * static_cast<std::size_t>(frame.width),
-                frame.pixels + static_cast<std::size_t>(y) * static_cast<std::size_t>(frame.stride),
-                static_cast<std::size_t>(frame.width));
+    std::memcpy(
+        search_pixels_.data() + static_cast<std::size_t>(y) * static_cast<std::size_t>(frame.width),
+        frame.pixels + static_cast<std::size_t>(y) * static_cast<std::size_t>(frame.stride),
+        static_cast<std::size_t>(frame.width));
   search_width_ = frame.width;
   search_height_ = frame.height;
   search_decimate_ = full_->decimate();
@@ -381,8 +383,7 @@ void TagTracker::detect(const hal::Frame& frame, const TrackingPrediction& predi
       const double lever_m = arm.norm() + 0.75 * tag.size_m;
       const double sigma_px = f * prediction.sigma_rad * lever_m / std::max(p.depth_m, 0.05);
       const double extent = (p.max_px - p.min_px).maxCoeff();
-      const double pad =
-          std::min(0.125 * extent + 4.0 * sigma_px + kPadPx, 0.25 * std::max(w, h));
+      const double pad = std::min(0.125 * extent + 4.0 * sigma_px + kPadPx, 0.25 * std::max(w, h));
       addRegion(p.min_px, p.max_px, pad, static_cast<int>(i));
     }
   }

@@ -31,8 +31,8 @@
 //    the next frame. Without a prediction, or lost, the search runs in the frame (there
 //    is nothing else to measure with).
 // 4. Only the layout's tags are kept (one per id: the one from the region made for it,
-//    else the one farthest from its region's edge); other ids are counted (stats().unknown_ids), as are detections under the
-//    decision-margin threshold.
+//    else the one farthest from its region's edge); other ids are counted (stats().unknown_ids), as
+//    are detections under the decision-margin threshold.
 //
 // Nothing is allocated per frame outside the AprilTag library: regions, results and
 // threads are all sized in create().
@@ -41,21 +41,21 @@
 #include <array>
 #include <condition_variable>
 #include <cstdint>
-#include <mutex>
-#include <thread>
 #include <memory>
+#include <mutex>
 #include <string>
+#include <thread>
 #include <vector>
 
+#include "detection/decimation.hpp"
 #include "detection/detector.hpp"
-#include "tagtruth/core/vision/body_pose.hpp"
+#include "detection/roi_workers.hpp"
 #include "tagtruth/core/geometry/camera_model.hpp"
+#include "tagtruth/core/geometry/tag_projection.hpp"
+#include "tagtruth/core/vision/body_pose.hpp"
 #include "tagtruth/core/vision/tag_detection.hpp"
 #include "tagtruth/core/vision/tag_layout.hpp"
-#include "tagtruth/core/geometry/tag_projection.hpp"
 #include "tagtruth/hal/camera.hpp"
-#include "detection/decimation.hpp"
-#include "detection/roi_workers.hpp"
 
 namespace tagtruth::firmware {
 
@@ -69,9 +69,9 @@ enum class TrackingState : std::uint8_t {
 // What the filter expects at this frame's capture time.
 struct TrackingPrediction {
   bool valid = false;  // the filter is initialised (or: the previous frame's pose, held still)
-  core::Mat3 R_CB = core::Mat3::Identity(); // predicted attitude of B in C
-  double sigma_rad = 0.0;                   // 1-sigma of the attitude (largest, rad)
-  std::uint32_t reinitialisations = 0;      // the filter's count: a change means a new start
+  core::Mat3 R_CB = core::Mat3::Identity();  // predicted attitude of B in C
+  double sigma_rad = 0.0;                    // 1-sigma of the attitude (largest, rad)
+  std::uint32_t reinitialisations = 0;       // the filter's count: a change means a new start
 };
 
 // This frame, for the CSV, the live page and the benchmarks.
@@ -135,7 +135,7 @@ class TagTracker {
  private:
   struct Region {
     PixelRect rect;
-    std::uint32_t tags = 0;  // layout indices (bits) whose prediction made it
+    std::uint32_t tags = 0;    // layout indices (bits) whose prediction made it
     std::uint32_t seeded = 0;  // layout indices (bits) seeded by a background search's find
     core::DetectionSet found;
   };

@@ -12,12 +12,15 @@
 
 namespace tagtruth::firmware {
 
-ControlSocket::~ControlSocket() { stop(); }
+ControlSocket::~ControlSocket() {
+  stop();
+}
 
 bool ControlSocket::start(const std::string& path, Handler handler, std::string& error) {
   sockaddr_un addr{};
   if (path.size() >= sizeof addr.sun_path) {
-    error = "control socket path too long (max " + std::to_string(sizeof addr.sun_path - 1) + "): " + path;
+    error = "control socket path too long (max " + std::to_string(sizeof addr.sun_path - 1) +
+            "): " + path;
     return false;
   }
   struct stat st {};
@@ -83,7 +86,8 @@ void ControlSocket::serve() {
     }
     const std::size_t nl = line.find('\n');
     if (nl != std::string::npos) line.resize(nl);
-    const std::string reply = line.size() >= 1024 ? std::string("error request too long\n") : handler_(line);
+    const std::string reply =
+        line.size() >= 1024 ? std::string("error request too long\n") : handler_(line);
     [[maybe_unused]] const ssize_t w = ::send(fd, reply.data(), reply.size(), MSG_NOSIGNAL);
     ::close(fd);
   }

@@ -25,7 +25,8 @@ void FrameTap::offer(const hal::Frame& frame, const core::AttitudeSample& sample
     gaps_.fetch_add(frame.sequence - last_sequence_ - 1, std::memory_order_relaxed);
   have_sequence_ = true;
   last_sequence_ = frame.sequence;
-  if ((sample.flags & core::kFlagOutlierRejected) != 0) outliers_.fetch_add(1, std::memory_order_relaxed);
+  if ((sample.flags & core::kFlagOutlierRejected) != 0)
+    outliers_.fetch_add(1, std::memory_order_relaxed);
   latency_ns_.store(now - frame.capture_time_ns, std::memory_order_relaxed);
 
   const bool requested = requested_.load(std::memory_order_acquire);
@@ -41,7 +42,8 @@ void FrameTap::offer(const hal::Frame& frame, const core::AttitudeSample& sample
                     frame.height <= max_height_ && frame.width > 0 && frame.height > 0;
   if (slot.has_pixels) {
     if (frame.stride == frame.width) {
-      std::memcpy(slot.pixels.data(), frame.pixels, static_cast<std::size_t>(frame.width) * frame.height);
+      std::memcpy(slot.pixels.data(), frame.pixels,
+                  static_cast<std::size_t>(frame.width) * frame.height);
     } else {
       for (int y = 0; y < frame.height; ++y)
         std::memcpy(slot.pixels.data() + static_cast<long>(y) * frame.width,

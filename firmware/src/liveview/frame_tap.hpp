@@ -49,11 +49,11 @@ struct TapFrame {
 };
 
 struct TapCounters {
-  std::uint64_t offered = 0;      // every offer() call
-  std::uint64_t copied = 0;       // frames published to the consumer
-  std::uint64_t overwritten = 0;  // published but replaced before the consumer took them
-  std::uint64_t gaps = 0;         // frames missing in the sequence numbers (camera drops)
-  std::uint64_t outliers = 0;     // samples flagged kFlagOutlierRejected
+  std::uint64_t offered = 0;         // every offer() call
+  std::uint64_t copied = 0;          // frames published to the consumer
+  std::uint64_t overwritten = 0;     // published but replaced before the consumer took them
+  std::uint64_t gaps = 0;            // frames missing in the sequence numbers (camera drops)
+  std::uint64_t outliers = 0;        // samples flagged kFlagOutlierRejected
   std::int64_t last_latency_ns = 0;  // capture to offer, of the last offered frame
 };
 
@@ -69,7 +69,9 @@ class FrameTap {
 
   // ---- any thread ----
   // Minimum time between copies (0: every frame).
-  void setInterval(std::int64_t interval_ns) { interval_ns_.store(interval_ns, std::memory_order_relaxed); }
+  void setInterval(std::int64_t interval_ns) {
+    interval_ns_.store(interval_ns, std::memory_order_relaxed);
+  }
   // Copy pixels at all (false: only sample and detections, for the read-outs).
   void setWantPixels(bool want) { want_pixels_.store(want, std::memory_order_relaxed); }
   // The next offer copies regardless of the interval (a photo was asked for).

@@ -68,7 +68,9 @@ int connectLoopback(int port) {
 
 }  // namespace
 
-HttpGate::~HttpGate() { stop(); }
+HttpGate::~HttpGate() {
+  stop();
+}
 
 bool HttpGate::start(const std::string& bind_address, int port, int upstream_port,
                      const HttpGateConfig& config, std::string& error) {
@@ -274,12 +276,12 @@ void HttpGate::loop() {
     fds.push_back({listen_fd_, POLLIN, 0});
     for (const Pending& p : pending_) fds.push_back({p.fd, POLLIN, 0});
     for (const Relay& r : relays_) {
-      const short client_events = static_cast<short>(
-          (!r.up.eof && r.up.end < r.up.buf.size() ? POLLIN : 0) |
-          (r.down.begin < r.down.end ? POLLOUT : 0));
-      const short upstream_events = static_cast<short>(
-          (!r.down.eof && r.down.end < r.down.buf.size() ? POLLIN : 0) |
-          (r.up.begin < r.up.end ? POLLOUT : 0));
+      const short client_events =
+          static_cast<short>((!r.up.eof && r.up.end < r.up.buf.size() ? POLLIN : 0) |
+                             (r.down.begin < r.down.end ? POLLOUT : 0));
+      const short upstream_events =
+          static_cast<short>((!r.down.eof && r.down.end < r.down.buf.size() ? POLLIN : 0) |
+                             (r.up.begin < r.up.end ? POLLOUT : 0));
       fds.push_back({r.client, client_events, 0});
       fds.push_back({r.upstream, upstream_events, 0});
     }
@@ -297,8 +299,8 @@ void HttpGate::loop() {
       const short ue = fds[relay_base + 2 * i + 1].revents;
       bool alive = true;
       if (ce != 0 || ue != 0) {
-        alive = pump(r, r.client, r.upstream, r.up, now) &&
-                pump(r, r.upstream, r.client, r.down, now);
+        alive =
+            pump(r, r.client, r.upstream, r.up, now) && pump(r, r.upstream, r.client, r.down, now);
       }
       // A client's half-close (shutdown(SHUT_WR) after its request) is not passed on:
       // the request is delimited by its head and Content-Length, and httplib drops the

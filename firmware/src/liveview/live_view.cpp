@@ -25,11 +25,21 @@ std::string jsonEscape(const std::string& s) {
   std::string out;
   for (char ch : s) {
     switch (ch) {
-      case '"': out += "\\\""; break;
-      case '\\': out += "\\\\"; break;
-      case '\n': out += "\\n"; break;
-      case '\r': out += "\\r"; break;
-      case '\t': out += "\\t"; break;
+      case '"':
+        out += "\\\"";
+        break;
+      case '\\':
+        out += "\\\\";
+        break;
+      case '\n':
+        out += "\\n";
+        break;
+      case '\r':
+        out += "\\r";
+        break;
+      case '\t':
+        out += "\\t";
+        break;
       default:
         if (static_cast<unsigned char>(ch) < 0x20) {
           char buf[8];
@@ -87,7 +97,9 @@ LiveView::LiveView(const LiveViewConfig& config, const core::CameraIntrinsics& i
   scratch_.resize(static_cast<std::size_t>(config.max_width) * config.max_height);
 }
 
-LiveView::~LiveView() { stop(); }
+LiveView::~LiveView() {
+  stop();
+}
 
 void LiveView::offer(const hal::Frame& frame, const core::AttitudeSample& sample,
                      const core::DetectionSet& detections, const OverlayPose* pose,
@@ -102,9 +114,8 @@ bool LiveView::start(std::string& error) {
   // The server listens on loopback only; the public port is the gate's (http_gate.hpp).
   const int upstream_port = server_->bind_to_any_port("127.0.0.1");
   std::string gate_error;
-  if (upstream_port <= 0 ||
-      !gate_.start(config_.bind_address, config_.port, upstream_port, gateConfig(config_),
-                   gate_error)) {
+  if (upstream_port <= 0 || !gate_.start(config_.bind_address, config_.port, upstream_port,
+                                         gateConfig(config_), gate_error)) {
     error = "live view: cannot listen on " + config_.bind_address + ":" +
             std::to_string(config_.port) + " (address in use, or not an address of this box?" +
             (gate_error.empty() ? std::string(")") : "; " + gate_error + ")");
@@ -114,12 +125,13 @@ bool LiveView::start(std::string& error) {
   port_ = gate_.port();
   if (!config_.control_socket.empty()) {
     control_ = std::make_unique<ControlSocket>();
-    if (!control_->start(config_.control_socket,
-                         [this](const std::string& line) {
-                           const ActionResult r = command(line);
-                           return (r.ok ? "ok " : "error ") + r.message + "\n";
-                         },
-                         error)) {
+    if (!control_->start(
+            config_.control_socket,
+            [this](const std::string& line) {
+              const ActionResult r = command(line);
+              return (r.ok ? "ok " : "error ") + r.message + "\n";
+            },
+            error)) {
       control_.reset();
       gate_.stop();
       server_.reset();
@@ -204,11 +216,15 @@ void LiveView::workerLoop() {
       } else {
         const std::string path = chooseName(photo == 2 ? "photo_overlay" : "photo", ".jpg");
         std::FILE* out = std::fopen(path.c_str(), "wb");
-        const bool ok = out != nullptr && std::fwrite(jpeg.data(), 1, jpeg.size(), out) == jpeg.size();
+        const bool ok =
+            out != nullptr && std::fwrite(jpeg.data(), 1, jpeg.size(), out) == jpeg.size();
         const std::string why = std::strerror(errno);
-        if (out != nullptr && std::fclose(out) != 0 && ok) r = {false, 500, "photo: cannot write " + path + ": " + std::strerror(errno)};
-        else if (!ok) r = {false, 500, "photo: cannot write " + path + ": " + why};
-        else r = {true, 200, path};
+        if (out != nullptr && std::fclose(out) != 0 && ok)
+          r = {false, 500, "photo: cannot write " + path + ": " + std::strerror(errno)};
+        else if (!ok)
+          r = {false, 500, "photo: cannot write " + path + ": " + why};
+        else
+          r = {true, 200, path};
       }
       std::lock_guard<std::mutex> lock(photo_mutex_);
       photo_pending_ = 0;
@@ -223,7 +239,8 @@ void LiveView::workerLoop() {
     if (video_active && now - last_video_ns_ >= video_ns * 9 / 10) {
       last_video_ns_ = now;
       std::lock_guard<std::mutex> lock(video_mutex_);
-      if (video_.active() && !video_.addFrame(f->pixels.data(), f->width, f->height, f->width, f->sample)) {
+      if (video_.active() &&
+          !video_.addFrame(f->pixels.data(), f->width, f->height, f->width, f->sample)) {
         video_error_ = video_.error();
         std::fprintf(stderr, "tagtruth: video recording stopped: %s\n", video_error_.c_str());
         video_.stop();
@@ -235,7 +252,8 @@ void LiveView::workerLoop() {
 bool LiveView::encodeOverlaid(const TapFrame& f, bool overlay, int width, int quality,
                               std::vector<std::uint8_t>& jpeg) {
   const int w = width > 0 && width < f.width ? width : f.width;
-  const int h = std::max(1, static_cast<int>(std::lround(static_cast<double>(f.height) * w / f.width)));
+  const int h =
+      std::max(1, static_cast<int>(std::lround(static_cast<double>(f.height) * w / f.width)));
   if (w == f.width)
     std::memcpy(scratch_.data(), f.pixels.data(), static_cast<std::size_t>(w) * h);
   else
@@ -266,7 +284,8 @@ void LiveView::updateStatus(const TapFrame& f) {
   const TapCounters c = tap_.counters();
   const std::int64_t now = monotonicNs();
   if (now - rate_t0_ns_ >= 1'000'000'000LL) {
-    loop_fps_ = static_cast<double>(c.offered - rate_n0_) * 1e9 / static_cast<double>(now - rate_t0_ns_);
+    loop_fps_ =
+        static_cast<double>(c.offered - rate_n0_) * 1e9 / static_cast<double>(now - rate_t0_ns_);
     rate_t0_ns_ = now;
     rate_n0_ = c.offered;
   }
@@ -277,51 +296,54 @@ void LiveView::updateStatus(const TapFrame& f) {
   };
   const double t = static_cast<double>(f.capture_time_ns) * 1e-9;
   const bool outlier = (s.flags & core::kFlagOutlierRejected) != 0;
-  const std::string meas = s.has_measurement ? "[" + deg(s.measured.roll) + "," + deg(s.measured.pitch) +
-                                                   "," + deg(s.measured.yaw) + "]"
-                                             : std::string("null");
-  const std::string att = "[" + deg(s.attitude.roll) + "," + deg(s.attitude.pitch) + "," +
-                          deg(s.attitude.yaw) + "]";
+  const std::string meas = s.has_measurement
+                               ? "[" + deg(s.measured.roll) + "," + deg(s.measured.pitch) + "," +
+                                     deg(s.measured.yaw) + "]"
+                               : std::string("null");
+  const std::string att =
+      "[" + deg(s.attitude.roll) + "," + deg(s.attitude.pitch) + "," + deg(s.attitude.yaw) + "]";
   std::string video_json, raw_json;
   {
     std::lock_guard<std::mutex> lock(video_mutex_);
     video_json = std::string("{\"active\":") + (video_.active() ? "true" : "false") +
-                 ",\"file\":\"" + jsonEscape(video_.path()) + "\",\"frames\":" +
-                 std::to_string(video_.frames()) + ",\"error\":\"" + jsonEscape(video_error_) + "\"}";
+                 ",\"file\":\"" + jsonEscape(video_.path()) +
+                 "\",\"frames\":" + std::to_string(video_.frames()) + ",\"error\":\"" +
+                 jsonEscape(video_error_) + "\"}";
   }
   const RawRecorderStatus rs = raw_.status();
   raw_json = std::string("{\"active\":") + (rs.active ? "true" : "false") + ",\"dir\":\"" +
              jsonEscape(rs.directory) + "\",\"frames\":" + std::to_string(rs.written) +
-             ",\"dropped\":" + std::to_string(rs.dropped) + ",\"error\":\"" + jsonEscape(rs.error) + "\"}";
+             ",\"dropped\":" + std::to_string(rs.dropped) + ",\"error\":\"" + jsonEscape(rs.error) +
+             "\"}";
 
-  std::string json = "{\"t\":" + num(t) + ",\"seq\":" + std::to_string(f.sequence) +
-                     ",\"attitude\":" + att + ",\"meas\":" + meas +
-                     ",\"euler_rates\":" + vec(s.euler_rates) + ",\"body_rates\":" + vec(s.body_rates) +
-                     ",\"sigma\":" + vec(s.sigma_attitude) + ",\"sigma_rates\":" + vec(s.sigma_body_rates) +
-                     ",\"tags\":" + std::to_string(s.tags_used) + ",\"outlier\":" + (outlier ? "true" : "false") +
-                     ",\"outliers\":" + std::to_string(c.outliers) + ",\"fps\":" + num(loop_fps_, 1) +
-                     ",\"latency_ms\":" + num(static_cast<double>(c.last_latency_ns) * 1e-6, 2) +
-                     ",\"drops\":" + std::to_string(c.gaps) + ",\"frames\":" + std::to_string(c.offered) +
-                     ",\"calibrated\":" + ((s.flags & core::kFlagCalibrated) != 0 ? "true" : "false") +
-                     ",\"initialised\":" + ((s.flags & core::kFlagFilterInitialised) != 0 ? "true" : "false") +
-                     ",\"reproj_px\":" + num(s.reprojection_rms_px, 2) +
-                     ",\"tracking\":\"" + jsonEscape(f.detector.tracking) +
-                     "\",\"tags_tracked\":" + std::to_string(f.detector.tags_tracked) +
-                     ",\"full_search\":" + (f.detector.full_search ? "true" : "false") +
-                     ",\"decimate\":" + num(f.detector.decimate, 2) +
-                     ",\"tags_too_small\":" + (f.detector.tags_too_small ? "true" : "false") +
-                     ",\"tag_size\":\"" + jsonEscape(f.detector.tag_size) + "\"" +
-                     ",\"pivot\":\"" +
-                     core::pivotStateName(static_cast<core::PivotState>(s.pivot_state)) +
-                     "\",\"pivot_prior\":" + ((s.flags & core::kFlagPivotPrior) != 0 ? "true" : "false") +
-                     ",\"viewers\":" + std::to_string(streams_.load()) + ",\"video\":" + video_json +
-                     ",\"raw\":" + raw_json + "}";
+  std::string json =
+      "{\"t\":" + num(t) + ",\"seq\":" + std::to_string(f.sequence) + ",\"attitude\":" + att +
+      ",\"meas\":" + meas + ",\"euler_rates\":" + vec(s.euler_rates) +
+      ",\"body_rates\":" + vec(s.body_rates) + ",\"sigma\":" + vec(s.sigma_attitude) +
+      ",\"sigma_rates\":" + vec(s.sigma_body_rates) + ",\"tags\":" + std::to_string(s.tags_used) +
+      ",\"outlier\":" + (outlier ? "true" : "false") +
+      ",\"outliers\":" + std::to_string(c.outliers) + ",\"fps\":" + num(loop_fps_, 1) +
+      ",\"latency_ms\":" + num(static_cast<double>(c.last_latency_ns) * 1e-6, 2) +
+      ",\"drops\":" + std::to_string(c.gaps) + ",\"frames\":" + std::to_string(c.offered) +
+      ",\"calibrated\":" + ((s.flags & core::kFlagCalibrated) != 0 ? "true" : "false") +
+      ",\"initialised\":" + ((s.flags & core::kFlagFilterInitialised) != 0 ? "true" : "false") +
+      ",\"reproj_px\":" + num(s.reprojection_rms_px, 2) + ",\"tracking\":\"" +
+      jsonEscape(f.detector.tracking) +
+      "\",\"tags_tracked\":" + std::to_string(f.detector.tags_tracked) +
+      ",\"full_search\":" + (f.detector.full_search ? "true" : "false") +
+      ",\"decimate\":" + num(f.detector.decimate, 2) +
+      ",\"tags_too_small\":" + (f.detector.tags_too_small ? "true" : "false") + ",\"tag_size\":\"" +
+      jsonEscape(f.detector.tag_size) + "\"" + ",\"pivot\":\"" +
+      core::pivotStateName(static_cast<core::PivotState>(s.pivot_state)) +
+      "\",\"pivot_prior\":" + ((s.flags & core::kFlagPivotPrior) != 0 ? "true" : "false") +
+      ",\"viewers\":" + std::to_string(streams_.load()) + ",\"video\":" + video_json +
+      ",\"raw\":" + raw_json + "}";
   // Plot point: [t, roll, pitch, yaw, meas roll, pitch, yaw (or nulls), outlier].
   const bool initialised = (s.flags & core::kFlagFilterInitialised) != 0;
-  const std::string point = "[" + num(t) + "," +
-                            (initialised ? att.substr(1, att.size() - 2) : "null,null,null") + "," +
-                            (s.has_measurement ? meas.substr(1, meas.size() - 2) : "null,null,null") +
-                            "," + (outlier ? "1" : "0") + "]";
+  const std::string point =
+      "[" + num(t) + "," + (initialised ? att.substr(1, att.size() - 2) : "null,null,null") + "," +
+      (s.has_measurement ? meas.substr(1, meas.size() - 2) : "null,null,null") + "," +
+      (outlier ? "1" : "0") + "]";
   {
     std::lock_guard<std::mutex> lock(hub_mutex_);
     status_json_ = std::move(json);
@@ -387,7 +409,8 @@ ActionResult LiveView::stopVideo() {
   std::lock_guard<std::mutex> action(action_mutex_);
   std::lock_guard<std::mutex> lock(video_mutex_);
   if (!video_.active()) {
-    if (!video_error_.empty()) return {false, 409, "video: not recording (stopped: " + video_error_ + ")"};
+    if (!video_error_.empty())
+      return {false, 409, "video: not recording (stopped: " + video_error_ + ")"};
     return {false, 409, "video: not recording"};
   }
   const std::string path = video_.path();
@@ -414,13 +437,19 @@ ActionResult LiveView::stopRaw() {
   raw_started_ = false;
   const std::uint64_t n = raw_.stop();
   const RawRecorderStatus s = raw_.status();
-  if (!s.error.empty()) return {false, 500, "raw: stopped early: " + s.error + " (" + std::to_string(n) + " frames kept in " + s.directory + ")"};
-  return {true, 200, s.directory + " (" + std::to_string(n) + " frames, " + std::to_string(s.dropped) + " dropped)"};
+  if (!s.error.empty())
+    return {false, 500,
+            "raw: stopped early: " + s.error + " (" + std::to_string(n) + " frames kept in " +
+                s.directory + ")"};
+  return {true, 200,
+          s.directory + " (" + std::to_string(n) + " frames, " + std::to_string(s.dropped) +
+              " dropped)"};
 }
 
 ActionResult LiveView::command(const std::string& raw_line) {
   std::string line = raw_line;
-  while (!line.empty() && (line.back() == '\n' || line.back() == '\r' || line.back() == ' ')) line.pop_back();
+  while (!line.empty() && (line.back() == '\n' || line.back() == '\r' || line.back() == ' '))
+    line.pop_back();
   if (line == "photo") return takePhoto(false);
   if (line == "photo overlay") return takePhoto(true);
   if (line == "video start") return startVideo();
@@ -428,8 +457,10 @@ ActionResult LiveView::command(const std::string& raw_line) {
   if (line == "raw start") return startRaw();
   if (line == "raw stop") return stopRaw();
   if (line == "status") return {true, 200, statusJson()};
-  return {false, 400, "unknown command '" + line +
-                          "' (photo | photo overlay | video start | video stop | raw start | raw stop | status)"};
+  return {
+      false, 400,
+      "unknown command '" + line +
+          "' (photo | photo overlay | video start | video stop | raw start | raw stop | status)"};
 }
 
 // ---------------------------------------------------------------- HTTP
@@ -466,7 +497,8 @@ void LiveView::serverSetup() {
     res.set_header("Cache-Control", "no-cache");
     res.set_content(kLivePage, "text/html; charset=utf-8");
   });
-  svr.Get("/favicon.ico", [](const httplib::Request&, httplib::Response& res) { res.status = 204; });
+  svr.Get("/favicon.ico",
+          [](const httplib::Request&, httplib::Response& res) { res.status = 204; });
   svr.Get("/status.json", [this](const httplib::Request&, httplib::Response& res) {
     res.set_header("Cache-Control", "no-cache");
     res.set_content(statusJson(), "application/json");
@@ -490,7 +522,8 @@ void LiveView::serverSetup() {
       streams_.fetch_sub(1);
       res.status = 503;
       res.set_header("Retry-After", "5");
-      res.set_content("too many viewers (at most " + std::to_string(config_.max_streams) + ")\n", "text/plain");
+      res.set_content("too many viewers (at most " + std::to_string(config_.max_streams) + ")\n",
+                      "text/plain");
       return;
     }
     auto slot = std::make_shared<ViewerSlot>(streams_);
@@ -508,9 +541,10 @@ void LiveView::serverSetup() {
             generation = stream_generation_;
             jpeg = stream_jpeg_;
           }
-          const std::string head = std::string("--") + kBoundary +
-                                   "\r\nContent-Type: image/jpeg\r\nContent-Length: " +
-                                   std::to_string(jpeg->size()) + "\r\n\r\n";
+          const std::string head =
+              std::string("--") + kBoundary +
+              "\r\nContent-Type: image/jpeg\r\nContent-Length: " + std::to_string(jpeg->size()) +
+              "\r\n\r\n";
           return sink.write(head.data(), head.size()) &&
                  sink.write(reinterpret_cast<const char*>(jpeg->data()), jpeg->size()) &&
                  sink.write("\r\n", 2);
@@ -528,9 +562,8 @@ void LiveView::serverSetup() {
     auto slot = std::make_shared<ViewerSlot>(event_clients_);
     res.set_header("Cache-Control", "no-cache");
     res.set_content_provider(
-        "text/event-stream",
-        [this, slot, generation = std::uint64_t{0}, history_sent = false](
-            std::size_t, httplib::DataSink& sink) mutable {
+        "text/event-stream", [this, slot, generation = std::uint64_t{0}, history_sent = false](
+                                 std::size_t, httplib::DataSink& sink) mutable {
           std::string out;
           {
             std::unique_lock<std::mutex> lock(hub_mutex_);
@@ -561,8 +594,10 @@ void LiveView::serverSetup() {
       ActionResult r;
       std::string given;
       const std::string auth = req.get_header_value("Authorization");
-      if (auth.rfind("Bearer ", 0) == 0) given = auth.substr(7);
-      else if (req.has_header("X-Tagtruth-Token")) given = req.get_header_value("X-Tagtruth-Token");
+      if (auth.rfind("Bearer ", 0) == 0)
+        given = auth.substr(7);
+      else if (req.has_header("X-Tagtruth-Token"))
+        given = req.get_header_value("X-Tagtruth-Token");
       if (config_.token.empty()) {
         r = {false, 403, "actions are disabled: no [liveview] token in the configuration"};
       } else if (given.empty()) {
@@ -587,7 +622,8 @@ void LiveView::serverSetup() {
   svr.Get(R"(/api/.*)", [](const httplib::Request&, httplib::Response& res) {
     res.status = 405;
     res.set_header("Allow", "POST");
-    res.set_content("{\"ok\":false,\"message\":\"actions are POST requests\"}\n", "application/json");
+    res.set_content("{\"ok\":false,\"message\":\"actions are POST requests\"}\n",
+                    "application/json");
   });
 }
 

@@ -44,7 +44,6 @@ namespace tagtruth::firmware {
 
 class ControlSocket;
 
-
 // Result of an action (HTTP, control socket, command line).
 struct ActionResult {
   bool ok = false;

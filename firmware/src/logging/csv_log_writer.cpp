@@ -70,8 +70,7 @@ namespace {
   "sigma_r_dps,reproj_rms_px,flags,nis,meas_sigma_roll_deg,meas_sigma_pitch_deg," \
   "meas_sigma_yaw_deg,tags_tracked,full_search,tracking,pivot_state,pivot_prior"
 constexpr const char* kHeader = TAGTRUTH_CSV_COLUMNS "\n";
-constexpr const char* kSmoothedHeader =
-    TAGTRUTH_CSV_COLUMNS
+constexpr const char* kSmoothedHeader = TAGTRUTH_CSV_COLUMNS
     ",smoothed_roll_deg,smoothed_pitch_deg,smoothed_yaw_deg,smoothed_p_dps,smoothed_q_dps,"
     "smoothed_r_dps,smoothed_sigma_roll_deg,smoothed_sigma_pitch_deg,smoothed_sigma_yaw_deg,"
     "smoothed_sigma_p_dps,smoothed_sigma_q_dps,smoothed_sigma_r_dps,smoothed_outlier\n";
@@ -122,8 +121,8 @@ void CsvLog::attach(std::FILE* stream) {
 // and the timed flush.
 void CsvLog::setBuffering() {
   struct stat st {};
-  line_buffered_ = ::fstat(::fileno(file_), &st) == 0 && !S_ISREG(st.st_mode) &&
-                   !S_ISBLK(st.st_mode);
+  line_buffered_ =
+      ::fstat(::fileno(file_), &st) == 0 && !S_ISREG(st.st_mode) && !S_ISBLK(st.st_mode);
   if (owned_) {
     stdio_buffer_.assign(kStdioBufferBytes, '\0');
     std::setvbuf(file_, stdio_buffer_.data(), _IOFBF, stdio_buffer_.size());

@@ -5,8 +5,8 @@
 #include <cstring>
 #include <limits>
 
-#include "calibration/calibration_resolve.hpp"
 #include "app/camera_factory.hpp"
+#include "calibration/calibration_resolve.hpp"
 #ifndef TAGTRUTH_NO_OUTPUT_SET
 #include "outputs/output_set.hpp"
 #endif

@@ -23,22 +23,22 @@
 
 #include "calibration/calibration_resolve.hpp"
 #include "config/config.hpp"
-#include "logging/csv_log_writer.hpp"
 #include "detection/detector.hpp"
+#include "detection/tag_tracker.hpp"
+#include "logging/csv_log_writer.hpp"
 #include "smoothing/fixed_lag_smoother.hpp"
 #include "tagtruth/core/estimation/attitude_ekf.hpp"
 #include "tagtruth/core/estimation/attitude_sample.hpp"
-#include "tagtruth/core/vision/body_pose.hpp"
-#include "tagtruth/core/geometry/camera_model.hpp"
-#include "tagtruth/core/realtime/latency_histogram.hpp"
 #include "tagtruth/core/estimation/multi_model_ekf.hpp"
 #include "tagtruth/core/estimation/pivot_estimator.hpp"
+#include "tagtruth/core/geometry/camera_model.hpp"
+#include "tagtruth/core/realtime/latency_histogram.hpp"
+#include "tagtruth/core/vision/body_pose.hpp"
 #include "tagtruth/core/vision/tag_detection.hpp"
 #include "tagtruth/core/vision/tag_layout.hpp"
 #include "tagtruth/hal/camera.hpp"
 #include "tagtruth/hal/clock.hpp"
 #include "timebase/wall_clock_mapping.hpp"
-#include "detection/tag_tracker.hpp"
 
 namespace tagtruth::firmware {
 

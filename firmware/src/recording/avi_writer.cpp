@@ -61,7 +61,9 @@ void ignoreFileSizeSignal() {
     std::signal(SIGXFSZ, SIG_IGN);
 }
 
-AviWriter::~AviWriter() { close(); }
+AviWriter::~AviWriter() {
+  close();
+}
 
 bool AviWriter::open(const std::string& path, int width, int height, double fps) {
   close();
@@ -113,7 +115,7 @@ bool AviWriter::writeHeader() {
   b.u32(56);
   b.u32(usec);
   b.u32(static_cast<std::uint32_t>(std::lround(suggested * fps_)));  // max bytes per second
-  b.u32(0);                                                           // padding granularity
+  b.u32(0);                                                          // padding granularity
   b.u32(kAvifHasIndex);
   b.u32(frames);
   b.u32(0);  // initial frames
@@ -183,8 +185,8 @@ bool AviWriter::writeFrame(const std::uint8_t* jpeg, std::size_t size) {
     finalise();
     return false;
   }
-  index_.push_back({static_cast<std::uint32_t>(end_ - kMoviFourccPos),
-                    static_cast<std::uint32_t>(size)});
+  index_.push_back(
+      {static_cast<std::uint32_t>(end_ - kMoviFourccPos), static_cast<std::uint32_t>(size)});
   if (size > max_frame_) max_frame_ = static_cast<std::uint32_t>(size);
   end_ += chunk;
   return true;

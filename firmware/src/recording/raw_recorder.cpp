@@ -67,7 +67,9 @@ RawRecorder::RawRecorder(int max_width, int max_height, int slots)
   for (Slot& s : ring_) s.pixels.resize(static_cast<std::size_t>(max_width) * max_height);
 }
 
-RawRecorder::~RawRecorder() { stop(); }
+RawRecorder::~RawRecorder() {
+  stop();
+}
 
 bool RawRecorder::start(const std::string& directory, const std::string& config_text,
                         std::string& error) {
@@ -127,8 +129,7 @@ std::uint64_t RawRecorder::stop() {
 }
 
 void RawRecorder::offer(const hal::Frame& frame, std::int64_t capture_utc_ns) {
-  if (!active_.load(std::memory_order_acquire) || stopping_.load(std::memory_order_relaxed))
-    return;
+  if (!active_.load(std::memory_order_acquire) || stopping_.load(std::memory_order_relaxed)) return;
   const std::uint64_t head = head_.load(std::memory_order_relaxed);
   if (head - tail_.load(std::memory_order_acquire) >= ring_.size() || frame.width > max_width_ ||
       frame.height > max_height_ || frame.pixels == nullptr) {
@@ -171,7 +172,8 @@ bool RawRecorder::writeOne(const Slot& slot) {
     directory = directory_;
   }
   char name[32];
-  std::snprintf(name, sizeof name, "frame_%08llu.pgm", static_cast<unsigned long long>(next_index_));
+  std::snprintf(name, sizeof name, "frame_%08llu.pgm",
+                static_cast<unsigned long long>(next_index_));
   const std::string path = directory + "/" + name;
   const std::string part = path + ".part";
   const int fd = ::open(part.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
@@ -180,7 +182,8 @@ bool RawRecorder::writeOne(const Slot& slot) {
     return false;
   }
   char header[32];
-  const int header_len = std::snprintf(header, sizeof header, "P5\n%d %d\n255\n", slot.width, slot.height);
+  const int header_len =
+      std::snprintf(header, sizeof header, "P5\n%d %d\n255\n", slot.width, slot.height);
   bool ok = writeAll(fd, header, static_cast<std::size_t>(header_len)) &&
             writeAll(fd, slot.pixels.data(), static_cast<std::size_t>(slot.width) * slot.height);
   const int saved = errno;

@@ -32,8 +32,8 @@ bool VideoRecorder::addFrame(const std::uint8_t* pixels, int width, int height, 
     return false;
   }
   for (int y = 0; y < height; ++y)
-    std::memcpy(scratch_.data() + static_cast<long>(y) * width, pixels + static_cast<long>(y) * stride,
-                static_cast<std::size_t>(width));
+    std::memcpy(scratch_.data() + static_cast<long>(y) * width,
+                pixels + static_cast<long>(y) * stride, static_cast<std::size_t>(width));
   drawAttitudeBox({scratch_.data(), width, height, width}, sample);
   if (!encoder_.encodeGrey(scratch_.data(), width, height, width, quality_, jpeg_)) {
     error_ = "video: " + encoder_.lastError();

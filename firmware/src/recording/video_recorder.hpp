@@ -14,8 +14,8 @@ namespace tagtruth::firmware {
 
 class VideoRecorder {
  public:
-  [[nodiscard]] bool start(const std::string& path, int width, int height, double fps,
-                           int quality, std::string& error);
+  [[nodiscard]] bool start(const std::string& path, int width, int height, double fps, int quality,
+                           std::string& error);
   // Burns the attitude into a copy of the frame, encodes and appends it. Returns false
   // when the recording has stopped (disk full, ...): error() says why.
   bool addFrame(const std::uint8_t* pixels, int width, int height, int stride,

@@ -55,12 +55,15 @@ std::string renderReport(const FlightLog& log, const std::string& source_name) {
   const std::size_t dot_stride = accepted > kMaxDots ? (accepted + kMaxDots - 1) / kMaxDots : 1;
 
   std::string html;
-  html += "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">\n<title>tagtruth report: " +
-          xmlEscape(source_name) + "</title>\n<style>\n"
-          "body{font-family:sans-serif;margin:1.5em;color:#222}"
-          "table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:3px 8px;text-align:right}"
-          "th{background:#f3f3f3}svg.plot{display:block;margin:0.6em 0;background:#fff}"
-          "h2{margin-top:1.4em}td.meta{text-align:left}\n</style></head><body>\n";
+  html +=
+      "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">\n<title>tagtruth "
+      "report: " +
+      xmlEscape(source_name) +
+      "</title>\n<style>\n"
+      "body{font-family:sans-serif;margin:1.5em;color:#222}"
+      "table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:3px 8px;text-align:right}"
+      "th{background:#f3f3f3}svg.plot{display:block;margin:0.6em 0;background:#fff}"
+      "h2{margin-top:1.4em}td.meta{text-align:left}\n</style></head><body>\n";
   html += "<h1>tagtruth report</h1>\n<p>Log: <code>" + xmlEscape(source_name) + "</code></p>\n";
   // The run metadata beside the log (LOG.csv.json), when there is one.
   html += runMetadataHtml(source_name + ".json");
@@ -86,14 +89,17 @@ std::string renderReport(const FlightLog& log, const std::string& source_name) {
           "</td></tr>\n";
   html += "<tr><th>outliers rejected</th><td id=\"outliers\">" + std::to_string(outliers) +
           "</td></tr>\n";
-  html += "<tr><th></th><th>roll</th><th>pitch</th><th>yaw</th></tr>\n<tr><th>final &sigma; (&deg;)</th>";
+  html +=
+      "<tr><th></th><th>roll</th><th>pitch</th><th>yaw</th></tr>\n<tr><th>final &sigma; "
+      "(&deg;)</th>";
   for (int a = 0; a < 3; ++a) html += "<td>" + fmt("%.3f", last.sigma_deg[a]) + "</td>";
   html += "</tr>\n<tr><th>RMS residual, accepted (&deg;)</th>";
   for (int a = 0; a < 3; ++a) html += "<td>" + fmt("%.3f", rms(residuals[a])) + "</td>";
   html += "</tr>\n</table>\n";
 
-  html += "<h2>Attitude</h2>\n<p>Filtered attitude (line), tag measurements accepted by the gate "
-          "(dots) and rejected as outliers (crosses), as in the paper's Fig. 7.";
+  html +=
+      "<h2>Attitude</h2>\n<p>Filtered attitude (line), tag measurements accepted by the gate "
+      "(dots) and rejected as outliers (crosses), as in the paper's Fig. 7.";
   if (dot_stride > 1)
     html += " Accepted measurements are thinned to every " + std::to_string(dot_stride) + "th.";
   html += "</p>\n";
@@ -120,14 +126,16 @@ std::string renderReport(const FlightLog& log, const std::string& source_name) {
     plot.addLine("filtered", "filtered", kColours[a], t, filtered, a == 2 ? 180.0 : 1e300);
     if (log.has_smoothed) {
       std::vector<double> smoothed;
-      for (const LogRow& r : rows) smoothed.push_back(r.has_smoothed_estimate ? r.smoothed_deg[a] : kGap);
+      for (const LogRow& r : rows)
+        smoothed.push_back(r.has_smoothed_estimate ? r.smoothed_deg[a] : kGap);
       plot.addLine("smoothed", "smoothed", "#222", t, smoothed, a == 2 ? 180.0 : 1e300);
     }
     html += plot.render(t0, t1);
   }
 
-  html += "<h2>Residuals</h2>\n<p>Measurement minus filtered attitude (yaw wrapped to "
-          "(&minus;180&deg;, 180&deg;]).</p>\n";
+  html +=
+      "<h2>Residuals</h2>\n<p>Measurement minus filtered attitude (yaw wrapped to "
+      "(&minus;180&deg;, 180&deg;]).</p>\n";
   for (int a = 0; a < 3; ++a) {
     std::vector<double> mt, mv, ot, ov;
     for (const LogRow& r : rows) {
@@ -163,7 +171,9 @@ std::string renderReport(const FlightLog& log, const std::string& source_name) {
   if (log.has_smoothed) {
     html += "<p>Smoothed 1-&sigma; of the attitude (<code>replay --smooth</code>).</p>\n";
     html += threeLines("sigma-smoothed", "smoothed attitude sigma", "deg", kAxisNames,
-                       [](const LogRow& r, int a) { return r.has_smoothed_estimate ? r.smoothed_sigma_deg[a] : kGap; });
+                       [](const LogRow& r, int a) {
+                         return r.has_smoothed_estimate ? r.smoothed_sigma_deg[a] : kGap;
+                       });
   }
   if (log.has_sigma_rates)
     html += threeLines("sigma-rates", "body-rate sigma", "deg/s", kRateNames,
@@ -174,7 +184,9 @@ std::string renderReport(const FlightLog& log, const std::string& source_name) {
                      [](const LogRow& r, int a) { return r.body_rates_dps[a]; });
   if (log.has_smoothed)
     html += threeLines("body-rates-smoothed", "smoothed body rates", "deg/s", kRateNames,
-                       [](const LogRow& r, int a) { return r.has_smoothed_estimate ? r.smoothed_rates_dps[a] : kGap; });
+                       [](const LogRow& r, int a) {
+                         return r.has_smoothed_estimate ? r.smoothed_rates_dps[a] : kGap;
+                       });
   if (log.has_euler_rates)
     html += threeLines("euler-rates", "Euler-angle rates", "deg/s", kAxisNames,
                        [](const LogRow& r, int a) { return r.euler_rates_dps[a]; });

@@ -47,11 +47,20 @@ std::string xmlEscape(const std::string& s) {
   out.reserve(s.size());
   for (char ch : s) {
     switch (ch) {
-      case '&': out += "&amp;"; break;
-      case '<': out += "&lt;"; break;
-      case '>': out += "&gt;"; break;
-      case '"': out += "&quot;"; break;
-      default: out += ch;
+      case '&':
+        out += "&amp;";
+        break;
+      case '<':
+        out += "&lt;";
+        break;
+      case '>':
+        out += "&gt;";
+        break;
+      case '"':
+        out += "&quot;";
+        break;
+      default:
+        out += ch;
     }
   }
   return out;
@@ -154,8 +163,8 @@ std::string SvgPlot::render(double x_min, double x_max) const {
           const char* cmd = pen_down ? "L" : "M";
           d += cmd + num(column) + "," + num(py(first));
           pen_down = true;
-          if (hi != lo) d += "L" + num(column) + "," + num(py(lo)) + "L" + num(column) + "," +
-                             num(py(hi));
+          if (hi != lo)
+            d += "L" + num(column) + "," + num(py(lo)) + "L" + num(column) + "," + num(py(hi));
           if (last != first) d += "L" + num(column) + "," + num(py(last));
         };
         for (std::size_t i = start; i < end; ++i) {
@@ -194,8 +203,8 @@ std::string SvgPlot::render(double x_min, double x_max) const {
       o += "<line x1=\"" + num(lx) + "\" x2=\"" + num(lx + 18) + "\" y1=\"" + num(ly) + "\" y2=\"" +
            num(ly) + "\" stroke=\"" + s.colour + "\" stroke-width=\"2\"/>\n";
     else if (s.kind == Kind::kDots)
-      o += "<circle cx=\"" + num(lx + 9) + "\" cy=\"" + num(ly) + "\" r=\"3\" fill=\"" +
-           s.colour + "\"/>\n";
+      o += "<circle cx=\"" + num(lx + 9) + "\" cy=\"" + num(ly) + "\" r=\"3\" fill=\"" + s.colour +
+           "\"/>\n";
     else
       o += "<path stroke=\"" + s.colour + "\" stroke-width=\"1.5\" d=\"M" + num(lx + 6) + "," +
            num(ly - 3) + "l6,6m0,-6l-6,6\"/>\n";

@@ -43,7 +43,9 @@ class FixedLagSmoother {
     std::array<core::EkfStepRecord, core::MultiModelEkf::kModels> records{};
     std::array<double, core::MultiModelEkf::kModels> weights{};
   };
-  [[nodiscard]] Entry& at(int i) { return ring_[static_cast<std::size_t>((head_ + i) % capacity_)]; }
+  [[nodiscard]] Entry& at(int i) {
+    return ring_[static_cast<std::size_t>((head_ + i) % capacity_)];
+  }
 
   int lag_ = 0;
   int capacity_ = 0;

@@ -1,18 +1,17 @@
 #include "tagtruth/platform/libcamera/libcamera_camera.hpp"
 
+#include <libcamera/libcamera.h>
 #include <poll.h>
 #include <sys/eventfd.h>
 #include <sys/mman.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <array>
 #include <cerrno>
 #include <cmath>
 #include <cstring>
-#include <algorithm>
 #include <ctime>
-
-#include <libcamera/libcamera.h>
 
 #include "tagtruth/core/realtime/spsc_queue.hpp"
 #include "tagtruth/platform/frame_time.hpp"
@@ -75,7 +74,9 @@ struct LibcameraCamera::Impl {
 LibcameraCamera::LibcameraCamera(LibcameraCameraOptions options)
     : impl_(std::make_unique<Impl>(options)) {}
 
-LibcameraCamera::~LibcameraCamera() { stop(); }
+LibcameraCamera::~LibcameraCamera() {
+  stop();
+}
 
 hal::Status LibcameraCamera::start() {
   Impl& m = *impl_;
@@ -119,9 +120,10 @@ hal::Status LibcameraCamera::start() {
   if (vs == lc::CameraConfiguration::Invalid || sc.pixelFormat != lc::formats::YUV420 ||
       sc.size.width != static_cast<unsigned>(o.width) ||
       sc.size.height != static_cast<unsigned>(o.height)) {
-    m.setErrorf("libcamera: asked for YUV420 %dx%d, the camera offers %s (configure a size it "
-                "supports: the intrinsics belong to one size)",
-                o.width, o.height, sc.toString().c_str());
+    m.setErrorf(
+        "libcamera: asked for YUV420 %dx%d, the camera offers %s (configure a size it "
+        "supports: the intrinsics belong to one size)",
+        o.width, o.height, sc.toString().c_str());
     stop();
     return hal::Status::kInvalidArgument;
   }
@@ -162,7 +164,8 @@ hal::Status LibcameraCamera::start() {
   m.camera->requestCompleted.connect(&m, &Impl::onRequestCompleted);
   lc::ControlList controls(lc::controls::controls);
   const auto frame_us = static_cast<std::int64_t>(1e6 / o.fps);
-  controls.set(lc::controls::FrameDurationLimits, lc::Span<const std::int64_t, 2>({frame_us, frame_us}));
+  controls.set(lc::controls::FrameDurationLimits,
+               lc::Span<const std::int64_t, 2>({frame_us, frame_us}));
   if (m.camera->start(&controls) != 0) {
     m.setError("libcamera: start() failed");
     stop();
@@ -206,7 +209,8 @@ hal::Status LibcameraCamera::acquire(hal::Frame& frame, int timeout_ms) {
     m.setError("libcamera: acquire() before start()");
     return hal::Status::kInvalidArgument;
   }
-  const std::int64_t deadline = monotonicNowNs() + static_cast<std::int64_t>(timeout_ms) * 1000000LL;
+  const std::int64_t deadline =
+      monotonicNowNs() + static_cast<std::int64_t>(timeout_ms) * 1000000LL;
   lc::Request* request = nullptr;
   while (!m.completed.pop(request)) {
     const std::int64_t left = deadline - monotonicNowNs();
@@ -223,17 +227,20 @@ hal::Status LibcameraCamera::acquire(hal::Frame& frame, int timeout_ms) {
   const auto index = static_cast<std::size_t>(request->cookie());
   lc::FrameBuffer* buffer = request->buffers().begin()->second;
   const lc::FrameMetadata& md = buffer->metadata();
-  if (m.have_last && md.sequence > m.last_sequence + 1) m.stats.dropped += md.sequence - m.last_sequence - 1;
+  if (m.have_last && md.sequence > m.last_sequence + 1)
+    m.stats.dropped += md.sequence - m.last_sequence - 1;
   m.have_last = true;
   m.last_sequence = md.sequence;
-  if (md.status != lc::FrameMetadata::FrameSuccess || request->status() != lc::Request::RequestComplete) {
+  if (md.status != lc::FrameMetadata::FrameSuccess ||
+      request->status() != lc::Request::RequestComplete) {
     ++m.stats.errors;
     m.setErrorf("libcamera: frame %u did not complete", md.sequence);
     request->reuse(lc::Request::ReuseBuffers);
     (void)m.camera->queueRequest(request);
     return hal::Status::kSkipped;
   }
-  const std::optional<std::int64_t> sensor_ts = request->metadata().get(lc::controls::SensorTimestamp);
+  const std::optional<std::int64_t> sensor_ts =
+      request->metadata().get(lc::controls::SensorTimestamp);
   frame = hal::Frame{};
   frame.pixels = static_cast<const std::uint8_t*>(m.maps[index].base) + m.maps[index].luma_offset;
   frame.width = m.options.width;
@@ -243,13 +250,15 @@ hal::Status LibcameraCamera::acquire(hal::Frame& frame, int timeout_ms) {
   // exposed"; ExposureTime in microseconds (libcamera control_ids.yaml). The frame's time
   // is the middle row's mid-exposure (platform/frame_time.hpp). Without SensorTimestamp,
   // the buffer's timestamp (the V4L2 stamp of the pipeline's capture node, end of frame).
-  const std::optional<std::int32_t> exposure_us = request->metadata().get(lc::controls::ExposureTime);
+  const std::optional<std::int32_t> exposure_us =
+      request->metadata().get(lc::controls::ExposureTime);
   const std::int64_t exposure_ns = exposure_us && *exposure_us > 0 ? *exposure_us * 1000LL : 0;
   const std::int64_t readout_ns = std::llround(std::max(0.0, m.options.readout_s) * 1e9);
   frame.capture_time_ns =
-      sensor_ts ? midExposureNs(*sensor_ts, TimestampSource::kStartOfExposure, exposure_ns, readout_ns)
-                : midExposureNs(static_cast<std::int64_t>(md.timestamp), TimestampSource::kEndOfFrame,
-                                exposure_ns, readout_ns);
+      sensor_ts
+          ? midExposureNs(*sensor_ts, TimestampSource::kStartOfExposure, exposure_ns, readout_ns)
+          : midExposureNs(static_cast<std::int64_t>(md.timestamp), TimestampSource::kEndOfFrame,
+                          exposure_ns, readout_ns);
   frame.sequence = md.sequence;
   frame.buffer_index = static_cast<int>(index);
   ++m.stats.delivered;
@@ -266,8 +275,12 @@ void LibcameraCamera::release(const hal::Frame& frame) {
   (void)m.camera->queueRequest(request);
 }
 
-hal::CameraStats LibcameraCamera::stats() const { return impl_->stats; }
-const char* LibcameraCamera::lastError() const { return impl_->error.data(); }
+hal::CameraStats LibcameraCamera::stats() const {
+  return impl_->stats;
+}
+const char* LibcameraCamera::lastError() const {
+  return impl_->error.data();
+}
 
 bool listLibcameraCameras(std::vector<std::string>& ids, std::string& error) {
   ids.clear();

@@ -40,8 +40,9 @@ void readIntervals(V4l2Io& io, int fd, std::uint32_t fourcc, V4l2FrameSizeInfo& 
       if (fi.discrete.numerator != 0)
         size.fps.push_back(static_cast<double>(fi.discrete.denominator) / fi.discrete.numerator);
     } else {
-      size.interval_range = (fi.type == V4L2_FRMIVAL_TYPE_CONTINUOUS ? "continuous " : "stepwise ") +
-                            intervalText(fi.stepwise.min) + " - " + intervalText(fi.stepwise.max);
+      size.interval_range =
+          (fi.type == V4L2_FRMIVAL_TYPE_CONTINUOUS ? "continuous " : "stepwise ") +
+          intervalText(fi.stepwise.min) + " - " + intervalText(fi.stepwise.max);
       break;
     }
   }
@@ -184,9 +185,10 @@ void printV4l2Device(const V4l2DeviceInfo& info, std::FILE* out) {
     std::fprintf(out, "%s: %s\n", info.path.c_str(), info.error.c_str());
     return;
   }
-  std::fprintf(out, "%s: %s (driver %s, bus %s)%s\n", info.path.c_str(), info.card.c_str(),
-               info.driver.c_str(), info.bus.c_str(),
-               info.capture ? "" : " - not a video capture node (metadata?); not usable as a camera");
+  std::fprintf(
+      out, "%s: %s (driver %s, bus %s)%s\n", info.path.c_str(), info.card.c_str(),
+      info.driver.c_str(), info.bus.c_str(),
+      info.capture ? "" : " - not a video capture node (metadata?); not usable as a camera");
   if (info.capture) {
     std::fprintf(out, "  source = \"v4l2:%s\"\n", info.path.c_str());
     std::fprintf(out, "  formats:\n");
@@ -212,8 +214,8 @@ void printV4l2Device(const V4l2DeviceInfo& info, std::FILE* out) {
   std::fprintf(out, "  controls:\n");
   if (info.controls.empty()) std::fprintf(out, "    (none)\n");
   for (const V4l2ControlInfo& c : info.controls) {
-    const char* type = c.type == V4L2_CTRL_TYPE_BOOLEAN ? "bool"
-                       : c.type == V4L2_CTRL_TYPE_MENU  ? "menu"
+    const char* type = c.type == V4L2_CTRL_TYPE_BOOLEAN   ? "bool"
+                       : c.type == V4L2_CTRL_TYPE_MENU    ? "menu"
                        : c.type == V4L2_CTRL_TYPE_INTEGER ? "int"
                                                           : "other";
     std::fprintf(out, "    %26s 0x%08x (%s)", c.key.c_str(), c.id, type);

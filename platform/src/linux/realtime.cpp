@@ -56,11 +56,11 @@ bool setThreadFifoPriority(int priority, std::string& error) {
   const int rc = pthread_setschedparam(pthread_self(), SCHED_FIFO, &param);
   if (rc != 0) {
     error = "cannot set SCHED_FIFO priority " + std::to_string(priority) + ": " +
-            std::strerror(rc) + (rc == EPERM ? " (EPERM: needs CAP_SYS_NICE or RLIMIT_RTPRIO >= " +
-                                                   std::to_string(priority) + ", now " +
-                                                   limitText(RLIMIT_RTPRIO) +
-                                                   "; systemd: LimitRTPRIO=)"
-                                             : "");
+            std::strerror(rc) +
+            (rc == EPERM
+                 ? " (EPERM: needs CAP_SYS_NICE or RLIMIT_RTPRIO >= " + std::to_string(priority) +
+                       ", now " + limitText(RLIMIT_RTPRIO) + "; systemd: LimitRTPRIO=)"
+                 : "");
     return false;
   }
   return true;
@@ -107,14 +107,16 @@ bool applyRealtime(const RealtimeOptions& options, std::string& report) {
     report += text;
   };
   if (options.lock_memory) {
-    if (lockAllMemory(error)) line("realtime: memory locked (mlockall)");
+    if (lockAllMemory(error))
+      line("realtime: memory locked (mlockall)");
     else {
       line("realtime: " + error);
       all_ok = false;
     }
   }
   if (options.cpu >= 0) {
-    if (setThreadAffinity(options.cpu, error)) line("realtime: pinned to CPU " + std::to_string(options.cpu));
+    if (setThreadAffinity(options.cpu, error))
+      line("realtime: pinned to CPU " + std::to_string(options.cpu));
     else {
       line("realtime: " + error);
       all_ok = false;
@@ -140,8 +142,14 @@ void ShutdownSignal::install() {
   sigaction(SIGTERM, &sa, nullptr);
 }
 
-bool ShutdownSignal::requested() { return g_signal.load(std::memory_order_relaxed) != 0; }
-int ShutdownSignal::signalNumber() { return g_signal.load(std::memory_order_relaxed); }
-void ShutdownSignal::clearForTesting() { g_signal.store(0); }
+bool ShutdownSignal::requested() {
+  return g_signal.load(std::memory_order_relaxed) != 0;
+}
+int ShutdownSignal::signalNumber() {
+  return g_signal.load(std::memory_order_relaxed);
+}
+void ShutdownSignal::clearForTesting() {
+  g_signal.store(0);
+}
 
 }  // namespace tagtruth::platform

@@ -2,6 +2,7 @@
 
 #include <fcntl.h>
 #include <linux/videodev2.h>
+#include <strings.h>
 #include <sys/mman.h>
 #include <turbojpeg.h>
 
@@ -11,7 +12,6 @@
 #include <cstdarg>
 #include <cstring>
 #include <ctime>
-#include <strings.h>
 
 #include "tagtruth/platform/frame_time.hpp"
 
@@ -34,10 +34,14 @@ void sleepNs(std::int64_t ns) {
 
 std::uint32_t fourccOf(V4l2PixelFormat f) {
   switch (f) {
-    case V4l2PixelFormat::kGrey: return V4L2_PIX_FMT_GREY;
-    case V4l2PixelFormat::kYuyv: return V4L2_PIX_FMT_YUYV;
-    case V4l2PixelFormat::kMjpeg: return V4L2_PIX_FMT_MJPEG;
-    case V4l2PixelFormat::kAuto: break;
+    case V4l2PixelFormat::kGrey:
+      return V4L2_PIX_FMT_GREY;
+    case V4l2PixelFormat::kYuyv:
+      return V4L2_PIX_FMT_YUYV;
+    case V4l2PixelFormat::kMjpeg:
+      return V4L2_PIX_FMT_MJPEG;
+    case V4l2PixelFormat::kAuto:
+      break;
   }
   return 0;
 }
@@ -46,11 +50,16 @@ std::uint32_t fourccOf(V4l2PixelFormat f) {
 
 bool parseV4l2PixelFormat(const std::string& text, V4l2PixelFormat& out) {
   const char* t = text.c_str();
-  if (strcasecmp(t, "auto") == 0) out = V4l2PixelFormat::kAuto;
-  else if (strcasecmp(t, "GREY") == 0 || strcasecmp(t, "GRAY") == 0) out = V4l2PixelFormat::kGrey;
-  else if (strcasecmp(t, "YUYV") == 0) out = V4l2PixelFormat::kYuyv;
-  else if (strcasecmp(t, "MJPG") == 0 || strcasecmp(t, "MJPEG") == 0) out = V4l2PixelFormat::kMjpeg;
-  else return false;
+  if (strcasecmp(t, "auto") == 0)
+    out = V4l2PixelFormat::kAuto;
+  else if (strcasecmp(t, "GREY") == 0 || strcasecmp(t, "GRAY") == 0)
+    out = V4l2PixelFormat::kGrey;
+  else if (strcasecmp(t, "YUYV") == 0)
+    out = V4l2PixelFormat::kYuyv;
+  else if (strcasecmp(t, "MJPG") == 0 || strcasecmp(t, "MJPEG") == 0)
+    out = V4l2PixelFormat::kMjpeg;
+  else
+    return false;
   return true;
 }
 
@@ -86,8 +95,8 @@ void V4l2Camera::logLine(const char* fmt, ...) {
 hal::Status V4l2Camera::start() {
   if (started_) return hal::Status::kOk;
   if (options_.width <= 0 || options_.height <= 0 || !(options_.fps > 0.0) ||
-      options_.buffer_count < 2 || options_.buffer_count > kMaxBuffers ||
-      options_.pool_size < 1 || options_.pool_size > kMaxPool) {
+      options_.buffer_count < 2 || options_.buffer_count > kMaxBuffers || options_.pool_size < 1 ||
+      options_.pool_size > kMaxPool) {
     setError("%s: bad options (size %dx%d, fps %g, buffers %d of 2..%d, pool %d of 1..%d)",
              options_.device.c_str(), options_.width, options_.height, options_.fps,
              options_.buffer_count, kMaxBuffers, options_.pool_size, kMaxPool);
@@ -132,9 +141,10 @@ hal::Status V4l2Camera::openDevice() {
   const std::uint32_t caps =
       (cap.capabilities & V4L2_CAP_DEVICE_CAPS) != 0 ? cap.device_caps : cap.capabilities;
   if ((caps & V4L2_CAP_VIDEO_CAPTURE) == 0 || (caps & V4L2_CAP_STREAMING) == 0) {
-    setError("%s (%s) is not a streaming video capture node (a metadata node? try the "
-             "other /dev/video* of this camera; see `tagtruth cameras`)",
-             path, reinterpret_cast<const char*>(cap.card));
+    setError(
+        "%s (%s) is not a streaming video capture node (a metadata node? try the "
+        "other /dev/video* of this camera; see `tagtruth cameras`)",
+        path, reinterpret_cast<const char*>(cap.card));
     closeDevice(false);
     return hal::Status::kIoError;
   }
@@ -171,8 +181,7 @@ hal::Status V4l2Camera::negotiate() {
     if (v4l2Ioctl(io_, fd_, VIDIOC_ENUM_FMT, &d) == -1) break;
     offered[static_cast<std::size_t>(n_offered++)] = d.pixelformat;
   }
-  const std::uint32_t preferred_auto[] = {V4L2_PIX_FMT_GREY, V4L2_PIX_FMT_YUYV,
-                                          V4L2_PIX_FMT_MJPEG};
+  const std::uint32_t preferred_auto[] = {V4L2_PIX_FMT_GREY, V4L2_PIX_FMT_YUYV, V4L2_PIX_FMT_MJPEG};
   const std::uint32_t forced[] = {fourccOf(options_.format)};
   const bool is_auto = options_.format == V4l2PixelFormat::kAuto;
   const std::uint32_t* wanted = is_auto ? preferred_auto : forced;
@@ -190,8 +199,7 @@ hal::Status V4l2Camera::negotiate() {
       std::strcat(list, name);
     }
     setError("%s offers no usable pixel format (wanted %s; it offers: %s)", path,
-             is_auto ? "GREY, YUYV or MJPG" : "the configured one",
-             n_offered ? list : "nothing");
+             is_auto ? "GREY, YUYV or MJPG" : "the configured one", n_offered ? list : "nothing");
     return hal::Status::kNotSupported;
   }
 
@@ -213,10 +221,10 @@ hal::Status V4l2Camera::negotiate() {
       fmt.fmt.pix.height != static_cast<std::uint32_t>(options_.height)) {
     char want[5];
     fourccToString(chosen, want);
-    setError("%s: asked for %s %dx%d, the driver chose %s %ux%u (the camera's intrinsics "
-             "belong to one size: configure a size the device offers, see `tagtruth cameras`)",
-             path, want, options_.width, options_.height, name, fmt.fmt.pix.width,
-             fmt.fmt.pix.height);
+    setError(
+        "%s: asked for %s %dx%d, the driver chose %s %ux%u (the camera's intrinsics "
+        "belong to one size: configure a size the device offers, see `tagtruth cameras`)",
+        path, want, options_.width, options_.height, name, fmt.fmt.pix.width, fmt.fmt.pix.height);
     return hal::Status::kInvalidArgument;
   }
   fourcc_ = chosen;
@@ -233,8 +241,8 @@ hal::Status V4l2Camera::negotiate() {
   fps_ = options_.fps;
   if (v4l2Ioctl(io_, fd_, VIDIOC_S_PARM, &parm) == -1) {
     const int err = errno;
-    logLine("cannot set the frame rate (VIDIOC_S_PARM: %s); assuming %g fps",
-            std::strerror(err), options_.fps);
+    logLine("cannot set the frame rate (VIDIOC_S_PARM: %s); assuming %g fps", std::strerror(err),
+            options_.fps);
   } else if (parm.parm.capture.timeperframe.numerator != 0 &&
              parm.parm.capture.timeperframe.denominator != 0) {
     fps_ = static_cast<double>(parm.parm.capture.timeperframe.denominator) /
@@ -277,8 +285,8 @@ void V4l2Camera::applyControls() {
     else if (!read_ok)
       logLine("%s = %d set, but reading it back failed", control_name, value);
     else if (r.actual != value)
-      logLine("%s: asked for %d, the device reports %d (range %d..%d step %d)", control_name,
-              value, r.actual, q.minimum, q.maximum, q.step);
+      logLine("%s: asked for %d, the device reports %d (range %d..%d step %d)", control_name, value,
+              r.actual, q.minimum, q.maximum, q.step);
     controls_.push_back(r);
   };
   // Auto modes first: UVC cameras refuse the manual value while the auto mode is on.
@@ -298,8 +306,8 @@ void V4l2Camera::readExposure() {
   v4l2_control c{};
   c.id = V4L2_CID_EXPOSURE_AUTO;
   const bool was_auto = auto_exposure_;
-  auto_exposure_ = v4l2Ioctl(io_, fd_, VIDIOC_G_CTRL, &c) == 0 &&
-                   c.value != V4L2_EXPOSURE_MANUAL && c.value != V4L2_EXPOSURE_SHUTTER_PRIORITY;
+  auto_exposure_ = v4l2Ioctl(io_, fd_, VIDIOC_G_CTRL, &c) == 0 && c.value != V4L2_EXPOSURE_MANUAL &&
+                   c.value != V4L2_EXPOSURE_SHUTTER_PRIORITY;
   c = v4l2_control{};
   c.id = V4L2_CID_EXPOSURE_ABSOLUTE;
   // exposure_time_absolute counts 100 us units (V4L2 camera control reference).
@@ -307,14 +315,16 @@ void V4l2Camera::readExposure() {
                      ? static_cast<std::int64_t>(c.value) * 100000LL
                      : 0;
   if (exposure_ns_ == 0 && !exposure_warned_) {
-    logLine("no exposure_time_absolute to read: frame times are the driver's stamps, not "
-            "mid-exposure");
+    logLine(
+        "no exposure_time_absolute to read: frame times are the driver's stamps, not "
+        "mid-exposure");
     exposure_warned_ = true;
   }
   if (auto_exposure_ && !was_auto)
-    logLine("auto exposure is on: the exposure (%.1f ms now) is read again every second for "
-            "mid-exposure times; set exposure_100us to fix it",
-            static_cast<double>(exposure_ns_) * 1e-6);
+    logLine(
+        "auto exposure is on: the exposure (%.1f ms now) is read again every second for "
+        "mid-exposure times; set exposure_100us to fix it",
+        static_cast<double>(exposure_ns_) * 1e-6);
 }
 
 hal::Status V4l2Camera::mapBuffers() {
@@ -345,8 +355,8 @@ hal::Status V4l2Camera::mapBuffers() {
       setError("%s: VIDIOC_QUERYBUF %d failed: %s", path, i, std::strerror(err));
       return hal::Status::kIoError;
     }
-    void* p = io_.mmap(b.length, PROT_READ | PROT_WRITE, MAP_SHARED, fd_,
-                       static_cast<off_t>(b.m.offset));
+    void* p =
+        io_.mmap(b.length, PROT_READ | PROT_WRITE, MAP_SHARED, fd_, static_cast<off_t>(b.m.offset));
     if (p == MAP_FAILED) {
       const int err = errno;
       setError("%s: mmap of buffer %d failed: %s", path, i, std::strerror(err));
@@ -402,8 +412,7 @@ bool V4l2Camera::requeue(int index) {
   b.index = static_cast<std::uint32_t>(index);
   if (v4l2Ioctl(io_, fd_, VIDIOC_QBUF, &b) == -1) {
     const int err = errno;
-    setError("%s: VIDIOC_QBUF %d failed: %s", options_.device.c_str(), index,
-             std::strerror(err));
+    setError("%s: VIDIOC_QBUF %d failed: %s", options_.device.c_str(), index, std::strerror(err));
     errno = err;  // the callers report it
     return false;
   }
@@ -431,7 +440,8 @@ hal::Status V4l2Camera::loseDevice(const char* why, int err) {
 
 hal::Status V4l2Camera::waitForReopen(int timeout_ms) {
   const std::int64_t now = monotonicNowNs();
-  const std::int64_t deadline = now + static_cast<std::int64_t>(std::max(0, timeout_ms)) * 1000000LL;
+  const std::int64_t deadline =
+      now + static_cast<std::int64_t>(std::max(0, timeout_ms)) * 1000000LL;
   if (next_reopen_ns_ > deadline) {
     sleepNs(deadline - now);
     return hal::Status::kDeviceLost;
@@ -508,16 +518,17 @@ hal::Status V4l2Camera::acquire(hal::Frame& frame, int timeout_ms) {
       timestamp_warned_ = true;
     }
     monotonic_timestamps_ = monotonic;
-    const std::int64_t stamp =
-        monotonic ? static_cast<std::int64_t>(b.timestamp.tv_sec) * 1000000000LL +
-                        static_cast<std::int64_t>(b.timestamp.tv_usec) * 1000LL
-                  : monotonicNowNs();
+    const std::int64_t stamp = monotonic
+                                   ? static_cast<std::int64_t>(b.timestamp.tv_sec) * 1000000000LL +
+                                         static_cast<std::int64_t>(b.timestamp.tv_usec) * 1000LL
+                                   : monotonicNowNs();
     // Auto exposure moves the exposure time: read it again about once a second (one
     // ioctl, no allocation).
     if (auto_exposure_ && ++frames_since_exposure_read_ >= static_cast<int>(fps_ + 0.5))
       readExposure();
     // The dequeue time comes after the end of the frame, like an EOF stamp.
-    stamp_soe_ = monotonic && (b.flags & V4L2_BUF_FLAG_TSTAMP_SRC_MASK) == V4L2_BUF_FLAG_TSTAMP_SRC_SOE;
+    stamp_soe_ =
+        monotonic && (b.flags & V4L2_BUF_FLAG_TSTAMP_SRC_MASK) == V4L2_BUF_FLAG_TSTAMP_SRC_SOE;
     const std::int64_t ts = midExposureNs(
         stamp, stamp_soe_ ? TimestampSource::kStartOfExposure : TimestampSource::kEndOfFrame,
         exposure_ns_, std::llround(std::max(0.0, options_.readout_s) * 1e9));
@@ -546,7 +557,8 @@ hal::Status V4l2Camera::deliver(hal::Frame& frame, int index, std::uint32_t byte
     if (frame_period_ns_ > 0 && timestamp_ns > last_capture_ns_)
       missed = std::max<std::int64_t>(
           0, std::llround(static_cast<double>(timestamp_ns - last_capture_ns_) /
-                          static_cast<double>(frame_period_ns_)) - 1);
+                          static_cast<double>(frame_period_ns_)) -
+                 1);
     sequence_base_ = last_sequence_ + 1 + static_cast<std::uint64_t>(missed) - sequence;
     stats_.dropped += static_cast<std::uint64_t>(missed);
     seq = sequence_base_ + sequence;
@@ -597,7 +609,8 @@ hal::Status V4l2Camera::deliver(hal::Frame& frame, int index, std::uint32_t byte
     if (good) {
       // Y0 U Y1 V: luma is every other byte.
       for (int y = 0; y < h; ++y) {
-        const std::uint8_t* row = src + static_cast<std::size_t>(y) * static_cast<std::size_t>(stride_);
+        const std::uint8_t* row =
+            src + static_cast<std::size_t>(y) * static_cast<std::size_t>(stride_);
         std::uint8_t* out = dst + static_cast<std::size_t>(y) * static_cast<std::size_t>(w);
         for (int x = 0; x < w; ++x) out[x] = row[2 * x];
       }
@@ -610,10 +623,10 @@ hal::Status V4l2Camera::deliver(hal::Frame& frame, int index, std::uint32_t byte
     int jh = 0;
     int subsamp = 0;
     int colorspace = 0;
-    const std::uint32_t size = std::min<std::uint32_t>(bytesused, static_cast<std::uint32_t>(m.length));
+    const std::uint32_t size =
+        std::min<std::uint32_t>(bytesused, static_cast<std::uint32_t>(m.length));
     good = size > 0 && tjDecompressHeader3(tj, src, size, &jw, &jh, &subsamp, &colorspace) == 0 &&
-           jw == w && jh == h &&
-           tjDecompress2(tj, src, size, dst, w, w, h, TJPF_GRAY, 0) == 0;
+           jw == w && jh == h && tjDecompress2(tj, src, size, dst, w, w, h, TJPF_GRAY, 0) == 0;
     if (!good)
       setError("%s: frame %llu: MJPEG does not decode (%s)", options_.device.c_str(),
                static_cast<unsigned long long>(seq), tjGetErrorStr2(tj));

@@ -14,9 +14,7 @@ class SystemV4l2Io final : public V4l2Io {
  public:
   int open(const char* path, int flags) override { return ::open(path, flags); }
   int close(int fd) override { return ::close(fd); }
-  int ioctl(int fd, unsigned long request, void* arg) override {
-    return ::ioctl(fd, request, arg);
-  }
+  int ioctl(int fd, unsigned long request, void* arg) override { return ::ioctl(fd, request, arg); }
   void* mmap(std::size_t length, int prot, int flags, int fd, off_t offset) override {
     return ::mmap(nullptr, length, prot, flags, fd, offset);
   }

@@ -48,13 +48,34 @@ std::vector<SimV4l2Control> SimV4l2DeviceConfig::defaultControls() {
   return {
       {V4L2_CID_BRIGHTNESS, "Brightness", V4L2_CTRL_TYPE_INTEGER, 0, 255, 1, 128, {}, -1},
       {V4L2_CID_GAIN, "Gain", V4L2_CTRL_TYPE_INTEGER, 0, 255, 1, 0, {}, -1},
-      {V4L2_CID_EXPOSURE_AUTO, "Auto Exposure", V4L2_CTRL_TYPE_MENU, 0, 3, 1, 3,
-       {"Auto Mode", "Manual Mode", "Shutter Priority Mode", "Aperture Priority Mode"}, -1},
-      {V4L2_CID_EXPOSURE_ABSOLUTE, "Exposure Time, Absolute", V4L2_CTRL_TYPE_INTEGER, 3, 2047,
-       1, 250, {}, -1},
+      {V4L2_CID_EXPOSURE_AUTO,
+       "Auto Exposure",
+       V4L2_CTRL_TYPE_MENU,
+       0,
+       3,
+       1,
+       3,
+       {"Auto Mode", "Manual Mode", "Shutter Priority Mode", "Aperture Priority Mode"},
+       -1},
+      {V4L2_CID_EXPOSURE_ABSOLUTE,
+       "Exposure Time, Absolute",
+       V4L2_CTRL_TYPE_INTEGER,
+       3,
+       2047,
+       1,
+       250,
+       {},
+       -1},
       {V4L2_CID_FOCUS_ABSOLUTE, "Focus, Absolute", V4L2_CTRL_TYPE_INTEGER, 0, 250, 5, 0, {}, -1},
-      {V4L2_CID_FOCUS_AUTO, "Focus, Automatic Continuous", V4L2_CTRL_TYPE_BOOLEAN, 0, 1, 1, 1,
-       {}, -1},
+      {V4L2_CID_FOCUS_AUTO,
+       "Focus, Automatic Continuous",
+       V4L2_CTRL_TYPE_BOOLEAN,
+       0,
+       1,
+       1,
+       1,
+       {},
+       -1},
   };
 }
 
@@ -79,7 +100,7 @@ struct SimV4l2Driver::Device {
   int width = 0;
   int height = 0;
   int fps = 30;
-  std::vector<int> control_values;  // parallel to config.controls
+  std::vector<int> control_values;    // parallel to config.controls
   std::vector<std::uint8_t> scratch;  // rendered luma for YUYV/MJPEG
   // The device's clock: the capture time of its next frame. Frames are produced on
   // demand, back to back one period apart; an unplug adds the real time it lasted, so
@@ -159,8 +180,7 @@ int SimV4l2Driver::close(int fd) {
   return 0;
 }
 
-void* SimV4l2Driver::mmap(std::size_t length, int /*prot*/, int /*flags*/, int fd,
-                          off_t offset) {
+void* SimV4l2Driver::mmap(std::size_t length, int /*prot*/, int /*flags*/, int fd, off_t offset) {
   std::lock_guard<std::mutex> lock(mutex_);
   File* f = fileOf(fd);
   if (f == nullptr) {
@@ -196,8 +216,7 @@ int SimV4l2Driver::munmap(void* addr, std::size_t length) {
   std::lock_guard<std::mutex> lock(mutex_);
   auto it = mappings_.find(addr);
   if (it == mappings_.end() ||
-      it->second->set->buffers[static_cast<std::size_t>(it->second->index)].data.size() !=
-          length) {
+      it->second->set->buffers[static_cast<std::size_t>(it->second->index)].data.size() != length) {
     ++bad_munmaps_;
     return fail(EINVAL);
   }
@@ -219,10 +238,12 @@ int SimV4l2Driver::poll(pollfd* fds, nfds_t count, int timeout_ms) {
   if (due != 0) {
     const std::int64_t wait_ns = due - monotonicNowNs();
     if (wait_ns > 0) {
-      const std::int64_t limit = static_cast<std::int64_t>(timeout_ms < 0 ? 0 : timeout_ms) * 1000000LL;
+      const std::int64_t limit =
+          static_cast<std::int64_t>(timeout_ms < 0 ? 0 : timeout_ms) * 1000000LL;
       const std::int64_t sleep_ns = std::min(wait_ns, limit);
       lock.unlock();
-      timespec ts{static_cast<time_t>(sleep_ns / 1000000000LL), static_cast<long>(sleep_ns % 1000000000LL)};
+      timespec ts{static_cast<time_t>(sleep_ns / 1000000000LL),
+                  static_cast<long>(sleep_ns % 1000000000LL)};
       nanosleep(&ts, nullptr);
       lock.lock();
       if (wait_ns > limit) {
@@ -346,13 +367,14 @@ int SimV4l2Driver::deviceIoctl(File& f, Device& d, unsigned long request, void* 
       cap->version = 0x060100;
       cap->device_caps = capture ? (V4L2_CAP_VIDEO_CAPTURE | V4L2_CAP_STREAMING)
                                  : (V4L2_CAP_META_CAPTURE | V4L2_CAP_STREAMING);
-      cap->capabilities = V4L2_CAP_VIDEO_CAPTURE | V4L2_CAP_META_CAPTURE |
-                          V4L2_CAP_STREAMING | V4L2_CAP_DEVICE_CAPS;
+      cap->capabilities = V4L2_CAP_VIDEO_CAPTURE | V4L2_CAP_META_CAPTURE | V4L2_CAP_STREAMING |
+                          V4L2_CAP_DEVICE_CAPS;
       return 0;
     }
     case VIDIOC_ENUM_FMT: {
       auto* desc = static_cast<v4l2_fmtdesc*>(arg);
-      if (!capture || desc->type != V4L2_BUF_TYPE_VIDEO_CAPTURE || desc->index >= cfg.formats.size())
+      if (!capture || desc->type != V4L2_BUF_TYPE_VIDEO_CAPTURE ||
+          desc->index >= cfg.formats.size())
         return fail(EINVAL);
       const SimV4l2Format& fmt = cfg.formats[desc->index];
       desc->pixelformat = fmt.fourcc;
@@ -376,9 +398,11 @@ int SimV4l2Driver::deviceIoctl(File& f, Device& d, unsigned long request, void* 
       auto* fi = static_cast<v4l2_frmivalenum*>(arg);
       const SimV4l2Format* fmt = capture ? findFormat(fi->pixel_format) : nullptr;
       if (fmt == nullptr || fi->index >= fmt->fps.size()) return fail(EINVAL);
-      const bool size_ok = std::any_of(fmt->sizes.begin(), fmt->sizes.end(), [&](const SimV4l2Size& s) {
-        return s.width == static_cast<int>(fi->width) && s.height == static_cast<int>(fi->height);
-      });
+      const bool size_ok =
+          std::any_of(fmt->sizes.begin(), fmt->sizes.end(), [&](const SimV4l2Size& s) {
+            return s.width == static_cast<int>(fi->width) &&
+                   s.height == static_cast<int>(fi->height);
+          });
       if (!size_ok) return fail(EINVAL);
       fi->type = V4L2_FRMIVAL_TYPE_DISCRETE;
       fi->discrete.numerator = 1;
@@ -442,7 +466,8 @@ int SimV4l2Driver::deviceIoctl(File& f, Device& d, unsigned long request, void* 
       auto* q = static_cast<v4l2_queryctrl*>(arg);
       int i = -1;
       if ((q->id & V4L2_CTRL_FLAG_NEXT_CTRL) != 0) {
-        const std::uint32_t after = q->id & ~(V4L2_CTRL_FLAG_NEXT_CTRL | V4L2_CTRL_FLAG_NEXT_COMPOUND);
+        const std::uint32_t after =
+            q->id & ~(V4L2_CTRL_FLAG_NEXT_CTRL | V4L2_CTRL_FLAG_NEXT_COMPOUND);
         for (std::size_t k = 0; k < cfg.controls.size(); ++k)
           if (cfg.controls[k].id > after &&
               (i < 0 || cfg.controls[k].id < cfg.controls[static_cast<std::size_t>(i)].id))
@@ -468,7 +493,8 @@ int SimV4l2Driver::deviceIoctl(File& f, Device& d, unsigned long request, void* 
       if (i < 0) return fail(EINVAL);
       const SimV4l2Control& c = cfg.controls[static_cast<std::size_t>(i)];
       const long item = static_cast<long>(m->index) - c.minimum;
-      if (c.type != V4L2_CTRL_TYPE_MENU || item < 0 || static_cast<std::size_t>(item) >= c.menu.size() ||
+      if (c.type != V4L2_CTRL_TYPE_MENU || item < 0 ||
+          static_cast<std::size_t>(item) >= c.menu.size() ||
           c.menu[static_cast<std::size_t>(item)].empty())
         return fail(EINVAL);
       std::uint8_t name[sizeof(m->name)];
@@ -522,7 +548,8 @@ int SimV4l2Driver::deviceIoctl(File& f, Device& d, unsigned long request, void* 
       if (f.set && !f.set->buffers.empty()) return fail(EBUSY);
       v4l2_format fmt{};
       fillPix(fmt.fmt.pix);
-      const auto n = std::min<std::uint32_t>(req->count, static_cast<std::uint32_t>(cfg.max_buffers));
+      const auto n =
+          std::min<std::uint32_t>(req->count, static_cast<std::uint32_t>(cfg.max_buffers));
       f.set = std::make_shared<BufferSet>();
       f.set->buffers.resize(n);
       for (BufferSet::Buffer& b : f.set->buffers) b.data.assign(fmt.fmt.pix.sizeimage, 0);
@@ -543,7 +570,8 @@ int SimV4l2Driver::deviceIoctl(File& f, Device& d, unsigned long request, void* 
       }
       b->length = static_cast<std::uint32_t>(buf.data.size());
       b->m.offset = b->index * kOffsetStep;
-      b->flags = (buf.queued ? V4L2_BUF_FLAG_QUEUED : 0u) | (buf.mapped ? V4L2_BUF_FLAG_MAPPED : 0u);
+      b->flags =
+          (buf.queued ? V4L2_BUF_FLAG_QUEUED : 0u) | (buf.mapped ? V4L2_BUF_FLAG_MAPPED : 0u);
       return 0;
     }
     case VIDIOC_DQBUF: {
@@ -578,7 +606,8 @@ int SimV4l2Driver::deviceIoctl(File& f, Device& d, unsigned long request, void* 
         unsigned char* out = buf.data.data();
         unsigned long size = buf.data.size();
         if (tjCompress2(static_cast<tjhandle>(jpeg_), d.scratch.data(), d.width, d.width, d.height,
-                        TJPF_GRAY, &out, &size, TJSAMP_GRAY, cfg.jpeg_quality, TJFLAG_NOREALLOC) != 0)
+                        TJPF_GRAY, &out, &size, TJSAMP_GRAY, cfg.jpeg_quality,
+                        TJFLAG_NOREALLOC) != 0)
           size = 0;
         if (corrupt_jpeg_ > 0 && size > 64) {
           --corrupt_jpeg_;

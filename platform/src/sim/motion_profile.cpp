@@ -11,7 +11,8 @@ using core::kPi;
 double wobbleValue(const std::array<Wobble, kMaxWobbleTerms>& terms, std::size_t n, double t) {
   double v = 0.0;
   for (std::size_t i = 0; i < n; ++i)
-    v += terms[i].amplitude_rad * std::sin(2.0 * kPi * terms[i].frequency_hz * t + terms[i].phase_rad);
+    v += terms[i].amplitude_rad *
+         std::sin(2.0 * kPi * terms[i].frequency_hz * t + terms[i].phase_rad);
   return v;
 }
 
@@ -35,11 +36,11 @@ void addSegment(MotionSpec& s, double duration_s, double rate_dps) {
 MotionSpec paperYawSchedule() {
   MotionSpec s;
   s.initial_yaw_rad = deg2rad(30.0);
-  addSegment(s, 3.0, 0.0);    // pause: the filter settles
+  addSegment(s, 3.0, 0.0);  // pause: the filter settles
   addSegment(s, 2.0, 10.0);
   addSegment(s, 5.0, 10.0);
   addSegment(s, 3.0, 30.0);
-  addSegment(s, 6.0, 30.0);   // 150 -> 330 deg: through +-180
+  addSegment(s, 6.0, 30.0);  // 150 -> 330 deg: through +-180
   addSegment(s, 3.0, 0.0);
   addSegment(s, 3.0, 0.0);    // pause
   addSegment(s, 3.0, -20.0);  // reversal
@@ -115,15 +116,15 @@ MotionProfile MotionProfile::fastManeuvers() {
   s.initial_yaw_rad = deg2rad(-20.0);
   // Half-cosine ramps: peak acceleration = change of rate * pi / (2 * duration).
   addSegment(s, 1.0, 0.0);
-  addSegment(s, 1.5, 60.0);   // 62.8 deg/s^2
+  addSegment(s, 1.5, 60.0);  // 62.8 deg/s^2
   addSegment(s, 3.0, 60.0);
   addSegment(s, 3.0, -60.0);  // reversal, 62.8 deg/s^2
   addSegment(s, 2.0, -60.0);
-  addSegment(s, 2.5, 45.0);   // 66.0 deg/s^2
+  addSegment(s, 2.5, 45.0);  // 66.0 deg/s^2
   addSegment(s, 2.0, 45.0);
   addSegment(s, 2.0, -45.0);  // 70.7 deg/s^2
   addSegment(s, 1.5, -45.0);
-  addSegment(s, 1.2, 0.0);    // 58.9 deg/s^2
+  addSegment(s, 1.2, 0.0);  // 58.9 deg/s^2
   addSegment(s, 1.0, 0.0);
   // Roll: 4.5 deg at 0.55 Hz (53.7 deg/s^2) on a slow drift; pitch: 3 deg at 0.45 Hz and
   // 1 deg at 0.9 Hz (24 + 32 deg/s^2).
@@ -172,7 +173,8 @@ void MotionProfile::yawAt(double t_s, double& yaw, double& rate) const {
   const double tau = t - segment_start_s_[i];
   const double w = kPi / d;
   rate = a + 0.5 * (b - a) * (1.0 - std::cos(w * tau));
-  yaw = yaw_offset + segment_start_yaw_[i] + a * tau + 0.5 * (b - a) * (tau - std::sin(w * tau) / w);
+  yaw =
+      yaw_offset + segment_start_yaw_[i] + a * tau + 0.5 * (b - a) * (tau - std::sin(w * tau) / w);
 }
 
 Truth MotionProfile::at(double t_s) const {

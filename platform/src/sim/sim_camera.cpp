@@ -72,7 +72,9 @@ double SimCamera::timeOfSequence(std::uint64_t seq) const {
   return static_cast<double>(seq) / scenario_.fps;
 }
 
-Truth SimCamera::truthAt(double t_s) const { return scenario_.motion.at(t_s); }
+Truth SimCamera::truthAt(double t_s) const {
+  return scenario_.motion.at(t_s);
+}
 
 Truth SimCamera::truthForSequence(std::uint64_t seq) const {
   return scenario_.motion.at(timeOfSequence(seq));
@@ -115,8 +117,8 @@ hal::Status SimCamera::acquire(hal::Frame& frame, int timeout_ms) {
         return hal::Status::kTimeout;
       }
       lock.unlock();
-      std::this_thread::sleep_until(std::chrono::steady_clock::time_point(
-          std::chrono::nanoseconds(slot_ns)));
+      std::this_thread::sleep_until(
+          std::chrono::steady_clock::time_point(std::chrono::nanoseconds(slot_ns)));
       lock.lock();
       if (!started_) return hal::Status::kInvalidArgument;
     }
@@ -162,7 +164,9 @@ hal::CameraStats SimCamera::stats() const {
   return stats_;
 }
 
-const char* SimCamera::lastError() const { return last_error_.data(); }
+const char* SimCamera::lastError() const {
+  return last_error_.data();
+}
 
 void SimCamera::showCalibrationPlate(int slot, const core::TagLayout& plate) {
   std::lock_guard<std::mutex> lock(mutex_);
@@ -219,9 +223,8 @@ void SimCamera::renderLocked(std::uint64_t seq, std::uint8_t* pixels, int stride
               scenario_.motion.at(tk + im.readout_s * (row_fraction - 0.5)).attitude);
     }
   }
-  renderer_.render(scenario_.R_IC, scenario_.p_I_camera, scenario_.layout,
-                   testbed_bitmaps_.data(), poses, im.quiet_zone_cells, gain,
-                   noiseSeed(im.seed, seq, -1), pixels, stride);
+  renderer_.render(scenario_.R_IC, scenario_.p_I_camera, scenario_.layout, testbed_bitmaps_.data(),
+                   poses, im.quiet_zone_cells, gain, noiseSeed(im.seed, seq, -1), pixels, stride);
 }
 
 }  // namespace tagtruth::platform::sim

@@ -376,7 +376,8 @@ void TagRenderer::render(const Mat3& R_IC, const Vec3& p_I_camera, const core::T
       if (poses.rolling) {
         knots = kRollingKnots;
         for (int j = 0; j < kRollingKnots; ++j) {
-          const Mat3& R_IX_j = poses.R_IX_rows[static_cast<std::size_t>(k)][static_cast<std::size_t>(j)];
+          const Mat3& R_IX_j =
+              poses.R_IX_rows[static_cast<std::size_t>(k)][static_cast<std::size_t>(j)];
           Mat3 R_CX_j;
           R_CX_j.noalias() = R_CI * R_IX_j;
           R_CT[static_cast<std::size_t>(j)].noalias() = R_CX_j * tag.R_BT;
@@ -409,8 +410,8 @@ void TagRenderer::render(const Mat3& R_IC, const Vec3& p_I_camera, const core::T
       for (int x = r.x0; x <= r.x1; ++x) {
         const float c = cov[x];
         if (c <= 0.0f) continue;
-        const float v = (acc[x] + std::max(0.0f, fn - c) * static_cast<float>(bg[x])) /
-                        std::max(fn, c);
+        const float v =
+            (acc[x] + std::max(0.0f, fn - c) * static_cast<float>(bg[x])) / std::max(fn, c);
         out[x] = static_cast<std::uint8_t>(std::clamp(v, 0.0f, 255.0f) + 0.5f);
         acc[x] = 0.0f;
         cov[x] = 0.0f;

@@ -22,9 +22,9 @@ struct Frame {
   // Unix time (ns) of the same instant when the source carries it (replay: timestamps.csv's
   // utc_s); 0: the source does not say (live sources: the loop maps its clock to UTC).
   std::int64_t utc_ns = 0;
-  std::uint64_t sequence = 0;        // increments per delivered frame; gaps = drops
-  int buffer_index = -1;             // the camera's own bookkeeping
-  const char* name = nullptr;        // replay: image file name; else nullptr
+  std::uint64_t sequence = 0;  // increments per delivered frame; gaps = drops
+  int buffer_index = -1;       // the camera's own bookkeeping
+  const char* name = nullptr;  // replay: image file name; else nullptr
 };
 
 struct CameraStats {

@@ -17,15 +17,24 @@ enum class Status {
 
 [[nodiscard]] constexpr const char* statusName(Status s) {
   switch (s) {
-    case Status::kOk: return "ok";
-    case Status::kTimeout: return "timeout";
-    case Status::kWouldBlock: return "would block";
-    case Status::kEndOfStream: return "end of stream";
-    case Status::kSkipped: return "skipped";
-    case Status::kDeviceLost: return "device lost";
-    case Status::kInvalidArgument: return "invalid argument";
-    case Status::kIoError: return "I/O error";
-    case Status::kNotSupported: return "not supported";
+    case Status::kOk:
+      return "ok";
+    case Status::kTimeout:
+      return "timeout";
+    case Status::kWouldBlock:
+      return "would block";
+    case Status::kEndOfStream:
+      return "end of stream";
+    case Status::kSkipped:
+      return "skipped";
+    case Status::kDeviceLost:
+      return "device lost";
+    case Status::kInvalidArgument:
+      return "invalid argument";
+    case Status::kIoError:
+      return "I/O error";
+    case Status::kNotSupported:
+      return "not supported";
   }
   return "unknown";
 }

@@ -37,7 +37,7 @@ struct AttitudeSample {
   // The same instant in Unix time (ns; 0: unknown): the source's own (replay's
   // timestamps.csv utc_s) or the loop clock mapped to UTC.
   std::int64_t capture_utc_ns = 0;
-  std::int64_t send_time_ns = 0;     // filled by the output at send time, CLOCK_MONOTONIC
+  std::int64_t send_time_ns = 0;  // filled by the output at send time, CLOCK_MONOTONIC
   // The time of the estimate: mid-exposure plus [camera] time_offset_s (the CSV's t_s).
   std::int64_t mid_exposure_ns = 0;
   std::int64_t acquired_time_ns = 0;  // when the loop took the frame, CLOCK_MONOTONIC

@@ -29,22 +29,22 @@
 #include <cstdint>
 #include <vector>
 
-#include "tagtruth/core/vision/body_pose.hpp"
 #include "tagtruth/core/estimation/pivot_prior.hpp"
+#include "tagtruth/core/vision/body_pose.hpp"
 
 namespace tagtruth::core {
 
 struct PivotEstimatorConfig {
-  int capacity = 256;             // frames kept for the fit (the newest)
-  int min_frames = 45;            // frames before the first fit (1.5 s at 30 fps)
-  int refit_every = 15;           // frames between fits
-  double lock_sigma_m = 0.002;    // lock when the pivot residual's sigma is at most this
-  int min_tags = 1;               // frames from fewer tags are not learnt from
-  double outlier_nis = 16.27;     // chi-square 3 dof, 0.999: a frame left out of the fit
-  int moved_frames = 5;           // poses in a row that disagree: the pivot moved
-  double corner_sigma_px = 0.3;   // corner noise floor (the fit's residual when larger)
-  double gate_nis = 21.11;        // PivotPrior::gate_nis of the prior handed out
-  double tight_ratio = 0.1;       // PivotPrior::tight_ratio
+  int capacity = 256;            // frames kept for the fit (the newest)
+  int min_frames = 45;           // frames before the first fit (1.5 s at 30 fps)
+  int refit_every = 15;          // frames between fits
+  double lock_sigma_m = 0.002;   // lock when the pivot residual's sigma is at most this
+  int min_tags = 1;              // frames from fewer tags are not learnt from
+  double outlier_nis = 16.27;    // chi-square 3 dof, 0.999: a frame left out of the fit
+  int moved_frames = 5;          // poses in a row that disagree: the pivot moved
+  double corner_sigma_px = 0.3;  // corner noise floor (the fit's residual when larger)
+  double gate_nis = 21.11;       // PivotPrior::gate_nis of the prior handed out
+  double tight_ratio = 0.1;      // PivotPrior::tight_ratio
 };
 
 enum class PivotState : std::uint8_t { kLearning = 0, kLocked = 1, kMoved = 2 };

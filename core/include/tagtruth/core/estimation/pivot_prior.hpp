@@ -23,8 +23,8 @@
 namespace tagtruth::core {
 
 struct PivotPrior {
-  Vec3 p_B = Vec3::Zero();  // the pivot in B, metres
-  Vec3 p_C = Vec3::Zero();  // the pivot in C, metres
+  Vec3 p_B = Vec3::Zero();                      // the pivot in B, metres
+  Vec3 p_C = Vec3::Zero();                      // the pivot in C, metres
   PoseCovariance cov = PoseCovariance::Zero();  // of [p_B; p_C], m^2
   // Corner noise, px per coordinate, that the pixels are weighed at against the prior
   // (the fit's own residual per degree of freedom is used when larger and there are
@@ -60,9 +60,8 @@ struct PivotPrior {
 // when a point is behind the camera at the start. No heap.
 [[nodiscard]] int refinePoseWithPivot(const CameraIntrinsics& K, const Vec3* points_B,
                                       const Vec2* observed_px, int n, double huber_px,
-                                      int max_iterations, const PivotPrior& prior,
-                                      double sigma_px, bool rotation_only, Mat3& R_CB,
-                                      Vec3& t_CB);
+                                      int max_iterations, const PivotPrior& prior, double sigma_px,
+                                      bool rotation_only, Mat3& R_CB, Vec3& t_CB);
 
 // The attitude covariance of that fit per 1 px^2 of corner noise (as
 // poseRotationCovariance), the prior's information scaled to sigma_px. False when singular.

@@ -36,7 +36,9 @@ struct CameraIntrinsics {
 };
 
 // AprilTag pixel convention (pixel centres at +0.5) -> OpenCV convention.
-[[nodiscard]] inline Vec2 fromAprilTagPixel(double x, double y) { return {x - 0.5, y - 0.5}; }
+[[nodiscard]] inline Vec2 fromAprilTagPixel(double x, double y) {
+  return {x - 0.5, y - 0.5};
+}
 
 // Normalised image coordinates (x/z, y/z) -> distorted normalised coordinates.
 [[nodiscard]] Vec2 distortNormalized(const CameraIntrinsics& K, const Vec2& xn);

@@ -19,8 +19,12 @@ inline constexpr double kPi = 3.14159265358979323846;
 inline constexpr double kDegPerRad = 180.0 / kPi;
 inline constexpr double kRadPerDeg = kPi / 180.0;
 
-constexpr double deg2rad(double deg) { return deg * kRadPerDeg; }
-constexpr double rad2deg(double rad) { return rad * kDegPerRad; }
+constexpr double deg2rad(double deg) {
+  return deg * kRadPerDeg;
+}
+constexpr double rad2deg(double rad) {
+  return rad * kDegPerRad;
+}
 
 // 3-2-1 (yaw-pitch-roll) Euler angles in radians.
 struct Euler321 {

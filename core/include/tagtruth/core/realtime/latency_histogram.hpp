@@ -84,11 +84,16 @@ inline constexpr int kLoopStageCount = 5;
 
 [[nodiscard]] constexpr const char* loopStageName(LoopStage s) {
   switch (s) {
-    case LoopStage::kCapture: return "capture";
-    case LoopStage::kDetect: return "detect";
-    case LoopStage::kPose: return "pose";
-    case LoopStage::kFilter: return "filter";
-    case LoopStage::kSend: return "send";
+    case LoopStage::kCapture:
+      return "capture";
+    case LoopStage::kDetect:
+      return "detect";
+    case LoopStage::kPose:
+      return "pose";
+    case LoopStage::kFilter:
+      return "filter";
+    case LoopStage::kSend:
+      return "send";
   }
   return "?";
 }

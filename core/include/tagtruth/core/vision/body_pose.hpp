@@ -35,8 +35,8 @@
 #include <array>
 #include <cstdint>
 
-#include "tagtruth/core/geometry/camera_model.hpp"
 #include "tagtruth/core/estimation/pivot_prior.hpp"
+#include "tagtruth/core/geometry/camera_model.hpp"
 #include "tagtruth/core/geometry/rotation.hpp"
 #include "tagtruth/core/vision/tag_detection.hpp"
 #include "tagtruth/core/vision/tag_layout.hpp"
@@ -131,8 +131,8 @@ class BodyPoseSolver {
   // Leaves every tag active; packed corners are stale afterwards. -1 if no refit worked.
   // Step 5 on the n packed corners: tests (R_CB, t_CB) against the pivot and refits with
   // the prior when it agrees.
-  void applyPivot(const CameraIntrinsics& K, int n, const PivotPrior& pivot, Mat3& R_CB,
-                  Vec3& t_CB, BodyPoseResult& out);
+  void applyPivot(const CameraIntrinsics& K, int n, const PivotPrior& pivot, Mat3& R_CB, Vec3& t_CB,
+                  BodyPoseResult& out);
   int leaveOneOut(const CameraIntrinsics& K, const PoseRefineOptions& refine, Mat3& R_CB,
                   Vec3& t_CB, int& iterations);
   // Index of the active tag with the largest RMS under the pose (there is at least one).

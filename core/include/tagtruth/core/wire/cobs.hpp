@@ -13,7 +13,9 @@ namespace tagtruth::core {
 inline constexpr std::uint8_t kCobsDelimiter = 0x00;
 
 // Worst-case encoded size of n bytes (without the delimiter).
-[[nodiscard]] constexpr std::size_t cobsMaxEncodedSize(std::size_t n) { return n + n / 254 + 1; }
+[[nodiscard]] constexpr std::size_t cobsMaxEncodedSize(std::size_t n) {
+  return n + n / 254 + 1;
+}
 
 // Encodes `in` into `out` (no delimiter appended). Returns the encoded size, or 0 when
 // `out` is too small.
@@ -22,6 +24,7 @@ inline constexpr std::uint8_t kCobsDelimiter = 0x00;
 // Decodes one frame (without its delimiter). Returns the decoded size, or -1 when the
 // input is not valid COBS (contains 0x00, a code byte runs past the end) or `out` is
 // too small.
-[[nodiscard]] std::ptrdiff_t cobsDecode(std::span<const std::uint8_t> in, std::span<std::uint8_t> out);
+[[nodiscard]] std::ptrdiff_t cobsDecode(std::span<const std::uint8_t> in,
+                                        std::span<std::uint8_t> out);
 
 }  // namespace tagtruth::core

@@ -21,7 +21,7 @@ struct V4l2FrameSizeInfo {
   int max_height = 0;
   int step_width = 0;
   int step_height = 0;
-  std::vector<double> fps;  // discrete intervals of this size as frames per second
+  std::vector<double> fps;     // discrete intervals of this size as frames per second
   std::string interval_range;  // stepwise/continuous intervals, as text
 };
 

@@ -31,7 +31,7 @@
 namespace tagtruth::platform {
 
 struct ThreadedCameraOptions {
-  int inner_timeout_ms = 100;  // the capture thread's acquire() timeout
+  int inner_timeout_ms = 100;      // the capture thread's acquire() timeout
   RealtimeOptions capture_thread;  // priority / affinity for the capture thread
 };
 
@@ -77,8 +77,8 @@ class ThreadedCamera final : public hal::Camera {
 
   hal::Camera& inner_;
   ThreadedCameraOptions options_;
-  core::SpscQueue<Item, kQueueCapacity> frames_;               // capture -> processing
-  core::SpscQueue<hal::Frame, 2 * kQueueCapacity> returns_;    // processing -> capture
+  core::SpscQueue<Item, kQueueCapacity> frames_;             // capture -> processing
+  core::SpscQueue<hal::Frame, 2 * kQueueCapacity> returns_;  // processing -> capture
   int frames_event_ = -1;   // eventfd: a frame or status was queued
   int returns_event_ = -1;  // eventfd: a frame was released, or stop
   std::thread thread_;

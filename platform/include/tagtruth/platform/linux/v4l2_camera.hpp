@@ -70,8 +70,8 @@ struct V4l2CameraOptions {
   int buffer_count = 4;  // mmap buffers requested (the driver may grant more)
   int pool_size = 3;     // decoded frames lent at once (YUYV, MJPEG)
   // Controls (negative: leave the device's setting alone).
-  int focus_absolute = -1;   // sets focus_automatic_continuous = 0 first
-  int exposure_100us = -1;   // exposure_time_absolute; sets auto_exposure = manual first
+  int focus_absolute = -1;  // sets focus_automatic_continuous = 0 first
+  int exposure_100us = -1;  // exposure_time_absolute; sets auto_exposure = manual first
   int gain = -1;
   // Rolling-shutter readout time (first to last row), seconds: the stamp is moved to the
   // middle row's mid-exposure ([camera] readout_s). 0: a global shutter, or unknown.
@@ -119,9 +119,7 @@ class V4l2Camera final : public hal::Camera {
   // whether the driver stamped that frame at the start of exposure (else end of frame).
   [[nodiscard]] std::int64_t exposureNs() const { return exposure_ns_; }
   [[nodiscard]] bool timestampsAtStartOfExposure() const { return stamp_soe_; }
-  [[nodiscard]] const std::vector<V4l2ControlResult>& controlResults() const {
-    return controls_;
-  }
+  [[nodiscard]] const std::vector<V4l2ControlResult>& controlResults() const { return controls_; }
   // Outages so far (device lost, then streaming again) and reopen attempts.
   [[nodiscard]] int reconnects() const { return reconnects_; }
   [[nodiscard]] int reopenAttempts() const { return reopen_attempts_; }
@@ -138,8 +136,8 @@ class V4l2Camera final : public hal::Camera {
     bool lent = false;  // GREY: the loop holds it; YUYV/MJPEG: never
   };
 
-  hal::Status openDevice();       // open..STREAMON; closes again on failure
-  void closeDevice(bool lost);    // STREAMOFF, unmap (lent GREY buffers become orphans)
+  hal::Status openDevice();     // open..STREAMON; closes again on failure
+  void closeDevice(bool lost);  // STREAMOFF, unmap (lent GREY buffers become orphans)
   hal::Status negotiate();
   void applyControls();
   // Reads the exposure time (exposure_time_absolute) and whether auto exposure is on.
@@ -147,8 +145,8 @@ class V4l2Camera final : public hal::Camera {
   hal::Status mapBuffers();
   hal::Status loseDevice(const char* why, int err);
   hal::Status waitForReopen(int timeout_ms);
-  hal::Status deliver(hal::Frame& frame, int index, std::uint32_t bytesused,
-                      std::uint32_t sequence, std::int64_t timestamp_ns);
+  hal::Status deliver(hal::Frame& frame, int index, std::uint32_t bytesused, std::uint32_t sequence,
+                      std::int64_t timestamp_ns);
   bool requeue(int index);
   int freePoolSlot() const;
   void setError(const char* fmt, ...) __attribute__((format(printf, 2, 3)));
@@ -171,11 +169,11 @@ class V4l2Camera final : public hal::Camera {
   bool stamp_soe_ = false;
   int frames_since_exposure_read_ = 0;
   int buffer_count_ = 0;
-  int queued_ = 0;  // buffers owned by the driver
+  int queued_ = 0;                // buffers owned by the driver
   int requeue_failed_errno_ = 0;  // a released buffer's QBUF failed (device gone?)
   std::array<Mapping, kMaxBuffers> maps_{};
   std::array<Mapping, kMaxBuffers> orphans_{};  // lent when the device vanished
-  std::vector<std::uint8_t> pool_;  // pool_size frames of width*height, made in start()
+  std::vector<std::uint8_t> pool_;              // pool_size frames of width*height, made in start()
   std::array<bool, kMaxPool> pool_lent_{};
   void* jpeg_ = nullptr;  // tjhandle
   std::vector<V4l2ControlResult> controls_;

@@ -13,12 +13,12 @@
 // the old fd fails with ENODEV while existing mappings stay readable until munmap.
 //
 // Frames are produced on demand (a queued buffer is always ready: tests run as fast as
-// the code under test; or paced by the clock, see SimV4l2DeviceConfig::paced), rendered by the configured renderer or the default moving
-// pattern simPatternValue(), with sequence numbers from 0 and CLOCK_MONOTONIC timestamps
-// spaced by the frame period (an unplug adds the real time it lasted). The device's clock
-// is the middle of each frame's exposure (of its middle row); the buffer is stamped, as a
-// real driver does, at the start of exposure (V4L2_BUF_FLAG_TSTAMP_SRC_SOE, uvcvideo) or
-// at the end of the frame (V4L2_BUF_FLAG_TSTAMP_SRC_EOF), half the exposure time
+// the code under test; or paced by the clock, see SimV4l2DeviceConfig::paced), rendered by the
+// configured renderer or the default moving pattern simPatternValue(), with sequence numbers from 0
+// and CLOCK_MONOTONIC timestamps spaced by the frame period (an unplug adds the real time it
+// lasted). The device's clock is the middle of each frame's exposure (of its middle row); the
+// buffer is stamped, as a real driver does, at the start of exposure (V4L2_BUF_FLAG_TSTAMP_SRC_SOE,
+// uvcvideo) or at the end of the frame (V4L2_BUF_FLAG_TSTAMP_SRC_EOF), half the exposure time
 // (exposure_time_absolute) and half the readout away from it.
 //
 // Thread-safe (one mutex): a capture thread may stream while a test thread injects faults.
@@ -65,10 +65,10 @@ struct SimV4l2DeviceConfig {
   bool capture_node = true;  // false: a UVC metadata node (V4L2_CAP_META_CAPTURE only)
   std::vector<SimV4l2Format> formats = defaultFormats();
   std::vector<SimV4l2Control> controls = defaultControls();
-  bool monotonic_timestamps = true;  // V4L2_BUF_FLAG_TIMESTAMP_MONOTONIC, else _UNKNOWN
+  bool monotonic_timestamps = true;      // V4L2_BUF_FLAG_TIMESTAMP_MONOTONIC, else _UNKNOWN
   bool start_of_exposure_stamps = true;  // V4L2_BUF_FLAG_TSTAMP_SRC_SOE, else _EOF
   std::int64_t readout_ns = 0;           // rolling shutter: first to last row
-  int grey_padding = 0;              // extra bytes per GREY row (bytesperline > width)
+  int grey_padding = 0;                  // extra bytes per GREY row (bytesperline > width)
   int max_buffers = 8;
   int jpeg_quality = 95;
   // false: a queued buffer is always ready (tests run as fast as the code under test).
@@ -76,8 +76,7 @@ struct SimV4l2DeviceConfig {
   // real camera; poll() sleeps for it (up to its timeout).
   bool paced = false;
   // Renders 8-bit luma for frame `sequence`; empty: the default pattern.
-  std::function<void(std::uint8_t* luma, int width, int height, int stride,
-                     std::uint64_t sequence)>
+  std::function<void(std::uint8_t* luma, int width, int height, int stride, std::uint64_t sequence)>
       renderer;
 
   // A C920-like offer: GREY (for tests), YUYV and MJPEG at 640x480 and 1280x720.
@@ -109,11 +108,11 @@ class SimV4l2Driver final : public V4l2Io {
   int poll(pollfd* fds, nfds_t count, int timeout_ms) override;
 
   // Faults, applied to the next streaming calls on any device.
-  void injectEagain(int count);        // DQBUF fails with EAGAIN although poll said ready
-  void injectPollTimeouts(int count);  // poll returns 0 (the caller's timeout expired)
-  void injectSequenceGap(int frames);  // the next frame's sequence skips `frames` numbers
-  void injectCorruptJpeg(int count);   // the next MJPEG frames are garbage after SOI
-  void injectBufferErrors(int count);  // the next frames carry V4L2_BUF_FLAG_ERROR
+  void injectEagain(int count);          // DQBUF fails with EAGAIN although poll said ready
+  void injectPollTimeouts(int count);    // poll returns 0 (the caller's timeout expired)
+  void injectSequenceGap(int frames);    // the next frame's sequence skips `frames` numbers
+  void injectCorruptJpeg(int count);     // the next MJPEG frames are garbage after SOI
+  void injectBufferErrors(int count);    // the next frames carry V4L2_BUF_FLAG_ERROR
   void unplug(const std::string& path);  // old fds fail ENODEV, open fails ENOENT
   void replug(const std::string& path);
 

@@ -31,7 +31,7 @@ struct ReplayCameraOptions {
   double fps = 30.0;  // frame spacing when there is no timestamps.csv
   int width = 0;      // expected size; 0 = the size of the first readable image
   int height = 0;
-  int pool_size = 2;        // frame buffers lent at once
+  int pool_size = 2;  // frame buffers lent at once
   // Images over this many pixels (by their header) and files too large to hold one are
   // skipped before anything is sized from them.
   std::int64_t max_pixels = kDefaultMaxImagePixels;

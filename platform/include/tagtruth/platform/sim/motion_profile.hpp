@@ -14,9 +14,9 @@ namespace tagtruth::platform::sim {
 // Ground truth of the testbed at one instant.
 struct Truth {
   double t_s = 0.0;
-  core::Euler321 attitude;                          // R_IB, 3-2-1, yaw wrapped to (-pi, pi]
-  core::Vec3 body_rates = core::Vec3::Zero();       // p q r in B, rad/s
-  core::Vec3 euler_rates = core::Vec3::Zero();      // roll, pitch, yaw rates, rad/s
+  core::Euler321 attitude;                      // R_IB, 3-2-1, yaw wrapped to (-pi, pi]
+  core::Vec3 body_rates = core::Vec3::Zero();   // p q r in B, rad/s
+  core::Vec3 euler_rates = core::Vec3::Zero();  // roll, pitch, yaw rates, rad/s
 };
 
 // One piece of the yaw-rate schedule: the rate moves from the previous segment's rate to

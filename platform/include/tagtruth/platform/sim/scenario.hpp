@@ -13,32 +13,32 @@
 namespace tagtruth::platform::sim {
 
 struct ImagingConfig {
-  double exposure_s = 0.008;       // shutter open time; the frame is blurred over it
-  int blur_subsamples = 4;         // sub-frame poses averaged across the exposure (1 = sharp)
+  double exposure_s = 0.008;  // shutter open time; the frame is blurred over it
+  int blur_subsamples = 4;    // sub-frame poses averaged across the exposure (1 = sharp)
   // Rolling shutter: first to last row, seconds (0: global shutter). Row y is exposed
   // readout_s * (y / h - 0.5) after the frame's time, which stays the middle row's
   // mid-exposure (the truth is given at it).
   double readout_s = 0.0;
-  double noise_sigma_dn = 1.5;     // Gaussian sensor noise, 8-bit digital numbers
+  double noise_sigma_dn = 1.5;       // Gaussian sensor noise, 8-bit digital numbers
   double lighting_amplitude = 0.05;  // relative swing of the global gain (0.05 = +-5 %)
   double lighting_period_s = 23.0;   // period of the slow lighting change
-  std::uint32_t seed = 1;          // background texture and noise; noise also mixes in the
-                                   // frame sequence, so frames differ and runs repeat
-  int supersampling = 4;           // S x S samples per pixel where a pixel straddles an edge
-  double black_dn = 32.0;          // printed black under nominal light
-  double white_dn = 212.0;         // paper white under nominal light
+  std::uint32_t seed = 1;            // background texture and noise; noise also mixes in the
+                                     // frame sequence, so frames differ and runs repeat
+  int supersampling = 4;             // S x S samples per pixel where a pixel straddles an edge
+  double black_dn = 32.0;            // printed black under nominal light
+  double white_dn = 212.0;           // paper white under nominal light
   // White margin around each tag's black square, in tag cells (the family's own white ring
   // is 1 cell; printed tags usually have more). Tags closer together than this (the
   // calibration plate) are drawn with their ring only.
   double quiet_zone_cells = 2.0;
-  double ambient_shading = 0.78;   // face brightness = ambient + (1 - ambient) * max(0, n.l)
+  double ambient_shading = 0.78;  // face brightness = ambient + (1 - ambient) * max(0, n.l)
 };
 
 struct TestbedScenario {
-  core::CameraIntrinsics intrinsics;  // incl. a realistic small distortion
-  core::Mat3 R_IC = core::Mat3::Identity();  // camera placement (the known calibration)
+  core::CameraIntrinsics intrinsics;           // incl. a realistic small distortion
+  core::Mat3 R_IC = core::Mat3::Identity();    // camera placement (the known calibration)
   core::Vec3 p_I_camera = core::Vec3::Zero();  // camera centre in I, metres
-  core::TagLayout layout;             // tags on the testbed, in B
+  core::TagLayout layout;                      // tags on the testbed, in B
   MotionProfile motion;
   ImagingConfig imaging;
   double fps = 30.0;
@@ -69,8 +69,7 @@ struct TestbedScenario {
 // depression_rad below the horizon, then rolls roll_rad about itself:
 // R_IC = Rz(azimuth) * Ry(-depression) * R_level * Rz(roll), with R_level the camera looking
 // along x_I (x_C = y_I, y_C = z_I, z_C = x_I).
-[[nodiscard]] core::Mat3 cameraAttitude(double azimuth_rad, double depression_rad,
-                                        double roll_rad);
+[[nodiscard]] core::Mat3 cameraAttitude(double azimuth_rad, double depression_rad, double roll_rad);
 
 // The calibration plate's attitude in tower slot k (0..5): R_IP = Rz(k * 60 deg), at the
 // origin of I (paper Sec. IV).

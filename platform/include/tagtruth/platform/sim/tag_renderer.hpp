@@ -18,7 +18,7 @@ struct apriltag_family;
 
 namespace tagtruth::platform::sim {
 
-inline constexpr int kMaxTagGrid = 12;          // cells per side of a family's tag image
+inline constexpr int kMaxTagGrid = 12;  // cells per side of a family's tag image
 inline constexpr int kMaxBlurSubsamples = 16;
 
 // One tag's printed pattern: total_width x total_width cells, row 0 at the top as printed.
@@ -64,10 +64,9 @@ class TagRenderer {
   // Renders the frame into pixels (width x height, rows stride bytes apart).
   // bitmaps[i] is the pattern of layout[i]. light_gain multiplies the whole image; noise
   // is drawn from a generator seeded with noise_seed (0 noise when sigma is 0).
-  void render(const core::Mat3& R_IC, const core::Vec3& p_I_camera,
-              const core::TagLayout& layout, const TagBitmap* bitmaps,
-              const RenderPoses& poses, double quiet_zone_cells, double light_gain,
-              std::uint64_t noise_seed, std::uint8_t* pixels, int stride);
+  void render(const core::Mat3& R_IC, const core::Vec3& p_I_camera, const core::TagLayout& layout,
+              const TagBitmap* bitmaps, const RenderPoses& poses, double quiet_zone_cells,
+              double light_gain, std::uint64_t noise_seed, std::uint8_t* pixels, int stride);
 
   [[nodiscard]] const std::uint8_t* background() const { return background_.data(); }
   // The tabulated undistorted ray through pixel corner (i - 0.5, j - 0.5), 0 <= i <= width,
@@ -84,8 +83,8 @@ class TagRenderer {
   // The tag at `knots` poses (1: one pose for the whole frame; kRollingKnots: rolling
   // shutter, knot j at row j * h / (kRollingKnots - 1)).
   void accumulateTag(const core::Mat3* R_CT, const core::Vec3* t_C, int knots, double size_m,
-                     const TagBitmap& bitmap, double quiet_cells, double shade,
-                     int supersampling, Rect& bbox);
+                     const TagBitmap& bitmap, double quiet_cells, double shade, int supersampling,
+                     Rect& bbox);
   void buildBackground(std::uint32_t seed);
 
   core::CameraIntrinsics intrinsics_;
