@@ -17,12 +17,19 @@
 #include <vector>
 
 #include "alloc_counter.hpp"
+#include "app/output_links.hpp"
 #include "outputs/output_set.hpp"
 #include "tagtruth/core/wire/mavlink.hpp"
 #include "tagtruth/platform/linux/system_clock.hpp"
 
 namespace tagtruth::firmware {
 namespace {
+
+// The program's links: real sockets and a pty.
+OutputLinks& links() {
+  static PlatformOutputLinks platform_links;
+  return platform_links;
+}
 
 int udpReceiver(int& port) {
   const int fd = ::socket(AF_INET, SOCK_DGRAM | SOCK_CLOEXEC | SOCK_NONBLOCK, 0);
@@ -85,7 +92,7 @@ TEST(SendAlloc, PublishAllocatesNothingPerPacket) {
   platform::SystemClock clock;
   OutputSet set;
   std::string error;
-  ASSERT_TRUE(set.open(outputs, clock, error)) << error;
+  ASSERT_TRUE(set.open(outputs, links(), clock, error)) << error;
 
   core::AttitudeSample s;
   s.flags = core::kFlagFilterInitialised;  // ODOMETRY is sent only with a filter state

@@ -1,5 +1,7 @@
 // OutputSet end to end on real loopback sockets and ptys, with a hand-driven clock so
-// heartbeats, backoff and summaries are deterministic.
+// heartbeats, backoff and summaries are deterministic. The integration test of the
+// platform's links; OutputSet's logic alone is tested on in-memory links in
+// test_output_set_fakes.cpp.
 #include <arpa/inet.h>
 #include <fcntl.h>
 #include <gtest/gtest.h>
@@ -22,6 +24,7 @@
 #include <thread>
 #include <vector>
 
+#include "app/output_links.hpp"
 #include "outputs/output_set.hpp"
 #include "tagtruth/core/wire/cobs.hpp"
 #include "tagtruth/core/wire/mavlink.hpp"
@@ -30,6 +33,12 @@
 
 namespace tagtruth::firmware {
 namespace {
+
+// The program's links: real sockets and ptys (the fakes are in test_output_set_fakes.cpp).
+OutputLinks& links() {
+  static PlatformOutputLinks platform_links;
+  return platform_links;
+}
 
 using Bytes = std::vector<std::uint8_t>;
 constexpr std::int64_t kMs = 1'000'000;
@@ -120,7 +129,7 @@ TEST(OutputSet, OpenRejectsBadEntriesNamingEntryAndLine) {
   OutputConfig c = udpNative(47800);
   c.kind = "tcp";
   c.line = 12;
-  EXPECT_FALSE(set.open({c}, clock, error));
+  EXPECT_FALSE(set.open({c}, links(), clock, error));
   EXPECT_NE(error.find("entry 1 (line 12)"), std::string::npos) << error;
   EXPECT_NE(error.find("tcp"), std::string::npos);
   struct Case {
@@ -156,7 +165,7 @@ TEST(OutputSet, OpenRejectsBadEntriesNamingEntryAndLine) {
     OutputConfig o = udpNative(47800);
     k.mutate(o);
     std::string e;
-    EXPECT_FALSE(set.open({udpNative(47800), o}, clock, e)) << k.expect;
+    EXPECT_FALSE(set.open({udpNative(47800), o}, links(), clock, e)) << k.expect;
     EXPECT_NE(e.find("entry 2"), std::string::npos) << e;
     EXPECT_NE(e.find(k.expect), std::string::npos) << e;
   }
@@ -169,7 +178,7 @@ TEST(OutputSet, NativeUdpDeliversEveryFrameWithContiguousSequenceAndEqualValues)
   ManualClock clock;
   OutputSet set;
   std::string error;
-  ASSERT_TRUE(set.open({udpNative(port)}, clock, error)) << error;
+  ASSERT_TRUE(set.open({udpNative(port)}, links(), clock, error)) << error;
   std::vector<core::AttitudeSample> sent;
   std::vector<core::TelemetryPacket> got;
   for (std::uint64_t f = 0; f < 300; ++f) {
@@ -220,7 +229,7 @@ TEST(OutputSet, RateDividerSendsEveryNthFrame) {
   std::string error;
   OutputConfig c = udpNative(port);
   c.rate_divider = 3;
-  ASSERT_TRUE(set.open({c}, clock, error)) << error;
+  ASSERT_TRUE(set.open({c}, links(), clock, error)) << error;
   for (std::uint64_t f = 0; f < 100; ++f) {
     clock.mono += kMs;
     core::AttitudeSample s = sampleFor(f, clock.mono);
@@ -248,7 +257,7 @@ TEST(OutputSet, MavlinkSendsHeartbeatAt1HzAndBothAttitudeMessagesPerFrame) {
   c.system_id = 7;
   c.component_id = 99;
   c.messages = kSendHeartbeat | kSendAttitude | kSendAttitudeQuaternion;
-  ASSERT_TRUE(set.open({c}, clock, error)) << error;
+  ASSERT_TRUE(set.open({c}, links(), clock, error)) << error;
   for (std::uint64_t f = 0; f < 30; ++f) {  // 3 s at 10 Hz
     core::AttitudeSample s = sampleFor(f, clock.mono);
     set.publish(s);
@@ -289,7 +298,7 @@ TEST(OutputSet, MavlinkDefaultAddsSystemTimeAndOdometryOnceTheFilterHasAState) {
   OutputConfig c = udpNative(port);
   c.format = "mavlink";
   c.messages = kDefaultMavlinkMessages & ~kAnswerTimesync;  // no responder thread here
-  ASSERT_TRUE(set.open({c}, clock, error)) << error;
+  ASSERT_TRUE(set.open({c}, links(), clock, error)) << error;
   for (std::uint64_t f = 0; f < 20; ++f) {  // 2 s at 10 Hz; the filter initialises at frame 5
     core::AttitudeSample s = sampleFor(f, clock.mono);
     if (f < 5) s.flags = 0;
@@ -337,7 +346,7 @@ TEST(OutputSet, MessagesListSendsOnlyWhatItNames) {
   OutputConfig c = udpNative(port);
   c.format = "mavlink";
   c.messages = kSendOdometry;
-  ASSERT_TRUE(set.open({c}, clock, error)) << error;
+  ASSERT_TRUE(set.open({c}, links(), clock, error)) << error;
   for (std::uint64_t f = 0; f < 12; ++f) {
     core::AttitudeSample s = sampleFor(f, clock.mono);
     set.publish(s);
@@ -358,7 +367,7 @@ TEST(OutputSet, NativeVersion2CarriesTheCovarianceAndLoopLatency) {
   std::string error;
   OutputConfig c = udpNative(port);
   c.packet_version = 2;
-  ASSERT_TRUE(set.open({c}, clock, error)) << error;
+  ASSERT_TRUE(set.open({c}, links(), clock, error)) << error;
   core::AttitudeSample s = sampleFor(3, clock.mono - 20 * kMs);
   s.acquired_time_ns = clock.mono - 2 * kMs;
   s.attitude_covariance = core::Mat3::Identity() * 1e-6;
@@ -386,7 +395,7 @@ TEST(OutputSet, TimesyncRequestIsAnsweredAtOnceWithTheRequestersTimeAndOurs) {
   OutputConfig c = udpNative(port);
   c.format = "mavlink";
   c.system_id = 5;
-  ASSERT_TRUE(set.open({c}, clock, error)) << error;
+  ASSERT_TRUE(set.open({c}, links(), clock, error)) << error;
   core::AttitudeSample s = sampleFor(1, clock.monotonicNs());
   set.publish(s);  // the ground station learns our address from this datagram
   sockaddr_storage box{};
@@ -486,7 +495,7 @@ TEST(OutputSet, MavlinkWithTimesyncStillCountsNobodyListeningAndReopens) {
   std::string error;
   OutputConfig c = udpNative(port);
   c.format = "mavlink";
-  ASSERT_TRUE(set.open({c}, clock, error)) << error;
+  ASSERT_TRUE(set.open({c}, links(), clock, error)) << error;
   for (std::uint64_t f = 0; f < 60; ++f) {
     core::AttitudeSample s = sampleFor(f, clock.mono);
     set.publish(s);
@@ -531,7 +540,7 @@ TEST(OutputSet, NobodyListeningIsCountedReportedOnceAndRetriedWithBackoffUntilSo
   std::FILE* log = std::tmpfile();
   set.setLog(log);
   std::string error;
-  ASSERT_TRUE(set.open({udpNative(port)}, clock, error)) << error;
+  ASSERT_TRUE(set.open({udpNative(port)}, links(), clock, error)) << error;
   constexpr int kFrames = 3000;  // 30 s at 100 Hz
   for (int f = 0; f < kFrames; ++f) {
     clock.mono += 10 * kMs;
@@ -659,7 +668,7 @@ TEST(OutputSet, SerialNativeIsCobsFramedAndSurvivesTheDeviceGoingAway) {
   c.destination = serial.path();
   c.line = 30;
   std::string error;
-  ASSERT_TRUE(set.open({c}, clock, error)) << error;
+  ASSERT_TRUE(set.open({c}, links(), clock, error)) << error;
   std::uint64_t frame = 0;
   auto publishFrames = [&](int n) {
     for (int i = 0; i < n; ++i) {
@@ -711,7 +720,7 @@ TEST(OutputSet, SerialNotDrainingDropsWholePacketsAndNeverBlocks) {
   c.format = "native";
   c.destination = serial.path();
   std::string error;
-  ASSERT_TRUE(set.open({c}, clock, error)) << error;
+  ASSERT_TRUE(set.open({c}, links(), clock, error)) << error;
   for (std::uint64_t f = 0; f < 3000; ++f) {  // nobody reads
     clock.mono += 10 * kMs;
     core::AttitudeSample s = sampleFor(f, clock.mono);
@@ -762,7 +771,7 @@ TEST(OutputSet, NetworkUnreachableIsRetriedWithBackoffUntilTheRouteAppears) {
     std::string error;
     OutputConfig c = udpNative(47899);
     c.destination = "10.200.0.1:47899";
-    if (!set.open({c}, clock, error)) return;
+    if (!set.open({c}, links(), clock, error)) return;
     for (int f = 0; f < 1000; ++f) {  // 10 s down
       clock.mono += 10 * kMs;
       core::AttitudeSample s = sampleFor(static_cast<std::uint64_t>(f), clock.mono);
@@ -804,7 +813,7 @@ TEST(OutputSet, SerialMavlinkAnswersTimesyncOnTheLine) {
   c.format = "mavlink";
   c.destination = lab.path();
   c.baud = 921600;
-  ASSERT_TRUE(set.open({c}, clock, error)) << error;
+  ASSERT_TRUE(set.open({c}, links(), clock, error)) << error;
   core::AttitudeSample s = sampleFor(1, clock.monotonicNs());
   set.publish(s);
   (void)lab.drain(50);

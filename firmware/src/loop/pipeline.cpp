@@ -8,6 +8,7 @@
 #include "app/camera_factory.hpp"
 #include "calibration/calibration_resolve.hpp"
 #ifndef TAGTRUTH_NO_OUTPUT_SET
+#include "app/output_links.hpp"
 #include "outputs/output_set.hpp"
 #endif
 #include "tagtruth/core/estimation/rigid_body_model.hpp"
@@ -114,7 +115,8 @@ std::unique_ptr<Pipeline> Pipeline::create(PipelineParts parts, const hal::Clock
     return nullptr;
 #ifndef TAGTRUTH_NO_OUTPUT_SET
   p->outputs_ = std::make_unique<OutputSet>();
-  if (!p->outputs_->open(parts.outputs, clock, error, &p->wall_clock_)) return nullptr;
+  PlatformOutputLinks links;  // the composition root will own it (app/)
+  if (!p->outputs_->open(parts.outputs, links, clock, error, &p->wall_clock_)) return nullptr;
 #else
   if (!parts.outputs.empty()) {
     error = "[[outputs]] are not available in this build yet";

@@ -1,9 +1,8 @@
 #include "outputs/output_set.hpp"
 
-#include <poll.h>
-
+#include <array>
 #include <atomic>
-#include <cerrno>
+#include <chrono>
 #include <cstring>
 #include <mutex>
 #include <thread>
@@ -12,8 +11,6 @@
 #include "tagtruth/core/wire/cobs.hpp"
 #include "tagtruth/core/wire/mavlink.hpp"
 #include "tagtruth/core/wire/telemetry_packet.hpp"
-#include "tagtruth/platform/linux/serial_port.hpp"
-#include "tagtruth/platform/linux/udp_link.hpp"
 
 namespace tagtruth::firmware {
 
@@ -58,24 +55,20 @@ class OutputSink {
   OutputSink(const OutputSink&) = delete;
   OutputSink& operator=(const OutputSink&) = delete;
 
-  bool init(std::string& error) {
+  bool init(OutputLinks& links, std::string& error) {
     native_ = config_.format == "native";
     const std::string format =
         native_ ? "native v" + std::to_string(config_.packet_version) : config_.format;
     const int default_port = native_ ? kNativeDefaultPort : kMavlinkDefaultPort;
     if (config_.kind == "udp") {
-      platform::UdpLinkOptions options;
-      options.multicast_ttl = config_.ttl;
-      options.interface = config_.interface;
       const std::string dest = config_.destination.empty() ? "127.0.0.1" : config_.destination;
-      auto link = platform::UdpLink::create(dest, default_port, options, error);
-      if (!link) return false;
-      description_ = std::string(link->isMulticast() ? "udp multicast " : "udp ") + format + " " +
-                     link->address();
-      udp_ = std::move(link);
+      UdpOutputLink link = links.createUdp(config_, dest, default_port, error);
+      if (!link.link) return false;
+      description_ =
+          std::string(link.multicast ? "udp multicast " : "udp ") + format + " " + link.address;
+      udp_ = std::move(link.link);
     } else {
-      auto port =
-          platform::SerialPort::create(config_.destination, config_.baud, kSerialTxCapacity, error);
+      auto port = links.createSerial(config_, kSerialTxCapacity, error);
       if (!port) return false;
       description_ =
           "serial " + format + " " + config_.destination + " @" + std::to_string(config_.baud);
@@ -231,22 +224,20 @@ class OutputSink {
     std::array<std::uint8_t, core::kMavlinkMaxFrame> reply{};
     core::MavlinkParser parser;
     while (!stop_) {
-      int fd = -1;
+      bool down = false;
       {
         const std::lock_guard<std::mutex> lock(link_mutex_);
-        fd = down_ ? -1 : (udp_ ? udp_->fd() : serial_->fd());
+        down = down_;
       }
-      pollfd p{fd, POLLIN, 0};
-      if (fd < 0) {
-        ::poll(nullptr, 0, kResponderPollMs);  // the link is down: wait for the loop to reopen it
+      if (down) {  // wait for the loop to reopen the link
+        std::this_thread::sleep_for(std::chrono::milliseconds(kResponderPollMs));
         continue;
       }
-      if (::poll(&p, 1, kResponderPollMs) <= 0) continue;
-      if ((p.revents & POLLIN) == 0 && serial_) {
-        // A hung-up tty polls as ready for ever: the loop's next write finds the error.
-        ::poll(nullptr, 0, kResponderPollMs);
-        continue;
-      }
+      // Outside the lock: the loop keeps sending while we wait.
+      const hal::Status ready =
+          udp_ ? udp_->waitReadable(kResponderPollMs) : serial_->waitReadable(kResponderPollMs);
+      if (ready == hal::Status::kNotSupported) return;  // a send-only link: nothing to answer
+      if (ready != hal::Status::kOk) continue;
       const std::lock_guard<std::mutex> lock(link_mutex_);
       if (down_) continue;
       // A bounded batch per lock, so a flood of datagrams cannot hold up the loop.
@@ -390,10 +381,10 @@ class OutputSink {
   const hal::Clock& clock_;
   bool native_ = true;
   std::string description_;
-  std::unique_ptr<platform::UdpLink> udp_;
-  std::unique_ptr<platform::SerialPort> serial_;
-  std::vector<std::uint8_t> packet_;  // one encoded message
-  std::vector<std::uint8_t> framed_;  // COBS-framed packet for serial
+  std::unique_ptr<hal::DatagramLink> udp_;   // kind udp, or
+  std::unique_ptr<hal::SerialLink> serial_;  // kind serial
+  std::vector<std::uint8_t> packet_;         // one encoded message
+  std::vector<std::uint8_t> framed_;         // COBS-framed packet for serial
   core::MavlinkEncoder mavlink_;
   std::uint32_t native_sequence_ = 0;
   std::int64_t next_heartbeat_ns_ = 0;
@@ -417,8 +408,8 @@ class OutputSink {
 OutputSet::OutputSet() : latency_(std::make_unique<Latency>()) {}
 OutputSet::~OutputSet() = default;
 
-bool OutputSet::open(const std::vector<OutputConfig>& outputs, const hal::Clock& clock,
-                     std::string& error, const WallClockMapping* wall) {
+bool OutputSet::open(const std::vector<OutputConfig>& outputs, OutputLinks& links,
+                     const hal::Clock& clock, std::string& error, const WallClockMapping* wall) {
   clock_ = &clock;
   wall_ = wall;
   if (wall_ == nullptr) own_wall_.start(clock);
@@ -448,7 +439,7 @@ bool OutputSet::open(const std::vector<OutputConfig>& outputs, const hal::Clock&
       return bad("messages must name at least one message");
     auto sink = std::make_unique<OutputSink>(c, number, clock);
     std::string why;
-    if (!sink->init(why)) return bad(why);
+    if (!sink->init(links, why)) return bad(why);
     sinks_.push_back(std::move(sink));
   }
   const std::int64_t now = clock.monotonicNs();

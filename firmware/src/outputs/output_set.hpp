@@ -1,12 +1,13 @@
 // Every configured telemetry output ([[outputs]]), fed once per frame by the loop.
 //
-// open() builds the links and allocates every buffer; publish() stamps the send time,
-// encodes (native packet v1 or v2, or the MAVLink messages the output names), sends to
-// each output honouring its rate_divider, and never blocks or allocates. A MAVLink UDP
-// output that answers TIMESYNC runs one thread that waits for requests (README
-// "Clock synchronisation"). Link errors are counted per kind,
-// reported once per kind and then periodically, and the link is reopened with
-// exponential backoff (issue 4).
+// open() takes each entry's link from an OutputLinks (the platform's from the composition
+// root, fakes in the unit tests) and allocates every buffer; publish() stamps the send
+// time, encodes (native packet v1 or v2, or the MAVLink messages the output names), sends
+// to each output honouring its rate_divider, and never blocks or allocates. A MAVLink
+// output that answers TIMESYNC runs one thread that waits on its link for requests
+// (hal::DatagramLink::waitReadable; README "Clock synchronisation"). Link errors are
+// counted per kind, reported once per kind and then periodically, and the link is
+// reopened with exponential backoff (DESIGN.md "Interfaces users see").
 #pragma once
 
 #include <cstdint>
@@ -16,6 +17,7 @@
 #include <vector>
 
 #include "outputs/output_config.hpp"
+#include "outputs/output_links.hpp"
 #include "tagtruth/core/estimation/attitude_sample.hpp"
 #include "tagtruth/hal/clock.hpp"
 #include "tagtruth/hal/datagram_link.hpp"
@@ -41,13 +43,14 @@ class OutputSet {
   OutputSet(const OutputSet&) = delete;
   OutputSet& operator=(const OutputSet&) = delete;
 
-  // Validates the entries and opens every link. On a configuration error returns false
-  // and sets `error` to a message naming the entry (and its line). A destination that
-  // is merely not reachable yet is not an error: it is retried with backoff.
+  // Validates the entries, takes their links from `links` (used only during the call:
+  // the set owns the links it gets) and opens them. On a configuration error returns
+  // false and sets `error` to a message naming the entry (and its line). A destination
+  // that is merely not reachable yet is not an error: it is retried with backoff.
   // wall: the run's loop-clock-to-UTC mapping, whose offset the native packet carries
   // (borrowed; must outlive the set). nullptr: the set keeps one of its own.
-  bool open(const std::vector<OutputConfig>& outputs, const hal::Clock& clock, std::string& error,
-            const WallClockMapping* wall = nullptr);
+  bool open(const std::vector<OutputConfig>& outputs, OutputLinks& links, const hal::Clock& clock,
+            std::string& error, const WallClockMapping* wall = nullptr);
 
   // Sets sample.send_time_ns, encodes and sends to every output. Never blocks, never
   // allocates.
@@ -65,7 +68,7 @@ class OutputSet {
   [[nodiscard]] std::int64_t latencyQuantileNs(double q) const;
   [[nodiscard]] std::int64_t latencyMaxNs() const;
   [[nodiscard]] std::uint64_t latencyCount() const;
-  // TIMESYNC requests answered by a MAVLink UDP output (its responder thread).
+  // TIMESYNC requests answered by a MAVLink output (its responder thread).
   [[nodiscard]] std::uint64_t timesyncAnswers(int output) const;
 
  private:

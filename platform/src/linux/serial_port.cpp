@@ -1,6 +1,7 @@
 #include "tagtruth/platform/linux/serial_port.hpp"
 
 #include <fcntl.h>
+#include <poll.h>
 #include <unistd.h>
 
 #include <cerrno>
@@ -129,6 +130,16 @@ hal::Status SerialPort::read(std::span<std::uint8_t> buffer, std::size_t& receiv
     if (errno == EAGAIN || errno == EWOULDBLOCK) return hal::Status::kWouldBlock;
     return fail(errno);  // EIO: the other end hung up
   }
+}
+
+hal::Status SerialPort::waitReadable(int timeout_ms) {
+  pollfd p{fd_.load(), POLLIN, 0};
+  if (::poll(&p, 1, timeout_ms) <= 0) return hal::Status::kTimeout;
+  if ((p.revents & POLLIN) != 0) return hal::Status::kOk;
+  // A hung-up tty polls as ready for ever (POLLHUP without bytes): wait out the timeout
+  // rather than spin; the owner's next write() finds the error and reopens.
+  ::poll(nullptr, 0, timeout_ms);
+  return hal::Status::kTimeout;
 }
 
 hal::Status SerialPort::write(std::span<const std::uint8_t> frame) {

@@ -4,6 +4,7 @@
 #include <net/if.h>
 #include <netdb.h>
 #include <netinet/in.h>
+#include <poll.h>
 #include <unistd.h>
 
 #include <cerrno>
@@ -227,6 +228,13 @@ hal::Status UdpLink::receive(std::span<std::uint8_t> buffer, std::size_t& receiv
   received =
       static_cast<std::size_t>(n) < buffer.size() ? static_cast<std::size_t>(n) : buffer.size();
   return hal::Status::kOk;
+}
+
+hal::Status UdpLink::waitReadable(int timeout_ms) {
+  // POLLERR counts: a pending ICMP error is what receive() reports next. A closed link
+  // (fd -1) is ignored by poll(), which then just waits.
+  pollfd p{fd_.load(), POLLIN, 0};
+  return ::poll(&p, 1, timeout_ms) > 0 ? hal::Status::kOk : hal::Status::kTimeout;
 }
 
 }  // namespace tagtruth::platform

@@ -2,7 +2,7 @@
 //
 // One interface per file, after ArduPilot's AP_HAL. Errors are reported as a Status for
 // the caller's control flow plus a LinkError naming the cause, so the owner can count
-// errors per kind and report each kind once (issue 4) instead of once per packet.
+// errors per kind and report each kind once instead of once per packet.
 #pragma once
 
 #include <cstddef>
@@ -64,6 +64,17 @@ class DatagramLink {
   [[nodiscard]] virtual Status receive(std::span<std::uint8_t> buffer, std::size_t& received) {
     (void)buffer;
     received = 0;
+    return Status::kNotSupported;
+  }
+
+  // Waits up to timeout_ms until receive() has something to report: a datagram, or an
+  // error the network sent back (ICMP port unreachable). kOk then, kTimeout when nothing
+  // came (a closed link waits the whole time), kNotSupported for a send-only link. The
+  // one call that blocks, for a second thread that answers requests (the TIMESYNC
+  // responder, outputs/output_set.cpp): it may run while the owner's thread uses the
+  // link; a wait across the owner's reopen() may end early or run to its timeout.
+  [[nodiscard]] virtual Status waitReadable(int timeout_ms) {
+    (void)timeout_ms;
     return Status::kNotSupported;
   }
 

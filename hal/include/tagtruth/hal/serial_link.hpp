@@ -40,6 +40,17 @@ class SerialLink {
     return Status::kNotSupported;
   }
 
+  // Waits up to timeout_ms until read() has bytes to take. kOk then, kTimeout when none
+  // came (a closed link, or a hung-up device that has no bytes, waits the whole time: the
+  // owner's next write() finds the error), kNotSupported for a write-only link. The
+  // one call that blocks, for a second thread that answers requests (the TIMESYNC
+  // responder, outputs/output_set.cpp): it may run while the owner's thread uses the
+  // link; a wait across the owner's reopen() may end early or run to its timeout.
+  [[nodiscard]] virtual Status waitReadable(int timeout_ms) {
+    (void)timeout_ms;
+    return Status::kNotSupported;
+  }
+
   [[nodiscard]] virtual bool isOpen() const = 0;
   [[nodiscard]] virtual std::size_t pendingBytes() const = 0;
   [[nodiscard]] virtual LinkError lastError() const = 0;

@@ -8,6 +8,7 @@
 
 #include <termios.h>
 
+#include <atomic>
 #include <cstdint>
 #include <memory>
 #include <string>
@@ -34,6 +35,7 @@ class SerialPort final : public hal::SerialLink {
   [[nodiscard]] hal::Status flush() override;
   [[nodiscard]] hal::Status reopen() override;
   [[nodiscard]] hal::Status read(std::span<std::uint8_t> buffer, std::size_t& received) override;
+  [[nodiscard]] hal::Status waitReadable(int timeout_ms) override;
   [[nodiscard]] bool isOpen() const override { return fd_ >= 0; }
   [[nodiscard]] std::size_t pendingBytes() const override { return end_ - begin_; }
   [[nodiscard]] hal::LinkError lastError() const override { return last_error_; }
@@ -52,7 +54,8 @@ class SerialPort final : public hal::SerialLink {
   std::vector<std::uint8_t> tx_;  // fixed capacity; [begin_, end_) waits for the device
   std::size_t begin_ = 0;
   std::size_t end_ = 0;
-  int fd_ = -1;
+  // Atomic: waitReadable() reads it on the responder thread while the owner reopens.
+  std::atomic<int> fd_{-1};
   hal::LinkError last_error_ = hal::LinkError::kNone;
   int last_errno_ = 0;
 };

@@ -8,6 +8,7 @@
 
 #include <sys/socket.h>
 
+#include <atomic>
 #include <cstdint>
 #include <memory>
 #include <string>
@@ -43,6 +44,7 @@ class UdpLink final : public hal::DatagramLink {
   // A connected socket receives only from its destination: a ground station answering
   // from the port we send to (MAVLink's convention), never strangers.
   [[nodiscard]] hal::Status receive(std::span<std::uint8_t> buffer, std::size_t& received) override;
+  [[nodiscard]] hal::Status waitReadable(int timeout_ms) override;
   [[nodiscard]] bool isOpen() const override { return fd_ >= 0; }
   [[nodiscard]] hal::LinkError lastError() const override { return last_error_; }
   [[nodiscard]] int lastErrno() const override { return last_errno_; }
@@ -62,7 +64,8 @@ class UdpLink final : public hal::DatagramLink {
   int ttl_ = 1;
   unsigned int if_index_ = 0;
   std::string text_;
-  int fd_ = -1;
+  // Atomic: waitReadable() reads it on the responder thread while the owner reopens.
+  std::atomic<int> fd_{-1};
   hal::LinkError last_error_ = hal::LinkError::kNone;
   int last_errno_ = 0;
 };
