@@ -147,8 +147,12 @@ class OutputSink {
       if (transmit(n, now_ns, log)) ++native_sequence_;
       return;
     }
-    if (heartbeat_due && !sendPeriodic(s, now_ns, wall_offset_ns, log)) return;
-    if (frame_due) (void)sendFrame(s, now_ns, log);
+    const std::uint64_t accounted = counters_.sent + counters_.dropped;
+    const bool periodic_sent = !heartbeat_due || sendPeriodic(s, now_ns, wall_offset_ns, log);
+    if (periodic_sent && frame_due) (void)sendFrame(s, now_ns, log);
+    // A lost message ends the frame (the link went down): the ones not tried are lost too.
+    counters_.dropped +=
+        static_cast<std::uint64_t>(messages) - (counters_.sent + counters_.dropped - accounted);
   }
 
   void printStats(std::FILE* out) const {
