@@ -118,7 +118,10 @@ struct Rig {
   std::uint64_t frame = 0;
 
   Rig() { set.setLog(log); }
-  ~Rig() { std::fclose(log); }
+  ~Rig() {
+    set.setLog(nullptr);
+    std::fclose(log);
+  }
   bool open(const std::vector<OutputConfig>& outputs) {
     std::string error;
     const bool ok = set.open(outputs, links, clock, error);
