@@ -71,8 +71,7 @@ TEST(CaptureAlloc, V4l2YuyvAllocatesNothingPerFrame) {
 
 TEST(CaptureAlloc, ThreadedV4l2CaptureAllocatesNothingPerFrame) {
   mock::SimV4l2Driver driver;
-  V4l2Camera v4l2(driver, options(V4l2PixelFormat::kGrey));
-  ThreadedCamera cam(v4l2);
+  ThreadedCamera cam(std::make_unique<V4l2Camera>(driver, options(V4l2PixelFormat::kGrey)));
   ASSERT_EQ(cam.start(), hal::Status::kOk) << cam.lastError();
   hal::Frame f;
   for (int i = 0; i < 50; ++i) {

@@ -7,6 +7,7 @@
 #include <thread>
 #include <vector>
 
+#include "app/system.hpp"
 #include "alloc_counter.hpp"
 #include "config/config.hpp"
 #include "loop/pipeline.hpp"

@@ -20,6 +20,7 @@
 #include <string>
 #include <vector>
 
+#include "app/system.hpp"
 #include "config/config.hpp"
 #include "loop/pipeline.hpp"
 #include "smoothing/run_smoother.hpp"

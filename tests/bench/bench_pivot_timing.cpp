@@ -17,6 +17,7 @@
 #include <memory>
 #include <string>
 
+#include "app/system.hpp"
 #include "config/config.hpp"
 #include "loop/pipeline.hpp"
 #include "tagtruth/core/geometry/rotation.hpp"

@@ -14,6 +14,7 @@
 #include <string>
 #include <vector>
 
+#include "app/system.hpp"
 #include "config/config.hpp"
 #include "loop/pipeline.hpp"
 #include "tagtruth/platform/linux/system_clock.hpp"

@@ -31,6 +31,7 @@
 #include <string>
 #include <vector>
 
+#include "app/system.hpp"
 #include "config/config.hpp"
 #include "loop/pipeline.hpp"
 #include "tagtruth/core/vision/edge_refine.hpp"

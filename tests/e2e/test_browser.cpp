@@ -16,6 +16,7 @@
 #include <string>
 #include <vector>
 
+#include "app/system.hpp"
 #include "config/config.hpp"
 #include "recording/jpeg_codec.hpp"
 #include "tagtruth_process.hpp"

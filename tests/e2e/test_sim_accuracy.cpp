@@ -9,6 +9,7 @@
 #include <cstdlib>
 #include <string>
 
+#include "app/system.hpp"
 #include "config/config.hpp"
 #include "loop/pipeline.hpp"
 #include "tagtruth/core/geometry/rotation.hpp"

@@ -42,7 +42,9 @@ constexpr int kHeight = 120;
 // Owns the whole capture chain so the Pipeline can own it as one hal::Camera.
 class SimulatedV4l2Chain final : public hal::Camera {
  public:
-  SimulatedV4l2Chain() : driver_({config()}), v4l2_(driver_, options()), threaded_(v4l2_, {}) {}
+  SimulatedV4l2Chain()
+      : driver_({config()}),
+        threaded_(std::make_unique<platform::V4l2Camera>(driver_, options())) {}
   hal::Status start() override { return threaded_.start(); }
   void stop() override { threaded_.stop(); }
   hal::Status acquire(hal::Frame& f, int timeout_ms) override {
@@ -52,7 +54,7 @@ class SimulatedV4l2Chain final : public hal::Camera {
   hal::CameraStats stats() const override { return threaded_.stats(); }
   const char* lastError() const override { return threaded_.lastError(); }
   platform::mock::SimV4l2Driver& driver() { return driver_; }
-  platform::V4l2Camera& v4l2() { return v4l2_; }
+  platform::V4l2Camera& v4l2() { return static_cast<platform::V4l2Camera&>(threaded_.inner()); }
   platform::ThreadedCamera& threaded() { return threaded_; }
 
  private:
@@ -80,8 +82,7 @@ class SimulatedV4l2Chain final : public hal::Camera {
     return o;
   }
   platform::mock::SimV4l2Driver driver_;
-  platform::V4l2Camera v4l2_;
-  platform::ThreadedCamera threaded_;
+  platform::ThreadedCamera threaded_;  // owns the V4L2 camera
 };
 
 TEST(Soak, HundredThousandFramesFlatMemoryAndAnUnplugSurvived) {

@@ -10,7 +10,7 @@
 #include <functional>
 #include <string>
 
-#include "commands/cmd_cameras.hpp"
+#include "app/system_devices.hpp"
 #include "tagtruth/platform/linux/device_list.hpp"
 #include "tagtruth/platform/mock/sim_v4l2_driver.hpp"
 #ifdef TAGTRUTH_HAVE_LIBCAMERA

@@ -6,6 +6,7 @@
 #include <fstream>
 #include <string>
 
+#include "app/system.hpp"
 #include "config/config.hpp"
 #include "tagtruth/core/geometry/rotation.hpp"
 #include "tagtruth/platform/sim/scenario.hpp"

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <string>
 
+#include "app/system.hpp"
 #include "config/config.hpp"
 #include "liveview/live_observer.hpp"
 #include "loop/pipeline.hpp"

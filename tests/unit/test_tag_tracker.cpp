@@ -12,6 +12,7 @@
 #include <thread>
 #include <vector>
 
+#include "app/system.hpp"
 #include "config/config.hpp"
 #include "detection/decimation.hpp"
 #include "detection/detector.hpp"

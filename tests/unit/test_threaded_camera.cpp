@@ -6,8 +6,10 @@
 #include <atomic>
 #include <chrono>
 #include <functional>
+#include <memory>
 #include <string>
 #include <thread>
+#include <vector>
 
 #include "tagtruth/platform/linux/threaded_camera.hpp"
 #include "tagtruth/platform/linux/v4l2_camera.hpp"
@@ -81,8 +83,9 @@ bool waitFor(const std::function<bool()>& done) {
 }
 
 TEST(ThreadedCamera, OneBufferGivesEveryFrameInOrderThenEndOfStream) {
-  FakeCamera inner(1, 50);
-  ThreadedCamera cam(inner);
+  auto owned_inner = std::make_unique<FakeCamera>(1, 50);
+  FakeCamera& inner = *owned_inner;
+  ThreadedCamera cam(std::move(owned_inner));
   ASSERT_EQ(cam.start(), hal::Status::kOk);
   EXPECT_TRUE(inner.started_);
   for (std::uint64_t i = 0; i < 50; ++i) {
@@ -102,8 +105,9 @@ TEST(ThreadedCamera, OneBufferGivesEveryFrameInOrderThenEndOfStream) {
 }
 
 TEST(ThreadedCamera, WhenTheConsumerFallsBehindTheNewestFrameWins) {
-  FakeCamera inner(4, -1);
-  ThreadedCamera cam(inner);
+  auto owned_inner = std::make_unique<FakeCamera>(4, -1);
+  FakeCamera& inner = *owned_inner;
+  ThreadedCamera cam(std::move(owned_inner));
   ASSERT_EQ(cam.start(), hal::Status::kOk);
   // The capture thread fills the queue with all four buffers while nobody consumes (a
   // fifth acquire, answered kWouldBlock, means the fourth frame was queued).
@@ -128,8 +132,9 @@ TEST(ThreadedCamera, WhenTheConsumerFallsBehindTheNewestFrameWins) {
 }
 
 TEST(ThreadedCamera, StatusesArePassedOnWithTheInnerCamerasMessage) {
-  FakeCamera inner(1, -1);
-  ThreadedCamera cam(inner);
+  auto owned_inner = std::make_unique<FakeCamera>(1, -1);
+  FakeCamera& inner = *owned_inner;
+  ThreadedCamera cam(std::move(owned_inner));
   ASSERT_EQ(cam.start(), hal::Status::kOk);
   hal::Frame f;
   ASSERT_EQ(cam.acquire(f, 1000), hal::Status::kOk);
@@ -147,8 +152,9 @@ TEST(ThreadedCamera, StatusesArePassedOnWithTheInnerCamerasMessage) {
 }
 
 TEST(ThreadedCamera, TimesOutWhenNothingArrives) {
-  FakeCamera inner(1, 0);  // ends at once
-  ThreadedCamera cam(inner);
+  auto owned_inner = std::make_unique<FakeCamera>(1, 0);  // ends at once
+  FakeCamera& inner = *owned_inner;
+  ThreadedCamera cam(std::move(owned_inner));
   ASSERT_EQ(cam.start(), hal::Status::kOk);
   hal::Frame f;
   EXPECT_EQ(cam.acquire(f, 1000), hal::Status::kEndOfStream);
@@ -180,8 +186,9 @@ class ScriptedStatusCamera final : public hal::Camera {
 // and the consumer then waited for frames that never came).
 TEST(ThreadedCamera, StatusesAreNeverDroppedWhenTheQueueIsFull) {
   constexpr int kSkipped = 3 * static_cast<int>(ThreadedCamera::kQueueCapacity);
-  ScriptedStatusCamera inner(kSkipped);
-  ThreadedCamera cam(inner);
+  auto owned_inner = std::make_unique<ScriptedStatusCamera>(kSkipped);
+  ScriptedStatusCamera& inner = *owned_inner;
+  ThreadedCamera cam(std::move(owned_inner));
   ASSERT_EQ(cam.start(), hal::Status::kOk);
   ASSERT_TRUE(
       waitFor([&] { return inner.calls() > static_cast<int>(ThreadedCamera::kQueueCapacity); }));
@@ -249,10 +256,11 @@ TEST(ThreadedCamera, AnUnplugWhileTheQueueHoldsEveryBufferReachesTheConsumer) {
   o.buffer_count = 4;
   o.backoff_initial_ms = 2;
   o.backoff_max_ms = 10;
-  V4l2Camera v4l2(driver, o);
+  auto owned_v4l2 = std::make_unique<V4l2Camera>(driver, o);
+  V4l2Camera& v4l2 = *owned_v4l2;
   ThreadedCameraOptions to;
   to.inner_timeout_ms = 20;
-  ThreadedCamera cam(v4l2, to);
+  ThreadedCamera cam(std::move(owned_v4l2), to);
   ASSERT_EQ(cam.start(), hal::Status::kOk) << cam.lastError();
   ASSERT_TRUE(waitFor([&] { return driver.framesProduced() == 4u; }));
   std::this_thread::sleep_for(std::chrono::milliseconds(30));  // nothing more can come
@@ -288,10 +296,11 @@ TEST(ThreadedCamera, V4l2CaptureOnItsOwnThreadSurvivesAnUnplug) {
   o.log = nullptr;
   o.backoff_initial_ms = 2;
   o.backoff_max_ms = 10;
-  V4l2Camera v4l2(driver, o);
+  auto owned_v4l2 = std::make_unique<V4l2Camera>(driver, o);
+  V4l2Camera& v4l2 = *owned_v4l2;
   ThreadedCameraOptions to;
   to.inner_timeout_ms = 20;
-  ThreadedCamera cam(v4l2, to);
+  ThreadedCamera cam(std::move(owned_v4l2), to);
   ASSERT_EQ(cam.start(), hal::Status::kOk) << cam.lastError();
   std::uint64_t last = 0;
   int frames = 0;
@@ -334,13 +343,60 @@ TEST(ThreadedCamera, V4l2CaptureOnItsOwnThreadSurvivesAnUnplug) {
 }
 
 TEST(ThreadedCamera, CaptureThreadRealtimeRequestIsReported) {
-  FakeCamera inner(1, -1);
   ThreadedCameraOptions to;
   to.capture_thread.cpu = 0;
-  ThreadedCamera cam(inner, to);
+  std::vector<std::string> reports;
+  to.on_capture_thread_report = [&](const std::string& r) { reports.push_back(r); };
+  ThreadedCamera cam(std::make_unique<FakeCamera>(1, -1), to);
   ASSERT_EQ(cam.start(), hal::Status::kOk);
   EXPECT_NE(cam.captureThreadReport().find("pinned to CPU 0"), std::string::npos)
       << cam.captureThreadReport();
+  ASSERT_EQ(reports.size(), 1u) << "start() hands the report over once";
+  EXPECT_EQ(reports[0], cam.captureThreadReport());
+}
+
+TEST(ThreadedCamera, NothingAskedNothingReported) {
+  ThreadedCameraOptions to;
+  int reports = 0;
+  to.on_capture_thread_report = [&](const std::string&) { ++reports; };
+  ThreadedCamera cam(std::make_unique<FakeCamera>(1, -1), to);
+  ASSERT_EQ(cam.start(), hal::Status::kOk);
+  EXPECT_EQ(reports, 0);
+  EXPECT_TRUE(cam.captureThreadReport().empty());
+}
+
+// A camera that says when it is destroyed.
+class DestructionWitness final : public hal::Camera {
+ public:
+  DestructionWitness(bool& destroyed, bool& stopped) : destroyed_(destroyed), stopped_(stopped) {}
+  ~DestructionWitness() override { destroyed_ = true; }
+  hal::Status start() override { return hal::Status::kOk; }
+  void stop() override { stopped_ = true; }
+  hal::Status acquire(hal::Frame&, int timeout_ms) override {
+    std::this_thread::sleep_for(std::chrono::milliseconds(timeout_ms < 2 ? timeout_ms : 2));
+    return hal::Status::kTimeout;
+  }
+  void release(const hal::Frame&) override {}
+  hal::CameraStats stats() const override { return {}; }
+  const char* lastError() const override { return ""; }
+
+ private:
+  bool& destroyed_;
+  bool& stopped_;
+};
+
+TEST(ThreadedCamera, OwnsItsInnerCameraAndStopsItBeforeDestroyingIt) {
+  bool destroyed = false, stopped = false;
+  {
+    auto inner = std::make_unique<DestructionWitness>(destroyed, stopped);
+    hal::Camera* raw = inner.get();
+    ThreadedCamera cam(std::move(inner));
+    EXPECT_EQ(&cam.inner(), raw);
+    ASSERT_EQ(cam.start(), hal::Status::kOk);
+    EXPECT_FALSE(destroyed);
+  }
+  EXPECT_TRUE(stopped) << "the destructor stops capture first";
+  EXPECT_TRUE(destroyed) << "and then destroys the inner camera";
 }
 
 }  // namespace

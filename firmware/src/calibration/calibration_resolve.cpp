@@ -1,12 +1,11 @@
 #include "calibration/calibration_resolve.hpp"
 
 #include "calibration/calibration_store_access.hpp"
-#include "tagtruth/platform/sim/scenario.hpp"
 
 namespace tagtruth::firmware {
 
-bool resolveCalibration(const Config& config, bool camera_frame_requested, ResolvedCalibration& out,
-                        std::string& error) {
+bool resolveCalibration(const Config& config, const std::optional<core::Mat3>& simulator_R_IC,
+                        bool camera_frame_requested, ResolvedCalibration& out, std::string& error) {
   out = ResolvedCalibration{};
   const std::string file =
       config.path.empty() ? std::string("built-in configuration") : config.path;
@@ -18,9 +17,9 @@ bool resolveCalibration(const Config& config, bool camera_frame_requested, Resol
     return true;
   }
   const bool store_named = config.calibration.line != 0;
-  if (config.camera.kind == SourceKind::kSim && !store_named) {
+  if (simulator_R_IC && !store_named) {
     out.calibrated = true;
-    out.R_IC = simScenario(config).R_IC;
+    out.R_IC = *simulator_R_IC;
     out.origin = "the simulator's own camera placement";
     out.source = ResolvedCalibration::Source::kSimulator;
     return true;
@@ -45,6 +44,17 @@ bool resolveCalibration(const Config& config, bool camera_frame_requested, Resol
           ". Calibrate with `tagtruth calibrate`, give [calibration] R_inertial_camera, or "
           "run in the camera frame with --camera-frame (or camera_frame = true)";
   return false;
+}
+
+ChosenIntrinsics chooseIntrinsics(const Config& config, const IntrinsicsCandidates& candidates) {
+  if (candidates.file) return {*candidates.file, IntrinsicsSource::kFile};
+  const CameraConfig& c = config.camera;
+  const core::CameraIntrinsics configured =
+      candidates.simulator ? *candidates.simulator : configuredIntrinsics(config);
+  if (c.fx && c.fy && c.cx && c.cy) return {configured, IntrinsicsSource::kConfig};
+  if (candidates.simulator) return {*candidates.simulator, IntrinsicsSource::kSimulator};
+  if (candidates.stored) return {*candidates.stored, IntrinsicsSource::kStore};
+  return {configured, IntrinsicsSource::kDefaults};
 }
 
 }  // namespace tagtruth::firmware

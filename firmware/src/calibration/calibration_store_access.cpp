@@ -10,14 +10,12 @@
 #include <ctime>
 
 #include "tagtruth/core/storage/flash_record_store.hpp"
-#include "tagtruth/platform/flash/file_flash.hpp"
-#include "tagtruth/platform/flash/mtd_flash.hpp"
 
 namespace tagtruth::firmware {
 
 namespace {
 
-constexpr const char* kMtdPrefix = "mtd:";
+constexpr const char* kMtdPrefix = kCalibrationMtdPrefix;
 
 // One slot per erase sector is enough for the record on any device we know (erase
 // sectors are >= 4 KiB); a slot of two pages at least.
@@ -41,18 +39,6 @@ std::string timeText(std::int64_t unix_s) {
 }
 
 }  // namespace
-
-std::unique_ptr<hal::FlashDevice> openCalibrationFlash(const std::string& store_path, bool create,
-                                                       std::string& message) {
-  if (store_path.rfind(kMtdPrefix, 0) == 0) {
-    std::unique_ptr<platform::flash::MtdFlash> mtd =
-        platform::flash::MtdFlash::open(store_path.substr(4), message);
-    return mtd;
-  }
-  std::unique_ptr<platform::flash::FileFlash> file = platform::flash::FileFlash::open(
-      store_path, platform::flash::kDefaultImageGeometry, create, message);
-  return file;
-}
 
 StoreReadResult readCalibrationRecord(const std::string& store_path,
                                       core::CalibrationRecord& record, std::string& message,
@@ -153,8 +139,7 @@ namespace {
 bool reinitialiseImage(const std::string& store_path, std::string& message) {
   const std::string fresh = store_path + ".new";
   ::unlink(fresh.c_str());
-  std::unique_ptr<platform::flash::FileFlash> blank = platform::flash::FileFlash::open(
-      fresh, platform::flash::kDefaultImageGeometry, true, message);
+  std::unique_ptr<hal::FlashDevice> blank = openCalibrationFlash(fresh, true, message);
   if (!blank) return false;
   blank.reset();
   if (::rename(fresh.c_str(), store_path.c_str()) != 0) {
@@ -169,15 +154,14 @@ bool reinitialiseImage(const std::string& store_path, std::string& message) {
 
 bool eraseCalibrationStore(const std::string& store_path, std::string& message) {
   struct stat st {};
-  const bool wrong_size_file =
-      store_path.rfind(kMtdPrefix, 0) != 0 && ::stat(store_path.c_str(), &st) == 0 &&
-      S_ISREG(st.st_mode) &&
-      static_cast<std::uint64_t>(st.st_size) != platform::flash::kDefaultImageGeometry.totalBytes();
+  const bool wrong_size_file = store_path.rfind(kMtdPrefix, 0) != 0 &&
+                               ::stat(store_path.c_str(), &st) == 0 && S_ISREG(st.st_mode) &&
+                               static_cast<std::uint64_t>(st.st_size) != calibrationImageBytes();
   if (wrong_size_file) {
     if (!reinitialiseImage(store_path, message)) return false;
     message = "'" + store_path + "' had " + std::to_string(st.st_size) +
               " bytes, not a store of this geometry: replaced by a blank store of " +
-              std::to_string(platform::flash::kDefaultImageGeometry.totalBytes()) + " bytes";
+              std::to_string(calibrationImageBytes()) + " bytes";
     return true;
   }
   std::unique_ptr<hal::FlashDevice> flash = openCalibrationFlash(store_path, false, message);

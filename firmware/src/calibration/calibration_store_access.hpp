@@ -38,12 +38,19 @@ struct StoredCalibration {
 
 // --- Lower-level access, used by `calibrate` and `calib` -----------------------------
 
+// A store path starting with this names a Linux MTD partition ("mtd:/dev/mtdN").
+inline constexpr const char* kCalibrationMtdPrefix = "mtd:";
+
 // Opens the flash device behind a store path: "mtd:/dev/mtdN" is a Linux MTD partition,
 // anything else an image file (created 0xFF-filled when create is true and it is missing).
-// nullptr with `message` on failure.
+// nullptr with `message` on failure. Defined by the composition root
+// (app/system_flash.cpp), the one place that knows the flash drivers.
 [[nodiscard]] std::unique_ptr<hal::FlashDevice> openCalibrationFlash(const std::string& store_path,
                                                                      bool create,
                                                                      std::string& message);
+// The size in bytes of a store image file (what openCalibrationFlash creates); also
+// defined by the composition root.
+[[nodiscard]] std::uint64_t calibrationImageBytes();
 
 enum class StoreReadResult { kOk, kEmpty, kError };
 

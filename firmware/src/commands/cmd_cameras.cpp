@@ -2,42 +2,9 @@
 
 #include <cstring>
 
-#include "tagtruth/platform/linux/device_list.hpp"
-#ifdef TAGTRUTH_HAVE_LIBCAMERA
-#include "tagtruth/platform/libcamera/libcamera_camera.hpp"
-#endif
+#include "app/system.hpp"
 
 namespace tagtruth::firmware {
-
-int listCameras(platform::V4l2Io& io, const std::vector<std::string>& paths, bool libcamera,
-                std::FILE* out) {
-  std::fprintf(out, "V4L2 devices:\n");
-  if (paths.empty()) {
-    std::fprintf(out,
-                 "  none: no /dev/video* device on this machine (no camera plugged in, "
-                 "or the driver is not loaded)\n");
-  }
-  for (const std::string& path : paths) {
-    const platform::V4l2DeviceInfo info = platform::describeV4l2Device(io, path);
-    platform::printV4l2Device(info, out);
-  }
-  if (libcamera) {
-#ifdef TAGTRUTH_HAVE_LIBCAMERA
-    std::vector<std::string> ids;
-    std::string error;
-    if (!platform::listLibcameraCameras(ids, error)) {
-      std::fprintf(out, "libcamera: %s\n", error.c_str());
-    } else {
-      std::fprintf(out, "libcamera cameras: %zu\n", ids.size());
-      for (std::size_t i = 0; i < ids.size(); ++i)
-        std::fprintf(out, "  [%zu] %s  source = \"libcamera:%zu\"\n", i, ids[i].c_str(), i);
-    }
-#else
-    std::fprintf(out, "libcamera: not built in (libcamera-dev was not found at build time)\n");
-#endif
-  }
-  return 0;
-}
 
 int camerasMain(int argc, char** argv) {
   std::vector<std::string> paths;
@@ -61,8 +28,8 @@ int camerasMain(int argc, char** argv) {
       return 2;
     }
   }
-  if (!explicit_paths) paths = platform::listVideoDevices("/dev");
-  return listCameras(platform::systemV4l2Io(), paths, libcamera, stdout);
+  if (!explicit_paths) paths = videoDevices();
+  return listCameras(paths, libcamera, stdout);
 }
 
 }  // namespace tagtruth::firmware

@@ -3,19 +3,10 @@
 // libcamera's cameras when built with libcamera.
 #pragma once
 
-#include <cstdio>
-#include <string>
-#include <vector>
-
-#include "tagtruth/platform/linux/v4l2_io.hpp"
-
 namespace tagtruth::firmware {
 
 int camerasMain(int argc, char** argv);
 
-// The listing itself, for the given device paths through `io`. Returns the exit code
-// (0: listed, even if there was nothing to list).
-int listCameras(platform::V4l2Io& io, const std::vector<std::string>& paths, bool libcamera,
-                std::FILE* out);
+// The listing itself is the composition root's listCameras() (app/system.hpp).
 
 }  // namespace tagtruth::firmware

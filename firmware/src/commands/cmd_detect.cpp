@@ -8,11 +8,12 @@
 #include <vector>
 
 #include "app/commands.hpp"
+#include "app/system.hpp"
+#include "calibration/calibration_resolve.hpp"
 #include "config/config.hpp"
 #include "detection/detector.hpp"
 #include "tagtruth/core/geometry/rotation.hpp"
 #include "tagtruth/core/vision/tag_pose.hpp"
-#include "tagtruth/platform/replay/replay_camera.hpp"
 
 namespace tagtruth::firmware {
 
@@ -97,8 +98,13 @@ int cmdDetect(int argc, char** argv) {
     return kExitFailure;
   }
   const core::TagLayout layout = have_config ? tagLayout(config) : core::TagLayout{};
-  const bool known_intrinsics = have_config && intrinsicsKnown(config);
-  const core::CameraIntrinsics config_K = cameraIntrinsics(config);
+  // The intrinsics: [camera] values or the simulator's (detect reads no store); without
+  // them, per image the defaults at its centre.
+  IntrinsicsCandidates candidates;
+  if (have_config) candidates.simulator = simulatorIntrinsics(config);
+  const ChosenIntrinsics chosen = chooseIntrinsics(config, candidates);
+  const bool known_intrinsics = have_config && chosen.source != IntrinsicsSource::kDefaults;
+  const core::CameraIntrinsics config_K = chosen.K;
   std::string defaults;
   if (!have_config)
     defaults =
@@ -124,7 +130,7 @@ int cmdDetect(int argc, char** argv) {
   for (const std::string& path : images) {
     std::vector<std::uint8_t> pixels;
     int w = 0, h = 0;
-    if (!platform::loadGreyImage(path, pixels, w, h, error, config.camera.max_pixels)) {
+    if (!decodeGreyImage(path, pixels, w, h, error, config.camera.max_pixels)) {
       std::fprintf(stderr, "tagtruth detect: %s\n", error.c_str());
       ++failures;
       continue;

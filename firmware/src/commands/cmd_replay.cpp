@@ -6,11 +6,11 @@
 #include <string>
 
 #include "app/commands.hpp"
+#include "app/system.hpp"
 #include "config/config.hpp"
 #include "logging/run_metadata.hpp"
 #include "loop/pipeline.hpp"
 #include "smoothing/run_smoother.hpp"
-#include "tagtruth/platform/linux/system_clock.hpp"
 
 namespace tagtruth::firmware {
 
@@ -107,13 +107,14 @@ int cmdReplay(int argc, char** argv) {
   // A recording is replayed as it was recorded: in the camera frame if there is no
   // calibration at all (camera_frame in the file still decides for run).
   setup.camera_frame = config.calibration.camera_frame;
+  System system(config);
   PipelineParts parts;
   std::string banner;
-  if (!makePipelineParts(config, setup, parts, banner, error)) {
+  if (!system.pipelineParts(setup, parts, banner, error)) {
     std::fprintf(stderr, "tagtruth replay: %s\n", error.c_str());
     return kExitFailure;
   }
-  platform::SystemClock clock;
+  hal::Clock& clock = system.clock();
   std::unique_ptr<RunMetadata> metadata;
   if (!csv_path.empty())
     metadata = std::make_unique<RunMetadata>("replay", csv_path, config, parts);

@@ -9,13 +9,10 @@
 #include <sstream>
 
 #include "config/bounded_file.hpp"
+#include "config/platform_checks.hpp"
 #include "smoothing/fixed_lag_smoother.hpp"
 #include "tagtruth/core/calibration/calibration_plate.hpp"
 #include "tagtruth/core/geometry/rotation.hpp"
-#include "tagtruth/platform/linux/serial_port.hpp"
-#include "tagtruth/platform/linux/udp_link.hpp"
-#include "tagtruth/platform/linux/v4l2_camera.hpp"
-#include "tagtruth/platform/sim/scenario.hpp"
 
 namespace tagtruth::firmware {
 
@@ -373,8 +370,7 @@ void Parser::parseCamera(const toml::table& t) {
   if (const toml::node* n = t.get("pixel_format")) {
     std::string format;
     if (!string(t, s, "pixel_format", format)) return;
-    platform::V4l2PixelFormat parsed{};
-    if (!platform::parseV4l2PixelFormat(format, parsed)) {
+    if (!platformAcceptsPixelFormat(format)) {
       failValue(*n, s + " pixel_format", "\"auto\", \"GREY\", \"YUYV\" or \"MJPG\"");
       return;
     }
@@ -711,16 +707,14 @@ void Parser::parseOutput(const toml::table& t) {
   // What the link would refuse at start-up, refused here with the file and line.
   if (const toml::node* n = t.get("destination");
       n != nullptr && o.kind == "udp" && !o.destination.empty() && !failed()) {
-    std::string host, why;
-    int port = 0;
-    if (!platform::parseHostPort(o.destination, kNativeDefaultPort, host, port, why)) {
+    std::string why;
+    if (!platformAcceptsUdpDestination(o.destination, kNativeDefaultPort, why)) {
       fail(lineOf(*n), s + " destination", why);
       return;
     }
   }
-  speed_t speed{};
   if (const toml::node* n = t.get("baud");
-      n != nullptr && !failed() && !platform::baudToSpeed(o.baud, speed)) {
+      n != nullptr && !failed() && !platformAcceptsSerialBaud(o.baud)) {
     failValue(*n, s + " baud",
               "a baud rate the serial port supports (9600, 19200, 38400, "
               "57600, 115200, 230400, 460800, 921600, ...)");
@@ -876,34 +870,7 @@ bool loadConfig(const std::string& path, Config& out, std::string& error) {
   return parseConfig(text, path, out, error);
 }
 
-platform::sim::TestbedScenario simScenario(const Config& config) {
-  platform::sim::TestbedScenario s = config.camera.preset == "hard" ? platform::sim::hardScenario()
-                                     : config.camera.preset == "fast"
-                                         ? platform::sim::fastScenario()
-                                         : platform::sim::defaultScenario();
-  const CameraConfig& c = config.camera;
-  core::CameraIntrinsics& K = s.intrinsics;
-  // A new size without a new principal point keeps the point at the image centre.
-  if (c.width || c.height) {
-    const int w = c.width.value_or(K.width), h = c.height.value_or(K.height);
-    K.cx += 0.5 * (w - K.width);
-    K.cy += 0.5 * (h - K.height);
-    K.width = w;
-    K.height = h;
-  }
-  if (c.fx) K.fx = *c.fx;
-  if (c.fy) K.fy = *c.fy;
-  if (c.cx) K.cx = *c.cx;
-  if (c.cy) K.cy = *c.cy;
-  if (c.distortion) K.distortion = *c.distortion;
-  if (c.fps) s.fps = *c.fps;
-  s.imaging.readout_s = c.readout_s;
-  if (config.tags_given) s.layout = config.tags;
-  return s;
-}
-
-core::CameraIntrinsics cameraIntrinsics(const Config& config) {
-  if (config.camera.kind == SourceKind::kSim) return simScenario(config).intrinsics;
+core::CameraIntrinsics configuredIntrinsics(const Config& config) {
   const CameraConfig& c = config.camera;
   core::CameraIntrinsics K;
   if (c.width) K.width = *c.width;
@@ -918,21 +885,10 @@ core::CameraIntrinsics cameraIntrinsics(const Config& config) {
   return K;
 }
 
-double cameraFps(const Config& config) {
-  if (config.camera.kind == SourceKind::kSim) return simScenario(config).fps;
-  return config.camera.fps.value_or(30.0);
-}
-
 bool intrinsicsKnown(const Config& config) {
   if (config.camera.kind == SourceKind::kSim) return true;
   const CameraConfig& c = config.camera;
   return c.fx && c.fy && c.cx && c.cy;
-}
-
-core::TagLayout tagLayout(const Config& config) {
-  if (config.tags_given) return config.tags;
-  if (config.camera.kind == SourceKind::kSim) return simScenario(config).layout;
-  return {};
 }
 
 }  // namespace tagtruth::firmware

@@ -22,18 +22,16 @@
 #include "tagtruth/core/estimation/attitude_ekf.hpp"
 #include "tagtruth/core/geometry/camera_model.hpp"
 #include "tagtruth/core/vision/tag_layout.hpp"
-#include "tagtruth/platform/linux/realtime.hpp"
-#include "tagtruth/platform/replay/image_decode.hpp"
-
-namespace tagtruth::platform::sim {
-struct TestbedScenario;
-}
 
 namespace tagtruth::firmware {
 
 inline constexpr int kExitOk = 0;
 inline constexpr int kExitFailure = 1;
 inline constexpr int kExitBadConfig = 2;  // bad usage, bad configuration
+
+// [camera] max_pixels unless given (the image decoder's own default; the composition
+// root checks that they agree).
+inline constexpr std::int64_t kDefaultMaxImagePixels = 40'000'000;
 
 enum class SourceKind { kSim, kReplay, kV4l2, kLibcamera };
 
@@ -47,7 +45,7 @@ struct CameraConfig {
   std::optional<int> width, height;
   // Images (replay, detect) over this many pixels are refused by their header, before
   // any buffer is sized from it.
-  std::int64_t max_pixels = platform::kDefaultMaxImagePixels;
+  std::int64_t max_pixels = kDefaultMaxImagePixels;
   std::optional<double> fps, fx, fy, cx, cy;
   std::optional<std::array<double, 5>> distortion;
   // V4L2 only: pixel format ("auto", "GREY", "YUYV", "MJPG") and the controls a truth
@@ -79,10 +77,17 @@ struct PivotConfig {
   int line = 0;
 };
 
+// Scheduling of one thread; the composition root applies it (platform/linux/realtime.hpp).
+struct ThreadRealtimeConfig {
+  int fifo_priority = 0;     // 1..99: SCHED_FIFO; 0: leave it
+  bool lock_memory = false;  // mlockall and prefault the stack
+  int cpu = -1;              // pin the thread to this CPU; -1: leave it
+};
+
 // [realtime]: scheduling for `tagtruth run`. Every failure is reported and never fatal.
 struct RealtimeConfig {
-  platform::RealtimeOptions loop;     // fifo_priority, lock_memory, cpu: the loop thread
-  platform::RealtimeOptions capture;  // capture_priority, capture_cpu: the capture thread
+  ThreadRealtimeConfig loop;     // fifo_priority, lock_memory, cpu: the loop thread
+  ThreadRealtimeConfig capture;  // capture_priority, capture_cpu: the capture thread
   int line = 0;
 };
 
@@ -143,18 +148,12 @@ struct Config {
 // message otherwise. (detect does not: it reports whatever tags it sees.)
 [[nodiscard]] bool checkTagLayout(const Config& config, std::string& error);
 
-// The simulated testbed the config describes: the preset, with every explicit [camera]
-// value and the [[tags]] layout (when given) applied. Only for SourceKind::kSim.
-[[nodiscard]] platform::sim::TestbedScenario simScenario(const Config& config);
-
-// The intrinsics the pipeline uses: the sim preset's (source = "sim") or the library
-// defaults, overridden by explicit [camera] values.
-[[nodiscard]] core::CameraIntrinsics cameraIntrinsics(const Config& config);
-[[nodiscard]] double cameraFps(const Config& config);
+// The library's default intrinsics (core::CameraIntrinsics, principal point at the
+// image centre) overridden by the explicit [camera] values. For source = "sim" the
+// simulator preset takes the place of the defaults: see cameraIntrinsics() in
+// app/system.hpp, which knows the presets.
+[[nodiscard]] core::CameraIntrinsics configuredIntrinsics(const Config& config);
 // True when fx, fy, cx and cy all come from the file (or from the sim preset).
 [[nodiscard]] bool intrinsicsKnown(const Config& config);
-
-// The tag layout the pipeline uses: [[tags]], else the sim preset's own.
-[[nodiscard]] core::TagLayout tagLayout(const Config& config);
 
 }  // namespace tagtruth::firmware

@@ -5,7 +5,6 @@
 #include <cstring>
 #include <limits>
 
-#include "app/camera_factory.hpp"
 #include "calibration/calibration_resolve.hpp"
 #ifndef TAGTRUTH_NO_OUTPUT_SET
 #include "outputs/output_set.hpp"
@@ -556,72 +555,6 @@ bool Pipeline::run(const std::atomic<bool>* stop_flag, std::uint64_t max_frames,
   }
   stop();
   return ok;
-}
-
-bool makePipelineParts(const Config& config, const RunSetup& setup, PipelineParts& parts,
-                       std::string& banner, std::string& error) {
-  if (!checkTagLayout(config, error)) return false;
-  ResolvedCalibration cal;
-  if (!resolveCalibration(config, setup.camera_frame, cal, error)) return false;
-
-  CameraFactoryOptions co;
-  co.realtime = setup.realtime;
-  co.max_frames = setup.max_frames;
-  co.replay_directory = setup.replay_directory;
-  CameraHandle cam = makeCamera(config, co, error);
-  if (!cam.camera) return false;
-
-  parts.camera = std::move(cam.camera);
-  parts.intrinsics = cameraIntrinsics(config);
-  std::string intrinsics_origin =
-      config.camera.kind == SourceKind::kSim ? "the simulator's camera" : "the configuration";
-  if (!intrinsicsKnown(config)) {
-    if (cal.stored_intrinsics) {
-      parts.intrinsics = *cal.stored_intrinsics;
-      intrinsics_origin = "the stored calibration record";
-    } else {
-      intrinsics_origin = "DEFAULTS (no fx, fy, cx, cy in [camera]): poses will be off";
-    }
-  }
-  parts.layout = tagLayout(config);
-  parts.R_IC = cal.R_IC;
-  parts.calibrated = cal.calibrated;
-  parts.detector = config.detector;
-  parts.filter = config.filter;
-  parts.measurement_noise = config.measurement_noise;
-  parts.outputs = config.outputs;
-  parts.csv_path = setup.csv_path;
-  parts.lag_frames = config.lag_frames;
-  parts.time_offset_s = config.camera.time_offset_s;
-  parts.readout_s = config.camera.readout_s;
-  parts.pivot = config.pivot;
-  parts.capture_on_loop_clock = setup.replay_directory.empty() &&
-                                config.camera.kind != SourceKind::kReplay &&
-                                (config.camera.kind != SourceKind::kSim || setup.realtime);
-
-  parts.description.calibration = cal;
-  parts.description.intrinsics_origin = intrinsics_origin;
-  parts.description.camera = cam.description;
-  char line[256];
-  banner = "camera: " + cam.description + "\n";
-  std::snprintf(line, sizeof(line), "intrinsics: %dx%d fx %.1f fy %.1f cx %.1f cy %.1f (%s)\n",
-                parts.intrinsics.width, parts.intrinsics.height, parts.intrinsics.fx,
-                parts.intrinsics.fy, parts.intrinsics.cx, parts.intrinsics.cy,
-                intrinsics_origin.c_str());
-  banner += line;
-  char decimate[64];
-  if (config.detector.decimate == kDecimateAuto) {
-    std::snprintf(decimate, sizeof(decimate), "decimate auto");
-  } else {
-    std::snprintf(decimate, sizeof(decimate), "decimate %.3g", config.detector.decimate);
-  }
-  std::snprintf(line, sizeof(line), "tags: %zu in the layout (%s), family %s, %s, %s\n",
-                parts.layout.size(), config.tags_given ? "[[tags]]" : "the simulator's",
-                config.detector.family.c_str(), decimate,
-                config.detector.tracking ? "tracking" : "full-frame search every frame");
-  banner += line;
-  banner += "calibration: " + cal.origin + "\n";
-  return true;
 }
 
 }  // namespace tagtruth::firmware

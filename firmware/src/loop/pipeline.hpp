@@ -57,10 +57,11 @@ class FrameObserver {
 struct RunDescription {
   ResolvedCalibration calibration;
   std::string intrinsics_origin;
-  std::string camera;  // camera_factory's description
+  std::string camera;  // makeCamera's description (app/system.hpp)
 };
 
-// What the loop is built from. The commands fill it from the Config (makePipelineParts);
+// What the loop is built from. The commands fill it from the Config (makePipelineParts,
+// app/system.hpp);
 // tests may fill it directly.
 struct PipelineParts {
   std::unique_ptr<hal::Camera> camera;
@@ -284,18 +285,5 @@ class Pipeline {
   std::uint64_t last_sequence_ = 0;
   bool started_ = false;
 };
-
-// Fills the parts from a configuration: camera from camera_factory, intrinsics (explicit
-// [camera] values, else the stored calibration's, else the defaults), layout, R_IC from
-// resolveCalibration. banner receives a few lines describing what was chosen.
-struct RunSetup {
-  bool realtime = true;
-  std::uint64_t max_frames = 0;
-  std::string replay_directory;  // replay: this folder, whatever [camera] source says
-  bool camera_frame = false;     // --camera-frame
-  std::string csv_path;
-};
-[[nodiscard]] bool makePipelineParts(const Config& config, const RunSetup& setup,
-                                     PipelineParts& parts, std::string& banner, std::string& error);
 
 }  // namespace tagtruth::firmware

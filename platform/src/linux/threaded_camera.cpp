@@ -7,6 +7,7 @@
 #include <cerrno>
 #include <cstring>
 #include <ctime>
+#include <utility>
 
 namespace tagtruth::platform {
 
@@ -18,8 +19,8 @@ std::int64_t monotonicNowNs() {
 }
 }  // namespace
 
-ThreadedCamera::ThreadedCamera(hal::Camera& inner, ThreadedCameraOptions options)
-    : inner_(inner), options_(options) {
+ThreadedCamera::ThreadedCamera(std::unique_ptr<hal::Camera> inner, ThreadedCameraOptions options)
+    : inner_(std::move(inner)), options_(std::move(options)) {
   frames_event_ = eventfd(0, EFD_NONBLOCK | EFD_CLOEXEC);
   returns_event_ = eventfd(0, EFD_NONBLOCK | EFD_CLOEXEC);
 }
@@ -50,9 +51,9 @@ hal::Status ThreadedCamera::start() {
     std::snprintf(error_.data(), error_.size(), "threaded camera: eventfd failed");
     return hal::Status::kIoError;
   }
-  const hal::Status s = inner_.start();
+  const hal::Status s = inner_->start();
   if (s != hal::Status::kOk) {
-    std::snprintf(error_.data(), error_.size(), "%s", inner_.lastError());
+    std::snprintf(error_.data(), error_.size(), "%s", inner_->lastError());
     return s;
   }
   has_pending_ = false;
@@ -62,6 +63,8 @@ hal::Status ThreadedCamera::start() {
   thread_ = std::thread([this] { captureLoop(); });
   while (!thread_ready_.load(std::memory_order_acquire)) std::this_thread::yield();
   started_ = true;
+  if (options_.on_capture_thread_report && !thread_report_.empty())
+    options_.on_capture_thread_report(thread_report_);
   return hal::Status::kOk;
 }
 
@@ -74,9 +77,9 @@ void ThreadedCamera::stop() {
   drainReturns();
   Item it;
   while (frames_.pop(it))
-    if (it.status == hal::Status::kOk) inner_.release(it.frame);
+    if (it.status == hal::Status::kOk) inner_->release(it.frame);
   has_pending_ = false;
-  inner_.stop();
+  inner_->stop();
   started_ = false;
 }
 
@@ -86,7 +89,7 @@ std::string ThreadedCamera::captureThreadReport() const {
 
 void ThreadedCamera::drainReturns() {
   hal::Frame f;
-  while (returns_.pop(f)) inner_.release(f);
+  while (returns_.pop(f)) inner_->release(f);
 }
 
 void ThreadedCamera::captureLoop() {
@@ -128,8 +131,8 @@ void ThreadedCamera::captureLoop() {
       continue;
     }
     Item it;
-    const hal::Status s = inner_.acquire(it.frame, options_.inner_timeout_ms);
-    const hal::CameraStats st = inner_.stats();
+    const hal::Status s = inner_->acquire(it.frame, options_.inner_timeout_ms);
+    const hal::CameraStats st = inner_->stats();
     inner_dropped_.store(st.dropped, std::memory_order_relaxed);
     inner_errors_.store(st.errors, std::memory_order_relaxed);
     switch (s) {
@@ -137,7 +140,7 @@ void ThreadedCamera::captureLoop() {
         if (!frames_.push(it)) {
           // The queue is full (of statuses, or the inner camera lends more frames than
           // it holds): this frame is dropped.
-          inner_.release(it.frame);
+          inner_->release(it.frame);
           overflow_drops_.fetch_add(1, std::memory_order_relaxed);
         } else {
           signal(frames_event_);
@@ -152,7 +155,8 @@ void ThreadedCamera::captureLoop() {
       default:
         status_item.status = s;
         status_item.frame = hal::Frame{};
-        std::snprintf(status_item.error.data(), status_item.error.size(), "%s", inner_.lastError());
+        std::snprintf(status_item.error.data(), status_item.error.size(), "%s",
+                      inner_->lastError());
         status_waiting = true;  // pushed at the top of the loop
         break;
     }
@@ -210,7 +214,7 @@ hal::Status ThreadedCamera::acquire(hal::Frame& frame, int timeout_ms) {
 
 void ThreadedCamera::release(const hal::Frame& frame) {
   if (!started_) {
-    inner_.release(frame);
+    inner_->release(frame);
     return;
   }
   // The return queue holds more than can be in flight; spin only if that was violated.

@@ -2,9 +2,9 @@
 // thread through fixed-capacity lock-free SPSC queues (core::SpscQueue). Itself a
 // hal::Camera, so the loop does not know whether capture is threaded.
 //
-// The inner camera is touched only by the capture thread (start() and stop() excepted,
-// which run before the thread starts and after it ends), so cameras that are not
-// thread-safe (SimCamera, ReplayCamera, V4l2Camera) can be wrapped. Released frames go
+// The threaded camera owns its inner camera. The inner camera is touched only by the capture thread
+// (start() and stop() excepted, which run before the thread starts and after it ends), so cameras
+// that are not thread-safe (SimCamera, ReplayCamera, V4l2Camera) can be wrapped. Released frames go
 // back through a second queue; the capture thread returns them to the inner camera.
 //
 // When the processing thread falls behind, the newest frame wins: acquire() takes the
@@ -21,6 +21,8 @@
 #include <array>
 #include <atomic>
 #include <cstdint>
+#include <functional>
+#include <memory>
 #include <string>
 #include <thread>
 
@@ -33,14 +35,15 @@ namespace tagtruth::platform {
 struct ThreadedCameraOptions {
   int inner_timeout_ms = 100;      // the capture thread's acquire() timeout
   RealtimeOptions capture_thread;  // priority / affinity for the capture thread
+  // Called by start() with captureThreadReport() when capture_thread asked for something.
+  std::function<void(const std::string& report)> on_capture_thread_report;
 };
 
 class ThreadedCamera final : public hal::Camera {
  public:
   static constexpr std::size_t kQueueCapacity = 8;  // >= the inner camera's buffer count
 
-  // Borrows `inner`, which must outlive this object.
-  explicit ThreadedCamera(hal::Camera& inner, ThreadedCameraOptions options = {});
+  explicit ThreadedCamera(std::unique_ptr<hal::Camera> inner, ThreadedCameraOptions options = {});
   ~ThreadedCamera() override;
   ThreadedCamera(const ThreadedCamera&) = delete;
   ThreadedCamera& operator=(const ThreadedCamera&) = delete;
@@ -55,6 +58,9 @@ class ThreadedCamera final : public hal::Camera {
   void release(const hal::Frame& frame) override;
   [[nodiscard]] hal::CameraStats stats() const override;
   [[nodiscard]] const char* lastError() const override;
+
+  // The wrapped camera. Touch it only while capture is stopped.
+  [[nodiscard]] hal::Camera& inner() { return *inner_; }
 
   [[nodiscard]] std::uint64_t newestWinsDrops() const {
     return newest_wins_drops_.load(std::memory_order_relaxed);
@@ -75,7 +81,7 @@ class ThreadedCamera final : public hal::Camera {
   void wait(int fd, int timeout_ms);
   static void signal(int fd);
 
-  hal::Camera& inner_;
+  std::unique_ptr<hal::Camera> inner_;
   ThreadedCameraOptions options_;
   core::SpscQueue<Item, kQueueCapacity> frames_;             // capture -> processing
   core::SpscQueue<hal::Frame, 2 * kQueueCapacity> returns_;  // processing -> capture

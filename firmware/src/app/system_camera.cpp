@@ -1,8 +1,12 @@
-#include "app/camera_factory.hpp"
-
+// The composition root's camera part (app/system.hpp).
 #include <cstdio>
 #include <cstdlib>
+#include <memory>
+#include <string>
+#include <utility>
 
+#include "app/system.hpp"
+#include "app/system_devices.hpp"
 #include "tagtruth/platform/linux/threaded_camera.hpp"
 #include "tagtruth/platform/linux/v4l2_camera.hpp"
 #include "tagtruth/platform/replay/replay_camera.hpp"
@@ -14,38 +18,9 @@
 
 namespace tagtruth::firmware {
 
+static_assert(kSimCalibrationSlots == platform::sim::kCalibrationSlots);
+
 namespace {
-
-// ThreadedCamera borrows its inner camera; this owns both, so the loop gets one
-// hal::Camera whose capture runs on its own thread.
-class OwningThreadedCamera final : public hal::Camera {
- public:
-  OwningThreadedCamera(std::unique_ptr<hal::Camera> inner, platform::ThreadedCameraOptions o)
-      : inner_(std::move(inner)), threaded_(*inner_, o) {}
-  ~OwningThreadedCamera() override { threaded_.stop(); }
-  OwningThreadedCamera(const OwningThreadedCamera&) = delete;
-  OwningThreadedCamera& operator=(const OwningThreadedCamera&) = delete;
-
-  hal::Status start() override {
-    const hal::Status s = threaded_.start();
-    if (s == hal::Status::kOk) {
-      const std::string report = threaded_.captureThreadReport();
-      if (!report.empty()) std::printf("%s\n", report.c_str());
-    }
-    return s;
-  }
-  void stop() override { threaded_.stop(); }
-  hal::Status acquire(hal::Frame& frame, int timeout_ms) override {
-    return threaded_.acquire(frame, timeout_ms);
-  }
-  void release(const hal::Frame& frame) override { threaded_.release(frame); }
-  hal::CameraStats stats() const override { return threaded_.stats(); }
-  const char* lastError() const override { return threaded_.lastError(); }
-
- private:
-  std::unique_ptr<hal::Camera> inner_;
-  platform::ThreadedCamera threaded_;
-};
 
 // `run` threads capture when [camera] threaded says so (default: V4L2 only); `replay`
 // and `calibrate` (not real time) never do, so they stay deterministic.
@@ -53,8 +28,11 @@ void maybeThread(const Config& config, const CameraFactoryOptions& options, Came
   const bool want = config.camera.threaded.value_or(config.camera.kind == SourceKind::kV4l2);
   if (!want || !options.realtime || !options.replay_directory.empty() || !h.camera) return;
   platform::ThreadedCameraOptions o;
-  o.capture_thread = config.realtime.capture;
-  h.camera = std::make_unique<OwningThreadedCamera>(std::move(h.camera), o);
+  o.capture_thread = toRealtimeOptions(config.realtime.capture);
+  o.on_capture_thread_report = [](const std::string& report) {
+    std::printf("%s\n", report.c_str());
+  };
+  h.camera = std::make_unique<platform::ThreadedCamera>(std::move(h.camera), std::move(o));
   h.description += ", capture on its own thread";
 }
 
@@ -95,6 +73,9 @@ CameraHandle makeCamera(const Config& config, const CameraFactoryOptions& option
       const platform::sim::TestbedScenario s = simScenario(config);
       auto cam = std::make_unique<platform::sim::SimCamera>(s, o);
       h.sim = cam.get();
+      h.seat_calibration_plate = [sim = cam.get(), plate = config.calibration.plate](int slot) {
+        sim->showCalibrationPlate(slot, plate);
+      };
       char text[160];
       std::snprintf(text, sizeof(text), "simulated testbed (preset \"%s\", %dx%d, %.4g fps%s)",
                     config.camera.preset.c_str(), s.intrinsics.width, s.intrinsics.height, s.fps,
