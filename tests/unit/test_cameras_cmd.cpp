@@ -11,6 +11,7 @@
 #include <string>
 
 #include "app/system_devices.hpp"
+#include "commands/cmd_cameras.hpp"
 #include "tagtruth/platform/linux/device_list.hpp"
 #include "tagtruth/platform/mock/sim_v4l2_driver.hpp"
 #ifdef TAGTRUTH_HAVE_LIBCAMERA

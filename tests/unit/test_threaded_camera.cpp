@@ -152,9 +152,7 @@ TEST(ThreadedCamera, StatusesArePassedOnWithTheInnerCamerasMessage) {
 }
 
 TEST(ThreadedCamera, TimesOutWhenNothingArrives) {
-  auto owned_inner = std::make_unique<FakeCamera>(1, 0);  // ends at once
-  FakeCamera& inner = *owned_inner;
-  ThreadedCamera cam(std::move(owned_inner));
+  ThreadedCamera cam(std::make_unique<FakeCamera>(1, 0));  // ends at once
   ASSERT_EQ(cam.start(), hal::Status::kOk);
   hal::Frame f;
   EXPECT_EQ(cam.acquire(f, 1000), hal::Status::kEndOfStream);
@@ -256,11 +254,9 @@ TEST(ThreadedCamera, AnUnplugWhileTheQueueHoldsEveryBufferReachesTheConsumer) {
   o.buffer_count = 4;
   o.backoff_initial_ms = 2;
   o.backoff_max_ms = 10;
-  auto owned_v4l2 = std::make_unique<V4l2Camera>(driver, o);
-  V4l2Camera& v4l2 = *owned_v4l2;
   ThreadedCameraOptions to;
   to.inner_timeout_ms = 20;
-  ThreadedCamera cam(std::move(owned_v4l2), to);
+  ThreadedCamera cam(std::make_unique<V4l2Camera>(driver, o), to);
   ASSERT_EQ(cam.start(), hal::Status::kOk) << cam.lastError();
   ASSERT_TRUE(waitFor([&] { return driver.framesProduced() == 4u; }));
   std::this_thread::sleep_for(std::chrono::milliseconds(30));  // nothing more can come
@@ -296,11 +292,9 @@ TEST(ThreadedCamera, V4l2CaptureOnItsOwnThreadSurvivesAnUnplug) {
   o.log = nullptr;
   o.backoff_initial_ms = 2;
   o.backoff_max_ms = 10;
-  auto owned_v4l2 = std::make_unique<V4l2Camera>(driver, o);
-  V4l2Camera& v4l2 = *owned_v4l2;
   ThreadedCameraOptions to;
   to.inner_timeout_ms = 20;
-  ThreadedCamera cam(std::move(owned_v4l2), to);
+  ThreadedCamera cam(std::make_unique<V4l2Camera>(driver, o), to);
   ASSERT_EQ(cam.start(), hal::Status::kOk) << cam.lastError();
   std::uint64_t last = 0;
   int frames = 0;
