@@ -7,8 +7,8 @@
 #include <thread>
 #include <vector>
 
-#include "app/system.hpp"
 #include "alloc_counter.hpp"
+#include "app/system.hpp"
 #include "config/config.hpp"
 #include "loop/pipeline.hpp"
 #include "tagtruth/platform/linux/system_clock.hpp"
