@@ -71,7 +71,7 @@ TEST(SystemCamera, SimIsNotThreadedByDefaultAndReplayNever) {
   CameraHandle plain = makeCamera(parse("[camera]\nsource = \"sim\"\n"), run, error);
   ASSERT_TRUE(plain.camera) << error;
   EXPECT_EQ(plain.description.find("own thread"), std::string::npos) << plain.description;
-  EXPECT_NE(plain.sim, nullptr);
+  EXPECT_TRUE(plain.seat_calibration_plate) << "the simulator can seat the plate";
 
   CameraFactoryOptions replay;  // what `tagtruth replay` and `calibrate` pass
   replay.realtime = false;
@@ -160,7 +160,6 @@ TEST(SystemCamera, ReplaySourceReplaysTheFolderInOrder) {
   std::string error;
   CameraHandle h = makeCamera(config, CameraFactoryOptions{}, error);
   ASSERT_TRUE(h.camera) << error;
-  EXPECT_EQ(h.sim, nullptr);
   EXPECT_FALSE(h.seat_calibration_plate) << "only the simulator has a plate to move";
   EXPECT_NE(h.description.find("replay of " + dir.path() + " (3 files, 32x24"), std::string::npos)
       << h.description;
@@ -188,7 +187,7 @@ TEST(SystemCamera, ReplayDirectoryOverridesTheConfiguredSource) {
   // with the wrong intrinsics.
   CameraHandle h = makeCamera(parse("[camera]\nsource = \"sim\"\n"), o, error);
   ASSERT_TRUE(h.camera) << error;
-  EXPECT_EQ(h.sim, nullptr);
+  EXPECT_FALSE(h.seat_calibration_plate) << "a replay, not the simulator";
   EXPECT_NE(h.description.find("replay of " + dir.path()), std::string::npos) << h.description;
 }
 
