@@ -10,6 +10,7 @@
 #include <functional>
 #include <string>
 
+#include "app/system_devices.hpp"
 #include "commands/cmd_cameras.hpp"
 #include "tagtruth/platform/linux/device_list.hpp"
 #include "tagtruth/platform/mock/sim_v4l2_driver.hpp"
