@@ -31,5 +31,7 @@ else()
   target_include_directories(tagtruth_firmware PRIVATE ${TAGTRUTH_YAMLCPP_INCLUDE_DIR})
   target_link_libraries(tagtruth_firmware PRIVATE ${TAGTRUTH_YAMLCPP_LIBRARY})
 endif()
-# The version the run metadata records (logging/run_metadata.cpp).
-target_compile_definitions(tagtruth_firmware PRIVATE TAGTRUTH_VERSION="${PROJECT_VERSION}")
+# The version (--version, the run metadata, calibration records): one generated header.
+configure_file(${CMAKE_CURRENT_SOURCE_DIR}/version.hpp.in
+               ${CMAKE_CURRENT_BINARY_DIR}/generated/tagtruth/version.hpp @ONLY)
+target_include_directories(tagtruth_firmware PUBLIC ${CMAKE_CURRENT_BINARY_DIR}/generated)

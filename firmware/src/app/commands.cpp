@@ -3,6 +3,8 @@
 #include <cstdio>
 #include <cstring>
 
+#include "tagtruth/version.hpp"
+
 namespace tagtruth::firmware {
 
 // Subcommand entry points, each in its own file.
@@ -50,6 +52,10 @@ int dispatch(int argc, char** argv) {
       std::strcmp(argv[1], "help") == 0) {
     printUsage(argc < 2 ? stderr : stdout);
     return argc < 2 ? 2 : 0;
+  }
+  if (std::strcmp(argv[1], "--version") == 0) {
+    std::printf("%s\n", kNameAndVersion);
+    return 0;
   }
   for (int i = 0; i < kCommandCount; ++i) {
     if (kCommands[i].main != nullptr && std::strcmp(argv[1], kCommands[i].name) == 0)

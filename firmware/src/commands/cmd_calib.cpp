@@ -22,6 +22,7 @@
 #include "config/config.hpp"
 #include "config/intrinsics_import.hpp"
 #include "tagtruth/core/storage/calibration_record.hpp"
+#include "tagtruth/version.hpp"
 
 namespace tagtruth::firmware {
 
@@ -562,7 +563,7 @@ int cmdCalib(int argc, char** argv) {
   if (s == StoreReadResult::kEmpty) {
     r = core::CalibrationRecord{};
     r.time_unix_s = static_cast<std::int64_t>(std::time(nullptr));
-    (void)r.tool_version.assign("tagtruth 0.1.0");
+    (void)r.tool_version.assign(kNameAndVersion);
     (void)r.camera.assign(imp.camera_name.c_str());
   } else if (r.has_extrinsics) {
     std::printf(

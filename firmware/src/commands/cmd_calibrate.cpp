@@ -35,12 +35,12 @@
 #include "tagtruth/core/vision/body_pose.hpp"
 #include "tagtruth/platform/sim/scenario.hpp"
 #include "tagtruth/platform/sim/sim_camera.hpp"
+#include "tagtruth/version.hpp"
 
 namespace tagtruth::firmware {
 
 namespace {
 
-constexpr const char* kToolVersion = "tagtruth 0.1.0";
 constexpr int kDefaultFramesPerPlacement = 30;
 constexpr int kLiveSettleFrames = 5;  // live cameras: frames dropped before a placement
 // A placement needs the plate's pose in at least this share of its frames.
@@ -725,7 +725,7 @@ int cmdCalibrate(int argc, char** argv) {
   }
   record.placement_count = j;
   (void)record.camera.assign(camera_identity.c_str());
-  (void)record.tool_version.assign(kToolVersion);
+  (void)record.tool_version.assign(kNameAndVersion);
   (void)record.intrinsics_source.assign(intrinsics_source.c_str());
 
   if (interactive) {

@@ -6,9 +6,7 @@
 #include <ctime>
 #include <nlohmann/json.hpp>
 
-#ifndef TAGTRUTH_VERSION
-#define TAGTRUTH_VERSION "unknown"
-#endif
+#include "tagtruth/version.hpp"
 
 namespace tagtruth::firmware {
 
@@ -94,7 +92,7 @@ bool RunMetadata::write(const Pipeline& pipeline, const hal::Clock& clock, bool 
   j["format"] = "tagtruth-run-metadata";
   j["format_version"] = kRunMetadataVersion;
   j["state"] = stopped ? "stopped" : "running";
-  j["software"] = {{"name", "tagtruth"}, {"version", TAGTRUTH_VERSION}};
+  j["software"] = {{"name", "tagtruth"}, {"version", kVersion}};
   j["command"] = command_;
   j["csv"] = csv_path_;
   // The configuration as parsed, written back by the TOML library without the live

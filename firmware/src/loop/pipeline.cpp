@@ -7,18 +7,11 @@
 
 #include "app/camera_factory.hpp"
 #include "calibration/calibration_resolve.hpp"
-#ifndef TAGTRUTH_NO_OUTPUT_SET
 #include "outputs/output_set.hpp"
-#endif
 #include "tagtruth/core/estimation/rigid_body_model.hpp"
 #include "tagtruth/core/geometry/rolling_shutter.hpp"
 
 namespace tagtruth::firmware {
-
-#ifdef TAGTRUTH_NO_OUTPUT_SET
-// Integration point: outputs/output_set.cpp (telemetry, issue 4) not merged yet.
-class OutputSet {};
-#endif
 
 namespace {
 // A capture timestamp older than this (or in the future) is not on the loop's clock: the
@@ -112,15 +105,8 @@ std::unique_ptr<Pipeline> Pipeline::create(PipelineParts parts, const hal::Clock
   }
   if (!parts.csv_path.empty() && !p->csv_.open(parts.csv_path, error, parts.lag_frames > 0))
     return nullptr;
-#ifndef TAGTRUTH_NO_OUTPUT_SET
   p->outputs_ = std::make_unique<OutputSet>();
   if (!p->outputs_->open(parts.outputs, clock, error, &p->wall_clock_)) return nullptr;
-#else
-  if (!parts.outputs.empty()) {
-    error = "[[outputs]] are not available in this build yet";
-    return nullptr;
-  }
-#endif
   p->observers_.reserve(8);
   return p;
 }
@@ -453,9 +439,7 @@ void Pipeline::processFrame(const hal::Frame& frame, std::int64_t acquired_ns) {
   } else {
     csv_.write(frame.name, t_s, utc_s, o, nullptr, &detection);
   }
-#ifndef TAGTRUTH_NO_OUTPUT_SET
   outputs_->publish(o);
-#endif
   for (FrameObserver* obs : observers_) obs->onFrame(frame, detections_, pose_, o);
   const std::int64_t end_ns = clock_->monotonicNs();
   latency_[LatencyStage::kSend].record(end_ns - send_start_ns);

@@ -1,1 +1,0 @@
-// platform placeholder so the library is never empty
