@@ -29,6 +29,7 @@ find_package(ZLIB REQUIRED)
 # Dependency direction (DESIGN.md): hal <- core? no: core and hal are leaves,
 # platform depends on hal and core, firmware depends on everything.
 add_subdirectory(hal)
+add_subdirectory(posix)
 add_subdirectory(core)
 add_subdirectory(platform)
 add_subdirectory(firmware)

@@ -8,7 +8,7 @@ target_include_directories(tagtruth_firmware PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/
 target_link_libraries(tagtruth_firmware
   PUBLIC tagtruth::platform tagtruth::core tagtruth::hal tagtruth_options
          PkgConfig::TOMLPP apriltag::apriltag Threads::Threads
-  PRIVATE PkgConfig::TURBOJPEG ZLIB::ZLIB PkgConfig::HTTPLIB)
+  PRIVATE tagtruth::posix PkgConfig::TURBOJPEG ZLIB::ZLIB PkgConfig::HTTPLIB)
 add_library(tagtruth::firmware ALIAS tagtruth_firmware)
 # JSON (compare's output, the run metadata beside each CSV log): Debian's
 # nlohmann-json3-dev, header-only.

@@ -10,7 +10,7 @@ add_library(tagtruth_platform STATIC ${TAGTRUTH_PLATFORM_SOURCES})
 target_include_directories(tagtruth_platform PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(tagtruth_platform
   PUBLIC tagtruth::hal tagtruth::core tagtruth_options Threads::Threads
-  PRIVATE PkgConfig::TURBOJPEG PNG::PNG ZLIB::ZLIB)
+  PRIVATE tagtruth::posix PkgConfig::TURBOJPEG PNG::PNG ZLIB::ZLIB)
 if(LIBCAMERA_FOUND)
   target_link_libraries(tagtruth_platform PRIVATE PkgConfig::LIBCAMERA)
   target_compile_definitions(tagtruth_platform PUBLIC TAGTRUTH_HAVE_LIBCAMERA=1)

@@ -1,4 +1,5 @@
 #include <gtest/gtest.h>
+#include <zlib.h>
 
 #include <cstring>
 #include <vector>
@@ -28,6 +29,24 @@ TEST(Crc32, DetectsEverySingleBitFlipInAPacketSizedBuffer) {
     data[bit / 8] ^= static_cast<std::uint8_t>(1u << (bit % 8));
     EXPECT_NE(crc32(data), good) << "bit " << bit;
     data[bit / 8] ^= static_cast<std::uint8_t>(1u << (bit % 8));
+  }
+}
+
+// Ours replaced zlib's crc32 in core: the same value for every length and content, and
+// the same chaining (a CRC continued over a second piece).
+TEST(Crc32, EqualsZlibsCrc32ForEveryLengthAndWhenContinued) {
+  std::vector<std::uint8_t> data(3000);
+  std::uint32_t x = 0x12345678u;
+  for (std::uint8_t& b : data) {
+    x = x * 1664525u + 1013904223u;  // a linear congruential generator: varied bytes
+    b = static_cast<std::uint8_t>(x >> 24);
+  }
+  for (std::size_t n = 0; n <= data.size(); n += (n < 64 ? 1 : 97)) {
+    const std::span<const std::uint8_t> piece(data.data(), n);
+    const auto theirs = static_cast<std::uint32_t>(::crc32(0L, data.data(), static_cast<uInt>(n)));
+    ASSERT_EQ(crc32(piece), theirs) << n << " bytes";
+    const std::size_t half = n / 2;
+    ASSERT_EQ(crc32Update(crc32(piece.first(half)), piece.subspan(half)), theirs) << n;
   }
 }
 

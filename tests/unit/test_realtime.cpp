@@ -110,14 +110,14 @@ TEST(LatencyHistogram, PercentilesWithinTheBucketResolution) {
   EXPECT_EQ(h.count(), 1000u);
   EXPECT_EQ(h.maxNs(), 1000000);
   EXPECT_EQ(h.minNs(), 1000);
-  EXPECT_NEAR(static_cast<double>(h.percentileNs(0.50)), 500e3, 500e3 * 0.125);
-  EXPECT_NEAR(static_cast<double>(h.percentileNs(0.99)), 990e3, 990e3 * 0.125);
+  EXPECT_NEAR(static_cast<double>(h.percentileNs(0.50)), 500e3, 500e3 / 32);
+  EXPECT_NEAR(static_cast<double>(h.percentileNs(0.99)), 990e3, 990e3 / 32);
   EXPECT_LE(h.percentileNs(1.0), h.maxNs());
   EXPECT_NEAR(h.meanNs(), 500.5e3, 1.0);
   // One slow outlier moves max and p100, not p50.
   h.record(250'000'000);
   EXPECT_EQ(h.maxNs(), 250'000'000);
-  EXPECT_NEAR(static_cast<double>(h.percentileNs(0.50)), 500e3, 500e3 * 0.125);
+  EXPECT_NEAR(static_cast<double>(h.percentileNs(0.50)), 500e3, 500e3 / 32);
 }
 
 TEST(LatencyHistogram, BucketsTileTheRangeWithoutGaps) {
@@ -126,30 +126,22 @@ TEST(LatencyHistogram, BucketsTileTheRangeWithoutGaps) {
     ASSERT_EQ(H::lowerBound(b), H::upperBound(b - 1) + 1) << b;
     ASSERT_EQ(H::bucketOf(H::lowerBound(b)), b);
     ASSERT_EQ(H::bucketOf(H::upperBound(b)), b);
-    // Relative width at most 1/8.
-    if (H::lowerBound(b) >= 8) {
+    // Relative width at most 1/32: the "within 3 %" the outputs' statistics print.
+    if (H::lowerBound(b) >= 32) {
       ASSERT_LE(static_cast<double>(H::upperBound(b) - H::lowerBound(b) + 1),
-                static_cast<double>(H::lowerBound(b)) / 8.0 + 1e-9);
+                static_cast<double>(H::lowerBound(b)) / 32.0 + 1e-9);
     }
   }
 }
 
-TEST(StageLatency, FormatsEveryStageWithSamples) {
-  core::StageLatency s;
-  for (int i = 0; i < 100; ++i) {
-    s.record(core::LoopStage::kCapture, 2'000'000);
-    s.record(core::LoopStage::kDetect, 17'000'000);
-  }
-  char line[512];
-  s.format(line, sizeof(line));
-  const std::string text = line;
-  EXPECT_NE(text.find("capture p50 2."), std::string::npos) << text;
-  EXPECT_NE(text.find("detect p50 1"), std::string::npos) << text;
-  EXPECT_NE(text.find("max 17.000 ms (n 100)"), std::string::npos) << text;
-  EXPECT_EQ(text.find("filter"), std::string::npos) << "stages without samples are left out";
-  char tiny[8];
-  s.format(tiny, sizeof(tiny));
-  EXPECT_EQ(std::string(tiny).size(), 7u) << "truncated, still terminated";
+TEST(LatencyHistogram, CountsANegativeLatencyApartFromTheSamples) {
+  core::LatencyHistogram h;
+  h.record(3'000'000);
+  h.record(-5);  // a capture time after the send: a clock mismatch
+  EXPECT_EQ(h.count(), 1u);
+  EXPECT_EQ(h.negative(), 1u);
+  EXPECT_EQ(h.minNs(), 3'000'000);
+  EXPECT_EQ(h.percentileNs(0.5), 3'000'000);
 }
 
 }  // namespace

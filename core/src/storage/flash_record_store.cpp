@@ -1,10 +1,11 @@
 #include "tagtruth/core/storage/flash_record_store.hpp"
 
-#include <zlib.h>
-
 #include <algorithm>
 #include <cstdio>
 #include <cstring>
+
+#include "tagtruth/core/wire/crc32.hpp"
+#include "tagtruth/core/wire/little_endian.hpp"
 
 namespace tagtruth::core {
 
@@ -12,29 +13,6 @@ namespace {
 
 constexpr std::size_t kChunkBytes = 64;  // stack buffer for streaming reads
 constexpr std::size_t kCrcCoveredHeaderBytes = 16;
-
-void putU16(std::uint8_t* p, std::uint16_t v) {
-  p[0] = static_cast<std::uint8_t>(v);
-  p[1] = static_cast<std::uint8_t>(v >> 8);
-}
-void putU32(std::uint8_t* p, std::uint32_t v) {
-  for (int i = 0; i < 4; ++i) p[i] = static_cast<std::uint8_t>(v >> (8 * i));
-}
-std::uint16_t getU16(const std::uint8_t* p) {
-  return static_cast<std::uint16_t>(p[0] | (p[1] << 8));
-}
-std::uint32_t getU32(const std::uint8_t* p) {
-  std::uint32_t v = 0;
-  for (int i = 0; i < 4; ++i) v |= static_cast<std::uint32_t>(p[i]) << (8 * i);
-  return v;
-}
-
-std::uint32_t crcUpdate(std::uint32_t crc, const std::uint8_t* p, std::size_t n) {
-  // zlib's crc32(crc, NULL, 0) returns the initial value 0, not crc: an empty payload
-  // (data() may be null) must leave the running CRC alone.
-  if (n == 0) return crc;
-  return static_cast<std::uint32_t>(::crc32(crc, p, static_cast<uInt>(n)));
-}
 
 }  // namespace
 
@@ -133,23 +111,23 @@ SlotInfo FlashRecordStore::inspect(int slot) {
     info.state = SlotState::kUnreadable;
     return info;
   }
-  if (getU32(header) != kRecordMagic) {
+  if (loadLe<std::uint32_t>(header) != kRecordMagic) {
     const bool erased =
         std::all_of(std::begin(header), std::end(header), [](std::uint8_t b) { return b == 0xFF; });
     info.state = erased ? SlotState::kErased : SlotState::kForeign;
     return info;
   }
-  const std::uint16_t version = getU16(header + 4);
-  const std::uint16_t header_bytes = getU16(header + 6);
-  const std::uint32_t sequence = getU32(header + 8);
-  const std::uint32_t length = getU32(header + 12);
-  const std::uint32_t stored_crc = getU32(header + 16);
+  const std::uint16_t version = loadLe<std::uint16_t>(header + 4);
+  const std::uint16_t header_bytes = loadLe<std::uint16_t>(header + 6);
+  const std::uint32_t sequence = loadLe<std::uint32_t>(header + 8);
+  const std::uint32_t length = loadLe<std::uint32_t>(header + 12);
+  const std::uint32_t stored_crc = loadLe<std::uint32_t>(header + 16);
   if (version != kRecordStoreFormatVersion || header_bytes != kRecordHeaderBytes ||
       length > capacity()) {
     info.state = SlotState::kCorrupt;
     return info;
   }
-  std::uint32_t crc = crcUpdate(0, header, kCrcCoveredHeaderBytes);
+  std::uint32_t crc = crc32Update(0, {header, kCrcCoveredHeaderBytes});
   const std::uint32_t payload_base = base + flash_.geometry().page_size;
   std::uint8_t chunk[kChunkBytes];
   for (std::uint32_t done = 0; done < length;) {
@@ -159,7 +137,7 @@ SlotInfo FlashRecordStore::inspect(int slot) {
       info.state = SlotState::kUnreadable;
       return info;
     }
-    crc = crcUpdate(crc, chunk, n);
+    crc = crc32Update(crc, {chunk, n});
     done += n;
   }
   if (crc != stored_crc) {
@@ -187,9 +165,8 @@ StoreStatus FlashRecordStore::loadSlot(int slot, std::span<std::uint8_t> out, Re
       flash_.read(base + flash_.geometry().page_size, payload) != hal::Status::kOk)
     return deviceFail(StoreStatus::kIoError, "reading a record");
   // Check the bytes actually handed out, not only the ones inspect() streamed.
-  const std::uint32_t crc =
-      crcUpdate(crcUpdate(0, header, kCrcCoveredHeaderBytes), payload.data(), payload.size());
-  if (crc != getU32(header + 16) || getU32(header + 8) != s.sequence)
+  const std::uint32_t crc = crc32Update(crc32Update(0, {header, kCrcCoveredHeaderBytes}), payload);
+  if (crc != loadLe<std::uint32_t>(header + 16) || loadLe<std::uint32_t>(header + 8) != s.sequence)
     return fail(StoreStatus::kIoError, "record changed while being read (unstable flash?)");
   info.slot = slot;
   info.sequence = s.sequence;
@@ -285,14 +262,13 @@ StoreStatus FlashRecordStore::save(std::span<const std::uint8_t> payload, Record
 
   // 5. Commit: the header, last.
   std::uint8_t header[kRecordHeaderBytes];
-  putU32(header, kRecordMagic);
-  putU16(header + 4, kRecordStoreFormatVersion);
-  putU16(header + 6, static_cast<std::uint16_t>(kRecordHeaderBytes));
-  putU32(header + 8, sequence);
-  putU32(header + 12, length);
-  const std::uint32_t crc =
-      crcUpdate(crcUpdate(0, header, kCrcCoveredHeaderBytes), payload.data(), payload.size());
-  putU32(header + 16, crc);
+  storeLe<std::uint32_t>(header, kRecordMagic);
+  storeLe<std::uint16_t>(header + 4, kRecordStoreFormatVersion);
+  storeLe<std::uint16_t>(header + 6, static_cast<std::uint16_t>(kRecordHeaderBytes));
+  storeLe<std::uint32_t>(header + 8, sequence);
+  storeLe<std::uint32_t>(header + 12, length);
+  const std::uint32_t crc = crc32Update(crc32Update(0, {header, kCrcCoveredHeaderBytes}), payload);
+  storeLe<std::uint32_t>(header + 16, crc);
   if (flash_.program(base, header) != hal::Status::kOk)
     return deviceFail(StoreStatus::kIoError, "programming the record header");
 

@@ -1,24 +1,34 @@
 #include "tagtruth/core/wire/crc32.hpp"
 
-#include <zlib.h>
-
-#include <limits>
+#include <array>
+#include <cstddef>
 
 namespace tagtruth::core {
 
-std::uint32_t crc32(std::span<const std::uint8_t> bytes) {
-  uLong crc = ::crc32(0L, Z_NULL, 0);
-  const Bytef* p = bytes.data();
-  std::size_t left = bytes.size();
-  // zlib takes uInt lengths: feed very large inputs in pieces.
-  constexpr std::size_t kChunk = std::numeric_limits<uInt>::max();
-  while (left > 0) {
-    const std::size_t n = left < kChunk ? left : kChunk;
-    crc = ::crc32(crc, p, static_cast<uInt>(n));
-    p += n;
-    left -= n;
+namespace {
+
+constexpr std::uint32_t kPolynomialReflected = 0xEDB88320u;
+
+// One table entry per byte value: the byte shifted through the reflected register
+// (Sarwate's byte-at-a-time algorithm).
+constexpr std::array<std::uint32_t, 256> makeTable() {
+  std::array<std::uint32_t, 256> table{};
+  for (std::uint32_t b = 0; b < 256; ++b) {
+    std::uint32_t c = b;
+    for (int k = 0; k < 8; ++k) c = (c & 1u) ? kPolynomialReflected ^ (c >> 1) : c >> 1;
+    table[b] = c;
   }
-  return static_cast<std::uint32_t>(crc);
+  return table;
+}
+
+constexpr std::array<std::uint32_t, 256> kTable = makeTable();
+
+}  // namespace
+
+std::uint32_t crc32Update(std::uint32_t crc, std::span<const std::uint8_t> bytes) noexcept {
+  std::uint32_t c = ~crc;
+  for (const std::uint8_t b : bytes) c = kTable[(c ^ b) & 0xFFu] ^ (c >> 8);
+  return ~c;
 }
 
 }  // namespace tagtruth::core

@@ -67,8 +67,7 @@ std::size_t MavlinkEncoder::finish(std::uint32_t msgid, std::uint8_t crc_extra,
   f[9] = static_cast<std::uint8_t>(msgid >> 16);
   std::uint16_t crc = crcX25({f + 1, kMavlinkHeaderSize - 1 + payload_len});
   crc = crcX25({&crc_extra, 1}, crc);
-  f[kMavlinkHeaderSize + payload_len] = static_cast<std::uint8_t>(crc);
-  f[kMavlinkHeaderSize + payload_len + 1] = static_cast<std::uint8_t>(crc >> 8);
+  storeLe(f + kMavlinkHeaderSize + payload_len, crc);
   ++sequence_;
   return kMavlinkHeaderSize + payload_len + kMavlinkChecksumSize;
 }
@@ -300,8 +299,7 @@ bool MavlinkParser::finishFrame() {
   }
   std::uint16_t crc = crcX25({f + 1, header - 1 + len});
   crc = crcX25({&extra, 1}, crc);
-  if (f[header + len] != static_cast<std::uint8_t>(crc) ||
-      f[header + len + 1] != static_cast<std::uint8_t>(crc >> 8)) {
+  if (loadLe<std::uint16_t>(f + header + len) != crc) {
     ++crc_errors_;
     return false;
   }

@@ -8,7 +8,7 @@
 #include <mutex>
 #include <thread>
 
-#include "outputs/latency_histogram.hpp"
+#include "tagtruth/core/realtime/latency_histogram.hpp"
 #include "tagtruth/core/wire/cobs.hpp"
 #include "tagtruth/core/wire/mavlink.hpp"
 #include "tagtruth/core/wire/telemetry_packet.hpp"
@@ -39,7 +39,7 @@ int kindIndex(hal::LinkError e) {
 }  // namespace
 
 struct OutputSet::Latency {
-  LatencyHistogram histogram;
+  core::LatencyHistogram histogram;
 };
 
 // One [[outputs]] entry: its encoder, its link and its error bookkeeping.
@@ -470,13 +470,13 @@ void OutputSet::publish(core::AttitudeSample& sample) {
 void OutputSet::printStats(std::FILE* out) const {
   std::fprintf(out, "outputs: %d\n", size());
   for (const auto& s : sinks_) s->printStats(out);
-  const LatencyHistogram& h = latency_->histogram;
+  const core::LatencyHistogram& h = latency_->histogram;
   std::fprintf(
       out,
       "latency capture->send over %llu frames: p50 %.3f ms, p99 %.3f ms, max %.3f ms "
       "(histogram bucket bounds, within 3 %%)\n",
-      static_cast<unsigned long long>(h.count()), static_cast<double>(h.quantileNs(0.50)) * 1e-6,
-      static_cast<double>(h.quantileNs(0.99)) * 1e-6, static_cast<double>(h.maxNs()) * 1e-6);
+      static_cast<unsigned long long>(h.count()), static_cast<double>(h.percentileNs(0.50)) * 1e-6,
+      static_cast<double>(h.percentileNs(0.99)) * 1e-6, static_cast<double>(h.maxNs()) * 1e-6);
   if (h.negative() > 0)
     std::fprintf(out, "  %llu frames had a capture time after their send time (clock mismatch)\n",
                  static_cast<unsigned long long>(h.negative()));
@@ -486,7 +486,7 @@ const OutputCounters& OutputSet::counters(int output) const {
   return sinks_.at(static_cast<std::size_t>(output))->counters();
 }
 std::int64_t OutputSet::latencyQuantileNs(double q) const {
-  return latency_->histogram.quantileNs(q);
+  return latency_->histogram.percentileNs(q);
 }
 std::int64_t OutputSet::latencyMaxNs() const {
   return latency_->histogram.maxNs();

@@ -9,6 +9,9 @@
 #include <csignal>
 #include <cstring>
 
+#include "tagtruth/core/wire/little_endian.hpp"
+#include "tagtruth/posix/write_all.hpp"
+
 namespace tagtruth::firmware {
 namespace {
 
@@ -24,34 +27,20 @@ constexpr std::uint32_t kAviifKeyframe = 0x10;
 class Bytes {
  public:
   void fourcc(const char* c) { out_.insert(out_.end(), c, c + 4); }
-  void u32(std::uint32_t v) {
-    for (int i = 0; i < 4; ++i) out_.push_back(static_cast<std::uint8_t>(v >> (8 * i)));
-  }
-  void u16(std::uint16_t v) {
-    out_.push_back(static_cast<std::uint8_t>(v));
-    out_.push_back(static_cast<std::uint8_t>(v >> 8));
-  }
+  void u32(std::uint32_t v) { le(v); }
+  void u16(std::uint16_t v) { le(v); }
   const std::vector<std::uint8_t>& data() const { return out_; }
 
  private:
+  template <typename U>
+  void le(U v) {
+    std::uint8_t b[sizeof(U)];
+    core::storeLe(b, v);
+    out_.insert(out_.end(), b, b + sizeof(U));
+  }
+
   std::vector<std::uint8_t> out_;
 };
-
-bool writeAllAt(int fd, const void* data, std::size_t size, std::uint64_t pos) {
-  const auto* p = static_cast<const std::uint8_t*>(data);
-  while (size > 0) {
-    const ssize_t n = ::pwrite(fd, p, size, static_cast<off_t>(pos));
-    if (n < 0 && errno == EINTR) continue;
-    if (n <= 0) {
-      if (n == 0) errno = ENOSPC;
-      return false;
-    }
-    p += n;
-    pos += static_cast<std::uint64_t>(n);
-    size -= static_cast<std::size_t>(n);
-  }
-  return true;
-}
 
 }  // namespace
 
@@ -162,7 +151,7 @@ bool AviWriter::writeHeader() {
   b.fourcc("LIST");
   b.u32(movi_size);
   b.fourcc("movi");
-  return writeAllAt(fd_, b.data().data(), b.data().size(), 0);
+  return posix::pwriteAll(fd_, b.data().data(), b.data().size(), 0);
 }
 
 bool AviWriter::writeFrame(const std::uint8_t* jpeg, std::size_t size) {
@@ -177,8 +166,8 @@ bool AviWriter::writeFrame(const std::uint8_t* jpeg, std::size_t size) {
   std::uint8_t head[8] = {'0', '0', 'd', 'c', 0, 0, 0, 0};
   for (int i = 0; i < 4; ++i) head[4 + i] = static_cast<std::uint8_t>(size >> (8 * i));
   const std::uint8_t pad = 0;
-  bool ok = writeAllAt(fd_, head, 8, end_) && writeAllAt(fd_, jpeg, size, end_ + 8) &&
-            ((size & 1) == 0 || writeAllAt(fd_, &pad, 1, end_ + 8 + size));
+  bool ok = posix::pwriteAll(fd_, head, 8, end_) && posix::pwriteAll(fd_, jpeg, size, end_ + 8) &&
+            ((size & 1) == 0 || posix::pwriteAll(fd_, &pad, 1, end_ + 8 + size));
   if (!ok) {
     error_ = path_ + ": write failed after " + std::to_string(index_.size()) +
              " frames: " + std::strerror(errno) + "; recording stopped, the file is kept";
@@ -209,7 +198,7 @@ bool AviWriter::finalise() {
       b.u32(e.offset);
       b.u32(e.size);
     }
-    if (writeAllAt(fd_, b.data().data(), b.data().size(), end_) && writeHeader()) {
+    if (posix::pwriteAll(fd_, b.data().data(), b.data().size(), end_) && writeHeader()) {
       const bool synced = ::fsync(fd_) == 0 || errno == EINVAL;
       ::close(fd_);
       fd_ = -1;

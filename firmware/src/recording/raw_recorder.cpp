@@ -9,41 +9,10 @@
 #include <cstring>
 
 #include "recording/avi_writer.hpp"
+#include "tagtruth/posix/write_all.hpp"
 
 namespace tagtruth::firmware {
 namespace {
-
-bool writeAll(int fd, const void* data, std::size_t size) {
-  const auto* p = static_cast<const std::uint8_t*>(data);
-  while (size > 0) {
-    const ssize_t n = ::write(fd, p, size);
-    if (n < 0 && errno == EINTR) continue;
-    if (n <= 0) {
-      if (n == 0) errno = ENOSPC;
-      return false;
-    }
-    p += n;
-    size -= static_cast<std::size_t>(n);
-  }
-  return true;
-}
-
-// pwrite until done: a short write is retried so a real failure reports its errno.
-bool pwriteAll(int fd, const void* data, std::size_t size, std::uint64_t pos) {
-  const auto* p = static_cast<const std::uint8_t*>(data);
-  while (size > 0) {
-    const ssize_t n = ::pwrite(fd, p, size, static_cast<off_t>(pos));
-    if (n < 0 && errno == EINTR) continue;
-    if (n <= 0) {
-      if (n == 0) errno = ENOSPC;
-      return false;
-    }
-    p += n;
-    pos += static_cast<std::uint64_t>(n);
-    size -= static_cast<std::size_t>(n);
-  }
-  return true;
-}
 
 bool writeFile(const std::string& path, const std::string& text, std::string& error) {
   const int fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
@@ -51,7 +20,7 @@ bool writeFile(const std::string& path, const std::string& text, std::string& er
     error = "cannot create " + path + ": " + std::strerror(errno);
     return false;
   }
-  const bool ok = writeAll(fd, text.data(), text.size());
+  const bool ok = posix::writeAll(fd, text.data(), text.size());
   const int saved = errno;
   if (::close(fd) != 0 || !ok) {
     error = "cannot write " + path + ": " + std::strerror(ok ? errno : saved);
@@ -91,7 +60,7 @@ bool RawRecorder::start(const std::string& directory, const std::string& config_
     return false;
   timestamps_fd_ = ::open(listing.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0644);
   static const char kHeader[] = "frame,t_s,utc_s\n";
-  if (timestamps_fd_ < 0 || !writeAll(timestamps_fd_, kHeader, sizeof kHeader - 1)) {
+  if (timestamps_fd_ < 0 || !posix::writeAll(timestamps_fd_, kHeader, sizeof kHeader - 1)) {
     error = "cannot write " + listing + ": " + std::strerror(errno);
     if (timestamps_fd_ >= 0) ::close(timestamps_fd_);
     timestamps_fd_ = -1;
@@ -184,8 +153,9 @@ bool RawRecorder::writeOne(const Slot& slot) {
   char header[32];
   const int header_len =
       std::snprintf(header, sizeof header, "P5\n%d %d\n255\n", slot.width, slot.height);
-  bool ok = writeAll(fd, header, static_cast<std::size_t>(header_len)) &&
-            writeAll(fd, slot.pixels.data(), static_cast<std::size_t>(slot.width) * slot.height);
+  bool ok =
+      posix::writeAll(fd, header, static_cast<std::size_t>(header_len)) &&
+      posix::writeAll(fd, slot.pixels.data(), static_cast<std::size_t>(slot.width) * slot.height);
   const int saved = errno;
   const bool closed = ::close(fd) == 0;
   if (!ok || !closed || ::rename(part.c_str(), path.c_str()) != 0) {
@@ -200,7 +170,8 @@ bool RawRecorder::writeOne(const Slot& slot) {
     std::snprintf(utc, sizeof utc, "%.6f", static_cast<double>(slot.capture_utc_ns) * 1e-9);
   const int line_len = std::snprintf(line, sizeof line, "%s,%.9f,%s\n", name,
                                      static_cast<double>(slot.capture_time_ns) * 1e-9, utc);
-  if (!pwriteAll(timestamps_fd_, line, static_cast<std::size_t>(line_len), timestamps_size_)) {
+  if (!posix::pwriteAll(timestamps_fd_, line, static_cast<std::size_t>(line_len),
+                        timestamps_size_)) {
     const std::string why = std::strerror(errno);
     // Nothing half-listed: cut the listing back and remove the image it would name.
     if (::ftruncate(timestamps_fd_, static_cast<off_t>(timestamps_size_)) != 0) {

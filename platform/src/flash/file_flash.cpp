@@ -8,23 +8,11 @@
 #include <cstring>
 #include <vector>
 
+#include "tagtruth/posix/write_all.hpp"
+
 namespace tagtruth::platform::flash {
 
 namespace {
-
-bool writeAll(int fd, const std::uint8_t* p, std::size_t n, off_t offset) {
-  while (n > 0) {
-    const ssize_t w = ::pwrite(fd, p, n, offset);
-    if (w < 0) {
-      if (errno == EINTR) continue;
-      return false;
-    }
-    p += w;
-    n -= static_cast<std::size_t>(w);
-    offset += w;
-  }
-  return true;
-}
 
 bool readAll(int fd, std::uint8_t* p, std::size_t n, off_t offset) {
   while (n > 0) {
@@ -71,7 +59,7 @@ std::unique_ptr<FileFlash> FileFlash::open(const std::string& path, hal::FlashGe
       return nullptr;
     }
     const std::vector<std::uint8_t> blank(static_cast<std::size_t>(total), 0xFF);
-    if (!writeAll(fd, blank.data(), blank.size(), 0) || ::fsync(fd) != 0 ||
+    if (!posix::pwriteAll(fd, blank.data(), blank.size(), 0) || ::fsync(fd) != 0 ||
         ::rename(tmp.c_str(), path.c_str()) != 0) {
       message = "cannot create flash image '" + path + "': " + std::strerror(errno);
       ::close(fd);
@@ -140,7 +128,7 @@ hal::Status FileFlash::program(std::uint32_t addr, std::span<const std::uint8_t>
   if (!readAll(fd_, buf, data.size(), static_cast<off_t>(addr)))
     return ioFail("cannot read flash image");
   for (std::size_t i = 0; i < data.size(); ++i) buf[i] &= data[i];
-  if (!writeAll(fd_, buf, data.size(), static_cast<off_t>(addr)) || ::fdatasync(fd_) != 0)
+  if (!posix::pwriteAll(fd_, buf, data.size(), addr) || ::fdatasync(fd_) != 0)
     return ioFail("cannot write flash image");
   return hal::Status::kOk;
 }
@@ -151,9 +139,8 @@ hal::Status FileFlash::erase(std::uint32_t sector) {
     return hal::Status::kInvalidArgument;
   }
   const std::vector<std::uint8_t> blank(geometry_.sector_size, 0xFF);
-  const auto offset =
-      static_cast<off_t>(static_cast<std::uint64_t>(sector) * geometry_.sector_size);
-  if (!writeAll(fd_, blank.data(), blank.size(), offset) || ::fdatasync(fd_) != 0)
+  const std::uint64_t offset = static_cast<std::uint64_t>(sector) * geometry_.sector_size;
+  if (!posix::pwriteAll(fd_, blank.data(), blank.size(), offset) || ::fdatasync(fd_) != 0)
     return ioFail("cannot erase in flash image");
   return hal::Status::kOk;
 }

@@ -8,6 +8,8 @@
 #include <cerrno>
 #include <cstring>
 
+#include "tagtruth/posix/write_all.hpp"
+
 namespace tagtruth::platform::flash {
 
 namespace {
@@ -79,14 +81,7 @@ hal::Status MtdFlash::program(std::uint32_t addr, std::span<const std::uint8_t> 
     error_ = "program range empty, beyond the device or across a page boundary";
     return hal::Status::kInvalidArgument;
   }
-  std::size_t done = 0;
-  while (done < data.size()) {
-    const ssize_t w =
-        ::pwrite(fd_, data.data() + done, data.size() - done, static_cast<off_t>(addr + done));
-    if (w < 0 && errno == EINTR) continue;
-    if (w <= 0) return ioFail("cannot program");
-    done += static_cast<std::size_t>(w);
-  }
+  if (!posix::pwriteAll(fd_, data.data(), data.size(), addr)) return ioFail("cannot program");
   return hal::Status::kOk;
 }
 

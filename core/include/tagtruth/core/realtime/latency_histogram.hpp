@@ -1,6 +1,7 @@
-// Per-stage latency statistics for the real-time loop: fixed-size log-linear histograms
-// (in the spirit of HdrHistogram: 8 linear sub-buckets per power of two, so any reported
-// percentile is within 12.5 % of the true sample), no heap, O(1) per sample.
+// Latency statistics for the real-time loop (each stage, pipeline.hpp) and for the
+// outputs (capture to send, output_set.cpp): a fixed-size log-linear histogram in the
+// spirit of HdrHistogram (Tene): 32 linear sub-buckets per power of two, so a reported
+// percentile is within 1/32 (about 3 %) of the true sample; no heap, O(1) a sample.
 #pragma once
 
 #include <array>
@@ -11,13 +12,19 @@ namespace tagtruth::core {
 
 class LatencyHistogram {
  public:
-  static constexpr int kSubBits = 3;  // 8 sub-buckets per octave
+  static constexpr int kSubBits = 5;  // 32 sub-buckets per octave
   static constexpr int kSub = 1 << kSubBits;
-  static constexpr int kOctaves = 38;  // up to 2^40 ns (about 18 minutes)
+  static constexpr int kOctaves = 38;  // up to 2^43 ns (about 2.4 hours)
   static constexpr int kBuckets = (kOctaves + 1) * kSub;
 
+  // A negative latency is a clock mismatch (a capture time after the send), not a
+  // sample: it is counted apart and leaves the statistics alone.
   void record(std::int64_t ns) noexcept {
-    const std::uint64_t v = ns < 0 ? 0u : static_cast<std::uint64_t>(ns);
+    if (ns < 0) {
+      ++negative_;
+      return;
+    }
+    const auto v = static_cast<std::uint64_t>(ns);
     ++counts_[static_cast<std::size_t>(bucketOf(v))];
     ++count_;
     sum_ += v;
@@ -27,6 +34,7 @@ class LatencyHistogram {
   void reset() noexcept { *this = LatencyHistogram{}; }
 
   [[nodiscard]] std::uint64_t count() const noexcept { return count_; }
+  [[nodiscard]] std::uint64_t negative() const noexcept { return negative_; }
   [[nodiscard]] std::int64_t maxNs() const noexcept { return static_cast<std::int64_t>(max_); }
   [[nodiscard]] std::int64_t minNs() const noexcept { return static_cast<std::int64_t>(min_); }
   [[nodiscard]] double meanNs() const noexcept {
@@ -72,49 +80,10 @@ class LatencyHistogram {
  private:
   std::array<std::uint64_t, kBuckets> counts_{};
   std::uint64_t count_ = 0;
+  std::uint64_t negative_ = 0;
   std::uint64_t sum_ = 0;
   std::uint64_t max_ = 0;
   std::uint64_t min_ = 0;
-};
-
-// The loop's stages (issue 6): capture (driver timestamp to frame in hand), detect, pose,
-// filter, send.
-enum class LoopStage { kCapture = 0, kDetect, kPose, kFilter, kSend };
-inline constexpr int kLoopStageCount = 5;
-
-[[nodiscard]] constexpr const char* loopStageName(LoopStage s) {
-  switch (s) {
-    case LoopStage::kCapture:
-      return "capture";
-    case LoopStage::kDetect:
-      return "detect";
-    case LoopStage::kPose:
-      return "pose";
-    case LoopStage::kFilter:
-      return "filter";
-    case LoopStage::kSend:
-      return "send";
-  }
-  return "?";
-}
-
-class StageLatency {
- public:
-  void record(LoopStage s, std::int64_t ns) noexcept {
-    stages_[static_cast<std::size_t>(s)].record(ns);
-  }
-  [[nodiscard]] const LatencyHistogram& stage(LoopStage s) const noexcept {
-    return stages_[static_cast<std::size_t>(s)];
-  }
-  void reset() noexcept {
-    for (LatencyHistogram& h : stages_) h.reset();
-  }
-  // One line: "capture p50 0.120 p99 0.310 max 1.100 ms (n 300) | detect ...". Stages
-  // without samples are left out. Returns the length written (snprintf semantics).
-  int format(char* out, std::size_t size) const noexcept;
-
- private:
-  std::array<LatencyHistogram, kLoopStageCount> stages_{};
 };
 
 }  // namespace tagtruth::core

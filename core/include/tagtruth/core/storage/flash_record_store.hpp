@@ -6,7 +6,8 @@
 //   header (little-endian, 20 bytes):
 //     u32 magic "TTCR", u16 store format version, u16 header bytes,
 //     u32 sequence (serial-number arithmetic, RFC 1982: wraps safely),
-//     u32 payload length, u32 CRC-32 (zlib) over the first 16 header bytes + the payload.
+//     u32 payload length, u32 CRC-32 (as zlib's, wire/crc32.hpp) over the first 16 header bytes +
+//     the payload.
 //
 // Save order: erase the target slot (header sector first) -> check it is blank ->
 // program the payload page by page -> read it back and compare -> program the header
