@@ -26,22 +26,16 @@
 #include "tagtruth/core/geometry/rotation.hpp"
 #include "tagtruth/platform/sim/scenario.hpp"
 #include "tagtruth/platform/sim/sim_camera.hpp"
+#include "temp_dir.hpp"
 
 using namespace tagtruth;
 namespace fs = std::filesystem;
 
 namespace {
 
-const std::string kTagtruth = TAGTRUTH_BINARY_DIR "/firmware/tagtruth";
+using tagtruth::testing::TempDir;
 
-struct TempDir {
-  fs::path path;
-  TempDir() {
-    char tmpl[] = "/tmp/tagtruth-calib-e2e-XXXXXX";
-    path = ::mkdtemp(tmpl);
-  }
-  ~TempDir() { fs::remove_all(path); }
-};
+const std::string kTagtruth = TAGTRUTH_BINARY_DIR "/firmware/tagtruth";
 
 struct RunResult {
   int status = -1;

@@ -17,18 +17,12 @@
 #include "recording/jpeg_codec.hpp"
 #include "recording/overlay.hpp"
 #include "recording/video_recorder.hpp"
+#include "temp_dir.hpp"
 
 namespace tagtruth::firmware {
 namespace {
 
-struct TempDir {
-  std::string path;
-  TempDir() {
-    char t[] = "/tmp/tagtruth_avi_XXXXXX";
-    path = mkdtemp(t);
-  }
-  ~TempDir() { std::system(("rm -rf " + path).c_str()); }
-};
+using tagtruth::testing::TempDir;
 
 std::vector<std::uint8_t> readFile(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
@@ -113,7 +107,7 @@ int checkStructure(const std::vector<std::uint8_t>& b, int width, int height) {
 
 TEST(AviWriter, WritesAPlayableFileWithTheRightFrameCount) {
   TempDir dir;
-  const std::string path = dir.path + "/v.avi";
+  const std::string path = dir / "v.avi";
   const int w = 320, h = 240, n = 25;
   JpegEncoder enc;
   AviWriter avi;
@@ -137,16 +131,16 @@ TEST(AviWriter, RefusesToOverwriteAndNamesAnUnwritableFolder) {
   EXPECT_FALSE(avi.open("/nonexistent_folder_for_test/v.avi", 64, 48, 10));
   EXPECT_NE(avi.error().find("cannot create /nonexistent_folder_for_test/v.avi"), std::string::npos)
       << avi.error();
-  std::ofstream(dir.path + "/exists.avi") << "x";
-  EXPECT_FALSE(avi.open(dir.path + "/exists.avi", 64, 48, 10));
-  EXPECT_EQ(readFile(dir.path + "/exists.avi").size(), 1u);
+  std::ofstream(dir / "exists.avi") << "x";
+  EXPECT_FALSE(avi.open(dir / "exists.avi", 64, 48, 10));
+  EXPECT_EQ(readFile(dir / "exists.avi").size(), 1u);
 }
 
 // A file-size limit makes writes fail with EFBIG exactly as a full disk fails with ENOSPC.
 // The recording must stop with a message and leave a valid file of the frames before.
 TEST(AviWriter, FileSizeLimitStopsRecordingAndKeepsAValidFile) {
   TempDir dir;
-  const std::string path = dir.path + "/full.avi";
+  const std::string path = dir / "full.avi";
   const int w = 320, h = 240;
   ignoreFileSizeSignal();
   rlimit old{};
@@ -188,7 +182,7 @@ TEST(AviWriter, FileSizeLimitStopsRecordingAndKeepsAValidFile) {
 
 TEST(VideoRecorder, BurnsTheAttitudeIntoTheCorner) {
   TempDir dir;
-  const std::string path = dir.path + "/att.avi";
+  const std::string path = dir / "att.avi";
   const int w = 640, h = 480;
   std::vector<std::uint8_t> grey(static_cast<std::size_t>(w) * h, 128);
   core::AttitudeSample s;

@@ -13,23 +13,16 @@
 
 #include "calibration/calibration_store_access.hpp"
 #include "tagtruth/core/geometry/rotation.hpp"
+#include "temp_dir.hpp"
 
 using namespace tagtruth;
 namespace fs = std::filesystem;
 
 namespace {
 
-const std::string kTagtruth = TAGTRUTH_BINARY_DIR "/firmware/tagtruth";
+using tagtruth::testing::TempDir;
 
-struct TempDir {
-  fs::path path;
-  TempDir() {
-    char tmpl[] = "/tmp/tagtruth-calib-cli-XXXXXX";
-    path = ::mkdtemp(tmpl);
-  }
-  ~TempDir() { fs::remove_all(path); }
-  std::string operator/(const std::string& name) const { return (path / name).string(); }
-};
+const std::string kTagtruth = TAGTRUTH_BINARY_DIR "/firmware/tagtruth";
 
 struct RunResult {
   int status = -1;

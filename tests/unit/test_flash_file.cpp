@@ -12,20 +12,15 @@
 #include "tagtruth/core/storage/flash_record_store.hpp"
 #include "tagtruth/platform/flash/file_flash.hpp"
 #include "tagtruth/platform/flash/mtd_flash.hpp"
+#include "temp_dir.hpp"
 
 using namespace tagtruth;
 using platform::flash::FileFlash;
 namespace fs = std::filesystem;
 
 namespace {
-struct TempDir {
-  fs::path path;
-  TempDir() {
-    char tmpl[] = "/tmp/tagtruth-flash-XXXXXX";
-    path = ::mkdtemp(tmpl);
-  }
-  ~TempDir() { fs::remove_all(path); }
-};
+
+using tagtruth::testing::TempDir;
 constexpr hal::FlashGeometry kGeom = platform::flash::kDefaultImageGeometry;
 }  // namespace
 

@@ -22,20 +22,14 @@
 
 #include "liveview/live_view.hpp"
 #include "recording/jpeg_codec.hpp"
+#include "temp_dir.hpp"
 
 namespace tagtruth::firmware {
 namespace {
 
-using namespace std::chrono_literals;
+using tagtruth::testing::TempDir;
 
-struct TempDir {
-  std::string path;
-  TempDir() {
-    char t[] = "/tmp/tagtruth_live_XXXXXX";
-    path = mkdtemp(t);
-  }
-  ~TempDir() { std::system(("rm -rf " + path).c_str()); }
-};
+using namespace std::chrono_literals;
 
 // Stands in for the real loop: frames with a moving pattern and a slowly turning
 // attitude, one tag, offered as fast as `period` allows.
@@ -191,14 +185,14 @@ class LiveViewHttp : public ::testing::Test {
     config_.bind_address = "127.0.0.1";
     config_.port = 0;
     config_.token = "s3cret-token";
-    config_.capture_dir = dir_.path + "/captures";
+    config_.capture_dir = dir_ / "captures";
     config_.stream_width = 160;
     config_.stream_fps = 30;
     config_.max_streams = 2;
     config_.max_event_clients = 3;
     config_.write_timeout_s = 1;
     config_.events_hz = 20;
-    config_.control_socket = dir_.path + "/control.sock";
+    config_.control_socket = dir_ / "control.sock";
     config_.max_width = 320;
     config_.max_height = 240;
     K_.width = 320;

@@ -17,18 +17,12 @@
 
 #include "recording/avi_writer.hpp"
 #include "recording/raw_recorder.hpp"
+#include "temp_dir.hpp"
 
 namespace tagtruth::firmware {
 namespace {
 
-struct TempDir {
-  std::string path;
-  TempDir() {
-    char t[] = "/tmp/tagtruth_raw_XXXXXX";
-    path = mkdtemp(t);
-  }
-  ~TempDir() { std::system(("rm -rf " + path).c_str()); }
-};
+using tagtruth::testing::TempDir;
 
 std::string readText(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
@@ -100,7 +94,7 @@ void waitWritten(const RawRecorder& rec, std::uint64_t n) {
 
 TEST(RawRecorder, WritesTheReplayFormat) {
   TempDir dir;
-  const std::string rec_dir = dir.path + "/session";
+  const std::string rec_dir = dir / "session";
   RawRecorder rec(64, 48, 4);
   std::string error;
   ASSERT_TRUE(rec.start(rec_dir, "[camera]\nsource = \"sim\"\n", error)) << error;
@@ -135,7 +129,7 @@ TEST(RawRecorder, FullRingDropsAndCountsWithoutBlocking) {
   TempDir dir;
   RawRecorder rec(640, 480, 2);
   std::string error;
-  ASSERT_TRUE(rec.start(dir.path + "/r", "", error)) << error;
+  ASSERT_TRUE(rec.start(dir / "r", "", error)) << error;
   TestFrame f(640, 480, 1);
   for (int k = 0; k < 200; ++k) {
     f.frame.capture_time_ns += 1000;
@@ -144,7 +138,7 @@ TEST(RawRecorder, FullRingDropsAndCountsWithoutBlocking) {
   const std::uint64_t written = rec.stop();
   const RawRecorderStatus s = rec.status();
   EXPECT_EQ(written + s.dropped, 200u);
-  EXPECT_EQ(checkRecording(dir.path + "/r", 640, 480), static_cast<int>(written));
+  EXPECT_EQ(checkRecording(dir / "r", 640, 480), static_cast<int>(written));
   // Not recording: offer does nothing.
   rec.offer(f.frame);
   EXPECT_EQ(rec.status().written, written);
@@ -154,7 +148,7 @@ TEST(RawRecorder, FullRingDropsAndCountsWithoutBlocking) {
 // removed, the listing stays consistent, recording stops with a message.
 TEST(RawRecorder, FailedImageWriteLeavesAConsistentRecording) {
   TempDir dir;
-  const std::string rec_dir = dir.path + "/r";
+  const std::string rec_dir = dir / "r";
   ignoreFileSizeSignal();
   RawRecorder rec(400, 400, 4);
   std::string error;
@@ -188,7 +182,7 @@ TEST(RawRecorder, FailedImageWriteLeavesAConsistentRecording) {
 // timestamps.csv itself cannot grow: the image it would list is removed again.
 TEST(RawRecorder, FailedListingWriteRemovesTheUnlistedImage) {
   TempDir dir;
-  const std::string rec_dir = dir.path + "/r";
+  const std::string rec_dir = dir / "r";
   ignoreFileSizeSignal();
   RawRecorder rec(8, 8, 4);
   std::string error;

@@ -12,18 +12,12 @@
 #include "recording/raw_recorder.hpp"
 #include "report/csv_log_reader.hpp"
 #include "tagtruth/platform/linux/system_clock.hpp"
+#include "temp_dir.hpp"
 
 namespace tagtruth::firmware {
 namespace {
 
-struct TempDir {
-  std::string path;
-  TempDir() {
-    char t[] = "/tmp/tagtruth_replay_XXXXXX";
-    path = mkdtemp(t);
-  }
-  ~TempDir() { std::system(("rm -rf " + path).c_str()); }
-};
+using tagtruth::testing::TempDir;
 
 bool runPipeline(const Config& config, const RunSetup& setup, std::uint64_t frames,
                  FrameObserver* observer, std::string& error) {
@@ -41,7 +35,7 @@ bool runPipeline(const Config& config, const RunSetup& setup, std::uint64_t fram
 
 TEST(RawRecorderReplay, ReplayOfARecordingGivesTheLiveCsv) {
   TempDir dir;
-  const std::string rec_dir = dir.path + "/rec";
+  const std::string rec_dir = dir / "rec";
   constexpr std::uint64_t kFrames = 30;
   std::string error;
 
@@ -51,7 +45,7 @@ TEST(RawRecorderReplay, ReplayOfARecordingGivesTheLiveCsv) {
   RawRecordObserver observer(recorder);
   RunSetup live;
   live.realtime = false;
-  live.csv_path = dir.path + "/live.csv";
+  live.csv_path = dir / "live.csv";
   ASSERT_TRUE(runPipeline(defaultConfig(), live, kFrames, &observer, error)) << error;
   EXPECT_EQ(recorder.stop(), kFrames);
   EXPECT_EQ(recorder.status().dropped, 0u);
@@ -62,7 +56,7 @@ TEST(RawRecorderReplay, ReplayOfARecordingGivesTheLiveCsv) {
   RunSetup replay;
   replay.realtime = false;
   replay.replay_directory = rec_dir;
-  replay.csv_path = dir.path + "/replay.csv";
+  replay.csv_path = dir / "replay.csv";
   replay.camera_frame = config.calibration.camera_frame;
   ASSERT_TRUE(runPipeline(config, replay, 0, nullptr, error)) << error;
 

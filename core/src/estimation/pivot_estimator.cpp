@@ -18,6 +18,19 @@ constexpr double kWeakInformation = 1e-4;
 constexpr int kPasses = 3;
 constexpr int kBlockFrames = 32;  // about a second at 30 fps
 
+// A frame's residual r = t_CB - t_CP + R_CB p_B has covariance S = A cov A^T, where
+// A = [-R_CB [p_B]x, I] is its derivative by the pose's rotation and translation; S is
+// factored into ldlt. false when S is not positive definite (the frame is left out).
+bool factorResidualCovariance(const Mat3& R_CB, const PoseCovariance& cov, const Vec3& p_B,
+                              Eigen::LDLT<Mat3>& ldlt) {
+  Mat36 A;
+  A.leftCols<3>().noalias() = -R_CB * skew(p_B);
+  A.rightCols<3>() = Mat3::Identity();
+  const Mat3 S = A * cov * A.transpose();
+  ldlt.compute(S);
+  return ldlt.info() == Eigen::Success && ldlt.isPositive();
+}
+
 }  // namespace
 
 const char* pivotStateName(PivotState state) {
@@ -143,12 +156,8 @@ bool PivotEstimator::fit() {
       if (inlier_[static_cast<std::size_t>(k)] == 0) continue;
       const Sample& s = samples_[static_cast<std::size_t>(k)];
       // Residual covariance of frame k at the current p_B; its equations J x = -t.
-      Mat36 A;
-      A.leftCols<3>().noalias() = -s.R_CB * skew(p_B);
-      A.rightCols<3>() = Mat3::Identity();
-      const Mat3 S = A * s.cov * A.transpose();
-      const Eigen::LDLT<Mat3> ldlt(S);
-      if (ldlt.info() != Eigen::Success || !ldlt.isPositive()) continue;
+      Eigen::LDLT<Mat3> ldlt;
+      if (!factorResidualCovariance(s.R_CB, s.cov, p_B, ldlt)) continue;
       const Mat3 W = ldlt.solve(Mat3::Identity());
       Mat36 J;
       J.leftCols<3>() = s.R_CB;
@@ -168,12 +177,8 @@ bool PivotEstimator::fit() {
     int inliers = 0;
     for (int k = 0; k < count_; ++k) {
       const Sample& s = samples_[static_cast<std::size_t>(k)];
-      Mat36 A;
-      A.leftCols<3>().noalias() = -s.R_CB * skew(p_B);
-      A.rightCols<3>() = Mat3::Identity();
-      const Mat3 S = A * s.cov * A.transpose();
-      const Eigen::LDLT<Mat3> ldlt(S);
-      if (ldlt.info() != Eigen::Success || !ldlt.isPositive()) continue;
+      Eigen::LDLT<Mat3> ldlt;
+      if (!factorResidualCovariance(s.R_CB, s.cov, p_B, ldlt)) continue;
       Vec3 r = s.t_CB - x.tail<3>();
       r.noalias() += s.R_CB * p_B;
       const double nis = r.dot(ldlt.solve(r));
