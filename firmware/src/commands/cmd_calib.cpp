@@ -21,6 +21,7 @@
 #include "config/bounded_file.hpp"
 #include "config/config.hpp"
 #include "config/intrinsics_import.hpp"
+#include "logging/json_text.hpp"
 #include "tagtruth/core/storage/calibration_record.hpp"
 #include "tagtruth/version.hpp"
 
@@ -71,7 +72,7 @@ std::string utcText(std::int64_t unix_s) {
   return buf;
 }
 
-std::string quoted(const std::string& s) {  // JSON and TOML basic strings share these escapes
+std::string quoted(const std::string& s) {  // a TOML basic string
   std::string o = "\"";
   for (unsigned char c : s) {
     if (c == '"' || c == '\\') {
@@ -125,9 +126,12 @@ void printText(const core::CalibrationRecord& r, const std::string& origin) {
 
 void printJson(const core::CalibrationRecord& r, const std::string& store,
                const std::string& origin) {
+  // The layout is by hand (one line per field, short objects inline); the strings are
+  // the JSON library's.
+  const auto str = [](const std::string& text) { return jsonText(nlohmann::ordered_json(text)); };
   std::string o = "{\n";
-  o += "  \"store\": " + quoted(store) + ",\n";
-  o += "  \"origin\": " + quoted(origin) + ",\n";
+  o += "  \"store\": " + str(store) + ",\n";
+  o += "  \"origin\": " + str(origin) + ",\n";
   o += std::string("  \"has_extrinsics\": ") + (r.has_extrinsics ? "true" : "false") + ",\n";
   if (r.has_extrinsics) {
     o += "  \"R_inertial_camera\": [";
@@ -166,14 +170,14 @@ void printJson(const core::CalibrationRecord& r, const std::string& store,
          ", \"distortion\": [";
     for (int i = 0; i < 5; ++i)
       o += (i ? ", " : "") + num(K.distortion[static_cast<std::size_t>(i)]);
-    o += "], \"source\": " + quoted(r.intrinsics_source.c_str()) + "},\n";
+    o += "], \"source\": " + str(r.intrinsics_source.c_str()) + "},\n";
   } else {
     o += "  \"intrinsics\": null,\n";
   }
   o += "  \"time_unix_s\": " + std::to_string(r.time_unix_s) + ",\n";
-  o += "  \"time_utc\": " + quoted(utcText(r.time_unix_s)) + ",\n";
-  o += "  \"camera\": " + quoted(r.camera.c_str()) + ",\n";
-  o += "  \"tool_version\": " + quoted(r.tool_version.c_str()) + "\n}\n";
+  o += "  \"time_utc\": " + str(utcText(r.time_unix_s)) + ",\n";
+  o += "  \"camera\": " + str(r.camera.c_str()) + ",\n";
+  o += "  \"tool_version\": " + str(r.tool_version.c_str()) + "\n}\n";
   std::fputs(o.c_str(), stdout);
 }
 

@@ -10,6 +10,7 @@
 #include "app/commands.hpp"
 #include "config/config.hpp"
 #include "detection/detector.hpp"
+#include "logging/json_text.hpp"
 #include "tagtruth/core/geometry/rotation.hpp"
 #include "tagtruth/core/vision/tag_pose.hpp"
 #include "tagtruth/platform/replay/replay_camera.hpp"
@@ -36,20 +37,7 @@ void printDetectHelp(std::FILE* out) {
                "  --json         one JSON document on stdout instead of text\n");
 }
 
-void jsonString(std::FILE* out, const std::string& s) {
-  std::fputc('"', out);
-  for (char c : s) {
-    if (c == '"' || c == '\\') {
-      std::fputc('\\', out);
-      std::fputc(c, out);
-    } else if (static_cast<unsigned char>(c) < 0x20) {
-      std::fprintf(out, "\\u%04x", c);
-    } else {
-      std::fputc(c, out);
-    }
-  }
-  std::fputc('"', out);
-}
+using Json = nlohmann::ordered_json;
 
 }  // namespace
 
@@ -108,19 +96,14 @@ int cmdDetect(int argc, char** argv) {
     defaults = "[camera] has no fx, fy, cx, cy: fx = fy = 920 px at the image centre";
   if (!defaults.empty() && !json) std::printf("# %s\n", defaults.c_str());
 
-  if (json) {
-    std::printf("{\"family\": ");
-    jsonString(stdout, config.detector.family);
-    std::printf(", \"decimate\": %g, \"refine_edges\": %s, \"corner_convention\": \"opencv\"",
-                detector->decimate(), config.detector.refine_edges ? "true" : "false");
-    if (!defaults.empty()) {
-      std::printf(", \"defaults\": ");
-      jsonString(stdout, defaults);
-    }
-    std::printf(", \"images\": [");
-  }
+  // One document, printed at the end (what went wrong with an image goes to stderr).
+  Json doc = {{"family", config.detector.family},
+              {"decimate", detector->decimate()},
+              {"refine_edges", config.detector.refine_edges},
+              {"corner_convention", "opencv"}};
+  if (!defaults.empty()) doc["defaults"] = defaults;
+  doc["images"] = Json::array();
   int failures = 0;
-  bool first_image = true;
   for (const std::string& path : images) {
     std::vector<std::uint8_t> pixels;
     int w = 0, h = 0;
@@ -149,16 +132,11 @@ int cmdDetect(int argc, char** argv) {
     }
     core::DetectionSet set;
     const int reported = detector->detect(pixels.data(), w, h, w, set);
-    if (json) {
-      std::printf("%s\n  {\"file\": ", first_image ? "" : ",");
-      jsonString(stdout, path);
-      std::printf(", \"width\": %d, \"height\": %d, \"detections\": [", w, h);
-    } else {
+    Json image = {{"file", path}, {"width", w}, {"height", h}, {"detections", Json::array()}};
+    if (!json) {
       std::printf("%s: %d detection%s (%dx%d)\n", path.c_str(), reported, reported == 1 ? "" : "s",
                   w, h);
     }
-    first_image = false;
-    bool first_det = true;
     for (const core::TagDetection& d : set) {
       const core::TagPlacement* placed = layout.find(d.id);
       double size = placed != nullptr ? placed->size_m : 0.0;
@@ -166,27 +144,27 @@ int cmdDetect(int argc, char** argv) {
       core::TagPoseCandidates poses;
       const bool posed = size > 0.0 && core::solveTagPose(K, d.corners_px, size, poses);
       if (json) {
-        std::printf(
-            "%s\n    {\"id\": %d, \"hamming\": %d, \"decision_margin\": %.3f, "
-            "\"corners\": [",
-            first_det ? "" : ",", d.id, d.hamming, d.decision_margin);
-        for (int c = 0; c < 4; ++c)
-          std::printf("%s[%.4f, %.4f]", c ? ", " : "",
-                      d.corners_px[static_cast<std::size_t>(c)].x(),
-                      d.corners_px[static_cast<std::size_t>(c)].y());
-        std::printf("]");
-        if (size > 0.0) std::printf(", \"size_m\": %.4f", size);
-        std::printf(", \"poses\": [");
+        Json corners = Json::array();
+        for (const core::Vec2& c : d.corners_px)
+          corners.push_back({jsonFixed(c.x(), 4), jsonFixed(c.y(), 4)});
+        Json det = {{"id", d.id},
+                    {"hamming", d.hamming},
+                    {"decision_margin", jsonFixed(d.decision_margin, 3)},
+                    {"corners", corners}};
+        if (size > 0.0) det["size_m"] = jsonFixed(size, 4);
+        det["poses"] = Json::array();
         for (int k = 0; posed && k < poses.count; ++k) {
           const core::TagPoseCandidate& p = poses.candidates[static_cast<std::size_t>(k)];
           const core::Euler321 e = core::euler321FromRotation(p.R_CT);
-          std::printf(
-              "%s{\"rpy_deg\": [%.3f, %.3f, %.3f], \"t_m\": [%.4f, %.4f, %.4f], "
-              "\"reprojection_rms_px\": %.4f}",
-              k ? ", " : "", core::rad2deg(e.roll), core::rad2deg(e.pitch), core::rad2deg(e.yaw),
-              p.t_CT.x(), p.t_CT.y(), p.t_CT.z(), p.reprojection_rms_px);
+          det["poses"].push_back(
+              {{"rpy_deg",
+                {jsonFixed(core::rad2deg(e.roll), 3), jsonFixed(core::rad2deg(e.pitch), 3),
+                 jsonFixed(core::rad2deg(e.yaw), 3)}},
+               {"t_m",
+                {jsonFixed(p.t_CT.x(), 4), jsonFixed(p.t_CT.y(), 4), jsonFixed(p.t_CT.z(), 4)}},
+               {"reprojection_rms_px", jsonFixed(p.reprojection_rms_px, 4)}});
         }
-        std::printf("]}");
+        image["detections"].push_back(det);
       } else {
         std::printf("  tag %d: hamming %d margin %.2f corners", d.id, d.hamming, d.decision_margin);
         for (const core::Vec2& c : d.corners_px) std::printf(" %.4f %.4f", c.x(), c.y());
@@ -206,14 +184,13 @@ int cmdDetect(int argc, char** argv) {
               p.t_CT.x(), p.t_CT.y(), p.t_CT.z(), p.reprojection_rms_px);
         }
       }
-      first_det = false;
     }
-    if (json) std::printf("]}");
+    if (json) doc["images"].push_back(image);
     if (reported > static_cast<int>(set.count))
       std::fprintf(stderr, "tagtruth detect: %s: %d detections, only the first %zu shown\n",
                    path.c_str(), reported, set.count);
   }
-  if (json) std::printf("\n]}\n");
+  if (json) std::printf("%s\n", jsonText(doc, 2).c_str());
   return failures > 0 ? kExitFailure : kExitOk;
 }
 

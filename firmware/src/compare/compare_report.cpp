@@ -7,6 +7,7 @@
 #include <nlohmann/json.hpp>
 #include <vector>
 
+#include "logging/json_text.hpp"
 #include "report/svg_plot.hpp"
 
 namespace tagtruth::firmware {
@@ -67,7 +68,7 @@ std::string compareJson(const CompareResult& r, const CompareSources& src) {
   j["truth_interval_s"] = r.truth_interval_s;
   j["truth_sigma_rms_deg"] = core::rad2deg(r.truth_sigma_rms);
   j["truth_sigma_axis_rms_deg"] = degrees3(r.truth_sigma_rms_axis);
-  return j.dump(2) + "\n";
+  return jsonText(j, 2) + "\n";
 }
 
 std::string compareErrorsCsv(const CompareResult& r) {

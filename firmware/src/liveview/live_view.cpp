@@ -15,54 +15,17 @@
 
 #include "liveview/control_socket.hpp"
 #include "liveview/live_page.hpp"
+#include "logging/json_text.hpp"
 #include "recording/overlay.hpp"
 #include "tagtruth/core/estimation/pivot_estimator.hpp"
 
 namespace tagtruth::firmware {
 namespace {
 
-std::string jsonEscape(const std::string& s) {
-  std::string out;
-  for (char ch : s) {
-    switch (ch) {
-      case '"':
-        out += "\\\"";
-        break;
-      case '\\':
-        out += "\\\\";
-        break;
-      case '\n':
-        out += "\\n";
-        break;
-      case '\r':
-        out += "\\r";
-        break;
-      case '\t':
-        out += "\\t";
-        break;
-      default:
-        if (static_cast<unsigned char>(ch) < 0x20) {
-          char buf[8];
-          std::snprintf(buf, sizeof buf, "\\u%04x", ch);
-          out += buf;
-        } else {
-          out += ch;
-        }
-    }
-  }
-  return out;
-}
-
-std::string num(double v, int decimals = 3) {
-  if (!std::isfinite(v)) return "null";
-  char buf[40];
-  std::snprintf(buf, sizeof buf, "%.*f", decimals, v);
-  return buf;
-}
+using Json = nlohmann::ordered_json;  // keys in the order the page's code reads them
 
 std::string resultJson(const ActionResult& r) {
-  return std::string("{\"ok\":") + (r.ok ? "true" : "false") + ",\"message\":\"" +
-         jsonEscape(r.message) + "\"}\n";
+  return jsonText(Json{{"ok", r.ok}, {"message", r.message}}) + "\n";
 }
 
 // Constant-time comparison: the time a wrong token takes says nothing about the right one.
@@ -290,65 +253,72 @@ void LiveView::updateStatus(const TapFrame& f) {
     rate_n0_ = c.offered;
   }
   const core::AttitudeSample& s = f.sample;
-  const auto deg = [](double rad) { return num(core::rad2deg(rad)); };
+  const auto deg = [](double rad) { return jsonFixed(core::rad2deg(rad), 3); };
   const auto vec = [&](const core::Vec3& v) {
-    return "[" + deg(v.x()) + "," + deg(v.y()) + "," + deg(v.z()) + "]";
+    return Json::array({deg(v.x()), deg(v.y()), deg(v.z())});
   };
   const double t = static_cast<double>(f.capture_time_ns) * 1e-9;
   const bool outlier = (s.flags & core::kFlagOutlierRejected) != 0;
-  const std::string meas = s.has_measurement
-                               ? "[" + deg(s.measured.roll) + "," + deg(s.measured.pitch) + "," +
-                                     deg(s.measured.yaw) + "]"
-                               : std::string("null");
-  const std::string att =
-      "[" + deg(s.attitude.roll) + "," + deg(s.attitude.pitch) + "," + deg(s.attitude.yaw) + "]";
-  std::string video_json, raw_json;
+  const Json att = Json::array({deg(s.attitude.roll), deg(s.attitude.pitch), deg(s.attitude.yaw)});
+  const Json meas =
+      s.has_measurement
+          ? Json::array({deg(s.measured.roll), deg(s.measured.pitch), deg(s.measured.yaw)})
+          : Json(nullptr);
+  Json video;
   {
     std::lock_guard<std::mutex> lock(video_mutex_);
-    video_json = std::string("{\"active\":") + (video_.active() ? "true" : "false") +
-                 ",\"file\":\"" + jsonEscape(video_.path()) +
-                 "\",\"frames\":" + std::to_string(video_.frames()) + ",\"error\":\"" +
-                 jsonEscape(video_error_) + "\"}";
+    video = {{"active", video_.active()},
+             {"file", video_.path()},
+             {"frames", video_.frames()},
+             {"error", video_error_}};
   }
   const RawRecorderStatus rs = raw_.status();
-  raw_json = std::string("{\"active\":") + (rs.active ? "true" : "false") + ",\"dir\":\"" +
-             jsonEscape(rs.directory) + "\",\"frames\":" + std::to_string(rs.written) +
-             ",\"dropped\":" + std::to_string(rs.dropped) + ",\"error\":\"" + jsonEscape(rs.error) +
-             "\"}";
-
-  std::string json =
-      "{\"t\":" + num(t) + ",\"seq\":" + std::to_string(f.sequence) + ",\"attitude\":" + att +
-      ",\"meas\":" + meas + ",\"euler_rates\":" + vec(s.euler_rates) +
-      ",\"body_rates\":" + vec(s.body_rates) + ",\"sigma\":" + vec(s.sigma_attitude) +
-      ",\"sigma_rates\":" + vec(s.sigma_body_rates) + ",\"tags\":" + std::to_string(s.tags_used) +
-      ",\"outlier\":" + (outlier ? "true" : "false") +
-      ",\"outliers\":" + std::to_string(c.outliers) + ",\"fps\":" + num(loop_fps_, 1) +
-      ",\"latency_ms\":" + num(static_cast<double>(c.last_latency_ns) * 1e-6, 2) +
-      ",\"drops\":" + std::to_string(c.gaps) + ",\"frames\":" + std::to_string(c.offered) +
-      ",\"calibrated\":" + ((s.flags & core::kFlagCalibrated) != 0 ? "true" : "false") +
-      ",\"initialised\":" + ((s.flags & core::kFlagFilterInitialised) != 0 ? "true" : "false") +
-      ",\"reproj_px\":" + num(s.reprojection_rms_px, 2) + ",\"tracking\":\"" +
-      jsonEscape(f.detector.tracking) +
-      "\",\"tags_tracked\":" + std::to_string(f.detector.tags_tracked) +
-      ",\"full_search\":" + (f.detector.full_search ? "true" : "false") +
-      ",\"decimate\":" + num(f.detector.decimate, 2) +
-      ",\"tags_too_small\":" + (f.detector.tags_too_small ? "true" : "false") + ",\"tag_size\":\"" +
-      jsonEscape(f.detector.tag_size) + "\"" + ",\"pivot\":\"" +
-      core::pivotStateName(static_cast<core::PivotState>(s.pivot_state)) +
-      "\",\"pivot_prior\":" + ((s.flags & core::kFlagPivotPrior) != 0 ? "true" : "false") +
-      ",\"viewers\":" + std::to_string(streams_.load()) + ",\"video\":" + video_json +
-      ",\"raw\":" + raw_json + "}";
-  // Plot point: [t, roll, pitch, yaw, meas roll, pitch, yaw (or nulls), outlier].
+  const Json raw = {{"active", rs.active},
+                    {"dir", rs.directory},
+                    {"frames", rs.written},
+                    {"dropped", rs.dropped},
+                    {"error", rs.error}};
   const bool initialised = (s.flags & core::kFlagFilterInitialised) != 0;
-  const std::string point =
-      "[" + num(t) + "," + (initialised ? att.substr(1, att.size() - 2) : "null,null,null") + "," +
-      (s.has_measurement ? meas.substr(1, meas.size() - 2) : "null,null,null") + "," +
-      (outlier ? "1" : "0") + "]";
+  std::string json =
+      jsonText(Json{{"t", jsonFixed(t, 3)},
+                    {"seq", f.sequence},
+                    {"attitude", att},
+                    {"meas", meas},
+                    {"euler_rates", vec(s.euler_rates)},
+                    {"body_rates", vec(s.body_rates)},
+                    {"sigma", vec(s.sigma_attitude)},
+                    {"sigma_rates", vec(s.sigma_body_rates)},
+                    {"tags", s.tags_used},
+                    {"outlier", outlier},
+                    {"outliers", c.outliers},
+                    {"fps", jsonFixed(loop_fps_, 1)},
+                    {"latency_ms", jsonFixed(static_cast<double>(c.last_latency_ns) * 1e-6, 2)},
+                    {"drops", c.gaps},
+                    {"frames", c.offered},
+                    {"calibrated", (s.flags & core::kFlagCalibrated) != 0},
+                    {"initialised", initialised},
+                    {"reproj_px", jsonFixed(s.reprojection_rms_px, 2)},
+                    {"tracking", f.detector.tracking},
+                    {"tags_tracked", f.detector.tags_tracked},
+                    {"full_search", f.detector.full_search},
+                    {"decimate", jsonFixed(f.detector.decimate, 2)},
+                    {"tags_too_small", f.detector.tags_too_small},
+                    {"tag_size", f.detector.tag_size},
+                    {"pivot", core::pivotStateName(static_cast<core::PivotState>(s.pivot_state))},
+                    {"pivot_prior", (s.flags & core::kFlagPivotPrior) != 0},
+                    {"viewers", streams_.load()},
+                    {"video", video},
+                    {"raw", raw}});
+  // Plot point: [t, roll, pitch, yaw, meas roll, pitch, yaw (or nulls), outlier].
+  Json point = Json::array({jsonFixed(t, 3)});
+  for (int k = 0; k < 3; ++k) point.push_back(initialised ? att[k] : Json(nullptr));
+  for (int k = 0; k < 3; ++k) point.push_back(s.has_measurement ? meas[k] : Json(nullptr));
+  point.push_back(outlier ? 1 : 0);
   {
     std::lock_guard<std::mutex> lock(hub_mutex_);
     status_json_ = std::move(json);
     ++status_generation_;
-    history_.push_back(point);
+    history_.push_back(jsonText(point));
     // A minute of plot at events_hz.
     while (history_.size() > static_cast<std::size_t>(60.0 * std::max(1.0, config_.events_hz)))
       history_.pop_front();
@@ -622,8 +592,7 @@ void LiveView::serverSetup() {
   svr.Get(R"(/api/.*)", [](const httplib::Request&, httplib::Response& res) {
     res.status = 405;
     res.set_header("Allow", "POST");
-    res.set_content("{\"ok\":false,\"message\":\"actions are POST requests\"}\n",
-                    "application/json");
+    res.set_content(resultJson({false, 405, "actions are POST requests"}), "application/json");
   });
 }
 

@@ -6,6 +6,7 @@
 #include <ctime>
 #include <nlohmann/json.hpp>
 
+#include "logging/json_text.hpp"
 #include "tagtruth/version.hpp"
 
 namespace tagtruth::firmware {
@@ -161,7 +162,7 @@ bool RunMetadata::write(const Pipeline& pipeline, const hal::Clock& clock, bool 
       {"resample_period_s", static_cast<double>(WallClockMapping::kResamplePeriodNs) * 1e-9},
       {"steps_seen", w.stepCount()},
       {"steps", steps}};
-  text_ = j.dump(2) + "\n";
+  text_ = jsonText(j, 2) + "\n";
 
   const std::string tmp = path_ + ".tmp";
   std::FILE* f = std::fopen(tmp.c_str(), "wb");

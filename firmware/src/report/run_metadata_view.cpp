@@ -4,6 +4,7 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
+#include "logging/json_text.hpp"
 #include "report/svg_plot.hpp"
 
 namespace tagtruth::firmware {
@@ -16,7 +17,7 @@ using Json = nlohmann::json;
 std::string text(const Json& v) {
   if (v.is_string()) return v.get<std::string>();
   if (v.is_null()) return "\u2014";
-  return v.dump();
+  return jsonText(v);
 }
 
 std::string row(const std::string& name, const Json& v) {
