@@ -9,7 +9,7 @@ file(GLOB TAGTRUTH_TEST_SUPPORT CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/su
 list(FILTER TAGTRUTH_TEST_SUPPORT EXCLUDE REGEX "alloc_counter\\.cpp$")
 add_library(tagtruth_test_support STATIC ${TAGTRUTH_TEST_SUPPORT} ${CMAKE_CURRENT_SOURCE_DIR}/support/empty.cpp)
 target_include_directories(tagtruth_test_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/support)
-target_link_libraries(tagtruth_test_support PUBLIC tagtruth::firmware GTest::gtest)
+target_link_libraries(tagtruth_test_support PUBLIC tagtruth::firmware tagtruth::posix GTest::gtest)
 target_compile_definitions(tagtruth_test_support PUBLIC
   TAGTRUTH_TEST_DATA_DIR="${TAGTRUTH_TEST_DATA_DIR}"
   TAGTRUTH_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
