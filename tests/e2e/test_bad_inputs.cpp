@@ -16,6 +16,7 @@
 #include <sstream>
 #include <string>
 
+#include "shell.hpp"
 #include "tagtruth_process.hpp"
 
 namespace {
@@ -24,22 +25,8 @@ namespace fs = std::filesystem;
 using tagtruth::testing::tagtruthBinary;
 using tagtruth::testing::TagtruthProcess;
 
-struct Result {
-  int code = -1;    // exit code, or 128 + signal
-  std::string out;  // stdout and stderr
-};
-
-// Runs `sh -c` so that a test can use pipes and redirections as a user would.
-Result shell(const std::string& cmd) {
-  Result r;
-  FILE* p = popen((cmd + " 2>&1").c_str(), "r");
-  if (p == nullptr) return r;
-  char buf[4096];
-  while (std::fgets(buf, sizeof(buf), p) != nullptr) r.out += buf;
-  const int status = pclose(p);
-  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
-  return r;
-}
+using Result = tagtruth::testing::ShellResult;
+using tagtruth::testing::runShell;
 
 std::string readFile(const fs::path& path) {
   std::ifstream f(path, std::ios::binary);
@@ -72,7 +59,7 @@ class BadInput : public ::testing::Test {
   // Under a 4 GB address-space limit: a regression that reads /dev/zero or sizes a buffer
   // from a hostile header then fails here instead of taking the machine's memory.
   Result run(const std::string& args) {
-    return shell("cd " + dir_.string() + " && ulimit -v 4000000 && " + t_ + " " + args);
+    return runShell("cd " + dir_.string() + " && ulimit -v 4000000 && " + t_ + " " + args);
   }
 
   fs::path dir_;
@@ -143,8 +130,8 @@ TEST_F(BadInput, RecordingConfigCarriesNoTokenAndReplays) {
 // SIGPIPE (stdout's reader gone) and SIGHUP end run like SIGTERM: the CSV holds every
 // processed frame.
 TEST_F(BadInput, BrokenStdoutPipeEndsRunCleanlyWithTheCsvWritten) {
-  const Result r = shell("cd " + dir_.string() + " && ( " + t_ +
-                         " run --frames 200 --no-live --csv c.csv; echo $? > rc ) | head -3");
+  const Result r = runShell("cd " + dir_.string() + " && ( " + t_ +
+                            " run --frames 200 --no-live --csv c.csv; echo $? > rc ) | head -3");
   EXPECT_EQ(readFile(dir_ / "rc"), "0\n") << r.out;
   const std::string csv = readFile(dir_ / "c.csv");
   EXPECT_GT(lines(csv), 1u) << r.out;

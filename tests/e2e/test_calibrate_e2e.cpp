@@ -22,6 +22,7 @@
 #include <vector>
 
 #include "calibration/calibration_store_access.hpp"
+#include "shell.hpp"
 #include "tagtruth/core/calibration/calibration_plate.hpp"
 #include "tagtruth/core/geometry/rotation.hpp"
 #include "tagtruth/platform/sim/scenario.hpp"
@@ -37,22 +38,11 @@ using tagtruth::testing::TempDir;
 
 const std::string kTagtruth = TAGTRUTH_BINARY_DIR "/firmware/tagtruth";
 
-struct RunResult {
-  int status = -1;
-  std::string output;
-};
+using RunResult = tagtruth::testing::ShellResult;
 
 // stdin from /dev/null unless the command pipes its own input.
 RunResult runCommand(const std::string& cmd, bool own_stdin = false) {
-  RunResult r;
-  FILE* p = ::popen((cmd + (own_stdin ? " 2>&1" : " 2>&1 </dev/null")).c_str(), "r");
-  if (p == nullptr) return r;
-  char buf[4096];
-  std::size_t n;
-  while ((n = std::fread(buf, 1, sizeof(buf), p)) > 0) r.output.append(buf, n);
-  const int st = ::pclose(p);
-  r.status = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
-  return r;
+  return tagtruth::testing::runShell(own_stdin ? cmd : cmd + " </dev/null");
 }
 
 std::string writeConfig(const fs::path& dir, const std::string& store) {
@@ -125,10 +115,10 @@ TEST(CalibrateE2E, SimulatedPlateAtSixSlotsThenRunWithTheStoredCalibration) {
   const std::string cfg = writeConfig(dir.path, store);
   const RunResult cal =
       runCommand(kTagtruth + " calibrate --config " + cfg + " --yes --frames-per-placement 10");
-  ASSERT_EQ(cal.status, 0) << cal.output;
-  EXPECT_NE(cal.output.find("R_IC (camera -> inertial):"), std::string::npos);
-  EXPECT_NE(cal.output.find("3-2-1 Euler angles"), std::string::npos);
-  EXPECT_NE(cal.output.find("saved to"), std::string::npos);
+  ASSERT_EQ(cal.code, 0) << cal.out;
+  EXPECT_NE(cal.out.find("R_IC (camera -> inertial):"), std::string::npos);
+  EXPECT_NE(cal.out.find("3-2-1 Euler angles"), std::string::npos);
+  EXPECT_NE(cal.out.find("saved to"), std::string::npos);
 
   const core::CalibrationRecord r = readRecord(store);
   ASSERT_TRUE(r.has_extrinsics);
@@ -151,9 +141,9 @@ TEST(CalibrateE2E, SimulatedPlateAtSixSlotsThenRunWithTheStoredCalibration) {
   const std::string csv = (dir.path / "run.csv").string();
   const RunResult run =
       runCommand(kTagtruth + " run --no-live --config " + cfg + " --frames 150 --csv " + csv);
-  ASSERT_EQ(run.status, 0) << run.output;
-  EXPECT_NE(run.output.find(store), std::string::npos) << "run did not say it used the store:\n"
-                                                       << run.output;
+  ASSERT_EQ(run.code, 0) << run.out;
+  EXPECT_NE(run.out.find(store), std::string::npos) << "run did not say it used the store:\n"
+                                                    << run.out;
   const AttitudeError with_store = attitudeError(csv, 30);
 
   const fs::path base_cfg = dir.path / "sim-truth.toml";
@@ -161,7 +151,7 @@ TEST(CalibrateE2E, SimulatedPlateAtSixSlotsThenRunWithTheStoredCalibration) {
   const std::string base_csv = (dir.path / "base.csv").string();
   const RunResult base = runCommand(kTagtruth + " run --no-live --config " + base_cfg.string() +
                                     " --frames 150 --csv " + base_csv);
-  ASSERT_EQ(base.status, 0) << base.output;
+  ASSERT_EQ(base.code, 0) << base.out;
   const AttitudeError with_truth = attitudeError(base_csv, 30);
   std::cout << "[ figure ] body attitude error with the stored calibration: RMS "
             << with_store.rms_deg << " deg, max " << with_store.max_deg << " deg over "
@@ -177,14 +167,14 @@ TEST(CalibrateE2E, NoCalibrationMakesRunRefuseUnlessCameraFrame) {
   const std::string store = (dir.path / "empty.img").string();
   const std::string cfg = writeConfig(dir.path, store);
   const RunResult run = runCommand(kTagtruth + " run --no-live --config " + cfg + " --frames 5");
-  EXPECT_NE(run.status, 0);
-  EXPECT_NE(run.output.find("no calibration"), std::string::npos) << run.output;
-  EXPECT_NE(run.output.find("not calibrated yet"), std::string::npos) << run.output;
+  EXPECT_NE(run.code, 0);
+  EXPECT_NE(run.out.find("no calibration"), std::string::npos) << run.out;
+  EXPECT_NE(run.out.find("not calibrated yet"), std::string::npos) << run.out;
   // Asked explicitly, it runs in the camera frame instead.
   const RunResult cam =
       runCommand(kTagtruth + " run --no-live --config " + cfg + " --frames 3 --camera-frame");
-  EXPECT_EQ(cam.status, 0) << cam.output;
-  EXPECT_NE(cam.output.find("camera frame"), std::string::npos) << cam.output;
+  EXPECT_EQ(cam.code, 0) << cam.out;
+  EXPECT_NE(cam.out.find("camera frame"), std::string::npos) << cam.out;
 }
 
 namespace {
@@ -271,8 +261,8 @@ TEST(CalibrateE2E, InteractiveDeclineSavesNothing) {
       runCommand("printf '\\n\\n\\n\\n\\n\\nn\\n' | " + kTagtruth + " calibrate --config " + cfg +
                      " --frames-per-placement 2 " + "--angles 0,60,120,180,240,300",
                  true);
-  EXPECT_EQ(r.status, 0) << r.output;
-  EXPECT_NE(r.output.find("not saved"), std::string::npos) << r.output;
+  EXPECT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("not saved"), std::string::npos) << r.out;
   EXPECT_FALSE(fs::exists(store));
 }
 
@@ -311,7 +301,7 @@ TEST(CalibrateE2E, ReplayOfPlateFramesAsRunsAndAsSubfolders) {
     const RunResult r = runCommand(
         kTagtruth + " calibrate --config " + cfg.string() + " --replay " + src.string() +
         " --yes " + (src == runs ? "--frames-per-placement 3 " : "") + "--store " + store);
-    ASSERT_EQ(r.status, 0) << r.output;
+    ASSERT_EQ(r.code, 0) << r.out;
     const core::CalibrationRecord rec = readRecord(store);
     EXPECT_LE(calibrationErrorDeg(rec.R_IC), 0.1) << src;
     EXPECT_EQ(rec.placements[0].frames, 3);
@@ -321,7 +311,7 @@ TEST(CalibrateE2E, ReplayOfPlateFramesAsRunsAndAsSubfolders) {
   const std::string short_store = (dir.path / "short.img").string();
   const RunResult r = runCommand(kTagtruth + " calibrate --config " + cfg.string() +
                                  " --yes --frames-per-placement 4 --store " + short_store);
-  EXPECT_EQ(r.status, 1) << r.output;
-  EXPECT_NE(r.output.find("the camera source ended"), std::string::npos) << r.output;
+  EXPECT_EQ(r.code, 1) << r.out;
+  EXPECT_NE(r.out.find("the camera source ended"), std::string::npos) << r.out;
   EXPECT_FALSE(fs::exists(short_store));
 }

@@ -12,6 +12,7 @@
 #include <string>
 
 #include "calibration/calibration_store_access.hpp"
+#include "shell.hpp"
 #include "tagtruth/core/geometry/rotation.hpp"
 #include "temp_dir.hpp"
 
@@ -22,23 +23,10 @@ namespace {
 
 using tagtruth::testing::TempDir;
 
-const std::string kTagtruth = TAGTRUTH_BINARY_DIR "/firmware/tagtruth";
-
-struct RunResult {
-  int status = -1;
-  std::string output;
-};
+using RunResult = tagtruth::testing::ShellResult;
 
 RunResult run(const std::string& args) {
-  RunResult r;
-  FILE* p = ::popen((kTagtruth + " " + args + " 2>&1 </dev/null").c_str(), "r");
-  if (p == nullptr) return r;
-  char buf[4096];
-  std::size_t n;
-  while ((n = std::fread(buf, 1, sizeof(buf), p)) > 0) r.output.append(buf, n);
-  const int st = ::pclose(p);
-  r.status = WIFEXITED(st) ? WEXITSTATUS(st) : -1;
-  return r;
+  return tagtruth::testing::runTagtruth(args);
 }
 
 core::CalibrationRecord sampleRecord() {
@@ -75,8 +63,8 @@ void store(const std::string& path, const core::CalibrationRecord& r) {
 TEST(CalibCli, ShowWithoutACalibrationSaysSo) {
   TempDir d;
   const RunResult r = run("calib show --store " + (d / "none.img"));
-  EXPECT_EQ(r.status, 1);
-  EXPECT_NE(r.output.find("not calibrated yet"), std::string::npos) << r.output;
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.out.find("not calibrated yet"), std::string::npos) << r.out;
   EXPECT_FALSE(fs::exists(d / "none.img"));  // show never creates a store
 }
 
@@ -85,35 +73,34 @@ TEST(CalibCli, ShowJsonHasTheRotationAsThreeRows) {
   const core::CalibrationRecord rec = sampleRecord();
   store(d / "s.img", rec);
   const RunResult r = run("calib show --json --store " + (d / "s.img"));
-  ASSERT_EQ(r.status, 0) << r.output;
+  ASSERT_EQ(r.code, 0) << r.out;
   char row[64];
   for (int digits = 15; digits <= 17; ++digits) {  // shortest exact text, as calib prints
     std::snprintf(row, sizeof(row), "[[%.*g, ", digits, rec.R_IC(0, 0));
     if (std::strtod(row + 2, nullptr) == rec.R_IC(0, 0)) break;
   }
-  EXPECT_NE(r.output.find(std::string("\"R_inertial_camera\": ") + row), std::string::npos)
-      << r.output;
+  EXPECT_NE(r.out.find(std::string("\"R_inertial_camera\": ") + row), std::string::npos) << r.out;
   for (const char* key :
        {"\"euler_deg\": {\"roll\": 5", "\"rms_deg\": 0.0127", "\"residuals\": [",
         "\"yaw_deg\": 300.0", "\"intrinsics\": {\"width\": 1280", "\"fx\": 931.25",
         "\"time_unix_s\": 1797119078", "\"camera\": \"v4l2:/dev/video0 \\\"C920\\\"\"",
         "\"tool_version\": \"tagtruth 0.1.0\""})
-    EXPECT_NE(r.output.find(key), std::string::npos) << key << "\n" << r.output;
+    EXPECT_NE(r.out.find(key), std::string::npos) << key << "\n" << r.out;
   const RunResult text = run("calib show --store " + (d / "s.img"));
-  ASSERT_EQ(text.status, 0);
+  ASSERT_EQ(text.code, 0);
   EXPECT_NE(
-      text.output.find("3-2-1 Euler angles: roll 58.0000 deg, pitch -1.7000 deg, yaw -88.9000 deg"),
+      text.out.find("3-2-1 Euler angles: roll 58.0000 deg, pitch -1.7000 deg, yaw -88.9000 deg"),
       std::string::npos)
-      << text.output;
+      << text.out;
 }
 
 TEST(CalibCli, ExportImportRoundTripsExactly) {
   TempDir d;
   const core::CalibrationRecord rec = sampleRecord();
   store(d / "a.img", rec);
-  ASSERT_EQ(run("calib export " + (d / "cal.toml") + " --store " + (d / "a.img")).status, 0);
+  ASSERT_EQ(run("calib export " + (d / "cal.toml") + " --store " + (d / "a.img")).code, 0);
   const RunResult imp = run("calib import " + (d / "cal.toml") + " --store " + (d / "b.img"));
-  ASSERT_EQ(imp.status, 0) << imp.output;
+  ASSERT_EQ(imp.code, 0) << imp.out;
   core::CalibrationRecord back;
   std::string msg;
   ASSERT_EQ(firmware::readCalibrationRecord(d / "b.img", back, msg),
@@ -131,7 +118,7 @@ TEST(CalibCli, ExportImportRoundTripsExactly) {
 TEST(CalibCli, ImportRejectsBadFilesNamingLineAndKey) {
   TempDir d;
   store(d / "a.img", sampleRecord());
-  ASSERT_EQ(run("calib export " + (d / "cal.toml") + " --store " + (d / "a.img")).status, 0);
+  ASSERT_EQ(run("calib export " + (d / "cal.toml") + " --store " + (d / "a.img")).code, 0);
   std::string text;
   {
     std::ifstream in(d / "cal.toml");
@@ -144,22 +131,20 @@ TEST(CalibCli, ImportRejectsBadFilesNamingLineAndKey) {
   std::string t = text;
   t.replace(t.find("rms_deg"), 7, "rms_dge");
   RunResult r = tryImport(t);
-  EXPECT_EQ(r.status, 2);
-  EXPECT_NE(r.output.find("bad.toml:14: rms_dge: unknown key"), std::string::npos) << r.output;
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.out.find("bad.toml:14: rms_dge: unknown key"), std::string::npos) << r.out;
 
   t = text;  // scale one row: no longer a rotation
   t.replace(t.find("[0."), 3, "[0.5");
   r = tryImport(t);
-  EXPECT_EQ(r.status, 2);
-  EXPECT_NE(r.output.find("R_inertial_camera: not a rotation matrix"), std::string::npos)
-      << r.output;
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.out.find("R_inertial_camera: not a rotation matrix"), std::string::npos) << r.out;
 
   r = tryImport("format = \"something-else\"\n");
-  EXPECT_NE(r.output.find("format: expected \"tagtruth-calibration\""), std::string::npos)
-      << r.output;
+  EXPECT_NE(r.out.find("format: expected \"tagtruth-calibration\""), std::string::npos) << r.out;
   r = tryImport("format = [unclosed\n");
-  EXPECT_EQ(r.status, 2);
-  EXPECT_NE(r.output.find("bad.toml:1"), std::string::npos) << r.output;
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.out.find("bad.toml:1"), std::string::npos) << r.out;
   EXPECT_FALSE(fs::exists(d / "c.img"));  // nothing was stored by any of them
 }
 
@@ -167,15 +152,15 @@ TEST(CalibCli, EraseAsksAndThenErases) {
   TempDir d;
   store(d / "s.img", sampleRecord());
   RunResult r = run("calib erase --store " + (d / "s.img"));  // stdin is /dev/null: no
-  EXPECT_EQ(r.status, 1);
-  EXPECT_NE(r.output.find("not erased"), std::string::npos);
-  EXPECT_EQ(run("calib show --store " + (d / "s.img")).status, 0);
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.out.find("not erased"), std::string::npos);
+  EXPECT_EQ(run("calib show --store " + (d / "s.img")).code, 0);
   r = run("calib erase --yes --store " + (d / "s.img"));
-  EXPECT_EQ(r.status, 0) << r.output;
+  EXPECT_EQ(r.code, 0) << r.out;
   r = run("calib show --store " + (d / "s.img"));
-  EXPECT_EQ(r.status, 1);
-  EXPECT_NE(r.output.find("no valid record (slot A: erased, slot B: erased)"), std::string::npos)
-      << r.output;
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.out.find("no valid record (slot A: erased, slot B: erased)"), std::string::npos)
+      << r.out;
 }
 
 TEST(CalibCli, ImportIntrinsicsAloneThenWithACalibration) {
@@ -187,7 +172,7 @@ TEST(CalibCli, ImportIntrinsicsAloneThenWithACalibration) {
                                    "distortion_coefficients:\n  rows: 1\n  cols: 5\n"
                                    "  data: [0.1, -0.2, 0, 0, 0]\n";
   RunResult r = run("calib import-intrinsics " + (d / "cam.yaml") + " --store " + (d / "s.img"));
-  ASSERT_EQ(r.status, 0) << r.output;
+  ASSERT_EQ(r.code, 0) << r.out;
   std::string msg;
   EXPECT_FALSE(firmware::loadStoredCalibration(d / "s.img", msg).has_value());
   EXPECT_NE(msg.find("intrinsics only"), std::string::npos) << msg;
@@ -199,8 +184,8 @@ TEST(CalibCli, ImportIntrinsicsAloneThenWithACalibration) {
   // With an R_IC stored, importing intrinsics keeps it (and says it was made with others).
   store(d / "t.img", sampleRecord());
   r = run("calib import-intrinsics " + (d / "cam.yaml") + " --store " + (d / "t.img"));
-  ASSERT_EQ(r.status, 0) << r.output;
-  EXPECT_NE(r.output.find("previous intrinsics"), std::string::npos);
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("previous intrinsics"), std::string::npos);
   const auto cal = firmware::loadStoredCalibration(d / "t.img", msg);
   ASSERT_TRUE(cal.has_value()) << msg;
   EXPECT_LT(core::rotationAngleBetween(cal->R_IC, sampleRecord().R_IC), 1e-12);
@@ -209,9 +194,9 @@ TEST(CalibCli, ImportIntrinsicsAloneThenWithACalibration) {
   // Bad YAML: a clear message naming the file, nothing stored.
   std::ofstream(d / "bad.yaml") << "image_width: 640\ncamera_matrix: [1, 2\n";
   r = run("calib import-intrinsics " + (d / "bad.yaml") + " --store " + (d / "u.img"));
-  EXPECT_EQ(r.status, 2);
-  EXPECT_NE(r.output.find(d / "bad.yaml"), std::string::npos) << r.output;
-  EXPECT_NE(r.output.find("YAML syntax error"), std::string::npos) << r.output;
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.out.find(d / "bad.yaml"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("YAML syntax error"), std::string::npos) << r.out;
   EXPECT_FALSE(fs::exists(d / "u.img"));
 }
 
@@ -232,11 +217,11 @@ TEST(CalibCli, CorruptForeignAndWrongSizeStores) {
     f.put(static_cast<char>(c ^ 0x10));
   }
   RunResult r = run("calib show --store " + (d / "s.img"));
-  EXPECT_EQ(r.status, 0) << r.output;
-  EXPECT_NE(r.output.find("record A sequence 1"), std::string::npos) << r.output;
-  EXPECT_NE(r.output.find("RMS residual 0.0127"), std::string::npos) << r.output;
+  EXPECT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("record A sequence 1"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("RMS residual 0.0127"), std::string::npos) << r.out;
   // ... and says that it did: the newer calibration in B is lost.
-  EXPECT_NE(r.output.find("note: record B is corrupt"), std::string::npos) << r.output;
+  EXPECT_NE(r.out.find("note: record B is corrupt"), std::string::npos) << r.out;
 
   // Random bytes of the right size: foreign, reported, and calibrate-style writes refuse.
   {
@@ -245,24 +230,23 @@ TEST(CalibCli, CorruptForeignAndWrongSizeStores) {
     for (int i = 0; i < 16384; ++i) f.put(static_cast<char>(rng()));
   }
   r = run("calib show --store " + (d / "foreign.img"));
-  EXPECT_EQ(r.status, 1);
-  EXPECT_NE(r.output.find("foreign data, not a tagtruth calibration store"), std::string::npos)
-      << r.output;
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.out.find("foreign data, not a tagtruth calibration store"), std::string::npos)
+      << r.out;
   std::string msg;
   EXPECT_FALSE(firmware::writeCalibrationRecord(d / "foreign.img", sampleRecord(), msg));
   EXPECT_NE(msg.find("foreign"), std::string::npos) << msg;
 
   std::ofstream(d / "small.img") << "hello";
   r = run("calib show --store " + (d / "small.img"));
-  EXPECT_EQ(r.status, 1);
-  EXPECT_NE(r.output.find("has 5 bytes, expected 16384"), std::string::npos) << r.output;
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.out.find("has 5 bytes, expected 16384"), std::string::npos) << r.out;
   EXPECT_FALSE(firmware::loadStoredCalibration(d / "small.img", msg).has_value());
   // calib erase re-initialises it (README "Calibration store"): a blank store of the right
   // size that a calibration can then be written to.
   r = run("calib erase --yes --store " + (d / "small.img"));
-  EXPECT_EQ(r.status, 0) << r.output;
-  EXPECT_NE(r.output.find("replaced by a blank store of 16384 bytes"), std::string::npos)
-      << r.output;
+  EXPECT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("replaced by a blank store of 16384 bytes"), std::string::npos) << r.out;
   EXPECT_EQ(fs::file_size(d.path / "small.img"), 16384u);
   EXPECT_FALSE(fs::exists(d.path / "small.img.new"));
   EXPECT_TRUE(firmware::writeCalibrationRecord(d / "small.img", sampleRecord(), msg)) << msg;
@@ -272,13 +256,13 @@ TEST(CalibCli, CorruptForeignAndWrongSizeStores) {
 TEST(CalibrateCli, BadArgumentsAndUnseenPlateStoreNothing) {
   TempDir d;
   RunResult r = run("calibrate --yes --angles 0,abc --store " + (d / "s.img"));
-  EXPECT_EQ(r.status, 2);
-  EXPECT_NE(r.output.find("--angles item 2: expected a yaw angle"), std::string::npos) << r.output;
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.out.find("--angles item 2: expected a yaw angle"), std::string::npos) << r.out;
   r = run("calibrate --yes --angles 0,60 --store " + (d / "s.img"));
-  EXPECT_EQ(r.status, 2);
-  EXPECT_NE(r.output.find("at least 3 are needed"), std::string::npos) << r.output;
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.out.find("at least 3 are needed"), std::string::npos) << r.out;
   r = run("calibrate --yes --frames-per-placement 0");
-  EXPECT_EQ(r.status, 2);
+  EXPECT_EQ(r.code, 2);
 
   // Blank frames: the plate is never seen.
   fs::create_directories(d.path / "blank");
@@ -291,9 +275,8 @@ TEST(CalibrateCli, BadArgumentsAndUnseenPlateStoreNothing) {
                                  "cx = 31.5\ncy = 23.5\n";
   r = run("calibrate --config " + (d / "c.toml") + " --yes --frames-per-placement 1 --store " +
           (d / "s.img"));
-  EXPECT_EQ(r.status, 1) << r.output;
-  EXPECT_NE(r.output.find("placement 1 (yaw 0 deg): plate not seen"), std::string::npos)
-      << r.output;
-  EXPECT_NE(r.output.find("nothing stored"), std::string::npos) << r.output;
+  EXPECT_EQ(r.code, 1) << r.out;
+  EXPECT_NE(r.out.find("placement 1 (yaw 0 deg): plate not seen"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("nothing stored"), std::string::npos) << r.out;
   EXPECT_FALSE(fs::exists(d / "s.img"));
 }

@@ -11,26 +11,14 @@
 #include <fstream>
 #include <string>
 
+#include "shell.hpp"
+
 namespace {
 
 namespace fs = std::filesystem;
 
-struct Result {
-  int code = -1;
-  std::string out;  // stdout and stderr
-};
-
-Result runTagtruth(const std::string& args) {
-  const std::string cmd = std::string(TAGTRUTH_BINARY_DIR) + "/firmware/tagtruth " + args + " 2>&1";
-  Result r;
-  FILE* p = popen(cmd.c_str(), "r");
-  if (p == nullptr) return r;
-  char buf[4096];
-  while (std::fgets(buf, sizeof(buf), p) != nullptr) r.out += buf;
-  const int status = pclose(p);
-  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
-  return r;
-}
+using Result = tagtruth::testing::ShellResult;
+using tagtruth::testing::runTagtruth;
 
 class Cli : public ::testing::Test {
  protected:

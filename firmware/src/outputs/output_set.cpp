@@ -474,7 +474,7 @@ void OutputSet::printStats(std::FILE* out) const {
   std::fprintf(
       out,
       "latency capture->send over %llu frames: p50 %.3f ms, p99 %.3f ms, max %.3f ms "
-      "(histogram bucket bounds, within 3 %%)\n",
+      "(histogram buckets, within 3 %%)\n",
       static_cast<unsigned long long>(h.count()), static_cast<double>(h.percentileNs(0.50)) * 1e-6,
       static_cast<double>(h.percentileNs(0.99)) * 1e-6, static_cast<double>(h.maxNs()) * 1e-6);
   if (h.negative() > 0)
