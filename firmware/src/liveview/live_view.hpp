@@ -82,7 +82,6 @@ class LiveView {
   [[nodiscard]] int port() const { return port_; }
   [[nodiscard]] std::string statusJson() const;
   [[nodiscard]] FrameTap& tap() { return tap_; }
-  [[nodiscard]] RawRecorder& rawRecorder() { return raw_; }
   [[nodiscard]] int streamViewers() const { return streams_.load(); }
 
  private:

@@ -45,7 +45,6 @@ class RamFlash final : public hal::FlashDevice {
   [[nodiscard]] bool powered() const { return powered_; }
   // program() and erase() calls so far (counted whether or not they succeeded).
   [[nodiscard]] std::uint64_t operationCount() const { return operations_; }
-  void resetOperationCount() { operations_ = 0; }
 
   // Direct access for tests (bit flips, snapshots).
   [[nodiscard]] std::vector<std::uint8_t>& bytes() { return cells_; }
