@@ -5,6 +5,7 @@
 #include <string>
 #include <vector>
 
+#include "app/output_links.hpp"
 #include "app/system_devices.hpp"
 #include "calibration/calibration_resolve.hpp"
 #include "tagtruth/platform/linux/device_list.hpp"
@@ -78,6 +79,8 @@ bool makePipelineParts(const Config& config, const RunSetup& setup, PipelinePart
   parts.filter = config.filter;
   parts.measurement_noise = config.measurement_noise;
   parts.outputs = config.outputs;
+  static PlatformOutputLinks platform_links;  // stateless: one serves every pipeline
+  parts.output_links = &platform_links;
   parts.csv_path = setup.csv_path;
   parts.lag_frames = config.lag_frames;
   parts.time_offset_s = config.camera.time_offset_s;

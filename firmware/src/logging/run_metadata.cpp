@@ -6,9 +6,8 @@
 #include <ctime>
 #include <nlohmann/json.hpp>
 
-#ifndef TAGTRUTH_VERSION
-#define TAGTRUTH_VERSION "unknown"
-#endif
+#include "logging/json_text.hpp"
+#include "tagtruth/version.hpp"
 
 namespace tagtruth::firmware {
 
@@ -94,7 +93,7 @@ bool RunMetadata::write(const Pipeline& pipeline, const hal::Clock& clock, bool 
   j["format"] = "tagtruth-run-metadata";
   j["format_version"] = kRunMetadataVersion;
   j["state"] = stopped ? "stopped" : "running";
-  j["software"] = {{"name", "tagtruth"}, {"version", TAGTRUTH_VERSION}};
+  j["software"] = {{"name", "tagtruth"}, {"version", kVersion}};
   j["command"] = command_;
   j["csv"] = csv_path_;
   // The configuration as parsed, written back by the TOML library without the live
@@ -163,7 +162,7 @@ bool RunMetadata::write(const Pipeline& pipeline, const hal::Clock& clock, bool 
       {"resample_period_s", static_cast<double>(WallClockMapping::kResamplePeriodNs) * 1e-9},
       {"steps_seen", w.stepCount()},
       {"steps", steps}};
-  text_ = j.dump(2) + "\n";
+  text_ = jsonText(j, 2) + "\n";
 
   const std::string tmp = path_ + ".tmp";
   std::FILE* f = std::fopen(tmp.c_str(), "wb");

@@ -6,19 +6,11 @@
 #include <limits>
 
 #include "calibration/calibration_resolve.hpp"
-#ifndef TAGTRUTH_NO_OUTPUT_SET
-#include "app/output_links.hpp"
 #include "outputs/output_set.hpp"
-#endif
 #include "tagtruth/core/estimation/rigid_body_model.hpp"
 #include "tagtruth/core/geometry/rolling_shutter.hpp"
 
 namespace tagtruth::firmware {
-
-#ifdef TAGTRUTH_NO_OUTPUT_SET
-// Integration point: outputs/output_set.cpp (telemetry, issue 4) not merged yet.
-class OutputSet {};
-#endif
 
 namespace {
 // A capture timestamp older than this (or in the future) is not on the loop's clock: the
@@ -28,6 +20,20 @@ constexpr std::int64_t kMaxPlausibleFrameAgeNs = 10'000'000'000LL;
 // prediction while the filter initialises: a frame's motion at the testbed's fastest
 // slews (about 60 deg/s at 30 fps) is 2 deg.
 constexpr double kUninitialisedSigmaDeg = 2.0;
+
+// What a pipeline built without the platform's links answers for an [[outputs]] entry.
+class NoOutputLinks final : public OutputLinks {
+ public:
+  UdpOutputLink createUdp(const OutputConfig&, std::string_view, int, std::string& error) override {
+    error = "no network links in this build of the loop";
+    return {};
+  }
+  std::unique_ptr<hal::SerialLink> createSerial(const OutputConfig&, std::size_t,
+                                                std::string& error) override {
+    error = "no serial links in this build of the loop";
+    return nullptr;
+  }
+};
 }  // namespace
 
 const char* latencyStageName(LatencyStage stage) {
@@ -112,16 +118,12 @@ std::unique_ptr<Pipeline> Pipeline::create(PipelineParts parts, const hal::Clock
   }
   if (!parts.csv_path.empty() && !p->csv_.open(parts.csv_path, error, parts.lag_frames > 0))
     return nullptr;
-#ifndef TAGTRUTH_NO_OUTPUT_SET
+  // The links come from the composition root (app/output_links.hpp); a pipeline built
+  // without them (tests, replay tools) can have no [[outputs]].
+  NoOutputLinks no_links;
+  OutputLinks& links = parts.output_links != nullptr ? *parts.output_links : no_links;
   p->outputs_ = std::make_unique<OutputSet>();
-  PlatformOutputLinks links;  // the composition root will own it (app/)
   if (!p->outputs_->open(parts.outputs, links, clock, error, &p->wall_clock_)) return nullptr;
-#else
-  if (!parts.outputs.empty()) {
-    error = "[[outputs]] are not available in this build yet";
-    return nullptr;
-  }
-#endif
   p->observers_.reserve(8);
   return p;
 }
@@ -454,9 +456,7 @@ void Pipeline::processFrame(const hal::Frame& frame, std::int64_t acquired_ns) {
   } else {
     csv_.write(frame.name, t_s, utc_s, o, nullptr, &detection);
   }
-#ifndef TAGTRUTH_NO_OUTPUT_SET
   outputs_->publish(o);
-#endif
   for (FrameObserver* obs : observers_) obs->onFrame(frame, detections_, pose_, o);
   const std::int64_t end_ns = clock_->monotonicNs();
   latency_[LatencyStage::kSend].record(end_ns - send_start_ns);

@@ -26,6 +26,7 @@
 #include "detection/detector.hpp"
 #include "detection/tag_tracker.hpp"
 #include "logging/csv_log_writer.hpp"
+#include "outputs/output_links.hpp"
 #include "smoothing/fixed_lag_smoother.hpp"
 #include "tagtruth/core/estimation/attitude_ekf.hpp"
 #include "tagtruth/core/estimation/attitude_sample.hpp"
@@ -73,6 +74,9 @@ struct PipelineParts {
   core::EkfConfig filter;
   MeasurementNoiseConfig measurement_noise;
   std::vector<OutputConfig> outputs;
+  // Where the outputs' links come from: the platform's (the composition root sets it);
+  // nullptr: no links, so any [[outputs]] entry is refused.
+  OutputLinks* output_links = nullptr;
   std::string csv_path;  // empty: no CSV
   int lag_frames = 0;    // [filter] lag_frames: the CSV's fixed-lag smoothed columns
   // [camera] time_offset_s (added to every frame's time) and readout_s (rolling-shutter
