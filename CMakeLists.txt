@@ -26,12 +26,16 @@ pkg_check_modules(TURBOJPEG REQUIRED IMPORTED_TARGET libturbojpeg)
 find_package(PNG REQUIRED)
 find_package(ZLIB REQUIRED)
 
-# Dependency direction (DESIGN.md): hal <- core? no: core and hal are leaves,
-# platform depends on hal and core, firmware depends on everything.
+# Dependency direction (DESIGN.md): hal is a leaf, core depends on hal, platform on hal
+# and core, firmware on all three. Each layer is one library target (tagtruth::hal,
+# tagtruth::core, tagtruth::platform, tagtruth::firmware); warning and sanitizer flags
+# (tagtruth_options) are linked PRIVATE, never passed on through usage requirements.
 add_subdirectory(hal)
 add_subdirectory(core)
 add_subdirectory(platform)
 add_subdirectory(firmware)
+
+include(cmake/TagtruthPackaging.cmake)
 
 if(TAGTRUTH_BUILD_TESTS)
   enable_testing()

@@ -26,13 +26,14 @@
 #include "tagtruth/core/geometry/rotation.hpp"
 #include "tagtruth/platform/sim/scenario.hpp"
 #include "tagtruth/platform/sim/sim_camera.hpp"
+#include "tagtruth_process.hpp"
 
 using namespace tagtruth;
 namespace fs = std::filesystem;
 
 namespace {
 
-const std::string kTagtruth = TAGTRUTH_BINARY_DIR "/firmware/tagtruth";
+const std::string kTagtruth = tagtruth::testing::tagtruthCommand();
 
 struct TempDir {
   fs::path path;
@@ -228,8 +229,8 @@ TEST(CalibrateE2E, InteractiveThroughAPtyNamesAWrongAngleAndRedoesIt) {
   const pid_t pid = ::forkpty(&master, nullptr, nullptr, nullptr);
   ASSERT_GE(pid, 0);
   if (pid == 0) {
-    ::execl(kTagtruth.c_str(), "tagtruth", "calibrate", "--config", cfg.c_str(),
-            "--frames-per-placement", "4", static_cast<char*>(nullptr));
+    ::execl(tagtruth::testing::tagtruthBinary().c_str(), "tagtruth", "calibrate", "--config",
+            cfg.c_str(), "--frames-per-placement", "4", static_cast<char*>(nullptr));
     ::_exit(127);
   }
   std::string seen;

@@ -35,6 +35,7 @@
 #include "tagtruth/core/geometry/rotation.hpp"
 #include "tagtruth/core/wire/crc32.hpp"
 #include "tagtruth/core/wire/telemetry_packet.hpp"
+#include "tagtruth_process.hpp"
 
 extern char** environ;
 
@@ -138,9 +139,9 @@ Table readCsv(const fs::path& p) {
 int runTagtruth(const fs::path& dir, const std::string& config_text, int frames) {
   const fs::path config = dir / "run.toml";
   std::ofstream(config) << config_text;
-  const std::string binary = std::string(TAGTRUTH_BINARY_DIR) + "/firmware/tagtruth";
-  const std::string cmd = binary + " run --no-live --config " + config.string() + " --frames " +
-                          std::to_string(frames) + " --csv " + (dir / "run.csv").string();
+  const std::string cmd = tagtruth::testing::tagtruthCommand() + " run --no-live --config " +
+                          config.string() + " --frames " + std::to_string(frames) + " --csv " +
+                          (dir / "run.csv").string();
   return waitExit(spawnShell(cmd, dir / "run.log"));
 }
 

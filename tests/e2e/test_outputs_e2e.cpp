@@ -32,6 +32,7 @@
 #include "tagtruth/core/wire/cobs.hpp"
 #include "tagtruth/core/wire/mavlink.hpp"
 #include "tagtruth/core/wire/telemetry_packet.hpp"
+#include "tagtruth_process.hpp"
 
 extern char** environ;
 
@@ -159,8 +160,6 @@ double percentile(std::vector<double> v, double q) {
 }
 
 TEST(OutputsE2e, RunFeedsUnicastMulticastSerialAndMavlinkWithEveryPacketEqualToTheCsv) {
-  const std::string binary = std::string(TAGTRUTH_BINARY_DIR) + "/firmware/tagtruth";
-  ASSERT_TRUE(fs::exists(binary)) << binary;
   const fs::path dir =
       fs::temp_directory_path() / ("tagtruth_outputs_e2e_" + std::to_string(::getpid()));
   fs::create_directories(dir);
@@ -208,13 +207,13 @@ TEST(OutputsE2e, RunFeedsUnicastMulticastSerialAndMavlinkWithEveryPacketEqualToT
   posix_spawn_file_actions_addopen(&fa, 1, out.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
   posix_spawn_file_actions_addopen(&fa, 2, err.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
   const std::string frames = std::to_string(kFrames);
-  std::vector<std::string> args = {binary,     "run",  "--no-live", "--config",  config.string(),
-                                   "--frames", frames, "--csv",     csv.string()};
+  std::vector<std::string> args = tagtruth::testing::tagtruthArgv(
+      {"run", "--no-live", "--config", config.string(), "--frames", frames, "--csv", csv.string()});
   std::vector<char*> argv;
   for (auto& a : args) argv.push_back(a.data());
   argv.push_back(nullptr);
   pid_t pid = -1;
-  ASSERT_EQ(::posix_spawn(&pid, binary.c_str(), &fa, nullptr, argv.data(), environ), 0);
+  ASSERT_EQ(::posix_spawn(&pid, args[0].c_str(), &fa, nullptr, argv.data(), environ), 0);
   posix_spawn_file_actions_destroy(&fa);
   int status = 0;
   ASSERT_EQ(::waitpid(pid, &status, 0), pid);

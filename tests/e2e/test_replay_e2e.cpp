@@ -15,6 +15,7 @@
 #include "tagtruth/core/geometry/rotation.hpp"
 #include "tagtruth/platform/sim/scenario.hpp"
 #include "tagtruth/platform/sim/sim_camera.hpp"
+#include "tagtruth_process.hpp"
 
 namespace {
 
@@ -77,7 +78,7 @@ TEST(ReplayE2e, RecordedSimFramesReplayDeterministicallyAndMatchTruth) {
       << ", " << row3(s.R_IC, 2) << "]\n";
   { std::ofstream(dir / "replay.toml") << cfg.str(); }
 
-  const std::string bin = std::string(TAGTRUTH_BINARY_DIR) + "/firmware/tagtruth";
+  const std::string bin = tagtruth::testing::tagtruthCommand();
   for (const char* out : {"a.csv", "b.csv"}) {
     const std::string cmd = bin + " replay " + (dir / "rec").string() + " --config " +
                             (dir / "replay.toml").string() + " --csv " + (dir / out).string() +

@@ -5,6 +5,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdlib>
 
@@ -21,16 +22,39 @@ int msLeft(std::chrono::steady_clock::time_point end) {
 }  // namespace
 
 std::string tagtruthBinary() {
-  return std::string(TAGTRUTH_BINARY_DIR) + "/firmware/tagtruth";
+  return TAGTRUTH_EXE;
+}
+
+std::vector<std::string> tagtruthArgv(const std::vector<std::string>& args) {
+  std::vector<std::string> argv;
+  // TAGTRUTH_EMULATOR: the emulator's words joined by '|' ("" when not cross-compiling).
+  const std::string emulator = TAGTRUTH_EMULATOR;
+  for (std::size_t from = 0; from < emulator.size();) {
+    const std::size_t bar = std::min(emulator.find('|', from), emulator.size());
+    if (bar > from) argv.push_back(emulator.substr(from, bar - from));
+    from = bar + 1;
+  }
+  argv.push_back(tagtruthBinary());
+  argv.insert(argv.end(), args.begin(), args.end());
+  return argv;
+}
+
+std::string tagtruthCommand() {
+  std::string command;
+  for (const std::string& word : tagtruthArgv()) {
+    std::string quoted = "'";
+    for (const char c : word) quoted += c == '\'' ? std::string("'\\''") : std::string(1, c);
+    command += (command.empty() ? "" : " ") + quoted + "'";
+  }
+  return command;
 }
 
 TagtruthProcess::TagtruthProcess(const std::vector<std::string>& args,
                                  const std::vector<std::string>& env) {
-  const std::string binary = tagtruthBinary();
+  std::vector<std::string> words = tagtruthArgv(args);
   std::vector<std::string> environment = env;  // copied before fork: the child only reads
   std::vector<char*> argv;
-  argv.push_back(const_cast<char*>(binary.c_str()));
-  for (const std::string& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+  for (std::string& w : words) argv.push_back(w.data());
   argv.push_back(nullptr);
   int fds[2];
   if (::pipe(fds) != 0) return;

@@ -9,8 +9,15 @@
 
 namespace tagtruth::testing {
 
-// The binary in this build tree.
+// The program built by this tree: $<TARGET_FILE:tagtruth>, passed by tests/CMakeLists.txt.
 [[nodiscard]] std::string tagtruthBinary();
+// The command line that starts it with `args`: in a cross build the emulator comes first
+// (CMAKE_CROSSCOMPILING_EMULATOR, e.g. qemu-aarch64 -L SYSROOT), then the binary, then args.
+// For execv/posix_spawn.
+[[nodiscard]] std::vector<std::string> tagtruthArgv(const std::vector<std::string>& args = {});
+// The same emulator and binary, each quoted for /bin/sh: the start of a command for
+// std::system or popen ("tagtruthCommand() + \" report LOG.csv\"").
+[[nodiscard]] std::string tagtruthCommand();
 
 class TagtruthProcess {
  public:

@@ -38,7 +38,8 @@ namespace {
 void printUsage(std::FILE* out) {
   std::fprintf(out,
                "tagtruth: attitude truth system for CubeSat air-bearing testbeds\n\n"
-               "usage: tagtruth <command> [options]   (tagtruth <command> --help for more)\n\n"
+               "usage: tagtruth <command> [options]   (tagtruth <command> --help for more)\n"
+               "       tagtruth --version\n\n"
                "commands:\n");
   for (int i = 0; i < kCommandCount; ++i)
     std::fprintf(out, "  %-20s %s\n", kCommands[i].name, kCommands[i].summary);
@@ -50,6 +51,10 @@ int dispatch(int argc, char** argv) {
       std::strcmp(argv[1], "help") == 0) {
     printUsage(argc < 2 ? stderr : stdout);
     return argc < 2 ? 2 : 0;
+  }
+  if (std::strcmp(argv[1], "--version") == 0) {
+    std::printf("tagtruth %s\n", TAGTRUTH_VERSION);  // project(VERSION), firmware/CMakeLists.txt
+    return 0;
   }
   for (int i = 0; i < kCommandCount; ++i) {
     if (kCommands[i].main != nullptr && std::strcmp(argv[1], kCommands[i].name) == 0)

@@ -14,6 +14,8 @@
 #include <string>
 #include <vector>
 
+#include "tagtruth_process.hpp"
+
 namespace {
 
 namespace fs = std::filesystem;
@@ -56,9 +58,8 @@ TEST(DetectNasa, ReproducesTheLibrarysReferenceCorners) {
 
   int total = 0, matched = 0;
   for (const fs::path& img : images) {
-    const std::string cmd = std::string(TAGTRUTH_BINARY_DIR) +
-                            "/firmware/tagtruth detect --config " + cfg.string() + " " +
-                            img.string();
+    const std::string cmd = tagtruth::testing::tagtruthCommand() + " detect --config " +
+                            cfg.string() + " " + img.string();
     FILE* p = popen(cmd.c_str(), "r");
     ASSERT_NE(p, nullptr);
     std::vector<Det> ours;

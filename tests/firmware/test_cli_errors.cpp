@@ -11,6 +11,8 @@
 #include <fstream>
 #include <string>
 
+#include "tagtruth_process.hpp"
+
 namespace {
 
 namespace fs = std::filesystem;
@@ -21,7 +23,7 @@ struct Result {
 };
 
 Result runTagtruth(const std::string& args) {
-  const std::string cmd = std::string(TAGTRUTH_BINARY_DIR) + "/firmware/tagtruth " + args + " 2>&1";
+  const std::string cmd = tagtruth::testing::tagtruthCommand() + " " + args + " 2>&1";
   Result r;
   FILE* p = popen(cmd.c_str(), "r");
   if (p == nullptr) return r;

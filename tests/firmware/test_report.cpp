@@ -11,6 +11,7 @@
 #include "report/csv_log_reader.hpp"
 #include "report/report_html.hpp"
 #include "report/svg_plot.hpp"
+#include "tagtruth_process.hpp"
 
 namespace tagtruth::firmware {
 namespace {
@@ -303,9 +304,7 @@ TEST(ReportCommand, WritesFileAndReportsBadLine) {
   ASSERT_NE(mkdtemp(dir_template), nullptr);
   const std::string dir = dir_template;
   { std::ofstream(dir + "/log.csv") << generate().csv; }
-  const std::string exe = std::string(TAGTRUTH_BINARY_DIR) + "/firmware/tagtruth";
-  if (access(exe.c_str(), X_OK) != 0)
-    GTEST_SKIP() << exe << " not built (build the tagtruth target)";
+  const std::string exe = tagtruth::testing::tagtruthCommand();
   const std::string ok_cmd = exe + " report " + dir + "/log.csv -o " + dir + "/r.html 2>&1";
   EXPECT_EQ(std::system(ok_cmd.c_str()), 0);
   std::ifstream page(dir + "/r.html");

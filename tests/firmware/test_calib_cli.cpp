@@ -13,13 +13,14 @@
 
 #include "calibration/calibration_store_access.hpp"
 #include "tagtruth/core/geometry/rotation.hpp"
+#include "tagtruth_process.hpp"
 
 using namespace tagtruth;
 namespace fs = std::filesystem;
 
 namespace {
 
-const std::string kTagtruth = TAGTRUTH_BINARY_DIR "/firmware/tagtruth";
+const std::string kTagtruth = tagtruth::testing::tagtruthCommand();
 
 struct TempDir {
   fs::path path;

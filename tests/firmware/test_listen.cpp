@@ -26,6 +26,7 @@
 #include "tagtruth/core/geometry/rotation.hpp"
 #include "tagtruth/core/wire/crc32.hpp"
 #include "tagtruth/core/wire/telemetry_packet.hpp"
+#include "tagtruth_process.hpp"
 
 extern char** environ;
 
@@ -137,13 +138,12 @@ bool waitFor(const fs::path& file, const std::string& text, int timeout_ms) {
 }
 
 TEST(Listen, CountsEveryKindOfBadDatagramAndTheSequenceGapsAndLogsExactCsv) {
-  const std::string binary = std::string(TAGTRUTH_BINARY_DIR) + "/firmware/tagtruth";
-  ASSERT_TRUE(fs::exists(binary)) << binary << " is not built";
   const int port = freeUdpPort();
   const fs::path csv = tempPath("out.csv"), out = tempPath("stdout"), err = tempPath("stderr");
-  const pid_t pid = spawn(
-      {binary, "listen", "--port", std::to_string(port), "--csv", csv.string(), "--timeout", "1.5"},
-      out, err);
+  const pid_t pid =
+      spawn(tagtruth::testing::tagtruthArgv({"listen", "--port", std::to_string(port), "--csv",
+                                             csv.string(), "--timeout", "1.5"}),
+            out, err);
   ASSERT_GT(pid, 0);
   ASSERT_TRUE(waitFor(err, "listening on UDP port", 5000)) << slurp(err);
 
@@ -270,24 +270,25 @@ TEST(Listen, CountsEveryKindOfBadDatagramAndTheSequenceGapsAndLogsExactCsv) {
 }
 
 TEST(Listen, ShortCountExitsWithFailureAndBadOptionsAreUsageErrors) {
-  const std::string binary = std::string(TAGTRUTH_BINARY_DIR) + "/firmware/tagtruth";
   const fs::path out = tempPath("o2"), err = tempPath("e2");
-  pid_t pid = spawn({binary, "listen", "--port", std::to_string(freeUdpPort()), "--count", "5",
-                     "--timeout", "0.3"},
-                    out, err);
+  pid_t pid =
+      spawn(tagtruth::testing::tagtruthArgv({"listen", "--port", std::to_string(freeUdpPort()),
+                                             "--count", "5", "--timeout", "0.3"}),
+            out, err);
   int status = 0;
   ASSERT_EQ(::waitpid(pid, &status, 0), pid);
   EXPECT_EQ(WEXITSTATUS(status), 1);
   EXPECT_NE(slurp(err).find("only 0 of the 5 packets"), std::string::npos) << slurp(err);
   for (const char* bad : {"--port=5", "--bogus"}) {
-    pid = spawn({binary, "listen", bad}, out, err);
+    pid = spawn(tagtruth::testing::tagtruthArgv({"listen", bad}), out, err);
     ASSERT_EQ(::waitpid(pid, &status, 0), pid);
     EXPECT_EQ(WEXITSTATUS(status), 2) << bad;
   }
-  pid = spawn({binary, "listen", "--port", "70000"}, out, err);
+  pid = spawn(tagtruth::testing::tagtruthArgv({"listen", "--port", "70000"}), out, err);
   ASSERT_EQ(::waitpid(pid, &status, 0), pid);
   EXPECT_EQ(WEXITSTATUS(status), 2);
-  pid = spawn({binary, "listen", "--group", "10.0.0.1"}, out, err);  // not multicast
+  pid = spawn(tagtruth::testing::tagtruthArgv({"listen", "--group", "10.0.0.1"}), out,
+              err);  // not multicast
   ASSERT_EQ(::waitpid(pid, &status, 0), pid);
   EXPECT_EQ(WEXITSTATUS(status), 1);
   EXPECT_NE(slurp(err).find("not a multicast address"), std::string::npos);
@@ -356,11 +357,11 @@ TEST(Listen, TheReadmePythonReaderDecodesRealPackets) {
 // after two packets that continue each other, instead of counting every later packet
 // as out of order.
 TEST(Listen, ASenderRestartIsFollowedNotCountedAsEndlessReordering) {
-  const std::string binary = std::string(TAGTRUTH_BINARY_DIR) + "/firmware/tagtruth";
   const int port = freeUdpPort();
   const fs::path out = tempPath("restart_out"), err = tempPath("restart_err");
-  const pid_t pid =
-      spawn({binary, "listen", "--port", std::to_string(port), "--timeout", "1"}, out, err);
+  const pid_t pid = spawn(
+      tagtruth::testing::tagtruthArgv({"listen", "--port", std::to_string(port), "--timeout", "1"}),
+      out, err);
   ASSERT_GT(pid, 0);
   ASSERT_TRUE(waitFor(err, "listening on UDP port", 5000)) << slurp(err);
   Sender tx(port);
