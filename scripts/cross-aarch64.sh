@@ -83,31 +83,25 @@ grep -E '^lib(apriltag-dev|stdc\+\+6|c6)_' "$stamp" | sed 's/^/cross:   /'
 phase "sysroot" "$t1"
 
 # --- 3. Build ----------------------------------------------------------------------------
-# Only what the qemu run needs: the program and the unit tests (alloc and e2e tests are
-# built and run by the host stages).
+# Only what the qemu run needs: the program and the three unit-test executables (core,
+# platform, firmware). Not the fuzz corpus replay (the sanitizer stage runs it on the host;
+# the parsers are the same code), nor the alloc and e2e tests (the host stages).
 exe="$build/firmware/tagtruth"
-restore_exe() { if [ -f "$exe.aarch64" ]; then mv -f "$exe.aarch64" "$exe"; fi; }
-restore_exe # an interrupted earlier test run may have left the wrapper of step 4
-unit_targets=()
-for f in "$here"/tests/unit/test_*.cpp; do
-  name="${f##*/test_}"
-  unit_targets+=("unit_${name%.cpp}")
-done
 t2=$SECONDS
 echo "== cross build (aarch64), Release, unit tests, no sanitizers, warnings as errors =="
 cmake -S "$here" -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=Release \
   -DCMAKE_TOOLCHAIN_FILE="$here/toolchains/aarch64-linux-gnu.cmake" \
   -DTAGTRUTH_AARCH64_SYSROOT="$sysroot" \
   -DTAGTRUTH_BUILD_TESTS=ON -DTAGTRUTH_BUILD_BENCH=OFF -DTAGTRUTH_SANITIZE=OFF \
+  -DCMAKE_INSTALL_PREFIX=/usr \
   -DTAGTRUTH_WERROR="${TAGTRUTH_CROSS_WERROR:-ON}"
-cmake --build "$build" -j "$jobs" --target tagtruth "${unit_targets[@]}"
+cmake --build "$build" -j "$jobs" --target tagtruth unit_core unit_platform unit_firmware
 phase "build" "$t2"
 
 # --- 4. Unit tests under QEMU -------------------------------------------------------------
-# ctest starts each test binary through qemu-aarch64 (CMAKE_CROSSCOMPILING_EMULATOR). Some
-# tests start firmware/tagtruth themselves (popen, posix_spawn); without binfmt_misc the
-# kernel cannot run an aarch64 program, so for the test run firmware/tagtruth is a
-# script that starts the real (aarch64) program, moved aside, under QEMU.
+# ctest starts each test binary through qemu-aarch64 (CMAKE_CROSSCOMPILING_EMULATOR). The
+# tests that start the program themselves (popen, posix_spawn) start it through the same
+# emulator: tests/support/tagtruth_process.cpp has both from CMake (no binfmt_misc needed).
 # Not run here, each printed with its reason:
 # - qemu-user 7.2 does not emulate IP_MULTICAST_IF and mishandles ip_mreqn (imr_ifindex) for
 #   64-bit guests (https://gitlab.com/qemu-project/qemu/-/issues/1837): the multicast test
@@ -134,15 +128,8 @@ qemu="$(command -v qemu-aarch64)"
 t3=$SECONDS
 echo "== unit tests under qemu-aarch64 -L $sysroot =="
 for entry in "${qemu_skips[@]}"; do echo "cross: SKIPPED ${entry%%|*}: ${entry#*|}"; done
-mv "$exe" "$exe.aarch64"
-trap restore_exe EXIT
-printf '#!/bin/sh\n# Written by scripts/cross-aarch64.sh for the qemu test run.\nexec %q -L %q %q "$@"\n' \
-  "$qemu" "$sysroot" "$exe.aarch64" >"$exe"
-chmod +x "$exe"
 status=0
 (cd "$build" && ctest --output-on-failure -j "$test_jobs" -L unit -E "$qemu_skip") || status=$?
-restore_exe
-trap - EXIT
 phase "unit tests under qemu" "$t3"
 
 # --- 5. Size -------------------------------------------------------------------------------
@@ -152,5 +139,9 @@ echo "cross: aarch64 tagtruth: $(stat -c %s "$exe") bytes," \
   "stripped $(stat -c %s "$build/tagtruth.stripped") bytes ($build/tagtruth.stripped)"
 echo "cross: needs on the board: $(aarch64-linux-gnu-readelf -d "$build/tagtruth.stripped" |
   sed -n 's/.*Shared library: \[\(.*\)\]/\1/p' | tr '\n' ' ')"
+# --- 6. The arm64 .deb: staged install run under QEMU, contents, Depends, lintian ------------
+t4=$SECONDS
+bash "$here/scripts/package-check.sh" "$build" "$qemu" -L "$sysroot" || status=$?
+phase "arm64 package" "$t4"
 phase "cross stage in total" "$t0"
 exit "$status"

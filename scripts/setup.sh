@@ -9,6 +9,8 @@ packages=(
   libgtest-dev libgmock-dev libbenchmark-dev
   libyaml-cpp-dev nlohmann-json3-dev
   python3 iproute2
+  # The format check (scripts/test.sh) and the .deb's check (scripts/package-check.sh).
+  clang-format lintian
   libcpp-httplib-dev chromium ffmpeg
   libcamera-dev
   # The fuzz targets (tests/fuzz, scripts/fuzz.sh): clang and its libFuzzer runtime.

@@ -10,46 +10,34 @@ bash "$here/scripts/setup.sh"
 # Test-only JS tool: node-mavlink, the independent MAVLink decoder (tests/node).
 npm ci --prefix "$here/tests/node" --no-audit --no-fund
 
+echo "== format (clang-format --dry-run --Werror over the tracked C/C++ files) =="
+t_format=$SECONDS
+git -C "$here" ls-files -z -- '*.cpp' '*.hpp' '*.h' '*.c' |
+  (cd "$here" && xargs -0 -P "$jobs" -n 50 clang-format --dry-run --Werror)
+echo "test: format check took $((SECONDS - t_format)) s"
+
 echo "== sanitizer build (address, undefined), warnings as errors =="
 # -O1 -g1 (line tables): what ASan's reports need, and a quicker build than -O2 -g.
 cmake -S "$here" -B "$here/build/asan" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
   -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g1 -DNDEBUG" -DCMAKE_C_FLAGS_RELWITHDEBINFO="-O1 -g1 -DNDEBUG" \
   -DTAGTRUTH_SANITIZE=ON -DTAGTRUTH_WERROR=ON -DTAGTRUTH_BUILD_BENCH=OFF
-# Only what this stage runs: the program (the CLI tests start it), the unit tests and the
-# fuzz targets' corpus replay; the e2e tests are built and run by the release stage.
-asan_targets=(tagtruth)
-for f in "$here"/tests/unit/test_*.cpp; do
-  stem="${f##*/}"
-  stem="${stem%.cpp}"
-  asan_targets+=("unit_${stem#test_}")
-done
-# ... and the fuzz targets replaying their seed corpus (tests/fuzz/replay_main.cpp).
-for f in "$here"/tests/fuzz/fuzz_*.cpp; do
-  stem="${f##*/}"
-  stem="${stem%.cpp}"
-  asan_targets+=("fuzz_replay_${stem#fuzz_}")
-done
-cmake --build "$here/build/asan" -j "$jobs" --target "${asan_targets[@]}"
+# Only what this stage runs (target tests_unit, tests/CMakeLists.txt): the unit tests, one
+# executable per layer (unit_firmware depends on the program, which its CLI tests start),
+# and the fuzz targets' corpus replay; the e2e tests are built and run by the release stage.
+cmake --build "$here/build/asan" -j "$jobs" --target tests_unit
 (cd "$here/build/asan" && ASAN_OPTIONS=detect_leaks=1 UBSAN_OPTIONS=print_stacktrace=1 \
   ctest --output-on-failure -j "$jobs" -L "unit|fuzz")
 
 echo "== release build, warnings as errors =="
 cmake -S "$here" -B "$here/build/release" -G Ninja -DCMAKE_BUILD_TYPE=Release \
-  -DTAGTRUTH_WERROR=ON -DTAGTRUTH_BUILD_TESTS=ON
-# Only what this stage runs or ships: the program, the alloc and e2e tests, the benchmarks
-# (built, not run). The unit tests were built and run by the sanitizer stage.
-release_targets=(tagtruth)
-for f in "$here"/tests/alloc/test_*.cpp "$here"/tests/e2e/test_*.cpp "$here"/tests/bench/bench_*.cpp; do
-  stem="${f##*/}"
-  stem="${stem%.cpp}"
-  case "$f" in
-    */alloc/*) release_targets+=("alloc_${stem#test_}") ;;
-    */e2e/*) release_targets+=("e2e_${stem#test_}") ;;
-    *) release_targets+=("$stem") ;;
-  esac
-done
-cmake --build "$here/build/release" -j "$jobs" --target "${release_targets[@]}"
+  -DTAGTRUTH_WERROR=ON -DTAGTRUTH_BUILD_TESTS=ON -DCMAKE_INSTALL_PREFIX=/usr
+# Only what this stage runs or ships (target tests_release): the program, the alloc and e2e
+# tests, the benchmarks (built, not run). The sanitizer stage built and ran the unit tests.
+cmake --build "$here/build/release" -j "$jobs" --target tagtruth tests_release
 (cd "$here/build/release" && ctest --output-on-failure -j "$jobs" -L "alloc|e2e")
+
+echo "== install into a staging root, the .deb (amd64) =="
+bash "$here/scripts/package-check.sh" "$here/build/release"
 
 # The libFuzzer targets (clang, ASan/UBSan, tests/fuzz): about a minute over all of them
 # from the committed seed corpus. Long runs: scripts/fuzz.sh long SECONDS.

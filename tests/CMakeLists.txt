@@ -40,8 +40,17 @@ add_library(tagtruth_test_alloc_counter STATIC support/alloc_counter.cpp)
 target_include_directories(tagtruth_test_alloc_counter PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/support)
 target_link_libraries(tagtruth_test_alloc_counter PRIVATE tagtruth_options)
 
+# What each stage of scripts/test.sh builds: tests_unit (the unit tests and the fuzz corpus
+# replay: the sanitizer stage and the cross stage), tests_release (e2e, alloc, benchmarks).
+add_custom_target(tests_unit)
+add_custom_target(tests_release)
 function(tagtruth_add_gtest target label timeout)
   add_executable(${target} ${ARGN})
+  if(label STREQUAL "unit")
+    add_dependencies(tests_unit ${target})
+  else()
+    add_dependencies(tests_release ${target})
+  endif()
   target_link_libraries(${target} PRIVATE tagtruth_options tagtruth_test_paths GTest::gtest_main)
   gtest_discover_tests(${target} PROPERTIES LABELS ${label} TIMEOUT ${timeout}
                        DISCOVERY_TIMEOUT 120)
@@ -174,6 +183,7 @@ if(TAGTRUTH_BUILD_BENCH)
     add_executable(bench_${name} bench/bench_${name}.cpp)
     target_link_libraries(bench_${name} PRIVATE tagtruth_options tagtruth_test_paths
                           benchmark::benchmark ${parts})
+    add_dependencies(tests_release bench_${name})
   endforeach()
 endif()
 
@@ -187,6 +197,7 @@ if(NOT TAGTRUTH_BUILD_FUZZ)
     string(REPLACE " " ";" parts "${entry}")
     list(POP_FRONT parts name)
     add_executable(fuzz_replay_${name} fuzz/fuzz_${name}.cpp fuzz/replay_main.cpp)
+    add_dependencies(tests_unit fuzz_replay_${name})
     target_link_libraries(fuzz_replay_${name} PRIVATE tagtruth_options ${parts})
     add_test(NAME FuzzCorpus.${name}
              COMMAND fuzz_replay_${name} ${PROJECT_SOURCE_DIR}/tests/fuzz/corpus/${name})

@@ -1,0 +1,56 @@
+#!/usr/bin/env bash
+# Installs a configured, built tree into a staging root and runs the staged program, then
+# makes the .deb (cpack -G DEB) and checks it: the files dpkg-deb lists, the Depends field,
+# lintian's errors (none allowed). Usage: scripts/package-check.sh BUILD_DIR [EMULATOR...]
+# (the emulator, e.g. qemu-aarch64 -L SYSROOT, runs a cross-built program).
+set -euo pipefail
+build="$(cd "$1" && pwd)"
+shift
+emulator=("$@")
+stage="$build/stage"
+t0=$SECONDS
+
+rm -rf "$stage"
+DESTDIR="$stage" cmake --install "$build" >/dev/null
+prefix="$(sed -n 's/^CMAKE_INSTALL_PREFIX:PATH=//p' "$build/CMakeCache.txt")"
+exe="$stage$prefix/bin/tagtruth"
+version="$("${emulator[@]}" "$exe" --version)"
+echo "package: staged $exe: $version"
+want_version="tagtruth $(sed -n 's/^CMAKE_PROJECT_VERSION:STATIC=//p' "$build/CMakeCache.txt")"
+[ "$version" = "$want_version" ] || { echo "package: wanted '$want_version'" >&2; exit 1; }
+work="$(mktemp -d)"
+trap 'rm -rf "$work"' EXIT
+(cd "$work" && "${emulator[@]}" "$exe" run --frames 30 --no-live \
+  --config "$stage/etc/tagtruth/tagtruth.toml" >run.log 2>&1) ||
+  { cat "$work/run.log" >&2; echo "package: the staged run failed" >&2; exit 1; }
+grep -q '^frames: *30\b\|30 frames' "$work/run.log" || grep -m1 -i 'frames' "$work/run.log"
+echo "package: staged run --frames 30 --no-live with the installed configuration: exit 0"
+
+rm -f "$build"/tagtruth_*.deb
+(cd "$build" && cpack -G DEB >/dev/null)
+deb="$(ls "$build"/tagtruth_*.deb)"
+echo "package: $deb"
+dpkg-deb -c "$deb" | awk '{print "package:   " $1, $6}'
+for f in ./usr/bin/tagtruth ./lib/systemd/system/tagtruth.service ./etc/tagtruth/tagtruth.toml \
+  ./usr/share/doc/tagtruth/README.md ./usr/share/doc/tagtruth/copyright; do
+  dpkg-deb -c "$deb" | awk '{print $6}' | grep -qx "$f" || { echo "package: $f missing" >&2; exit 1; }
+done
+echo "package: Architecture: $(dpkg-deb -f "$deb" Architecture)"
+depends="$(dpkg-deb -f "$deb" Depends)"
+echo "package: Depends: $depends"
+for lib in libapriltag3 libc6 libcpp-httplib0.11 libpng16-16 libstdc++6 libtomlplusplus3 \
+  libturbojpeg0 libyaml-cpp0.7 zlib1g; do
+  grep -q "\b$lib\b" <<<"$depends" || { echo "package: Depends lacks $lib" >&2; exit 1; }
+done
+echo "package: conffiles: $(dpkg-deb -I "$deb" conffiles | tr '\n' ' ')"
+if command -v lintian >/dev/null; then
+  lintian --no-tag-display-limit "$deb" >"$work/lintian.txt" 2>&1 || true
+  sed 's/^/package:   lintian: /' "$work/lintian.txt"
+  errors="$(grep -c '^E:' "$work/lintian.txt" || true)"
+  echo "package: lintian: $errors errors, $(grep -c '^W:' "$work/lintian.txt" || true) warnings"
+  [ "$errors" = 0 ] || exit 1
+else
+  echo "package: lintian not installed (scripts/setup.sh installs it)" >&2
+  exit 1
+fi
+echo "package: took $((SECONDS - t0)) s"
