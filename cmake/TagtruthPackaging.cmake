@@ -36,8 +36,12 @@ install(FILES ${PROJECT_SOURCE_DIR}/README.md DESTINATION ${CMAKE_INSTALL_DOCDIR
 if(IS_DIRECTORY ${PROJECT_SOURCE_DIR}/docs)
   install(DIRECTORY ${PROJECT_SOURCE_DIR}/docs/ DESTINATION ${CMAKE_INSTALL_DOCDIR})
 endif()
-# Debian wants a copyright file in every package's doc folder.
+# Debian wants a copyright file and (a native package) changelog.gz in the doc folder.
 install(FILES ${PROJECT_SOURCE_DIR}/packaging/copyright DESTINATION ${CMAKE_INSTALL_DOCDIR})
+execute_process(COMMAND gzip -9 -n -c ${PROJECT_SOURCE_DIR}/packaging/changelog
+                OUTPUT_FILE ${PROJECT_BINARY_DIR}/packaging/changelog.gz COMMAND_ERROR_IS_FATAL ANY)
+set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/packaging/changelog)
+install(FILES ${PROJECT_BINARY_DIR}/packaging/changelog.gz DESTINATION ${CMAKE_INSTALL_DOCDIR})
 
 # --- CPack: the .deb ----------------------------------------------------------------------
 set(CPACK_GENERATOR DEB)
@@ -46,11 +50,11 @@ set(CPACK_PACKAGE_VERSION ${PROJECT_VERSION})
 set(CPACK_PACKAGE_CONTACT "tagtruth maintainers <tagtruth@example.org>")
 set(CPACK_PACKAGE_DESCRIPTION_SUMMARY
     "attitude truth system for CubeSat air-bearing testbeds")
+# CPack writes the summary as the synopsis line, then these lines indented.
 set(CPACK_DEBIAN_PACKAGE_DESCRIPTION
-    "attitude truth system for CubeSat air-bearing testbeds
- tagtruth measures a testbed's attitude from AprilTags seen by a camera
- (V4L2 or libcamera), filters it with an EKF and sends it over UDP, serial
- and MAVLink in real time; it also replays, reports and compares runs.")
+    "tagtruth measures a testbed's attitude from AprilTags seen by a camera
+(V4L2 or libcamera), filters it with an EKF and sends it over UDP, serial
+and MAVLink in real time; it also replays, reports and compares runs.")
 set(CPACK_PACKAGING_INSTALL_PREFIX ${CMAKE_INSTALL_PREFIX})
 set(CPACK_DEBIAN_FILE_NAME DEB-DEFAULT)
 set(CPACK_DEBIAN_PACKAGE_SECTION science)
@@ -59,18 +63,36 @@ set(CPACK_DEBIAN_PACKAGE_HOMEPAGE "https://example.org/tagtruth")
 if(CMAKE_CROSSCOMPILING AND CMAKE_SYSTEM_PROCESSOR STREQUAL "aarch64")
   set(CPACK_DEBIAN_PACKAGE_ARCHITECTURE arm64)
 endif()
-# The Debian 12 runtime packages of what the program links (readelf -d: NEEDED).
-set(TAGTRUTH_DEB_DEPENDS
-    "libapriltag3 (>= 3.3.0), libc6 (>= 2.34), libcpp-httplib0.11 (>= 0.11.4), libgcc-s1 (>= 3.0), libpng16-16 (>= 1.6.2), libstdc++6 (>= 12), libtomlplusplus3 (>= 3.3.0), libturbojpeg0 (>= 1:2.1), libyaml-cpp0.7 (>= 0.7.0), zlib1g (>= 1:1.1.4)")
+# Runtime dependencies: the Debian 12 packages of the libraries the program links
+# (readelf -d: NEEDED), as dpkg-shlibdeps gives them for the host build; the cross build
+# (no dpkg database for the target's libraries) takes this list, which
+# scripts/package-check.sh compares with dpkg-shlibdeps' on the host. adduser: postinst.
+set(TAGTRUTH_DEB_LIBRARY_DEPENDS
+  "libapriltag3 (>= 3.2.0)"
+  "libc6 (>= 2.35)"
+  "libcpp-httplib0.11 (>= 0.11.4+ds)"
+  "libgcc-s1 (>= 3.4)"
+  "libpng16-16 (>= 1.6.2-1)"
+  "libstdc++6 (>= 12)"
+  "libtomlplusplus3 (>= 3.2.0)"
+  "libturbojpeg0 (>= 1:2.0.2)"
+  "libyaml-cpp0.7 (>= 0.7.0)"
+  "zlib1g (>= 1:1.1.4)"
+)
 if(LIBCAMERA_FOUND)
-  string(APPEND TAGTRUTH_DEB_DEPENDS ", libcamera0.0.3")
+  list(APPEND TAGTRUTH_DEB_LIBRARY_DEPENDS "libcamera0.0.3 (>= 0.0.3)")
 endif()
+list(JOIN TAGTRUTH_DEB_LIBRARY_DEPENDS ", " _tagtruth_deb_depends)
+file(WRITE ${PROJECT_BINARY_DIR}/packaging/library-depends "${_tagtruth_deb_depends}\n")
 if(CMAKE_CROSSCOMPILING)
   set(CPACK_DEBIAN_PACKAGE_SHLIBDEPS OFF)
-  set(CPACK_DEBIAN_PACKAGE_DEPENDS "${TAGTRUTH_DEB_DEPENDS}")
+  set(CPACK_DEBIAN_PACKAGE_DEPENDS "adduser, ${_tagtruth_deb_depends}")
 else()
   set(CPACK_DEBIAN_PACKAGE_SHLIBDEPS ON)
+  set(CPACK_DEBIAN_PACKAGE_DEPENDS "adduser")
 endif()
+# A stripped program in the package (the build tree keeps its symbols).
+set(CPACK_STRIP_FILES ON)
 # The service's user; its configuration is the board's to edit (a conffile).
 configure_file(${PROJECT_SOURCE_DIR}/packaging/postinst.in ${PROJECT_BINARY_DIR}/packaging/postinst @ONLY)
 file(WRITE ${PROJECT_BINARY_DIR}/packaging/conffiles "${TAGTRUTH_CONFIG_DIR}/tagtruth.toml\n")

@@ -23,8 +23,9 @@ trap 'rm -rf "$work"' EXIT
 (cd "$work" && "${emulator[@]}" "$exe" run --frames 30 --no-live \
   --config "$stage/etc/tagtruth/tagtruth.toml" >run.log 2>&1) ||
   { cat "$work/run.log" >&2; echo "package: the staged run failed" >&2; exit 1; }
-grep -q '^frames: *30\b\|30 frames' "$work/run.log" || grep -m1 -i 'frames' "$work/run.log"
-echo "package: staged run --frames 30 --no-live with the installed configuration: exit 0"
+done_line="$(grep -m1 '^done: 30 frames' "$work/run.log")" ||
+  { cat "$work/run.log" >&2; echo "package: the staged run did not process 30 frames" >&2; exit 1; }
+echo "package: staged run --frames 30 --no-live --config /etc/tagtruth/tagtruth.toml: $done_line"
 
 rm -f "$build"/tagtruth_*.deb
 (cd "$build" && cpack -G DEB >/dev/null)
@@ -42,9 +43,19 @@ for lib in libapriltag3 libc6 libcpp-httplib0.11 libpng16-16 libstdc++6 libtomlp
   libturbojpeg0 libyaml-cpp0.7 zlib1g; do
   grep -q "\b$lib\b" <<<"$depends" || { echo "package: Depends lacks $lib" >&2; exit 1; }
 done
+# The cross build's explicit list (cmake/TagtruthPackaging.cmake) against dpkg-shlibdeps'
+# on the host: the same packages, so the arm64 .deb asks for what the program links.
+if [ ${#emulator[@]} -eq 0 ]; then
+  names() { tr ',' '\n' | sed 's/(.*//; s/ //g' | grep -v '^adduser$' | sort; }
+  if ! diff <(names <<<"$depends") <(names <"$build/packaging/library-depends"); then
+    echo "package: dpkg-shlibdeps (<) and the explicit list (>) differ" >&2
+    exit 1
+  fi
+  echo "package: dpkg-shlibdeps agrees with the explicit list of the cross build"
+fi
 echo "package: conffiles: $(dpkg-deb -I "$deb" conffiles | tr '\n' ' ')"
 if command -v lintian >/dev/null; then
-  lintian --no-tag-display-limit "$deb" >"$work/lintian.txt" 2>&1 || true
+  lintian --tag-display-limit 0 "$deb" >"$work/lintian.txt" 2>&1 || true
   sed 's/^/package:   lintian: /' "$work/lintian.txt"
   errors="$(grep -c '^E:' "$work/lintian.txt" || true)"
   echo "package: lintian: $errors errors, $(grep -c '^W:' "$work/lintian.txt" || true) warnings"
