@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
-# Set up, build and run every test: an address/undefined-sanitizer build with warnings as
-# errors for the unit tests, then an optimised build for the allocation-counting and
-# end-to-end tests, then the aarch64 cross build with the unit tests under qemu-aarch64.
+# Set up, build and run every test: the format check, an address/undefined-sanitizer build
+# with warnings as errors for the unit tests, then an optimised build for the
+# allocation-counting and end-to-end tests and the amd64 .deb (installed into a staging
+# root and run, its contents, dependencies and lintian checked), then the aarch64 cross
+# build with the unit tests under qemu-aarch64 and the arm64 .deb.
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 jobs="${TAGTRUTH_JOBS:-$(nproc)}"
@@ -16,6 +18,7 @@ git -C "$here" ls-files -z -- '*.cpp' '*.hpp' '*.h' '*.c' |
   (cd "$here" && xargs -0 -P "$jobs" -n 50 clang-format --dry-run --Werror)
 echo "test: format check took $((SECONDS - t_format)) s"
 
+t_asan=$SECONDS
 echo "== sanitizer build (address, undefined), warnings as errors =="
 # -O1 -g1 (line tables): what ASan's reports need, and a quicker build than -O2 -g.
 cmake -S "$here" -B "$here/build/asan" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
@@ -25,16 +28,23 @@ cmake -S "$here" -B "$here/build/asan" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInf
 # executable per layer (unit_firmware depends on the program, which its CLI tests start),
 # and the fuzz targets' corpus replay; the e2e tests are built and run by the release stage.
 cmake --build "$here/build/asan" -j "$jobs" --target tests_unit
+echo "test: sanitizer build took $((SECONDS - t_asan)) s"
+t_asan=$SECONDS
 (cd "$here/build/asan" && ASAN_OPTIONS=detect_leaks=1 UBSAN_OPTIONS=print_stacktrace=1 \
   ctest --output-on-failure -j "$jobs" -L "unit|fuzz")
+echo "test: sanitizer tests took $((SECONDS - t_asan)) s"
 
+t_rel=$SECONDS
 echo "== release build, warnings as errors =="
 cmake -S "$here" -B "$here/build/release" -G Ninja -DCMAKE_BUILD_TYPE=Release \
   -DTAGTRUTH_WERROR=ON -DTAGTRUTH_BUILD_TESTS=ON -DCMAKE_INSTALL_PREFIX=/usr
 # Only what this stage runs or ships (target tests_release): the program, the alloc and e2e
 # tests, the benchmarks (built, not run). The sanitizer stage built and ran the unit tests.
 cmake --build "$here/build/release" -j "$jobs" --target tagtruth tests_release
+echo "test: release build took $((SECONDS - t_rel)) s"
+t_rel=$SECONDS
 (cd "$here/build/release" && ctest --output-on-failure -j "$jobs" -L "alloc|e2e")
+echo "test: release tests took $((SECONDS - t_rel)) s"
 
 echo "== install into a staging root, the .deb (amd64) =="
 bash "$here/scripts/package-check.sh" "$here/build/release"
