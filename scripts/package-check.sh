@@ -25,7 +25,7 @@ trap 'rm -rf "$work"' EXIT
   { cat "$work/run.log" >&2; echo "package: the staged run failed" >&2; exit 1; }
 done_line="$(grep -m1 '^done: 30 frames' "$work/run.log")" ||
   { cat "$work/run.log" >&2; echo "package: the staged run did not process 30 frames" >&2; exit 1; }
-echo "package: staged run --frames 30 --no-live --config /etc/tagtruth/tagtruth.toml: $done_line"
+echo "package: staged run --frames 30 --no-live --config STAGE/etc/tagtruth/tagtruth.toml: $done_line"
 
 rm -f "$build"/tagtruth_*.deb
 (cd "$build" && cpack -G DEB >/dev/null)
