@@ -22,7 +22,7 @@ ShellResult runShell(const std::string& cmd) {
 }
 
 ShellResult runTagtruth(const std::string& args) {
-  return runShell(tagtruthBinary() + " " + args + " </dev/null");
+  return runShell(tagtruthCommand() + " " + args + " </dev/null");
 }
 
 }  // namespace tagtruth::testing

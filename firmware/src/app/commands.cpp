@@ -40,7 +40,8 @@ namespace {
 void printUsage(std::FILE* out) {
   std::fprintf(out,
                "tagtruth: attitude truth system for CubeSat air-bearing testbeds\n\n"
-               "usage: tagtruth <command> [options]   (tagtruth <command> --help for more)\n\n"
+               "usage: tagtruth <command> [options]   (tagtruth <command> --help for more)\n"
+               "       tagtruth --version\n\n"
                "commands:\n");
   for (int i = 0; i < kCommandCount; ++i)
     std::fprintf(out, "  %-20s %s\n", kCommands[i].name, kCommands[i].summary);

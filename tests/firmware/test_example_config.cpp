@@ -10,6 +10,7 @@
 #include <sstream>
 #include <string>
 
+#include "app/system.hpp"
 #include "config/config.hpp"
 #include "tagtruth/core/geometry/rotation.hpp"
 

@@ -15,6 +15,7 @@
 #include "shell.hpp"
 #include "tagtruth/core/geometry/rotation.hpp"
 #include "temp_dir.hpp"
+#include "tagtruth_process.hpp"
 
 using namespace tagtruth;
 namespace fs = std::filesystem;
@@ -22,6 +23,7 @@ namespace fs = std::filesystem;
 namespace {
 
 using tagtruth::testing::TempDir;
+const std::string kTagtruth = tagtruth::testing::tagtruthCommand();
 
 using RunResult = tagtruth::testing::ShellResult;
 
