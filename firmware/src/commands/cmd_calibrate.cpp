@@ -4,37 +4,35 @@
 // (joint pose over the plate's tags, core::BodyPoseSolver with the plate as the body),
 // averaged over the placement's frames (chordal mean); core::solveExtrinsicCalibration
 // then gives R_IC with per-placement residuals, names placements that disagree, and the
-// result goes to the flash-style store (calibration_store_access.hpp).
+// result goes to the flash-style store (calibration_store_access.hpp). The procedure itself
+// is calibration/procedure.hpp; this file parses the arguments, prompts and prints.
 //
 // Sources: sim (the simulator seats the plate in the slot of each placement), replay
 // (each placement is a contiguous run of frames: N files each in lexical order, or one
 // subfolder per placement), live cameras (the user seats the plate, presses Enter).
-#include <sys/stat.h>
 #include <unistd.h>
 
 #include <algorithm>
-#include <cerrno>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
-#include <cstring>
 #include <ctime>
 #include <filesystem>
 #include <memory>
 #include <string>
 #include <vector>
 
+#include "app/args.hpp"
 #include "app/camera_factory.hpp"
 #include "app/commands.hpp"
+#include "app/sim_placement.hpp"
 #include "calibration/calibration_store_access.hpp"
+#include "calibration/procedure.hpp"
 #include "config/config.hpp"
 #include "config/intrinsics_import.hpp"
 #include "detection/detector.hpp"
 #include "tagtruth/core/calibration/extrinsic_calibration.hpp"
 #include "tagtruth/core/storage/calibration_record.hpp"
-#include "tagtruth/core/vision/body_pose.hpp"
-#include "tagtruth/platform/sim/scenario.hpp"
-#include "tagtruth/platform/sim/sim_camera.hpp"
 
 namespace tagtruth::firmware {
 
@@ -43,8 +41,6 @@ namespace {
 constexpr const char* kToolVersion = "tagtruth 0.1.0";
 constexpr int kDefaultFramesPerPlacement = 30;
 constexpr int kLiveSettleFrames = 5;  // live cameras: frames dropped before a placement
-// A placement needs the plate's pose in at least this share of its frames.
-constexpr double kMinPoseFraction = 0.5;
 
 void printHelp(std::FILE* out) {
   std::fprintf(
@@ -70,10 +66,6 @@ void printHelp(std::FILE* out) {
       "Exit status: 0 calibrated and saved, 1 failed (nothing stored), 2 bad usage.\n",
       kDefaultFramesPerPlacement);
 }
-
-struct PlacementSpec {
-  double roll_deg = 0.0, pitch_deg = 0.0, yaw_deg = 0.0;
-};
 
 bool parseNumber(const std::string& s, double& v) {
   if (s.empty()) return false;
@@ -186,113 +178,14 @@ bool askYesNo(const std::string& question, bool def, bool& answered) {
   }
 }
 
-struct Capture {
-  bool ok = false;
-  core::Mat3 R_CP = core::Mat3::Identity();
-  int frames = 0;           // frames looked at
-  int posed = 0;            // frames with a plate pose
-  double mean_tags = 0.0;   // plate tags seen per frame (mean)
-  double spread_deg = 0.0;  // RMS angle of the frame poses from their mean
-  double max_spread_deg = 0.0;
-  double reprojection_px = 0.0;  // mean RMS reprojection error of the frame poses
-  std::string problem;           // why not ok
-};
+// The live feedback line while a placement's frames are taken (a terminal only).
+void printProgress(const CaptureProgress& p) {
+  std::printf("\r  frame %d/%d: %d of %zu plate tags, pose in %zu frames, steady to %.3f deg   ",
+              p.frame, p.frames, p.plate_tags_seen, p.plate_tags, p.posed, p.spread_deg);
+  std::fflush(stdout);
+}
 
-class Calibrator {
- public:
-  Calibrator(const Config& config, const core::CameraIntrinsics& K, TagDetector& detector, bool tty)
-      : config_(config), K_(K), detector_(detector), tty_(tty) {}
-
-  // Looks at `frames` frames of camera (after `settle` frames dropped).
-  Capture capture(hal::Camera& camera, int frames, int settle, bool stop_at_end) {
-    Capture c;
-    std::vector<core::Mat3> poses;
-    poses.reserve(static_cast<std::size_t>(frames));
-    double tag_sum = 0.0, reproj_sum = 0.0;
-    int timeouts = 0;
-    for (int i = 0; i < settle + frames;) {
-      hal::Frame f;
-      const hal::Status s = camera.acquire(f, 1000);
-      if (s == hal::Status::kTimeout && ++timeouts < 10) continue;
-      if (s == hal::Status::kEndOfStream) {
-        if (stop_at_end) break;
-        c.problem = "the camera source ended after " + std::to_string(c.frames) +
-                    " of this placement's " + std::to_string(frames) + " frames";
-        return c;
-      }
-      if (s == hal::Status::kSkipped) {  // a bad replay file: it still counts in its run
-        if (i++ >= settle) ++c.frames;
-        continue;
-      }
-      if (s != hal::Status::kOk) {
-        c.problem = std::string("camera: ") + hal::statusName(s) + ": " + camera.lastError();
-        return c;
-      }
-      timeouts = 0;
-      if (i++ < settle) {
-        camera.release(f);
-        continue;
-      }
-      ++c.frames;
-      detector_.detect(f, dets_);
-      camera.release(f);
-      int seen = 0;
-      for (const core::TagDetection& d : dets_)
-        if (config_.calibration.plate.find(d.id) != nullptr) ++seen;
-      tag_sum += seen;
-      core::BodyPoseResult pose;
-      if (seen > 0 && solver_.solve(K_, config_.calibration.plate, dets_, nullptr, pose)) {
-        poses.push_back(pose.R_CB);  // the plate is the body: R_CB is R_CP
-        reproj_sum += pose.reprojection_rms_px;
-      }
-      if (tty_) {
-        core::RotationMean m;
-        const bool have = core::averageRotations(poses, m);
-        std::printf(
-            "\r  frame %d/%d: %d of %zu plate tags, pose in %zu frames, steady to %.3f deg   ",
-            c.frames, frames, seen, config_.calibration.plate.size(), poses.size(),
-            have ? core::rad2deg(m.rms_spread_rad) : 0.0);
-        std::fflush(stdout);
-      }
-    }
-    if (tty_) std::printf("\n");
-    c.posed = static_cast<int>(poses.size());
-    c.mean_tags = c.frames > 0 ? tag_sum / c.frames : 0.0;
-    if (c.frames == 0) {
-      c.problem = "no frames";
-      return c;
-    }
-    if (c.posed < std::max(1, static_cast<int>(std::ceil(kMinPoseFraction * c.frames)))) {
-      char buf[200];
-      std::snprintf(buf, sizeof(buf),
-                    "plate not seen: pose in %d of %d frames (%.1f of %zu plate tags per frame)",
-                    c.posed, c.frames, c.mean_tags, config_.calibration.plate.size());
-      c.problem = buf;
-      return c;
-    }
-    core::RotationMean m;
-    if (!core::averageRotations(poses, m)) {
-      c.problem = "pose average failed";
-      return c;
-    }
-    c.R_CP = m.mean;
-    c.spread_deg = core::rad2deg(m.rms_spread_rad);
-    c.max_spread_deg = core::rad2deg(m.max_spread_rad);
-    c.reprojection_px = reproj_sum / c.posed;
-    c.ok = true;
-    return c;
-  }
-
- private:
-  const Config& config_;
-  core::CameraIntrinsics K_;
-  TagDetector& detector_;
-  bool tty_;
-  core::BodyPoseSolver solver_;
-  core::DetectionSet dets_;
-};
-
-void printCapture(int index, const PlacementSpec& p, const Capture& c) {
+void printCapture(int index, const PlacementSpec& p, const PlateCapture& c) {
   if (!c.ok) {
     std::printf("placement %d (%s): %s\n", index + 1, describePlacement(p).c_str(),
                 c.problem.c_str());
@@ -306,7 +199,7 @@ void printCapture(int index, const PlacementSpec& p, const Capture& c) {
 }
 
 void printResult(const core::ExtrinsicCalibrationResult& r, const std::vector<PlacementSpec>& specs,
-                 const std::vector<Capture>& caps) {
+                 const std::vector<PlateCapture>& caps) {
   const core::Euler321 e = core::euler321FromRotation(r.R_IC);
   std::printf("\nR_IC (camera -> inertial):\n");
   for (int i = 0; i < 3; ++i)
@@ -357,56 +250,31 @@ int cmdCalibrate(int argc, char** argv) {
   int frames_per = kDefaultFramesPerPlacement;
   bool frames_given = false, yes = false;
   double max_residual = 1.0;
-  for (int i = 1; i < argc; ++i) {
-    const std::string a = argv[i];
-    auto value = [&](std::string& out) {
-      if (i + 1 >= argc) {
-        std::fprintf(stderr, "tagtruth calibrate: %s needs a value\n", a.c_str());
-        return false;
-      }
-      out = argv[++i];
-      return true;
-    };
-    std::string v;
-    if (a == "--help" || a == "-h") {
-      printHelp(stdout);
-      return kExitOk;
-    } else if (a == "--config") {
-      if (!value(config_path)) return kExitBadConfig;
-    } else if (a == "--angles") {
-      if (!value(angles_text)) return kExitBadConfig;
-    } else if (a == "--replay") {
-      if (!value(replay_dir)) return kExitBadConfig;
-    } else if (a == "--intrinsics") {
-      if (!value(intrinsics_path)) return kExitBadConfig;
-    } else if (a == "--store") {
-      if (!value(store_override)) return kExitBadConfig;
-    } else if (a == "--frames-per-placement") {
-      if (!value(v)) return kExitBadConfig;
-      double n = 0;
-      if (!parseNumber(v, n) || n < 1 || n > 100000 || n != std::floor(n)) {
-        std::fprintf(stderr,
-                     "tagtruth calibrate: --frames-per-placement: expected a positive "
-                     "integer, got '%s'\n",
-                     v.c_str());
-        return kExitBadConfig;
-      }
-      frames_per = static_cast<int>(n);
-      frames_given = true;
-    } else if (a == "--max-residual") {
-      if (!value(v)) return kExitBadConfig;
-      if (!parseNumber(v, max_residual) || max_residual <= 0) {
-        std::fprintf(stderr, "tagtruth calibrate: --max-residual: expected degrees > 0, got '%s'\n",
-                     v.c_str());
-        return kExitBadConfig;
-      }
-    } else if (a == "--yes" || a == "-y") {
-      yes = true;
-    } else {
-      std::fprintf(stderr, "tagtruth calibrate: unknown option '%s' (try --help)\n", a.c_str());
-      return kExitBadConfig;
-    }
-  }
+  ArgParser args("tagtruth calibrate", " (try --help)");
+  args.help(printHelp)
+      .option({"--config"}, config_path)
+      .option({"--angles"}, angles_text)
+      .option({"--replay"}, replay_dir)
+      .option({"--intrinsics"}, intrinsics_path)
+      .option({"--store"}, store_override)
+      .option({"--frames-per-placement"},
+              [&](const std::string&, const std::string& v) -> std::string {
+                double n = 0;
+                if (!parseNumber(v, n) || n < 1 || n > 100000 || n != std::floor(n))
+                  return "--frames-per-placement: expected a positive integer, got '" + v + "'";
+                frames_per = static_cast<int>(n);
+                frames_given = true;
+                return "";
+              })
+      .option({"--max-residual"},
+              [&](const std::string&, const std::string& v) -> std::string {
+                if (!parseNumber(v, max_residual) || max_residual <= 0)
+                  return "--max-residual: expected degrees > 0, got '" + v + "'";
+                return "";
+              })
+      .flag({"--yes", "-y"}, yes);
+  int exit_code = kExitOk;
+  if (!args.parseOrExit(argc, argv, exit_code)) return exit_code;
   const bool interactive = !yes;
 
   Config config = defaultConfig();
@@ -416,18 +284,10 @@ int cmdCalibrate(int argc, char** argv) {
     return kExitBadConfig;
   }
   const std::string store = store_override.empty() ? config.calibration.store : store_override;
-  // Six placements are minutes of work: a store that cannot be written is said now, not
-  // after the last one. An image file must be writable, or its folder when it is not
-  // there yet (an MTD partition is checked when it is opened for writing).
-  if (store.rfind("mtd:", 0) != 0) {
-    const std::filesystem::path p(store);
-    const std::string dir = p.has_parent_path() ? p.parent_path().string() : std::string(".");
-    const bool exists = ::access(store.c_str(), F_OK) == 0;
-    if (exists ? ::access(store.c_str(), W_OK) != 0 : ::access(dir.c_str(), W_OK) != 0) {
-      std::fprintf(stderr, "tagtruth calibrate: cannot write the calibration store %s: %s\n",
-                   exists ? store.c_str() : dir.c_str(), std::strerror(errno));
-      return kExitFailure;
-    }
+  // Six placements are minutes of work: a store that cannot be written is said now.
+  if (!checkStoreWritable(store, error)) {
+    std::fprintf(stderr, "tagtruth calibrate: %s\n", error.c_str());
+    return kExitFailure;
   }
   if (config.calibration.plate.size() == 0) {
     std::fprintf(stderr, "tagtruth calibrate: the calibration plate has no tags\n");
@@ -441,8 +301,7 @@ int cmdCalibrate(int argc, char** argv) {
       return kExitBadConfig;
     }
   } else {
-    for (int k = 0; k < platform::sim::kCalibrationSlots; ++k)
-      specs.push_back({0.0, 0.0, 60.0 * k});
+    specs = towerPlacements();
   }
   core::ExtrinsicCalibrationOptions solve_options;
   solve_options.max_residual_deg = max_residual;
@@ -545,11 +404,25 @@ int cmdCalibrate(int argc, char** argv) {
               folders.empty() ? "" : " (or all of each subfolder)");
 
   const bool live = !replay && config.camera.kind != SourceKind::kSim;
-  Calibrator calibrator(config, K, *detector, interactive && ::isatty(STDOUT_FILENO) != 0);
+  PlateCapturer capturer(config.calibration.plate, K, *detector);
+  bool progress_shown = false;
+  if (interactive && ::isatty(STDOUT_FILENO) != 0)
+    capturer.setProgress([&progress_shown](const CaptureProgress& p) {
+      printProgress(p);
+      progress_shown = true;
+    });
+  const PlacementDriver seatPlate =
+      cam.sim != nullptr ? simPlacementDriver(*cam.sim, config.calibration.plate) : nullptr;
+  auto capture = [&](hal::Camera& camera, const CaptureRequest& request) {
+    progress_shown = false;
+    PlateCapture c = capturer.capture(camera, request);
+    if (progress_shown) std::printf("\n");
+    return c;
+  };
 
   // Captures placement i (prompting first when interactive). false: the user quit or
   // the input ended.
-  std::vector<Capture> caps(specs.size());
+  std::vector<PlateCapture> caps(specs.size());
   const std::vector<PlacementSpec> nominal_specs = specs;
   auto runPlacement = [&](std::size_t i, bool& quit) {
     quit = false;
@@ -584,12 +457,10 @@ int cmdCalibrate(int argc, char** argv) {
           specs[i] = nominal;
         }
       }
-      // The simulator seats the plate physically in the nominal slot; what the user types
-      // is the attitude they claim for it (so a wrong entry shows as a disagreement).
-      if (cam.sim != nullptr)
-        cam.sim->showCalibrationPlate(static_cast<int>(std::lround(nominal.yaw_deg / 60.0)),
-                                      config.calibration.plate);
-      Capture c;
+      // The plate is seated in the nominal slot; what the user typed is the attitude they
+      // claim for it (so a wrong entry shows as a disagreement).
+      if (seatPlate) seatPlate(i, nominal);
+      PlateCapture c;
       if (!folders.empty()) {
         CameraFactoryOptions o = cam_options;
         o.replay_directory = folders[i];
@@ -597,11 +468,11 @@ int cmdCalibrate(int argc, char** argv) {
         if (!h.camera || h.camera->start() != hal::Status::kOk) {
           c.problem = h.camera ? std::string(h.camera->lastError()) : error;
         } else {
-          c = calibrator.capture(*h.camera, frames_given ? frames_per : 1000000, 0, true);
+          c = capture(*h.camera, {frames_given ? frames_per : 1000000, 0, true});
           h.camera->stop();
         }
       } else {
-        c = calibrator.capture(*cam.camera, frames_per, live ? kLiveSettleFrames : 0, false);
+        c = capture(*cam.camera, {frames_per, live ? kLiveSettleFrames : 0, false});
       }
       printCapture(static_cast<int>(i), specs[i], c);
       caps[i] = c;
@@ -621,30 +492,15 @@ int cmdCalibrate(int argc, char** argv) {
     return kExitFailure;
   }
 
-  core::ExtrinsicCalibrationResult result;
+  PlacementSolve solve;
   while (true) {
-    std::vector<core::PlacementObservation> obs;
-    std::vector<PlacementSpec> used_specs;
-    std::vector<Capture> used_caps;
-    std::vector<std::size_t> used_index;
-    for (std::size_t i = 0; i < specs.size(); ++i) {
-      if (!caps[i].ok) continue;
-      core::PlacementObservation o;
-      o.R_IP =
-          core::plateAttitudeFromDegrees(specs[i].roll_deg, specs[i].pitch_deg, specs[i].yaw_deg);
-      o.R_CP = caps[i].R_CP;
-      obs.push_back(o);
-      used_specs.push_back(specs[i]);
-      used_caps.push_back(caps[i]);
-      used_index.push_back(i);
-    }
-    const core::CalibrationSolveStatus st =
-        core::solveExtrinsicCalibration(obs, solve_options, result);
+    solve = solvePlacements(specs, caps, solve_options);
+    const core::CalibrationSolveStatus st = solve.status;
     if (st == core::CalibrationSolveStatus::kTooFewPlacements) {
       std::fprintf(stderr,
                    "tagtruth calibrate: only %zu placements gave a plate pose (at least %zu "
                    "needed): nothing stored\n",
-                   obs.size(), solve_options.min_placements);
+                   solve.used.size(), solve_options.min_placements);
       return kExitFailure;
     }
     if (st == core::CalibrationSolveStatus::kDegenerate) {
@@ -652,17 +508,19 @@ int cmdCalibrate(int argc, char** argv) {
                    core::calibrationSolveStatusName(st));
       return kExitFailure;
     }
-    printResult(result, used_specs, used_caps);
+    std::vector<PlacementSpec> used_specs;
+    std::vector<PlateCapture> used_caps;
+    for (std::size_t i : solve.used) {
+      used_specs.push_back(specs[i]);
+      used_caps.push_back(caps[i]);
+    }
+    printResult(solve.result, used_specs, used_caps);
     if (st == core::CalibrationSolveStatus::kOk) {
       // Every captured placement agrees; placements that gave no pose are reported.
-      bool missing = false;
-      for (std::size_t i = 0; i < specs.size(); ++i)
-        if (!caps[i].ok) {
-          std::printf("placement %zu (%s) was left out: %s\n", i + 1,
-                      describePlacement(specs[i]).c_str(), caps[i].problem.c_str());
-          missing = true;
-        }
-      if (missing && !interactive) {
+      for (std::size_t i : solve.missing)
+        std::printf("placement %zu (%s) was left out: %s\n", i + 1,
+                    describePlacement(specs[i]).c_str(), caps[i].problem.c_str());
+      if (!solve.missing.empty() && !interactive) {
         std::fprintf(stderr,
                      "tagtruth calibrate: some placements gave no plate pose: nothing "
                      "stored (redo them)\n");
@@ -671,20 +529,19 @@ int cmdCalibrate(int argc, char** argv) {
       break;
     }
     // Some placements disagree: name them, and offer to redo them.
-    std::vector<std::size_t> redo;
-    for (std::size_t j = 0; j < result.count; ++j)
-      if (result.placements[j].disagrees) {
-        const std::size_t i = used_index[j];
+    for (std::size_t j = 0; j < solve.result.count; ++j)
+      if (solve.result.placements[j].disagrees) {
+        const std::size_t i = solve.used[j];
         std::printf(
             "placement %zu (%s) disagrees with the others: residual %.3f deg (%.3f deg "
             "without it). Check the plate is seated on its pins and the angles.\n",
-            i + 1, describePlacement(specs[i]).c_str(), result.placements[j].residual_deg,
-            result.placements[j].loo_residual_deg);
-        redo.push_back(i);
+            i + 1, describePlacement(specs[i]).c_str(), solve.result.placements[j].residual_deg,
+            solve.result.placements[j].loo_residual_deg);
       }
     if (!interactive) {
       std::string list;
-      for (std::size_t i : redo) list += (list.empty() ? "" : ", ") + std::to_string(i + 1);
+      for (std::size_t i : solve.disagreeing)
+        list += (list.empty() ? "" : ", ") + std::to_string(i + 1);
       std::fprintf(stderr,
                    "tagtruth calibrate: placements %s disagree: nothing stored (redo them)\n",
                    list.c_str());
@@ -695,7 +552,7 @@ int cmdCalibrate(int argc, char** argv) {
       std::fprintf(stderr, "tagtruth calibrate: placements disagree: nothing stored\n");
       return kExitFailure;
     }
-    for (std::size_t i : redo) {
+    for (std::size_t i : solve.disagreeing) {
       runPlacement(i, quit);
       if (quit) {
         std::fprintf(stderr, "tagtruth calibrate: stopped before the end: nothing stored\n");
@@ -704,29 +561,10 @@ int cmdCalibrate(int argc, char** argv) {
     }
   }
 
-  // The record.
-  core::CalibrationRecord record;
-  record.has_extrinsics = true;
-  record.R_IC = result.R_IC;
-  record.has_intrinsics = true;
-  record.intrinsics = K;
-  record.rms_deg = result.rms_deg;
-  record.time_unix_s = static_cast<std::int64_t>(std::time(nullptr));
-  std::size_t j = 0;
-  for (std::size_t i = 0; i < specs.size() && j < core::kMaxRecordPlacements; ++i) {
-    if (!caps[i].ok) continue;
-    core::RecordPlacement& p = record.placements[j];
-    p.plate_attitude_deg = {specs[i].roll_deg, specs[i].pitch_deg, specs[i].yaw_deg};
-    p.residual_deg = result.placements[j].residual_deg;
-    p.loo_residual_deg = result.placements[j].loo_residual_deg;
-    p.frames = static_cast<std::uint16_t>(std::min(caps[i].posed, 65535));
-    p.tags = static_cast<std::uint16_t>(std::lround(caps[i].mean_tags));
-    ++j;
-  }
-  record.placement_count = j;
-  (void)record.camera.assign(camera_identity.c_str());
-  (void)record.tool_version.assign(kToolVersion);
-  (void)record.intrinsics_source.assign(intrinsics_source.c_str());
+  const core::CalibrationRecord record = buildCalibrationRecord(
+      specs, caps, solve, K,
+      {camera_identity, intrinsics_source, kToolVersion,
+       static_cast<std::int64_t>(std::time(nullptr))});
 
   if (interactive) {
     bool answered = true;
