@@ -75,7 +75,8 @@ ArgParser::Result ArgParser::parse(int argc, const char* const* argv) {
     if (help_ && (a == "--help" || a == "-h")) return Result::kHelp;
     const Option* o = find(a);
     if (o == nullptr) {
-      const bool looks_like_option = !a.empty() && a[0] == '-' && (a.size() > 1 || lone_dash_is_option_);
+      const bool looks_like_option =
+          !a.empty() && a[0] == '-' && (a.size() > 1 || lone_dash_is_option_);
       if (positionals_ == nullptr || looks_like_option)
         return fail("unknown option '" + a + "'" + unknown_hint_);
       if (positionals_->size() >= max_positionals_) return fail(too_many_(*positionals_, a));
@@ -100,7 +101,8 @@ ArgParser::Result ArgParser::parse(int argc, const char* const* argv) {
 
 bool ArgParser::parseOrExit(int argc, char** argv, int& exit_code) {
   switch (parse(argc, argv)) {
-    case Result::kOk: return true;
+    case Result::kOk:
+      return true;
     case Result::kHelp:
       help_(stdout);
       exit_code = kExitOk;

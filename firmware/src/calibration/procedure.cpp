@@ -175,15 +175,24 @@ bool checkStoreWritable(const std::string& store, std::string& error) {
 
 const char* calibrationOutcomeName(CalibrationOutcome o) {
   switch (o) {
-    case CalibrationOutcome::kSaved: return "saved";
-    case CalibrationOutcome::kSolved: return "solved";
-    case CalibrationOutcome::kStoreNotWritable: return "store not writable";
-    case CalibrationOutcome::kTooFewPlacements: return "too few placements";
-    case CalibrationOutcome::kPlacementFailed: return "placement failed";
-    case CalibrationOutcome::kTooFewPoses: return "too few placements with a pose";
-    case CalibrationOutcome::kDegenerate: return "degenerate";
-    case CalibrationOutcome::kDisagreement: return "placements disagree";
-    case CalibrationOutcome::kStoreWriteFailed: return "store write failed";
+    case CalibrationOutcome::kSaved:
+      return "saved";
+    case CalibrationOutcome::kSolved:
+      return "solved";
+    case CalibrationOutcome::kStoreNotWritable:
+      return "store not writable";
+    case CalibrationOutcome::kTooFewPlacements:
+      return "too few placements";
+    case CalibrationOutcome::kPlacementFailed:
+      return "placement failed";
+    case CalibrationOutcome::kTooFewPoses:
+      return "too few placements with a pose";
+    case CalibrationOutcome::kDegenerate:
+      return "degenerate";
+    case CalibrationOutcome::kDisagreement:
+      return "placements disagree";
+    case CalibrationOutcome::kStoreWriteFailed:
+      return "store write failed";
   }
   return "?";
 }
@@ -227,7 +236,8 @@ CalibrationRun runCalibration(const CalibrationRequest& request, const core::Tag
       run.outcome = CalibrationOutcome::kDisagreement;
       run.message = "some placements disagree";
       return run;
-    case core::CalibrationSolveStatus::kOk: break;
+    case core::CalibrationSolveStatus::kOk:
+      break;
   }
   if (!run.solve.missing.empty()) {
     const std::size_t i = run.solve.missing.front();

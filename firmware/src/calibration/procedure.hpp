@@ -141,19 +141,19 @@ struct CalibrationRequest {
   std::vector<PlacementSpec> placements;
   CaptureRequest capture;
   core::ExtrinsicCalibrationOptions solve;
-  std::string store;  // calibration store path; empty: do not write
+  std::string store;            // calibration store path; empty: do not write
   RecordProvenance provenance;  // time_unix_s is taken from the clock
 };
 
 enum class CalibrationOutcome {
-  kSaved,               // solved, every placement agrees, written to the store
-  kSolved,              // the same, with request.store empty (nothing written)
-  kStoreNotWritable,    // found before any placement
-  kTooFewPlacements,    // fewer placements asked for than the solve needs
-  kPlacementFailed,     // some placement gave no plate pose (see captures[i].problem)
-  kTooFewPoses,         // fewer placements with a pose than the solve needs
-  kDegenerate,          // the solve's SVD was degenerate
-  kDisagreement,        // some placements disagree (solve.disagreeing)
+  kSaved,             // solved, every placement agrees, written to the store
+  kSolved,            // the same, with request.store empty (nothing written)
+  kStoreNotWritable,  // found before any placement
+  kTooFewPlacements,  // fewer placements asked for than the solve needs
+  kPlacementFailed,   // some placement gave no plate pose (see captures[i].problem)
+  kTooFewPoses,       // fewer placements with a pose than the solve needs
+  kDegenerate,        // the solve's SVD was degenerate
+  kDisagreement,      // some placements disagree (solve.disagreeing)
   kStoreWriteFailed,
 };
 [[nodiscard]] const char* calibrationOutcomeName(CalibrationOutcome o);
@@ -168,9 +168,8 @@ struct CalibrationRun {
 
 [[nodiscard]] CalibrationRun runCalibration(const CalibrationRequest& request,
                                             const core::TagLayout& plate,
-                                            const core::CameraIntrinsics& K,
-                                            TagDetector& detector, hal::Camera& camera,
-                                            const PlacementDriver& driver,
+                                            const core::CameraIntrinsics& K, TagDetector& detector,
+                                            hal::Camera& camera, const PlacementDriver& driver,
                                             const hal::Clock& clock);
 
 }  // namespace tagtruth::firmware

@@ -561,10 +561,10 @@ int cmdCalibrate(int argc, char** argv) {
     }
   }
 
-  const core::CalibrationRecord record = buildCalibrationRecord(
-      specs, caps, solve, K,
-      {camera_identity, intrinsics_source, kToolVersion,
-       static_cast<std::int64_t>(std::time(nullptr))});
+  const core::CalibrationRecord record =
+      buildCalibrationRecord(specs, caps, solve, K,
+                             {camera_identity, intrinsics_source, kToolVersion,
+                              static_cast<std::int64_t>(std::time(nullptr))});
 
   if (interactive) {
     bool answered = true;
