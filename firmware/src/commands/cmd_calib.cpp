@@ -16,6 +16,7 @@
 #include <string>
 #include <vector>
 
+#include "app/args.hpp"
 #include "app/commands.hpp"
 #include "calibration/calibration_store_access.hpp"
 #include "config/bounded_file.hpp"
@@ -424,33 +425,22 @@ bool confirm(const std::string& question) {
 int cmdCalib(int argc, char** argv) {
   std::string action, file, config_path, store_override;
   bool json = false, yes = false;
-  for (int i = 1; i < argc; ++i) {
-    const std::string a = argv[i];
-    if (a == "--help" || a == "-h") {
-      printHelp(stdout);
-      return kExitOk;
-    } else if (a == "--json") {
-      json = true;
-    } else if (a == "--yes" || a == "-y") {
-      yes = true;
-    } else if (a == "--config" || a == "--store") {
-      if (i + 1 >= argc) {
-        std::fprintf(stderr, "tagtruth calib: %s needs a value\n", a.c_str());
-        return kExitBadConfig;
-      }
-      (a == "--config" ? config_path : store_override) = argv[++i];
-    } else if (!a.empty() && a[0] == '-') {
-      std::fprintf(stderr, "tagtruth calib: unknown option '%s' (try --help)\n", a.c_str());
-      return kExitBadConfig;
-    } else if (action.empty()) {
-      action = a;
-    } else if (file.empty()) {
-      file = a;
-    } else {
-      std::fprintf(stderr, "tagtruth calib: unexpected argument '%s'\n", a.c_str());
-      return kExitBadConfig;
-    }
-  }
+  std::vector<std::string> positionals;  // ACTION [FILE]
+  ArgParser args("tagtruth calib", " (try --help)");
+  args.help(printHelp)
+      .flag({"--json"}, json)
+      .flag({"--yes", "-y"}, yes)
+      .option({"--config"}, config_path)
+      .option({"--store"}, store_override)
+      .positionals(positionals, 2,
+                   [](const std::vector<std::string>&, const std::string& extra) {
+                     return "unexpected argument '" + extra + "'";
+                   })
+      .loneDashIsOption(true);
+  int exit_code = kExitOk;
+  if (!args.parseOrExit(argc, argv, exit_code)) return exit_code;
+  if (positionals.size() > 0) action = positionals[0];
+  if (positionals.size() > 1) file = positionals[1];
   const bool needs_file = action == "export" || action == "import" || action == "import-intrinsics";
   const bool known = needs_file || action == "show" || action == "erase";
   if (!known) {

@@ -2,6 +2,7 @@
 
 #include <cstring>
 
+#include "app/args.hpp"
 #include "tagtruth/platform/linux/device_list.hpp"
 #ifdef TAGTRUTH_HAVE_LIBCAMERA
 #include "tagtruth/platform/libcamera/libcamera_camera.hpp"
@@ -43,24 +44,28 @@ int camerasMain(int argc, char** argv) {
   std::vector<std::string> paths;
   bool libcamera = true;
   bool explicit_paths = false;
-  for (int i = 1; i < argc; ++i) {
-    if (std::strcmp(argv[i], "--help") == 0 || std::strcmp(argv[i], "-h") == 0) {
-      std::printf(
-          "usage: tagtruth cameras [--device /dev/videoN]... [--no-libcamera]\n\n"
-          "Lists the V4L2 devices (formats, frame sizes, frame rates, controls) and\n"
-          "libcamera's cameras, with the [camera] source string to put in the config.\n");
-      return 0;
-    }
-    if (std::strcmp(argv[i], "--device") == 0 && i + 1 < argc) {
-      paths.emplace_back(argv[++i]);
-      explicit_paths = true;
-    } else if (std::strcmp(argv[i], "--no-libcamera") == 0) {
-      libcamera = false;
-    } else {
-      std::fprintf(stderr, "tagtruth cameras: unknown option '%s' (try --help)\n", argv[i]);
-      return 2;
-    }
-  }
+  bool no_libcamera = false;
+  ArgParser args("tagtruth cameras", " (try --help)");
+  args.help([](std::FILE* out) {
+        std::fprintf(
+            out,
+            "usage: tagtruth cameras [--device /dev/videoN]... [--no-libcamera]\n\n"
+            "Lists the V4L2 devices (formats, frame sizes, frame rates, controls) and\n"
+            "libcamera's cameras, with the [camera] source string to put in the config.\n");
+      })
+      .option({"--device"},
+              [&](const std::string&, const std::string& v) {
+                paths.push_back(v);
+                explicit_paths = true;
+                return std::string();
+              })
+      .flag({"--no-libcamera"}, no_libcamera)
+      // --device without its path has always been reported as an unknown option.
+      .missingValue(
+          [](const std::string& name) { return "unknown option '" + name + "' (try --help)"; });
+  int exit_code = 0;
+  if (!args.parseOrExit(argc, argv, exit_code)) return exit_code;
+  if (no_libcamera) libcamera = false;
   if (!explicit_paths) paths = platform::listVideoDevices("/dev");
   return listCameras(platform::systemV4l2Io(), paths, libcamera, stdout);
 }

@@ -6,7 +6,9 @@
 #include <cstdlib>
 #include <cstring>
 #include <string>
+#include <vector>
 
+#include "app/args.hpp"
 #include "compare/attitude_compare.hpp"
 #include "compare/compare_report.hpp"
 #include "compare/estimate_log.hpp"
@@ -96,60 +98,37 @@ int cmdCompare(int argc, char** argv) {
   std::string truth_time = "utc_s";
   CompareOptions options;
   bool json = false;
-  for (int i = 1; i < argc; ++i) {
-    const std::string a = argv[i];
-    auto value = [&](std::string& out) {
-      if (i + 1 >= argc) {
-        std::fprintf(stderr, "tagtruth compare: %s needs a value\n", a.c_str());
-        return false;
-      }
-      out = argv[++i];
-      return true;
-    };
-    std::string v;
-    if (a == "-h" || a == "--help") {
-      printCompareUsage(stdout);
-      return kExitOk;
-    } else if (a == "--time-column") {
-      if (!value(time_column)) return kExitBadConfig;
-    } else if (a == "--attitude") {
-      if (!value(attitude_spec)) return kExitBadConfig;
-    } else if (a == "--truth-time") {
-      if (!value(truth_time)) return kExitBadConfig;
-      if (truth_time != "utc_s" && truth_time != "t_s") {
-        std::fprintf(stderr, "tagtruth compare: --truth-time: expected utc_s or t_s, got '%s'\n",
-                     truth_time.c_str());
-        return kExitBadConfig;
-      }
-    } else if (a == "--time-offset") {
-      if (!value(v)) return kExitBadConfig;
-      if (!parseSeconds(v.c_str(), options.offset_s)) {
-        std::fprintf(stderr, "tagtruth compare: --time-offset: '%s' is not a number of seconds\n",
-                     v.c_str());
-        return kExitBadConfig;
-      }
-    } else if (a == "--estimate-offset") {
-      options.estimate_offset = true;
-    } else if (a == "-o" || a == "--output") {
-      if (!value(html_path)) return kExitBadConfig;
-    } else if (a == "--errors") {
-      if (!value(errors_path)) return kExitBadConfig;
-    } else if (a == "--json") {
-      json = true;
-    } else if (!a.empty() && a[0] == '-') {
-      std::fprintf(stderr, "tagtruth compare: unknown option '%s' (try tagtruth compare --help)\n",
-                   a.c_str());
-      return kExitBadConfig;
-    } else if (truth_path.empty()) {
-      truth_path = a;
-    } else if (estimate_path.empty()) {
-      estimate_path = a;
-    } else {
-      std::fprintf(stderr, "tagtruth compare: two logs only (TRUTH.csv THEIRS.csv), got '%s' too\n",
-                   a.c_str());
-      return kExitBadConfig;
-    }
-  }
+  std::vector<std::string> logs;
+  ArgParser args("tagtruth compare", " (try tagtruth compare --help)");
+  args.help(printCompareUsage)
+      .option({"--time-column"}, time_column)
+      .option({"--attitude"}, attitude_spec)
+      .option({"--truth-time"},
+              [&](const std::string&, const std::string& v) -> std::string {
+                truth_time = v;
+                if (truth_time != "utc_s" && truth_time != "t_s")
+                  return "--truth-time: expected utc_s or t_s, got '" + v + "'";
+                return "";
+              })
+      .option({"--time-offset"},
+              [&](const std::string&, const std::string& v) -> std::string {
+                if (!parseSeconds(v.c_str(), options.offset_s))
+                  return "--time-offset: '" + v + "' is not a number of seconds";
+                return "";
+              })
+      .flag({"--estimate-offset"}, options.estimate_offset)
+      .option({"-o", "--output"}, html_path)
+      .option({"--errors"}, errors_path)
+      .flag({"--json"}, json)
+      .positionals(logs, 2,
+                   [](const std::vector<std::string>&, const std::string& extra) {
+                     return "two logs only (TRUTH.csv THEIRS.csv), got '" + extra + "' too";
+                   })
+      .loneDashIsOption(true);
+  int exit_code = kExitOk;
+  if (!args.parseOrExit(argc, argv, exit_code)) return exit_code;
+  if (logs.size() > 0) truth_path = logs[0];
+  if (logs.size() > 1) estimate_path = logs[1];
   if (truth_path.empty() || estimate_path.empty() || time_column.empty() || attitude_spec.empty()) {
     std::fprintf(stderr,
                  "tagtruth compare: needs TRUTH.csv, THEIRS.csv, --time-column and --attitude\n");

@@ -7,6 +7,7 @@
 #include <string>
 #include <vector>
 
+#include "app/args.hpp"
 #include "app/commands.hpp"
 #include "config/config.hpp"
 #include "detection/detector.hpp"
@@ -57,27 +58,13 @@ int cmdDetect(int argc, char** argv) {
   std::vector<std::string> images;
   std::string config_path;
   bool json = false;
-  for (int i = 1; i < argc; ++i) {
-    const char* a = argv[i];
-    if (std::strcmp(a, "--help") == 0 || std::strcmp(a, "-h") == 0) {
-      printDetectHelp(stdout);
-      return kExitOk;
-    } else if (std::strcmp(a, "--json") == 0) {
-      json = true;
-    } else if (std::strcmp(a, "--config") == 0) {
-      if (i + 1 >= argc) {
-        std::fprintf(stderr, "tagtruth detect: --config needs a value\n");
-        return kExitBadConfig;
-      }
-      config_path = argv[++i];
-    } else if (a[0] == '-' && a[1] != '\0') {
-      std::fprintf(stderr, "tagtruth detect: unknown option '%s' (try tagtruth detect --help)\n",
-                   a);
-      return kExitBadConfig;
-    } else {
-      images.emplace_back(a);
-    }
-  }
+  ArgParser args("tagtruth detect", " (try tagtruth detect --help)");
+  args.help(printDetectHelp)
+      .flag({"--json"}, json)
+      .option({"--config"}, config_path)
+      .positionals(images, static_cast<std::size_t>(-1), nullptr);
+  int exit_code = kExitOk;
+  if (!args.parseOrExit(argc, argv, exit_code)) return exit_code;
   if (images.empty()) {
     std::fprintf(stderr,
                  "tagtruth detect: no images given (usage: tagtruth detect IMAGE... "

@@ -17,6 +17,7 @@
 #include <cstring>
 #include <string>
 
+#include "app/args.hpp"
 #include "app/commands.hpp"
 #include "config/config.hpp"
 #include "outputs/output_config.hpp"
@@ -189,55 +190,37 @@ int cmdListen(int argc, char** argv) {
   std::string group, interface, csv_path;
   unsigned long long count = 0;
   double timeout_s = 0.0;
-  for (int i = 1; i < argc; ++i) {
-    const char* a = argv[i];
-    auto value = [&]() -> const char* { return i + 1 < argc ? argv[++i] : nullptr; };
-    if (std::strcmp(a, "--help") == 0 || std::strcmp(a, "-h") == 0) {
-      printListenHelp(stdout);
-      return kExitOk;
-    }
-    const bool known = std::strcmp(a, "--port") == 0 || std::strcmp(a, "--group") == 0 ||
-                       std::strcmp(a, "--interface") == 0 || std::strcmp(a, "--csv") == 0 ||
-                       std::strcmp(a, "--count") == 0 || std::strcmp(a, "--timeout") == 0;
-    if (!known) {
-      std::fprintf(stderr, "tagtruth listen: unknown option '%s' (try tagtruth listen --help)\n",
-                   a);
-      return kExitBadConfig;
-    }
-    const char* v = value();
-    if (v == nullptr) {
-      std::fprintf(stderr, "tagtruth listen: %s needs a value\n", a);
-      return kExitBadConfig;
-    }
-    unsigned long long n = 0;
-    if (std::strcmp(a, "--port") == 0) {
-      if (!parseUnsigned(v, 65535, n) || n == 0) {
-        std::fprintf(stderr, "tagtruth listen: --port: expected 1..65535, got '%s'\n", v);
-        return kExitBadConfig;
-      }
-      port = static_cast<int>(n);
-    } else if (std::strcmp(a, "--count") == 0) {
-      if (!parseUnsigned(v, ~0ull, n) || n == 0) {
-        std::fprintf(stderr, "tagtruth listen: --count: expected a positive integer, got '%s'\n",
-                     v);
-        return kExitBadConfig;
-      }
-      count = n;
-    } else if (std::strcmp(a, "--timeout") == 0) {
-      char* end = nullptr;
-      timeout_s = std::strtod(v, &end);
-      if (end == v || *end != '\0' || !(timeout_s > 0.0) || timeout_s > 1e6) {
-        std::fprintf(stderr, "tagtruth listen: --timeout: expected seconds > 0, got '%s'\n", v);
-        return kExitBadConfig;
-      }
-    } else if (std::strcmp(a, "--group") == 0) {
-      group = v;
-    } else if (std::strcmp(a, "--interface") == 0) {
-      interface = v;
-    } else {
-      csv_path = v;
-    }
-  }
+  ArgParser args("tagtruth listen", " (try tagtruth listen --help)");
+  args.help(printListenHelp)
+      .option({"--port"},
+              [&](const std::string&, const std::string& v) -> std::string {
+                unsigned long long n = 0;
+                if (!parseUnsigned(v.c_str(), 65535, n) || n == 0)
+                  return "--port: expected 1..65535, got '" + v + "'";
+                port = static_cast<int>(n);
+                return "";
+              })
+      .option({"--count"},
+              [&](const std::string&, const std::string& v) -> std::string {
+                unsigned long long n = 0;
+                if (!parseUnsigned(v.c_str(), ~0ull, n) || n == 0)
+                  return "--count: expected a positive integer, got '" + v + "'";
+                count = n;
+                return "";
+              })
+      .option({"--timeout"},
+              [&](const std::string&, const std::string& v) -> std::string {
+                char* end = nullptr;
+                timeout_s = std::strtod(v.c_str(), &end);
+                if (end == v.c_str() || *end != '\0' || !(timeout_s > 0.0) || timeout_s > 1e6)
+                  return "--timeout: expected seconds > 0, got '" + v + "'";
+                return "";
+              })
+      .option({"--group"}, group)
+      .option({"--interface"}, interface)
+      .option({"--csv"}, csv_path);
+  int exit_code = kExitOk;
+  if (!args.parseOrExit(argc, argv, exit_code)) return exit_code;
 
   std::string error;
   const int fd = openSocket(port, group, interface, error);

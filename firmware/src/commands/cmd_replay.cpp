@@ -4,7 +4,9 @@
 #include <cstring>
 #include <filesystem>
 #include <string>
+#include <vector>
 
+#include "app/args.hpp"
 #include "app/commands.hpp"
 #include "config/config.hpp"
 #include "logging/run_metadata.hpp"
@@ -41,34 +43,18 @@ void printReplayHelp(std::FILE* out) {
 int cmdReplay(int argc, char** argv) {
   std::string dir, config_path, csv_path;
   bool smooth = false;
-  for (int i = 1; i < argc; ++i) {
-    const char* a = argv[i];
-    if (std::strcmp(a, "--help") == 0 || std::strcmp(a, "-h") == 0) {
-      printReplayHelp(stdout);
-      return kExitOk;
-    }
-    if (std::strcmp(a, "--smooth") == 0) {
-      smooth = true;
-      continue;
-    }
-    if (std::strcmp(a, "--config") == 0 || std::strcmp(a, "--csv") == 0) {
-      if (i + 1 >= argc) {
-        std::fprintf(stderr, "tagtruth replay: %s needs a value\n", a);
-        return kExitBadConfig;
-      }
-      (std::strcmp(a, "--config") == 0 ? config_path : csv_path) = argv[++i];
-    } else if (a[0] == '-' && a[1] != '\0') {
-      std::fprintf(stderr, "tagtruth replay: unknown option '%s' (try tagtruth replay --help)\n",
-                   a);
-      return kExitBadConfig;
-    } else if (dir.empty()) {
-      dir = a;
-    } else {
-      std::fprintf(stderr, "tagtruth replay: one folder only (got '%s' and '%s')\n", dir.c_str(),
-                   a);
-      return kExitBadConfig;
-    }
-  }
+  std::vector<std::string> dirs;
+  ArgParser args("tagtruth replay", " (try tagtruth replay --help)");
+  args.help(printReplayHelp)
+      .flag({"--smooth"}, smooth)
+      .option({"--config"}, config_path)
+      .option({"--csv"}, csv_path)
+      .positionals(dirs, 1, [](const std::vector<std::string>& have, const std::string& extra) {
+        return "one folder only (got '" + have[0] + "' and '" + extra + "')";
+      });
+  int exit_code = kExitOk;
+  if (!args.parseOrExit(argc, argv, exit_code)) return exit_code;
+  if (!dirs.empty()) dir = dirs[0];
   if (dir.empty()) {
     std::fprintf(stderr,
                  "tagtruth replay: missing the folder of recorded frames "

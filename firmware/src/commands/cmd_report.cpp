@@ -3,7 +3,9 @@
 #include <cstdio>
 #include <cstring>
 #include <string>
+#include <vector>
 
+#include "app/args.hpp"
 #include "report/csv_log_reader.hpp"
 #include "report/report_html.hpp"
 
@@ -22,29 +24,19 @@ void printReportUsage(std::FILE* out) {
 
 int reportMain(int argc, char** argv) {
   std::string input, output;
-  for (int i = 1; i < argc; ++i) {
-    const std::string arg = argv[i];
-    if (arg == "-h" || arg == "--help") {
-      printReportUsage(stdout);
-      return 0;
-    }
-    if (arg == "-o" || arg == "--output") {
-      if (i + 1 >= argc) {
-        std::fprintf(stderr, "tagtruth report: %s needs a file name\n", arg.c_str());
-        return 2;
-      }
-      output = argv[++i];
-    } else if (!arg.empty() && arg[0] == '-') {
-      std::fprintf(stderr, "tagtruth report: unknown option '%s'\n", arg.c_str());
-      return 2;
-    } else if (input.empty()) {
-      input = arg;
-    } else {
-      std::fprintf(stderr, "tagtruth report: one log at a time (got '%s' and '%s')\n",
-                   input.c_str(), arg.c_str());
-      return 2;
-    }
-  }
+  std::vector<std::string> inputs;
+  ArgParser args("tagtruth report", "");
+  args.help(printReportUsage)
+      .option({"-o", "--output"}, output)
+      .positionals(inputs, 1,
+                   [](const std::vector<std::string>& have, const std::string& extra) {
+                     return "one log at a time (got '" + have[0] + "' and '" + extra + "')";
+                   })
+      .missingValue([](const std::string& name) { return name + " needs a file name"; })
+      .loneDashIsOption(true);
+  int exit_code = 0;
+  if (!args.parseOrExit(argc, argv, exit_code)) return exit_code;
+  if (!inputs.empty()) input = inputs[0];
   if (input.empty()) {
     printReportUsage(stderr);
     return 2;

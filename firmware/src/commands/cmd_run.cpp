@@ -10,6 +10,7 @@
 #include <memory>
 #include <string>
 
+#include "app/args.hpp"
 #include "app/commands.hpp"
 #include "app/systemd_notify.hpp"
 #include "config/config.hpp"
@@ -130,48 +131,22 @@ int cmdRun(int argc, char** argv) {
   std::string config_path, csv_path, record_dir, live_spec;
   std::uint64_t frames = 0;
   bool camera_frame = false, no_live = false;
-  for (int i = 1; i < argc; ++i) {
-    const char* a = argv[i];
-    auto value = [&](const char* name) -> const char* {
-      if (i + 1 >= argc) {
-        std::fprintf(stderr, "tagtruth run: %s needs a value\n", name);
-        return nullptr;
-      }
-      return argv[++i];
-    };
-    auto stringOption = [&](std::string& out) {
-      const char* v = value(a);
-      if (v == nullptr) return false;
-      out = v;
-      return true;
-    };
-    if (std::strcmp(a, "--help") == 0 || std::strcmp(a, "-h") == 0) {
-      printRunHelp(stdout);
-      return kExitOk;
-    } else if (std::strcmp(a, "--config") == 0) {
-      if (!stringOption(config_path)) return kExitBadConfig;
-    } else if (std::strcmp(a, "--csv") == 0) {
-      if (!stringOption(csv_path)) return kExitBadConfig;
-    } else if (std::strcmp(a, "--record") == 0) {
-      if (!stringOption(record_dir)) return kExitBadConfig;
-    } else if (std::strcmp(a, "--live") == 0) {
-      if (!stringOption(live_spec)) return kExitBadConfig;
-    } else if (std::strcmp(a, "--no-live") == 0) {
-      no_live = true;
-    } else if (std::strcmp(a, "--frames") == 0) {
-      const char* v = value(a);
-      if (v == nullptr) return kExitBadConfig;
-      if (!parseCount(v, frames) || frames == 0) {
-        std::fprintf(stderr, "tagtruth run: --frames: expected a positive integer, got '%s'\n", v);
-        return kExitBadConfig;
-      }
-    } else if (std::strcmp(a, "--camera-frame") == 0) {
-      camera_frame = true;
-    } else {
-      std::fprintf(stderr, "tagtruth run: unknown option '%s' (try tagtruth run --help)\n", a);
-      return kExitBadConfig;
-    }
-  }
+  ArgParser args("tagtruth run", " (try tagtruth run --help)");
+  args.help(printRunHelp)
+      .option({"--config"}, config_path)
+      .option({"--csv"}, csv_path)
+      .option({"--record"}, record_dir)
+      .option({"--live"}, live_spec)
+      .flag({"--no-live"}, no_live)
+      .option({"--frames"},
+              [&](const std::string&, const std::string& v) -> std::string {
+                if (!parseCount(v.c_str(), frames) || frames == 0)
+                  return "--frames: expected a positive integer, got '" + v + "'";
+                return "";
+              })
+      .flag({"--camera-frame"}, camera_frame);
+  int exit_code = kExitOk;
+  if (!args.parseOrExit(argc, argv, exit_code)) return exit_code;
   if (no_live && !live_spec.empty()) {
     std::fprintf(stderr, "tagtruth run: --live and --no-live contradict each other\n");
     return kExitBadConfig;
