@@ -183,13 +183,150 @@ int openSocket(int port, const std::string& group, const std::string& interface,
   return fd;
 }
 
+// Sequence accounting of the accepted packets: gaps (and the packets they skipped),
+// packets out of order, and sender restarts.
+class SequenceTracker {
+ public:
+  void onPacket(std::uint32_t seq, ListenStats& st) {
+    bool resync = false;
+    if (have_seq_) {
+      const std::uint32_t expected = last_seq_ + 1;  // wraps at 2^32 like the sender
+      const auto ahead = static_cast<std::uint32_t>(seq - expected);
+      if (ahead == 0) {
+        have_behind_ = false;
+      } else if (ahead < 0x80000000u) {
+        ++st.gaps;
+        st.missing += ahead;
+        have_behind_ = false;
+      } else if (have_behind_ && seq == behind_seq_ + 1) {
+        // Two packets in a row that continue each other behind the last one: the
+        // sender restarted its sequence, not a reordering. Follow the new sequence
+        // (the first of the two was counted out of order).
+        ++st.restarts;
+        resync = true;
+        have_behind_ = false;
+      } else {
+        ++st.out_of_order;
+        have_behind_ = true;
+        behind_seq_ = seq;
+      }
+    }
+    if (!have_seq_ || resync || static_cast<std::int32_t>(seq - last_seq_) > 0) last_seq_ = seq;
+    have_seq_ = true;
+  }
+
+ private:
+  bool have_seq_ = false;
+  std::uint32_t last_seq_ = 0;
+  bool have_behind_ = false;  // the last packet was behind last_seq_
+  std::uint32_t behind_seq_ = 0;
+};
+
+// Opens OUT and writes the header row; nullptr after printing why.
+std::FILE* openCsv(const std::string& csv_path) {
+  std::FILE* csv = std::fopen(csv_path.c_str(), "w");
+  if (csv == nullptr) {
+    std::fprintf(stderr, "tagtruth listen: cannot write %s: %s\n", csv_path.c_str(),
+                 std::strerror(errno));
+    return nullptr;
+  }
+  if (std::fputs(kCsvHeader, csv) < 0 || std::fflush(csv) != 0) {
+    std::fprintf(stderr, "tagtruth listen: cannot write %s: %s\n", csv_path.c_str(),
+                 std::strerror(errno));
+    std::fclose(csv);
+    return nullptr;
+  }
+  return csv;
+}
+
+struct ListenLimits {
+  unsigned long long count = 0;  // stop after this many accepted packets (0: never)
+  double timeout_s = 0.0;        // stop after this long without a datagram (0: never)
+};
+
+enum class ListenEnd { kStopped, kSocketFailed, kCsvFailed };
+
+// Receives, checks and writes (CSV) or prints packets until Ctrl-C, --count or --timeout.
+ListenEnd receivePackets(int fd, const ListenLimits& limits, std::FILE* csv,
+                         const std::string& csv_path, ListenStats& st) {
+  SequenceTracker sequence;
+  double quiet_s = 0.0;
+  std::uint8_t buf[65536];
+  constexpr int kPollMs = 100;
+  while (!g_listen_stop.load() && (limits.count == 0 || st.accepted < limits.count)) {
+    pollfd p{fd, POLLIN, 0};
+    const int r = ::poll(&p, 1, kPollMs);
+    if (r < 0 && errno == EINTR) continue;
+    if (r < 0) {
+      std::fprintf(stderr, "tagtruth listen: poll: %s\n", std::strerror(errno));
+      return ListenEnd::kSocketFailed;
+    }
+    if (r == 0) {
+      quiet_s += kPollMs * 1e-3;
+      if (limits.timeout_s > 0.0 && quiet_s >= limits.timeout_s) break;
+      continue;
+    }
+    quiet_s = 0.0;
+    const ssize_t n = ::recv(fd, buf, sizeof buf, MSG_TRUNC);
+    if (n < 0) {
+      if (errno == EINTR || errno == EAGAIN) continue;
+      std::fprintf(stderr, "tagtruth listen: recv: %s\n", std::strerror(errno));
+      return ListenEnd::kSocketFailed;
+    }
+    ++st.datagrams;
+    // MSG_TRUNC returns the real length: an oversized datagram counts as bad length.
+    const std::size_t len =
+        static_cast<std::size_t>(n) > sizeof buf ? sizeof buf + 1 : static_cast<std::size_t>(n);
+    core::TelemetryPacket pkt;
+    const core::TelemetryDecodeStatus ds = len > sizeof buf
+                                               ? core::TelemetryDecodeStatus::kBadLength
+                                               : core::decodeTelemetry({buf, len}, pkt);
+    if (ds != core::TelemetryDecodeStatus::kOk) {
+      ++st.rejected[static_cast<int>(ds)];
+      continue;
+    }
+    ++st.accepted;
+    sequence.onPacket(pkt.sequence, st);
+    if (csv != nullptr) {
+      writeCsvRow(csv, pkt);
+      // Each row to the kernel as it comes (a few hundred a second at most): a full disk
+      // is seen at once and ends the listen with an error instead of losing packets.
+      if (std::fflush(csv) != 0 || std::ferror(csv) != 0) {
+        std::fprintf(stderr, "tagtruth listen: writing %s failed: %s\n", csv_path.c_str(),
+                     std::strerror(errno));
+        return ListenEnd::kCsvFailed;
+      }
+    } else {
+      printLine(pkt);
+    }
+  }
+  return ListenEnd::kStopped;
+}
+
+void printSummary(const ListenStats& st) {
+  std::uint64_t rejected = 0;
+  for (const std::uint64_t r : st.rejected) rejected += r;
+  std::fprintf(
+      stderr,
+      "tagtruth listen: %llu datagrams, %llu packets accepted, %llu rejected "
+      "(bad length %llu, bad magic %llu, bad version %llu, bad CRC %llu); "
+      "sequence gaps %llu (%llu packets missing), out of order %llu, sender "
+      "restarts %llu\n",
+      static_cast<unsigned long long>(st.datagrams), static_cast<unsigned long long>(st.accepted),
+      static_cast<unsigned long long>(rejected), static_cast<unsigned long long>(st.rejected[1]),
+      static_cast<unsigned long long>(st.rejected[2]),
+      static_cast<unsigned long long>(st.rejected[3]),
+      static_cast<unsigned long long>(st.rejected[4]), static_cast<unsigned long long>(st.gaps),
+      static_cast<unsigned long long>(st.missing), static_cast<unsigned long long>(st.out_of_order),
+      static_cast<unsigned long long>(st.restarts));
+}
+
 }  // namespace
 
 int cmdListen(int argc, char** argv) {
   int port = kNativeDefaultPort;
   std::string group, interface, csv_path;
-  unsigned long long count = 0;
-  double timeout_s = 0.0;
+  ListenLimits limits;
   ArgParser args("tagtruth listen", " (try tagtruth listen --help)");
   args.help(printListenHelp)
       .option({"--port"},
@@ -205,14 +342,15 @@ int cmdListen(int argc, char** argv) {
                 unsigned long long n = 0;
                 if (!parseUnsigned(v.c_str(), ~0ull, n) || n == 0)
                   return "--count: expected a positive integer, got '" + v + "'";
-                count = n;
+                limits.count = n;
                 return "";
               })
       .option({"--timeout"},
               [&](const std::string&, const std::string& v) -> std::string {
                 char* end = nullptr;
-                timeout_s = std::strtod(v.c_str(), &end);
-                if (end == v.c_str() || *end != '\0' || !(timeout_s > 0.0) || timeout_s > 1e6)
+                limits.timeout_s = std::strtod(v.c_str(), &end);
+                if (end == v.c_str() || *end != '\0' || !(limits.timeout_s > 0.0) ||
+                    limits.timeout_s > 1e6)
                   return "--timeout: expected seconds > 0, got '" + v + "'";
                 return "";
               })
@@ -230,17 +368,8 @@ int cmdListen(int argc, char** argv) {
   }
   std::FILE* csv = nullptr;
   if (!csv_path.empty()) {
-    csv = std::fopen(csv_path.c_str(), "w");
+    csv = openCsv(csv_path);
     if (csv == nullptr) {
-      std::fprintf(stderr, "tagtruth listen: cannot write %s: %s\n", csv_path.c_str(),
-                   std::strerror(errno));
-      ::close(fd);
-      return kExitFailure;
-    }
-    if (std::fputs(kCsvHeader, csv) < 0 || std::fflush(csv) != 0) {
-      std::fprintf(stderr, "tagtruth listen: cannot write %s: %s\n", csv_path.c_str(),
-                   std::strerror(errno));
-      std::fclose(csv);
       ::close(fd);
       return kExitFailure;
     }
@@ -255,95 +384,12 @@ int cmdListen(int argc, char** argv) {
   sigemptyset(&sa.sa_mask);
   sigaction(SIGINT, &sa, nullptr);
   sigaction(SIGTERM, &sa, nullptr);
-
   ListenStats st;
-  bool have_seq = false;
-  std::uint32_t last_seq = 0;
-  bool have_behind = false;  // the last packet was behind last_seq
-  std::uint32_t behind_seq = 0;
-  double quiet_s = 0.0;
-  bool socket_failed = false;
-  bool csv_failed = false;
-  std::uint8_t buf[65536];
-  constexpr int kPollMs = 100;
-  while (!g_listen_stop.load() && (count == 0 || st.accepted < count)) {
-    pollfd p{fd, POLLIN, 0};
-    const int r = ::poll(&p, 1, kPollMs);
-    if (r < 0 && errno == EINTR) continue;
-    if (r < 0) {
-      std::fprintf(stderr, "tagtruth listen: poll: %s\n", std::strerror(errno));
-      socket_failed = true;
-      break;
-    }
-    if (r == 0) {
-      quiet_s += kPollMs * 1e-3;
-      if (timeout_s > 0.0 && quiet_s >= timeout_s) break;
-      continue;
-    }
-    quiet_s = 0.0;
-    const ssize_t n = ::recv(fd, buf, sizeof buf, MSG_TRUNC);
-    if (n < 0) {
-      if (errno == EINTR || errno == EAGAIN) continue;
-      std::fprintf(stderr, "tagtruth listen: recv: %s\n", std::strerror(errno));
-      socket_failed = true;
-      break;
-    }
-    ++st.datagrams;
-    // MSG_TRUNC returns the real length: an oversized datagram counts as bad length.
-    const std::size_t len =
-        static_cast<std::size_t>(n) > sizeof buf ? sizeof buf + 1 : static_cast<std::size_t>(n);
-    core::TelemetryPacket pkt;
-    const core::TelemetryDecodeStatus ds = len > sizeof buf
-                                               ? core::TelemetryDecodeStatus::kBadLength
-                                               : core::decodeTelemetry({buf, len}, pkt);
-    if (ds != core::TelemetryDecodeStatus::kOk) {
-      ++st.rejected[static_cast<int>(ds)];
-      continue;
-    }
-    ++st.accepted;
-    bool resync = false;
-    if (have_seq) {
-      const std::uint32_t expected = last_seq + 1;  // wraps at 2^32 like the sender
-      const auto ahead = static_cast<std::uint32_t>(pkt.sequence - expected);
-      if (ahead == 0) {
-        have_behind = false;
-      } else if (ahead < 0x80000000u) {
-        ++st.gaps;
-        st.missing += ahead;
-        have_behind = false;
-      } else if (have_behind && pkt.sequence == behind_seq + 1) {
-        // Two packets in a row that continue each other behind the last one: the
-        // sender restarted its sequence, not a reordering. Follow the new sequence
-        // (the first of the two was counted out of order).
-        ++st.restarts;
-        resync = true;
-        have_behind = false;
-      } else {
-        ++st.out_of_order;
-        have_behind = true;
-        behind_seq = pkt.sequence;
-      }
-    }
-    if (!have_seq || resync || static_cast<std::int32_t>(pkt.sequence - last_seq) > 0)
-      last_seq = pkt.sequence;
-    have_seq = true;
-    if (csv != nullptr) {
-      writeCsvRow(csv, pkt);
-      // Each row to the kernel as it comes (a few hundred a second at most): a full disk
-      // is seen at once and ends the listen with an error instead of losing packets.
-      if (std::fflush(csv) != 0 || std::ferror(csv) != 0) {
-        std::fprintf(stderr, "tagtruth listen: writing %s failed: %s\n", csv_path.c_str(),
-                     std::strerror(errno));
-        csv_failed = true;
-        break;
-      }
-    } else {
-      printLine(pkt);
-    }
-  }
+  const ListenEnd end = receivePackets(fd, limits, csv, csv_path, st);
   signal(SIGINT, SIG_DFL);
   signal(SIGTERM, SIG_DFL);
   ::close(fd);
+  bool csv_failed = end == ListenEnd::kCsvFailed;
   if (csv != nullptr && std::fclose(csv) != 0 && !csv_failed) {
     std::fprintf(stderr, "tagtruth listen: writing %s failed: %s\n", csv_path.c_str(),
                  std::strerror(errno));
@@ -351,25 +397,11 @@ int cmdListen(int argc, char** argv) {
   }
   if (csv == nullptr) std::fflush(stdout);
 
-  std::uint64_t rejected = 0;
-  for (const std::uint64_t r : st.rejected) rejected += r;
-  std::fprintf(
-      stderr,
-      "tagtruth listen: %llu datagrams, %llu packets accepted, %llu rejected "
-      "(bad length %llu, bad magic %llu, bad version %llu, bad CRC %llu); "
-      "sequence gaps %llu (%llu packets missing), out of order %llu, sender "
-      "restarts %llu\n",
-      static_cast<unsigned long long>(st.datagrams), static_cast<unsigned long long>(st.accepted),
-      static_cast<unsigned long long>(rejected), static_cast<unsigned long long>(st.rejected[1]),
-      static_cast<unsigned long long>(st.rejected[2]),
-      static_cast<unsigned long long>(st.rejected[3]),
-      static_cast<unsigned long long>(st.rejected[4]), static_cast<unsigned long long>(st.gaps),
-      static_cast<unsigned long long>(st.missing), static_cast<unsigned long long>(st.out_of_order),
-      static_cast<unsigned long long>(st.restarts));
-  if (socket_failed || csv_failed) return kExitFailure;
-  if (count > 0 && st.accepted < count) {
+  printSummary(st);
+  if (end == ListenEnd::kSocketFailed || csv_failed) return kExitFailure;
+  if (limits.count > 0 && st.accepted < limits.count) {
     std::fprintf(stderr, "tagtruth listen: only %llu of the %llu packets asked for arrived\n",
-                 static_cast<unsigned long long>(st.accepted), count);
+                 static_cast<unsigned long long>(st.accepted), limits.count);
     return kExitFailure;
   }
   return kExitOk;
