@@ -22,6 +22,7 @@
 #include "config/bounded_file.hpp"
 #include "config/config.hpp"
 #include "config/intrinsics_import.hpp"
+#include "config/toml_fields.hpp"
 #include "tagtruth/core/storage/calibration_record.hpp"
 
 namespace tagtruth::firmware {
@@ -227,61 +228,11 @@ std::string exportToml(const core::CalibrationRecord& r) {
   return o;
 }
 
-// Parses an exported file back into a record; errors name file:line and the key.
-class ImportParser {
+// Parses an exported file back into a record; errors name file:line and the key. Every key
+// of the format is required but the read-only ones (euler_deg, time_utc) and the strings.
+class ImportParser : public toml_fields::TomlErrors {
  public:
-  explicit ImportParser(std::string path) : path_(std::move(path)) {}
-  const std::string& error() const { return error_; }
-
-  bool fail(const toml::node* n, const std::string& key, const std::string& what) {
-    if (error_.empty()) {
-      const int line = n ? static_cast<int>(n->source().begin.line) : 0;
-      error_ = path_ + (line > 0 ? ":" + std::to_string(line) : std::string()) + ": " + key + ": " +
-               what;
-    }
-    return false;
-  }
-  bool keys(const toml::table& t, const std::string& section,
-            std::initializer_list<const char*> allowed) {
-    for (auto&& [k, node] : t) {
-      bool ok = false;
-      for (const char* a : allowed) ok = ok || k.str() == a;
-      if (!ok) return fail(&node, section + std::string(k.str()), "unknown key");
-    }
-    return true;
-  }
-  bool number(const toml::table& t, const char* key, const std::string& section, double& v,
-              bool required = true) {
-    const toml::node* n = t.get(key);
-    if (n == nullptr) return required ? fail(&t, section + key, "missing") : true;
-    const std::optional<double> d = n->value<double>();
-    if (!d || !std::isfinite(*d)) return fail(n, section + key, "expected a number");
-    v = *d;
-    return true;
-  }
-  bool integer(const toml::table& t, const char* key, const std::string& section, std::int64_t& v,
-               std::int64_t lo, std::int64_t hi) {
-    const toml::node* n = t.get(key);
-    if (n == nullptr) return fail(&t, section + key, "missing");
-    const toml::value<std::int64_t>* i = n->as_integer();
-    if (i == nullptr || i->get() < lo || i->get() > hi)
-      return fail(
-          n, section + key,
-          "expected a whole number in [" + std::to_string(lo) + ", " + std::to_string(hi) + "]");
-    v = i->get();
-    return true;
-  }
-  bool text(const toml::table& t, const char* key, const std::string& section,
-            core::RecordText& out) {
-    const toml::node* n = t.get(key);
-    if (n == nullptr) return true;
-    const toml::value<std::string>* s = n->as_string();
-    if (s == nullptr) return fail(n, section + key, "expected a string");
-    if (!out.assign(s->get().c_str()))
-      return fail(n, section + key,
-                  "longer than " + std::to_string(core::kRecordTextCapacity - 1) + " bytes");
-    return true;
-  }
+  using TomlErrors::TomlErrors;
 
   bool parse(const toml::table& root, core::CalibrationRecord& r) {
     if (!keys(root, "",
@@ -301,41 +252,7 @@ class ImportParser {
       return fail(he ? he : &root, "has_extrinsics", "expected true or false");
     r.has_extrinsics = he->as_boolean()->get();
     if (r.has_extrinsics) {
-      const toml::node* rn = root.get("R_inertial_camera");
-      if (rn == nullptr) return fail(&root, "R_inertial_camera", "missing");
-      const toml::array* rows = rn->as_array();
-      if (rows == nullptr || rows->size() != 3)
-        return fail(rn, "R_inertial_camera", "expected three rows");
-      core::Mat3 R;
-      for (std::size_t i = 0; i < 3; ++i) {
-        const toml::array* row = (*rows)[i].as_array();
-        if (row == nullptr || row->size() != 3)
-          return fail(rn, "R_inertial_camera",
-                      "row " + std::to_string(i + 1) + ": expected three numbers");
-        for (std::size_t j = 0; j < 3; ++j) {
-          const std::optional<double> d = (*row)[j].value<double>();
-          if (!d || !std::isfinite(*d))
-            return fail(&(*row)[j], "R_inertial_camera",
-                        "row " + std::to_string(i + 1) + ": expected numbers");
-          R(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(j)) = *d;
-        }
-      }
-      const double err = (R * R.transpose() - core::Mat3::Identity()).cwiseAbs().maxCoeff();
-      if (err > kImportRotationTolerance ||
-          std::abs(R.determinant() - 1.0) > kImportRotationTolerance)
-        return fail(rn, "R_inertial_camera", "not a rotation matrix (R R^T != I or det != 1)");
-      r.R_IC = core::orthonormalize(R);
-      if (const toml::table* e = root.get_as<toml::table>("euler_deg")) {
-        double roll = 0, pitch = 0, yaw = 0;
-        if (!keys(*e, "euler_deg.", {"roll", "pitch", "yaw"}) ||
-            !number(*e, "roll", "euler_deg.", roll) || !number(*e, "pitch", "euler_deg.", pitch) ||
-            !number(*e, "yaw", "euler_deg.", yaw))
-          return false;
-        const core::Mat3 Re = core::rotationFromEuler321(
-            {core::deg2rad(roll), core::deg2rad(pitch), core::deg2rad(yaw)});
-        if (core::rad2deg(core::rotationAngleBetween(Re, r.R_IC)) > 0.01)
-          return fail(e, "euler_deg", "disagrees with R_inertial_camera (edit one, not both)");
-      }
+      if (!parseExtrinsics(root, r)) return false;
     } else if (root.get("R_inertial_camera") != nullptr) {
       return fail(root.get("R_inertial_camera"), "R_inertial_camera",
                   "given with has_extrinsics = false");
@@ -345,71 +262,154 @@ class ImportParser {
     if (!integer(root, "time_unix_s", "", r.time_unix_s, 0, INT64_MAX)) return false;
     if (!text(root, "camera", "", r.camera) || !text(root, "tool_version", "", r.tool_version))
       return false;
-    if (const toml::node* in = root.get("intrinsics")) {
-      const toml::table* t = in->as_table();
-      if (t == nullptr) return fail(in, "intrinsics", "expected a table");
-      if (!keys(*t, "intrinsics.",
-                {"source", "width", "height", "fx", "fy", "cx", "cy", "distortion"}))
-        return false;
-      core::CameraIntrinsics& K = r.intrinsics;
-      std::int64_t w = 0, h = 0;
-      if (!integer(*t, "width", "intrinsics.", w, 1, 65535) ||
-          !integer(*t, "height", "intrinsics.", h, 1, 65535) ||
-          !number(*t, "fx", "intrinsics.", K.fx) || !number(*t, "fy", "intrinsics.", K.fy) ||
-          !number(*t, "cx", "intrinsics.", K.cx) || !number(*t, "cy", "intrinsics.", K.cy) ||
-          !text(*t, "source", "intrinsics.", r.intrinsics_source))
-        return false;
-      K.width = static_cast<int>(w);
-      K.height = static_cast<int>(h);
-      if (!(K.fx >= core::kMinFocalPx && K.fx <= core::kMaxFocalPx && K.fy >= core::kMinFocalPx &&
-            K.fy <= core::kMaxFocalPx))
-        return fail(t, "intrinsics.fx", "focal lengths must be within 1..1e6 px");
-      K.distortion = {0, 0, 0, 0, 0};
-      if (const toml::node* d = t->get("distortion")) {
-        const toml::array* a = d->as_array();
-        if (a == nullptr || a->size() != 5)
-          return fail(d, "intrinsics.distortion", "expected 5 numbers");
-        for (std::size_t i = 0; i < 5; ++i) {
-          const std::optional<double> v = (*a)[i].value<double>();
-          if (!v || !std::isfinite(*v))
-            return fail(d, "intrinsics.distortion", "expected 5 numbers");
-          K.distortion[i] = *v;
-        }
-      }
-      r.has_intrinsics = true;
-    }
+    if (const toml::node* in = root.get("intrinsics"))
+      if (!parseIntrinsics(*in, r)) return false;
     r.placement_count = 0;
-    if (const toml::node* pn = root.get("placements")) {
-      const toml::array* a = pn->as_array();
-      if (a == nullptr || !a->is_array_of_tables())
-        return fail(pn, "placements", "expected [[placements]] tables");
-      if (a->size() > core::kMaxRecordPlacements)
-        return fail(pn, "placements", "at most " + std::to_string(core::kMaxRecordPlacements));
-      for (const toml::node& e : *a) {
-        const toml::table& t = *e.as_table();
-        core::RecordPlacement& p = r.placements[r.placement_count++];
-        std::int64_t frames = 0, tags = 0;
-        if (!keys(t, "placements.",
-                  {"roll_deg", "pitch_deg", "yaw_deg", "residual_deg", "loo_residual_deg", "frames",
-                   "tags"}) ||
-            !number(t, "roll_deg", "placements.", p.plate_attitude_deg.roll) ||
-            !number(t, "pitch_deg", "placements.", p.plate_attitude_deg.pitch) ||
-            !number(t, "yaw_deg", "placements.", p.plate_attitude_deg.yaw) ||
-            !number(t, "residual_deg", "placements.", p.residual_deg) ||
-            !number(t, "loo_residual_deg", "placements.", p.loo_residual_deg) ||
-            !integer(t, "frames", "placements.", frames, 0, 65535) ||
-            !integer(t, "tags", "placements.", tags, 0, 65535))
-          return false;
-        p.frames = static_cast<std::uint16_t>(frames);
-        p.tags = static_cast<std::uint16_t>(tags);
-      }
-    }
+    if (const toml::node* pn = root.get("placements"))
+      if (!parsePlacements(*pn, r)) return false;
     return true;
   }
 
  private:
-  std::string path_;
-  std::string error_;
+  bool keys(const toml::table& t, const std::string& section,
+            std::initializer_list<const char*> allowed) {
+    const toml::key* k = toml_fields::unknownKey(t, allowed);
+    if (k == nullptr) return true;
+    return fail(t.get(k->str()), section + std::string(k->str()), "unknown key");
+  }
+  bool number(const toml::table& t, const char* key, const std::string& section, double& v) {
+    const toml::node* n = t.get(key);
+    if (n == nullptr) return fail(&t, section + key, "missing");
+    const std::optional<double> d = toml_fields::finiteNumber(*n);
+    if (!d) return fail(n, section + key, "expected a number");
+    v = *d;
+    return true;
+  }
+  bool integer(const toml::table& t, const char* key, const std::string& section, std::int64_t& v,
+               std::int64_t lo, std::int64_t hi) {
+    const toml::node* n = t.get(key);
+    if (n == nullptr) return fail(&t, section + key, "missing");
+    const std::optional<std::int64_t> i = toml_fields::integerIn(*n, lo, hi);
+    if (!i)
+      return fail(
+          n, section + key,
+          "expected a whole number in [" + std::to_string(lo) + ", " + std::to_string(hi) + "]");
+    v = *i;
+    return true;
+  }
+  bool text(const toml::table& t, const char* key, const std::string& section,
+            core::RecordText& out) {
+    const toml::node* n = t.get(key);
+    if (n == nullptr) return true;
+    const toml::value<std::string>* s = n->as_string();
+    if (s == nullptr) return fail(n, section + key, "expected a string");
+    if (!out.assign(s->get().c_str()))
+      return fail(n, section + key,
+                  "longer than " + std::to_string(core::kRecordTextCapacity - 1) + " bytes");
+    return true;
+  }
+
+  // R_inertial_camera (a rotation to kImportRotationTolerance) and, when given, the
+  // euler_deg written beside it, which must agree.
+  bool parseExtrinsics(const toml::table& root, core::CalibrationRecord& r) {
+    const toml::node* rn = root.get("R_inertial_camera");
+    if (rn == nullptr) return fail(&root, "R_inertial_camera", "missing");
+    const toml::array* rows = rn->as_array();
+    if (rows == nullptr || rows->size() != 3)
+      return fail(rn, "R_inertial_camera", "expected three rows");
+    core::Mat3 R;
+    for (std::size_t i = 0; i < 3; ++i) {
+      const toml::array* row = (*rows)[i].as_array();
+      if (row == nullptr || row->size() != 3)
+        return fail(rn, "R_inertial_camera",
+                    "row " + std::to_string(i + 1) + ": expected three numbers");
+      for (std::size_t j = 0; j < 3; ++j) {
+        const std::optional<double> d = toml_fields::finiteNumber((*row)[j]);
+        if (!d)
+          return fail(&(*row)[j], "R_inertial_camera",
+                      "row " + std::to_string(i + 1) + ": expected numbers");
+        R(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(j)) = *d;
+      }
+    }
+    const double err = (R * R.transpose() - core::Mat3::Identity()).cwiseAbs().maxCoeff();
+    if (err > kImportRotationTolerance ||
+        std::abs(R.determinant() - 1.0) > kImportRotationTolerance)
+      return fail(rn, "R_inertial_camera", "not a rotation matrix (R R^T != I or det != 1)");
+    r.R_IC = core::orthonormalize(R);
+    if (const toml::table* e = root.get_as<toml::table>("euler_deg")) {
+      double roll = 0, pitch = 0, yaw = 0;
+      if (!keys(*e, "euler_deg.", {"roll", "pitch", "yaw"}) ||
+          !number(*e, "roll", "euler_deg.", roll) || !number(*e, "pitch", "euler_deg.", pitch) ||
+          !number(*e, "yaw", "euler_deg.", yaw))
+        return false;
+      const core::Mat3 Re = core::rotationFromEuler321(
+          {core::deg2rad(roll), core::deg2rad(pitch), core::deg2rad(yaw)});
+      if (core::rad2deg(core::rotationAngleBetween(Re, r.R_IC)) > 0.01)
+        return fail(e, "euler_deg", "disagrees with R_inertial_camera (edit one, not both)");
+    }
+    return true;
+  }
+
+  bool parseIntrinsics(const toml::node& in, core::CalibrationRecord& r) {
+    const toml::table* t = in.as_table();
+    if (t == nullptr) return fail(&in, "intrinsics", "expected a table");
+    if (!keys(*t, "intrinsics.",
+              {"source", "width", "height", "fx", "fy", "cx", "cy", "distortion"}))
+      return false;
+    core::CameraIntrinsics& K = r.intrinsics;
+    std::int64_t w = 0, h = 0;
+    if (!integer(*t, "width", "intrinsics.", w, 1, 65535) ||
+        !integer(*t, "height", "intrinsics.", h, 1, 65535) ||
+        !number(*t, "fx", "intrinsics.", K.fx) || !number(*t, "fy", "intrinsics.", K.fy) ||
+        !number(*t, "cx", "intrinsics.", K.cx) || !number(*t, "cy", "intrinsics.", K.cy) ||
+        !text(*t, "source", "intrinsics.", r.intrinsics_source))
+      return false;
+    K.width = static_cast<int>(w);
+    K.height = static_cast<int>(h);
+    if (!(K.fx >= core::kMinFocalPx && K.fx <= core::kMaxFocalPx && K.fy >= core::kMinFocalPx &&
+          K.fy <= core::kMaxFocalPx))
+      return fail(t, "intrinsics.fx", "focal lengths must be within 1..1e6 px");
+    K.distortion = {0, 0, 0, 0, 0};
+    if (const toml::node* d = t->get("distortion")) {
+      const toml::array* a = d->as_array();
+      if (a == nullptr || a->size() != 5)
+        return fail(d, "intrinsics.distortion", "expected 5 numbers");
+      for (std::size_t i = 0; i < 5; ++i) {
+        const std::optional<double> v = toml_fields::finiteNumber((*a)[i]);
+        if (!v) return fail(d, "intrinsics.distortion", "expected 5 numbers");
+        K.distortion[i] = *v;
+      }
+    }
+    r.has_intrinsics = true;
+    return true;
+  }
+
+  bool parsePlacements(const toml::node& pn, core::CalibrationRecord& r) {
+    const toml::array* a = pn.as_array();
+    if (a == nullptr || !a->is_array_of_tables())
+      return fail(&pn, "placements", "expected [[placements]] tables");
+    if (a->size() > core::kMaxRecordPlacements)
+      return fail(&pn, "placements", "at most " + std::to_string(core::kMaxRecordPlacements));
+    for (const toml::node& e : *a) {
+      const toml::table& t = *e.as_table();
+      core::RecordPlacement& p = r.placements[r.placement_count++];
+      std::int64_t frames = 0, tags = 0;
+      if (!keys(t, "placements.",
+                {"roll_deg", "pitch_deg", "yaw_deg", "residual_deg", "loo_residual_deg", "frames",
+                 "tags"}) ||
+          !number(t, "roll_deg", "placements.", p.plate_attitude_deg.roll) ||
+          !number(t, "pitch_deg", "placements.", p.plate_attitude_deg.pitch) ||
+          !number(t, "yaw_deg", "placements.", p.plate_attitude_deg.yaw) ||
+          !number(t, "residual_deg", "placements.", p.residual_deg) ||
+          !number(t, "loo_residual_deg", "placements.", p.loo_residual_deg) ||
+          !integer(t, "frames", "placements.", frames, 0, 65535) ||
+          !integer(t, "tags", "placements.", tags, 0, 65535))
+        return false;
+      p.frames = static_cast<std::uint16_t>(frames);
+      p.tags = static_cast<std::uint16_t>(tags);
+    }
+    return true;
+  }
 };
 
 bool confirm(const std::string& question) {

@@ -9,6 +9,7 @@
 #include <sstream>
 
 #include "config/bounded_file.hpp"
+#include "config/toml_fields.hpp"
 #include "smoothing/fixed_lag_smoother.hpp"
 #include "tagtruth/core/calibration/calibration_plate.hpp"
 #include "tagtruth/core/geometry/rotation.hpp"
@@ -21,260 +22,17 @@ namespace tagtruth::firmware {
 
 namespace {
 
-// Tolerance on R R^T = I and det R = 1 for rotations written in the file: hand-typed
-// matrices such as 0.7071 pass; the matrix is then re-orthonormalised.
-constexpr double kRotationTolerance = 1e-3;
 constexpr double kDefaultMeasSigmaDeg = 0.3;
 
-std::string describe(const toml::node& node) {
-  if (const auto* s = node.as_string()) return "\"" + s->get() + "\"";
-  if (const auto* i = node.as_integer()) return std::to_string(i->get());
-  if (const auto* f = node.as_floating_point()) {
-    std::ostringstream o;
-    o << f->get();
-    return o.str();
-  }
-  if (const auto* b = node.as_boolean()) return b->get() ? "true" : "false";
-  if (node.is_array()) return "an array";
-  if (node.is_table()) return "a table";
-  return "a date/time";
-}
+using toml_fields::describe;
+using toml_fields::lineOf;
+using toml_fields::rangeText;
 
-int lineOf(const toml::node& node) {
-  return static_cast<int>(node.source().begin.line);
-}
-
-// Collects the first error with its location and keeps the parser code flat.
-class Parser {
+// Collects the first error with its location and keeps the parser code flat (the field
+// readers are toml_fields::TomlFieldReader's).
+class Parser : public toml_fields::TomlFieldReader {
  public:
-  Parser(std::string path, Config& out) : path_(std::move(path)), out_(out) {}
-
-  bool failed() const { return !error_.empty(); }
-  const std::string& error() const { return error_; }
-
-  void fail(int line, const std::string& where, const std::string& what) {
-    if (failed()) return;
-    error_ = path_ + ":" + std::to_string(line) + ": " + where + ": " + what;
-  }
-  void failValue(const toml::node& node, const std::string& where, const std::string& expected) {
-    fail(lineOf(node), where, "expected " + expected + ", got " + describe(node));
-  }
-
-  // Every key of tbl must be one of allowed.
-  void checkKeys(const toml::table& tbl, const std::string& section,
-                 std::initializer_list<const char*> allowed) {
-    for (auto&& [key, node] : tbl) {
-      bool ok = false;
-      for (const char* a : allowed) ok = ok || key.str() == a;
-      if (!ok) {
-        std::string list;
-        for (const char* a : allowed) list += std::string(list.empty() ? "" : ", ") + a;
-        fail(static_cast<int>(key.source().begin.line), section,
-             "unknown key '" + std::string(key.str()) + "' (known: " + list + ")");
-        return;
-      }
-    }
-  }
-
-  // Scalar readers. Each returns true when the key is present and valid, false when it
-  // is absent (nothing changed) or invalid (error recorded).
-  bool number(const toml::table& tbl, const std::string& section, const char* key, double& out,
-              double min, bool min_inclusive = true, double max = INFINITY,
-              const char* expectation = nullptr) {
-    const toml::node* n = tbl.get(key);
-    if (n == nullptr) return false;
-    const std::string where = section + " " + key;
-    std::string expected =
-        expectation ? expectation : rangeText("a number", min, min_inclusive, max);
-    if (!n->is_number()) {
-      failValue(*n, where, expected);
-      return false;
-    }
-    const double v = n->value<double>().value_or(NAN);
-    if (!std::isfinite(v) || (min_inclusive ? v < min : v <= min) || v > max) {
-      failValue(*n, where, expected);
-      return false;
-    }
-    out = v;
-    return true;
-  }
-
-  bool integer(const toml::table& tbl, const std::string& section, const char* key, int& out,
-               long long min, long long max) {
-    const toml::node* n = tbl.get(key);
-    if (n == nullptr) return false;
-    const std::string where = section + " " + key;
-    std::string expected = "an integer";
-    if (max == (1LL << 31) - 1) {
-      expected += " >= " + std::to_string(min);
-    } else {
-      expected += " in " + std::to_string(min) + ".." + std::to_string(max);
-    }
-    const auto* i = n->as_integer();
-    if (i == nullptr || i->get() < min || i->get() > max) {
-      failValue(*n, where, expected);
-      return false;
-    }
-    out = static_cast<int>(i->get());
-    return true;
-  }
-
-  bool boolean(const toml::table& tbl, const std::string& section, const char* key, bool& out) {
-    const toml::node* n = tbl.get(key);
-    if (n == nullptr) return false;
-    const auto* b = n->as_boolean();
-    if (b == nullptr) {
-      failValue(*n, section + " " + key, "true or false");
-      return false;
-    }
-    out = b->get();
-    return true;
-  }
-
-  bool string(const toml::table& tbl, const std::string& section, const char* key, std::string& out,
-              bool allow_empty = false) {
-    const toml::node* n = tbl.get(key);
-    if (n == nullptr) return false;
-    const auto* s = n->as_string();
-    if (s == nullptr || (!allow_empty && s->get().empty())) {
-      failValue(*n, section + " " + key, allow_empty ? "a string" : "a non-empty string");
-      return false;
-    }
-    out = s->get();
-    return true;
-  }
-
-  // An array of exactly N numbers.
-  template <std::size_t N>
-  bool numbers(const toml::table& tbl, const std::string& section, const char* key,
-               std::array<double, N>& out, double min = -INFINITY, bool min_inclusive = true) {
-    const toml::node* n = tbl.get(key);
-    if (n == nullptr) return false;
-    std::string expected = "an array of " + std::to_string(N) + " numbers";
-    if (std::isfinite(min)) expected += std::string(min_inclusive ? " >= " : " > ") + fmt(min);
-    const auto* a = n->as_array();
-    if (a == nullptr || a->size() != N) {
-      failValue(*n, section + " " + key, expected);
-      return false;
-    }
-    for (std::size_t i = 0; i < N; ++i) {
-      const toml::node& e = *a->get(i);
-      const double v = e.is_number() ? e.value<double>().value_or(NAN) : NAN;
-      if (!e.is_number() || !std::isfinite(v) || (min_inclusive ? v < min : v <= min)) {
-        fail(lineOf(e), section + " " + key,
-             "expected " + expected + ", got " + describe(e) + " at index " + std::to_string(i));
-        return false;
-      }
-      out[i] = v;
-    }
-    return true;
-  }
-
-  // A number (all three components alike) or an array of three numbers.
-  bool vec3(const toml::table& tbl, const std::string& section, const char* key, core::Vec3& out,
-            double min, bool min_inclusive) {
-    const toml::node* n = tbl.get(key);
-    if (n == nullptr) return false;
-    if (n->is_number()) {
-      double v = 0.0;
-      if (!number(
-              tbl, section, key, v, min, min_inclusive, INFINITY,
-              (rangeText("a number", min, min_inclusive, INFINITY) + " or an array of 3").c_str()))
-        return false;
-      out = core::Vec3::Constant(v);
-      return true;
-    }
-    std::array<double, 3> a{};
-    if (!numbers<3>(tbl, section, key, a, min, min_inclusive)) return false;
-    out = core::Vec3(a[0], a[1], a[2]);
-    return true;
-  }
-
-  // Three rows of three numbers forming a rotation matrix.
-  bool rotation(const toml::table& tbl, const std::string& section, const char* key,
-                core::Mat3& out) {
-    const toml::node* n = tbl.get(key);
-    if (n == nullptr) return false;
-    const std::string where = section + " " + key;
-    const auto* rows = n->as_array();
-    if (rows == nullptr || rows->size() != 3) {
-      failValue(*n, where, "three rows of three numbers");
-      return false;
-    }
-    core::Mat3 R;
-    for (std::size_t r = 0; r < 3; ++r) {
-      const toml::node& row = *rows->get(r);
-      const auto* cols = row.as_array();
-      if (cols == nullptr || cols->size() != 3) {
-        fail(lineOf(row), where,
-             "expected three rows of three numbers, got " + describe(row) + " as row " +
-                 std::to_string(r));
-        return false;
-      }
-      for (std::size_t c = 0; c < 3; ++c) {
-        const toml::node& e = *cols->get(c);
-        const double v = e.is_number() ? e.value<double>().value_or(NAN) : NAN;
-        if (!std::isfinite(v)) {
-          fail(lineOf(e), where,
-               "expected a number, got " + describe(e) + " in row " + std::to_string(r));
-          return false;
-        }
-        R(static_cast<Eigen::Index>(r), static_cast<Eigen::Index>(c)) = v;
-      }
-    }
-    const double ortho = (R * R.transpose() - core::Mat3::Identity()).cwiseAbs().maxCoeff();
-    const double det = R.determinant();
-    if (ortho > kRotationTolerance || std::abs(det - 1.0) > kRotationTolerance) {
-      char msg[160];
-      std::snprintf(msg, sizeof(msg),
-                    "not a rotation matrix (max |R R^T - I| = %.3g, det = %.4g; rows must be "
-                    "orthonormal within %.0e and det = +1)",
-                    ortho, det, kRotationTolerance);
-      fail(lineOf(*n), where, msg);
-      return false;
-    }
-    out = core::orthonormalize(R);
-    return true;
-  }
-
-  const toml::table* table(const toml::table& root, const char* key) {
-    const toml::node* n = root.get(key);
-    if (n == nullptr) return nullptr;
-    if (!n->is_table()) {
-      failValue(*n, std::string("[") + key + "]", "a table ([" + std::string(key) + "])");
-      return nullptr;
-    }
-    return n->as_table();
-  }
-
-  // An array of tables ([[key]]); nullptr when absent or wrong (error recorded).
-  const toml::array* tableArray(const toml::table& root, const char* key,
-                                const std::string& section) {
-    const toml::node* n = root.get(key);
-    if (n == nullptr) return nullptr;
-    const auto* a = n->as_array();
-    if (a == nullptr || !a->is_array_of_tables()) {
-      failValue(*n, section, "an array of tables (" + section + ")");
-      return nullptr;
-    }
-    return a;
-  }
-
-  static std::string fmt(double v) {
-    std::ostringstream o;
-    o << v;
-    return o.str();
-  }
-  static std::string rangeText(const char* what, double min, bool min_inclusive, double max) {
-    std::string s = what;
-    if (std::isfinite(min) && std::isfinite(max)) {
-      s += " in " + fmt(min) + ".." + fmt(max);
-      if (!min_inclusive) s += " (exclusive of " + fmt(min) + ")";
-    } else if (std::isfinite(min)) {
-      s += std::string(min_inclusive ? " >= " : " > ") + fmt(min);
-    }
-    return s;
-  }
+  Parser(std::string path, Config& out) : TomlFieldReader(std::move(path)), out_(out) {}
 
   void parseCamera(const toml::table& t);
   void parseDetector(const toml::table& t);
@@ -288,9 +46,7 @@ class Parser {
   void parseLiveView(const toml::table& t);
   void parsePivot(const toml::table& t);
 
-  std::string path_;
   Config& out_;
-  std::string error_;
 };
 
 void Parser::parseCamera(const toml::table& t) {
