@@ -178,6 +178,34 @@ bool askYesNo(const std::string& question, bool def, bool& answered) {
   }
 }
 
+// Asks for placement i's angles (Enter: the nominal ones) into claimed; false when the
+// user quit or the input ended.
+bool askPlacement(std::size_t i, std::size_t count, const PlacementSpec& nominal,
+                  PlacementSpec& claimed) {
+  while (true) {
+    std::printf(
+        "\nplacement %zu of %zu: seat the plate in the slot at %s.\n"
+        "  Enter: capture with those angles; or type the plate's angles (yaw, or "
+        "roll:pitch:yaw, degrees); q: quit\n> ",
+        i + 1, count, describePlacement(nominal).c_str());
+    std::fflush(stdout);
+    std::string line;
+    if (!readLine(line)) {
+      std::printf("\n");
+      return false;
+    }
+    const std::string t = trim(line);
+    if (t == "q" || t == "quit") return false;
+    if (t.empty()) {
+      claimed = nominal;
+      return true;
+    }
+    std::string error;
+    if (parsePlacement(t, claimed, error)) return true;
+    std::printf("  %s\n", error.c_str());
+  }
+}
+
 // The live feedback line while a placement's frames are taken (a terminal only).
 void printProgress(const CaptureProgress& p) {
   std::printf("\r  frame %d/%d: %d of %zu plate tags, pose in %zu frames, steady to %.3f deg   ",
@@ -220,6 +248,40 @@ void printResult(const core::ExtrinsicCalibrationResult& r, const std::vector<Pl
   }
   std::printf("RMS residual %.4f deg over %zu agreeing placements\n", r.rms_deg,
               r.count - r.disagreeing);
+}
+
+// Intrinsics: --intrinsics FILE, else explicit [camera] values, else the store's (from
+// `calib import-intrinsics`), else the simulator's own. false with error when unknown.
+bool chooseIntrinsics(const Config& config, const std::string& intrinsics_path,
+                      const std::string& store, core::CameraIntrinsics& K, std::string& source,
+                      std::string& error) {
+  K = cameraIntrinsics(config);
+  if (!intrinsics_path.empty()) {
+    ImportedIntrinsics imp;
+    if (!importIntrinsicsFile(intrinsics_path, imp, error)) return false;
+    K = imp.intrinsics;
+    source = intrinsics_path;
+  } else if (config.camera.fx && config.camera.fy && config.camera.cx && config.camera.cy) {
+    source = "config " + config.path;
+  } else if (config.camera.kind == SourceKind::kSim) {
+    source = "simulator preset " + config.camera.preset;
+  } else {
+    core::CalibrationRecord stored;
+    std::string msg;
+    if (readCalibrationRecord(store, stored, msg) == StoreReadResult::kOk &&
+        stored.has_intrinsics) {
+      K = stored.intrinsics;
+      source = std::string("store (") + stored.intrinsics_source.c_str() + ")";
+    } else if (intrinsicsKnown(config)) {
+      source = "config " + config.path;
+    } else {
+      error =
+          "camera intrinsics unknown: set fx, fy, cx, cy in [camera], give --intrinsics FILE, or "
+          "import them with `tagtruth calib import-intrinsics FILE`";
+      return false;
+    }
+  }
+  return true;
 }
 
 // Subfolders of dir that hold at least one image, in lexical order.
@@ -313,38 +375,11 @@ int cmdCalibrate(int argc, char** argv) {
     return kExitBadConfig;
   }
 
-  // Intrinsics: --intrinsics FILE, else explicit [camera] values, else the store's (from
-  // `calib import-intrinsics`), else the simulator's own.
-  core::CameraIntrinsics K = cameraIntrinsics(config);
+  core::CameraIntrinsics K;
   std::string intrinsics_source;
-  if (!intrinsics_path.empty()) {
-    ImportedIntrinsics imp;
-    if (!importIntrinsicsFile(intrinsics_path, imp, error)) {
-      std::fprintf(stderr, "tagtruth calibrate: %s\n", error.c_str());
-      return kExitBadConfig;
-    }
-    K = imp.intrinsics;
-    intrinsics_source = intrinsics_path;
-  } else if (config.camera.fx && config.camera.fy && config.camera.cx && config.camera.cy) {
-    intrinsics_source = "config " + config.path;
-  } else if (config.camera.kind == SourceKind::kSim) {
-    intrinsics_source = "simulator preset " + config.camera.preset;
-  } else {
-    core::CalibrationRecord stored;
-    std::string msg;
-    if (readCalibrationRecord(store, stored, msg) == StoreReadResult::kOk &&
-        stored.has_intrinsics) {
-      K = stored.intrinsics;
-      intrinsics_source = std::string("store (") + stored.intrinsics_source.c_str() + ")";
-    } else if (intrinsicsKnown(config)) {
-      intrinsics_source = "config " + config.path;
-    } else {
-      std::fprintf(stderr,
-                   "tagtruth calibrate: camera intrinsics unknown: set fx, fy, cx, cy in [camera], "
-                   "give --intrinsics FILE, or import them with `tagtruth calib "
-                   "import-intrinsics FILE`\n");
-      return kExitBadConfig;
-    }
+  if (!chooseIntrinsics(config, intrinsics_path, store, K, intrinsics_source, error)) {
+    std::fprintf(stderr, "tagtruth calibrate: %s\n", error.c_str());
+    return kExitBadConfig;
   }
 
   std::unique_ptr<TagDetector> detector = TagDetector::create(config.detector, error);
@@ -428,34 +463,9 @@ int cmdCalibrate(int argc, char** argv) {
     quit = false;
     const PlacementSpec nominal = nominal_specs[i];
     while (true) {
-      if (interactive) {
-        std::printf(
-            "\nplacement %zu of %zu: seat the plate in the slot at %s.\n"
-            "  Enter: capture with those angles; or type the plate's angles (yaw, or "
-            "roll:pitch:yaw, degrees); q: quit\n> ",
-            i + 1, specs.size(), describePlacement(nominal).c_str());
-        std::fflush(stdout);
-        std::string line;
-        if (!readLine(line)) {
-          std::printf("\n");
-          quit = true;
-          return;
-        }
-        const std::string t = trim(line);
-        if (t == "q" || t == "quit") {
-          quit = true;
-          return;
-        }
-        if (!t.empty()) {
-          PlacementSpec typed;
-          if (!parsePlacement(t, typed, error)) {
-            std::printf("  %s\n", error.c_str());
-            continue;
-          }
-          specs[i] = typed;
-        } else {
-          specs[i] = nominal;
-        }
+      if (interactive && !askPlacement(i, specs.size(), nominal, specs[i])) {
+        quit = true;
+        return;
       }
       // The plate is seated in the nominal slot; what the user typed is the attitude they
       // claim for it (so a wrong entry shows as a disagreement).
