@@ -136,7 +136,8 @@ struct RecordProvenance {
 // ("cannot write the calibration store PATH: reason").
 [[nodiscard]] bool checkStoreWritable(const std::string& store, std::string& error);
 
-// The whole procedure without prompts (what `calibrate --yes` does on one camera).
+// The whole procedure without prompts: the steps above in the order `calibrate --yes`
+// takes them on one camera (the command calls the steps itself, to prompt between them).
 struct CalibrationRequest {
   std::vector<PlacementSpec> placements;
   CaptureRequest capture;
