@@ -124,6 +124,9 @@ TEST(ArgParser, ALoneDashIsAPositionalUnlessToldOtherwise) {
   EXPECT_EQ(parse(p, {"-"}), Result::kError);
   EXPECT_EQ(p.error(), "tagtruth z: unknown option '-' (try --help)");
   EXPECT_TRUE(pos.empty());
+  // Past the limit without a message of the command's own.
+  EXPECT_EQ(parse(p, {"a", "b", "c", "d"}), Result::kError);
+  EXPECT_EQ(p.error(), "tagtruth z: unexpected argument 'd'");
 }
 
 TEST(ArgParser, TheMissingValueMessageCanBeTheCommandsOwn) {

@@ -79,7 +79,8 @@ ArgParser::Result ArgParser::parse(int argc, const char* const* argv) {
           !a.empty() && a[0] == '-' && (a.size() > 1 || lone_dash_is_option_);
       if (positionals_ == nullptr || looks_like_option)
         return fail("unknown option '" + a + "'" + unknown_hint_);
-      if (positionals_->size() >= max_positionals_) return fail(too_many_(*positionals_, a));
+      if (positionals_->size() >= max_positionals_)
+        return fail(too_many_ ? too_many_(*positionals_, a) : "unexpected argument '" + a + "'");
       positionals_->push_back(a);
       continue;
     }

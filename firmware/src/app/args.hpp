@@ -43,7 +43,7 @@ class ArgParser {
   // An option with a value, checked and converted by parse.
   ArgParser& option(std::initializer_list<const char*> names, ValueParser parse);
   // Positional arguments, at most max (without positionals, any argument that is not an
-  // option is reported as an unknown option).
+  // option is reported as an unknown option). too_many may be empty: "unexpected argument".
   ArgParser& positionals(std::vector<std::string>& out, std::size_t max, TooMany too_many);
   // The message for an option at the end of argv without its value (default
   // "NAME needs a value").

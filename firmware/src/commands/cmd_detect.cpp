@@ -2,6 +2,7 @@
 // checking a tag setup. Corners in OpenCV pixel convention (AprilTag's minus 0.5 px),
 // and for tags whose size is known, both pose candidates of each tag in the camera
 // frame with their reprojection errors.
+#include <cstdint>
 #include <cstdio>
 #include <cstring>
 #include <string>
@@ -62,7 +63,7 @@ int cmdDetect(int argc, char** argv) {
   args.help(printDetectHelp)
       .flag({"--json"}, json)
       .option({"--config"}, config_path)
-      .positionals(images, static_cast<std::size_t>(-1), nullptr);
+      .positionals(images, SIZE_MAX, nullptr);
   int exit_code = kExitOk;
   if (!args.parseOrExit(argc, argv, exit_code)) return exit_code;
   if (images.empty()) {
