@@ -1,6 +1,7 @@
 # firmware: the tagtruth program. Everything but main() is a library so tests can drive it.
 # Sources by feature, one a line, sorted.
 add_library(tagtruth_firmware STATIC
+  src/app/args.cpp
   src/app/commands.cpp
   src/app/output_links.cpp
   src/app/run_session.cpp
@@ -11,6 +12,7 @@ add_library(tagtruth_firmware STATIC
   src/app/systemd_notify.cpp
   src/calibration/calibration_resolve.cpp
   src/calibration/calibration_store_access.cpp
+  src/calibration/procedure.cpp
   src/commands/cmd_calib.cpp
   src/commands/cmd_calibrate.cpp
   src/commands/cmd_cameras.cpp
@@ -26,6 +28,7 @@ add_library(tagtruth_firmware STATIC
   src/config/bounded_file.cpp
   src/config/config.cpp
   src/config/intrinsics_import.cpp
+  src/config/toml_fields.cpp
   src/detection/decimation.cpp
   src/detection/detector.cpp
   src/detection/roi_workers.cpp

@@ -116,9 +116,11 @@ target_link_libraries(unit_platform PRIVATE tagtruth::platform tagtruth::platfor
                       apriltag::apriltag PkgConfig::TURBOJPEG PNG::PNG)
 
 tagtruth_add_gtest(unit_firmware unit 300
+  firmware/test_args.cpp
   firmware/test_attitude_compare.cpp
   firmware/test_avi_writer.cpp
   firmware/test_calib_cli.cpp
+  firmware/test_calibration_procedure.cpp
   firmware/test_calibration_resolve.cpp
   firmware/test_cameras_cmd.cpp
   firmware/test_cli_errors.cpp
@@ -143,6 +145,7 @@ tagtruth_add_gtest(unit_firmware unit 300
   firmware/test_system.cpp
   firmware/test_systemd_notify.cpp
   firmware/test_tag_tracker.cpp
+  firmware/test_toml_fields.cpp
   firmware/test_version.cpp
   firmware/test_wall_clock_mapping.cpp
   firmware/test_write_all.cpp

@@ -75,9 +75,6 @@ struct CameraHandle {
   // once the plate "has been put" in a placement. Call it only while the camera is not
   // on a capture thread (makeCamera never threads with options.realtime false).
   std::function<void(int slot)> seat_calibration_plate;
-  // The same simulator; kept only for commands/cmd_calibrate.cpp until it calls
-  // seat_calibration_plate. Remove then.
-  platform::sim::SimCamera* sim = nullptr;
   std::string description;  // for the start-up banner
 };
 

@@ -72,7 +72,6 @@ CameraHandle makeCamera(const Config& config, const CameraFactoryOptions& option
       o.max_frames = options.max_frames;
       const platform::sim::TestbedScenario s = simScenario(config);
       auto cam = std::make_unique<platform::sim::SimCamera>(s, o);
-      h.sim = cam.get();
       h.seat_calibration_plate = [sim = cam.get(), plate = config.calibration.plate](int slot) {
         sim->showCalibrationPlate(slot, plate);
       };

@@ -2,11 +2,13 @@
 // checking a tag setup. Corners in OpenCV pixel convention (AprilTag's minus 0.5 px),
 // and for tags whose size is known, both pose candidates of each tag in the camera
 // frame with their reprojection errors.
+#include <cstdint>
 #include <cstdio>
 #include <cstring>
 #include <string>
 #include <vector>
 
+#include "app/args.hpp"
 #include "app/commands.hpp"
 #include "app/system.hpp"
 #include "calibration/calibration_resolve.hpp"
@@ -46,27 +48,13 @@ int cmdDetect(int argc, char** argv) {
   std::vector<std::string> images;
   std::string config_path;
   bool json = false;
-  for (int i = 1; i < argc; ++i) {
-    const char* a = argv[i];
-    if (std::strcmp(a, "--help") == 0 || std::strcmp(a, "-h") == 0) {
-      printDetectHelp(stdout);
-      return kExitOk;
-    } else if (std::strcmp(a, "--json") == 0) {
-      json = true;
-    } else if (std::strcmp(a, "--config") == 0) {
-      if (i + 1 >= argc) {
-        std::fprintf(stderr, "tagtruth detect: --config needs a value\n");
-        return kExitBadConfig;
-      }
-      config_path = argv[++i];
-    } else if (a[0] == '-' && a[1] != '\0') {
-      std::fprintf(stderr, "tagtruth detect: unknown option '%s' (try tagtruth detect --help)\n",
-                   a);
-      return kExitBadConfig;
-    } else {
-      images.emplace_back(a);
-    }
-  }
+  ArgParser args("tagtruth detect", " (try tagtruth detect --help)");
+  args.help(printDetectHelp)
+      .flag({"--json"}, json)
+      .option({"--config"}, config_path)
+      .positionals(images, SIZE_MAX, nullptr);
+  int exit_code = kExitOk;
+  if (!args.parseOrExit(argc, argv, exit_code)) return exit_code;
   if (images.empty()) {
     std::fprintf(stderr,
                  "tagtruth detect: no images given (usage: tagtruth detect IMAGE... "

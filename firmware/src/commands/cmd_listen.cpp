@@ -17,6 +17,7 @@
 #include <cstring>
 #include <string>
 
+#include "app/args.hpp"
 #include "app/commands.hpp"
 #include "config/config.hpp"
 #include "outputs/output_config.hpp"
@@ -182,119 +183,87 @@ int openSocket(int port, const std::string& group, const std::string& interface,
   return fd;
 }
 
-}  // namespace
-
-int cmdListen(int argc, char** argv) {
-  int port = kNativeDefaultPort;
-  std::string group, interface, csv_path;
-  unsigned long long count = 0;
-  double timeout_s = 0.0;
-  for (int i = 1; i < argc; ++i) {
-    const char* a = argv[i];
-    auto value = [&]() -> const char* { return i + 1 < argc ? argv[++i] : nullptr; };
-    if (std::strcmp(a, "--help") == 0 || std::strcmp(a, "-h") == 0) {
-      printListenHelp(stdout);
-      return kExitOk;
-    }
-    const bool known = std::strcmp(a, "--port") == 0 || std::strcmp(a, "--group") == 0 ||
-                       std::strcmp(a, "--interface") == 0 || std::strcmp(a, "--csv") == 0 ||
-                       std::strcmp(a, "--count") == 0 || std::strcmp(a, "--timeout") == 0;
-    if (!known) {
-      std::fprintf(stderr, "tagtruth listen: unknown option '%s' (try tagtruth listen --help)\n",
-                   a);
-      return kExitBadConfig;
-    }
-    const char* v = value();
-    if (v == nullptr) {
-      std::fprintf(stderr, "tagtruth listen: %s needs a value\n", a);
-      return kExitBadConfig;
-    }
-    unsigned long long n = 0;
-    if (std::strcmp(a, "--port") == 0) {
-      if (!parseUnsigned(v, 65535, n) || n == 0) {
-        std::fprintf(stderr, "tagtruth listen: --port: expected 1..65535, got '%s'\n", v);
-        return kExitBadConfig;
+// Sequence accounting of the accepted packets: gaps (and the packets they skipped),
+// packets out of order, and sender restarts.
+class SequenceTracker {
+ public:
+  void onPacket(std::uint32_t seq, ListenStats& st) {
+    bool resync = false;
+    if (have_seq_) {
+      const std::uint32_t expected = last_seq_ + 1;  // wraps at 2^32 like the sender
+      const auto ahead = static_cast<std::uint32_t>(seq - expected);
+      if (ahead == 0) {
+        have_behind_ = false;
+      } else if (ahead < 0x80000000u) {
+        ++st.gaps;
+        st.missing += ahead;
+        have_behind_ = false;
+      } else if (have_behind_ && seq == behind_seq_ + 1) {
+        // Two packets in a row that continue each other behind the last one: the
+        // sender restarted its sequence, not a reordering. Follow the new sequence
+        // (the first of the two was counted out of order).
+        ++st.restarts;
+        resync = true;
+        have_behind_ = false;
+      } else {
+        ++st.out_of_order;
+        have_behind_ = true;
+        behind_seq_ = seq;
       }
-      port = static_cast<int>(n);
-    } else if (std::strcmp(a, "--count") == 0) {
-      if (!parseUnsigned(v, ~0ull, n) || n == 0) {
-        std::fprintf(stderr, "tagtruth listen: --count: expected a positive integer, got '%s'\n",
-                     v);
-        return kExitBadConfig;
-      }
-      count = n;
-    } else if (std::strcmp(a, "--timeout") == 0) {
-      char* end = nullptr;
-      timeout_s = std::strtod(v, &end);
-      if (end == v || *end != '\0' || !(timeout_s > 0.0) || timeout_s > 1e6) {
-        std::fprintf(stderr, "tagtruth listen: --timeout: expected seconds > 0, got '%s'\n", v);
-        return kExitBadConfig;
-      }
-    } else if (std::strcmp(a, "--group") == 0) {
-      group = v;
-    } else if (std::strcmp(a, "--interface") == 0) {
-      interface = v;
-    } else {
-      csv_path = v;
     }
+    if (!have_seq_ || resync || static_cast<std::int32_t>(seq - last_seq_) > 0) last_seq_ = seq;
+    have_seq_ = true;
   }
 
-  std::string error;
-  const int fd = openSocket(port, group, interface, error);
-  if (fd < 0) {
-    std::fprintf(stderr, "tagtruth listen: %s\n", error.c_str());
-    return kExitFailure;
-  }
-  std::FILE* csv = nullptr;
-  if (!csv_path.empty()) {
-    csv = std::fopen(csv_path.c_str(), "w");
-    if (csv == nullptr) {
-      std::fprintf(stderr, "tagtruth listen: cannot write %s: %s\n", csv_path.c_str(),
-                   std::strerror(errno));
-      ::close(fd);
-      return kExitFailure;
-    }
-    if (std::fputs(kCsvHeader, csv) < 0 || std::fflush(csv) != 0) {
-      std::fprintf(stderr, "tagtruth listen: cannot write %s: %s\n", csv_path.c_str(),
-                   std::strerror(errno));
-      std::fclose(csv);
-      ::close(fd);
-      return kExitFailure;
-    }
-  }
-  std::fprintf(stderr, "tagtruth listen: listening on UDP port %d%s%s\n", port,
-               group.empty() ? "" : " group ", group.c_str());
-  std::fflush(stderr);
+ private:
+  bool have_seq_ = false;
+  std::uint32_t last_seq_ = 0;
+  bool have_behind_ = false;  // the last packet was behind last_seq_
+  std::uint32_t behind_seq_ = 0;
+};
 
-  g_listen_stop.store(false);
-  struct sigaction sa {};
-  sa.sa_handler = onListenStop;
-  sigemptyset(&sa.sa_mask);
-  sigaction(SIGINT, &sa, nullptr);
-  sigaction(SIGTERM, &sa, nullptr);
+// Opens OUT and writes the header row; nullptr after printing why.
+std::FILE* openCsv(const std::string& csv_path) {
+  std::FILE* csv = std::fopen(csv_path.c_str(), "w");
+  if (csv == nullptr) {
+    std::fprintf(stderr, "tagtruth listen: cannot write %s: %s\n", csv_path.c_str(),
+                 std::strerror(errno));
+    return nullptr;
+  }
+  if (std::fputs(kCsvHeader, csv) < 0 || std::fflush(csv) != 0) {
+    std::fprintf(stderr, "tagtruth listen: cannot write %s: %s\n", csv_path.c_str(),
+                 std::strerror(errno));
+    std::fclose(csv);
+    return nullptr;
+  }
+  return csv;
+}
 
-  ListenStats st;
-  bool have_seq = false;
-  std::uint32_t last_seq = 0;
-  bool have_behind = false;  // the last packet was behind last_seq
-  std::uint32_t behind_seq = 0;
+struct ListenLimits {
+  unsigned long long count = 0;  // stop after this many accepted packets (0: never)
+  double timeout_s = 0.0;        // stop after this long without a datagram (0: never)
+};
+
+enum class ListenEnd { kStopped, kSocketFailed, kCsvFailed };
+
+// Receives, checks and writes (CSV) or prints packets until Ctrl-C, --count or --timeout.
+ListenEnd receivePackets(int fd, const ListenLimits& limits, std::FILE* csv,
+                         const std::string& csv_path, ListenStats& st) {
+  SequenceTracker sequence;
   double quiet_s = 0.0;
-  bool socket_failed = false;
-  bool csv_failed = false;
   std::uint8_t buf[65536];
   constexpr int kPollMs = 100;
-  while (!g_listen_stop.load() && (count == 0 || st.accepted < count)) {
+  while (!g_listen_stop.load() && (limits.count == 0 || st.accepted < limits.count)) {
     pollfd p{fd, POLLIN, 0};
     const int r = ::poll(&p, 1, kPollMs);
     if (r < 0 && errno == EINTR) continue;
     if (r < 0) {
       std::fprintf(stderr, "tagtruth listen: poll: %s\n", std::strerror(errno));
-      socket_failed = true;
-      break;
+      return ListenEnd::kSocketFailed;
     }
     if (r == 0) {
       quiet_s += kPollMs * 1e-3;
-      if (timeout_s > 0.0 && quiet_s >= timeout_s) break;
+      if (limits.timeout_s > 0.0 && quiet_s >= limits.timeout_s) break;
       continue;
     }
     quiet_s = 0.0;
@@ -302,8 +271,7 @@ int cmdListen(int argc, char** argv) {
     if (n < 0) {
       if (errno == EINTR || errno == EAGAIN) continue;
       std::fprintf(stderr, "tagtruth listen: recv: %s\n", std::strerror(errno));
-      socket_failed = true;
-      break;
+      return ListenEnd::kSocketFailed;
     }
     ++st.datagrams;
     // MSG_TRUNC returns the real length: an oversized datagram counts as bad length.
@@ -318,32 +286,7 @@ int cmdListen(int argc, char** argv) {
       continue;
     }
     ++st.accepted;
-    bool resync = false;
-    if (have_seq) {
-      const std::uint32_t expected = last_seq + 1;  // wraps at 2^32 like the sender
-      const auto ahead = static_cast<std::uint32_t>(pkt.sequence - expected);
-      if (ahead == 0) {
-        have_behind = false;
-      } else if (ahead < 0x80000000u) {
-        ++st.gaps;
-        st.missing += ahead;
-        have_behind = false;
-      } else if (have_behind && pkt.sequence == behind_seq + 1) {
-        // Two packets in a row that continue each other behind the last one: the
-        // sender restarted its sequence, not a reordering. Follow the new sequence
-        // (the first of the two was counted out of order).
-        ++st.restarts;
-        resync = true;
-        have_behind = false;
-      } else {
-        ++st.out_of_order;
-        have_behind = true;
-        behind_seq = pkt.sequence;
-      }
-    }
-    if (!have_seq || resync || static_cast<std::int32_t>(pkt.sequence - last_seq) > 0)
-      last_seq = pkt.sequence;
-    have_seq = true;
+    sequence.onPacket(pkt.sequence, st);
     if (csv != nullptr) {
       writeCsvRow(csv, pkt);
       // Each row to the kernel as it comes (a few hundred a second at most): a full disk
@@ -351,23 +294,16 @@ int cmdListen(int argc, char** argv) {
       if (std::fflush(csv) != 0 || std::ferror(csv) != 0) {
         std::fprintf(stderr, "tagtruth listen: writing %s failed: %s\n", csv_path.c_str(),
                      std::strerror(errno));
-        csv_failed = true;
-        break;
+        return ListenEnd::kCsvFailed;
       }
     } else {
       printLine(pkt);
     }
   }
-  signal(SIGINT, SIG_DFL);
-  signal(SIGTERM, SIG_DFL);
-  ::close(fd);
-  if (csv != nullptr && std::fclose(csv) != 0 && !csv_failed) {
-    std::fprintf(stderr, "tagtruth listen: writing %s failed: %s\n", csv_path.c_str(),
-                 std::strerror(errno));
-    csv_failed = true;
-  }
-  if (csv == nullptr) std::fflush(stdout);
+  return ListenEnd::kStopped;
+}
 
+void printSummary(const ListenStats& st) {
   std::uint64_t rejected = 0;
   for (const std::uint64_t r : st.rejected) rejected += r;
   std::fprintf(
@@ -383,10 +319,89 @@ int cmdListen(int argc, char** argv) {
       static_cast<unsigned long long>(st.rejected[4]), static_cast<unsigned long long>(st.gaps),
       static_cast<unsigned long long>(st.missing), static_cast<unsigned long long>(st.out_of_order),
       static_cast<unsigned long long>(st.restarts));
-  if (socket_failed || csv_failed) return kExitFailure;
-  if (count > 0 && st.accepted < count) {
+}
+
+}  // namespace
+
+int cmdListen(int argc, char** argv) {
+  int port = kNativeDefaultPort;
+  std::string group, interface, csv_path;
+  ListenLimits limits;
+  ArgParser args("tagtruth listen", " (try tagtruth listen --help)");
+  args.help(printListenHelp)
+      .option({"--port"},
+              [&](const std::string&, const std::string& v) -> std::string {
+                unsigned long long n = 0;
+                if (!parseUnsigned(v.c_str(), 65535, n) || n == 0)
+                  return "--port: expected 1..65535, got '" + v + "'";
+                port = static_cast<int>(n);
+                return "";
+              })
+      .option({"--count"},
+              [&](const std::string&, const std::string& v) -> std::string {
+                unsigned long long n = 0;
+                if (!parseUnsigned(v.c_str(), ~0ull, n) || n == 0)
+                  return "--count: expected a positive integer, got '" + v + "'";
+                limits.count = n;
+                return "";
+              })
+      .option({"--timeout"},
+              [&](const std::string&, const std::string& v) -> std::string {
+                char* end = nullptr;
+                limits.timeout_s = std::strtod(v.c_str(), &end);
+                if (end == v.c_str() || *end != '\0' || !(limits.timeout_s > 0.0) ||
+                    limits.timeout_s > 1e6)
+                  return "--timeout: expected seconds > 0, got '" + v + "'";
+                return "";
+              })
+      .option({"--group"}, group)
+      .option({"--interface"}, interface)
+      .option({"--csv"}, csv_path);
+  int exit_code = kExitOk;
+  if (!args.parseOrExit(argc, argv, exit_code)) return exit_code;
+
+  std::string error;
+  const int fd = openSocket(port, group, interface, error);
+  if (fd < 0) {
+    std::fprintf(stderr, "tagtruth listen: %s\n", error.c_str());
+    return kExitFailure;
+  }
+  std::FILE* csv = nullptr;
+  if (!csv_path.empty()) {
+    csv = openCsv(csv_path);
+    if (csv == nullptr) {
+      ::close(fd);
+      return kExitFailure;
+    }
+  }
+  std::fprintf(stderr, "tagtruth listen: listening on UDP port %d%s%s\n", port,
+               group.empty() ? "" : " group ", group.c_str());
+  std::fflush(stderr);
+
+  g_listen_stop.store(false);
+  struct sigaction sa {};
+  sa.sa_handler = onListenStop;
+  sigemptyset(&sa.sa_mask);
+  sigaction(SIGINT, &sa, nullptr);
+  sigaction(SIGTERM, &sa, nullptr);
+  ListenStats st;
+  const ListenEnd end = receivePackets(fd, limits, csv, csv_path, st);
+  signal(SIGINT, SIG_DFL);
+  signal(SIGTERM, SIG_DFL);
+  ::close(fd);
+  bool csv_failed = end == ListenEnd::kCsvFailed;
+  if (csv != nullptr && std::fclose(csv) != 0 && !csv_failed) {
+    std::fprintf(stderr, "tagtruth listen: writing %s failed: %s\n", csv_path.c_str(),
+                 std::strerror(errno));
+    csv_failed = true;
+  }
+  if (csv == nullptr) std::fflush(stdout);
+
+  printSummary(st);
+  if (end == ListenEnd::kSocketFailed || csv_failed) return kExitFailure;
+  if (limits.count > 0 && st.accepted < limits.count) {
     std::fprintf(stderr, "tagtruth listen: only %llu of the %llu packets asked for arrived\n",
-                 static_cast<unsigned long long>(st.accepted), count);
+                 static_cast<unsigned long long>(st.accepted), limits.count);
     return kExitFailure;
   }
   return kExitOk;
