@@ -34,7 +34,9 @@ install(FILES ${PROJECT_SOURCE_DIR}/examples/tagtruth.toml DESTINATION ${TAGTRUT
 
 install(FILES ${PROJECT_SOURCE_DIR}/README.md DESTINATION ${CMAKE_INSTALL_DOCDIR})
 if(IS_DIRECTORY ${PROJECT_SOURCE_DIR}/docs)
-  install(DIRECTORY ${PROJECT_SOURCE_DIR}/docs/ DESTINATION ${CMAKE_INSTALL_DOCDIR})
+  # As docs/ beside the README, so that the README's links hold in the installed copy.
+  install(DIRECTORY ${PROJECT_SOURCE_DIR}/docs/ DESTINATION ${CMAKE_INSTALL_DOCDIR}/docs
+          FILES_MATCHING PATTERN "*.md")
 endif()
 # Debian wants a copyright file and (a native package) changelog.gz in the doc folder.
 install(FILES ${PROJECT_SOURCE_DIR}/packaging/copyright DESTINATION ${CMAKE_INSTALL_DOCDIR})
@@ -77,7 +79,6 @@ set(TAGTRUTH_DEB_LIBRARY_DEPENDS
   "libtomlplusplus3 (>= 3.2.0)"
   "libturbojpeg0 (>= 1:2.0.2)"
   "libyaml-cpp0.7 (>= 0.7.0)"
-  "zlib1g (>= 1:1.1.4)"
 )
 if(LIBCAMERA_FOUND)
   list(APPEND TAGTRUTH_DEB_LIBRARY_DEPENDS "libcamera0.0.3 (>= 0.0.3)")

@@ -61,8 +61,8 @@ add_library(tagtruth_firmware STATIC
 target_include_directories(tagtruth_firmware PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(tagtruth_firmware
   PUBLIC tagtruth::platform tagtruth::core tagtruth::hal Threads::Threads
-  PRIVATE tagtruth_options tagtruth::posix apriltag::apriltag PkgConfig::TOMLPP PkgConfig::TURBOJPEG
-          ZLIB::ZLIB)
+  PRIVATE tagtruth_options tagtruth::posix apriltag::apriltag PkgConfig::TOMLPP
+          PkgConfig::TURBOJPEG)
 add_library(tagtruth::firmware ALIAS tagtruth_firmware)
 # Live view HTTP server: Debian's cpp-httplib 0.11.4 is a shared library (DESIGN.md).
 pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)

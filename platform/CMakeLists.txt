@@ -22,7 +22,7 @@ add_library(tagtruth_platform STATIC
 target_include_directories(tagtruth_platform PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(tagtruth_platform
   PUBLIC tagtruth::hal tagtruth::core Threads::Threads
-  PRIVATE tagtruth_options tagtruth::posix apriltag::apriltag PkgConfig::TURBOJPEG PNG::PNG ZLIB::ZLIB)
+  PRIVATE tagtruth_options tagtruth::posix apriltag::apriltag PkgConfig::TURBOJPEG PNG::PNG)
 pkg_check_modules(LIBCAMERA IMPORTED_TARGET libcamera)
 if(LIBCAMERA_FOUND)
   target_sources(tagtruth_platform PRIVATE src/libcamera/libcamera_camera.cpp)

@@ -20,27 +20,29 @@ want_version="tagtruth $(sed -n 's/^CMAKE_PROJECT_VERSION:STATIC=//p' "$build/CM
 [ "$version" = "$want_version" ] || { echo "package: wanted '$want_version'" >&2; exit 1; }
 work="$(mktemp -d)"
 trap 'rm -rf "$work"' EXIT
-(cd "$work" && "${emulator[@]}" "$exe" run --frames 30 --no-live \
-  --config "$stage/etc/tagtruth/tagtruth.toml" >run.log 2>&1) ||
+# Without a configuration: the built-in simulated testbed (the example configuration in
+# /etc/tagtruth names a webcam this machine does not have; its unit test parses it).
+(cd "$work" && "${emulator[@]}" "$exe" run --frames 30 --no-live >run.log 2>&1) ||
   { cat "$work/run.log" >&2; echo "package: the staged run failed" >&2; exit 1; }
 done_line="$(grep -m1 '^done: 30 frames' "$work/run.log")" ||
   { cat "$work/run.log" >&2; echo "package: the staged run did not process 30 frames" >&2; exit 1; }
-echo "package: staged run --frames 30 --no-live --config STAGE/etc/tagtruth/tagtruth.toml: $done_line"
+echo "package: staged run --frames 30 --no-live: $done_line"
 
 rm -f "$build"/tagtruth_*.deb
 (cd "$build" && cpack -G DEB >/dev/null)
 deb="$(ls "$build"/tagtruth_*.deb)"
 echo "package: $deb"
 dpkg-deb -c "$deb" | awk '{print "package:   " $1, $6}'
-for f in ./usr/bin/tagtruth ./lib/systemd/system/tagtruth.service ./etc/tagtruth/tagtruth.toml \
-  ./usr/share/doc/tagtruth/README.md ./usr/share/doc/tagtruth/copyright; do
+for f in ".$prefix/bin/tagtruth" ./lib/systemd/system/tagtruth.service ./etc/tagtruth/tagtruth.toml \
+  ".$prefix/share/doc/tagtruth/README.md" ".$prefix/share/doc/tagtruth/docs/board.md" \
+  ".$prefix/share/doc/tagtruth/copyright"; do
   dpkg-deb -c "$deb" | awk '{print $6}' | grep -qx "$f" || { echo "package: $f missing" >&2; exit 1; }
 done
 echo "package: Architecture: $(dpkg-deb -f "$deb" Architecture)"
 depends="$(dpkg-deb -f "$deb" Depends)"
 echo "package: Depends: $depends"
 for lib in libapriltag3 libc6 libcpp-httplib0.11 libpng16-16 libstdc++6 libtomlplusplus3 \
-  libturbojpeg0 libyaml-cpp0.7 zlib1g; do
+  libturbojpeg0 libyaml-cpp0.7; do
   grep -q "\b$lib\b" <<<"$depends" || { echo "package: Depends lacks $lib" >&2; exit 1; }
 done
 # The cross build's explicit list (cmake/TagtruthPackaging.cmake) against dpkg-shlibdeps'

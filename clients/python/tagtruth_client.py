@@ -50,7 +50,7 @@ V2_FIELDS = [
 ]
 TRACKING_NAMES = {0: "searching", 1: "tracked", 2: "lost"}
 
-# Status flag bits (README "The native packet").
+# Status flag bits (docs/telemetry.md "The native packet").
 FLAG_INITIALISED = 1 << 0
 FLAG_MEASUREMENT_USED = 1 << 1
 FLAG_OUTLIER = 1 << 2
@@ -74,7 +74,7 @@ def decode(data):
     """Decodes one datagram into a dict of fields (names as in V1_FIELDS, V2_FIELDS).
 
     Raises DecodeError for anything that is not exactly one valid packet of a known
-    version: the rule of README "The native packet" (magic, then version, then length,
+    version: the rule of docs/telemetry.md "The native packet" (magic, then version, then length,
     then CRC over everything before the last four bytes)."""
     if len(data) < 8:
         raise DecodeError("bad length")

@@ -1,4 +1,4 @@
-// No heap in the per-frame path (issue 2 item 6): the allocation counter's positive
+// No heap in the per-frame path (STYLE.md "Fixed allocation"): the allocation counter's positive
 // control, then the attitude EKF (the default filter, whose paths include the
 // least-squares (re)initialisation, the look-back and the recovery, and the paper's) over
 // 10,000 steps with zero allocations, checked twice:

@@ -1,5 +1,5 @@
 // The per-frame path of the loop allocates nothing except inside the AprilTag library
-// (issue 3 item 5; STYLE.md "Fixed allocation"). Counting allocator: tests/support.
+// (STYLE.md "Fixed allocation"). Counting allocator: tests/support.
 #include <gtest/gtest.h>
 
 #include <cstdio>

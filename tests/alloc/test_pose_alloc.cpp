@@ -1,5 +1,5 @@
-// No heap in the per-frame pose path (issue 2 item 6): the allocation counter's positive
-// control, then 10,000 pose solves (1..6 tags, with and without a prediction, with unknown
+// No heap in the per-frame pose path (STYLE.md "Fixed allocation"): the allocation counter's
+// positive control, then 10,000 pose solves (1..6 tags, with and without a prediction, with unknown
 // ids, a misdetected tag and a lone near-frontal tag) with zero allocations, counted by
 // the replaced operator new / malloc family (tests/support/alloc_counter.cpp).
 //

@@ -1,4 +1,4 @@
-// The loop's frame rate with 0, 1 and 5 live-view viewers (issue 7 acceptance), and with
+// The loop's frame rate with 0, 1 and 5 live-view viewers, and with
 // one viewer that never reads. A synthetic loop stands in for the real one: per frame a
 // CPU-bound stand-in for detection (blur + gradient passes over a 640x480 frame), then
 // LiveView::offer(). Viewers are real HTTP clients on 127.0.0.1 reading the MJPEG stream.

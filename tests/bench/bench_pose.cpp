@@ -1,4 +1,4 @@
-// Pose solver cost (issue 2 "Measure and report"): solveTagPose per tag, and
+// Pose solver cost: solveTagPose per tag, and
 // BodyPoseSolver::solve per frame for 1, 4 and 8 tags of 0.1 m at ~1.75 m seen by the
 // DESIGN.md camera (1280x720, fx = fy = 920, C920-like distortion), 0.1 px corner noise.
 // Frames are prepared beforehand; a benchmark iteration cycles through 64 of them.

@@ -1,5 +1,5 @@
 // The tracking detector against the AprilTag library's own full-frame detection, in one
-// run, with the same thread count (DESIGN.md "Targets"; README "Tracking detector").
+// run, with the same thread count (DESIGN.md "Targets"; docs/detector.md).
 //
 // Cost: per frame, the whole loop (tracking detection, body pose, EKF, CSV row) and its
 // detection stage alone, on pre-rendered frames of the simulator's presets played forward
@@ -14,7 +14,7 @@
 // frame; per run, the tags the loop's pose used as a share of the layout tags the library
 // found, and how far the loop's corners are from the library's for the same tag. On the
 // simulator presets and, when present, on the independent scenes
-// (../shared/testdata/independent-scenes, README "Tracking detector").
+// (../shared/testdata/independent-scenes, docs/detector.md).
 #include <apriltag/apriltag.h>
 #include <apriltag/tag36h11.h>
 #include <benchmark/benchmark.h>

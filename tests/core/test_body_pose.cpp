@@ -1,4 +1,4 @@
-// Joint multi-tag body pose (issue 2 item 4) on synthetic detections projected from known
+// Joint multi-tag body pose (docs/frames-and-pose.md) on synthetic detections projected from known
 // body poses through the DESIGN.md camera, and the inertial chain R_IB = R_IC * R_CB.
 #include <gtest/gtest.h>
 
@@ -169,7 +169,7 @@ TEST(BodyPose, NoiseFreeIsExactWithAndWithoutDistortion) {
   }
 }
 
-// Issue 2: joint body pose error below 0.05 deg at 0.1 px noise for the DESIGN.md camera.
+// Joint body pose error below 0.05 deg at 0.1 px noise for the DESIGN.md camera.
 TEST(BodyPose, AccuracyAtTenthPixelNoise) {
   BodyPoseSolver solver;
   for (int tags : {4, 6}) {

@@ -1,4 +1,4 @@
-// Replay-style integration test of the attitude EKF (issue 2; PX4 EKF2 replay tests in
+// Replay-style integration test of the attitude EKF (docs/filter.md; PX4 EKF2 replay tests in
 // spirit): a synthetic testbed trajectory, sampled at 30 Hz with timestamp jitter, frames
 // without tags and a half-second dropout, turned into noisy tag attitude measurements with
 // 5% gross outliers (+-5..20 deg errors, roll+180 flips, mirrored ambiguous poses), run

@@ -1,4 +1,4 @@
-// Rotations and frames (DESIGN.md "Frames and conventions"; issue 2 item 2).
+// Rotations and frames (DESIGN.md "Frames and conventions").
 #include <gtest/gtest.h>
 
 #include <cmath>

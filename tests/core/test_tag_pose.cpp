@@ -1,4 +1,4 @@
-// Per-tag pose with both IPPE solutions (issue 2 item 3), on synthetic corners projected
+// Per-tag pose with both IPPE solutions (docs/frames-and-pose.md), on synthetic corners projected
 // from known poses through the camera model, with and without distortion and noise.
 #include <gtest/gtest.h>
 

@@ -1,4 +1,4 @@
-// Browser test (issue 7 acceptance): Debian's headless Chromium, driven by playwright-core
+// Browser test (docs/live-view.md): Debian's headless Chromium, driven by playwright-core
 // (tests/browser/live_page.mjs), loads the live page from the running simulated box (the
 // built `tagtruth run` on the built-in simulated testbed, its [liveview] from a config
 // file), sees the image update and the read-outs change, takes a screenshot, and saves a

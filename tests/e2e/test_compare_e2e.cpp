@@ -115,7 +115,7 @@ bool hasType(const Json& v, Type t) {
   return false;
 }
 
-// The fields README "The run metadata" documents, as JSON pointers with their types.
+// The fields docs/csv-log.md "The run metadata" documents, as JSON pointers with their types.
 const std::vector<std::pair<std::string, Type>> kDocumentedFields = {
     {"/format", Type::kString},
     {"/format_version", Type::kInteger},

@@ -1,4 +1,4 @@
-// End-to-end accuracy on the simulated testbed (issue 3 acceptance): the whole pipeline
+// End-to-end accuracy on the simulated testbed (docs/verification.md): the whole pipeline
 // (rendered frames -> AprilTag -> body pose -> R_IC -> EKF) against the simulator's
 // ground truth, for the default scenario (60 s at 30 fps, 1280x720) and the hard preset.
 #include <gtest/gtest.h>

@@ -14,8 +14,8 @@
 #include "calibration/calibration_store_access.hpp"
 #include "shell.hpp"
 #include "tagtruth/core/geometry/rotation.hpp"
-#include "temp_dir.hpp"
 #include "tagtruth_process.hpp"
+#include "temp_dir.hpp"
 
 using namespace tagtruth;
 namespace fs = std::filesystem;
@@ -244,7 +244,7 @@ TEST(CalibCli, CorruptForeignAndWrongSizeStores) {
   EXPECT_EQ(r.code, 1);
   EXPECT_NE(r.out.find("has 5 bytes, expected 16384"), std::string::npos) << r.out;
   EXPECT_FALSE(firmware::loadStoredCalibration(d / "small.img", msg).has_value());
-  // calib erase re-initialises it (README "Calibration store"): a blank store of the right
+  // calib erase re-initialises it (docs/calibration.md): a blank store of the right
   // size that a calibration can then be written to.
   r = run("calib erase --yes --store " + (d / "small.img"));
   EXPECT_EQ(r.code, 0) << r.out;

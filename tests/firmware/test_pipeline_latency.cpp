@@ -1,4 +1,4 @@
-// Per-stage latency statistics of the loop (issue 6 item 5) and the loop listener: the
+// Per-stage latency statistics of the loop and the loop listener: the
 // whole pipeline runs on the simulated camera, every processed frame is counted in every
 // stage, the percentiles are ordered, the periodic report names every stage, and the
 // listener hears about every step. No wall-clock thresholds: only counts and ordering.

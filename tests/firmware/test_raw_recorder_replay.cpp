@@ -1,4 +1,4 @@
-// Issue 7 acceptance: a raw recording, made by the recorder observing the real loop on
+// A raw recording, made by the recorder observing the real loop on
 // the simulated testbed, replays through the replay camera to the same CSV as the live
 // run (same frames, same times, same filtered attitude within floating-point tolerance).
 #include <gtest/gtest.h>

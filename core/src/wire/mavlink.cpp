@@ -208,7 +208,7 @@ MavlinkOdometry mavlinkOdometryFromSample(const AttitudeSample& s) {
   m.time_usec = static_cast<std::uint64_t>(std::max<std::int64_t>(0, s.mid_exposure_ns / 1000));
   // tagtruth measures attitude only: position and linear velocity are unknown. PX4 uses
   // position (and its variance) only when x, y, z are finite, velocity only when vx, vy,
-  // vz are; README "MAVLink v2" cites the code.
+  // vz are; docs/telemetry.md "MAVLink v2" cites the code.
   m.x = m.y = m.z = kUnknown;
   m.vx = m.vy = m.vz = kUnknown;
   m.q = {aq.q1, aq.q2, aq.q3, aq.q4};

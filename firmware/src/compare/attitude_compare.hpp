@@ -1,5 +1,5 @@
-// The maths of `tagtruth compare` (README "Comparing an attitude log with the truth"):
-// a testbed's own attitude estimate against tagtruth's truth log.
+// The maths of `tagtruth compare` (docs/reports-and-compare.md "Comparing an attitude log with the
+// truth"): a testbed's own attitude estimate against tagtruth's truth log.
 //
 // For every estimate sample at time t (its own clock) the truth is interpolated at
 // t + offset: slerp between the two truth rows around it, the truth's 1-sigma linearly.

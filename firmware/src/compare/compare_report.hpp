@@ -1,6 +1,6 @@
-// What `tagtruth compare` writes (README "Comparing an attitude log with the truth"): one
-// JSON document of the figures, a CSV of per-sample errors and a self-contained HTML page
-// (inline SVG from report/svg_plot.hpp, no scripts, no external resources).
+// What `tagtruth compare` writes (docs/reports-and-compare.md "Comparing an attitude log with the
+// truth"): one JSON document of the figures, a CSV of per-sample errors and a self-contained HTML
+// page (inline SVG from report/svg_plot.hpp, no scripts, no external resources).
 #pragma once
 
 #include <string>

@@ -1,6 +1,6 @@
-// Reading the two logs of `tagtruth compare` (README "Comparing an attitude log with the
-// truth"): the estimate (THEIRS.csv, any CSV with a header row, its columns named on the
-// command line) and the truth (tagtruth's own CSV log, report/csv_log_reader.hpp).
+// Reading the two logs of `tagtruth compare` (docs/reports-and-compare.md "Comparing an attitude
+// log with the truth"): the estimate (THEIRS.csv, any CSV with a header row, its columns named on
+// the command line) and the truth (tagtruth's own CSV log, report/csv_log_reader.hpp).
 //
 // Every bad input names the file and the line: an unknown column, a cell that is not a
 // finite number, a quaternion whose norm is not 1 within kQuaternionNormTolerance, a time

@@ -49,7 +49,7 @@ struct DetectorConfig {
   // more room than the library's own 2 px keeping its line (core/edge_refine.hpp: the
   // library's search is too short for a motion-blurred edge). Off by default: on sharp
   // frames the refit moves corners outwards by a few hundredths of a pixel, which the
-  // pivot prior turns into attitude error (README "Finding the tags").
+  // pivot prior turns into attitude error (docs/detector.md "Finding the tags").
   double edge_search_px = 0.0;
   // Tracking (tracking/tag_tracker.hpp): search each tag of the layout where the filter
   // predicts it, at full resolution, and the whole frame only every full_search_period

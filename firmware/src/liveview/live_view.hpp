@@ -1,4 +1,4 @@
-// The operator's view (issue 7): a web page served by the box itself.
+// The operator's view (docs/live-view.md): a web page served by the box itself.
 //
 //   loop thread ──offer()──▶ FrameTap ──▶ worker thread: overlays, JPEG, read-outs,
 //                 (no wait)                 video frames, photos

@@ -1,4 +1,4 @@
-// [liveview] settings (issue 7), in a header of its own so the configuration can hold
+// [liveview] settings (docs/live-view.md), in a header of its own so the configuration can hold
 // them without pulling in the server.
 #pragma once
 

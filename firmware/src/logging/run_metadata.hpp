@@ -1,4 +1,4 @@
-// The run metadata beside every CSV log, LOG.csv.json (README "The run metadata"): what
+// The run metadata beside every CSV log, LOG.csv.json (docs/csv-log.md "The run metadata"): what
 // produced the log (software version, configuration as parsed without secrets, the
 // calibration, intrinsics, tag layout, camera), when (start and stop UTC), the counts,
 // and the state of the box's clock (adjtimex at start and stop, the loop clock's mapping

@@ -109,7 +109,7 @@ struct PipelineStats {
 
 enum class StepResult { kFrame, kSkipped, kTimeout, kEndOfStream, kDeviceLost, kError };
 
-// Where a frame's time goes (issue 6 item 5). capture: the frame's age when acquire()
+// Where a frame's time goes (docs/board.md, latency). capture: the frame's age when acquire()
 // hands it over (loop clock minus the frame's capture timestamp: driver queue, capture
 // thread hand-over, rendering); detect: the AprilTag detector; pose: body pose and R_IB;
 // filter: the EKF step; send: CSV row, outputs and observers; total: capture timestamp

@@ -10,7 +10,7 @@
 
 namespace tagtruth::firmware {
 
-// What a MAVLink output sends (`messages = [...]`; README "MAVLink v2"), as bits.
+// What a MAVLink output sends (`messages = [...]`; docs/telemetry.md "MAVLink v2"), as bits.
 enum MavlinkMessageBits : std::uint32_t {
   kSendHeartbeat = 1u << 0,           // "heartbeat", 1 Hz
   kSendSystemTime = 1u << 1,          // "system_time", 1 Hz

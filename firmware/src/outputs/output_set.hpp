@@ -5,7 +5,7 @@
 // time, encodes (native packet v1 or v2, or the MAVLink messages the output names), sends
 // to each output honouring its rate_divider, and never blocks or allocates. A MAVLink
 // output that answers TIMESYNC runs one thread that waits on its link for requests
-// (hal::DatagramLink::waitReadable; README "Clock synchronisation"). Link errors are
+// (hal::DatagramLink::waitReadable; docs/telemetry.md "Clock synchronisation"). Link errors are
 // counted per kind, reported once per kind and then periodically, and the link is
 // reopened with exponential backoff (DESIGN.md "Interfaces users see").
 #pragma once

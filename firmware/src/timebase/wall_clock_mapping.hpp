@@ -1,6 +1,6 @@
 // The loop's clock (CLOCK_MONOTONIC) mapped to UTC (CLOCK_REALTIME), for the CSV log's
 // utc_s and the native packet's wall-clock offset: one mapping per run, taken at start and
-// followed while running (README "The CSV log", "Time").
+// followed while running (docs/csv-log.md "The CSV log", "Time").
 //
 // The offset is realtime − monotonic, read as the realtime clock between two monotonic
 // reads (the monotonic time taken as their midpoint, so the read's own latency does not

@@ -20,7 +20,7 @@ enum AttitudeFlags : std::uint32_t {
   kFlagPivotPrior = 1u << 5,
   kFlagPivotMoved = 1u << 6,
   // The filter dropped its state or restarted in this frame (a gap, lost track or a
-  // recovery; README "The attitude filter"): estimates before and after do not link.
+  // recovery; docs/filter.md "The attitude filter"): estimates before and after do not link.
   kFlagReinitialised = 1u << 7,
 };
 

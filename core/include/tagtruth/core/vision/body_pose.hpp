@@ -1,5 +1,5 @@
 // Pose of the testbed body B in the camera frame C from every corner of every visible tag
-// of the layout, jointly (issue 2 item 4), and the inertial attitude R_IB = R_IC * R_CB.
+// of the layout, jointly (docs/frames-and-pose.md), and the inertial attitude R_IB = R_IC * R_CB.
 //
 // 1. Hypotheses. Each detected tag of the layout gives up to two poses (solveTagPose),
 //    and each of those a body pose: R_CB = R_CT * R_BT^T, t_CB = t_CT - R_CB * p_B.

@@ -15,7 +15,7 @@
 // opposite-signed edges around it. An edge whose cells leave no more room than the
 // library's own 2 px keeps the detector's line: on the simulator's hard preset (cells of
 // 2-3 px, sensor noise 8 DN, 30 ms exposure) a second fit of the same reach made the
-// poses worse (README "Finding the tags").
+// poses worse (docs/detector.md "Finding the tags").
 //
 // Each refitted edge: a line fitted (total least squares) to the refined points, the
 // search re-centred on it until the corners settle; corners are the intersections of

@@ -9,7 +9,7 @@
 // Messages: HEARTBEAT #0 (CRC_EXTRA 50), SYSTEM_TIME #2 (137), ATTITUDE #30 (39),
 // ATTITUDE_QUATERNION #31 (246), TIMESYNC #111 (34), ODOMETRY #331 (91). Angles in rad,
 // rates in rad/s, MAVLink's body frame is FRD like our B; our I (x forward, y right,
-// z down) is MAVLink's MAV_FRAME_LOCAL_FRD. README "MAVLink v2" maps every field.
+// z down) is MAVLink's MAV_FRAME_LOCAL_FRD. docs/telemetry.md "MAVLink v2" maps every field.
 #pragma once
 
 #include <array>
@@ -150,14 +150,14 @@ class MavlinkEncoder {
 [[nodiscard]] MavlinkAttitudeQuaternion mavlinkAttitudeQuaternionFromSample(
     const AttitudeSample& s);
 
-// ODOMETRY from a sample (README "MAVLink v2"): the quaternion of ATTITUDE_QUATERNION,
+// ODOMETRY from a sample (docs/telemetry.md "MAVLink v2"): the quaternion of ATTITUDE_QUATERNION,
 // body rates, time_usec at mid-exposure; position and linear velocity unknown (NaN, and
 // NaN in every covariance entry that involves them), the attitude and rate blocks from
 // the filter; reset_counter = the filter's re-initialisations modulo 256.
 [[nodiscard]] MavlinkOdometry mavlinkOdometryFromSample(const AttitudeSample& s);
 
 // ODOMETRY.quality (1..100) from the frame's NIS, tags used and tracking state; the
-// table is in README "MAVLink v2".
+// table is in docs/telemetry.md "MAVLink v2".
 [[nodiscard]] std::int8_t odometryQuality(const AttitudeSample& s);
 
 // One MAVLink message received (v1 or v2, CRC checked).

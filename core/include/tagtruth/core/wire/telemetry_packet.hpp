@@ -1,6 +1,6 @@
 // tagtruth's native telemetry packet: fixed layouts, little-endian. Version 1 is 208
 // bytes; version 2 (280 bytes) keeps every version-1 field at its offset, defines the
-// two reserved bytes and appends fields before its CRC (README "The native packet").
+// two reserved bytes and appends fields before its CRC (docs/telemetry.md "The native packet").
 // Field by field in README.md; a consumer reads it with Python's
 // struct.unpack('<IHHIIQqqq19dHHI', data) and checks zlib.crc32(data[:204]).
 //
