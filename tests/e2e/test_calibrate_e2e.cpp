@@ -27,8 +27,8 @@
 #include "tagtruth/core/geometry/rotation.hpp"
 #include "tagtruth/platform/sim/scenario.hpp"
 #include "tagtruth/platform/sim/sim_camera.hpp"
-#include "temp_dir.hpp"
 #include "tagtruth_process.hpp"
+#include "temp_dir.hpp"
 
 using namespace tagtruth;
 namespace fs = std::filesystem;
