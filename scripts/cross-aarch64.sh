@@ -106,14 +106,14 @@ phase "build" "$t2"
 # - qemu-user 7.2 does not emulate IP_MULTICAST_IF and mishandles ip_mreqn (imr_ifindex) for
 #   64-bit guests (https://gitlab.com/qemu-project/qemu/-/issues/1837): the multicast test
 #   cannot join the group nor pick the interface. An emulator limit, not ours.
-# - CameraFactory.ThreadedSimDeliversEveryFrameThroughTheCaptureThread wants at least 6 of
+# - SystemCamera.ThreadedSimDeliversEveryFrameThroughTheCaptureThread wants at least 6 of
 #   12 frames from the real-time (30 fps) simulated camera; under QEMU the 1280x720 render
 #   is so slow (the 12-frame run takes about 4 s, not 0.4 s) that the camera skips the
 #   slots it missed and 3 are delivered; delivered + dropped = 12 still holds. Emulation
 #   speed, not a Pi's.
 qemu_skips=(
   'UdpLink.MulticastGoesToAGroupMemberWithTheConfiguredTtlAndInterface|qemu-user lacks IP_MULTICAST_IF (QEMU issue 1837)'
-  'CameraFactory.ThreadedSimDeliversEveryFrameThroughTheCaptureThread|the real-time 30 fps sim renders too slowly under QEMU: 3 of the 12 frames arrive, the test wants 6'
+  'SystemCamera.ThreadedSimDeliversEveryFrameThroughTheCaptureThread|the real-time 30 fps sim renders too slowly under QEMU: 3 of the 12 frames arrive, the test wants 6'
 )
 qemu_skip=""
 for entry in "${qemu_skips[@]}"; do
