@@ -156,6 +156,13 @@ target_link_libraries(unit_firmware PRIVATE tagtruth::firmware tagtruth::platfor
                       apriltag::apriltag nlohmann_json::nlohmann_json)
 tagtruth_add_cli_user(unit_firmware)
 
+# The include rule between the layers, on the sources (scripts/check-layers.sh): hal
+# interfaces only, core no OS or platform header, platform no firmware header, platform
+# headers in firmware only in the composition root.
+add_test(NAME Layers.IncludeRule COMMAND bash ${PROJECT_SOURCE_DIR}/scripts/check-layers.sh
+                                         ${PROJECT_SOURCE_DIR})
+set_tests_properties(Layers.IncludeRule PROPERTIES LABELS unit TIMEOUT 60)
+
 # --- end-to-end tests: the program as a user runs it ----------------------------------------
 tagtruth_add_gtest(e2e e2e 1200
   e2e/test_bad_inputs.cpp
