@@ -18,6 +18,7 @@
 #include <cstdlib>
 #include <ctime>
 #include <filesystem>
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -319,45 +320,66 @@ std::vector<std::string> placementFolders(const std::string& dir) {
 
 }  // namespace
 
-int cmdCalibrate(int argc, char** argv) {
+// The command line of `calibrate`.
+struct CalibrateArgs {
   std::string config_path, angles_text, replay_dir, intrinsics_path, store_override;
   int frames_per = kDefaultFramesPerPlacement;
   bool frames_given = false, yes = false;
   double max_residual = 1.0;
+};
+
+// false: stop with exit_code (help printed, or a bad argument reported).
+bool parseCalibrateArgs(int argc, char** argv, CalibrateArgs& a, int& exit_code) {
   ArgParser args("tagtruth calibrate", " (try --help)");
   args.help(printHelp)
-      .option({"--config"}, config_path)
-      .option({"--angles"}, angles_text)
-      .option({"--replay"}, replay_dir)
-      .option({"--intrinsics"}, intrinsics_path)
-      .option({"--store"}, store_override)
+      .option({"--config"}, a.config_path)
+      .option({"--angles"}, a.angles_text)
+      .option({"--replay"}, a.replay_dir)
+      .option({"--intrinsics"}, a.intrinsics_path)
+      .option({"--store"}, a.store_override)
       .option({"--frames-per-placement"},
               [&](const std::string&, const std::string& v) -> std::string {
                 double n = 0;
                 if (!parseNumber(v, n) || n < 1 || n > 100000 || n != std::floor(n))
                   return "--frames-per-placement: expected a positive integer, got '" + v + "'";
-                frames_per = static_cast<int>(n);
-                frames_given = true;
+                a.frames_per = static_cast<int>(n);
+                a.frames_given = true;
                 return "";
               })
       .option({"--max-residual"},
               [&](const std::string&, const std::string& v) -> std::string {
-                if (!parseNumber(v, max_residual) || max_residual <= 0)
+                if (!parseNumber(v, a.max_residual) || a.max_residual <= 0)
                   return "--max-residual: expected degrees > 0, got '" + v + "'";
                 return "";
               })
-      .flag({"--yes", "-y"}, yes);
-  int exit_code = kExitOk;
-  if (!args.parseOrExit(argc, argv, exit_code)) return exit_code;
-  const bool interactive = !yes;
+      .flag({"--yes", "-y"}, a.yes);
+  exit_code = kExitOk;
+  return args.parseOrExit(argc, argv, exit_code);
+}
 
-  Config config = defaultConfig();
+// What the procedure needs before the first placement: the configuration, the store
+// (checked writable now: six placements are minutes of work), the placements, the
+// intrinsics and the detector. kExitOk, or the exit code with the message printed.
+struct CalibrationSetup {
+  Config config;
+  std::string store;
+  std::vector<PlacementSpec> specs;
+  core::ExtrinsicCalibrationOptions solve_options;
+  core::CameraIntrinsics K;
+  std::string intrinsics_source;
+  std::unique_ptr<TagDetector> detector;
+};
+
+int prepareCalibration(const CalibrateArgs& a, CalibrationSetup& setup) {
+  Config& config = setup.config;
+  config = defaultConfig();
   std::string error;
-  if (!config_path.empty() && !loadConfig(config_path, config, error)) {
+  if (!a.config_path.empty() && !loadConfig(a.config_path, config, error)) {
     std::fprintf(stderr, "tagtruth calibrate: %s\n", error.c_str());
     return kExitBadConfig;
   }
-  const std::string store = store_override.empty() ? config.calibration.store : store_override;
+  setup.store = a.store_override.empty() ? config.calibration.store : a.store_override;
+  const std::string& store = setup.store;
   // Six placements are minutes of work: a store that cannot be written is said now.
   if (!checkStoreWritable(store, error)) {
     std::fprintf(stderr, "tagtruth calibrate: %s\n", error.c_str());
@@ -368,17 +390,17 @@ int cmdCalibrate(int argc, char** argv) {
     return kExitBadConfig;
   }
 
-  std::vector<PlacementSpec> specs;
-  if (!angles_text.empty()) {
-    if (!parseAngleList(angles_text, specs, error)) {
+  std::vector<PlacementSpec>& specs = setup.specs;
+  if (!a.angles_text.empty()) {
+    if (!parseAngleList(a.angles_text, specs, error)) {
       std::fprintf(stderr, "tagtruth calibrate: %s\n", error.c_str());
       return kExitBadConfig;
     }
   } else {
     specs = towerPlacements();
   }
-  core::ExtrinsicCalibrationOptions solve_options;
-  solve_options.max_residual_deg = max_residual;
+  core::ExtrinsicCalibrationOptions& solve_options = setup.solve_options;
+  solve_options.max_residual_deg = a.max_residual;
   if (specs.size() < solve_options.min_placements) {
     std::fprintf(stderr,
                  "tagtruth calibrate: %zu placements given; at least %zu are needed to check "
@@ -387,14 +409,15 @@ int cmdCalibrate(int argc, char** argv) {
     return kExitBadConfig;
   }
 
-  core::CameraIntrinsics K;
-  std::string intrinsics_source;
-  if (!calibrationIntrinsics(config, intrinsics_path, store, K, intrinsics_source, error)) {
+  if (!calibrationIntrinsics(config, a.intrinsics_path, store, setup.K, setup.intrinsics_source,
+                             error)) {
     std::fprintf(stderr, "tagtruth calibrate: %s\n", error.c_str());
     return kExitBadConfig;
   }
 
-  std::unique_ptr<TagDetector> detector = TagDetector::create(config.detector, error);
+  setup.detector = TagDetector::create(config.detector, error);
+  TagDetector* detector = setup.detector.get();
+  const core::CameraIntrinsics& K = setup.K;
   if (!detector) {
     std::fprintf(stderr, "tagtruth calibrate: %s\n", error.c_str());
     return kExitBadConfig;
@@ -404,6 +427,104 @@ int cmdCalibrate(int argc, char** argv) {
     return kExitBadConfig;
   }
   detector->reserveFrame(K.width, K.height);
+  return kExitOk;
+}
+
+// Solves the placements. When some disagree, names them and, interactively, redoes them
+// (runPlacement) until they agree. kExitOk with `solve`, or the exit code with the
+// message printed.
+int solveAndRedo(const std::vector<PlacementSpec>& specs, const std::vector<PlateCapture>& caps,
+                 const core::ExtrinsicCalibrationOptions& solve_options, bool interactive,
+                 const std::function<void(std::size_t, bool&)>& runPlacement,
+                 PlacementSolve& solve) {
+  bool quit = false;
+  while (true) {
+    solve = solvePlacements(specs, caps, solve_options);
+    const core::CalibrationSolveStatus st = solve.status;
+    if (st == core::CalibrationSolveStatus::kTooFewPlacements) {
+      std::fprintf(stderr,
+                   "tagtruth calibrate: only %zu placements gave a plate pose (at least %zu "
+                   "needed): nothing stored\n",
+                   solve.used.size(), solve_options.min_placements);
+      return kExitFailure;
+    }
+    if (st == core::CalibrationSolveStatus::kDegenerate) {
+      std::fprintf(stderr, "tagtruth calibrate: %s: nothing stored\n",
+                   core::calibrationSolveStatusName(st));
+      return kExitFailure;
+    }
+    std::vector<PlacementSpec> used_specs;
+    std::vector<PlateCapture> used_caps;
+    for (std::size_t i : solve.used) {
+      used_specs.push_back(specs[i]);
+      used_caps.push_back(caps[i]);
+    }
+    printResult(solve.result, used_specs, used_caps);
+    if (st == core::CalibrationSolveStatus::kOk) {
+      // Every captured placement agrees; placements that gave no pose are reported.
+      for (std::size_t i : solve.missing)
+        std::printf("placement %zu (%s) was left out: %s\n", i + 1,
+                    describePlacement(specs[i]).c_str(), caps[i].problem.c_str());
+      if (!solve.missing.empty() && !interactive) {
+        std::fprintf(stderr,
+                     "tagtruth calibrate: some placements gave no plate pose: nothing "
+                     "stored (redo them)\n");
+        return kExitFailure;
+      }
+      return kExitOk;
+    }
+    // Some placements disagree: name them, and offer to redo them.
+    for (std::size_t j = 0; j < solve.result.count; ++j)
+      if (solve.result.placements[j].disagrees) {
+        const std::size_t i = solve.used[j];
+        std::printf(
+            "placement %zu (%s) disagrees with the others: residual %.3f deg (%.3f deg "
+            "without it). Check the plate is seated on its pins and the angles.\n",
+            i + 1, describePlacement(specs[i]).c_str(), solve.result.placements[j].residual_deg,
+            solve.result.placements[j].loo_residual_deg);
+      }
+    if (!interactive) {
+      std::string list;
+      for (std::size_t i : solve.disagreeing)
+        list += (list.empty() ? "" : ", ") + std::to_string(i + 1);
+      std::fprintf(stderr,
+                   "tagtruth calibrate: placements %s disagree: nothing stored (redo them)\n",
+                   list.c_str());
+      return kExitFailure;
+    }
+    bool answered = true;
+    if (!askYesNo("redo the placements that disagree?", true, answered)) {
+      std::fprintf(stderr, "tagtruth calibrate: placements disagree: nothing stored\n");
+      return kExitFailure;
+    }
+    for (std::size_t i : solve.disagreeing) {
+      runPlacement(i, quit);
+      if (quit) {
+        std::fprintf(stderr, "tagtruth calibrate: stopped before the end: nothing stored\n");
+        return kExitFailure;
+      }
+    }
+  }
+}
+
+int cmdCalibrate(int argc, char** argv) {
+  CalibrateArgs a;
+  int exit_code = kExitOk;
+  if (!parseCalibrateArgs(argc, argv, a, exit_code)) return exit_code;
+  CalibrationSetup setup;
+  if (const int code = prepareCalibration(a, setup); code != kExitOk) return code;
+  const bool interactive = !a.yes;
+  const Config& config = setup.config;
+  const std::string& store = setup.store;
+  std::vector<PlacementSpec>& specs = setup.specs;
+  const core::ExtrinsicCalibrationOptions& solve_options = setup.solve_options;
+  const core::CameraIntrinsics& K = setup.K;
+  const std::string& intrinsics_source = setup.intrinsics_source;
+  TagDetector* detector = setup.detector.get();
+  const std::string& replay_dir = a.replay_dir;
+  const int frames_per = a.frames_per;
+  const bool frames_given = a.frames_given;
+  std::string error;
 
   // The camera: one for the whole procedure, or (replay with subfolders) one per placement.
   const bool replay = !replay_dir.empty() || config.camera.kind == SourceKind::kReplay;
@@ -519,73 +640,9 @@ int cmdCalibrate(int argc, char** argv) {
   }
 
   PlacementSolve solve;
-  while (true) {
-    solve = solvePlacements(specs, caps, solve_options);
-    const core::CalibrationSolveStatus st = solve.status;
-    if (st == core::CalibrationSolveStatus::kTooFewPlacements) {
-      std::fprintf(stderr,
-                   "tagtruth calibrate: only %zu placements gave a plate pose (at least %zu "
-                   "needed): nothing stored\n",
-                   solve.used.size(), solve_options.min_placements);
-      return kExitFailure;
-    }
-    if (st == core::CalibrationSolveStatus::kDegenerate) {
-      std::fprintf(stderr, "tagtruth calibrate: %s: nothing stored\n",
-                   core::calibrationSolveStatusName(st));
-      return kExitFailure;
-    }
-    std::vector<PlacementSpec> used_specs;
-    std::vector<PlateCapture> used_caps;
-    for (std::size_t i : solve.used) {
-      used_specs.push_back(specs[i]);
-      used_caps.push_back(caps[i]);
-    }
-    printResult(solve.result, used_specs, used_caps);
-    if (st == core::CalibrationSolveStatus::kOk) {
-      // Every captured placement agrees; placements that gave no pose are reported.
-      for (std::size_t i : solve.missing)
-        std::printf("placement %zu (%s) was left out: %s\n", i + 1,
-                    describePlacement(specs[i]).c_str(), caps[i].problem.c_str());
-      if (!solve.missing.empty() && !interactive) {
-        std::fprintf(stderr,
-                     "tagtruth calibrate: some placements gave no plate pose: nothing "
-                     "stored (redo them)\n");
-        return kExitFailure;
-      }
-      break;
-    }
-    // Some placements disagree: name them, and offer to redo them.
-    for (std::size_t j = 0; j < solve.result.count; ++j)
-      if (solve.result.placements[j].disagrees) {
-        const std::size_t i = solve.used[j];
-        std::printf(
-            "placement %zu (%s) disagrees with the others: residual %.3f deg (%.3f deg "
-            "without it). Check the plate is seated on its pins and the angles.\n",
-            i + 1, describePlacement(specs[i]).c_str(), solve.result.placements[j].residual_deg,
-            solve.result.placements[j].loo_residual_deg);
-      }
-    if (!interactive) {
-      std::string list;
-      for (std::size_t i : solve.disagreeing)
-        list += (list.empty() ? "" : ", ") + std::to_string(i + 1);
-      std::fprintf(stderr,
-                   "tagtruth calibrate: placements %s disagree: nothing stored (redo them)\n",
-                   list.c_str());
-      return kExitFailure;
-    }
-    bool answered = true;
-    if (!askYesNo("redo the placements that disagree?", true, answered)) {
-      std::fprintf(stderr, "tagtruth calibrate: placements disagree: nothing stored\n");
-      return kExitFailure;
-    }
-    for (std::size_t i : solve.disagreeing) {
-      runPlacement(i, quit);
-      if (quit) {
-        std::fprintf(stderr, "tagtruth calibrate: stopped before the end: nothing stored\n");
-        return kExitFailure;
-      }
-    }
-  }
+  if (const int code = solveAndRedo(specs, caps, solve_options, interactive, runPlacement, solve);
+      code != kExitOk)
+    return code;
 
   const core::CalibrationRecord record =
       buildCalibrationRecord(specs, caps, solve, K,
