@@ -6,7 +6,6 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
-#include <regex>
 #include <sstream>
 #include <string>
 
@@ -89,17 +88,36 @@ TEST(ExampleConfig, LoadsAndSaysWhatItsCommentsSay) {
 
 // The commented-out settings are there to be switched on: uncommented, every one must be
 // a key the parser knows, with a value it accepts.
+// A commented-out setting, without its "# ": "key = value" (key of [a-z_]) or a
+// "[section]" / "[[section]]" header (names of [a-z_.]).
+bool isSettingLine(const std::string& s) {
+  auto nameChar = [](char c, bool dots) {
+    return (c >= 'a' && c <= 'z') || c == '_' || (dots && c == '.');
+  };
+  if (!s.empty() && s.front() == '[') {
+    const bool dbl = s.rfind("[[", 0) == 0;
+    const std::size_t open = dbl ? 2 : 1;
+    if (s.size() < 2 * open + 1 || s.compare(s.size() - open, open, dbl ? "]]" : "]") != 0)
+      return false;
+    for (std::size_t i = open; i < s.size() - open; ++i)
+      if (!nameChar(s[i], true)) return false;
+    return true;
+  }
+  std::size_t i = 0;
+  while (i < s.size() && nameChar(s[i], false)) ++i;
+  return i > 0 && s.compare(i, 3, " = ") == 0;
+}
+
 TEST(ExampleConfig, EveryCommentedOutSettingIsAValidKey) {
   const std::string text = slurp(kExample);
   ASSERT_FALSE(text.empty()) << kExample;
-  const std::regex setting(R"(^# ([a-z_]+ = .*|\[\[?[a-z_.]+\]\]?)$)");
   std::istringstream in(text);
   std::string line, uncommented;
   int switched_on = 0;
   while (std::getline(in, line)) {
-    std::smatch m;
-    if (std::regex_match(line, m, setting)) {
-      uncommented += m[1].str() + "\n";
+    const std::string body = line.rfind("# ", 0) == 0 ? line.substr(2) : std::string();
+    if (isSettingLine(body)) {
+      uncommented += body + "\n";
       ++switched_on;
     } else {
       uncommented += line + "\n";

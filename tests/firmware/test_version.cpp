@@ -3,7 +3,6 @@
 #include <gtest/gtest.h>
 
 #include <fstream>
-#include <regex>
 #include <sstream>
 #include <string>
 
@@ -18,9 +17,13 @@ std::string projectVersion() {
   std::stringstream text;
   text << in.rdbuf();
   const std::string s = text.str();
-  std::smatch m;
-  if (!std::regex_search(s, m, std::regex(R"(project\(tagtruth\s+VERSION\s+([0-9.]+))"))) return "";
-  return m[1];
+  // "project(tagtruth VERSION X.Y.Z ...": the digits and dots after VERSION.
+  const std::size_t at = s.find("project(tagtruth VERSION ");
+  if (at == std::string::npos) return "";
+  const std::size_t from = at + std::string("project(tagtruth VERSION ").size();
+  std::size_t to = from;
+  while (to < s.size() && ((s[to] >= '0' && s[to] <= '9') || s[to] == '.')) ++to;
+  return s.substr(from, to - from);
 }
 
 TEST(Version, TheHeaderAndVersionFlagSayWhatCMakeSays) {
