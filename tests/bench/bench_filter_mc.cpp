@@ -11,6 +11,7 @@
 //   --full-frame=D   the library's full-frame detection at decimate D instead of tracking
 //   --no-pivot       without the pivot prior ([pivot] enabled = false)
 //   --edge-search=PX [detector] edge_search_px (0: the library's corners as they come)
+//   --max-view=DEG   [detector] max_view_deg (90: every tag in the pose fit)
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -74,6 +75,7 @@ struct Options {
   double full_frame_decimate = 0.0;  // 0: the default tracking detector
   bool pivot = true;
   double edge_search_px = -1.0;  // < 0: the default
+  double max_view_deg = -1.0;    // < 0: the default
 };
 
 bool runOnce(const Options& options, const std::string& preset, int run, double seconds,
@@ -87,6 +89,7 @@ bool runOnce(const Options& options, const std::string& preset, int run, double 
   }
   config.pivot.enabled = options.pivot;
   if (options.edge_search_px >= 0.0) config.detector.edge_search_px = options.edge_search_px;
+  if (options.max_view_deg > 0.0) config.detector.max_view_deg = options.max_view_deg;
   platform::sim::TestbedScenario scenario = firmware::simScenario(config);
   scenario.imaging.seed = 1000u + static_cast<std::uint32_t>(run);
   const double fps = scenario.fps;
@@ -156,6 +159,8 @@ int main(int argc, char** argv) {
   for (int i = 1; i < argc; ++i) {
     if (std::strncmp(argv[i], "--full-frame=", 13) == 0) {
       options.full_frame_decimate = std::atof(argv[i] + 13);
+    } else if (std::strncmp(argv[i], "--max-view=", 11) == 0) {
+      options.max_view_deg = std::atof(argv[i] + 11);
     } else if (std::strncmp(argv[i], "--edge-search=", 14) == 0) {
       options.edge_search_px = std::atof(argv[i] + 14);
     } else if (std::strcmp(argv[i], "--no-pivot") == 0) {
@@ -192,10 +197,11 @@ int main(int argc, char** argv) {
                     options.full_frame_decimate);
     std::printf(
         "preset %s: %d rendered runs of %.0f s, default configuration (%s, pivot %s, edge "
-        "search %g px); raw RMS %.3f %.3f %.3f deg\n",
+        "search %g px, max view %g deg); raw RMS %.3f %.3f %.3f deg\n",
         preset.c_str(), runs, seconds, detector, options.pivot ? "on" : "off",
         options.edge_search_px >= 0.0 ? options.edge_search_px
                                       : firmware::DetectorConfig{}.edge_search_px,
+        options.max_view_deg > 0.0 ? options.max_view_deg : firmware::DetectorConfig{}.max_view_deg,
         std::sqrt(raw_sq[0] / m), std::sqrt(raw_sq[1] / m), std::sqrt(raw_sq[2] / m));
     std::printf("  raw      |error| median %.3f %.3f %.3f  95th percentile %.3f %.3f %.3f deg\n",
                 p50[0], p50[1], p50[2], p95[0], p95[1], p95[2]);

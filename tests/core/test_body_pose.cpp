@@ -570,3 +570,74 @@ TEST(BodyPose, RotationCovarianceRefusesDegenerateInput) {
   EXPECT_TRUE(cov.allFinite());
   EXPECT_GT(cov.trace(), 0.0);
 }
+
+// A tag seen almost edge-on fixes the attitude poorly and carries the detector's largest
+// corner errors. With max_view_rad the solver leaves such a tag out when another tag
+// within the limit remains (an image-space bias on the oblique tag then no longer reaches
+// the pose), keeps it when it is all there is, and keeps it once the body turns it
+// towards the camera.
+TEST(BodyPose, ObliqueTagIsLeftOutWhenAFrontalOneRemains) {
+  const CameraIntrinsics K = designCamera(true);
+  TagLayout layout;
+  const double pos[3][3] = {{0.00, -0.15, -0.05}, {0.00, 0.15, 0.05}, {0.10, 0.0, -0.15}};
+  const double tilt_deg[3] = {10.0, -10.0, 80.0};  // the third one nearly edge-on
+  for (int i = 0; i < 3; ++i) {
+    TagPlacement t;
+    t.id = 40 + i;
+    t.size_m = kTagSize;
+    t.R_BT = sideFaceR_BT() * rotY(deg2rad(tilt_deg[i]));
+    t.p_B = Vec3(pos[i][0], pos[i][1], pos[i][2]);
+    ASSERT_TRUE(layout.add(t));
+  }
+  const Mat3 R_CB = nominalR_CB();
+  const Vec3 t_CB(0.02, -0.03, 1.8);
+  std::mt19937 rng(5);
+  DetectionSet det;
+  ASSERT_TRUE(render(K, layout, R_CB, t_CB, 0.0, rng, det));
+  ASSERT_EQ(det.count, 3u);
+  for (Vec2& p : det.items[2].corners_px) p += Vec2(0.6, -0.4);  // the oblique tag's error
+
+  BodyPoseOptions every_tag;
+  BodyPoseSolver all(every_tag);
+  BodyPoseResult r_all;
+  ASSERT_TRUE(all.solve(K, layout, det, nullptr, r_all));
+  EXPECT_EQ(r_all.tags_used, 3);
+  EXPECT_EQ(r_all.tags_oblique, 0);
+  const double err_all_deg = rad2deg(rotationAngleBetween(r_all.R_CB, R_CB));
+
+  BodyPoseOptions cut;
+  cut.max_view_rad = deg2rad(75.0);
+  BodyPoseSolver solver(cut);
+  BodyPoseResult r;
+  ASSERT_TRUE(solver.solve(K, layout, det, nullptr, r));
+  EXPECT_EQ(r.tags_used, 2);
+  EXPECT_EQ(r.tags_oblique, 1);
+  EXPECT_EQ(r.tags_dropped, 0);
+  EXPECT_FALSE(hasId(r, 42));
+  const double err_deg = rad2deg(rotationAngleBetween(r.R_CB, R_CB));
+  EXPECT_LT(err_deg, 1e-5);
+  EXPECT_GT(err_all_deg, 100.0 * std::max(err_deg, 1e-7));
+  std::printf(
+      "[ body pose ] a 0.7 px error on a tag seen at ~80 deg: %.4f deg with it, %.2g deg "
+      "without it\n",
+      err_all_deg, err_deg);
+
+  // The oblique tag alone: kept, since nothing would remain.
+  TagLayout lone;
+  ASSERT_TRUE(lone.add(*layout.find(42)));
+  DetectionSet lone_det;
+  ASSERT_TRUE(lone_det.push(det.items[2]));
+  BodyPoseResult r_lone;
+  ASSERT_TRUE(solver.solve(K, lone, lone_det, nullptr, r_lone));
+  EXPECT_EQ(r_lone.tags_used, 1);
+  EXPECT_EQ(r_lone.tags_oblique, 0);
+
+  // Turned 40 deg towards the camera, the same tag is within the limit and is used.
+  const Mat3 R_turned = R_CB * rotZ(deg2rad(40.0));
+  DetectionSet turned;
+  ASSERT_TRUE(render(K, layout, R_turned, t_CB, 0.0, rng, turned));
+  BodyPoseResult r_turned;
+  ASSERT_TRUE(solver.solve(K, layout, turned, nullptr, r_turned));
+  EXPECT_EQ(r_turned.tags_used, 3);
+  EXPECT_EQ(r_turned.tags_oblique, 0);
+}

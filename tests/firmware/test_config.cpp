@@ -50,6 +50,7 @@ refine_edges = false
 sharpening = 0.5
 max_hamming = 1
 edge_search_px = 6
+max_view_deg = 60
 
 [[tags]]
 id = 7
@@ -122,6 +123,7 @@ R_plate_tag = [[1, 0, 0], [0, -1, 0], [0, 0, -1]]
   EXPECT_DOUBLE_EQ(c.detector.sharpening, 0.5);
   EXPECT_EQ(c.detector.max_hamming, 1);
   EXPECT_EQ(c.detector.edge_search_px, 6.0);
+  EXPECT_EQ(c.detector.max_view_deg, 60.0);
   ASSERT_EQ(c.tags.size(), 2u);
   const core::TagPlacement* t7 = c.tags.find(7);
   ASSERT_NE(t7, nullptr);
@@ -150,7 +152,7 @@ R_plate_tag = [[1, 0, 0], [0, -1, 0], [0, 0, -1]]
   EXPECT_EQ(c.outputs[0].interface, "eth0");
   EXPECT_EQ(c.outputs[0].system_id, 9);
   EXPECT_EQ(c.outputs[0].component_id, 42);
-  EXPECT_EQ(c.outputs[0].line, 48);
+  EXPECT_EQ(c.outputs[0].line, 49);
   EXPECT_EQ(c.outputs[0].messages, kDefaultMavlinkMessages);
   EXPECT_EQ(c.outputs[1].packet_version, 1);
   EXPECT_EQ(c.outputs[1].kind, "serial");
@@ -213,6 +215,10 @@ TEST(Config, EveryErrorNamesFileLineSectionAndKey) {
       {"[detector]\nedge_search_px = -1\n", "[detector] edge_search_px: expected a number in 0..20",
        2},
       {"[detector]\nedge_search_px = 25\n", "[detector] edge_search_px: expected a number in 0..20",
+       2},
+      {"[detector]\nmax_view_deg = 0\n",
+       "[detector] max_view_deg: expected a number in (0, 90] (degrees; 90 keeps every tag)", 2},
+      {"[detector]\nmax_view_deg = 91\n", "[detector] max_view_deg: expected a number in (0, 90]",
        2},
       {"[detector]\n\nspeed = 3\n", "[detector]: unknown key 'speed'", 3},
       {"[camera]\nsource = \"usb\"\n", "[camera] source: expected \"sim\", \"replay:DIR\"", 2},

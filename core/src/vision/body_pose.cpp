@@ -1,6 +1,7 @@
 #include "tagtruth/core/vision/body_pose.hpp"
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
 #include <limits>
 
@@ -133,6 +134,8 @@ bool BodyPoseSolver::solve(const CameraIntrinsics& K, const TagLayout& layout,
     tag.id = d.id;
     tag.active = true;
     tag.corners_px = d.corners_px;
+    tag.centre_B = placement->p_B;
+    tag.normal_B = placement->R_BT.col(2);
     for (std::size_t i = 0; i < 4; ++i) {
       tag.corners_B[i] = placement->p_B;
       tag.corners_B[i].noalias() +=
@@ -204,6 +207,7 @@ bool BodyPoseSolver::solve(const CameraIntrinsics& K, const TagLayout& layout,
     }
   }
   if (!fitted) return false;
+  if (options_.max_view_rad > 0.0) active -= dropOblique(K, refine, R_CB, t_CB, out);
   n = packActiveCorners();
   // The tag set may have changed: every hypothesis is re-scored on it.
   (void)scoreHypotheses(K, n);
@@ -272,6 +276,44 @@ bool BodyPoseSolver::solve(const CameraIntrinsics& K, const TagLayout& layout,
                                 out.pivot_rotation_only, out.rotation_cov_per_px2);
   out.ok = std::isfinite(out.reprojection_rms_px);
   return out.ok;
+}
+
+int BodyPoseSolver::dropOblique(const CameraIntrinsics& K, const PoseRefineOptions& refine,
+                                Mat3& R_CB, Vec3& t_CB, BodyPoseResult& out) {
+  // A tag faces the camera at angle a when -n_C . c_C / |c_C| = cos(a) (as projectTag).
+  const double min_facing = std::cos(options_.max_view_rad);
+  std::uint32_t oblique = 0;
+  int within = 0;
+  for (int k = 0; k < tag_count_; ++k) {
+    const Tag& tag = tags_[static_cast<std::size_t>(k)];
+    if (!tag.active) continue;
+    const Vec3 centre_C = R_CB * tag.centre_B + t_CB;
+    const double distance = centre_C.norm();
+    const double facing = distance > 0.0 ? -(R_CB * tag.normal_B).dot(centre_C) / distance : 0.0;
+    if (facing < min_facing)
+      oblique |= 1u << static_cast<unsigned>(k);
+    else
+      ++within;
+  }
+  if (oblique == 0 || within == 0) return 0;
+  for (int k = 0; k < tag_count_; ++k)
+    if ((oblique >> static_cast<unsigned>(k)) & 1u)
+      tags_[static_cast<std::size_t>(k)].active = false;
+  const int n = packActiveCorners();
+  Mat3 R = R_CB;
+  Vec3 t = t_CB;
+  const int solves = refinePose(K, points_.data(), observed_.data(), n, refine, R, t);
+  if (solves < 0) {  // keep the fit with every tag
+    for (int k = 0; k < tag_count_; ++k)
+      if ((oblique >> static_cast<unsigned>(k)) & 1u)
+        tags_[static_cast<std::size_t>(k)].active = true;
+    return 0;
+  }
+  out.iterations += solves;
+  out.tags_oblique = static_cast<std::uint16_t>(std::popcount(oblique));
+  R_CB = R;
+  t_CB = t;
+  return out.tags_oblique;
 }
 
 int BodyPoseSolver::leaveOneOut(const CameraIntrinsics& K, const PoseRefineOptions& refine,

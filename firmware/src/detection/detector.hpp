@@ -51,6 +51,11 @@ struct DetectorConfig {
   // frames the refit moves corners outwards by a few hundredths of a pixel, which the
   // pivot prior turns into attitude error (docs/detector.md "Finding the tags").
   double edge_search_px = 0.0;
+  // The joint pose leaves out tags seen more obliquely than this (the angle between a
+  // tag's normal and its line of sight, under the fitted pose) when a tag within it
+  // remains, and refits (core::BodyPoseOptions::max_view_rad; docs/detector.md "Oblique
+  // tags"). 90 keeps every tag.
+  double max_view_deg = 75.0;
   // Tracking (tracking/tag_tracker.hpp): search each tag of the layout where the filter
   // predicts it, at full resolution, and the whole frame only every full_search_period
   // frames (and at once when a tracked tag goes missing or there is no prediction).

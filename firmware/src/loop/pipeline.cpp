@@ -54,7 +54,8 @@ const char* latencyStageName(LatencyStage stage) {
   return "?";
 }
 
-Pipeline::Pipeline(const core::EkfConfig& filter) : ekf_(filter) {}
+Pipeline::Pipeline(const core::EkfConfig& filter, const core::BodyPoseOptions& pose)
+    : solver_(pose), ekf_(filter) {}
 
 void Pipeline::setHooks(const StageHooks& hooks) {
   hooks_ = hooks;
@@ -82,7 +83,10 @@ std::unique_ptr<Pipeline> Pipeline::create(PipelineParts parts, const hal::Clock
   core::EkfConfig filter = parts.filter;
   // In the camera frame the tower's roll/pitch limits (which are about I) mean nothing.
   if (!parts.calibrated) filter.tower_limit_rad = core::deg2rad(89.0);
-  std::unique_ptr<Pipeline> p(new Pipeline(filter));
+  core::BodyPoseOptions pose;
+  pose.max_view_rad =
+      parts.detector.max_view_deg < 90.0 ? core::deg2rad(parts.detector.max_view_deg) : 0.0;
+  std::unique_ptr<Pipeline> p(new Pipeline(filter, pose));
   p->clock_ = &clock;
   p->camera_ = std::move(parts.camera);
   p->K_ = parts.intrinsics;

@@ -218,7 +218,7 @@ class Pipeline {
   void printLatency(std::FILE* out) const;
 
  private:
-  explicit Pipeline(const core::EkfConfig& filter);
+  Pipeline(const core::EkfConfig& filter, const core::BodyPoseOptions& pose);
   void processFrame(const hal::Frame& frame, std::int64_t acquired_ns);
   // This frame's measurement covariance from the pose fit (MeasurementNoiseConfig);
   // false: the filter's fixed meas_sigma applies. Updates the pooled corner noise.

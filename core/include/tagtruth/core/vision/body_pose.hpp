@@ -56,6 +56,12 @@ struct BodyPoseOptions {
   // as a genuine alternative (the mirrored pose, 2x the tag's tilt from the line of sight
   // away), not noise: it sets BodyPoseResult::ambiguous and lets the prediction choose.
   double distinct_attitude_rad = 3.0 * kRadPerDeg;
+  // Tags seen more obliquely than this under the joint pose (the angle between the tag's
+  // normal and its line of sight) are left out and the pose refitted, as long as at least
+  // one tag within it remains; 0 keeps every tag. Corners of a tag seen edge-on fix the
+  // attitude badly and carry the detector's largest errors (foreshortened cells, blur along
+  // the short side); docs/detector.md gives the figures behind the firmware's 75 degrees.
+  double max_view_rad = 0.0;
 };
 
 struct BodyPoseResult {
@@ -72,6 +78,7 @@ struct BodyPoseResult {
   // reprojection error (the fit slides from it to the other): it is reported unrefined.
   bool unrefined = false;
   std::uint16_t tags_dropped = 0;  // tags of the layout seen but left out of the fit
+  std::uint16_t tags_oblique = 0;  // of those, left out for max_view_rad (not in tags_dropped)
   // How well the corners fix the attitude: the covariance of the error w of R_CB
   // (true = R_CB exp([w]x), w in B, rad^2) per 1 px^2 of corner noise, from
   // poseRotationCovariance over the used tags' corners. Multiply by sigma_px^2.
@@ -133,6 +140,11 @@ class BodyPoseSolver {
   // the prior when it agrees.
   void applyPivot(const CameraIntrinsics& K, int n, const PivotPrior& pivot, Mat3& R_CB, Vec3& t_CB,
                   BodyPoseResult& out);
+  // Step 3's view-angle cut on the fitted pose: leaves out the tags beyond max_view_rad and
+  // refits (R_CB, t_CB) without them when at least one tag within it remains. Returns the
+  // number of tags left out.
+  int dropOblique(const CameraIntrinsics& K, const PoseRefineOptions& refine, Mat3& R_CB,
+                  Vec3& t_CB, BodyPoseResult& out);
   int leaveOneOut(const CameraIntrinsics& K, const PoseRefineOptions& refine, Mat3& R_CB,
                   Vec3& t_CB, int& iterations);
   // Index of the active tag with the largest RMS under the pose (there is at least one).
@@ -143,6 +155,8 @@ class BodyPoseSolver {
   struct Tag {
     int id = -1;
     std::array<Vec3, 4> corners_B{};  // corner positions in the body frame
+    Vec3 centre_B = Vec3::Zero();
+    Vec3 normal_B = Vec3::UnitZ();  // the tag's z axis (into the tag) in the body frame
     std::array<Vec2, 4> corners_px{};
     bool active = false;
   };
