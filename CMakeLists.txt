@@ -14,6 +14,16 @@ option(TAGTRUTH_SANITIZE "Build with address and undefined-behaviour sanitizers"
 option(TAGTRUTH_BUILD_TESTS "Build the tests" ON)
 option(TAGTRUTH_BUILD_BENCH "Build the benchmarks" ON)
 option(TAGTRUTH_BUILD_FUZZ "Build the libFuzzer targets (clang; tests/fuzz, scripts/fuzz.sh)" OFF)
+# Unity builds: each target compiles its sources in batches of six per translation unit, so
+# the Eigen, gtest and standard headers and their instantiations are compiled once a batch.
+# It makes a fresh build about a third quicker (CI builds three times: sanitizers, release,
+# aarch64). A source file's file-local helpers therefore need names no other file of its
+# target uses; OFF builds every file on its own, to check that each includes what it uses.
+option(TAGTRUTH_UNITY_BUILD "Compile each target's sources in unity batches" ON)
+if(TAGTRUTH_UNITY_BUILD)
+  set(CMAKE_UNITY_BUILD ON)
+  set(CMAKE_UNITY_BUILD_BATCH_SIZE 6)
+endif()
 
 include(cmake/TagtruthOptions.cmake)
 

@@ -83,9 +83,14 @@ grep -E '^lib(apriltag-dev|stdc\+\+6|c6)_' "$stamp" | sed 's/^/cross:   /'
 phase "sysroot" "$t1"
 
 # --- 3. Build ----------------------------------------------------------------------------
-# Only what the qemu run needs: the program and the three unit-test executables (core,
-# platform, firmware). Not the fuzz corpus replay (the sanitizer stage runs it on the host;
-# the parsers are the same code), nor the alloc and e2e tests (the host stages).
+# Only what the qemu run needs: the program and the unit tests of the two layers whose
+# behaviour can differ on the board: core (the numerics: Eigen's NEON paths, fused
+# multiply-add, the estimators) and platform (V4L2, serial, sockets, flash files, the
+# renderer). The firmware layer is plain C++ over the HAL; its unit tests run on the host
+# under the sanitizers, and the program itself runs under qemu in the arm64 package check
+# below. Leaving its test build and qemu run out keeps CI within its budget (they took
+# about 4 of CI's 39 minutes). Not the fuzz corpus replay either (the parsers are the same
+# code), nor the alloc and e2e tests (the host stages).
 exe="$build/firmware/tagtruth"
 t2=$SECONDS
 echo "== cross build (aarch64), Release, unit tests, no sanitizers, warnings as errors =="
@@ -95,7 +100,7 @@ cmake -S "$here" -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=Release \
   -DTAGTRUTH_BUILD_TESTS=ON -DTAGTRUTH_BUILD_BENCH=OFF -DTAGTRUTH_SANITIZE=OFF \
   -DCMAKE_INSTALL_PREFIX=/usr \
   -DTAGTRUTH_WERROR="${TAGTRUTH_CROSS_WERROR:-ON}"
-cmake --build "$build" -j "$jobs" --target tagtruth unit_core unit_platform unit_firmware
+cmake --build "$build" -j "$jobs" --target tagtruth unit_core unit_platform
 phase "build" "$t2"
 
 # --- 4. Unit tests under QEMU -------------------------------------------------------------
@@ -106,14 +111,8 @@ phase "build" "$t2"
 # - qemu-user 7.2 does not emulate IP_MULTICAST_IF and mishandles ip_mreqn (imr_ifindex) for
 #   64-bit guests (https://gitlab.com/qemu-project/qemu/-/issues/1837): the multicast test
 #   cannot join the group nor pick the interface. An emulator limit, not ours.
-# - SystemCamera.ThreadedSimDeliversEveryFrameThroughTheCaptureThread wants at least 6 of
-#   12 frames from the real-time (30 fps) simulated camera; under QEMU the 1280x720 render
-#   is so slow (the 12-frame run takes about 4 s, not 0.4 s) that the camera skips the
-#   slots it missed and 3 are delivered; delivered + dropped = 12 still holds. Emulation
-#   speed, not a Pi's.
 qemu_skips=(
   'UdpLink.MulticastGoesToAGroupMemberWithTheConfiguredTtlAndInterface|qemu-user lacks IP_MULTICAST_IF (QEMU issue 1837)'
-  'SystemCamera.ThreadedSimDeliversEveryFrameThroughTheCaptureThread|the real-time 30 fps sim renders too slowly under QEMU: 3 of the 12 frames arrive, the test wants 6'
 )
 qemu_skip=""
 for entry in "${qemu_skips[@]}"; do
@@ -129,7 +128,8 @@ t3=$SECONDS
 echo "== unit tests under qemu-aarch64 -L $sysroot =="
 for entry in "${qemu_skips[@]}"; do echo "cross: SKIPPED ${entry%%|*}: ${entry#*|}"; done
 status=0
-(cd "$build" && ctest --output-on-failure -j "$test_jobs" -L unit -E "$qemu_skip") || status=$?
+(cd "$build" && ctest --output-on-failure -j "$test_jobs" -L '^unit_(core|platform)$' \
+  -E "$qemu_skip") || status=$?
 phase "unit tests under qemu" "$t3"
 
 # --- 5. Size -------------------------------------------------------------------------------

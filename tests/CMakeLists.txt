@@ -55,15 +55,22 @@ target_link_libraries(tagtruth_test_alloc_counter PRIVATE tagtruth_options)
 # replay: the sanitizer stage and the cross stage), tests_release (e2e, alloc, benchmarks).
 add_custom_target(tests_unit)
 add_custom_target(tests_release)
+# With TAGTRUTH_UNITY_BUILD (the top-level CMakeLists.txt) a test file's helpers need names
+# no other file of the same executable uses; shared ones go to tests/support. A unit-test
+# executable's tests carry its name as their label (unit_core, unit_platform,
+# unit_firmware), so that `ctest -L unit` runs them all and the cross stage can pick
+# layers (scripts/cross-aarch64.sh).
 function(tagtruth_add_gtest target label timeout)
   add_executable(${target} ${ARGN})
+  set(labels ${label})
   if(label STREQUAL "unit")
     add_dependencies(tests_unit ${target})
+    set(labels ${target})
   else()
     add_dependencies(tests_release ${target})
   endif()
   target_link_libraries(${target} PRIVATE tagtruth_options tagtruth_test_paths GTest::gtest_main)
-  gtest_discover_tests(${target} PROPERTIES LABELS ${label} TIMEOUT ${timeout}
+  gtest_discover_tests(${target} PROPERTIES LABELS ${labels} TIMEOUT ${timeout}
                        DISCOVERY_TIMEOUT 120)
 endfunction()
 
@@ -203,7 +210,7 @@ if(TAGTRUTH_BUILD_BENCH)
   foreach(entry
       "ekf tagtruth::core"
       "filter_mc tagtruth::firmware"
-      "liveview tagtruth::firmware"
+      "liveview tagtruth::firmware tagtruth::posix"
       "pivot_timing tagtruth::firmware"
       "pose tagtruth::core"
       "replay tagtruth::firmware apriltag::apriltag"

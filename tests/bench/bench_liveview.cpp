@@ -20,6 +20,7 @@
 #include <vector>
 
 #include "liveview/live_view.hpp"
+#include "tagtruth/posix/monotonic_ns.hpp"
 
 namespace tf = tagtruth::firmware;
 namespace core = tagtruth::core;
@@ -117,7 +118,7 @@ void runLoop(benchmark::State& state, int viewers, bool reading) {
     for (int i = 0; i < kW * kH; i += 7) img[i] = static_cast<std::uint8_t>(i + seq);
     benchmark::DoNotOptimize(detectionStandIn(img, tmp));
     f.sequence = seq;
-    f.capture_time_ns = tf::monotonicNs();
+    f.capture_time_ns = tagtruth::posix::monotonicNs();
     s.sequence = seq;
     s.attitude.roll = 0.01 * static_cast<double>(seq);
     view.offer(f, s, d);

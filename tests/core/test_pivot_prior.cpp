@@ -18,8 +18,8 @@ using namespace tagtruth::core;
 namespace {
 
 // The pivot 0.15 m below the tags' origin, the camera 1.8 m away (p_C).
-const Vec3 kPivotB(0.02, -0.01, 0.15);
-const Vec3 kPivotC(0.05, -0.03, 1.8);
+const Vec3 kPriorPivotB(0.02, -0.01, 0.15);
+const Vec3 kPriorPivotC(0.05, -0.03, 1.8);
 
 // Tags on the camera-facing side (outward normal -x_B), tilted a little.
 TagLayout sideLayout(int count) {
@@ -41,7 +41,7 @@ TagLayout sideLayout(int count) {
   return layout;
 }
 
-Mat3 nominalR_CB() {
+Mat3 facingR_CB() {
   Mat3 R;
   R << 0, 1, 0, 0, 0, 1, 1, 0, 0;
   return R;
@@ -51,8 +51,8 @@ Mat3 nominalR_CB() {
 void pivotingPose(std::mt19937& rng, Mat3& R_CB, Vec3& t_CB) {
   std::uniform_real_distribution<double> u(-1.0, 1.0);
   const Euler321 e{deg2rad(10.0 * u(rng)), deg2rad(10.0 * u(rng)), deg2rad(30.0 * u(rng))};
-  R_CB = nominalR_CB() * rotationFromEuler321(e);
-  t_CB = kPivotC - R_CB * kPivotB;
+  R_CB = facingR_CB() * rotationFromEuler321(e);
+  t_CB = kPriorPivotC - R_CB * kPriorPivotB;
 }
 
 bool render(const CameraIntrinsics& K, const TagLayout& layout, const Mat3& R_CB, const Vec3& t_CB,
@@ -75,8 +75,8 @@ bool render(const CameraIntrinsics& K, const TagLayout& layout, const Mat3& R_CB
 
 PivotPrior knownPivot(double sigma_m) {
   PivotPrior p;
-  p.p_B = kPivotB;
-  p.p_C = kPivotC;
+  p.p_B = kPriorPivotB;
+  p.p_C = kPriorPivotC;
   p.cov = (sigma_m * sigma_m) * PoseCovariance::Identity();
   p.corner_sigma_px = 0.3;
   return p;
@@ -158,7 +158,7 @@ TEST(PivotPrior, TightPriorSolvesForRotationOnly) {
   ASSERT_TRUE(solver.solve(K, layout, det, &R_CB, &prior, r));
   EXPECT_TRUE(r.pivot_used);
   EXPECT_TRUE(r.pivot_rotation_only);
-  EXPECT_LT((r.t_CB - (kPivotC - r.R_CB * kPivotB)).norm(), 1e-12);
+  EXPECT_LT((r.t_CB - (kPriorPivotC - r.R_CB * kPriorPivotB)).norm(), 1e-12);
   // The constrained minimum: it explains the corners at least as well as the truth.
   Vec3 points[4];
   Vec2 observed[4];

@@ -32,6 +32,7 @@
 #include <thread>
 #include <vector>
 
+#include "stream_text.hpp"
 #include "tagtruth/core/geometry/rotation.hpp"
 #include "tagtruth/core/wire/crc32.hpp"
 #include "tagtruth/core/wire/telemetry_packet.hpp"
@@ -94,21 +95,8 @@ bool waitForFile(const fs::path& p, int timeout_ms) {
   return false;
 }
 
-std::string slurp(const fs::path& p) {
-  std::ifstream f(p);
-  std::stringstream ss;
-  ss << f.rdbuf();
-  return ss.str();
-}
-
-Row splitCsv(const std::string& line) {
-  Row cells;
-  std::string cell;
-  std::stringstream ss(line);
-  while (std::getline(ss, cell, ',')) cells.push_back(cell);
-  if (!line.empty() && line.back() == ',') cells.emplace_back();
-  return cells;
-}
+using testing::slurp;
+using testing::splitCsv;
 
 // A CSV file: its header and rows.
 struct Table {

@@ -28,6 +28,7 @@
 #include <thread>
 #include <vector>
 
+#include "stream_text.hpp"
 #include "tagtruth/core/geometry/rotation.hpp"
 #include "tagtruth/core/wire/cobs.hpp"
 #include "tagtruth/core/wire/mavlink.hpp"
@@ -138,21 +139,8 @@ Stream decodeSerial(const Bytes& bytes) {
   return s;
 }
 
-std::string slurp(const fs::path& p) {
-  std::ifstream f(p);
-  std::stringstream ss;
-  ss << f.rdbuf();
-  return ss.str();
-}
-
-std::vector<std::string> splitCsv(const std::string& line) {
-  std::vector<std::string> cells;
-  std::string cell;
-  std::stringstream ss(line);
-  while (std::getline(ss, cell, ',')) cells.push_back(cell);
-  if (!line.empty() && line.back() == ',') cells.emplace_back();
-  return cells;
-}
+using testing::slurp;
+using testing::splitCsv;
 
 double percentile(std::vector<double> v, double q) {
   std::sort(v.begin(), v.end());

@@ -15,12 +15,15 @@
 #include "tagtruth/core/calibration/calibration_plate.hpp"
 #include "tagtruth/platform/sim/scenario.hpp"
 #include "tagtruth/platform/sim/sim_camera.hpp"
+#include "temp_dir.hpp"
 
 using namespace tagtruth;
 using firmware::CalibrationOutcome;
 namespace fs = std::filesystem;
 
 namespace {
+
+using tagtruth::testing::TempDir;
 
 // The recovered R_IC must match the simulator's within this. Why 0.05 deg: the plate's four
 // 0.2 m tags at about 2 m give each frame's pose to a few hundredths of a degree (the
@@ -61,15 +64,6 @@ class CountingCamera final : public hal::Camera {
 
  private:
   hal::Camera& inner_;
-};
-
-struct TempDir {
-  fs::path path;
-  TempDir() {
-    char tmpl[] = "/tmp/tagtruth-calib-proc-XXXXXX";
-    path = ::mkdtemp(tmpl);
-  }
-  ~TempDir() { fs::remove_all(path); }
 };
 
 class CalibrationProcedure : public ::testing::Test {

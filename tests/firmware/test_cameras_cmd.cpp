@@ -132,18 +132,18 @@ TEST(CamerasCommand, TheRealCommandRunsOnThisMachine) {
   // Whatever /dev holds here, the command lists it (or says there is nothing) and exits 0.
   char arg0[] = "cameras";
   char* argv[] = {arg0, nullptr};
-  testing::internal::CaptureStdout();
+  ::testing::internal::CaptureStdout();
   const int rc = camerasMain(1, argv);
-  const std::string out = testing::internal::GetCapturedStdout();
+  const std::string out = ::testing::internal::GetCapturedStdout();
   EXPECT_EQ(rc, 0);
   EXPECT_TRUE(contains(out, "V4L2 devices:")) << out;
   EXPECT_TRUE(contains(out, "none: no /dev/video*") || contains(out, "/dev/video")) << out;
   EXPECT_TRUE(contains(out, "libcamera")) << out;
   char bad[] = "--bogus";
   char* argv2[] = {arg0, bad, nullptr};
-  testing::internal::CaptureStderr();
+  ::testing::internal::CaptureStderr();
   EXPECT_EQ(camerasMain(2, argv2), 2);
-  EXPECT_TRUE(contains(testing::internal::GetCapturedStderr(), "unknown option '--bogus'"));
+  EXPECT_TRUE(contains(::testing::internal::GetCapturedStderr(), "unknown option '--bogus'"));
 }
 
 #ifdef TAGTRUTH_HAVE_LIBCAMERA

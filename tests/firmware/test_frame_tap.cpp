@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "liveview/frame_tap.hpp"
+#include "tagtruth/posix/monotonic_ns.hpp"
 
 namespace tagtruth::firmware {
 namespace {
@@ -114,7 +115,7 @@ TEST(FrameTap, CountsGapsOutliersAndLatency) {
   for (std::uint64_t k : {1, 2, 3, 7, 8, 10}) {
     s.set(k);
     s.sample.flags = k == 8 ? core::kFlagOutlierRejected : 0u;
-    s.frame.capture_time_ns = monotonicNs() - 5'000'000;  // captured 5 ms ago
+    s.frame.capture_time_ns = posix::monotonicNs() - 5'000'000;  // captured 5 ms ago
     tap.offer(s.frame, s.sample, s.detections);
   }
   const TapCounters c = tap.counters();

@@ -22,6 +22,7 @@
 
 #include "liveview/live_view.hpp"
 #include "recording/jpeg_codec.hpp"
+#include "tagtruth/posix/monotonic_ns.hpp"
 #include "temp_dir.hpp"
 
 namespace tagtruth::firmware {
@@ -51,7 +52,7 @@ class SyntheticLoop {
         f.height = h_;
         f.stride = w_;
         f.sequence = seq;
-        f.capture_time_ns = monotonicNs();
+        f.capture_time_ns = posix::monotonicNs();
         core::AttitudeSample s;
         s.sequence = seq;
         s.capture_time_ns = f.capture_time_ns;
@@ -510,7 +511,7 @@ TEST_F(LiveViewHttp, StatusShowsTheTrackingStateAndTheTagSizeWarning) {
     f.height = 240;
     f.stride = 320;
     f.sequence = seq;
-    f.capture_time_ns = monotonicNs();
+    f.capture_time_ns = posix::monotonicNs();
     core::AttitudeSample s;
     s.sequence = seq;
     core::DetectionSet d;

@@ -25,7 +25,9 @@
 #include <vector>
 
 #include "app/output_links.hpp"
+#include "output_samples.hpp"
 #include "outputs/output_set.hpp"
+#include "stream_text.hpp"
 #include "tagtruth/core/wire/cobs.hpp"
 #include "tagtruth/core/wire/mavlink.hpp"
 #include "tagtruth/core/wire/telemetry_packet.hpp"
@@ -41,7 +43,10 @@ OutputLinks& links() {
 }
 
 using Bytes = std::vector<std::uint8_t>;
-constexpr std::int64_t kMs = 1'000'000;
+using testing::countOf;
+using testing::kMs;
+using testing::readAll;
+using testing::sampleFor;
 
 class ManualClock final : public hal::Clock {
  public:
@@ -81,22 +86,6 @@ std::vector<Bytes> receiveAll(int fd, int quiet_ms = 100) {
   return out;
 }
 
-core::AttitudeSample sampleFor(std::uint64_t frame, std::int64_t capture_ns) {
-  core::AttitudeSample s;
-  s.sequence = frame;
-  s.capture_time_ns = capture_ns;
-  const double t = static_cast<double>(frame);
-  s.attitude = {0.01 * t, -0.02 * t, 0.5 + 0.001 * t};
-  s.euler_rates = {0.1, 0.2, 0.3 + t};
-  s.body_rates = {-0.1 * t, 0.25, 0.125};
-  s.sigma_attitude = {1e-3, 2e-3, 3e-3 + t};
-  s.sigma_body_rates = {4e-3, 5e-3, 6e-3};
-  s.q_IB = core::quaternionFromEuler321(s.attitude);
-  s.flags = core::kFlagFilterInitialised | (frame % 2 ? core::kFlagMeasurementUsed : 0u);
-  s.tags_used = static_cast<std::uint16_t>(frame % 5);
-  return s;
-}
-
 OutputConfig udpNative(int port) {
   OutputConfig c;
   c.kind = "udp";
@@ -104,22 +93,6 @@ OutputConfig udpNative(int port) {
   c.destination = "127.0.0.1:" + std::to_string(port);
   c.line = 7;
   return c;
-}
-
-std::string readAll(std::FILE* f) {
-  std::fflush(f);
-  std::rewind(f);
-  std::string s;
-  char buf[512];
-  while (std::fgets(buf, sizeof buf, f)) s += buf;
-  return s;
-}
-
-int countOf(const std::string& hay, const std::string& needle) {
-  int n = 0;
-  for (std::size_t at = hay.find(needle); at != std::string::npos; at = hay.find(needle, at + 1))
-    ++n;
-  return n;
 }
 
 TEST(OutputSet, OpenRejectsBadEntriesNamingEntryAndLine) {

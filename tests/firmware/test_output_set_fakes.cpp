@@ -15,7 +15,9 @@
 #include <vector>
 
 #include "fake_links.hpp"
+#include "output_samples.hpp"
 #include "outputs/output_set.hpp"
+#include "stream_text.hpp"
 #include "tagtruth/core/wire/cobs.hpp"
 #include "tagtruth/core/wire/mavlink.hpp"
 #include "tagtruth/core/wire/telemetry_packet.hpp"
@@ -24,23 +26,14 @@ namespace tagtruth::firmware {
 namespace {
 
 using testing::Bytes;
+using testing::countOf;
 using testing::FakeClock;
 using testing::FakeDatagramLink;
 using testing::FakeLinks;
 using testing::FakeSerialLink;
-constexpr std::int64_t kMs = 1'000'000;
-
-core::AttitudeSample sampleFor(std::uint64_t frame, std::int64_t capture_ns,
-                               bool initialised = true) {
-  core::AttitudeSample s;
-  s.sequence = frame;
-  s.capture_time_ns = capture_ns;
-  const double t = static_cast<double>(frame);
-  s.attitude = {0.01 * t, -0.02 * t, 0.5 + 0.001 * t};
-  s.q_IB = core::quaternionFromEuler321(s.attitude);
-  s.flags = initialised ? core::kFlagFilterInitialised : 0u;
-  return s;
-}
+using testing::kMs;
+using testing::readAll;
+using testing::sampleFor;
 
 OutputConfig udpNative() {
   OutputConfig c;
@@ -56,22 +49,6 @@ OutputConfig udpMavlink(std::uint32_t messages) {
   c.format = "mavlink";
   c.messages = messages;
   return c;
-}
-
-std::string readAll(std::FILE* f) {
-  std::fflush(f);
-  std::rewind(f);
-  std::string s;
-  char buf[512];
-  while (std::fgets(buf, sizeof buf, f)) s += buf;
-  return s;
-}
-
-int countOf(const std::string& hay, const std::string& needle) {
-  int n = 0;
-  for (std::size_t at = hay.find(needle); at != std::string::npos; at = hay.find(needle, at + 1))
-    ++n;
-  return n;
 }
 
 // The MAVLink message ids in a run of datagrams (or of serial writes), in order.

@@ -12,10 +12,13 @@
 #include "app/system.hpp"
 #include "config/config.hpp"
 #include "loop/pipeline.hpp"
+#include "stream_text.hpp"
 #include "tagtruth/platform/linux/system_clock.hpp"
 
 namespace tagtruth::firmware {
 namespace {
+
+using testing::readAll;
 
 class CountingListener final : public LoopListener {
  public:
@@ -52,15 +55,6 @@ std::unique_ptr<Pipeline> makeLoop(bool realtime, std::uint64_t max_frames,
   std::unique_ptr<Pipeline> p = Pipeline::create(std::move(parts), clock, error);
   if (!p) ADD_FAILURE() << error;
   return p;
-}
-
-std::string readAll(std::FILE* f) {
-  std::rewind(f);
-  std::string text;
-  char buf[4096];
-  std::size_t n = 0;
-  while ((n = std::fread(buf, 1, sizeof(buf), f)) > 0) text.append(buf, n);
-  return text;
 }
 
 struct ParsedLine {

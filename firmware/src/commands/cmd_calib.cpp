@@ -37,7 +37,7 @@ constexpr std::int64_t kExportFormatVersion = 1;
 // carry 17 significant digits; hand edits with 4-5 digits pass and are re-orthonormalised).
 constexpr double kImportRotationTolerance = 1e-4;
 
-void printHelp(std::FILE* out) {
+void printCalibHelp(std::FILE* out) {
   std::fprintf(out,
                "usage: tagtruth calib <action> [--config FILE] [--store PATH]\n\n"
                "  show [--json]            the stored calibration (R_IC, Euler angles, residuals,\n"
@@ -432,7 +432,7 @@ int cmdCalib(int argc, char** argv) {
   bool json = false, yes = false;
   std::vector<std::string> positionals;  // ACTION [FILE]
   ArgParser args("tagtruth calib", " (try --help)");
-  args.help(printHelp)
+  args.help(printCalibHelp)
       .flag({"--json"}, json)
       .flag({"--yes", "-y"}, yes)
       .option({"--config"}, config_path)
@@ -453,7 +453,7 @@ int cmdCalib(int argc, char** argv) {
                  action.empty() ? "tagtruth calib: missing action\n"
                                 : "tagtruth calib: unknown action '%s'\n",
                  action.c_str());
-    printHelp(stderr);
+    printCalibHelp(stderr);
     return kExitBadConfig;
   }
   if (needs_file && file.empty()) {

@@ -43,7 +43,7 @@ namespace {
 constexpr int kDefaultFramesPerPlacement = 30;
 constexpr int kLiveSettleFrames = 5;  // live cameras: frames dropped before a placement
 
-void printHelp(std::FILE* out) {
+void printCalibrateHelp(std::FILE* out) {
   std::fprintf(
       out,
       "usage: tagtruth calibrate [--config FILE] [--angles LIST] [--frames-per-placement N]\n"
@@ -331,7 +331,7 @@ struct CalibrateArgs {
 // false: stop with exit_code (help printed, or a bad argument reported).
 bool parseCalibrateArgs(int argc, char** argv, CalibrateArgs& a, int& exit_code) {
   ArgParser args("tagtruth calibrate", " (try --help)");
-  args.help(printHelp)
+  args.help(printCalibrateHelp)
       .option({"--config"}, a.config_path)
       .option({"--angles"}, a.angles_text)
       .option({"--replay"}, a.replay_dir)

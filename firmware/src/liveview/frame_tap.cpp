@@ -1,16 +1,12 @@
 #include "liveview/frame_tap.hpp"
 
-#include <time.h>
-
 #include <cstring>
+
+#include "tagtruth/posix/monotonic_ns.hpp"
 
 namespace tagtruth::firmware {
 
-std::int64_t monotonicNs() {
-  timespec ts{};
-  clock_gettime(CLOCK_MONOTONIC, &ts);
-  return static_cast<std::int64_t>(ts.tv_sec) * 1'000'000'000LL + ts.tv_nsec;
-}
+using posix::monotonicNs;
 
 FrameTap::FrameTap(int max_width, int max_height) : max_width_(max_width), max_height_(max_height) {
   for (TapFrame& s : slots_) s.pixels.resize(static_cast<std::size_t>(max_width) * max_height);

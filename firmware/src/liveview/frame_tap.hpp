@@ -102,7 +102,4 @@ class FrameTap {
   std::atomic<std::int64_t> latency_ns_{0};
 };
 
-// CLOCK_MONOTONIC in nanoseconds.
-[[nodiscard]] std::int64_t monotonicNs();
-
 }  // namespace tagtruth::firmware

@@ -18,6 +18,7 @@
 #include "logging/json_text.hpp"
 #include "recording/overlay.hpp"
 #include "tagtruth/core/estimation/pivot_estimator.hpp"
+#include "tagtruth/posix/monotonic_ns.hpp"
 
 namespace tagtruth::firmware {
 namespace {
@@ -137,7 +138,7 @@ void LiveView::workerLoop() {
   const std::int64_t events_ns = interval(config_.events_hz);
   const std::int64_t video_ns = interval(config_.video_fps);
   std::int64_t last_stream_ns = 0;
-  rate_t0_ns_ = monotonicNs();
+  rate_t0_ns_ = posix::monotonicNs();
   while (running_) {
     bool video_active = false;
     {
@@ -157,7 +158,7 @@ void LiveView::workerLoop() {
       std::this_thread::sleep_for(std::chrono::milliseconds(2));
       continue;
     }
-    const std::int64_t now = monotonicNs();
+    const std::int64_t now = posix::monotonicNs();
     last_width_ = f->width;
     last_height_ = f->height;
     if (now - last_event_ns_ >= events_ns * 9 / 10) {
@@ -245,7 +246,7 @@ void LiveView::encodeStream(const TapFrame& f) {
 
 void LiveView::updateStatus(const TapFrame& f) {
   const TapCounters c = tap_.counters();
-  const std::int64_t now = monotonicNs();
+  const std::int64_t now = posix::monotonicNs();
   if (now - rate_t0_ns_ >= 1'000'000'000LL) {
     loop_fps_ =
         static_cast<double>(c.offered - rate_n0_) * 1e9 / static_cast<double>(now - rate_t0_ns_);

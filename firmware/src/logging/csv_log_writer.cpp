@@ -9,6 +9,7 @@
 #include <cstring>
 
 #include "tagtruth/core/geometry/rotation.hpp"
+#include "tagtruth/posix/monotonic_ns.hpp"
 
 namespace tagtruth::firmware {
 
@@ -52,12 +53,6 @@ std::size_t appendField(char* line, std::size_t pos, std::size_t cap, const char
   if (pos + 1 < cap) line[pos++] = '"';
   line[pos] = '\0';
   return pos;
-}
-
-std::int64_t monotonicNs() {
-  timespec ts{};
-  ::clock_gettime(CLOCK_MONOTONIC, &ts);
-  return static_cast<std::int64_t>(ts.tv_sec) * 1'000'000'000 + ts.tv_nsec;
 }
 
 }  // namespace
@@ -127,7 +122,7 @@ void CsvLog::setBuffering() {
     stdio_buffer_.assign(kStdioBufferBytes, '\0');
     std::setvbuf(file_, stdio_buffer_.data(), _IOFBF, stdio_buffer_.size());
   }
-  last_flush_ns_ = monotonicNs();
+  last_flush_ns_ = posix::monotonicNs();
 }
 
 void CsvLog::put(const char* data, std::size_t n) {
@@ -201,12 +196,12 @@ void CsvLog::write(const char* frame, double t_s, double utc_s, const core::Atti
 
 void CsvLog::flushIfDue() {
   if (file_ == nullptr) return;
-  if (!line_buffered_ && monotonicNs() - last_flush_ns_ < kFlushIntervalNs) return;
+  if (!line_buffered_ && posix::monotonicNs() - last_flush_ns_ < kFlushIntervalNs) return;
   flush();
 }
 
 void CsvLog::flush() {
-  if (file_ != nullptr) last_flush_ns_ = monotonicNs();
+  if (file_ != nullptr) last_flush_ns_ = posix::monotonicNs();
   if (file_ != nullptr && std::fflush(file_) != 0 && !write_failed_) {
     write_failed_ = true;
     std::fprintf(stderr, "tagtruth: writing the CSV log %s failed: %s\n", path_.c_str(),

@@ -15,17 +15,13 @@
 
 #include "tagtruth/core/realtime/spsc_queue.hpp"
 #include "tagtruth/platform/frame_time.hpp"
+#include "tagtruth/posix/monotonic_ns.hpp"
 
 namespace tagtruth::platform {
 
 namespace lc = libcamera;
 
 namespace {
-std::int64_t monotonicNowNs() {
-  timespec ts{};
-  clock_gettime(CLOCK_MONOTONIC, &ts);
-  return static_cast<std::int64_t>(ts.tv_sec) * 1000000000LL + ts.tv_nsec;
-}
 constexpr int kMaxBuffers = 16;
 }  // namespace
 
@@ -210,10 +206,10 @@ hal::Status LibcameraCamera::acquire(hal::Frame& frame, int timeout_ms) {
     return hal::Status::kInvalidArgument;
   }
   const std::int64_t deadline =
-      monotonicNowNs() + static_cast<std::int64_t>(timeout_ms) * 1000000LL;
+      posix::monotonicNs() + static_cast<std::int64_t>(timeout_ms) * 1000000LL;
   lc::Request* request = nullptr;
   while (!m.completed.pop(request)) {
-    const std::int64_t left = deadline - monotonicNowNs();
+    const std::int64_t left = deadline - posix::monotonicNs();
     if (left <= 0) {
       m.setErrorf("libcamera: no frame within %d ms", timeout_ms);
       return hal::Status::kTimeout;

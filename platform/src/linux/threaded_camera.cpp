@@ -9,15 +9,9 @@
 #include <ctime>
 #include <utility>
 
-namespace tagtruth::platform {
+#include "tagtruth/posix/monotonic_ns.hpp"
 
-namespace {
-std::int64_t monotonicNowNs() {
-  timespec ts{};
-  clock_gettime(CLOCK_MONOTONIC, &ts);
-  return static_cast<std::int64_t>(ts.tv_sec) * 1000000000LL + ts.tv_nsec;
-}
-}  // namespace
+namespace tagtruth::platform {
 
 ThreadedCamera::ThreadedCamera(std::unique_ptr<hal::Camera> inner, ThreadedCameraOptions options)
     : inner_(std::move(inner)), options_(std::move(options)) {
@@ -169,7 +163,7 @@ hal::Status ThreadedCamera::acquire(hal::Frame& frame, int timeout_ms) {
     return hal::Status::kInvalidArgument;
   }
   const std::int64_t deadline =
-      monotonicNowNs() + static_cast<std::int64_t>(timeout_ms < 0 ? 0 : timeout_ms) * 1000000LL;
+      posix::monotonicNs() + static_cast<std::int64_t>(timeout_ms < 0 ? 0 : timeout_ms) * 1000000LL;
   for (;;) {
     if (has_pending_) {
       has_pending_ = false;
@@ -203,7 +197,7 @@ hal::Status ThreadedCamera::acquire(hal::Frame& frame, int timeout_ms) {
       ++delivered_;
       return hal::Status::kOk;
     }
-    const std::int64_t left_ns = deadline - monotonicNowNs();
+    const std::int64_t left_ns = deadline - posix::monotonicNs();
     if (left_ns <= 0) {
       std::snprintf(error_.data(), error_.size(), "no frame within %d ms", timeout_ms);
       return hal::Status::kTimeout;

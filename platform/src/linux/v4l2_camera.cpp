@@ -14,16 +14,11 @@
 #include <ctime>
 
 #include "tagtruth/platform/frame_time.hpp"
+#include "tagtruth/posix/monotonic_ns.hpp"
 
 namespace tagtruth::platform {
 
 namespace {
-
-std::int64_t monotonicNowNs() {
-  timespec ts{};
-  clock_gettime(CLOCK_MONOTONIC, &ts);
-  return static_cast<std::int64_t>(ts.tv_sec) * 1000000000LL + ts.tv_nsec;
-}
 
 void sleepNs(std::int64_t ns) {
   if (ns <= 0) return;
@@ -434,12 +429,12 @@ hal::Status V4l2Camera::loseDevice(const char* why, int err) {
   lost_ = true;
   rebase_pending_ = have_last_;
   backoff_ms_ = std::max(1, options_.backoff_initial_ms);
-  next_reopen_ns_ = monotonicNowNs() + static_cast<std::int64_t>(backoff_ms_) * 1000000LL;
+  next_reopen_ns_ = posix::monotonicNs() + static_cast<std::int64_t>(backoff_ms_) * 1000000LL;
   return hal::Status::kDeviceLost;
 }
 
 hal::Status V4l2Camera::waitForReopen(int timeout_ms) {
-  const std::int64_t now = monotonicNowNs();
+  const std::int64_t now = posix::monotonicNs();
   const std::int64_t deadline =
       now + static_cast<std::int64_t>(std::max(0, timeout_ms)) * 1000000LL;
   if (next_reopen_ns_ > deadline) {
@@ -455,7 +450,7 @@ hal::Status V4l2Camera::waitForReopen(int timeout_ms) {
     return hal::Status::kOk;
   }
   backoff_ms_ = std::min(backoff_ms_ * 2, std::max(backoff_ms_, options_.backoff_max_ms));
-  next_reopen_ns_ = monotonicNowNs() + static_cast<std::int64_t>(backoff_ms_) * 1000000LL;
+  next_reopen_ns_ = posix::monotonicNs() + static_cast<std::int64_t>(backoff_ms_) * 1000000LL;
   return hal::Status::kDeviceLost;
 }
 
@@ -464,7 +459,7 @@ hal::Status V4l2Camera::acquire(hal::Frame& frame, int timeout_ms) {
     setError("%s: acquire() before start()", options_.device.c_str());
     return hal::Status::kInvalidArgument;
   }
-  const std::int64_t t0 = monotonicNowNs();
+  const std::int64_t t0 = posix::monotonicNs();
   const std::int64_t deadline = t0 + static_cast<std::int64_t>(std::max(0, timeout_ms)) * 1000000LL;
   if (lost_) {
     const hal::Status s = waitForReopen(timeout_ms);
@@ -479,7 +474,7 @@ hal::Status V4l2Camera::acquire(hal::Frame& frame, int timeout_ms) {
   if (decoded && freePoolSlot() < 0) return hal::Status::kWouldBlock;
 
   for (;;) {
-    const std::int64_t now = monotonicNowNs();
+    const std::int64_t now = posix::monotonicNs();
     const int remaining_ms =
         static_cast<int>(std::max<std::int64_t>(0, (deadline - now + 999999) / 1000000));
     pollfd p{fd_, POLLIN, 0};
@@ -502,7 +497,7 @@ hal::Status V4l2Camera::acquire(hal::Frame& frame, int timeout_ms) {
       if (err == EAGAIN) {
         // poll woke without a filled buffer (spurious, or the error bits): try again
         // within the caller's timeout.
-        if (monotonicNowNs() < deadline) continue;
+        if (posix::monotonicNs() < deadline) continue;
         return hal::Status::kTimeout;
       }
       return loseDevice("VIDIOC_DQBUF failed", err);
@@ -521,7 +516,7 @@ hal::Status V4l2Camera::acquire(hal::Frame& frame, int timeout_ms) {
     const std::int64_t stamp = monotonic
                                    ? static_cast<std::int64_t>(b.timestamp.tv_sec) * 1000000000LL +
                                          static_cast<std::int64_t>(b.timestamp.tv_usec) * 1000LL
-                                   : monotonicNowNs();
+                                   : posix::monotonicNs();
     // Auto exposure moves the exposure time: read it again about once a second (one
     // ioctl, no allocation).
     if (auto_exposure_ && ++frames_since_exposure_read_ >= static_cast<int>(fps_ + 0.5))
