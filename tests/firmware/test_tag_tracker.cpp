@@ -85,6 +85,11 @@ struct Agreement {
   int differing = 0;      // tracked tags more than 0.1 px from the library's corners
   int worse_than_library = 0;  // of those, farther from the true corners than the library's
   double max_corner_diff_px = 0.0;
+  // Tracked tags more than 0.02 px from the library's corners: their mean distance from the
+  // true corners, tracked and library (px, mean over the four corners and the tags).
+  int beyond_002_px = 0;
+  double beyond_tracked_err_px = 0.0;
+  double beyond_library_err_px = 0.0;
 };
 
 Agreement compareWithLibrary(const char* preset, int frames, int step) {
@@ -121,24 +126,29 @@ Agreement compareWithLibrary(const char* preset, int frames, int step) {
       for (std::size_t i = 0; i < 4; ++i)
         diff = std::max(diff, (t->corners_px[i] - d.corners_px[i]).norm());
       a.max_corner_diff_px = std::max(a.max_corner_diff_px, diff);
-      if (diff > 0.1) {
-        // Not the same answer: then the tracked corners must be no farther from the truth.
-        ++a.differing;
-        core::ProjectedTag truth;
-        if (core::projectTag(s.intrinsics, *s.layout.find(d.id), r.R_CB, r.t_CB, truth)) {
-          double tracked_err = 0.0, library_err = 0.0;
-          for (std::size_t i = 0; i < 4; ++i) {
-            tracked_err += 0.25 * (t->corners_px[i] - truth.corners_px[i]).norm();
-            library_err += 0.25 * (d.corners_px[i] - truth.corners_px[i]).norm();
-          }
-          std::printf(
-              "%s frame %llu tag %d: %.3f px from the library's corners; from the "
-              "truth: tracked %.3f px, library %.3f px\n",
-              preset, static_cast<unsigned long long>(seq), d.id, diff, tracked_err, library_err);
-          if (tracked_err > library_err + 0.05) ++a.worse_than_library;
-        }
+      if (diff <= 0.02) {
+        ++a.within_002_px;
+        continue;
       }
-      if (diff <= 0.02) ++a.within_002_px;
+      // Not the same answer: then the tracked corners must be no farther from the truth.
+      core::ProjectedTag truth;
+      if (!core::projectTag(s.intrinsics, *s.layout.find(d.id), r.R_CB, r.t_CB, truth)) continue;
+      double tracked_err = 0.0, library_err = 0.0;
+      for (std::size_t i = 0; i < 4; ++i) {
+        tracked_err += 0.25 * (t->corners_px[i] - truth.corners_px[i]).norm();
+        library_err += 0.25 * (d.corners_px[i] - truth.corners_px[i]).norm();
+      }
+      ++a.beyond_002_px;
+      a.beyond_tracked_err_px += tracked_err;
+      a.beyond_library_err_px += library_err;
+      std::printf(
+          "%s frame %llu tag %d: %.3f px from the library's corners; from the truth: tracked "
+          "%.3f px, library %.3f px\n",
+          preset, static_cast<unsigned long long>(seq), d.id, diff, tracked_err, library_err);
+      if (diff > 0.1) {
+        ++a.differing;
+        if (tracked_err > library_err + 0.05) ++a.worse_than_library;
+      }
     }
   }
   return a;
@@ -164,6 +174,15 @@ void expectAgreement(const char* preset, const Agreement& a, int min_frames, int
   EXPECT_GE(a.within_002_px * 100, a.tracked_tags * 90);
   EXPECT_LE(a.differing * 100, a.tracked_tags * 2);
   EXPECT_EQ(a.worse_than_library, 0);
+  // Where the two differ at all, tracking is no farther from the truth on average.
+  if (a.beyond_002_px > 0) {
+    const double n = a.beyond_002_px;
+    std::printf(
+        "%s: %d tags beyond 0.02 px; mean distance from the true corners: tracked %.3f "
+        "px, library full frame %.3f px\n",
+        preset, a.beyond_002_px, a.beyond_tracked_err_px / n, a.beyond_library_err_px / n);
+    EXPECT_LE(a.beyond_tracked_err_px, a.beyond_library_err_px + 0.01 * n);
+  }
 }
 
 TEST(TagTracker, TracksEveryTagTheLibraryFindsFullFrameWithTheSameCorners1280x720) {
