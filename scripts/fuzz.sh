@@ -14,7 +14,9 @@
 # Prints per target: executions, coverage (edges) and features at the end.
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-build="$here/build/fuzz"
+# TAGTRUTH_FUZZ_DIR: another clang build that has the targets (scripts/test.sh's sanitizer
+# stage, with TAGTRUTH_FUZZ_BUILD=0: already built there).
+build="${TAGTRUTH_FUZZ_DIR:-$here/build/fuzz}"
 mode="${1:-smoke}"
 shift || true
 jobs="${TAGTRUTH_JOBS:-$(nproc)}"

@@ -1,7 +1,9 @@
 // Bad input to the built `tagtruth` binary: a clear one-line error (or a counted skip),
 // the documented exit code, never a crash.
 // GCC 12 false positive in libstdc++ string concatenation at -O2/-O3 (GCC bug 105329).
+#if defined(__GNUC__) && !defined(__clang__)
 #pragma GCC diagnostic ignored "-Wrestrict"
+#endif
 
 #include <gtest/gtest.h>
 #include <sys/wait.h>

@@ -57,6 +57,16 @@ TEST(Realtime, AffinityPinsTheThreadAndRefusesMissingCpus) {
   t.join();
 }
 
+// ASan's runtime turns mlockall into a no-op returning 0 (GCC says so with
+// __SANITIZE_ADDRESS__, clang with __has_feature).
+#if defined(__SANITIZE_ADDRESS__)
+#define TAGTRUTH_TEST_ASAN 1
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer)
+#define TAGTRUTH_TEST_ASAN 1
+#endif
+#endif
+
 TEST(Realtime, MlockallLocksOrExplains) {
   std::string error;
   if (lockAllMemory(error)) {
@@ -68,7 +78,7 @@ TEST(Realtime, MlockallLocksOrExplains) {
     while (std::fgets(line, sizeof(line), f) != nullptr)
       if (std::sscanf(line, "VmLck: %ld kB", &locked_kb) == 1) break;
     std::fclose(f);
-#ifndef __SANITIZE_ADDRESS__  // ASan's runtime turns mlockall into a no-op returning 0
+#ifndef TAGTRUTH_TEST_ASAN
     EXPECT_GT(locked_kb, 0);
 #endif
     munlockall();

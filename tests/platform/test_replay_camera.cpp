@@ -1,7 +1,9 @@
 // Replay camera on real files in a temporary folder: PGM, PPM, PNG and JPEG decoding,
 // timestamps.csv, and every fault reported, counted and skipped.
 // GCC 12 false positive in libstdc++ string concatenation at -O2/-O3 (GCC bug 105329).
+#if defined(__GNUC__) && !defined(__clang__)
 #pragma GCC diagnostic ignored "-Wrestrict"
+#endif
 
 #include <gtest/gtest.h>
 #include <png.h>

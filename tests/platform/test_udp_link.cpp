@@ -27,7 +27,7 @@ using Bytes = std::vector<std::uint8_t>;
 // A UDP receiver on an ephemeral loopback port.
 class Receiver {
  public:
-  explicit Receiver(int family = AF_INET) : family_(family) {
+  explicit Receiver(int family = AF_INET) {
     fd_ = ::socket(family, SOCK_DGRAM | SOCK_CLOEXEC, 0);
     if (family == AF_INET) {
       sockaddr_in a{};
@@ -66,7 +66,6 @@ class Receiver {
   }
 
  private:
-  int family_;
   int fd_ = -1;
   int port_ = 0;
   bool ok_ = false;
