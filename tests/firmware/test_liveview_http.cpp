@@ -369,6 +369,20 @@ TEST_F(LiveViewHttp, MalformedRequestsGet4xx) {
   EXPECT_EQ(get(port_, "/status.json").status, 200);
 }
 
+// A POST that does not say how long its body is (curl -X POST without data sends none)
+// would make cpp-httplib read until its 5 s timeout and answer 400; the gate answers 411
+// with what to send. The header name is case-insensitive, and a Content-Length of 0 passes.
+TEST_F(LiveViewHttp, APostWithoutContentLengthGets411) {
+  startView();
+  const auto bare = request(port_, "POST /api/video/stop HTTP/1.1\r\nHost: x\r\n" + auth_ + "\r\n");
+  EXPECT_EQ(bare.status, 411);
+  const auto lower = request(
+      port_, "POST /api/video/stop HTTP/1.1\r\nHost: x\r\n" + auth_ + "content-length: 0\r\n\r\n");
+  EXPECT_NE(lower.status, 411);
+  EXPECT_GE(lower.status, 200);
+  EXPECT_EQ(get(port_, "/status.json").status, 200);
+}
+
 TEST_F(LiveViewHttp, TooManyViewersGet503) {
   startView();
   std::vector<int> fds;

@@ -11,8 +11,10 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cctype>
 #include <cerrno>
 #include <cstring>
+#include <string_view>
 
 namespace tagtruth::firmware {
 
@@ -49,6 +51,37 @@ void reply(int fd, const char* status_line, const char* text) {
 // a line terminator, section 2.2).
 bool headComplete(const std::string& head) {
   return head.find("\r\n\r\n") != std::string::npos || head.find("\n\n") != std::string::npos;
+}
+
+// A request that says it has a body but not how long it is: a POST (or PUT, PATCH) with
+// neither Content-Length nor Transfer-Encoding. cpp-httplib would read such a body until
+// the connection closes, i.e. until its 5 s read timeout, before answering 400; the gate
+// answers 411 at once instead (RFC 9110 section 15.5.12). `curl -X POST URL` sends such a
+// request; browsers send Content-Length: 0.
+bool bodyLengthMissing(const std::string& head) {
+  const std::size_t line_end = head.find('\n');
+  const std::string_view request_line(head.data(),
+                                      line_end == std::string::npos ? head.size() : line_end);
+  const bool has_body = request_line.starts_with("POST ") || request_line.starts_with("PUT ") ||
+                        request_line.starts_with("PATCH ");
+  if (!has_body) return false;
+  // Each header line: a name, a colon; names are case-insensitive (RFC 9110 section 5.1).
+  auto starts_with_name = [](std::string_view line, std::string_view name) {
+    if (line.size() <= name.size() || line[name.size()] != ':') return false;
+    for (std::size_t i = 0; i < name.size(); ++i)
+      if (std::tolower(static_cast<unsigned char>(line[i])) != name[i]) return false;
+    return true;
+  };
+  std::size_t at = line_end == std::string::npos ? head.size() : line_end + 1;
+  while (at < head.size()) {
+    std::size_t end = head.find('\n', at);
+    if (end == std::string::npos) end = head.size();
+    const std::string_view line(head.data() + at, end - at);
+    if (starts_with_name(line, "content-length") || starts_with_name(line, "transfer-encoding"))
+      return false;
+    at = end + 1;
+  }
+  return true;
 }
 
 int connectLoopback(int port) {
@@ -151,6 +184,7 @@ HttpGateStats HttpGate::stats() const {
   s.evicted = evicted_.load();
   s.refused = refused_.load();
   s.too_large = too_large_.load();
+  s.length_required = length_required_.load();
   return s;
 }
 
@@ -207,6 +241,13 @@ void HttpGate::readHead(std::size_t index, std::int64_t now_ms) {
     return;
   }
   // The head is complete: relay it (and whatever followed it) to the server.
+  if (bodyLengthMissing(p.head)) {
+    ++length_required_;
+    reply(p.fd, "411 Length Required",
+          "a POST needs a Content-Length header (Content-Length: 0 without a body)\n");
+    closePending(index);
+    return;
+  }
   if (static_cast<int>(relays_.size()) >= config_.max_connections) {
     ++refused_;
     reply(p.fd, "503 Service Unavailable", "too many connections\n");

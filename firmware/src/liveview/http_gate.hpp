@@ -10,7 +10,8 @@
 //   - a deadline for the whole head (header_timeout_ms from accept): late ones are closed;
 //   - at most max_pending such half-open connections: the oldest is dropped for a new one;
 //   - at most max_connections relayed at once: more get 503 and are closed;
-//   - a head larger than max_head_bytes gets 431.
+//   - a head larger than max_head_bytes gets 431;
+//   - a POST without Content-Length (or Transfer-Encoding) gets 411 at once.
 // A complete head is relayed, with everything after it, to the HTTP server on a loopback
 // port, and the reply back, through bounded buffers (a client that stops reading is
 // dropped after idle_timeout_ms without progress). stop() closes every connection and
@@ -40,10 +41,11 @@ struct HttpGateConfig {
 struct HttpGateStats {
   std::uint64_t accepted = 0;
   std::uint64_t relayed = 0;
-  std::uint64_t timed_out = 0;  // head not complete within header_timeout_ms
-  std::uint64_t evicted = 0;    // dropped for a newer half-open connection
-  std::uint64_t refused = 0;    // 503: max_connections relayed already
-  std::uint64_t too_large = 0;  // 431
+  std::uint64_t timed_out = 0;        // head not complete within header_timeout_ms
+  std::uint64_t evicted = 0;          // dropped for a newer half-open connection
+  std::uint64_t refused = 0;          // 503: max_connections relayed already
+  std::uint64_t too_large = 0;        // 431
+  std::uint64_t length_required = 0;  // 411: a POST without Content-Length
 };
 
 class HttpGate {
@@ -97,7 +99,7 @@ class HttpGate {
   std::vector<Relay> relays_;
   std::atomic<int> pending_count_{0}, relay_count_{0};
   std::atomic<std::uint64_t> accepted_{0}, relayed_total_{0}, timed_out_{0}, evicted_{0},
-      refused_{0}, too_large_{0};
+      refused_{0}, too_large_{0}, length_required_{0};
   std::atomic<bool> running_{false};
   std::thread thread_;
 };
