@@ -180,6 +180,37 @@ TEST_F(ReplayDir, TimestampsCsvSetsTheOrderNotTheNames) {
   EXPECT_EQ(cam->stats().errors, 0u);
 }
 
+TEST_F(ReplayDir, TimestampsCsvNamesWithACommaOrAQuoteAreWrittenInDoubleQuotes) {
+  // RFC 4180 quoting: "a,b.pgm" and "say ""hi"".pgm"; an unquoted name ends at its comma.
+  writePgm(dir_ / "a,b.pgm", pattern(0));
+  writePgm(dir_ / "say \"hi\".pgm", pattern(1));
+  writePgm(dir_ / "plain.pgm", pattern(2));
+  const std::string csv =
+      "frame,t_s\n\"a,b.pgm\",1.0\n\"say \"\"hi\"\".pgm\" , 1.1\nplain.pgm,1.2\n";
+  writeBytes(dir_ / "timestamps.csv", csv.data(), csv.size());
+  std::string error;
+  auto cam = open(error);
+  ASSERT_TRUE(cam) << error;
+  hal::Frame f;
+  const char* names[] = {"a,b.pgm", "say \"hi\".pgm", "plain.pgm"};
+  for (int i = 0; i < 3; ++i) {
+    ASSERT_EQ(cam->acquire(f, 0), hal::Status::kOk) << cam->lastError();
+    EXPECT_STREQ(f.name, names[i]);
+    EXPECT_EQ(f.capture_time_ns, 1000000000LL + i * 100000000LL);
+    cam->release(f);
+  }
+  EXPECT_EQ(cam->stats().errors, 0u);
+
+  // An unclosed quote is a bad row, named with its line.
+  const std::string bad = "frame,t_s\n\"a,b.pgm,1.0\n";
+  writeBytes(dir_ / "timestamps.csv", bad.data(), bad.size());
+  EXPECT_FALSE(open(error));
+  EXPECT_NE(error.find("timestamps.csv:2: expected 'file,t_s' (a name with a comma in double "
+                       "quotes"),
+            std::string::npos)
+      << error;
+}
+
 TEST_F(ReplayDir, TimestampsCsvWithUtcGivesEachFrameItsUnixTime) {
   writePgm(dir_ / "f0.pgm", pattern(0));
   writePgm(dir_ / "f1.pgm", pattern(1));

@@ -85,6 +85,41 @@ bool parseTime(const std::string& value, double& out) {
   return !value.empty() && end != value.c_str() && *end == '\0' && errno == 0 && std::isfinite(out);
 }
 
+// The first cell of a timestamps.csv row, the file name, and the rest of the row after its
+// comma. A name may be quoted as in RFC 4180 ("a,b.png", "say ""hi"".png"), which is how a
+// name with a comma or a quote is written; an unquoted name ends at the first comma.
+bool splitNameCell(const std::string& row, std::string& name, std::string& rest) {
+  name.clear();
+  std::size_t after = 0;
+  if (!row.empty() && row[0] == '"') {
+    std::size_t i = 1;
+    for (;; ++i) {
+      if (i >= row.size()) return false;  // no closing quote
+      if (row[i] != '"') {
+        name += row[i];
+        continue;
+      }
+      if (i + 1 < row.size() && row[i + 1] == '"') {
+        name += '"';
+        ++i;
+        continue;
+      }
+      break;
+    }
+    std::size_t comma = i + 1;
+    while (comma < row.size() && std::isspace(static_cast<unsigned char>(row[comma]))) ++comma;
+    if (comma >= row.size() || row[comma] != ',') return false;
+    after = comma + 1;
+  } else {
+    const std::size_t comma = row.find(',');
+    if (comma == std::string::npos) return false;
+    name = trim(row.substr(0, comma));
+    after = comma + 1;
+  }
+  rest = trim(row.substr(after));
+  return true;
+}
+
 bool parseTimestamps(const fs::path& file, std::map<std::string, ListedTime>& times,
                      std::vector<std::string>& order, std::string& error) {
   // A listing of 40 bytes a frame: 64 MiB is a day at 20 fps. Larger, or not a file
@@ -126,14 +161,14 @@ bool parseTimestamps(const fs::path& file, std::map<std::string, ListedTime>& ti
       header = true;
       continue;
     }
-    const std::size_t comma = t.find(',');
-    if (comma == std::string::npos) {
-      error =
-          file.string() + ":" + std::to_string(line_no) + ": expected 'file,t_s', got '" + t + "'";
+    std::string name, value;
+    if (!splitNameCell(t, name, value)) {
+      error = file.string() + ":" + std::to_string(line_no) +
+              ": expected 'file,t_s' (a name with a comma in double quotes, \"\" for a quote), "
+              "got '" +
+              t + "'";
       return false;
     }
-    const std::string name = trim(t.substr(0, comma));
-    std::string value = trim(t.substr(comma + 1));
     ListedTime listed;
     const std::size_t second = value.find(',');
     const std::string utc_value = second == std::string::npos ? "" : trim(value.substr(second + 1));
