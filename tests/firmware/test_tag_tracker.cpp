@@ -155,9 +155,9 @@ Agreement compareWithLibrary(const char* preset, int frames, int step) {
 }
 
 // Corners: a region aligned to the library's threshold tiles segments a tag as the full
-// frame does; what is left are the library's own rounding differences (its quad fit sums
-// absolute pixel coordinates in floating point, docs/detector.md): a few tags
-// differ by up to ~0.06 px, as far from the truth either way. A tag seen almost edge on
+// frame does; what is left are small differences inside the library's quad fit on the crop
+// (docs/detector.md): a few tags differ by up to ~0.06 px, as far from the truth either
+// way. A tag seen almost edge on
 // can come out differently when its black border touches dark background beyond the
 // region (the full frame's segmentation joins them): then the tracked corners must be no
 // worse against the true corners. A wrong +0.5 px convention or misaligned tiles
