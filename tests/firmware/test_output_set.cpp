@@ -549,6 +549,36 @@ TEST(OutputSet, NobodyListeningIsCountedReportedOnceAndRetriedWithBackoffUntilSo
   std::fclose(log);
 }
 
+TEST(OutputSet, AHostThatDoesNotResolveIsRetriedLikeAMissingSerialDevice) {
+  // Before: open() failed ("cannot resolve"), so `run` would not start while the lab's
+  // DNS or network was down; a missing serial device was already retried.
+  ManualClock clock;
+  OutputSet set;
+  std::FILE* log = std::tmpfile();
+  set.setLog(log);
+  OutputConfig c = udpNative(0);
+  c.destination = "ground-station.invalid:47800";  // RFC 6761: never resolves
+  std::string error;
+  ASSERT_TRUE(set.open({c}, links(), clock, error)) << error;
+  for (int f = 0; f < 500; ++f) {  // 5 s at 100 Hz
+    clock.mono += 10 * kMs;
+    core::AttitudeSample s = sampleFor(static_cast<std::uint64_t>(f), clock.mono);
+    set.publish(s);
+  }
+  const OutputCounters& counters = set.counters(0);
+  EXPECT_EQ(counters.sent, 0u);
+  EXPECT_EQ(counters.dropped, 500u);
+  const auto unresolved = counters.errors[static_cast<int>(hal::LinkError::kUnresolved)];
+  EXPECT_GE(unresolved, 3u);    // retried ...
+  EXPECT_LT(unresolved, 100u);  // ... with backoff, not every frame
+  const std::string text = readAll(log);
+  EXPECT_EQ(countOf(text, "host name does not resolve"), 1) << text;
+  EXPECT_NE(text.find("ground-station.invalid:47800"), std::string::npos) << text;
+  EXPECT_NE(text.find("config line 7"), std::string::npos) << text;
+  EXPECT_NE(text.find("looked up again"), std::string::npos) << text;
+  std::fclose(log);
+}
+
 // A pty pair whose slave is reached through a symlink, like /dev/serial/by-id/...
 class LabSerial {
  public:

@@ -4,6 +4,7 @@
 #include <fcntl.h>
 #include <gtest/gtest.h>
 #include <net/if.h>
+#include <netdb.h>
 #include <netinet/in.h>
 #include <poll.h>
 #include <sched.h>
@@ -11,9 +12,12 @@
 #include <unistd.h>
 
 #include <array>
+#include <atomic>
 #include <cerrno>
 #include <chrono>
 #include <cstring>
+#include <memory>
+#include <string>
 #include <thread>
 #include <vector>
 
@@ -111,7 +115,127 @@ TEST(UdpLink, CreateRejectsBadOptionsWithAMessage) {
   bad_ttl.multicast_ttl = 300;
   EXPECT_EQ(UdpLink::create("239.255.0.1:5000", 1, bad_ttl, error), nullptr);
   EXPECT_NE(error.find("ttl"), std::string::npos);
-  EXPECT_EQ(UdpLink::create("no-such-host.invalid:5000", 1, {}, error), nullptr);
+}
+
+// A loopback address for an injected resolver to hand out.
+sockaddr_storage loopbackAddress(int port, socklen_t& length) {
+  sockaddr_storage s{};
+  auto* a = reinterpret_cast<sockaddr_in*>(&s);
+  a->sin_family = AF_INET;
+  a->sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  a->sin_port = htons(static_cast<std::uint16_t>(port));
+  length = sizeof(sockaddr_in);
+  return s;
+}
+
+// Polls reopen() (as the output's backoff does) until it opens or ~10 s have gone.
+hal::Status reopenUntilOpen(UdpLink& link) {
+  hal::Status st = link.reopen();
+  for (int i = 0; i < 2000 && st != hal::Status::kOk; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    st = link.reopen();
+  }
+  return st;
+}
+
+TEST(UdpLink, AHostNameThatDoesNotResolveIsNotAnErrorAtCreate) {
+  // Before: "cannot resolve" was fatal at start, while a missing serial device was
+  // retried. ".invalid" never resolves (RFC 6761).
+  std::string error;
+  auto link = UdpLink::create("no-such-host.invalid:5000", 1, {}, error);
+  ASSERT_NE(link, nullptr) << error;
+  EXPECT_FALSE(link->isResolved());
+  EXPECT_EQ(link->address(), "no-such-host.invalid:5000");
+  EXPECT_EQ(link->reopen(), hal::Status::kIoError);
+  EXPECT_EQ(link->lastError(), hal::LinkError::kUnresolved);
+  EXPECT_FALSE(link->lastErrorDetail().empty());
+  EXPECT_FALSE(link->isOpen());
+  EXPECT_EQ(link->send(payload(1)), hal::Status::kDeviceLost);
+}
+
+TEST(UdpLink, ANameThatResolvesLaterOpensTheLinkThen) {
+  Receiver rx;
+  ASSERT_TRUE(rx.ok());
+  auto calls = std::make_shared<std::atomic<int>>(0);
+  UdpLinkOptions options;
+  options.first_retry_ms = 5;
+  const int port = rx.port();
+  // The DNS answers "try again" twice (the network is still coming up), then the address.
+  options.resolver = [calls, port](const std::string& host, const std::string& service,
+                                   sockaddr_storage& address, socklen_t& length) {
+    EXPECT_EQ(host, "ground.lab");
+    EXPECT_EQ(service, std::to_string(port));
+    if (calls->fetch_add(1) < 2) return EAI_AGAIN;
+    address = loopbackAddress(port, length);
+    return 0;
+  };
+  std::string error;
+  auto link = UdpLink::create("ground.lab:" + std::to_string(port), 1, options, error);
+  ASSERT_NE(link, nullptr) << error;
+  ASSERT_FALSE(link->isResolved());
+  ASSERT_EQ(link->reopen(), hal::Status::kIoError);
+  EXPECT_EQ(link->lastError(), hal::LinkError::kUnresolved);
+  ASSERT_EQ(reopenUntilOpen(*link), hal::Status::kOk);
+  EXPECT_TRUE(link->isResolved());
+  EXPECT_GE(calls->load(), 3);
+  for (std::uint8_t i = 0; i < 5; ++i) {
+    ASSERT_EQ(link->send(payload(i)), hal::Status::kOk);
+    EXPECT_EQ(rx.receive(), payload(i));
+  }
+}
+
+TEST(UdpLink, ReopenNeverWaitsForAResolverThatHangs) {
+  // A DNS server that does not answer: create() waits its bounded moment, and reopen()
+  // answers "unresolved" at once while the lookup still hangs on its own thread.
+  Receiver rx;
+  ASSERT_TRUE(rx.ok());
+  auto release = std::make_shared<std::atomic<bool>>(false);
+  UdpLinkOptions options;
+  options.resolve_wait_ms = 20;
+  const int port = rx.port();
+  options.resolver = [release, port](const std::string&, const std::string&,
+                                     sockaddr_storage& address, socklen_t& length) {
+    while (!release->load()) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    address = loopbackAddress(port, length);
+    return 0;
+  };
+  std::string error;
+  auto link = UdpLink::create("slow-dns.lab", port, options, error);
+  ASSERT_NE(link, nullptr) << error;
+  for (int i = 0; i < 100; ++i) {
+    ASSERT_EQ(link->reopen(), hal::Status::kIoError);
+    ASSERT_FALSE(release->load());  // the lookup is still hanging: reopen() did not wait on it
+  }
+  EXPECT_EQ(link->lastError(), hal::LinkError::kUnresolved);
+  EXPECT_EQ(link->lastErrorDetail(), "no answer from the resolver yet");
+  release->store(true);
+  ASSERT_EQ(reopenUntilOpen(*link), hal::Status::kOk);
+  ASSERT_EQ(link->send(payload(7)), hal::Status::kOk);
+  EXPECT_EQ(rx.receive(), payload(7));
+}
+
+TEST(UdpLink, TheResolverStopsAskingWhenTheLinkIsGone) {
+  auto calls = std::make_shared<std::atomic<int>>(0);
+  UdpLinkOptions options;
+  options.resolve_wait_ms = 50;
+  options.first_retry_ms = 2;
+  options.max_retry_ms = 2;
+  options.resolver = [calls](const std::string&, const std::string&, sockaddr_storage&,
+                             socklen_t&) {
+    calls->fetch_add(1);
+    return EAI_NONAME;
+  };
+  std::string error;
+  auto link = UdpLink::create("gone.lab:5000", 1, options, error);
+  ASSERT_NE(link, nullptr) << error;
+  while (calls->load() < 3) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  ASSERT_EQ(link->reopen(), hal::Status::kIoError);
+  EXPECT_EQ(link->lastErrorDetail(), std::string_view(::gai_strerror(EAI_NONAME)));
+  link.reset();
+  std::this_thread::sleep_for(std::chrono::milliseconds(30));
+  const int after = calls->load();
+  std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  EXPECT_EQ(calls->load(), after);  // one in flight at the reset may finish; then none
 }
 
 TEST(UdpLink, SendsDatagramsToIpv4Loopback) {

@@ -34,6 +34,8 @@ int errnoFor(hal::LinkError kind) {
       return EIO;
     case hal::LinkError::kOther:
       return EPROTO;
+    case hal::LinkError::kUnresolved:
+      return 0;  // a resolver's error, not an errno
   }
   return 0;
 }

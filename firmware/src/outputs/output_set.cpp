@@ -334,14 +334,21 @@ class OutputSink {
     if (!reported_[k] && log != nullptr) {
       reported_[k] = true;
       char buf[128];
-      const char* text = ::strerror_r(lastErrno(), buf, sizeof buf);
+      const std::string_view detail = udp_ ? udp_->lastErrorDetail() : std::string_view{};
+      const std::string text = detail.empty()
+                                   ? std::string(::strerror_r(lastErrno(), buf, sizeof buf))
+                                   : std::string(detail);
       const bool transient = kind == hal::LinkError::kWouldBlock;
+      const char* what_next =
+          transient ? "packets are dropped while the device does not drain"
+          : kind == hal::LinkError::kUnresolved
+              ? "packets are dropped while the name is looked up again in the background"
+              : "the link is reopened with backoff";
       std::fprintf(log,
                    "tagtruth: output %d (%s, config line %d): %s (%s); %s, further errors are "
                    "counted and summarised every %lld s\n",
-                   number_, description_.c_str(), config_.line, hal::linkErrorName(kind), text,
-                   transient ? "packets are dropped while the device does not drain"
-                             : "the link is reopened with backoff",
+                   number_, description_.c_str(), config_.line, hal::linkErrorName(kind),
+                   text.c_str(), what_next,
                    static_cast<long long>(kSummaryPeriodNs / 1'000'000'000));
       std::fflush(log);
       last_summary_errors_[k] = counters_.errors[k];

@@ -9,7 +9,11 @@
 
 #include <cerrno>
 #include <charconv>
+#include <chrono>
+#include <condition_variable>
 #include <cstring>
+#include <mutex>
+#include <thread>
 
 namespace tagtruth::platform {
 
@@ -94,6 +98,90 @@ bool parseHostPort(std::string_view text, int default_port, std::string& host, i
   return true;
 }
 
+// What the link and its resolver thread share. The thread writes the address once and
+// then sets `resolved` (release); the link reads it after seeing `resolved` (acquire).
+struct UdpLink::Resolution {
+  std::string host;
+  std::string service;
+  UdpResolver resolver;
+  int first_retry_ms = 500;
+  int max_retry_ms = 10'000;
+  std::mutex mutex;
+  std::condition_variable wake;
+  bool stop = false;      // under mutex: the link is gone
+  bool answered = false;  // under mutex: the first attempt came back
+  sockaddr_storage address{};
+  socklen_t length = 0;
+  std::atomic<bool> resolved{false};
+  std::atomic<int> code{0};  // the last attempt's EAI_* error, 0 before the first answer
+};
+
+namespace {
+
+int systemResolve(const std::string& host, const std::string& service, sockaddr_storage& address,
+                  socklen_t& length) {
+  addrinfo hints{};
+  hints.ai_family = AF_UNSPEC;
+  hints.ai_socktype = SOCK_DGRAM;
+  addrinfo* res = nullptr;
+  const int rc = ::getaddrinfo(host.c_str(), service.c_str(), &hints, &res);
+  if (rc != 0) return rc;
+  if (res == nullptr || res->ai_addrlen > sizeof address) {
+    if (res != nullptr) ::freeaddrinfo(res);
+    return EAI_NONAME;
+  }
+  std::memcpy(&address, res->ai_addr, res->ai_addrlen);
+  length = res->ai_addrlen;
+  ::freeaddrinfo(res);
+  return 0;
+}
+
+// A numeric address needs no lookup: getaddrinfo() with AI_NUMERICHOST never blocks.
+bool numericAddress(const std::string& host, const std::string& service, sockaddr_storage& address,
+                    socklen_t& length) {
+  addrinfo hints{};
+  hints.ai_family = AF_UNSPEC;
+  hints.ai_socktype = SOCK_DGRAM;
+  hints.ai_flags = AI_NUMERICHOST | AI_NUMERICSERV;
+  addrinfo* res = nullptr;
+  if (::getaddrinfo(host.c_str(), service.c_str(), &hints, &res) != 0 || res == nullptr)
+    return false;
+  const bool fits = res->ai_addrlen <= sizeof address;
+  if (fits) {
+    std::memcpy(&address, res->ai_addr, res->ai_addrlen);
+    length = res->ai_addrlen;
+  }
+  ::freeaddrinfo(res);
+  return fits;
+}
+
+// The resolver thread: asks until the name resolves or the link is gone, with backoff.
+void resolveUntilAnswered(const std::shared_ptr<UdpLink::Resolution>& r) {
+  int wait_ms = r->first_retry_ms;
+  for (;;) {
+    sockaddr_storage address{};
+    socklen_t length = 0;
+    int rc = r->resolver(r->host, r->service, address, length);
+    if (rc == 0 && (length == 0 || length > sizeof address)) rc = EAI_NONAME;
+    std::unique_lock<std::mutex> lock(r->mutex);
+    r->answered = true;
+    if (rc == 0) {
+      r->address = address;
+      r->length = length;
+      r->code.store(0);
+      r->resolved.store(true, std::memory_order_release);
+      r->wake.notify_all();
+      return;
+    }
+    r->code.store(rc);
+    r->wake.notify_all();
+    if (r->wake.wait_for(lock, std::chrono::milliseconds(wait_ms), [&] { return r->stop; })) return;
+    wait_ms = wait_ms * 2 > r->max_retry_ms ? r->max_retry_ms : wait_ms * 2;
+  }
+}
+
+}  // namespace
+
 std::unique_ptr<UdpLink> UdpLink::create(std::string_view destination, int default_port,
                                          const UdpLinkOptions& options, std::string& error) {
   std::string host;
@@ -103,55 +191,87 @@ std::unique_ptr<UdpLink> UdpLink::create(std::string_view destination, int defau
     error = "ttl " + std::to_string(options.multicast_ttl) + " is outside 0..255";
     return nullptr;
   }
-  addrinfo hints{};
-  hints.ai_family = AF_UNSPEC;
-  hints.ai_socktype = SOCK_DGRAM;
-  addrinfo* res = nullptr;
-  const std::string service = std::to_string(port);
-  const int rc = ::getaddrinfo(host.c_str(), service.c_str(), &hints, &res);
-  if (rc != 0 || res == nullptr) {
-    error = "cannot resolve '" + host + "': " + ::gai_strerror(rc);
-    return nullptr;
-  }
   std::unique_ptr<UdpLink> link(new UdpLink());
-  std::memcpy(&link->addr_, res->ai_addr, res->ai_addrlen);
-  link->addr_len_ = res->ai_addrlen;
-  ::freeaddrinfo(res);
-
   link->ttl_ = options.multicast_ttl;
-  if (link->addr_.ss_family == AF_INET) {
-    const auto* a = reinterpret_cast<const sockaddr_in*>(&link->addr_);
-    link->multicast_ = IN_MULTICAST(ntohl(a->sin_addr.s_addr));
-  } else {
-    const auto* a = reinterpret_cast<const sockaddr_in6*>(&link->addr_);
-    link->multicast_ = IN6_IS_ADDR_MULTICAST(&a->sin6_addr);
-  }
   if (!options.interface.empty()) {
     link->if_index_ = ::if_nametoindex(options.interface.c_str());
     if (link->if_index_ == 0) {
       error = "unknown network interface '" + options.interface + "'";
       return nullptr;
     }
-    if (link->addr_.ss_family == AF_INET6) {
-      auto* a = reinterpret_cast<sockaddr_in6*>(&link->addr_);
-      if (a->sin6_scope_id == 0) a->sin6_scope_id = link->if_index_;
-    }
   }
-  char buf[INET6_ADDRSTRLEN] = {};
-  if (link->addr_.ss_family == AF_INET) {
-    ::inet_ntop(AF_INET, &reinterpret_cast<const sockaddr_in*>(&link->addr_)->sin_addr, buf,
-                sizeof buf);
-    link->text_ = std::string(buf) + ":" + service;
-  } else {
-    ::inet_ntop(AF_INET6, &reinterpret_cast<const sockaddr_in6*>(&link->addr_)->sin6_addr, buf,
-                sizeof buf);
-    link->text_ = "[" + std::string(buf) + "]:" + service;
+  const std::string service = std::to_string(port);
+  sockaddr_storage address{};
+  socklen_t length = 0;
+  if (numericAddress(host, service, address, length)) {
+    link->adopt(address, length);
+    return link;
   }
+
+  auto r = std::make_shared<Resolution>();
+  r->host = host;
+  r->service = service;
+  r->resolver = options.resolver ? options.resolver : UdpResolver(systemResolve);
+  r->first_retry_ms = options.first_retry_ms > 0 ? options.first_retry_ms : 1;
+  r->max_retry_ms =
+      options.max_retry_ms > r->first_retry_ms ? options.max_retry_ms : r->first_retry_ms;
+  std::thread([r] { resolveUntilAnswered(r); }).detach();
+  {
+    std::unique_lock<std::mutex> lock(r->mutex);
+    r->wake.wait_for(
+        lock, std::chrono::milliseconds(options.resolve_wait_ms > 0 ? options.resolve_wait_ms : 0),
+        [&] { return r->answered; });
+  }
+  if (r->resolved.load(std::memory_order_acquire)) {
+    link->adopt(r->address, r->length);
+    return link;
+  }
+  link->text_ = host + ":" + service;
+  link->resolution_ = std::move(r);
   return link;
+}
+
+void UdpLink::adopt(const sockaddr_storage& address, socklen_t length) {
+  addr_ = address;
+  addr_len_ = length;
+  resolved_ = true;
+  if (addr_.ss_family == AF_INET) {
+    const auto* a = reinterpret_cast<const sockaddr_in*>(&addr_);
+    multicast_ = IN_MULTICAST(ntohl(a->sin_addr.s_addr));
+  } else {
+    auto* a = reinterpret_cast<sockaddr_in6*>(&addr_);
+    multicast_ = IN6_IS_ADDR_MULTICAST(&a->sin6_addr);
+    if (if_index_ != 0 && a->sin6_scope_id == 0) a->sin6_scope_id = if_index_;
+  }
+  if (!text_.empty()) return;  // named at create(); no allocation in the loop
+  char buf[INET6_ADDRSTRLEN] = {};
+  if (addr_.ss_family == AF_INET) {
+    const auto* a = reinterpret_cast<const sockaddr_in*>(&addr_);
+    ::inet_ntop(AF_INET, &a->sin_addr, buf, sizeof buf);
+    text_ = std::string(buf) + ":" + std::to_string(ntohs(a->sin_port));
+  } else {
+    const auto* a = reinterpret_cast<const sockaddr_in6*>(&addr_);
+    ::inet_ntop(AF_INET6, &a->sin6_addr, buf, sizeof buf);
+    text_ = "[" + std::string(buf) + "]:" + std::to_string(ntohs(a->sin6_port));
+  }
+}
+
+std::string_view UdpLink::lastErrorDetail() const {
+  if (last_error_ != hal::LinkError::kUnresolved || !resolution_) return {};
+  const int code = resolution_->code.load();
+  if (code == 0) return "no answer from the resolver yet";
+  return ::gai_strerror(code);
 }
 
 UdpLink::~UdpLink() {
   close();
+  if (resolution_) {
+    // The thread may be inside a lookup; it sees `stop` when that returns, and owns
+    // what it uses, so the link need not wait for it.
+    const std::lock_guard<std::mutex> lock(resolution_->mutex);
+    resolution_->stop = true;
+    resolution_->wake.notify_all();
+  }
 }
 
 void UdpLink::close() {
@@ -169,6 +289,14 @@ hal::Status UdpLink::fail(int err) {
 
 hal::Status UdpLink::reopen() {
   close();
+  if (!resolved_) {
+    if (!resolution_ || !resolution_->resolved.load(std::memory_order_acquire)) {
+      last_error_ = hal::LinkError::kUnresolved;
+      last_errno_ = 0;
+      return hal::Status::kIoError;
+    }
+    adopt(resolution_->address, resolution_->length);
+  }
   const int family = addr_.ss_family;
   const int fd = ::socket(family, SOCK_DGRAM | SOCK_NONBLOCK | SOCK_CLOEXEC, 0);
   if (fd < 0) return fail(errno);

@@ -8,6 +8,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <span>
+#include <string_view>
 
 #include "tagtruth/hal/status.hpp"
 
@@ -22,8 +23,9 @@ enum class LinkError : std::uint8_t {
   kDeviceGone,   // the device vanished (serial adapter unplugged, pty closed, ENXIO, ENODEV)
   kIo,           // EIO and other I/O errors
   kOther,        // anything else (the errno is kept in lastErrno())
+  kUnresolved,   // the destination's host name does not resolve (yet): DNS down or no such name
 };
-inline constexpr int kLinkErrorKinds = 7;
+inline constexpr int kLinkErrorKinds = 8;
 
 [[nodiscard]] constexpr const char* linkErrorName(LinkError e) {
   switch (e) {
@@ -41,6 +43,8 @@ inline constexpr int kLinkErrorKinds = 7;
       return "I/O error";
     case LinkError::kOther:
       return "other error";
+    case LinkError::kUnresolved:
+      return "host name does not resolve";
   }
   return "unknown";
 }
@@ -54,8 +58,9 @@ class DatagramLink {
   // datagram was lost and lastError() says why; the owner should reopen() with backoff.
   [[nodiscard]] virtual Status send(std::span<const std::uint8_t> datagram) = 0;
 
-  // Closes (if open) and opens the link again; never blocks (no name resolution: the
-  // destination was resolved when the link was created). kOk or an error as for send().
+  // Closes (if open) and opens the link again; never blocks (a host name is resolved on a
+  // thread of the link's own, never here). kOk or an error as for send(); kIoError with
+  // lastError() kUnresolved while the destination's name has not resolved.
   [[nodiscard]] virtual Status reopen() = 0;
 
   // Takes one datagram that arrived from the destination, without blocking, into `buffer`
@@ -81,6 +86,9 @@ class DatagramLink {
   [[nodiscard]] virtual bool isOpen() const = 0;
   [[nodiscard]] virtual LinkError lastError() const = 0;
   [[nodiscard]] virtual int lastErrno() const = 0;
+  // Words for the last error when an errno does not say it (a resolver's message);
+  // empty otherwise.
+  [[nodiscard]] virtual std::string_view lastErrorDetail() const { return {}; }
 };
 
 }  // namespace tagtruth::hal
