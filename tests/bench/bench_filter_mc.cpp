@@ -78,9 +78,23 @@ struct Options {
   double max_view_deg = -1.0;    // < 0: the default
 };
 
+// How much of the raw measurement error carries over from one frame to the next: per
+// axis, sum e_k e_(k-1) / sum e_k^2 over consecutive measured frames (0 for white noise,
+// near 1 for an error that moves slowly with the geometry).
+struct Carryover {
+  double cross[3] = {0, 0, 0}, square[3] = {0, 0, 0};
+  void add(const core::Vec3& e, const core::Vec3& previous) {
+    for (int k = 0; k < 3; ++k) {
+      cross[k] += e[k] * previous[k];
+      square[k] += e[k] * e[k];
+    }
+  }
+  [[nodiscard]] double of(int k) const { return square[k] > 0 ? cross[k] / square[k] : 0.0; }
+};
+
 bool runOnce(const Options& options, const std::string& preset, int run, double seconds,
-             Figures& filtered, Figures& smoothed, double raw_sq[3], std::uint64_t& raw_n,
-             std::vector<double> raw_abs[3]) {
+             Figures& filtered, Figures& smoothed, Figures& raw, Carryover& carryover,
+             double raw_sq[3], std::uint64_t& raw_n, std::vector<double> raw_abs[3]) {
   firmware::Config config = firmware::defaultConfig();
   config.camera.preset = preset;
   if (options.full_frame_decimate > 0.0) {
@@ -130,11 +144,18 @@ bool runOnce(const Options& options, const std::string& preset, int run, double 
   firmware::SmoothingStats stats;
   const std::vector<firmware::SmoothedEstimate> s =
       firmware::smoothRun(recorder.frames(), p->ekf().config(), stats);
+  bool previous_measured = false;
+  core::Vec3 previous_error = core::Vec3::Zero();
   for (std::size_t i = 0; i < truth.size() && i < s.size(); ++i) {
     if (truth[i].t_s < 1.0) continue;  // convergence
     const core::AttitudeSample& a = recorder.frames()[i].sample;
+    if (!a.has_measurement) previous_measured = false;
     if (a.has_measurement) {
       const core::Vec3 e = angleError(a.measured, truth[i].attitude);
+      raw.add(e, a.meas_covariance + a.systematic_covariance, core::Vec3::Zero());
+      if (previous_measured) carryover.add(e, previous_error);
+      previous_measured = true;
+      previous_error = e;
       for (int k = 0; k < 3; ++k) {
         raw_sq[k] += core::rad2deg(e[k]) * core::rad2deg(e[k]);
         raw_abs[k].push_back(std::abs(core::rad2deg(e[k])));
@@ -175,12 +196,14 @@ int main(int argc, char** argv) {
   for (std::size_t i = 2; i < args.size(); ++i) presets.emplace_back(args[i]);
   if (presets.empty()) presets = {"default", "fast", "hard"};
   for (const std::string& preset : presets) {
-    Figures filtered, smoothed;
+    Figures filtered, smoothed, raw;
+    Carryover carryover;
     double raw_sq[3] = {0, 0, 0};
     std::uint64_t raw_n = 0;
     std::vector<double> raw_abs[3];
     for (int run = 0; run < runs; ++run)
-      if (!runOnce(options, preset, run, seconds, filtered, smoothed, raw_sq, raw_n, raw_abs))
+      if (!runOnce(options, preset, run, seconds, filtered, smoothed, raw, carryover, raw_sq, raw_n,
+                   raw_abs))
         return 1;
     double p50[3] = {0, 0, 0}, p95[3] = {0, 0, 0};
     for (int k = 0; k < 3; ++k) {
@@ -205,6 +228,10 @@ int main(int argc, char** argv) {
         std::sqrt(raw_sq[0] / m), std::sqrt(raw_sq[1] / m), std::sqrt(raw_sq[2] / m));
     std::printf("  raw      |error| median %.3f %.3f %.3f  95th percentile %.3f %.3f %.3f deg\n",
                 p50[0], p50[1], p50[2], p95[0], p95[1], p95[2]);
+    std::printf(
+        "  raw      error carried over to the next frame %.2f %.2f %.2f (0 white, 1 constant)\n",
+        carryover.of(0), carryover.of(1), carryover.of(2));
+    raw.print("raw R");
     filtered.print("filter");
     smoothed.print("smoother");
     std::fflush(stdout);

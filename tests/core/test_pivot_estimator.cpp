@@ -53,6 +53,7 @@ struct Scene {
   Vec3 p_C = Vec3(0.04, 0.10, 1.9);
   Mat3 last_R_CB = Mat3::Identity();  // the truth of the last frame
   Vec3 last_t_CB = Vec3::Zero();
+  double noise_px = 0.3;  // corner noise per coordinate
 
   // Frame k of a wobbling, slowly yawing testbed (wobble false: yaw only).
   BodyPoseResult frame(int k, bool wobble, const PivotPrior* prior,
@@ -65,7 +66,7 @@ struct Scene {
     const Vec3 t_CB = p_C - R_CB * kPivotB + body_offset_C;
     last_R_CB = R_CB;
     last_t_CB = t_CB;
-    std::normal_distribution<double> noise(0.0, 0.3);
+    std::normal_distribution<double> noise(0.0, noise_px);
     DetectionSet det;
     for (const TagPlacement& tag : layout) {
       TagDetection d;
@@ -115,6 +116,29 @@ TEST(PivotEstimator, LearnsThePivotFromTheFirstSecondsWithAnHonestSigma) {
   // What the prior is used for: at the attitudes seen, the pivot's residual is small.
   EXPECT_LT(pivotResidual(*est.prior(), scene.last_R_CB, scene.last_t_CB).norm(),
             4.0 * est.residualSigma() + 1e-3);
+}
+
+// Corners far better than the noise floor assumes (0.1 px against 0.3): the fit's own
+// scatter (chi-square per dof) narrows the sigma to what a floor of 0.1 px gives, instead
+// of keeping the floor's three-times-wider figure (which the pivot's share of the
+// attitude sigma then carried into every output).
+TEST(PivotEstimator, TheFitsScatterNarrowsASigmaTheNoiseFloorOverstates) {
+  Vec3 sigma_C[2];
+  for (int run = 0; run < 2; ++run) {
+    Scene scene;
+    scene.noise_px = 0.1;
+    PivotEstimatorConfig config;
+    config.corner_sigma_px = run == 0 ? 0.3 : 0.1;
+    PivotEstimator est(config);
+    for (int k = 0; k < 300; ++k) (void)est.addFrame(scene.frame(k, true, est.prior()));
+    ASSERT_NE(est.prior(), nullptr);
+    sigma_C[run] = est.sigmaCamera();
+    const Vec3 eC = est.pivotInCamera() - scene.p_C;
+    for (int i = 0; i < 3; ++i)
+      EXPECT_LT(std::abs(eC[i]), 4.0 * sigma_C[run][i] + 1e-5) << "run " << run << " axis " << i;
+  }
+  for (int i = 0; i < 3; ++i)
+    EXPECT_NEAR(sigma_C[0][i] / sigma_C[1][i], 1.0, 0.3) << "axis " << i;
 }
 
 // Errors that persist from frame to frame (the same view, the same blur) carry less

@@ -234,3 +234,73 @@ TEST(PivotPrior, NisOfConsistentPosesIsChiSquareWithThreeDof) {
   EXPECT_LT(sum / n, 3.5);
   EXPECT_LE(beyond_gate, 3);
 }
+
+// The attitude covariance of a fit with the prior, in its two parts, against Monte-Carlo
+// refits: the pixels' noise alone (an exact pivot), and the pivot's own error alone (exact
+// pixels). The second is the same in every frame while the pivot holds, so the filter
+// must not average it away (AttitudeSample::systematic_covariance).
+TEST(PivotPrior, RotationCovarianceSplitsIntoPixelNoiseAndThePivotsOwnError) {
+  const CameraIntrinsics K;
+  const TagLayout layout = sideLayout(2);
+  std::mt19937 rng(11);
+  Mat3 R_true;
+  Vec3 t_true;
+  pivotingPose(rng, R_true, t_true);
+  Vec3 points[8];
+  Vec2 exact[8];
+  int n = 0;
+  for (const TagPlacement& tag : layout)
+    for (int i = 0; i < 4; ++i, ++n) {
+      points[n] = tag.p_B + tag.R_BT * tagCornerInTag(i, tag.size_m);
+      ASSERT_TRUE(projectPoint(K, R_true * points[n] + t_true, exact[n]));
+    }
+  constexpr double kSigmaPx = 0.3;
+  for (const bool rotation_only : {false, true}) {
+    // Rotation only needs a pivot far tighter than the image's translation; the joint fit
+    // one that weighs about as much as the pixels.
+    const double sigma_m = rotation_only ? 0.0003 : 0.004;
+    const PivotPrior prior = knownPivot(sigma_m);
+    Mat3 white, systematic;
+    ASSERT_TRUE(pivotRotationCovariance(K, points, n, R_true, t_true, prior, kSigmaPx,
+                                        rotation_only, white, &systematic));
+    std::normal_distribution<double> unit(0.0, 1.0);
+    Mat3 from_pixels = Mat3::Zero(), from_pivot = Mat3::Zero();
+    constexpr int kTrials = 1500;
+    for (int trial = 0; trial < kTrials; ++trial) {
+      // Pixel noise, exact pivot.
+      Vec2 noisy[8];
+      for (int i = 0; i < n; ++i) noisy[i] = exact[i] + kSigmaPx * Vec2(unit(rng), unit(rng));
+      Mat3 R = R_true;
+      Vec3 t = t_true;
+      ASSERT_GE(
+          refinePoseWithPivot(K, points, noisy, n, 0.0, 50, prior, kSigmaPx, rotation_only, R, t),
+          0);
+      Vec3 w = logSO3(R_true.transpose() * R);
+      from_pixels += w * w.transpose();
+      // Exact pixels, the pivot off by a draw from its covariance.
+      PivotPrior off = prior;
+      for (int k = 0; k < 3; ++k) {
+        off.p_B[k] += sigma_m * unit(rng);
+        off.p_C[k] += sigma_m * unit(rng);
+      }
+      R = R_true;
+      t = t_true;
+      ASSERT_GE(
+          refinePoseWithPivot(K, points, exact, n, 0.0, 50, off, kSigmaPx, rotation_only, R, t), 0);
+      w = logSO3(R_true.transpose() * R);
+      from_pivot += w * w.transpose();
+    }
+    from_pixels /= kTrials;
+    from_pivot /= kTrials;
+    const Mat3 predicted_pixels = (kSigmaPx * kSigmaPx) * white;
+    std::printf(
+        "[ pivot split ] %s: pixel part trace %.3g (Monte Carlo %.3g), pivot part trace "
+        "%.3g (Monte Carlo %.3g) rad^2\n",
+        rotation_only ? "rotation only" : "joint", predicted_pixels.trace(), from_pixels.trace(),
+        systematic.trace(), from_pivot.trace());
+    EXPECT_NEAR(predicted_pixels.trace() / from_pixels.trace(), 1.0, 0.12);
+    EXPECT_NEAR(systematic.trace() / from_pivot.trace(), 1.0, 0.12);
+    // Neither part is negligible here: both matter to an honest sigma.
+    EXPECT_GT(systematic.trace(), 0.1 * predicted_pixels.trace());
+  }
+}

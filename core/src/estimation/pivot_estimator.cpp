@@ -17,6 +17,8 @@ using Vec6 = Eigen::Matrix<double, 6, 1>;
 constexpr double kWeakInformation = 1e-4;
 constexpr int kPasses = 3;
 constexpr int kBlockFrames = 32;  // about a second at 30 fps
+// The a-posteriori variance factor may narrow the sigma down to this (a tenth).
+constexpr double kMinVarianceFactor = 0.01;
 
 // A frame's residual r = t_CB - t_CP + R_CB p_B has covariance S = A cov A^T, where
 // A = [-R_CB [p_B]x, I] is its derivative by the pose's rotation and translation; S is
@@ -226,10 +228,14 @@ bool PivotEstimator::fit() {
   }
   block_sq += block_sum.squaredNorm();
   inflation_ = total_sq > 0.0 ? std::clamp(block_sq / total_sq, 1.0, double(kBlockFrames)) : 1.0;
-  // The per-frame covariances know only the corner noise: a larger scatter (layout,
-  // intrinsics), or errors shared by consecutive frames, widen the estimate's sigma so it
-  // stays honest; it is never made narrower than they say.
-  cov *= std::max(1.0, chi2_per_dof_ * inflation_);
+  // The per-frame covariances know only the corner noise at its assumed figure (the
+  // floor, or one frame's residual): the fit's scatter scales them to what is seen, the
+  // a-posteriori variance factor of least squares (its dof are hundreds of frames). A
+  // larger scatter (layout, intrinsics), or errors shared by consecutive frames, widen the
+  // sigma; corners better than the floor narrow it. The pivot's sigma is carried into the
+  // attitude sigma every output reports (AttitudeSample::systematic_covariance), so a
+  // floor kept on it would overstate that too.
+  cov *= std::max(kMinVarianceFactor, chi2_per_dof_ * inflation_);
   if (!cov.allFinite()) return false;
   prior_.p_B = x.head<3>();
   prior_.p_C = x.tail<3>();

@@ -216,30 +216,50 @@ int refinePoseWithPivot(const CameraIntrinsics& K, const Vec3* points_B, const V
 
 bool pivotRotationCovariance(const CameraIntrinsics& K, const Vec3* points_B, int n,
                              const Mat3& R_CB, const Vec3& t_CB, const PivotPrior& prior,
-                             double sigma_px, bool rotation_only, Mat3& cov) {
+                             double sigma_px, bool rotation_only, Mat3& cov, Mat3* systematic) {
   if (n < 3) return false;
   const double sigma2 = sigma_px * sigma_px;
+  // The pixels' information alone, in [w; dt].
+  PoseCovariance H_image = PoseCovariance::Zero();
+  for (int i = 0; i < n; ++i) {
+    Vec2 px;
+    Mat26 J;
+    if (!pointJacobian6(K, R_CB, t_CB, points_B[i], px, J)) return false;
+    H_image.noalias() += J.transpose() * J;
+  }
   Mat3 result;
+  Mat3 bias = Mat3::Zero();
   if (rotation_only) {
-    Mat3 H;
-    Vec3 g;
-    if (!normalEquations<3>(K, points_B, nullptr, n, 0.0, prior, sigma2, R_CB, t_CB, false, H, g))
-      return false;
+    // w moves t too (t = p_C - R exp([w]x) p_B): [w; dt] = T w, T = [I; R [p_B]x]. A
+    // pivot error [dp_B; dp_C] moves t by dp_C - R dp_B: [w; dt] = U dpivot.
+    Eigen::Matrix<double, 6, 3> T;
+    T.topRows<3>() = Mat3::Identity();
+    T.bottomRows<3>().noalias() = R_CB * skew(prior.p_B);
+    PoseCovariance U = PoseCovariance::Zero();
+    U.bottomLeftCorner<3, 3>() = -R_CB;
+    U.bottomRightCorner<3, 3>() = Mat3::Identity();
+    const Mat3 H = T.transpose() * H_image * T;
     const Eigen::LDLT<Mat3> ldlt(H);
     if (ldlt.info() != Eigen::Success || !ldlt.isPositive()) return false;
     result = ldlt.solve(Mat3::Identity());
+    // The fit turns to explain the pixels a wrong pivot puts elsewhere: w = -A dpivot.
+    const Mat36 A = ldlt.solve(T.transpose() * H_image * U);
+    bias.noalias() = A * prior.cov * A.transpose();
   } else {
-    PoseCovariance H;
-    Vec6 g;
-    if (!normalEquations<6>(K, points_B, nullptr, n, 0.0, prior, sigma2, R_CB, t_CB, false, H, g))
-      return false;
+    const Mat36 A = residualJacobian(prior, R_CB);
+    const PoseCovariance H_prior = A.transpose() * (sigma2 * residualInformation(prior, R_CB)) * A;
+    const PoseCovariance H = H_image + H_prior;
     const Eigen::LDLT<PoseCovariance> ldlt(H);
     if (ldlt.info() != Eigen::Success || !ldlt.isPositive()) return false;
     const PoseCovariance inverse = ldlt.solve(PoseCovariance::Identity());
-    result = inverse.topLeftCorner<3, 3>();
+    // sigma^2 H^-1 = sigma^2 H^-1 H_image H^-1 (the pixels' noise) + sigma^2 H^-1 H_prior
+    // H^-1 (the prior's error, the same in every frame).
+    result = (inverse * H_image * inverse).topLeftCorner<3, 3>();
+    bias = sigma2 * (inverse * H_prior * inverse).topLeftCorner<3, 3>();
   }
-  if (!result.allFinite()) return false;
+  if (!result.allFinite() || !bias.allFinite()) return false;
   cov = 0.5 * (result + result.transpose());
+  if (systematic != nullptr) *systematic = 0.5 * (bias + bias.transpose());
   return true;
 }
 

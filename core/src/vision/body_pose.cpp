@@ -271,9 +271,9 @@ bool BodyPoseSolver::solve(const CameraIntrinsics& K, const TagLayout& layout,
   out.has_covariance =
       poseRotationCovariance(K, points_.data(), n, R_CB, t_CB, out.rotation_cov_per_px2);
   if (out.pivot_used)
-    out.has_covariance =
-        pivotRotationCovariance(K, points_.data(), n, R_CB, t_CB, *pivot, out.corner_sigma_px,
-                                out.pivot_rotation_only, out.rotation_cov_per_px2);
+    out.has_covariance = pivotRotationCovariance(
+        K, points_.data(), n, R_CB, t_CB, *pivot, out.corner_sigma_px, out.pivot_rotation_only,
+        out.rotation_cov_per_px2, &out.systematic_rotation_cov);
   out.ok = std::isfinite(out.reprojection_rms_px);
   return out.ok;
 }

@@ -178,7 +178,10 @@ void Pipeline::writeOldestPendingRow() {
   if (st.valid) {
     c.attitude = core::Euler321::fromVector(st.x.segment<3>(core::ekf::kAngleIndex));
     c.body_rates = st.x.segment<3>(core::ekf::kRateIndex);
-    c.sigma_attitude = st.P.diagonal().segment<3>(core::ekf::kAngleIndex).cwiseMax(0.0).cwiseSqrt();
+    c.sigma_attitude = (st.P.diagonal().segment<3>(core::ekf::kAngleIndex) +
+                        row.sample.systematic_covariance.diagonal())
+                           .cwiseMax(0.0)
+                           .cwiseSqrt();
     c.sigma_body_rates =
         st.P.diagonal().segment<3>(core::ekf::kRateIndex).cwiseMax(0.0).cwiseSqrt();
   }
@@ -215,6 +218,19 @@ StepResult Pipeline::step(int timeout_ms) {
   return StepResult::kFrame;
 }
 
+namespace {
+
+// The fit's attitude error w is in B (R_IB exp([w]x)), as body rates are, so eq. 1's
+// matrix M carries it to the Euler angles: cov(e) = M cov(w) M^T.
+core::Mat3 bodyToEuler(const core::Euler321& attitude) {
+  const core::Vec3 e = attitude.asVector();
+  core::Mat3 M;
+  for (int i = 0; i < 3; ++i) M.col(i) = core::eulerRatesFromBodyRates(e, core::Vec3::Unit(i));
+  return M;
+}
+
+}  // namespace
+
 bool Pipeline::measurementNoise(const core::Euler321& measured, core::Mat3& R) {
   if (!measurement_noise_.from_pose_fit || !pose_.has_covariance) return false;
   // Corner noise variance per coordinate: fixed by the configuration, or estimated from
@@ -236,11 +252,7 @@ bool Pipeline::measurementNoise(const core::Euler321& measured, core::Mat3& R) {
     if (!(corner_dof_pool_ > 0.0)) return false;
     variance_px2 = corner_rss_pool_ / corner_dof_pool_;
   }
-  // The fit's attitude error w is in B (R_IB exp([w]x)), as body rates are, so eq. 1's
-  // matrix M carries it to the Euler angles: cov(e) = M cov(w) M^T.
-  const core::Vec3 e = measured.asVector();
-  core::Mat3 M;
-  for (int i = 0; i < 3; ++i) M.col(i) = core::eulerRatesFromBodyRates(e, core::Vec3::Unit(i));
+  const core::Mat3 M = bodyToEuler(measured);
   R.noalias() = variance_px2 * (M * pose_.rotation_cov_per_px2 * M.transpose());
   R = 0.5 * (R + R.transpose()).eval();
   return R.allFinite() && R.trace() > 0.0;
@@ -370,6 +382,14 @@ void Pipeline::processFrame(const hal::Frame& frame, std::int64_t acquired_ns) {
     }
     // Several tags fix the attitude without the mirror ambiguity of a lone tag.
     meas.strong = pose_.tags_used >= 2 && !pose_.unrefined;
+    // The pivot's own error: a bias the filter's estimate inherits whole (it is in
+    // every measurement), so it joins the σ reported, not the filter's R.
+    systematic_.setZero();
+    if (pose_.pivot_used && pose_.has_covariance && measurement_noise_.from_pose_fit) {
+      const core::Mat3 M = bodyToEuler(measured);
+      systematic_.noalias() = M * pose_.systematic_rotation_cov * M.transpose();
+      if (!systematic_.allFinite()) systematic_.setZero();
+    }
   }
   const std::uint32_t reinitialisations_before = ekf_.reinitialisationCount();
   ekf_step_ = ekf_.step(t_s, have_pose ? &meas : nullptr);
@@ -395,9 +415,10 @@ void Pipeline::processFrame(const hal::Frame& frame, std::int64_t acquired_ns) {
     o.attitude = ekf_.attitude();
     o.euler_rates = ekf_.eulerRates();
     o.body_rates = ekf_.bodyRates();
-    o.sigma_attitude = ekf_.sigmaAttitude();
     o.sigma_body_rates = ekf_.sigmaBodyRates();
-    o.attitude_covariance = ekf_.attitudeCovariance();
+    o.systematic_covariance = systematic_;
+    o.attitude_covariance = ekf_.attitudeCovariance() + systematic_;
+    o.sigma_attitude = o.attitude_covariance.diagonal().cwiseMax(0.0).cwiseSqrt();
     o.rate_covariance = ekf_.rateCovariance();
     o.q_IB = core::quaternionFromEuler321(o.attitude);
   } else {
@@ -407,6 +428,7 @@ void Pipeline::processFrame(const hal::Frame& frame, std::int64_t acquired_ns) {
     o.sigma_attitude.setZero();
     o.sigma_body_rates.setZero();
     o.attitude_covariance.setZero();
+    o.systematic_covariance.setZero();
     o.rate_covariance.setZero();
     o.q_IB = core::Quat::Identity();
   }

@@ -243,6 +243,8 @@ class Pipeline {
   MeasurementNoiseConfig measurement_noise_;
   double corner_rss_pool_ = 0.0;  // pooled sum of squared corner residuals, px^2
   double corner_dof_pool_ = 0.0;  // and its degrees of freedom
+  // The latest measurement's systematic part (AttitudeSample::systematic_covariance).
+  core::Mat3 systematic_ = core::Mat3::Zero();
   CsvLog csv_;
   // Fixed-lag smoothing of the CSV rows: rows wait lag_frames frames in this ring.
   struct PendingRow {

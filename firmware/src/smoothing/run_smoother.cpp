@@ -198,7 +198,9 @@ std::vector<SmoothedEstimate> smoothRun(const std::vector<RecordedFrame>& frames
     e.valid = true;
     e.attitude = core::Euler321::fromVector(st.x.segment<3>(core::ekf::kAngleIndex));
     e.body_rates = st.x.segment<3>(core::ekf::kRateIndex);
-    e.attitude_covariance = st.P.block<3, 3>(core::ekf::kAngleIndex, core::ekf::kAngleIndex);
+    // The measurements' shared bias stays in the smoothed estimate too.
+    e.attitude_covariance = st.P.block<3, 3>(core::ekf::kAngleIndex, core::ekf::kAngleIndex) +
+                            frames[i].sample.systematic_covariance;
     e.sigma_attitude = e.attitude_covariance.diagonal().cwiseMax(0.0).cwiseSqrt();
     e.sigma_body_rates = st.P.block<3, 3>(core::ekf::kRateIndex, core::ekf::kRateIndex)
                              .diagonal()

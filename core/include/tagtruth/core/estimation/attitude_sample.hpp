@@ -42,13 +42,20 @@ struct AttitudeSample {
   std::int64_t mid_exposure_ns = 0;
   std::int64_t acquired_time_ns = 0;  // when the loop took the frame, CLOCK_MONOTONIC
 
-  Euler321 attitude;                        // filtered R_IB as 3-2-1 Euler angles (rad)
-  Vec3 euler_rates = Vec3::Zero();          // d/dt [roll pitch yaw] (rad/s), eq. 1
-  Vec3 body_rates = Vec3::Zero();           // [p q r] in B (rad/s)
-  Vec3 sigma_attitude = Vec3::Zero();       // 1-sigma of roll, pitch, yaw (rad)
-  Vec3 sigma_body_rates = Vec3::Zero();     // 1-sigma of p, q, r (rad/s)
-  Mat3 attitude_covariance = Mat3::Zero();  // of [roll pitch yaw] (rad^2), full
-  Mat3 rate_covariance = Mat3::Zero();      // of [p q r] ((rad/s)^2), full
+  Euler321 attitude;                     // filtered R_IB as 3-2-1 Euler angles (rad)
+  Vec3 euler_rates = Vec3::Zero();       // d/dt [roll pitch yaw] (rad/s), eq. 1
+  Vec3 body_rates = Vec3::Zero();        // [p q r] in B (rad/s)
+  Vec3 sigma_attitude = Vec3::Zero();    // 1-sigma of roll, pitch, yaw (rad)
+  Vec3 sigma_body_rates = Vec3::Zero();  // 1-sigma of p, q, r (rad/s)
+  // Of [roll pitch yaw] (rad^2), full: the filter's own covariance plus
+  // systematic_covariance (sigma_attitude is its diagonal's root).
+  Mat3 attitude_covariance = Mat3::Zero();
+  // The part of attitude_covariance that is a bias the measurements share, which the
+  // filter cannot average away and so is not in its R: the pivot prior's own uncertainty
+  // as the latest measurement carried it (BodyPoseResult::systematic_rotation_cov, in the
+  // Euler angles). Zero without the pivot prior.
+  Mat3 systematic_covariance = Mat3::Zero();
+  Mat3 rate_covariance = Mat3::Zero();  // of [p q r] ((rad/s)^2), full
   Quat q_IB = Quat::Identity();
 
   bool has_measurement = false;  // a body pose was measured in this frame

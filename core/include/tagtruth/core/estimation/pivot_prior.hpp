@@ -63,11 +63,18 @@ struct PivotPrior {
                                       int max_iterations, const PivotPrior& prior, double sigma_px,
                                       bool rotation_only, Mat3& R_CB, Vec3& t_CB);
 
-// The attitude covariance of that fit per 1 px^2 of corner noise (as
-// poseRotationCovariance), the prior's information scaled to sigma_px. False when singular.
+// The attitude covariance of that fit, in two parts. cov: per 1 px^2 of corner noise (as
+// poseRotationCovariance), the part the pixels' noise causes. systematic (if given, rad^2):
+// the part the pivot's own error causes. That error is the same in every frame while the
+// pivot holds, so it is a bias over time that a filter cannot average away, not noise:
+// it is kept out of the filter's R and added to the σ it reports. Rotation only: the
+// image-only covariance with t tied to the pivot, and the turn a pivot error forces on the
+// fit. With the prior as information (sigma_px weighing the pixels against it): sigma^2
+// H^-1 split into its pixel and prior terms. False when singular.
 [[nodiscard]] bool pivotRotationCovariance(const CameraIntrinsics& K, const Vec3* points_B, int n,
                                            const Mat3& R_CB, const Vec3& t_CB,
                                            const PivotPrior& prior, double sigma_px,
-                                           bool rotation_only, Mat3& cov);
+                                           bool rotation_only, Mat3& cov,
+                                           Mat3* systematic = nullptr);
 
 }  // namespace tagtruth::core

@@ -84,6 +84,11 @@ struct BodyPoseResult {
   // poseRotationCovariance over the used tags' corners. Multiply by sigma_px^2.
   // has_covariance false: the fit's geometry gave none (then only the fixed noise applies).
   Mat3 rotation_cov_per_px2 = Mat3::Zero();
+  // With the pivot prior used: the attitude covariance (rad^2, w as above) that the
+  // pivot's own uncertainty leaves in this fit (pivotRotationCovariance). The same error
+  // in every frame while the pivot holds, so a bias, not noise: not in the corner-noise
+  // part above. Zero without the prior.
+  Mat3 systematic_rotation_cov = Mat3::Zero();
   bool has_covariance = false;
   std::uint16_t corners_used = 0;  // 4 x tags_used
   // The pose the image alone gives (before any pivot prior) and its whole covariance per
