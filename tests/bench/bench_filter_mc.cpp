@@ -4,7 +4,8 @@
 // the default filter, and the replay smoother. Prints, for the filter and the smoother:
 // the mean attitude NEES (3 for an honest sigma), the fraction of errors within 1/2/3
 // sigma (68.3 / 95.4 / 99.7 % for a Gaussian), RMS and max error, body-rate RMS; and the
-// raw measurement RMS beside them. A figure harness, not a test: it asserts nothing.
+// raw measurement RMS beside them; on stderr, the learnt pivot against the simulator's
+// truth. A figure harness, not a test: it asserts nothing.
 //
 //   bench_filter_mc [--full-frame=D] [--no-pivot] [RUNS [SECONDS [PRESET...]]]
 //                                     defaults: 20 runs, 20 s, all presets, tracking detector
@@ -83,6 +84,8 @@ struct Options {
 // near 1 for an error that moves slowly with the geometry).
 struct Carryover {
   double cross[3] = {0, 0, 0}, square[3] = {0, 0, 0};
+  core::Vec3 systematic_sq = core::Vec3::Zero();  // and the systematic sigma's mean square
+  std::uint64_t systematic_n = 0;
   void add(const core::Vec3& e, const core::Vec3& previous) {
     for (int k = 0; k < 3; ++k) {
       cross[k] += e[k] * previous[k];
@@ -141,6 +144,18 @@ bool runOnce(const Options& options, const std::string& preset, int run, double 
     truth.push_back(sim->truthForSequence(p->lastSample().sequence));
   }
   p->stop();
+  if (const core::PivotEstimator& pivot = p->pivot(); pivot.prior() != nullptr) {
+    // The simulator turns B about its origin: the truth is p_B = 0, p_C = R_CI (0 - p_cam).
+    const core::Vec3 eB = pivot.pivotInBody() * 1e3;
+    const core::Vec3 eC =
+        (pivot.pivotInCamera() - scenario.R_IC.transpose() * (-scenario.p_I_camera)) * 1e3;
+    const core::Vec3 sB = pivot.sigmaBody() * 1e3, sC = pivot.sigmaCamera() * 1e3;
+    std::fprintf(stderr,
+                 "  run %d pivot error p_B %.1f %.1f %.1f mm (sigma %.1f %.1f %.1f), p_C %.1f %.1f "
+                 "%.1f mm (sigma %.1f %.1f %.1f)\n",
+                 run, eB.x(), eB.y(), eB.z(), sB.x(), sB.y(), sB.z(), eC.x(), eC.y(), eC.z(),
+                 sC.x(), sC.y(), sC.z());
+  }
   firmware::SmoothingStats stats;
   const std::vector<firmware::SmoothedEstimate> s =
       firmware::smoothRun(recorder.frames(), p->ekf().config(), stats);
@@ -153,6 +168,8 @@ bool runOnce(const Options& options, const std::string& preset, int run, double 
     if (a.has_measurement) {
       const core::Vec3 e = angleError(a.measured, truth[i].attitude);
       raw.add(e, a.meas_covariance + a.systematic_covariance, core::Vec3::Zero());
+      carryover.systematic_sq += a.systematic_covariance.diagonal();
+      ++carryover.systematic_n;
       if (previous_measured) carryover.add(e, previous_error);
       previous_measured = true;
       previous_error = e;
@@ -231,6 +248,12 @@ int main(int argc, char** argv) {
     std::printf(
         "  raw      error carried over to the next frame %.2f %.2f %.2f (0 white, 1 constant)\n",
         carryover.of(0), carryover.of(1), carryover.of(2));
+    const double sn =
+        carryover.systematic_n > 0 ? static_cast<double>(carryover.systematic_n) : 1.0;
+    std::printf("  raw      systematic sigma (the pivot's own error) RMS %.4f %.4f %.4f deg\n",
+                core::rad2deg(std::sqrt(carryover.systematic_sq[0] / sn)),
+                core::rad2deg(std::sqrt(carryover.systematic_sq[1] / sn)),
+                core::rad2deg(std::sqrt(carryover.systematic_sq[2] / sn)));
     raw.print("raw R");
     filtered.print("filter");
     smoothed.print("smoother");
