@@ -94,6 +94,8 @@ TEST_F(BadInput, ImagesTooSmallForTheDetectorAreAClearError) {
   Result r = run("run --config h.toml --frames 3 --no-live");
   EXPECT_EQ(r.code, 1) << r.out;
   EXPECT_NE(r.out.find("too small for the detector"), std::string::npos) << r.out;
+  // The automatic decimation is not "decimate 0".
+  EXPECT_NE(r.out.find("the full resolution leaves 1280x4 px"), std::string::npos) << r.out;
 
   write("a.pgm", "P5\n16 1\n255\n0123456789abcdef");
   r = run("detect a.pgm");

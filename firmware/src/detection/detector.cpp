@@ -148,11 +148,14 @@ bool TagDetector::checkImageSize(const DetectorConfig& config, int width, int he
   const int qw = width > 0 ? quadImageSide(width, config.decimate) : 0;
   const int qh = height > 0 ? quadImageSide(height, config.decimate) : 0;
   if (qw >= need && qh >= need) return true;
-  char msg[240];
+  // kDecimateAuto may choose full resolution; the image must fit that.
+  char scale[48] = "the full resolution";
+  if (config.decimate > 1.0) std::snprintf(scale, sizeof(scale), "decimate %g", config.decimate);
+  char msg[280];
   std::snprintf(msg, sizeof(msg),
-                "a %dx%d image is too small for the detector: decimate %g leaves %dx%d px to "
+                "a %dx%d image is too small for the detector: %s leaves %dx%d px to "
                 "search, which must be at least %d px each way (%s)",
-                width, height, config.decimate, qw, qh, need,
+                width, height, scale, qw, qh, need,
                 need > kMinQuadImagePx ? "the blur kernel of sigma" : "the library's minimum");
   error = msg;
   return false;
