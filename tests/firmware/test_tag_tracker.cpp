@@ -82,6 +82,7 @@ struct Agreement {
   int tracked_tags = 0;  // of those, found by tracking (regions only, no full search)
   int frames_tracked_only = 0;
   int within_002_px = 0;  // tracked tags whose four corners are within 0.02 px of the library's
+  int slightly_off = 0;   // tracked tags 0.02..0.1 px from the library's corners
   int differing = 0;      // tracked tags more than 0.1 px from the library's corners
   int worse_than_library = 0;  // of those, farther from the true corners than the library's
   double max_corner_diff_px = 0.0;
@@ -90,7 +91,30 @@ struct Agreement {
   int beyond_002_px = 0;
   double beyond_tracked_err_px = 0.0;
   double beyond_library_err_px = 0.0;
+  // The library against itself: the same frame shifted by two of its threshold tiles
+  // (8 px), full frame at decimate 1 again. Its tags more than 0.02 px from where the
+  // unshifted frame put them (after the shift), of library_self_tags.
+  int library_self_tags = 0;
+  int library_self_beyond_002_px = 0;
+  double library_self_max_px = 0.0;
 };
+
+// The frame moved right and down by `shift` px inside a larger one (its edge pixels
+// repeated), as the library sees the same tags elsewhere in an image.
+std::vector<std::uint8_t> shifted(const Rendered& r, int shift, int& width, int& height) {
+  const int w = r.frame.width, h = r.frame.height;
+  width = w + shift;
+  height = h + shift;
+  std::vector<std::uint8_t> out(static_cast<std::size_t>(width) * static_cast<std::size_t>(height));
+  for (int y = 0; y < height; ++y)
+    for (int x = 0; x < width; ++x)
+      out[static_cast<std::size_t>(y) * static_cast<std::size_t>(width) +
+          static_cast<std::size_t>(x)] =
+          r.pixels[static_cast<std::size_t>(std::clamp(y - shift, 0, h - 1)) *
+                       static_cast<std::size_t>(w) +
+                   static_cast<std::size_t>(std::clamp(x - shift, 0, w - 1))];
+  return out;
+}
 
 Agreement compareWithLibrary(const char* preset, int frames, int step) {
   Config c = defaultConfig();
@@ -116,6 +140,24 @@ Agreement compareWithLibrary(const char* preset, int frames, int step) {
     if (tracker->lastFrame().full_search) continue;  // the first frame: no t_CB yet
     ++a.frames_tracked_only;
     library->detect(r.frame, lib);
+    {
+      constexpr int kShift = 8;
+      int w = 0, h = 0;
+      const std::vector<std::uint8_t> moved = shifted(r, kShift, w, h);
+      core::DetectionSet again;
+      (void)library->detect(moved.data(), w, h, w, again);
+      for (const core::TagDetection& d : lib) {
+        const core::TagDetection* e = findId(again, d.id);
+        if (s.layout.find(d.id) == nullptr || e == nullptr) continue;
+        ++a.library_self_tags;
+        double diff = 0.0;
+        for (std::size_t i = 0; i < 4; ++i)
+          diff = std::max(diff,
+                          (e->corners_px[i] - core::Vec2(kShift, kShift) - d.corners_px[i]).norm());
+        a.library_self_max_px = std::max(a.library_self_max_px, diff);
+        if (diff > 0.02) ++a.library_self_beyond_002_px;
+      }
+    }
     for (const core::TagDetection& d : lib) {
       if (s.layout.find(d.id) == nullptr) continue;
       ++a.library_tags;
@@ -145,6 +187,7 @@ Agreement compareWithLibrary(const char* preset, int frames, int step) {
           "%s frame %llu tag %d: %.3f px from the library's corners; from the truth: tracked "
           "%.3f px, library %.3f px\n",
           preset, static_cast<unsigned long long>(seq), d.id, diff, tracked_err, library_err);
+      if (diff <= 0.1) ++a.slightly_off;
       if (diff > 0.1) {
         ++a.differing;
         if (tracked_err > library_err + 0.05) ++a.worse_than_library;
@@ -172,6 +215,19 @@ void expectAgreement(const char* preset, const Agreement& a, int min_frames, int
   EXPECT_GT(a.library_tags, min_tags);
   EXPECT_GE(a.tracked_tags * 100, a.library_tags * 98);
   EXPECT_GE(a.within_002_px * 100, a.tracked_tags * 90);
+  // 0.02 px is finer than the library reproduces itself: the same pixels 8 px elsewhere
+  // move a few tags' corners by up to ~0.07 px (the cause is inside the library). Tracked tags off
+  // by 0.02-0.1 px are no more frequent than the full frame's disagreement with itself, give or
+  // take 1 % of the tags. (Beyond 0.1 px the region's context differs, below.)
+  std::printf(
+      "%s: the library against itself shifted 8 px: %d of %d tags beyond 0.02 px, "
+      "max %.4f px; tracked against the library: %d of %d off by 0.02-0.1 px, %d "
+      "beyond\n",
+      preset, a.library_self_beyond_002_px, a.library_self_tags, a.library_self_max_px,
+      a.slightly_off, a.tracked_tags, a.differing);
+  EXPECT_GT(a.library_self_tags, min_tags);
+  EXPECT_LE(a.slightly_off * a.library_self_tags, a.library_self_beyond_002_px * a.tracked_tags +
+                                                      a.tracked_tags * a.library_self_tags / 100);
   EXPECT_LE(a.differing * 100, a.tracked_tags * 2);
   EXPECT_EQ(a.worse_than_library, 0);
   // Where the two differ at all, tracking is no farther from the truth on average.
