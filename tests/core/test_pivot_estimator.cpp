@@ -137,8 +137,7 @@ TEST(PivotEstimator, TheFitsScatterNarrowsASigmaTheNoiseFloorOverstates) {
     for (int i = 0; i < 3; ++i)
       EXPECT_LT(std::abs(eC[i]), 4.0 * sigma_C[run][i] + 1e-5) << "run " << run << " axis " << i;
   }
-  for (int i = 0; i < 3; ++i)
-    EXPECT_NEAR(sigma_C[0][i] / sigma_C[1][i], 1.0, 0.3) << "axis " << i;
+  for (int i = 0; i < 3; ++i) EXPECT_NEAR(sigma_C[0][i] / sigma_C[1][i], 1.0, 0.3) << "axis " << i;
 }
 
 // Errors that persist from frame to frame (the same view, the same blur) carry less
