@@ -208,6 +208,7 @@ endif()
 if(TAGTRUTH_BUILD_BENCH)
   find_package(benchmark REQUIRED)
   foreach(entry
+      "corner_errors tagtruth::firmware"
       "ekf tagtruth::core"
       "filter_mc tagtruth::firmware"
       "liveview tagtruth::firmware tagtruth::posix"

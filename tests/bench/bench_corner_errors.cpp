@@ -1,0 +1,203 @@
+// What the tracked corners' errors are made of, per simulator preset, against the
+// simulator's true corners. It asks whether the corner noise is white, as the pose fit's R
+// assumes (docs/filter.md "Error budget").
+//
+// Per tag, the error of its four corners (8 numbers) is split by least squares into:
+// - a shift of the whole tag (2 modes; white noise puts 25 % of its variance there);
+// - a scale about the tag's centre (1 mode; 12.5 % for white noise): the tag looks larger
+//   or smaller, as a blurred border makes it;
+// - four line offsets, each edge moved along its normal (4 modes; they hold the shift and
+//   the scale, so 25 % beyond the shift for white noise).
+// The white-noise shares are measured too, with Gaussian errors on the same tags.
+// A scale error moves the pose in depth, hardly in rotation. So where the scale mode holds
+// more than white noise's share, a white-noise R overstates the attitude's error.
+//
+// Beside the split, the bench prints:
+// - the true corner sigma against the pose fit's residual sigma (2n - 6 dof);
+// - the rotation NEES of each frame's own pose against its own R (the residual sigma
+//   times poseRotationCovariance, pivot off): 3 for an honest R.
+// A figure harness, not a test: it asserts nothing.
+//
+//   bench_corner_errors [FRAMES [PRESET...]]   defaults: 120 frames, default fast hard
+#include <Eigen/QR>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <memory>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "app/system.hpp"
+#include "config/config.hpp"
+#include "detection/tag_tracker.hpp"
+#include "tagtruth/core/geometry/tag_projection.hpp"
+#include "tagtruth/core/vision/body_pose.hpp"
+#include "tagtruth/platform/sim/scenario.hpp"
+#include "tagtruth/platform/sim/sim_camera.hpp"
+
+namespace {
+
+using namespace tagtruth;
+using Vec8 = Eigen::Matrix<double, 8, 1>;
+
+struct Split {
+  double total = 0.0, shift = 0.0, scale = 0.0, lines = 0.0;  // squared error by mode
+};
+
+struct Figures {
+  int tags = 0, frames = 0;
+  double corner_sq = 0.0, coordinates = 0.0;  // true corner error
+  double residual_rss = 0.0, residual_dof = 0.0;
+  double rotation_nees = 0.0;
+  Split measured, white;  // the true corner errors; Gaussian ones on the same tags
+  std::mt19937 rng{5};
+};
+
+// The part of e that the columns of M explain (least squares, rank-revealing), squared.
+template <int N>
+double explained(const Eigen::Matrix<double, 8, N>& M, const Vec8& e) {
+  const Eigen::Matrix<double, N, 1> x = M.colPivHouseholderQr().solve(e);
+  return (M * x).squaredNorm();
+}
+
+// The modes of one tag's corner error e (8 numbers) at its true corners.
+void splitInto(const core::ProjectedTag& truth, const Vec8& e, Split& out) {
+  core::Vec2 centre = core::Vec2::Zero();
+  for (std::size_t i = 0; i < 4; ++i) centre += 0.25 * truth.corners_px[i];
+  Eigen::Matrix<double, 8, 2> shift = Eigen::Matrix<double, 8, 2>::Zero();
+  Eigen::Matrix<double, 8, 3> scaled;
+  Eigen::Matrix<double, 8, 4> lined = Eigen::Matrix<double, 8, 4>::Zero();
+  for (int i = 0; i < 4; ++i) {
+    shift(2 * i, 0) = 1.0;
+    shift(2 * i + 1, 1) = 1.0;
+    scaled.block<2, 1>(2 * i, 2) = truth.corners_px[static_cast<std::size_t>(i)] - centre;
+  }
+  scaled.leftCols<2>() = shift;
+  // Edge l runs from corner l to corner l + 1. Moved by 1 px along its normal, it moves
+  // its two corners along the neighbouring edges (each corner is where two edges meet).
+  core::Vec2 dir[4];
+  for (int l = 0; l < 4; ++l)
+    dir[l] = (truth.corners_px[static_cast<std::size_t>((l + 1) % 4)] -
+              truth.corners_px[static_cast<std::size_t>(l)])
+                 .normalized();
+  for (int l = 0; l < 4; ++l) {
+    const int m = (l + 1) % 4;
+    const core::Vec2 normal(-dir[l].y(), dir[l].x());
+    const core::Vec2& before = dir[(l + 3) % 4];  // the edge that ends at corner l
+    const core::Vec2& after = dir[m];             // the edge that starts at corner m
+    lined.block<2, 1>(2 * l, l) = before / normal.dot(before);
+    lined.block<2, 1>(2 * m, l) = after / normal.dot(after);
+  }
+  const double by_shift = explained(shift, e);
+  out.total += e.squaredNorm();
+  out.shift += by_shift;
+  out.scale += explained(scaled, e) - by_shift;
+  out.lines += explained(lined, e) - by_shift;
+}
+
+void splitTag(const core::TagDetection& d, const core::ProjectedTag& truth, Figures& f) {
+  Vec8 e, white;
+  std::normal_distribution<double> unit(0.0, 1.0);
+  for (std::size_t i = 0; i < 4; ++i) {
+    e.segment<2>(2 * static_cast<Eigen::Index>(i)) = d.corners_px[i] - truth.corners_px[i];
+    white.segment<2>(2 * static_cast<Eigen::Index>(i)) = core::Vec2(unit(f.rng), unit(f.rng));
+  }
+  splitInto(truth, e, f.measured);
+  splitInto(truth, white, f.white);
+  f.corner_sq += e.squaredNorm();
+  f.coordinates += 8.0;
+  ++f.tags;
+}
+
+bool runPreset(const std::string& preset, int frames, Figures& f) {
+  firmware::Config config = firmware::defaultConfig();
+  config.camera.preset = preset;
+  const platform::sim::TestbedScenario s = firmware::simScenario(config);
+  platform::sim::SimCamera cam(s, {});
+  firmware::DetectorConfig detector;  // defaults: tracking, decimate auto
+  detector.full_search_period = 1000;
+  std::string error;
+  std::unique_ptr<firmware::TagTracker> tracker =
+      firmware::TagTracker::create(detector, s.intrinsics, s.layout, error);
+  if (!tracker) {
+    std::fprintf(stderr, "%s\n", error.c_str());
+    return false;
+  }
+  core::BodyPoseSolver solver;
+  core::DetectionSet out;
+  std::vector<std::uint8_t> pixels(static_cast<std::size_t>(s.intrinsics.width) *
+                                   static_cast<std::size_t>(s.intrinsics.height));
+  for (int k = 0; k < frames; ++k) {
+    const auto seq = static_cast<std::uint64_t>(k * 13);
+    cam.renderFrame(seq, pixels.data(), s.intrinsics.width);
+    hal::Frame frame;
+    frame.pixels = pixels.data();
+    frame.width = s.intrinsics.width;
+    frame.height = s.intrinsics.height;
+    frame.stride = s.intrinsics.width;
+    frame.sequence = seq;
+    frame.capture_time_ns = static_cast<std::int64_t>(cam.timeOfSequence(seq) * 1e9);
+    // The truth: B turns about I's origin.
+    const core::Mat3 R_IB = core::rotationFromEuler321(cam.truthForSequence(seq).attitude);
+    const core::Mat3 R_CB = s.R_IC.transpose() * R_IB;
+    const core::Vec3 t_CB = -(s.R_IC.transpose() * s.p_I_camera);
+    firmware::TrackingPrediction prediction;
+    prediction.valid = true;
+    prediction.R_CB = R_CB;
+    prediction.sigma_rad = core::deg2rad(0.2);
+    tracker->detect(frame, prediction, out);
+    core::BodyPoseResult truth_pose;
+    truth_pose.ok = true;
+    truth_pose.R_CB = R_CB;
+    truth_pose.t_CB = t_CB;
+    tracker->notePose(truth_pose);
+    if (tracker->lastFrame().full_search) continue;  // the first frame: no t_CB yet
+    for (const core::TagDetection& d : out) {
+      const core::TagPlacement* placement = s.layout.find(d.id);
+      core::ProjectedTag truth;
+      if (placement != nullptr && core::projectTag(s.intrinsics, *placement, R_CB, t_CB, truth))
+        splitTag(d, truth, f);
+    }
+    core::BodyPoseResult pose;
+    if (!solver.solve(s.intrinsics, s.layout, out, &R_CB, pose) || pose.corners_used < 8 ||
+        !pose.has_covariance)
+      continue;
+    const double n = pose.corners_used;
+    const double rss = pose.reprojection_rms_px * pose.reprojection_rms_px * n;
+    f.residual_rss += rss;
+    f.residual_dof += 2.0 * n - 6.0;
+    const core::Mat3 P = rss / (2.0 * n - 6.0) * pose.rotation_cov_per_px2;
+    const core::Vec3 w = core::logSO3(R_CB.transpose() * pose.R_CB);
+    f.rotation_nees += w.dot(P.ldlt().solve(w));
+    ++f.frames;
+  }
+  return true;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  const int frames = argc > 1 ? std::atoi(argv[1]) : 120;
+  std::vector<std::string> presets;
+  for (int i = 2; i < argc; ++i) presets.emplace_back(argv[i]);
+  if (presets.empty()) presets = {"default", "fast", "hard"};
+  for (const std::string& preset : presets) {
+    Figures f;
+    if (!runPreset(preset, frames, f)) return 1;
+    const Split& m = f.measured;
+    const Split& w = f.white;
+    std::printf(
+        "preset %s: %d tracked tags in %d frames (every 13th)\n"
+        "  corner error variance: shift %.0f %%, scale %.0f %%, the four line offsets beyond the "
+        "shift %.0f %% (white noise on the same tags: %.0f, %.0f, %.0f %%)\n"
+        "  true corner sigma %.4f px per coordinate; the fit's residual sigma %.4f px\n"
+        "  rotation NEES against each frame's own R (pivot off): %.2f (3 honest)\n",
+        preset.c_str(), f.tags, f.frames, 100.0 * m.shift / m.total, 100.0 * m.scale / m.total,
+        100.0 * m.lines / m.total, 100.0 * w.shift / w.total, 100.0 * w.scale / w.total,
+        100.0 * w.lines / w.total, std::sqrt(f.corner_sq / f.coordinates),
+        std::sqrt(f.residual_rss / f.residual_dof), f.rotation_nees / f.frames);
+    std::fflush(stdout);
+  }
+  return 0;
+}
