@@ -145,6 +145,7 @@ tagtruth_add_gtest(unit_firmware unit 300
   firmware/test_output_set.cpp
   firmware/test_output_set_fakes.cpp
   firmware/test_pipeline_latency.cpp
+  firmware/test_pipeline_pivot.cpp
   firmware/test_pipeline_time.cpp
   firmware/test_raw_recorder.cpp
   firmware/test_raw_recorder_replay.cpp

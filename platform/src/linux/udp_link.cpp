@@ -13,6 +13,7 @@
 #include <condition_variable>
 #include <cstring>
 #include <mutex>
+#include <system_error>
 #include <thread>
 
 namespace tagtruth::platform {
@@ -215,7 +216,12 @@ std::unique_ptr<UdpLink> UdpLink::create(std::string_view destination, int defau
   r->first_retry_ms = options.first_retry_ms > 0 ? options.first_retry_ms : 1;
   r->max_retry_ms =
       options.max_retry_ms > r->first_retry_ms ? options.max_retry_ms : r->first_retry_ms;
-  std::thread([r] { resolveUntilAnswered(r); }).detach();
+  try {
+    std::thread([r] { resolveUntilAnswered(r); }).detach();
+  } catch (const std::system_error& e) {  // no thread to be had (resource limits)
+    error = "cannot start the name lookup of '" + host + "': " + e.what();
+    return nullptr;
+  }
   {
     std::unique_lock<std::mutex> lock(r->mutex);
     r->wake.wait_for(

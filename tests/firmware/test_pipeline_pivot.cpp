@@ -1,0 +1,68 @@
+// The pivot prior's own error in the loop's output (docs/filter.md "Error budget"): once
+// the pivot is learnt, each sample's attitude covariance is the filter's own plus the
+// pivot's systematic part, and the filter's R is not. Real AttitudeSample values from the
+// simulated testbed through the whole pipeline (real AprilTag detection on rendered
+// frames).
+#include <gtest/gtest.h>
+
+#include <memory>
+#include <string>
+
+#include "app/system.hpp"
+#include "config/config.hpp"
+#include "loop/pipeline.hpp"
+#include "tagtruth/platform/linux/system_clock.hpp"
+#include "tagtruth/platform/sim/scenario.hpp"
+#include "tagtruth/platform/sim/sim_camera.hpp"
+
+namespace tagtruth::firmware {
+namespace {
+
+TEST(PipelinePivot, TheReportedSigmaCarriesThePivotsOwnErrorBesideTheFilters) {
+  Config config = defaultConfig();
+  constexpr std::uint64_t kFrames = 120;  // the pivot is learnt after about 60
+  RunSetup setup;
+  setup.realtime = false;
+  setup.max_frames = kFrames;
+  PipelineParts parts;
+  std::string banner, error;
+  ASSERT_TRUE(makePipelineParts(config, setup, parts, banner, error)) << error;
+  platform::sim::SimCameraOptions options;
+  options.max_frames = kFrames;
+  parts.camera = std::make_unique<platform::sim::SimCamera>(simScenario(config), options);
+  platform::SystemClock clock;
+  std::unique_ptr<Pipeline> p = Pipeline::create(std::move(parts), clock, error);
+  ASSERT_NE(p, nullptr) << error;
+  p->setLog(nullptr);
+  ASSERT_TRUE(p->start(error)) << error;
+  int with_prior = 0, without_prior = 0;
+  for (;;) {
+    const StepResult r = p->step(1000);
+    if (r == StepResult::kEndOfStream) break;
+    if (r != StepResult::kFrame) continue;
+    const core::AttitudeSample& s = p->lastSample();
+    if (!s.has_measurement || (s.flags & core::kFlagFilterInitialised) == 0) continue;
+    const core::Mat3 filter = p->ekf().attitudeCovariance();
+    // Reported = the filter's own + the systematic part, whatever that is.
+    EXPECT_LT((s.attitude_covariance - filter - s.systematic_covariance).norm(),
+              1e-9 * filter.norm());
+    for (int i = 0; i < 3; ++i)
+      EXPECT_NEAR(s.sigma_attitude[i] * s.sigma_attitude[i], s.attitude_covariance(i, i),
+                  1e-12 * s.attitude_covariance(i, i));
+    if (p->pivot().prior() != nullptr && p->lastPose().pivot_used) {
+      ++with_prior;
+      // A real share: positive definite, and not lost beside the filter's own.
+      EXPECT_GT(s.systematic_covariance.ldlt().vectorD().minCoeff(), 0.0);
+      EXPECT_GT(s.systematic_covariance.trace(), 0.01 * filter.trace());
+    } else {
+      ++without_prior;
+      EXPECT_EQ(s.systematic_covariance.norm(), 0.0);  // no pivot, no systematic part
+    }
+  }
+  p->stop();
+  EXPECT_GT(with_prior, 20);
+  EXPECT_GT(without_prior, 20);
+}
+
+}  // namespace
+}  // namespace tagtruth::firmware
