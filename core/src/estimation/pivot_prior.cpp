@@ -220,13 +220,8 @@ bool pivotRotationCovariance(const CameraIntrinsics& K, const Vec3* points_B, in
   if (n < 3) return false;
   const double sigma2 = sigma_px * sigma_px;
   // The pixels' information alone, in [w; dt].
-  PoseCovariance H_image = PoseCovariance::Zero();
-  for (int i = 0; i < n; ++i) {
-    Vec2 px;
-    Mat26 J;
-    if (!pointJacobian6(K, R_CB, t_CB, points_B[i], px, J)) return false;
-    H_image.noalias() += J.transpose() * J;
-  }
+  PoseCovariance H_image;
+  if (!poseInformation(K, points_B, n, R_CB, t_CB, H_image)) return false;
   Mat3 result;
   Mat3 bias = Mat3::Zero();
   if (rotation_only) {

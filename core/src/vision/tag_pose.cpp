@@ -270,16 +270,23 @@ bool poseRotationCovariance(const CameraIntrinsics& K, const Vec3* points_X, int
   return true;
 }
 
-bool poseCovariance(const CameraIntrinsics& K, const Vec3* points_X, int n, const Mat3& R_CX,
-                    const Vec3& t_CX, PoseCovariance& cov) {
-  if (n < 3) return false;
-  Mat6 H = Mat6::Zero();
+bool poseInformation(const CameraIntrinsics& K, const Vec3* points_X, int n, const Mat3& R_CX,
+                     const Vec3& t_CX, PoseCovariance& H) {
+  H.setZero();
   for (int i = 0; i < n; ++i) {
     Vec2 px;
     Mat26 J;
     if (!pointJacobian(K, R_CX, t_CX, points_X[i], px, J)) return false;
     H.noalias() += J.transpose() * J;
   }
+  return true;
+}
+
+bool poseCovariance(const CameraIntrinsics& K, const Vec3* points_X, int n, const Mat3& R_CX,
+                    const Vec3& t_CX, PoseCovariance& cov) {
+  if (n < 3) return false;
+  Mat6 H;
+  if (!poseInformation(K, points_X, n, R_CX, t_CX, H)) return false;
   const Eigen::LDLT<Mat6> ldlt(H);
   if (ldlt.info() != Eigen::Success || !ldlt.isPositive()) return false;
   // A pivot this small against the largest means a direction the points do not fix.

@@ -231,7 +231,7 @@ core::Mat3 bodyToEuler(const core::Euler321& attitude) {
 
 }  // namespace
 
-bool Pipeline::measurementNoise(const core::Euler321& measured, core::Mat3& R) {
+bool Pipeline::measurementNoise(const core::Mat3& M, core::Mat3& R) {
   if (!measurement_noise_.from_pose_fit || !pose_.has_covariance) return false;
   // Corner noise variance per coordinate: fixed by the configuration, or estimated from
   // the fits' residuals. One frame's residual has few degrees of freedom (a lone tag: 8
@@ -252,7 +252,6 @@ bool Pipeline::measurementNoise(const core::Euler321& measured, core::Mat3& R) {
     if (!(corner_dof_pool_ > 0.0)) return false;
     variance_px2 = corner_rss_pool_ / corner_dof_pool_;
   }
-  const core::Mat3 M = bodyToEuler(measured);
   R.noalias() = variance_px2 * (M * pose_.rotation_cov_per_px2 * M.transpose());
   R = 0.5 * (R + R.transpose()).eval();
   return R.allFinite() && R.trace() > 0.0;
@@ -376,7 +375,8 @@ void Pipeline::processFrame(const hal::Frame& frame, std::int64_t acquired_ns) {
   core::AttitudeMeasurement meas;
   if (have_pose) {
     meas.angles = measured;
-    if (!measurementNoise(measured, meas.R)) {
+    const core::Mat3 M = bodyToEuler(measured);
+    if (!measurementNoise(M, meas.R)) {
       const core::Vec3& sigma = ekf_.config().meas_sigma_rad;
       meas.R = sigma.cwiseProduct(sigma).asDiagonal();
     }
@@ -386,7 +386,6 @@ void Pipeline::processFrame(const hal::Frame& frame, std::int64_t acquired_ns) {
     // every measurement), so it joins the σ reported, not the filter's R.
     systematic_.setZero();
     if (pose_.pivot_used && pose_.has_covariance && measurement_noise_.from_pose_fit) {
-      const core::Mat3 M = bodyToEuler(measured);
       systematic_.noalias() = M * pose_.systematic_rotation_cov * M.transpose();
       if (!systematic_.allFinite()) systematic_.setZero();
     }

@@ -220,9 +220,10 @@ class Pipeline {
  private:
   Pipeline(const core::EkfConfig& filter, const core::BodyPoseOptions& pose);
   void processFrame(const hal::Frame& frame, std::int64_t acquired_ns);
-  // This frame's measurement covariance from the pose fit (MeasurementNoiseConfig);
-  // false: the filter's fixed meas_sigma applies. Updates the pooled corner noise.
-  [[nodiscard]] bool measurementNoise(const core::Euler321& measured, core::Mat3& R);
+  // This frame's measurement covariance from the pose fit (MeasurementNoiseConfig), in
+  // the Euler angles through M (bodyToEuler of the measured attitude); false: the
+  // filter's fixed meas_sigma applies. Updates the pooled corner noise.
+  [[nodiscard]] bool measurementNoise(const core::Mat3& M, core::Mat3& R);
   // Forgetting factor of the pooled corner-noise estimate, per frame.
   static constexpr double kCornerPoolForgetting = 0.97;
   // Moves the corners to the frame's time (rolling shutter); returns the set to solve on.

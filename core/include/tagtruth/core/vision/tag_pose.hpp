@@ -83,6 +83,11 @@ using PoseCovariance = Eigen::Matrix<double, 6, 6>;
 [[nodiscard]] bool poseCovariance(const CameraIntrinsics& K, const Vec3* points_X, int n,
                                   const Mat3& R_CX, const Vec3& t_CX, PoseCovariance& cov);
 
+// The pixels' information J^T J of that fit (what poseCovariance inverts), for the same
+// increment. False when a point is at or behind the camera.
+[[nodiscard]] bool poseInformation(const CameraIntrinsics& K, const Vec3* points_X, int n,
+                                   const Mat3& R_CX, const Vec3& t_CX, PoseCovariance& H);
+
 // Both IPPE poses of one tag, sorted best first. Each is refined by refinePose, except
 // that when both refinements fall into the same minimum (near-frontal views, where the
 // mirrored pose is no local minimum) the one that moved further is reported as IPPE gave
