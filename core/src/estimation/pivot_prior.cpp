@@ -11,7 +11,6 @@ namespace tagtruth::core {
 namespace {
 
 using Mat36 = Eigen::Matrix<double, 3, 6>;
-using Mat26 = Eigen::Matrix<double, 2, 6>;
 using Vec6 = Eigen::Matrix<double, 6, 1>;
 
 // Keeps C_r invertible for a pivot given exactly (its covariance zero): 1 um.
@@ -40,14 +39,15 @@ Mat3 residualInformation(const PivotPrior& prior, const Mat3& R_CB) {
 // where the prior holds exactly). +inf when a point is behind the camera.
 double totalCost(const CameraIntrinsics& K, const Vec3* points_B, const Vec2* observed_px, int n,
                  double huber_px, const PivotPrior& prior, double sigma2, bool rotation_only,
-                 const Mat3& R_CB, const Vec3& t_CB) {
+                 const Mat3& R_CB, const Vec3& t_CB, const double* weights) {
   double cost = 0.0;
   for (int i = 0; i < n; ++i) {
     Vec3 p_C = t_CB;
     p_C.noalias() += R_CB * points_B[i];
     Vec2 px;
     if (!projectPoint(K, p_C, px)) return std::numeric_limits<double>::infinity();
-    cost += huberRho((px - observed_px[i]).squaredNorm(), huber_px);
+    const double rho = huberRho((px - observed_px[i]).squaredNorm(), huber_px);
+    cost += weights != nullptr ? weights[i] * rho : rho;
   }
   if (!rotation_only) {
     const Vec3 r = pivotResidual(prior, R_CB, t_CB);
@@ -56,31 +56,19 @@ double totalCost(const CameraIntrinsics& K, const Vec3* points_B, const Vec2* ob
   return cost;
 }
 
-// Per-point Jacobian for [w; dt]: [-J_proj R [p]x, J_proj]. False behind the camera.
-bool pointJacobian6(const CameraIntrinsics& K, const Mat3& R_CB, const Vec3& t_CB, const Vec3& p_B,
-                    Vec2& px, Mat26& J) {
-  Vec3 p_C = t_CB;
-  p_C.noalias() += R_CB * p_B;
-  Mat23 Jp;
-  if (!projectPointWithJacobian(K, p_C, px, Jp)) return false;
-  J.leftCols<3>().noalias() = -Jp * R_CB * skew(p_B);
-  J.rightCols<3>() = Jp;
-  return true;
-}
-
 // Normal equations of the constrained problem. Rotation only: the 3x3 block in w, with
 // t = p_C - R p_B, so a point's Jacobian is -J_proj R [P - p_B]x.
 template <int N>
 bool normalEquations(const CameraIntrinsics& K, const Vec3* points_B, const Vec2* observed_px,
                      int n, double huber_px, const PivotPrior& prior, double sigma2,
-                     const Mat3& R_CB, const Vec3& t_CB, bool weighted,
+                     const Mat3& R_CB, const Vec3& t_CB, bool weighted, const double* weights,
                      Eigen::Matrix<double, N, N>& H, Eigen::Matrix<double, N, 1>& g) {
   H.setZero();
   g.setZero();
   for (int i = 0; i < n; ++i) {
     Vec2 px;
     Mat26 J6;
-    if (!pointJacobian6(K, R_CB, t_CB, points_B[i], px, J6)) return false;
+    if (!posePointJacobian(K, R_CB, t_CB, points_B[i], px, J6)) return false;
     Eigen::Matrix<double, 2, N> J;
     if constexpr (N == 3) {
       J.noalias() = J6.rightCols<3>() * (-R_CB * skew(points_B[i] - prior.p_B));
@@ -90,7 +78,8 @@ bool normalEquations(const CameraIntrinsics& K, const Vec3* points_B, const Vec2
     // observed_px null: the information alone (covariance), unweighted.
     const Vec2 e = observed_px != nullptr ? Vec2(px - observed_px[i]) : Vec2::Zero();
     const double r = e.norm();
-    const double w = weighted && huber_px > 0.0 && r > huber_px ? huber_px / r : 1.0;  // Huber IRLS
+    double w = weighted && huber_px > 0.0 && r > huber_px ? huber_px / r : 1.0;  // Huber IRLS
+    if (weights != nullptr) w *= weights[i];
     H.noalias() += w * (J.transpose() * J);
     g.noalias() += w * (J.transpose() * e);
   }
@@ -107,12 +96,13 @@ bool normalEquations(const CameraIntrinsics& K, const Vec3* points_B, const Vec2
 template <int N>
 int refine(const CameraIntrinsics& K, const Vec3* points_B, const Vec2* observed_px, int n,
            double huber_px, int max_iterations, const PivotPrior& prior, double sigma_px,
-           Mat3& R_CB, Vec3& t_CB) {
+           const double* weights, Mat3& R_CB, Vec3& t_CB) {
   constexpr bool kRotationOnly = N == 3;
   const double sigma2 = sigma_px * sigma_px;
   if (kRotationOnly) t_CB = prior.p_C - R_CB * prior.p_B;
   double cost =
-      totalCost(K, points_B, observed_px, n, huber_px, prior, sigma2, kRotationOnly, R_CB, t_CB);
+      totalCost(K, points_B, observed_px, n, huber_px, prior, sigma2, kRotationOnly, R_CB, t_CB,
+                weights);
   if (!std::isfinite(cost)) return -1;
   double lambda = 1e-4;
   int solves = 0;
@@ -122,7 +112,7 @@ int refine(const CameraIntrinsics& K, const Vec3* points_B, const Vec2* observed
   while (solves < max_iterations) {
     if (rebuild) {
       if (!normalEquations<N>(K, points_B, observed_px, n, huber_px, prior, sigma2, R_CB, t_CB,
-                              true, H, g))
+                              true, weights, H, g))
         return -1;
       rebuild = false;
     }
@@ -141,7 +131,7 @@ int refine(const CameraIntrinsics& K, const Vec3* points_B, const Vec2* observed
       t_new = t_CB + delta.template tail<3>();
     }
     const double cost_new = totalCost(K, points_B, observed_px, n, huber_px, prior, sigma2,
-                                      kRotationOnly, R_new, t_new);
+                                      kRotationOnly, R_new, t_new, weights);
     if (cost_new < cost) {
       R_CB = R_new;
       t_CB = t_new;
@@ -206,22 +196,24 @@ bool pivotPriorIsTight(const PivotPrior& prior, const Mat3& R_CB, const PoseCova
 
 int refinePoseWithPivot(const CameraIntrinsics& K, const Vec3* points_B, const Vec2* observed_px,
                         int n, double huber_px, int max_iterations, const PivotPrior& prior,
-                        double sigma_px, bool rotation_only, Mat3& R_CB, Vec3& t_CB) {
+                        double sigma_px, bool rotation_only, Mat3& R_CB, Vec3& t_CB,
+                        const double* weights) {
   if (rotation_only)
-    return refine<3>(K, points_B, observed_px, n, huber_px, max_iterations, prior, sigma_px, R_CB,
-                     t_CB);
-  return refine<6>(K, points_B, observed_px, n, huber_px, max_iterations, prior, sigma_px, R_CB,
-                   t_CB);
+    return refine<3>(K, points_B, observed_px, n, huber_px, max_iterations, prior, sigma_px,
+                     weights, R_CB, t_CB);
+  return refine<6>(K, points_B, observed_px, n, huber_px, max_iterations, prior, sigma_px,
+                   weights, R_CB, t_CB);
 }
 
 bool pivotRotationCovariance(const CameraIntrinsics& K, const Vec3* points_B, int n,
                              const Mat3& R_CB, const Vec3& t_CB, const PivotPrior& prior,
-                             double sigma_px, bool rotation_only, Mat3& cov, Mat3* systematic) {
+                             double sigma_px, bool rotation_only, Mat3& cov, Mat3* systematic,
+                             const double* weights) {
   if (n < 3) return false;
   const double sigma2 = sigma_px * sigma_px;
   // The pixels' information alone, in [w; dt].
   PoseCovariance H_image;
-  if (!poseInformation(K, points_B, n, R_CB, t_CB, H_image)) return false;
+  if (!poseInformation(K, points_B, n, R_CB, t_CB, H_image, weights)) return false;
   Mat3 result;
   Mat3 bias = Mat3::Zero();
   if (rotation_only) {

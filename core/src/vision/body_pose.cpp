@@ -31,6 +31,7 @@ int BodyPoseSolver::packActiveCorners() {
     for (std::size_t i = 0; i < 4; ++i) {
       points_[static_cast<std::size_t>(n)] = tag.corners_B[i];
       observed_[static_cast<std::size_t>(n)] = tag.corners_px[i];
+      weights_[static_cast<std::size_t>(n)] = tag.weight;
       ++n;
     }
   }
@@ -84,10 +85,12 @@ void BodyPoseSolver::applyPivot(const CameraIntrinsics& K, int n, const PivotPri
   if (!out.has_pose_cov) return;
   // Corner noise: the prior's figure, or the fit's residual per degree of freedom when
   // there are enough corners to tell and it says worse (2n coordinates, 6 parameters).
+  // Weighed (a noise model given), the residual is that of a corner of weight 1.
+  const double* weights = out.weighted ? cornerWeights() : nullptr;
   double sigma_px = pivot.corner_sigma_px;
   if (n >= 8) {
-    const double rms =
-        std::sqrt(reprojectionCost(K, points_.data(), observed_.data(), n, 0.0, R_CB, t_CB) / n);
+    const double rms = std::sqrt(
+        reprojectionCost(K, points_.data(), observed_.data(), n, 0.0, R_CB, t_CB, weights) / n);
     sigma_px = std::max(sigma_px, rms * std::sqrt(n / (2.0 * n - 6.0)));
   }
   out.corner_sigma_px = sigma_px;
@@ -103,7 +106,7 @@ void BodyPoseSolver::applyPivot(const CameraIntrinsics& K, int n, const PivotPri
   Vec3 t = t_CB;
   const int solves =
       refinePoseWithPivot(K, points_.data(), observed_.data(), n, options_.huber_px,
-                          options_.max_iterations, pivot, sigma_px, rotation_only, R, t);
+                          options_.max_iterations, pivot, sigma_px, rotation_only, R, t, weights);
   if (solves < 0) return;
   out.iterations += solves;
   R_CB = R;
@@ -134,6 +137,8 @@ bool BodyPoseSolver::solve(const CameraIntrinsics& K, const TagLayout& layout,
     tag.id = d.id;
     tag.active = true;
     tag.corners_px = d.corners_px;
+    tag.noise_class = CornerNoiseModel::classOf(d.corners_px);
+    tag.weight = noise_model_ != nullptr ? noise_model_->weight(tag.noise_class) : 1.0;
     tag.centre_B = placement->p_B;
     tag.normal_B = placement->R_BT.col(2);
     for (std::size_t i = 0; i < 4; ++i) {
@@ -254,9 +259,28 @@ bool BodyPoseSolver::solve(const CameraIntrinsics& K, const TagLayout& layout,
     }
   }
 
+  // The chosen pose, weighed by the tags' noise (the choices above weigh every corner
+  // alike: their thresholds are in pixels).
+  const double* weights = cornerWeights();
+  if (weights != nullptr) {
+    PoseRefineOptions weighed = refine;
+    weighed.weights = weights;
+    Mat3 R = R_CB;
+    Vec3 t = t_CB;
+    const int solves = refinePose(K, points_.data(), observed_.data(), n, weighed, R, t);
+    if (solves >= 0) {
+      out.iterations += solves;
+      R_CB = R;
+      t_CB = t;
+      out.weighted = true;
+    }
+  }
+  const double* fit_weights = out.weighted ? weights : nullptr;
   out.R_CB_image = R_CB;
   out.t_CB_image = t_CB;
-  out.has_pose_cov = poseCovariance(K, points_.data(), n, R_CB, t_CB, out.pose_cov_per_px2);
+  out.has_pose_cov =
+      poseCovariance(K, points_.data(), n, R_CB, t_CB, out.pose_cov_per_px2, fit_weights);
+  if (out.has_pose_cov) noteTagResiduals(K, n, R_CB, t_CB, out.pose_cov_per_px2, out);
   if (pivot != nullptr) applyPivot(K, n, *pivot, R_CB, t_CB, out);
 
   const double cost = reprojectionCost(K, points_.data(), observed_.data(), n, 0.0, R_CB, t_CB);
@@ -268,14 +292,46 @@ bool BodyPoseSolver::solve(const CameraIntrinsics& K, const TagLayout& layout,
     if (tag.active) out.used_ids[out.tags_used++] = tag.id;
   }
   out.corners_used = static_cast<std::uint16_t>(n);
-  out.has_covariance =
-      poseRotationCovariance(K, points_.data(), n, R_CB, t_CB, out.rotation_cov_per_px2);
+  out.has_covariance = poseRotationCovariance(K, points_.data(), n, R_CB, t_CB,
+                                              out.rotation_cov_per_px2, fit_weights);
   if (out.pivot_used)
     out.has_covariance = pivotRotationCovariance(
         K, points_.data(), n, R_CB, t_CB, *pivot, out.corner_sigma_px, out.pivot_rotation_only,
-        out.rotation_cov_per_px2, &out.systematic_rotation_cov);
+        out.rotation_cov_per_px2, &out.systematic_rotation_cov, fit_weights);
   out.ok = std::isfinite(out.reprojection_rms_px);
   return out.ok;
+}
+
+void BodyPoseSolver::noteTagResiduals(const CameraIntrinsics& K, int n, const Mat3& R_CB,
+                                      const Vec3& t_CB, const PoseCovariance& cov,
+                                      BodyPoseResult& out) const {
+  out.tag_residual_count = 0;
+  int p = 0;
+  for (int k = 0; k < tag_count_ && p + 4 <= n; ++k) {
+    const Tag& tag = tags_[static_cast<std::size_t>(k)];
+    if (!tag.active) continue;
+    // Leverage: the tag's share of the fit, w tr(J_k cov J_k^T); over all tags it sums to 6.
+    double rss = 0.0;
+    double leverage = 0.0;
+    bool ok = true;
+    for (int i = 0; i < 4; ++i, ++p) {
+      Vec2 px;
+      Mat26 J;
+      if (!posePointJacobian(K, R_CB, t_CB, points_[static_cast<std::size_t>(p)], px, J)) {
+        ok = false;
+        continue;
+      }
+      rss += (px - observed_[static_cast<std::size_t>(p)]).squaredNorm();
+      leverage += (J * cov * J.transpose()).trace();
+    }
+    const double weight = out.weighted ? tag.weight : 1.0;
+    if (!ok) continue;
+    TagResidual& r = out.tag_residuals[out.tag_residual_count++];
+    r.noise_class = tag.noise_class;
+    r.rss_px2 = rss;
+    r.dof = std::max(0.0, 8.0 - weight * leverage);
+    r.weight = weight;
+  }
 }
 
 int BodyPoseSolver::dropOblique(const CameraIntrinsics& K, const PoseRefineOptions& refine,

@@ -13,7 +13,6 @@ namespace {
 using Mat2 = Eigen::Matrix2d;
 using Mat6 = Eigen::Matrix<double, 6, 6>;
 using Vec6 = Eigen::Matrix<double, 6, 1>;
-using Mat26 = Eigen::Matrix<double, 2, 6>;
 using Mat8 = Eigen::Matrix<double, 8, 8>;
 using Vec8 = Eigen::Matrix<double, 8, 1>;
 
@@ -170,25 +169,22 @@ bool projectPointWithJacobian(const CameraIntrinsics& K, const Vec3& p_C, Vec2& 
 }
 
 double reprojectionCost(const CameraIntrinsics& K, const Vec3* points_X, const Vec2* observed_px,
-                        int n, double huber_px, const Mat3& R_CX, const Vec3& t_CX) {
+                        int n, double huber_px, const Mat3& R_CX, const Vec3& t_CX,
+                        const double* weights) {
   double cost = 0.0;
   for (int i = 0; i < n; ++i) {
     Vec3 p_C = t_CX;
     p_C.noalias() += R_CX * points_X[i];
     Vec2 px;
     if (!projectPoint(K, p_C, px)) return kInf;
-    cost += huberCost((px - observed_px[i]).squaredNorm(), huber_px);
+    const double rho = huberCost((px - observed_px[i]).squaredNorm(), huber_px);
+    cost += weights != nullptr ? weights[i] * rho : rho;
   }
   return cost;
 }
 
-namespace {
-
-// Pixel of point p_X under the pose (R_CX, t_CX), and its Jacobian for the increment
-// refinePose takes (R_CX exp([w]x), t_CX + dt): [d px/dw, d px/dt] = [-J_proj R [p]x, J_proj].
-// False for a point at or behind the camera plane.
-bool pointJacobian(const CameraIntrinsics& K, const Mat3& R_CX, const Vec3& t_CX, const Vec3& p_X,
-                   Vec2& px, Mat26& J) {
+bool posePointJacobian(const CameraIntrinsics& K, const Mat3& R_CX, const Vec3& t_CX,
+                       const Vec3& p_X, Vec2& px, Mat26& J) {
   Vec3 p_C = t_CX;
   p_C.noalias() += R_CX * p_X;
   Mat23 Jp;
@@ -198,11 +194,10 @@ bool pointJacobian(const CameraIntrinsics& K, const Mat3& R_CX, const Vec3& t_CX
   return true;
 }
 
-}  // namespace
-
 int refinePose(const CameraIntrinsics& K, const Vec3* points_X, const Vec2* observed_px, int n,
                const PoseRefineOptions& options, Mat3& R_CX, Vec3& t_CX) {
-  double cost = reprojectionCost(K, points_X, observed_px, n, options.huber_px, R_CX, t_CX);
+  double cost = reprojectionCost(K, points_X, observed_px, n, options.huber_px, R_CX, t_CX,
+                                 options.weights);
   if (!std::isfinite(cost)) return -1;
   double lambda = 1e-4;  // Marquardt damping, relative to diag(H)
   int solves = 0;
@@ -218,12 +213,12 @@ int refinePose(const CameraIntrinsics& K, const Vec3* points_X, const Vec2* obse
       for (int i = 0; i < n; ++i) {
         Vec2 px;
         Mat26 J;
-        if (!pointJacobian(K, R_CX, t_CX, points_X[i], px, J)) return -1;
+        if (!posePointJacobian(K, R_CX, t_CX, points_X[i], px, J)) return -1;
         const Vec2 e = px - observed_px[i];
         // IRLS weight of the Huber loss on the residual norm.
         const double r = e.norm();
-        const double w =
-            (options.huber_px > 0.0 && r > options.huber_px) ? options.huber_px / r : 1.0;
+        double w = (options.huber_px > 0.0 && r > options.huber_px) ? options.huber_px / r : 1.0;
+        if (options.weights != nullptr) w *= options.weights[i];
         H.noalias() += w * (J.transpose() * J);
         g.noalias() += w * (J.transpose() * e);
       }
@@ -240,8 +235,8 @@ int refinePose(const CameraIntrinsics& K, const Vec3* points_X, const Vec2* obse
     if (delta.head<3>().norm() < 1e-10 && delta.tail<3>().norm() < 1e-10) break;
     const Mat3 R_new = R_CX * expSO3(delta.head<3>());
     const Vec3 t_new = t_CX + delta.tail<3>();
-    const double cost_new =
-        reprojectionCost(K, points_X, observed_px, n, options.huber_px, R_new, t_new);
+    const double cost_new = reprojectionCost(K, points_X, observed_px, n, options.huber_px, R_new,
+                                             t_new, options.weights);
     if (cost_new < cost) {
       R_CX = R_new;
       t_CX = t_new;
@@ -263,30 +258,34 @@ int refinePose(const CameraIntrinsics& K, const Vec3* points_X, const Vec2* obse
 }
 
 bool poseRotationCovariance(const CameraIntrinsics& K, const Vec3* points_X, int n,
-                            const Mat3& R_CX, const Vec3& t_CX, Mat3& cov) {
+                            const Mat3& R_CX, const Vec3& t_CX, Mat3& cov,
+                            const double* weights) {
   PoseCovariance full;
-  if (!poseCovariance(K, points_X, n, R_CX, t_CX, full)) return false;
+  if (!poseCovariance(K, points_X, n, R_CX, t_CX, full, weights)) return false;
   cov = full.topLeftCorner<3, 3>();
   return true;
 }
 
 bool poseInformation(const CameraIntrinsics& K, const Vec3* points_X, int n, const Mat3& R_CX,
-                     const Vec3& t_CX, PoseCovariance& H) {
+                     const Vec3& t_CX, PoseCovariance& H, const double* weights) {
   H.setZero();
   for (int i = 0; i < n; ++i) {
     Vec2 px;
     Mat26 J;
-    if (!pointJacobian(K, R_CX, t_CX, points_X[i], px, J)) return false;
-    H.noalias() += J.transpose() * J;
+    if (!posePointJacobian(K, R_CX, t_CX, points_X[i], px, J)) return false;
+    if (weights != nullptr)
+      H.noalias() += weights[i] * (J.transpose() * J);
+    else
+      H.noalias() += J.transpose() * J;
   }
   return true;
 }
 
 bool poseCovariance(const CameraIntrinsics& K, const Vec3* points_X, int n, const Mat3& R_CX,
-                    const Vec3& t_CX, PoseCovariance& cov) {
+                    const Vec3& t_CX, PoseCovariance& cov, const double* weights) {
   if (n < 3) return false;
   Mat6 H;
-  if (!poseInformation(K, points_X, n, R_CX, t_CX, H)) return false;
+  if (!poseInformation(K, points_X, n, R_CX, t_CX, H, weights)) return false;
   const Eigen::LDLT<Mat6> ldlt(H);
   if (ldlt.info() != Eigen::Success || !ldlt.isPositive()) return false;
   // A pivot this small against the largest means a direction the points do not fix.

@@ -339,6 +339,7 @@ void Parser::parseFilter(const toml::table& t) {
              "max_init_rate_dps",
              "measurement_noise",
              "corner_sigma_px",
+             "corner_noise",
              "two_models",
              "quiet_accel_ratio",
              "lag_frames"});
@@ -415,6 +416,16 @@ void Parser::parseFilter(const toml::table& t) {
     }
   }
   if (number(t, s, "corner_sigma_px", d, 0.0, true)) out_.measurement_noise.corner_sigma_px = d;
+  if (const toml::node* n = t.get("corner_noise")) {
+    std::string mode;
+    if (string(t, s, "corner_noise", mode)) {
+      if (mode == "per_tag" || mode == "uniform") {
+        out_.measurement_noise.per_tag = mode == "per_tag";
+      } else {
+        failValue(*n, s + " corner_noise", "\"per_tag\" or \"uniform\"");
+      }
+    }
+  }
   if (integer(t, s, "lag_frames", i, 0, FixedLagSmoother::kMaxLag)) out_.lag_frames = i;
 }
 

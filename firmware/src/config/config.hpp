@@ -102,6 +102,10 @@ struct RealtimeConfig {
 struct MeasurementNoiseConfig {
   bool from_pose_fit = true;
   double corner_sigma_px = 0.0;  // 1-sigma per corner coordinate, pixels; 0: estimated
+  // corner_noise = "per_tag" (default): each tag's corners weighed by the noise learnt for
+  // its class of image (core::CornerNoiseModel: how oblique, how large); "uniform": one
+  // figure for every corner of a frame. Only with the noise estimated.
+  bool per_tag = true;
 };
 
 struct CalibrationConfig {

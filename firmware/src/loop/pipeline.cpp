@@ -94,6 +94,10 @@ std::unique_ptr<Pipeline> Pipeline::create(PipelineParts parts, const hal::Clock
   p->R_IC_ = parts.R_IC;
   p->calibrated_ = parts.calibrated;
   p->measurement_noise_ = parts.measurement_noise;
+  // Corners weighed by their tag's learnt noise, unless one fixed figure is configured.
+  if (parts.measurement_noise.from_pose_fit && parts.measurement_noise.per_tag &&
+      !(parts.measurement_noise.corner_sigma_px > 0.0))
+    p->solver_.setNoiseModel(&p->corner_noise_);
   p->time_offset_s_ = parts.time_offset_s;
   p->time_offset_ns_ = std::llround(parts.time_offset_s * 1e9);
   p->readout_s_ = parts.readout_s;
@@ -239,6 +243,16 @@ bool Pipeline::measurementNoise(const core::Mat3& M, core::Mat3& R) {
   // pooled over recent frames with a forgetting factor (about a second at 30 fps), which
   // still follows blur and lighting as they change.
   double variance_px2 = measurement_noise_.corner_sigma_px * measurement_noise_.corner_sigma_px;
+  // Weighed by tag (CornerNoiseModel): the covariance is per 1 px^2 of the model's
+  // reference, which pools the weighted residuals of the image-only fits the same way.
+  if (pose_.weighted) {
+    corner_noise_.update(pose_.tag_residuals.data(), pose_.tag_residual_count);
+    variance_px2 = corner_noise_.reference();
+    if (!(variance_px2 > 0.0)) return false;
+    R.noalias() = variance_px2 * (M * pose_.rotation_cov_per_px2 * M.transpose());
+    R = 0.5 * (R + R.transpose()).eval();
+    return R.allFinite() && R.trace() > 0.0;
+  }
   const int n = pose_.corners_used;
   if (n > 3) {
     const double rss = pose_.reprojection_rms_px * pose_.reprojection_rms_px * n;

@@ -61,7 +61,8 @@ struct PivotPrior {
 [[nodiscard]] int refinePoseWithPivot(const CameraIntrinsics& K, const Vec3* points_B,
                                       const Vec2* observed_px, int n, double huber_px,
                                       int max_iterations, const PivotPrior& prior, double sigma_px,
-                                      bool rotation_only, Mat3& R_CB, Vec3& t_CB);
+                                      bool rotation_only, Mat3& R_CB, Vec3& t_CB,
+                                      const double* weights = nullptr);
 
 // The attitude covariance of that fit, in two parts. cov: per 1 px^2 of corner noise (as
 // poseRotationCovariance), the part the pixels' noise causes. systematic (if given, rad^2):
@@ -75,6 +76,7 @@ struct PivotPrior {
                                            const Mat3& R_CB, const Vec3& t_CB,
                                            const PivotPrior& prior, double sigma_px,
                                            bool rotation_only, Mat3& cov,
-                                           Mat3* systematic = nullptr);
+                                           Mat3* systematic = nullptr,
+                                           const double* weights = nullptr);
 
 }  // namespace tagtruth::core

@@ -38,6 +38,7 @@
 #include "tagtruth/core/estimation/pivot_prior.hpp"
 #include "tagtruth/core/geometry/camera_model.hpp"
 #include "tagtruth/core/geometry/rotation.hpp"
+#include "tagtruth/core/vision/corner_noise.hpp"
 #include "tagtruth/core/vision/tag_detection.hpp"
 #include "tagtruth/core/vision/tag_layout.hpp"
 #include "tagtruth/core/vision/tag_pose.hpp"
@@ -99,6 +100,13 @@ struct BodyPoseResult {
   PoseCovariance pose_cov_per_px2 = PoseCovariance::Zero();
   bool has_pose_cov = false;
   double corner_sigma_px = 0.0;  // the noise the pivot test assumed (prior given)
+  // With a CornerNoiseModel (BodyPoseSolver::setNoiseModel): the fit weighed each tag by
+  // its class's weight, and every covariance above is per 1 px^2 of the model's reference
+  // noise. tag_residuals: each used tag's share of the image-only fit's residual, what the
+  // model learns from (CornerNoiseModel::update).
+  bool weighted = false;
+  std::array<TagResidual, kMaxTags> tag_residuals{};
+  std::uint16_t tag_residual_count = 0;
   // With a pivot prior: the image-only pose's NIS against it (pivot_checked), whether it
   // agreed (pivot_consistent), and whether the prior was then used (pivot_used; rotation
   // only when it was tight).
@@ -125,6 +133,10 @@ class BodyPoseSolver {
                            const PivotPrior* pivot, BodyPoseResult& out);
 
   [[nodiscard]] const BodyPoseOptions& options() const { return options_; }
+
+  // Weighs each tag's corners by the model's weight for its class (null: all alike, as
+  // before). The model is read, never changed, by solve.
+  void setNoiseModel(const CornerNoiseModel* model) { noise_model_ = model; }
 
  private:
   static constexpr int kMaxHypotheses = 2 * static_cast<int>(kMaxTags);
@@ -164,6 +176,8 @@ class BodyPoseSolver {
     Vec3 normal_B = Vec3::UnitZ();  // the tag's z axis (into the tag) in the body frame
     std::array<Vec2, 4> corners_px{};
     bool active = false;
+    int noise_class = 0;  // CornerNoiseModel::classOf
+    double weight = 1.0;
   };
   struct Hypothesis {
     int tag = -1;  // index into tags_ of the tag it came from
@@ -179,6 +193,17 @@ class BodyPoseSolver {
   int hypothesis_count_ = 0;
   std::array<Vec3, kMaxCorners> points_{};
   std::array<Vec2, kMaxCorners> observed_{};
+  std::array<double, kMaxCorners> weights_{};  // per packed corner, its tag's weight
+  const CornerNoiseModel* noise_model_ = nullptr;
+
+  // The packed corners' weights for the fits: null without a noise model.
+  [[nodiscard]] const double* cornerWeights() const {
+    return noise_model_ != nullptr ? weights_.data() : nullptr;
+  }
+  // Each active tag's residual and leverage under the pose whose covariance per 1 px^2
+  // is cov (the n packed corners), into out.tag_residuals.
+  void noteTagResiduals(const CameraIntrinsics& K, int n, const Mat3& R_CB, const Vec3& t_CB,
+                        const PoseCovariance& cov, BodyPoseResult& out) const;
 };
 
 // R_IB = R_IC * R_CB, as 3-2-1 Euler angles.

@@ -23,6 +23,7 @@
 namespace tagtruth::core {
 
 using Mat23 = Eigen::Matrix<double, 2, 3>;
+using Mat26 = Eigen::Matrix<double, 2, 6>;
 
 // Corner i (0..3, AprilTag order) of a tag of edge size_m, in T.
 [[nodiscard]] Vec3 tagCornerInTag(int i, double size_m);
@@ -32,6 +33,12 @@ using Mat23 = Eigen::Matrix<double, 2, 3>;
 // untouched) for points at or behind the camera plane.
 [[nodiscard]] bool projectPointWithJacobian(const CameraIntrinsics& K, const Vec3& p_C, Vec2& px,
                                             Mat23& d_px_d_pC);
+
+// Pixel of point p_X under the pose (R_CX, t_CX), and its Jacobian for the increment
+// refinePose takes (R_CX exp([w]x), t_CX + dt): [d px/dw, d px/dt] = [-J_proj R [p]x, J_proj].
+// False for a point at or behind the camera plane.
+[[nodiscard]] bool posePointJacobian(const CameraIntrinsics& K, const Mat3& R_CX, const Vec3& t_CX,
+                                     const Vec3& p_X, Vec2& px, Mat26& J);
 
 struct TagPoseCandidate {
   Mat3 R_CT = Mat3::Identity();
@@ -48,10 +55,12 @@ struct TagPoseCandidates {
 // sum over points of rho(|projected - observed|), rho(r) = r^2 for r <= huber_px and
 // 2 huber_px r - huber_px^2 beyond (Huber, scaled so an inlier costs its squared error).
 // huber_px <= 0 gives plain least squares. +infinity when a point is at or behind the
-// camera plane.
+// camera plane. weights (may be null: all 1): each point's rho multiplied by its weight,
+// the inverse of its noise variance relative to a reference (CornerNoiseModel).
 [[nodiscard]] double reprojectionCost(const CameraIntrinsics& K, const Vec3* points_X,
                                       const Vec2* observed_px, int n, double huber_px,
-                                      const Mat3& R_CX, const Vec3& t_CX);
+                                      const Mat3& R_CX, const Vec3& t_CX,
+                                      const double* weights = nullptr);
 
 // Levenberg-Marquardt on SO(3) x R^3 for the pose of frame X in C from n point/pixel
 // pairs, minimising reprojectionCost (Huber by iteratively reweighted least squares).
@@ -61,7 +70,8 @@ struct TagPoseCandidates {
 // or -1 when the starting pose puts a point behind the camera. No heap.
 struct PoseRefineOptions {
   int max_iterations = 10;
-  double huber_px = 0.0;  // <= 0: plain least squares
+  double huber_px = 0.0;            // <= 0: plain least squares
+  const double* weights = nullptr;  // per point, as reprojectionCost's; null: all 1
 };
 [[nodiscard]] int refinePose(const CameraIntrinsics& K, const Vec3* points_X,
                              const Vec2* observed_px, int n, const PoseRefineOptions& options,
@@ -73,20 +83,24 @@ struct PoseRefineOptions {
 // (J^T J)^-1, J the 2n x 6 Jacobian refinePose uses. Scale it by sigma_px^2. A lone tag
 // seen face-on gives a large block (its tilt is barely seen); many spread tags a small one.
 // False (cov untouched) with fewer than 3 points, a point at or behind the camera plane,
-// or a singular J^T J. No heap.
+// or a singular J^T J. No heap. weights (may be null): the weighted fit's (J^T W J)^-1,
+// per 1 px^2 of the reference noise the weights are relative to.
 [[nodiscard]] bool poseRotationCovariance(const CameraIntrinsics& K, const Vec3* points_X, int n,
-                                          const Mat3& R_CX, const Vec3& t_CX, Mat3& cov);
+                                          const Mat3& R_CX, const Vec3& t_CX, Mat3& cov,
+                                          const double* weights = nullptr);
 
 // The whole 6x6 covariance of that fit, per 1 px^2 of corner noise: (J^T J)^-1 for the
 // increment [w; dt] (R_CX exp([w]x), t_CX + dt). Same conditions as above.
 using PoseCovariance = Eigen::Matrix<double, 6, 6>;
 [[nodiscard]] bool poseCovariance(const CameraIntrinsics& K, const Vec3* points_X, int n,
-                                  const Mat3& R_CX, const Vec3& t_CX, PoseCovariance& cov);
+                                  const Mat3& R_CX, const Vec3& t_CX, PoseCovariance& cov,
+                                  const double* weights = nullptr);
 
 // The pixels' information J^T J of that fit (what poseCovariance inverts), for the same
 // increment. False when a point is at or behind the camera.
 [[nodiscard]] bool poseInformation(const CameraIntrinsics& K, const Vec3* points_X, int n,
-                                   const Mat3& R_CX, const Vec3& t_CX, PoseCovariance& H);
+                                   const Mat3& R_CX, const Vec3& t_CX, PoseCovariance& H,
+                                   const double* weights = nullptr);
 
 // Both IPPE poses of one tag, sorted best first. Each is refined by refinePose, except
 // that when both refinements fall into the same minimum (near-frontal views, where the
