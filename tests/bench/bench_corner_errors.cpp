@@ -16,9 +16,14 @@
 // - the true corner sigma against the pose fit's residual sigma (2n - 6 dof);
 // - the rotation NEES of each frame's own pose against its own R (the residual sigma
 //   times poseRotationCovariance, pivot off): 3 for an honest R.
+// - the true corner error by CornerNoiseModel class (the sharpest image angle's sine, the
+//   mean edge length): how far from white, tag to tag, the noise is;
+// - the attitude error and NEES of the fit that weighs every corner alike against the
+//   fit that weighs each tag by its class's learnt noise ([filter] corner_noise).
 // A figure harness, not a test: it asserts nothing.
 //
-//   bench_corner_errors [FRAMES [PRESET...]]   defaults: 120 frames, default fast hard
+//   bench_corner_errors [--edge-bias] [FRAMES [PRESET...]]
+//                                   defaults: 120 frames, default fast hard
 #include <Eigen/QR>
 #include <cmath>
 #include <cstdio>
@@ -33,6 +38,7 @@
 #include "detection/tag_tracker.hpp"
 #include "tagtruth/core/geometry/tag_projection.hpp"
 #include "tagtruth/core/vision/body_pose.hpp"
+#include "tagtruth/core/vision/corner_noise.hpp"
 #include "tagtruth/platform/sim/scenario.hpp"
 #include "tagtruth/platform/sim/sim_camera.hpp"
 
@@ -50,6 +56,16 @@ struct Figures {
   double corner_sq = 0.0, coordinates = 0.0;  // true corner error
   double residual_rss = 0.0, residual_dof = 0.0;
   double rotation_nees = 0.0;
+  double uniform_sq = 0.0;  // squared rotation error of the fit weighing corners alike
+  // Weighed by class: its rotation error and NEES against the model's reference.
+  double weighted_sq = 0.0, weighted_nees = 0.0;
+  int weighted_frames = 0;
+  std::array<double, core::CornerNoiseModel::kClasses> class_sq{};  // true corner error
+  std::array<int, core::CornerNoiseModel::kClasses> class_tags{};
+  double grow_sum = 0.0;  // the true error's outward edge offset (grow mode), px
+  int grow_tags = 0;
+  double learnt_bias = 0.0;
+  bool edge_bias = false;  // --edge-bias: the weighted fit learns and corrects it
   Split measured, white;  // the true corner errors; Gaussian ones on the same tags
   std::mt19937 rng{5};
 };
@@ -106,6 +122,19 @@ void splitTag(const core::TagDetection& d, const core::ProjectedTag& truth, Figu
   splitInto(truth, e, f.measured);
   splitInto(truth, white, f.white);
   f.corner_sq += e.squaredNorm();
+  const auto c = static_cast<std::size_t>(core::CornerNoiseModel::classOf(d.corners_px));
+  f.class_sq[c] += e.squaredNorm();
+  ++f.class_tags[c];
+  std::array<core::Vec2, 4> grow;
+  if (core::tagGrowMode(truth.corners_px, grow)) {
+    double ge = 0.0, gg = 0.0;
+    for (std::size_t i = 0; i < 4; ++i) {
+      ge += grow[i].dot(e.segment<2>(2 * static_cast<Eigen::Index>(i)));
+      gg += grow[i].squaredNorm();
+    }
+    f.grow_sum += ge / gg;
+    ++f.grow_tags;
+  }
   f.coordinates += 8.0;
   ++f.tags;
 }
@@ -125,6 +154,11 @@ bool runPreset(const std::string& preset, int frames, Figures& f) {
     return false;
   }
   core::BodyPoseSolver solver;
+  core::BodyPoseSolver weighted_solver;
+  core::CornerNoiseOptions noise;
+  noise.edge_bias = f.edge_bias;
+  core::CornerNoiseModel model(noise);
+  weighted_solver.setNoiseModel(&model);
   core::DetectionSet out;
   std::vector<std::uint8_t> pixels(static_cast<std::size_t>(s.intrinsics.width) *
                                    static_cast<std::size_t>(s.intrinsics.height));
@@ -171,6 +205,22 @@ bool runPreset(const std::string& preset, int frames, Figures& f) {
     const core::Vec3 w = core::logSO3(R_CB.transpose() * pose.R_CB);
     f.rotation_nees += w.dot(P.ldlt().solve(w));
     ++f.frames;
+    core::BodyPoseResult weighted;
+    if (!weighted_solver.solve(s.intrinsics, s.layout, out, &R_CB, weighted) ||
+        !weighted.has_covariance)
+      continue;
+    model.update(weighted.tag_residuals.data(), weighted.tag_residual_count);
+    model.updateEdgeBias(weighted.edge_bias_px, weighted.edge_bias_projection,
+                         weighted.edge_bias_information);
+    f.learnt_bias = model.edgeBias();
+    const double reference = model.reference();
+    if (k < frames / 4 || !weighted.weighted || !(reference > 0.0)) continue;  // learning
+    const core::Vec3 ww = core::logSO3(R_CB.transpose() * weighted.R_CB);
+    const core::Mat3 Pw = reference * weighted.rotation_cov_per_px2;
+    f.weighted_nees += ww.dot(Pw.ldlt().solve(ww));
+    f.weighted_sq += ww.squaredNorm();
+    f.uniform_sq += w.squaredNorm();  // the same frames
+    ++f.weighted_frames;
   }
   return true;
 }
@@ -178,12 +228,21 @@ bool runPreset(const std::string& preset, int frames, Figures& f) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  const int frames = argc > 1 ? std::atoi(argv[1]) : 120;
+  bool edge_bias = false;
+  std::vector<std::string> args;
+  for (int i = 1; i < argc; ++i) {
+    if (std::string(argv[i]) == "--edge-bias")
+      edge_bias = true;
+    else
+      args.emplace_back(argv[i]);
+  }
+  const int frames = !args.empty() ? std::atoi(args[0].c_str()) : 120;
   std::vector<std::string> presets;
-  for (int i = 2; i < argc; ++i) presets.emplace_back(argv[i]);
+  for (std::size_t i = 1; i < args.size(); ++i) presets.push_back(args[i]);
   if (presets.empty()) presets = {"default", "fast", "hard"};
   for (const std::string& preset : presets) {
     Figures f;
+    f.edge_bias = edge_bias;
     if (!runPreset(preset, frames, f)) return 1;
     const Split& m = f.measured;
     const Split& w = f.white;
@@ -197,6 +256,30 @@ int main(int argc, char** argv) {
         100.0 * m.lines / m.total, 100.0 * w.shift / w.total, 100.0 * w.scale / w.total,
         100.0 * w.lines / w.total, std::sqrt(f.corner_sq / f.coordinates),
         std::sqrt(f.residual_rss / f.residual_dof), f.rotation_nees / f.frames);
+    std::printf("  true corner error by class (sharpest angle's sine; mean edge):\n");
+    static const char* const kShape[] = {"< 0.5", "0.5-0.75", "0.75-0.9", ">= 0.9"};
+    static const char* const kSize[] = {"< 20 px", "20-40 px", ">= 40 px"};
+    for (int c = 0; c < core::CornerNoiseModel::kClasses; ++c) {
+      const auto cu = static_cast<std::size_t>(c);
+      if (f.class_tags[cu] == 0) continue;
+      std::printf("    sine %-8s edge %-8s %4d tags  %.3f px RMS per coordinate\n",
+                  kShape[c / core::CornerNoiseModel::kSizeBins],
+                  kSize[c % core::CornerNoiseModel::kSizeBins], f.class_tags[cu],
+                  std::sqrt(f.class_sq[cu] / (8.0 * f.class_tags[cu])));
+    }
+    if (f.edge_bias)
+      std::printf("  edge bias (every edge outward): true mean %+.4f px, learnt %+.4f px\n",
+                  f.grow_sum / std::max(1, f.grow_tags), f.learnt_bias);
+    else
+      std::printf("  edge bias (every edge outward): true mean %+.4f px (learnt with --edge-bias)\n",
+                  f.grow_sum / std::max(1, f.grow_tags));
+    std::printf(
+        "  attitude error RMS (all axes): corners alike %.4f deg, weighed by class%s %.4f deg; "
+        "rotation NEES weighed by class %.2f (frames after the first quarter)\n",
+        core::rad2deg(std::sqrt(f.uniform_sq / (3.0 * std::max(1, f.weighted_frames)))),
+        f.edge_bias ? " and the edge bias corrected" : "",
+        core::rad2deg(std::sqrt(f.weighted_sq / (3.0 * std::max(1, f.weighted_frames)))),
+        f.weighted_nees / std::max(1, f.weighted_frames));
     std::fflush(stdout);
   }
   return 0;

@@ -14,6 +14,7 @@
 //   --edge-search=PX [detector] edge_search_px (0: the library's corners as they come)
 //   --max-view=DEG   [detector] max_view_deg (90: every tag in the pose fit)
 //   --uniform-noise  [filter] corner_noise = "uniform" (one noise figure for every corner)
+//   --edge-bias      [filter] edge_bias = true (the tags' edge bias learnt and corrected)
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -79,6 +80,7 @@ struct Options {
   double edge_search_px = -1.0;  // < 0: the default
   double max_view_deg = -1.0;    // < 0: the default
   bool per_tag_noise = true;     // [filter] corner_noise
+  bool edge_bias = false;        // [filter] edge_bias
 };
 
 // How much of the raw measurement error carries over from one frame to the next: per
@@ -108,6 +110,7 @@ bool runOnce(const Options& options, const std::string& preset, int run, double 
   }
   config.pivot.enabled = options.pivot;
   config.measurement_noise.per_tag = options.per_tag_noise;
+  config.measurement_noise.edge_bias = options.edge_bias;
   if (options.edge_search_px >= 0.0) config.detector.edge_search_px = options.edge_search_px;
   if (options.max_view_deg > 0.0) config.detector.max_view_deg = options.max_view_deg;
   platform::sim::TestbedScenario scenario = firmware::simScenario(config);
@@ -204,6 +207,8 @@ int main(int argc, char** argv) {
       options.max_view_deg = std::atof(argv[i] + 11);
     } else if (std::strncmp(argv[i], "--edge-search=", 14) == 0) {
       options.edge_search_px = std::atof(argv[i] + 14);
+    } else if (std::strcmp(argv[i], "--edge-bias") == 0) {
+      options.edge_bias = true;
     } else if (std::strcmp(argv[i], "--uniform-noise") == 0) {
       options.per_tag_noise = false;
     } else if (std::strcmp(argv[i], "--no-pivot") == 0) {
@@ -242,12 +247,14 @@ int main(int argc, char** argv) {
                     options.full_frame_decimate);
     std::printf(
         "preset %s: %d rendered runs of %.0f s, default configuration (%s, pivot %s, edge "
-        "search %g px, max view %g deg, corner noise %s); raw RMS %.3f %.3f %.3f deg\n",
+        "search %g px, max view %g deg, corner noise %s%s); raw RMS %.3f %.3f %.3f deg\n",
         preset.c_str(), runs, seconds, detector, options.pivot ? "on" : "off",
         options.edge_search_px >= 0.0 ? options.edge_search_px
                                       : firmware::DetectorConfig{}.edge_search_px,
         options.max_view_deg > 0.0 ? options.max_view_deg : firmware::DetectorConfig{}.max_view_deg,
-        options.per_tag_noise ? "per tag" : "uniform", std::sqrt(raw_sq[0] / m), std::sqrt(raw_sq[1] / m), std::sqrt(raw_sq[2] / m));
+        options.per_tag_noise ? "per tag" : "uniform",
+        options.per_tag_noise && options.edge_bias ? ", edge bias learnt" : "",
+        std::sqrt(raw_sq[0] / m), std::sqrt(raw_sq[1] / m), std::sqrt(raw_sq[2] / m));
     std::printf("  raw      |error| median %.3f %.3f %.3f  95th percentile %.3f %.3f %.3f deg\n",
                 p50[0], p50[1], p50[2], p95[0], p95[1], p95[2]);
     std::printf(

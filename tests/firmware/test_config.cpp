@@ -348,6 +348,8 @@ TEST(Config, EveryErrorNamesFileLineSectionAndKey) {
       {"[filter]\nmeasurement_noise = \"adaptive\"\n",
        "[filter] measurement_noise: expected \"pose_fit\" or \"fixed\", got \"adaptive\"", 2},
       {"[filter]\n\ncorner_sigma_px = -1\n", "[filter] corner_sigma_px: expected a number >= 0", 3},
+      {"[filter]\ncorner_noise = \"white\"\n",
+       "[filter] corner_noise: expected \"per_tag\" or \"uniform\", got \"white\"", 2},
       {"[realtime]\nfifo_priority = 100\n",
        "[realtime] fifo_priority: expected an integer in 0..99, got 100", 2},
       {"[realtime]\nlock_memory = 1\n", "[realtime] lock_memory: expected true or false", 2},
@@ -395,6 +397,7 @@ threaded = false
 max_init_rate_dps = 45
 measurement_noise = "fixed"
 corner_sigma_px = 0.8
+corner_noise = "uniform"
 
 [realtime]
 fifo_priority = 50
@@ -456,6 +459,7 @@ control_socket = "/run/tagtruth.sock"
   EXPECT_EQ(v.control_socket, "/run/tagtruth.sock");
   EXPECT_FALSE(c.measurement_noise.from_pose_fit);
   EXPECT_DOUBLE_EQ(c.measurement_noise.corner_sigma_px, 0.8);
+  EXPECT_FALSE(c.measurement_noise.per_tag);
 }
 
 TEST(Config, DefaultsForTheNewSections) {
@@ -473,6 +477,7 @@ TEST(Config, DefaultsForTheNewSections) {
   EXPECT_NEAR(c.filter.max_init_rate_radps, core::deg2rad(120.0), 1e-15);
   EXPECT_TRUE(c.measurement_noise.from_pose_fit);
   EXPECT_DOUBLE_EQ(c.measurement_noise.corner_sigma_px, 0.0);  // estimated from the fit
+  EXPECT_TRUE(c.measurement_noise.per_tag);  // each tag's corners weighed by their class
 }
 
 // Time and the pivot: [camera] time_offset_s and readout_s (any source; the simulator

@@ -127,8 +127,18 @@ bool BodyPoseSolver::solve(const CameraIntrinsics& K, const TagLayout& layout,
     const TagPlacement* placement = layout.find(d.id);
     if (placement == nullptr || !idIsUnique(detections, d.id)) continue;
     if (tag_count_ >= static_cast<int>(kMaxTags)) break;
+    // The edge bias (a noise model given): every edge seen moved outward by b px, so the
+    // corners by b times their miter vectors.
+    std::array<Vec2, 4> corners = d.corners_px;
+    std::array<Vec2, 4> grow{};
+    if (noise_model_ != nullptr) {
+      (void)tagGrowMode(d.corners_px, grow);
+      const double b = noise_model_->edgeBias();
+      for (std::size_t i = 0; i < 4; ++i) corners[i] -= b * grow[i];
+      out.edge_bias_px = b;
+    }
     TagPoseCandidates candidates;
-    if (!solveTagPose(K, d.corners_px, placement->size_m, candidates) ||
+    if (!solveTagPose(K, corners, placement->size_m, candidates) ||
         candidates.candidates[0].reprojection_rms_px > options_.max_tag_rms_px) {
       ++out.tags_dropped;  // not a square in front of the camera: misdetected or blurred
       continue;
@@ -136,7 +146,8 @@ bool BodyPoseSolver::solve(const CameraIntrinsics& K, const TagLayout& layout,
     Tag& tag = tags_[static_cast<std::size_t>(tag_count_)];
     tag.id = d.id;
     tag.active = true;
-    tag.corners_px = d.corners_px;
+    tag.corners_px = corners;
+    tag.grow = grow;
     tag.noise_class = CornerNoiseModel::classOf(d.corners_px);
     tag.weight = noise_model_ != nullptr ? noise_model_->weight(tag.noise_class) : 1.0;
     tag.centre_B = placement->p_B;
@@ -306,6 +317,13 @@ void BodyPoseSolver::noteTagResiduals(const CameraIntrinsics& K, int n, const Ma
                                       const Vec3& t_CB, const PoseCovariance& cov,
                                       BodyPoseResult& out) const {
   out.tag_residual_count = 0;
+  out.edge_bias_projection = 0.0;
+  out.edge_bias_information = 0.0;
+  // The residual along the tags' grow modes G, less what the pose absorbs of them:
+  // projection G^T W r, information G^T W G - (J^T W G)^T cov (J^T W G).
+  Eigen::Matrix<double, 6, 1> JWG = Eigen::Matrix<double, 6, 1>::Zero();
+  double GWG = 0.0;
+  double GWr = 0.0;
   int p = 0;
   for (int k = 0; k < tag_count_ && p + 4 <= n; ++k) {
     const Tag& tag = tags_[static_cast<std::size_t>(k)];
@@ -321,8 +339,14 @@ void BodyPoseSolver::noteTagResiduals(const CameraIntrinsics& K, int n, const Ma
         ok = false;
         continue;
       }
-      rss += (px - observed_[static_cast<std::size_t>(p)]).squaredNorm();
+      const Vec2 r = observed_[static_cast<std::size_t>(p)] - px;
+      rss += r.squaredNorm();
       leverage += (J * cov * J.transpose()).trace();
+      const Vec2& g = tag.grow[static_cast<std::size_t>(i)];
+      const double w = out.weighted ? tag.weight : 1.0;
+      JWG.noalias() += w * (J.transpose() * g);
+      GWG += w * g.squaredNorm();
+      GWr += w * g.dot(r);
     }
     const double weight = out.weighted ? tag.weight : 1.0;
     if (!ok) continue;
@@ -331,6 +355,12 @@ void BodyPoseSolver::noteTagResiduals(const CameraIntrinsics& K, int n, const Ma
     r.rss_px2 = rss;
     r.dof = std::max(0.0, 8.0 - weight * leverage);
     r.weight = weight;
+  }
+  const double information = GWG - JWG.dot(cov * JWG);
+  // A lone tag's grow mode is its depth: no information (rounding aside).
+  if (information > 1e-6 * GWG && std::isfinite(information)) {
+    out.edge_bias_projection = GWr;
+    out.edge_bias_information = information;
   }
 }
 

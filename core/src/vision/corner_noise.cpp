@@ -58,8 +58,8 @@ void CornerNoiseModel::update(const TagResidual* tags, int count) {
   double dof = 0.0;
   for (int k = 0; k < count; ++k) {
     const TagResidual& t = tags[k];
-    if (!std::isfinite(t.rss_px2) || !(t.dof > 0.0) || !(t.weight > 0.0)) continue;
-    rss += t.weight * t.rss_px2;
+    if (!std::isfinite(t.rss_px2) || !(t.dof > 0.0)) continue;
+    rss += t.rss_px2;
     dof += t.dof;
   }
   if (!(dof > 0.0)) return;
@@ -82,7 +82,54 @@ void CornerNoiseModel::update(const TagResidual* tags, int count) {
   }
 }
 
+bool tagGrowMode(const std::array<Vec2, 4>& corners_px, std::array<Vec2, 4>& grow) {
+  for (Vec2& g : grow) g.setZero();
+  Vec2 centre = Vec2::Zero();
+  for (const Vec2& c : corners_px) centre += 0.25 * c;
+  // Outward unit normals of the edges (edge l from corner l to l + 1).
+  std::array<Vec2, 4> normal;
+  for (std::size_t l = 0; l < 4; ++l) {
+    const Vec2 edge = corners_px[(l + 1) % 4] - corners_px[l];
+    const double length = edge.norm();
+    if (!(length > 0.0) || !std::isfinite(length)) return false;
+    normal[l] = Vec2(edge.y(), -edge.x()) / length;
+    const Vec2 mid = 0.5 * (corners_px[l] + corners_px[(l + 1) % 4]);
+    if (normal[l].dot(mid - centre) < 0.0) normal[l] = -normal[l];
+  }
+  // Corner i is where edges i - 1 and i meet: the offset lines meet at the miter
+  // (n_a + n_b) / (1 + n_a . n_b).
+  for (std::size_t i = 0; i < 4; ++i) {
+    const Vec2& a = normal[(i + 3) % 4];
+    const Vec2& b = normal[i];
+    const double d = 1.0 + a.dot(b);
+    // Neighbouring edges folded back on each other (an angle under ~10 degrees).
+    if (!(d > 0.015)) {
+      for (Vec2& g : grow) g.setZero();
+      return false;
+    }
+    grow[i] = (a + b) / d;
+  }
+  return true;
+}
+
+double CornerNoiseModel::edgeBias() const {
+  if (!options_.edge_bias || !(bias_den_ > 0.0)) return 0.0;
+  const double b = bias_num_ / bias_den_;
+  if (!std::isfinite(b)) return 0.0;
+  return std::clamp(b, -options_.max_edge_bias_px, options_.max_edge_bias_px);
+}
+
+void CornerNoiseModel::updateEdgeBias(double applied_px, double projection, double information) {
+  if (!options_.edge_bias || !std::isfinite(applied_px) || !std::isfinite(projection) ||
+      !(information > 0.0) || !std::isfinite(information))
+    return;
+  // The frame says the bias is applied + projection / information, with that information.
+  bias_num_ = options_.edge_bias_forgetting * bias_num_ + applied_px * information + projection;
+  bias_den_ = options_.edge_bias_forgetting * bias_den_ + information;
+}
+
 void CornerNoiseModel::reset() {
+  bias_num_ = bias_den_ = 0.0;
   ref_rss_ = ref_dof_ = 0.0;
   class_rss_.fill(0.0);
   class_dof_.fill(0.0);

@@ -340,6 +340,7 @@ void Parser::parseFilter(const toml::table& t) {
              "measurement_noise",
              "corner_sigma_px",
              "corner_noise",
+             "edge_bias",
              "two_models",
              "quiet_accel_ratio",
              "lag_frames"});
@@ -426,6 +427,7 @@ void Parser::parseFilter(const toml::table& t) {
       }
     }
   }
+  if (boolean(t, s, "edge_bias", flag)) out_.measurement_noise.edge_bias = flag;
   if (integer(t, s, "lag_frames", i, 0, FixedLagSmoother::kMaxLag)) out_.lag_frames = i;
 }
 

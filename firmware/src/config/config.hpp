@@ -106,6 +106,11 @@ struct MeasurementNoiseConfig {
   // its class of image (core::CornerNoiseModel: how oblique, how large); "uniform": one
   // figure for every corner of a frame. Only with the noise estimated.
   bool per_tag = true;
+  // edge_bias (per_tag only; off by default): learn how far every tag's edges appear moved
+  // outward (blur, threshold) from frames of two or more tags, and correct the corners by
+  // it. It helps the hard preset's pivot and hurts the independent small-tags scene
+  // (docs/filter.md "Corner noise per tag").
+  bool edge_bias = false;
 };
 
 struct CalibrationConfig {

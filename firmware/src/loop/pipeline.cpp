@@ -96,8 +96,12 @@ std::unique_ptr<Pipeline> Pipeline::create(PipelineParts parts, const hal::Clock
   p->measurement_noise_ = parts.measurement_noise;
   // Corners weighed by their tag's learnt noise, unless one fixed figure is configured.
   if (parts.measurement_noise.from_pose_fit && parts.measurement_noise.per_tag &&
-      !(parts.measurement_noise.corner_sigma_px > 0.0))
+      !(parts.measurement_noise.corner_sigma_px > 0.0)) {
+    core::CornerNoiseOptions noise;
+    noise.edge_bias = parts.measurement_noise.edge_bias;
+    p->corner_noise_ = core::CornerNoiseModel(noise);
     p->solver_.setNoiseModel(&p->corner_noise_);
+  }
   p->time_offset_s_ = parts.time_offset_s;
   p->time_offset_ns_ = std::llround(parts.time_offset_s * 1e9);
   p->readout_s_ = parts.readout_s;
@@ -247,6 +251,8 @@ bool Pipeline::measurementNoise(const core::Mat3& M, core::Mat3& R) {
   // reference, which pools the weighted residuals of the image-only fits the same way.
   if (pose_.weighted) {
     corner_noise_.update(pose_.tag_residuals.data(), pose_.tag_residual_count);
+    corner_noise_.updateEdgeBias(pose_.edge_bias_px, pose_.edge_bias_projection,
+                                 pose_.edge_bias_information);
     variance_px2 = corner_noise_.reference();
     if (!(variance_px2 > 0.0)) return false;
     R.noalias() = variance_px2 * (M * pose_.rotation_cov_per_px2 * M.transpose());

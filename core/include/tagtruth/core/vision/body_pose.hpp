@@ -107,6 +107,11 @@ struct BodyPoseResult {
   bool weighted = false;
   std::array<TagResidual, kMaxTags> tag_residuals{};
   std::uint16_t tag_residual_count = 0;
+  // The edge bias subtracted from every tag's corners (CornerNoiseModel::edgeBias, px), and
+  // this frame's evidence of what is left of it (CornerNoiseModel::updateEdgeBias).
+  double edge_bias_px = 0.0;
+  double edge_bias_projection = 0.0;
+  double edge_bias_information = 0.0;
   // With a pivot prior: the image-only pose's NIS against it (pivot_checked), whether it
   // agreed (pivot_consistent), and whether the prior was then used (pivot_used; rotation
   // only when it was tight).
@@ -173,11 +178,12 @@ class BodyPoseSolver {
     int id = -1;
     std::array<Vec3, 4> corners_B{};  // corner positions in the body frame
     Vec3 centre_B = Vec3::Zero();
-    Vec3 normal_B = Vec3::UnitZ();  // the tag's z axis (into the tag) in the body frame
+    Vec3 normal_B = Vec3::UnitZ();  // the tag's z axis (out of its printed face) in B
     std::array<Vec2, 4> corners_px{};
     bool active = false;
     int noise_class = 0;  // CornerNoiseModel::classOf
     double weight = 1.0;
+    std::array<Vec2, 4> grow{};  // tagGrowMode of its corners (zero: none)
   };
   struct Hypothesis {
     int tag = -1;  // index into tags_ of the tag it came from
