@@ -24,6 +24,7 @@ inline std::uint64_t eigen_assert_failures = 0;
 // The core sources under test, compiled in this unit (see above).
 // clang-format off
 #include "../../core/src/vision/body_pose.cpp"
+#include "../../core/src/vision/corner_noise.cpp"
 #include "../../core/src/geometry/camera_model.cpp"
 #include "../../core/src/estimation/pivot_estimator.cpp"
 #include "../../core/src/estimation/pivot_prior.cpp"
@@ -140,12 +141,14 @@ struct Totals {
   double roll = 0.0;
   int pivot_used = 0;
   int corners_moved = 0;
+  int weighted = 0;
 };
 
 // The per-frame work of the loop: body pose, inertial attitude, and the per-tag
 // candidates that `tagtruth detect` prints.
 void runFrames(const CameraIntrinsics& K, const TagLayout& layout, const std::vector<Frame>& frames,
-               int solves, BodyPoseSolver& solver, PivotEstimator& pivot, Totals& totals) {
+               int solves, BodyPoseSolver& solver, PivotEstimator& pivot, Totals& totals,
+               CornerNoiseModel* model = nullptr) {
   const Mat3 R_IC = rotY(deg2rad(-25.0));
   // The pivot's estimation and watch, and (every other solve) its prior, with a pivot the
   // frame's pose turns about; the rolling-shutter correction of the corners.
@@ -167,6 +170,12 @@ void runFrames(const CameraIntrinsics& K, const TagLayout& layout, const std::ve
       totals.tags += result.tags_used;
       totals.roll += inertialAttitude(R_IC, result.R_CB).roll;
       totals.pivot_used += result.pivot_used ? 1 : 0;
+      totals.weighted += result.weighted ? 1 : 0;
+    }
+    if (model != nullptr) {  // what the loop does with the fit's residuals
+      model->update(result.tag_residuals.data(), result.tag_residual_count);
+      model->updateEdgeBias(result.edge_bias_px, result.edge_bias_projection,
+                            result.edge_bias_information);
     }
     (void)pivot.addFrame(result);
     TagPoseCandidates candidates;
@@ -209,6 +218,32 @@ TEST(PoseAlloc, TenThousandSolvesAllocateNothing) {
   EXPECT_GT(totals.tags, 2 * kSolves);
   EXPECT_GT(totals.pivot_used, kSolves / 4);  // the prior's path ran
   EXPECT_GT(totals.corners_moved, kSolves);
+}
+
+// The same with each tag weighed by its class's learnt noise and the edge bias learnt
+// ([filter] corner_noise = "per_tag", edge_bias = true): still no heap.
+TEST(PoseAlloc, WeightedSolvesWithTheNoiseModelAllocateNothing) {
+  CameraIntrinsics K;
+  K.distortion = {0.1, -0.2, 0.0, 0.0, 0.0};
+  const TagLayout layout = sixTagLayout();
+  const std::vector<Frame> frames = makeFrames(K, layout, 96);
+  CornerNoiseOptions options;
+  options.edge_bias = true;
+  CornerNoiseModel model(options);
+  BodyPoseSolver solver;
+  solver.setNoiseModel(&model);
+  PivotEstimator pivot;
+  Totals totals;
+  std::uint64_t allocations = 0;
+  {
+    AllocationScope scope;
+    runFrames(K, layout, frames, kSolves, solver, pivot, totals, &model);
+    allocations = scope.allocations();
+  }
+  std::printf("[ pose alloc ] %d weighted solves (%d weighted, %d ok): %llu allocations\n",
+              kSolves, totals.weighted, totals.ok, static_cast<unsigned long long>(allocations));
+  EXPECT_EQ(allocations, 0u);
+  EXPECT_GT(totals.weighted, kSolves * 9 / 10);
 }
 
 // Positive control for the Eigen check: a dynamic matrix while malloc is forbidden trips

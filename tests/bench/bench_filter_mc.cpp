@@ -13,7 +13,7 @@
 //   --no-pivot       without the pivot prior ([pivot] enabled = false)
 //   --edge-search=PX [detector] edge_search_px (0: the library's corners as they come)
 //   --max-view=DEG   [detector] max_view_deg (90: every tag in the pose fit)
-//   --uniform-noise  [filter] corner_noise = "uniform" (one noise figure for every corner)
+//   --per-tag-noise  [filter] corner_noise = "per_tag" (each tag weighed by its class's noise)
 //   --edge-bias      [filter] edge_bias = true (the tags' edge bias learnt and corrected)
 #include <algorithm>
 #include <cmath>
@@ -79,7 +79,7 @@ struct Options {
   bool pivot = true;
   double edge_search_px = -1.0;  // < 0: the default
   double max_view_deg = -1.0;    // < 0: the default
-  bool per_tag_noise = true;     // [filter] corner_noise
+  bool per_tag_noise = false;    // [filter] corner_noise
   bool edge_bias = false;        // [filter] edge_bias
 };
 
@@ -209,8 +209,8 @@ int main(int argc, char** argv) {
       options.edge_search_px = std::atof(argv[i] + 14);
     } else if (std::strcmp(argv[i], "--edge-bias") == 0) {
       options.edge_bias = true;
-    } else if (std::strcmp(argv[i], "--uniform-noise") == 0) {
-      options.per_tag_noise = false;
+    } else if (std::strcmp(argv[i], "--per-tag-noise") == 0) {
+      options.per_tag_noise = true;
     } else if (std::strcmp(argv[i], "--no-pivot") == 0) {
       options.pivot = false;
     } else {

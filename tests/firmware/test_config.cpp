@@ -397,7 +397,8 @@ threaded = false
 max_init_rate_dps = 45
 measurement_noise = "fixed"
 corner_sigma_px = 0.8
-corner_noise = "uniform"
+corner_noise = "per_tag"
+edge_bias = true
 
 [realtime]
 fifo_priority = 50
@@ -459,7 +460,8 @@ control_socket = "/run/tagtruth.sock"
   EXPECT_EQ(v.control_socket, "/run/tagtruth.sock");
   EXPECT_FALSE(c.measurement_noise.from_pose_fit);
   EXPECT_DOUBLE_EQ(c.measurement_noise.corner_sigma_px, 0.8);
-  EXPECT_FALSE(c.measurement_noise.per_tag);
+  EXPECT_TRUE(c.measurement_noise.per_tag);
+  EXPECT_TRUE(c.measurement_noise.edge_bias);
 }
 
 TEST(Config, DefaultsForTheNewSections) {
@@ -477,7 +479,8 @@ TEST(Config, DefaultsForTheNewSections) {
   EXPECT_NEAR(c.filter.max_init_rate_radps, core::deg2rad(120.0), 1e-15);
   EXPECT_TRUE(c.measurement_noise.from_pose_fit);
   EXPECT_DOUBLE_EQ(c.measurement_noise.corner_sigma_px, 0.0);  // estimated from the fit
-  EXPECT_TRUE(c.measurement_noise.per_tag);  // each tag's corners weighed by their class
+  EXPECT_FALSE(c.measurement_noise.per_tag);  // one noise figure for every corner
+  EXPECT_FALSE(c.measurement_noise.edge_bias);
 }
 
 // Time and the pivot: [camera] time_offset_s and readout_s (any source; the simulator

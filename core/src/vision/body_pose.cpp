@@ -270,28 +270,31 @@ bool BodyPoseSolver::solve(const CameraIntrinsics& K, const TagLayout& layout,
     }
   }
 
-  // The chosen pose, weighed by the tags' noise (the choices above weigh every corner
-  // alike: their thresholds are in pixels).
+  // The image-only pose the pivot is learnt and watched from: every corner alike, as the
+  // choices above (their thresholds are in pixels).
+  out.R_CB_image = R_CB;
+  out.t_CB_image = t_CB;
+  out.has_pose_cov = poseCovariance(K, points_.data(), n, R_CB, t_CB, out.pose_cov_per_px2);
+  // The pose reported, weighed by the tags' noise (a noise model given).
   const double* weights = cornerWeights();
-  if (weights != nullptr) {
+  PoseCovariance weighted_cov = out.pose_cov_per_px2;
+  if (weights != nullptr && out.has_pose_cov) {
     PoseRefineOptions weighed = refine;
     weighed.weights = weights;
     Mat3 R = R_CB;
     Vec3 t = t_CB;
     const int solves = refinePose(K, points_.data(), observed_.data(), n, weighed, R, t);
-    if (solves >= 0) {
+    if (solves >= 0 && poseCovariance(K, points_.data(), n, R, t, weighted_cov, weights)) {
       out.iterations += solves;
       R_CB = R;
       t_CB = t;
       out.weighted = true;
+    } else {
+      weighted_cov = out.pose_cov_per_px2;
     }
   }
   const double* fit_weights = out.weighted ? weights : nullptr;
-  out.R_CB_image = R_CB;
-  out.t_CB_image = t_CB;
-  out.has_pose_cov =
-      poseCovariance(K, points_.data(), n, R_CB, t_CB, out.pose_cov_per_px2, fit_weights);
-  if (out.has_pose_cov) noteTagResiduals(K, n, R_CB, t_CB, out.pose_cov_per_px2, out);
+  if (out.has_pose_cov) noteTagResiduals(K, n, R_CB, t_CB, weighted_cov, out);
   if (pivot != nullptr) applyPivot(K, n, *pivot, R_CB, t_CB, out);
 
   const double cost = reprojectionCost(K, points_.data(), observed_.data(), n, 0.0, R_CB, t_CB);

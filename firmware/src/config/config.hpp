@@ -102,10 +102,12 @@ struct RealtimeConfig {
 struct MeasurementNoiseConfig {
   bool from_pose_fit = true;
   double corner_sigma_px = 0.0;  // 1-sigma per corner coordinate, pixels; 0: estimated
-  // corner_noise = "per_tag" (default): each tag's corners weighed by the noise learnt for
-  // its class of image (core::CornerNoiseModel: how oblique, how large); "uniform": one
-  // figure for every corner of a frame. Only with the noise estimated.
-  bool per_tag = true;
+  // corner_noise = "uniform" (default): one figure for every corner of a frame;
+  // "per_tag": each tag's corners weighed by the noise learnt for its class of image
+  // (core::CornerNoiseModel: how oblique, how large). Only with the noise estimated. Not
+  // the default: it is better on the default and fast presets and the independent fast
+  // scene, and worse in the hard preset's worst frames (docs/filter.md).
+  bool per_tag = false;
   // edge_bias (per_tag only; off by default): learn how far every tag's edges appear moved
   // outward (blur, threshold) from frames of two or more tags, and correct the corners by
   // it. It helps the hard preset's pivot and hurts the independent small-tags scene

@@ -92,18 +92,18 @@ struct BodyPoseResult {
   Mat3 systematic_rotation_cov = Mat3::Zero();
   bool has_covariance = false;
   std::uint16_t corners_used = 0;  // 4 x tags_used
-  // The pose the image alone gives (before any pivot prior) and its whole covariance per
-  // 1 px^2 of corner noise (poseCovariance: [w; dt], w in B): what PivotEstimator learns
-  // the pivot from and watches it with.
+  // The pose the image alone gives (before any pivot prior, every corner weighed alike)
+  // and its whole covariance per 1 px^2 of corner noise (poseCovariance: [w; dt], w in
+  // B): what PivotEstimator learns the pivot from and watches it with.
   Mat3 R_CB_image = Mat3::Identity();
   Vec3 t_CB_image = Vec3::Zero();
   PoseCovariance pose_cov_per_px2 = PoseCovariance::Zero();
   bool has_pose_cov = false;
   double corner_sigma_px = 0.0;  // the noise the pivot test assumed (prior given)
   // With a CornerNoiseModel (BodyPoseSolver::setNoiseModel): the fit weighed each tag by
-  // its class's weight, and every covariance above is per 1 px^2 of the model's reference
-  // noise. tag_residuals: each used tag's share of the image-only fit's residual, what the
-  // model learns from (CornerNoiseModel::update).
+  // its class's weight, and rotation_cov_per_px2 is per 1 px^2 of the model's reference
+  // noise. tag_residuals: each used tag's share of the weighted image-only fit's residual,
+  // what the model learns from (CornerNoiseModel::update).
   bool weighted = false;
   std::array<TagResidual, kMaxTags> tag_residuals{};
   std::uint16_t tag_residual_count = 0;
