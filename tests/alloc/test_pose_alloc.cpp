@@ -240,8 +240,8 @@ TEST(PoseAlloc, WeightedSolvesWithTheNoiseModelAllocateNothing) {
     runFrames(K, layout, frames, kSolves, solver, pivot, totals, &model);
     allocations = scope.allocations();
   }
-  std::printf("[ pose alloc ] %d weighted solves (%d weighted, %d ok): %llu allocations\n",
-              kSolves, totals.weighted, totals.ok, static_cast<unsigned long long>(allocations));
+  std::printf("[ pose alloc ] %d weighted solves (%d weighted, %d ok): %llu allocations\n", kSolves,
+              totals.weighted, totals.ok, static_cast<unsigned long long>(allocations));
   EXPECT_EQ(allocations, 0u);
   EXPECT_GT(totals.weighted, kSolves * 9 / 10);
 }

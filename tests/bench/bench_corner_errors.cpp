@@ -66,7 +66,7 @@ struct Figures {
   int grow_tags = 0;
   double learnt_bias = 0.0;
   bool edge_bias = false;  // --edge-bias: the weighted fit learns and corrects it
-  Split measured, white;  // the true corner errors; Gaussian ones on the same tags
+  Split measured, white;   // the true corner errors; Gaussian ones on the same tags
   std::mt19937 rng{5};
 };
 
@@ -271,8 +271,9 @@ int main(int argc, char** argv) {
       std::printf("  edge bias (every edge outward): true mean %+.4f px, learnt %+.4f px\n",
                   f.grow_sum / std::max(1, f.grow_tags), f.learnt_bias);
     else
-      std::printf("  edge bias (every edge outward): true mean %+.4f px (learnt with --edge-bias)\n",
-                  f.grow_sum / std::max(1, f.grow_tags));
+      std::printf(
+          "  edge bias (every edge outward): true mean %+.4f px (learnt with --edge-bias)\n",
+          f.grow_sum / std::max(1, f.grow_tags));
     std::printf(
         "  attitude error RMS (all axes): corners alike %.4f deg, weighed by class%s %.4f deg; "
         "rotation NEES weighed by class %.2f (frames after the first quarter)\n",

@@ -466,8 +466,8 @@ TEST(CornerNoise, TheEdgeBiasIsLearntFromSeveralTagsAndCorrected) {
   ASSERT_TRUE(one.push(det.items[0]));
   BodyPoseResult lone;
   ASSERT_TRUE(solver.solve(K, scene.layout, one, nullptr, lone));
-  std::printf("[ corner noise ] edge bias information: four tags %.4f, one tag %.6f\n",
-              information, lone.edge_bias_information);
+  std::printf("[ corner noise ] edge bias information: four tags %.4f, one tag %.6f\n", information,
+              lone.edge_bias_information);
   EXPECT_GT(information, 0.0);
   EXPECT_LT(lone.edge_bias_information, 0.01 * information);
   // Off (the default), nothing is learnt.

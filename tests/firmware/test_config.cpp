@@ -479,7 +479,7 @@ TEST(Config, DefaultsForTheNewSections) {
   EXPECT_NEAR(c.filter.max_init_rate_radps, core::deg2rad(120.0), 1e-15);
   EXPECT_TRUE(c.measurement_noise.from_pose_fit);
   EXPECT_DOUBLE_EQ(c.measurement_noise.corner_sigma_px, 0.0);  // estimated from the fit
-  EXPECT_FALSE(c.measurement_noise.per_tag);  // one noise figure for every corner
+  EXPECT_FALSE(c.measurement_noise.per_tag);                   // one noise figure for every corner
   EXPECT_FALSE(c.measurement_noise.edge_bias);
 }
 

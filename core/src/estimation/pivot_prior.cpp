@@ -100,9 +100,8 @@ int refine(const CameraIntrinsics& K, const Vec3* points_B, const Vec2* observed
   constexpr bool kRotationOnly = N == 3;
   const double sigma2 = sigma_px * sigma_px;
   if (kRotationOnly) t_CB = prior.p_C - R_CB * prior.p_B;
-  double cost =
-      totalCost(K, points_B, observed_px, n, huber_px, prior, sigma2, kRotationOnly, R_CB, t_CB,
-                weights);
+  double cost = totalCost(K, points_B, observed_px, n, huber_px, prior, sigma2, kRotationOnly, R_CB,
+                          t_CB, weights);
   if (!std::isfinite(cost)) return -1;
   double lambda = 1e-4;
   int solves = 0;
@@ -201,8 +200,8 @@ int refinePoseWithPivot(const CameraIntrinsics& K, const Vec3* points_B, const V
   if (rotation_only)
     return refine<3>(K, points_B, observed_px, n, huber_px, max_iterations, prior, sigma_px,
                      weights, R_CB, t_CB);
-  return refine<6>(K, points_B, observed_px, n, huber_px, max_iterations, prior, sigma_px,
-                   weights, R_CB, t_CB);
+  return refine<6>(K, points_B, observed_px, n, huber_px, max_iterations, prior, sigma_px, weights,
+                   R_CB, t_CB);
 }
 
 bool pivotRotationCovariance(const CameraIntrinsics& K, const Vec3* points_B, int n,

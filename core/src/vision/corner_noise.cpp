@@ -31,8 +31,8 @@ int CornerNoiseModel::classOf(const std::array<Vec2, 4>& corners_px) {
     const double la = a.norm();
     const double lb = b.norm();
     perimeter += la;
-    const double sine = la > 0.0 && lb > 0.0 ? std::abs(a.x() * b.y() - a.y() * b.x()) / (la * lb)
-                                             : 0.0;
+    const double sine =
+        la > 0.0 && lb > 0.0 ? std::abs(a.x() * b.y() - a.y() * b.x()) / (la * lb) : 0.0;
     if (std::isfinite(sine)) min_sine = std::min(min_sine, sine);
   }
   const double edge = std::isfinite(perimeter) ? 0.25 * perimeter : 0.0;
@@ -51,7 +51,9 @@ double CornerNoiseModel::weight(int noise_class) const {
   return std::clamp(w, options_.min_weight, 1.0 / options_.min_weight);
 }
 
-double CornerNoiseModel::reference() const { return ref_dof_ > 0.0 ? ref_rss_ / ref_dof_ : 0.0; }
+double CornerNoiseModel::reference() const {
+  return ref_dof_ > 0.0 ? ref_rss_ / ref_dof_ : 0.0;
+}
 
 void CornerNoiseModel::update(const TagResidual* tags, int count) {
   double rss = 0.0;

@@ -196,8 +196,8 @@ bool posePointJacobian(const CameraIntrinsics& K, const Mat3& R_CX, const Vec3& 
 
 int refinePose(const CameraIntrinsics& K, const Vec3* points_X, const Vec2* observed_px, int n,
                const PoseRefineOptions& options, Mat3& R_CX, Vec3& t_CX) {
-  double cost = reprojectionCost(K, points_X, observed_px, n, options.huber_px, R_CX, t_CX,
-                                 options.weights);
+  double cost =
+      reprojectionCost(K, points_X, observed_px, n, options.huber_px, R_CX, t_CX, options.weights);
   if (!std::isfinite(cost)) return -1;
   double lambda = 1e-4;  // Marquardt damping, relative to diag(H)
   int solves = 0;
@@ -258,8 +258,7 @@ int refinePose(const CameraIntrinsics& K, const Vec3* points_X, const Vec2* obse
 }
 
 bool poseRotationCovariance(const CameraIntrinsics& K, const Vec3* points_X, int n,
-                            const Mat3& R_CX, const Vec3& t_CX, Mat3& cov,
-                            const double* weights) {
+                            const Mat3& R_CX, const Vec3& t_CX, Mat3& cov, const double* weights) {
   PoseCovariance full;
   if (!poseCovariance(K, points_X, n, R_CX, t_CX, full, weights)) return false;
   cov = full.topLeftCorner<3, 3>();

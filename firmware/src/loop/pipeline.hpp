@@ -243,8 +243,8 @@ class Pipeline {
   core::MultiModelEkf ekf_;
   MeasurementNoiseConfig measurement_noise_;
   core::CornerNoiseModel corner_noise_;  // each tag class's noise (per_tag)
-  double corner_rss_pool_ = 0.0;  // pooled sum of squared corner residuals, px^2
-  double corner_dof_pool_ = 0.0;  // and its degrees of freedom
+  double corner_rss_pool_ = 0.0;         // pooled sum of squared corner residuals, px^2
+  double corner_dof_pool_ = 0.0;         // and its degrees of freedom
   // The latest measurement's systematic part (AttitudeSample::systematic_covariance).
   core::Mat3 systematic_ = core::Mat3::Zero();
   CsvLog csv_;

@@ -46,9 +46,9 @@ struct CornerNoiseOptions {
   // 30 fps; the classes' relative variances change slowly (about 7 s).
   double reference_forgetting = 0.97;
   double class_forgetting = 0.995;
-  double prior_dof = 8.0;        // each class's pull towards the reference
-  double min_weight = 0.01;      // a class weighs at least this, and at most 1 / min_weight
-  bool edge_bias = false;        // learn and correct the edge bias (off: it stays 0)
+  double prior_dof = 8.0;    // each class's pull towards the reference
+  double min_weight = 0.01;  // a class weighs at least this, and at most 1 / min_weight
+  bool edge_bias = false;    // learn and correct the edge bias (off: it stays 0)
   double edge_bias_forgetting = 0.995;
   double max_edge_bias_px = 0.5;  // a larger estimate is held at this
 };
