@@ -39,31 +39,20 @@ inline std::uint64_t eigen_assert_failures = 0;
 #include <random>
 #include <vector>
 
+#include "../support/body_frames.hpp"
 #include "alloc_counter.hpp"
 
 using namespace tagtruth::core;
 using pose_alloc_test::eigen_assert_failures;
 using tagtruth::testing::AllocationScope;
+using tagtruth::testing::nominalR_CB;
+using tagtruth::testing::sideFaceR_BT;
 
 namespace {
 
 template <typename T>
 void keep(T&& value) {
   asm volatile("" : : "g"(&value) : "memory");
-}
-
-Mat3 sideFaceR_BT() {
-  Mat3 R;
-  R.col(0) = Vec3(0.0, 1.0, 0.0);
-  R.col(1) = Vec3(0.0, 0.0, -1.0);
-  R.col(2) = Vec3(-1.0, 0.0, 0.0);
-  return R;
-}
-
-Mat3 nominalR_CB() {
-  Mat3 R;
-  R << 0, 1, 0, 0, 0, 1, 1, 0, 0;
-  return R;
 }
 
 TagLayout sixTagLayout() {

@@ -7,12 +7,15 @@
 #include <cstdio>
 #include <random>
 
+#include "../support/body_frames.hpp"
 #include "tagtruth/core/geometry/camera_model.hpp"
 #include "tagtruth/core/geometry/rotation.hpp"
 #include "tagtruth/core/vision/body_pose.hpp"
 #include "tagtruth/core/vision/tag_pose.hpp"
 
 using namespace tagtruth::core;
+using tagtruth::testing::nominalR_CB;
+using tagtruth::testing::sideFaceR_BT;
 
 namespace {
 
@@ -22,24 +25,6 @@ CameraIntrinsics designCamera(bool distorted) {
   CameraIntrinsics K;  // DESIGN.md: 1280x720, fx = fy = 920
   if (distorted) K.distortion = {0.1, -0.2, 0.0, 0.0, 0.0};
   return K;
-}
-
-// Tag frame T on a face of the body whose outward normal is -x_B (towards a camera that
-// looks along +x_B): x_T = +y_B, y_T (up) = -z_B (B has z down), z_T = -x_B.
-Mat3 sideFaceR_BT() {
-  Mat3 R;
-  R.col(0) = Vec3(0.0, 1.0, 0.0);
-  R.col(1) = Vec3(0.0, 0.0, -1.0);
-  R.col(2) = Vec3(-1.0, 0.0, 0.0);
-  return R;
-}
-
-// Camera on the -x_B side looking along +x_B with no body rotation: z_C = x_B, x_C = y_B,
-// y_C = z_B, so v_C = (v_B.y, v_B.z, v_B.x).
-Mat3 nominalR_CB() {
-  Mat3 R;
-  R << 0, 1, 0, 0, 0, 1, 1, 0, 0;
-  return R;
 }
 
 // Six 0.1 m tags on the camera-facing side of a ~0.5 m testbed, at different depths and

@@ -10,6 +10,7 @@
 #include <cstdio>
 #include <random>
 
+#include "../support/body_frames.hpp"
 #include "tagtruth/core/geometry/camera_model.hpp"
 #include "tagtruth/core/geometry/rotation.hpp"
 #include "tagtruth/core/geometry/tag_projection.hpp"
@@ -17,27 +18,12 @@
 #include "tagtruth/core/vision/corner_noise.hpp"
 
 using namespace tagtruth::core;
+using tagtruth::testing::nominalR_CB;
+using tagtruth::testing::sideFaceR_BT;
 
 namespace {
 
 constexpr double kCnTagSize = 0.1;
-
-// Tag frame T on the body's face towards a camera that looks along +x_B: x_T = +y_B,
-// y_T = -z_B, z_T = -x_B (out of the printed face, towards the camera).
-Mat3 cnSideFaceR_BT() {
-  Mat3 R;
-  R.col(0) = Vec3(0.0, 1.0, 0.0);
-  R.col(1) = Vec3(0.0, 0.0, -1.0);
-  R.col(2) = Vec3(-1.0, 0.0, 0.0);
-  return R;
-}
-
-// The camera on the -x_B side looking along +x_B: v_C = (v_B.y, v_B.z, v_B.x).
-Mat3 cnNominalR_CB() {
-  Mat3 R;
-  R << 0, 1, 0, 0, 0, 1, 1, 0, 0;
-  return R;
-}
 
 // A square of `edge` px with its top-left corner at (x, y), turned by `turn_rad` in the
 // image about that corner.
@@ -90,7 +76,7 @@ CnScene cnObliqueScene(double frontal_sigma_px, double oblique_sigma_px) {
     t.id = 60 + static_cast<int>(i);
     t.size_m = kCnTagSize;
     const double turn = oblique[i] ? 76.0 : (i == 0 ? 8.0 : -6.0);
-    t.R_BT = cnSideFaceR_BT() * expSO3(diagonal * deg2rad(turn));
+    t.R_BT = sideFaceR_BT() * expSO3(diagonal * deg2rad(turn));
     t.p_B = Vec3(pos[i][0], pos[i][1], pos[i][2]);
     EXPECT_TRUE(scene.layout.add(t));
     scene.sigma_px[i] = oblique[i] ? oblique_sigma_px : frontal_sigma_px;
@@ -232,7 +218,7 @@ TEST(CornerNoise, WeightedPoseIsBetterAndItsSigmaIsHonest) {
   constexpr double kObliqueSigma = 0.4;
   const CnScene scene = cnObliqueScene(kFrontalSigma, kObliqueSigma);
   const Mat3 R_CB =
-      cnNominalR_CB() * rotationFromEuler321({deg2rad(3.0), deg2rad(-4.0), deg2rad(10.0)});
+      nominalR_CB() * rotationFromEuler321({deg2rad(3.0), deg2rad(-4.0), deg2rad(10.0)});
   const Vec3 t_CB(0.03, -0.02, 1.6);
 
   // The scene's tags: the oblique ones are classed apart from the frontal ones.
@@ -343,7 +329,7 @@ TEST(CornerNoise, TagResidualDofsSumToTwiceTheCornersLessSix) {
   K.distortion = {0.1, -0.2, 0.0, 0.0, 0.0};
   const CnScene scene = cnObliqueScene(0.05, 0.4);
   const Mat3 R_CB =
-      cnNominalR_CB() * rotationFromEuler321({deg2rad(-2.0), deg2rad(5.0), deg2rad(6.0)});
+      nominalR_CB() * rotationFromEuler321({deg2rad(-2.0), deg2rad(5.0), deg2rad(6.0)});
   const Vec3 t_CB(-0.04, 0.03, 1.7);
   std::mt19937 rng(31);
 
@@ -415,7 +401,7 @@ TEST(CornerNoise, TheEdgeBiasIsLearntFromSeveralTagsAndCorrected) {
   constexpr double kBiasPx = 0.1;
   const CnScene scene = cnObliqueScene(0.05, 0.05);
   const Mat3 R_CB =
-      cnNominalR_CB() * rotationFromEuler321({deg2rad(2.0), deg2rad(3.0), deg2rad(-5.0)});
+      nominalR_CB() * rotationFromEuler321({deg2rad(2.0), deg2rad(3.0), deg2rad(-5.0)});
   const Vec3 t_CB(0.02, 0.01, 1.6);
   std::mt19937 rng(58);
   auto biased = [&](DetectionSet& det) {

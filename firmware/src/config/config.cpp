@@ -351,28 +351,9 @@ void Parser::parseFilter(const toml::table& t) {
   bool flag = false;
   // The model first: "paper" replaces every default by the paper's, and the keys below
   // then override single values of it.
-  if (const toml::node* n = t.get("model")) {
-    std::string model;
-    if (string(t, s, "model", model)) {
-      if (model == "paper") {
-        f = core::EkfConfig::paper();
-      } else if (model != "acceleration") {
-        failValue(*n, s + " model", "\"acceleration\" or \"paper\"");
-      }
-    }
-  }
-  if (const toml::node* n = t.get("gate")) {
-    std::string gate;
-    if (string(t, s, "gate", gate)) {
-      if (gate == "chi2") {
-        f.gate = core::GateKind::kChiSquare;
-      } else if (gate == "paper") {
-        f.gate = core::GateKind::kPaper;
-      } else {
-        failValue(*n, s + " gate", "\"chi2\" or \"paper\"");
-      }
-    }
-  }
+  if (choice(t, s, "model", "acceleration", "paper", flag) && !flag) f = core::EkfConfig::paper();
+  if (choice(t, s, "gate", "chi2", "paper", flag))
+    f.gate = flag ? core::GateKind::kChiSquare : core::GateKind::kPaper;
   if (number(t, s, "gate_probability", d, 0.0, false, 1.0)) {
     if (d >= 1.0) {
       fail(lineOf(*t.get("gate_probability")), s + " gate_probability", "must be below 1");
@@ -406,27 +387,11 @@ void Parser::parseFilter(const toml::table& t) {
   if (vec3(t, s, "init_sigma_accel_dps2", v, 0.0, true))
     f.init_sigma_accel_radps2 = v * core::kRadPerDeg;
   if (number(t, s, "max_init_rate_dps", d, 0.0, false)) f.max_init_rate_radps = core::deg2rad(d);
-  if (const toml::node* n = t.get("measurement_noise")) {
-    std::string mode;
-    if (string(t, s, "measurement_noise", mode)) {
-      if (mode == "pose_fit" || mode == "fixed") {
-        out_.measurement_noise.from_pose_fit = mode == "pose_fit";
-      } else {
-        failValue(*n, s + " measurement_noise", "\"pose_fit\" or \"fixed\"");
-      }
-    }
-  }
+  if (choice(t, s, "measurement_noise", "pose_fit", "fixed", flag))
+    out_.measurement_noise.from_pose_fit = flag;
   if (number(t, s, "corner_sigma_px", d, 0.0, true)) out_.measurement_noise.corner_sigma_px = d;
-  if (const toml::node* n = t.get("corner_noise")) {
-    std::string mode;
-    if (string(t, s, "corner_noise", mode)) {
-      if (mode == "per_tag" || mode == "uniform") {
-        out_.measurement_noise.per_tag = mode == "per_tag";
-      } else {
-        failValue(*n, s + " corner_noise", "\"per_tag\" or \"uniform\"");
-      }
-    }
-  }
+  if (choice(t, s, "corner_noise", "per_tag", "uniform", flag))
+    out_.measurement_noise.per_tag = flag;
   if (boolean(t, s, "edge_bias", flag)) out_.measurement_noise.edge_bias = flag;
   if (integer(t, s, "lag_frames", i, 0, FixedLagSmoother::kMaxLag)) out_.lag_frames = i;
 }

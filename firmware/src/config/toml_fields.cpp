@@ -153,6 +153,19 @@ bool TomlFieldReader::string(const toml::table& tbl, const std::string& section,
   return true;
 }
 
+bool TomlFieldReader::choice(const toml::table& tbl, const std::string& section, const char* key,
+                             const char* first, const char* second, bool& is_first) {
+  std::string word;
+  if (!string(tbl, section, key, word)) return false;
+  if (word != first && word != second) {
+    failValue(*tbl.get(key), section + " " + key,
+              "\"" + std::string(first) + "\" or \"" + second + "\"");
+    return false;
+  }
+  is_first = word == first;
+  return true;
+}
+
 bool TomlFieldReader::vec3(const toml::table& tbl, const std::string& section, const char* key,
                            core::Vec3& out, double min, bool min_inclusive) {
   const toml::node* n = tbl.get(key);

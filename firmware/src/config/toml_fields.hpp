@@ -83,6 +83,9 @@ class TomlFieldReader : public TomlErrors {
   bool boolean(const toml::table& tbl, const std::string& section, const char* key, bool& out);
   bool string(const toml::table& tbl, const std::string& section, const char* key, std::string& out,
               bool allow_empty = false);
+  // A string that is one of two words: is_first tells which ("expected "a" or "b"").
+  bool choice(const toml::table& tbl, const std::string& section, const char* key,
+              const char* first, const char* second, bool& is_first);
   // An array of exactly N numbers.
   template <std::size_t N>
   bool numbers(const toml::table& tbl, const std::string& section, const char* key,

@@ -247,30 +247,28 @@ bool Pipeline::measurementNoise(const core::Mat3& M, core::Mat3& R) {
   // pooled over recent frames with a forgetting factor (about a second at 30 fps), which
   // still follows blur and lighting as they change.
   double variance_px2 = measurement_noise_.corner_sigma_px * measurement_noise_.corner_sigma_px;
-  // Weighed by tag (CornerNoiseModel): the covariance is per 1 px^2 of the model's
-  // reference, which pools the weighted residuals of the image-only fits the same way.
   if (pose_.weighted) {
+    // Weighed by tag (CornerNoiseModel): the covariance is per 1 px^2 of the model's
+    // reference, which pools the image-only fits' residuals the same way.
     corner_noise_.update(pose_.tag_residuals.data(), pose_.tag_residual_count);
     corner_noise_.updateEdgeBias(pose_.edge_bias_px, pose_.edge_bias_projection,
                                  pose_.edge_bias_information);
     variance_px2 = corner_noise_.reference();
     if (!(variance_px2 > 0.0)) return false;
-    R.noalias() = variance_px2 * (M * pose_.rotation_cov_per_px2 * M.transpose());
-    R = 0.5 * (R + R.transpose()).eval();
-    return R.allFinite() && R.trace() > 0.0;
-  }
-  const int n = pose_.corners_used;
-  if (n > 3) {
-    const double rss = pose_.reprojection_rms_px * pose_.reprojection_rms_px * n;
-    const double dof = 2.0 * n - 6.0;
-    if (std::isfinite(rss)) {
-      corner_rss_pool_ = kCornerPoolForgetting * corner_rss_pool_ + rss;
-      corner_dof_pool_ = kCornerPoolForgetting * corner_dof_pool_ + dof;
+  } else {
+    const int n = pose_.corners_used;
+    if (n > 3) {
+      const double rss = pose_.reprojection_rms_px * pose_.reprojection_rms_px * n;
+      const double dof = 2.0 * n - 6.0;
+      if (std::isfinite(rss)) {
+        corner_rss_pool_ = kCornerPoolForgetting * corner_rss_pool_ + rss;
+        corner_dof_pool_ = kCornerPoolForgetting * corner_dof_pool_ + dof;
+      }
     }
-  }
-  if (!(variance_px2 > 0.0)) {
-    if (!(corner_dof_pool_ > 0.0)) return false;
-    variance_px2 = corner_rss_pool_ / corner_dof_pool_;
+    if (!(variance_px2 > 0.0)) {
+      if (!(corner_dof_pool_ > 0.0)) return false;
+      variance_px2 = corner_rss_pool_ / corner_dof_pool_;
+    }
   }
   R.noalias() = variance_px2 * (M * pose_.rotation_cov_per_px2 * M.transpose());
   R = 0.5 * (R + R.transpose()).eval();
