@@ -3,6 +3,7 @@
 add_library(tagtruth_core STATIC
   src/calibration/extrinsic_calibration.cpp
   src/estimation/attitude_ekf.cpp
+  src/estimation/carried_error.cpp
   src/estimation/mm_euler_attitude.cpp
   src/estimation/multi_model_ekf.cpp
   src/estimation/outlier_gate.cpp

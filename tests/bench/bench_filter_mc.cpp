@@ -15,6 +15,7 @@
 //   --max-view=DEG   [detector] max_view_deg (90: every tag in the pose fit)
 //   --per-tag-noise  [filter] corner_noise = "per_tag" (each tag weighed by its class's noise)
 //   --edge-bias      [filter] edge_bias = true (the tags' edge bias learnt and corrected)
+//   --no-carried     [filter] carried_error = false (sigma without the error carried over)
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -81,6 +82,7 @@ struct Options {
   double max_view_deg = -1.0;    // < 0: the default
   bool per_tag_noise = false;    // [filter] corner_noise
   bool edge_bias = false;        // [filter] edge_bias
+  bool carried_error = true;     // [filter] carried_error
 };
 
 // How much of the raw measurement error carries over from one frame to the next: per
@@ -88,6 +90,9 @@ struct Options {
 // near 1 for an error that moves slowly with the geometry).
 struct Carryover {
   double cross[3] = {0, 0, 0}, square[3] = {0, 0, 0};
+  double nis_sum = 0.0;      // the filter's NIS over its measurements (3 for a consistent filter)
+  double carried_sum = 0.0;  // and the carried fraction learnt from it
+  std::uint64_t nis_n = 0;
   core::Vec3 systematic_sq = core::Vec3::Zero();  // and the systematic sigma's mean square
   std::uint64_t systematic_n = 0;
   void add(const core::Vec3& e, const core::Vec3& previous) {
@@ -111,6 +116,7 @@ bool runOnce(const Options& options, const std::string& preset, int run, double 
   config.pivot.enabled = options.pivot;
   config.measurement_noise.per_tag = options.per_tag_noise;
   config.measurement_noise.edge_bias = options.edge_bias;
+  config.measurement_noise.carried_error = options.carried_error;
   if (options.edge_search_px >= 0.0) config.detector.edge_search_px = options.edge_search_px;
   if (options.max_view_deg > 0.0) config.detector.max_view_deg = options.max_view_deg;
   platform::sim::TestbedScenario scenario = firmware::simScenario(config);
@@ -185,6 +191,11 @@ bool runOnce(const Options& options, const std::string& preset, int run, double 
       }
       ++raw_n;
     }
+    if (a.nis_valid && a.has_measurement) {
+      carryover.nis_sum += a.nis;
+      carryover.carried_sum += a.carried_fraction;
+      ++carryover.nis_n;
+    }
     if ((a.flags & core::kFlagFilterInitialised) != 0)
       filtered.add(angleError(a.attitude, truth[i].attitude), a.attitude_covariance,
                    a.body_rates - truth[i].body_rates);
@@ -211,6 +222,8 @@ int main(int argc, char** argv) {
       options.edge_bias = true;
     } else if (std::strcmp(argv[i], "--per-tag-noise") == 0) {
       options.per_tag_noise = true;
+    } else if (std::strcmp(argv[i], "--no-carried") == 0) {
+      options.carried_error = false;
     } else if (std::strcmp(argv[i], "--no-pivot") == 0) {
       options.pivot = false;
     } else {
@@ -266,6 +279,12 @@ int main(int argc, char** argv) {
                 core::rad2deg(std::sqrt(carryover.systematic_sq[0] / sn)),
                 core::rad2deg(std::sqrt(carryover.systematic_sq[1] / sn)),
                 core::rad2deg(std::sqrt(carryover.systematic_sq[2] / sn)));
+    const double nis_n = carryover.nis_n > 0 ? static_cast<double>(carryover.nis_n) : 1.0;
+    std::printf(
+        "  filter   mean NIS %.2f over %llu measurements (3 for a consistent filter); carried "
+        "fraction %.2f (%s)\n",
+        carryover.nis_sum / nis_n, static_cast<unsigned long long>(carryover.nis_n),
+        carryover.carried_sum / nis_n, options.carried_error ? "in sigma" : "off");
     raw.print("raw R");
     filtered.print("filter");
     smoothed.print("smoother");

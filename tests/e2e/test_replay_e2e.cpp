@@ -139,7 +139,13 @@ TEST(ReplayE2e, RecordedSimFramesReplayDeterministicallyAndMatchTruth) {
                             " 2>&1";
     const int status = std::system(cmd.c_str());
     ASSERT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << readAll(dir / "summary.txt");
-    EXPECT_NE(readAll(dir / "summary.txt").find("smoothed: "), std::string::npos);
+    const std::string smooth_summary = readAll(dir / "summary.txt");
+    EXPECT_NE(smooth_summary.find("smoothed: "), std::string::npos);
+    // The error carried from frame to frame, said with the figures it was learnt from.
+    EXPECT_NE(smooth_summary.find("sigma: mean NIS "), std::string::npos) << smooth_summary;
+    EXPECT_NE(smooth_summary.find("is in the reported sigma ([filter] carried_error)"),
+              std::string::npos)
+        << smooth_summary;
   }
   std::istringstream forward(a), smoothed(readAll(dir / "s.csv"));
   std::string fl, sl;

@@ -399,6 +399,7 @@ measurement_noise = "fixed"
 corner_sigma_px = 0.8
 corner_noise = "per_tag"
 edge_bias = true
+carried_error = false
 
 [realtime]
 fifo_priority = 50
@@ -462,6 +463,7 @@ control_socket = "/run/tagtruth.sock"
   EXPECT_DOUBLE_EQ(c.measurement_noise.corner_sigma_px, 0.8);
   EXPECT_TRUE(c.measurement_noise.per_tag);
   EXPECT_TRUE(c.measurement_noise.edge_bias);
+  EXPECT_FALSE(c.measurement_noise.carried_error);
 }
 
 TEST(Config, DefaultsForTheNewSections) {
@@ -481,6 +483,7 @@ TEST(Config, DefaultsForTheNewSections) {
   EXPECT_DOUBLE_EQ(c.measurement_noise.corner_sigma_px, 0.0);  // estimated from the fit
   EXPECT_FALSE(c.measurement_noise.per_tag);                   // one noise figure for every corner
   EXPECT_FALSE(c.measurement_noise.edge_bias);
+  EXPECT_TRUE(c.measurement_noise.carried_error);  // the sigma holds the error carried over
 }
 
 // Time and the pivot: [camera] time_offset_s and readout_s (any source; the simulator

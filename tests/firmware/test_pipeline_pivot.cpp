@@ -2,15 +2,17 @@
 // the pivot is learnt, each sample's attitude covariance is the filter's own plus the
 // pivot's systematic part, and the filter's R is not. Real AttitudeSample values from the
 // simulated testbed through the whole pipeline (real AprilTag detection on rendered
-// frames).
+// frames). Beside them, the error carried from frame to frame (core::CarriedErrorEstimator).
 #include <gtest/gtest.h>
 
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "app/system.hpp"
 #include "config/config.hpp"
 #include "loop/pipeline.hpp"
+#include "tagtruth/core/estimation/carried_error.hpp"
 #include "tagtruth/platform/linux/system_clock.hpp"
 #include "tagtruth/platform/sim/scenario.hpp"
 #include "tagtruth/platform/sim/sim_camera.hpp"
@@ -35,7 +37,7 @@ TEST(PipelinePivot, TheReportedSigmaCarriesThePivotsOwnErrorBesideTheFilters) {
   ASSERT_NE(p, nullptr) << error;
   p->setLog(nullptr);
   ASSERT_TRUE(p->start(error)) << error;
-  int with_prior = 0, without_prior = 0;
+  int with_prior = 0, without_prior = 0, carried_frames = 0;
   for (;;) {
     const StepResult r = p->step(1000);
     if (r == StepResult::kEndOfStream) break;
@@ -43,9 +45,14 @@ TEST(PipelinePivot, TheReportedSigmaCarriesThePivotsOwnErrorBesideTheFilters) {
     const core::AttitudeSample& s = p->lastSample();
     if (!s.has_measurement || (s.flags & core::kFlagFilterInitialised) == 0) continue;
     const core::Mat3 filter = p->ekf().attitudeCovariance();
-    // Reported = the filter's own + the systematic part, whatever that is.
-    EXPECT_LT((s.attitude_covariance - filter - s.systematic_covariance).norm(),
+    // Reported = the filter's own + the systematic part + the error carried over, whatever
+    // they are; the carried part's R is this frame's measurement's.
+    EXPECT_EQ(s.carried_reference, s.meas_covariance);
+    const core::Mat3 carried =
+        core::carriedCovariance(s.carried_fraction, s.carried_reference, filter);
+    EXPECT_LT((s.attitude_covariance - filter - s.systematic_covariance - carried).norm(),
               1e-9 * filter.norm());
+    if (s.carried_fraction > 0.0) ++carried_frames;
     for (int i = 0; i < 3; ++i)
       EXPECT_NEAR(s.sigma_attitude[i] * s.sigma_attitude[i], s.attitude_covariance(i, i),
                   1e-12 * s.attitude_covariance(i, i));
@@ -62,6 +69,58 @@ TEST(PipelinePivot, TheReportedSigmaCarriesThePivotsOwnErrorBesideTheFilters) {
   p->stop();
   EXPECT_GT(with_prior, 20);
   EXPECT_GT(without_prior, 20);
+  // The simulator's pose errors carry over from frame to frame (the mean NIS is well
+  // below 3), so the carried part is there for most of the run.
+  EXPECT_GT(carried_frames, 60);
+}
+
+// [filter] carried_error = false: the reported sigma is the filter's and the pivot's
+// alone, and the estimate is the same as with it (only the sigma differs).
+TEST(PipelinePivot, WithoutTheCarriedErrorTheSigmaIsTheFiltersAndTheEstimateTheSame) {
+  std::vector<core::AttitudeSample> with, without;
+  for (const bool carried : {true, false}) {
+    Config config = defaultConfig();
+    config.measurement_noise.carried_error = carried;
+    constexpr std::uint64_t kFrames = 90;
+    RunSetup setup;
+    setup.realtime = false;
+    setup.max_frames = kFrames;
+    PipelineParts parts;
+    std::string banner, error;
+    ASSERT_TRUE(makePipelineParts(config, setup, parts, banner, error)) << error;
+    platform::sim::SimCameraOptions options;
+    options.max_frames = kFrames;
+    parts.camera = std::make_unique<platform::sim::SimCamera>(simScenario(config), options);
+    platform::SystemClock clock;
+    std::unique_ptr<Pipeline> p = Pipeline::create(std::move(parts), clock, error);
+    ASSERT_NE(p, nullptr) << error;
+    p->setLog(nullptr);
+    ASSERT_TRUE(p->start(error)) << error;
+    for (;;) {
+      const StepResult r = p->step(1000);
+      if (r == StepResult::kEndOfStream) break;
+      if (r != StepResult::kFrame) continue;
+      const core::AttitudeSample& s = p->lastSample();
+      if ((s.flags & core::kFlagFilterInitialised) == 0) continue;
+      (carried ? with : without).push_back(s);
+      if (!carried) {
+        EXPECT_EQ(s.carried_fraction, 0.0);
+        EXPECT_LT((s.attitude_covariance - p->ekf().attitudeCovariance() - s.systematic_covariance)
+                      .norm(),
+                  1e-12 * s.attitude_covariance.norm());
+      }
+    }
+    p->stop();
+  }
+  ASSERT_EQ(with.size(), without.size());
+  ASSERT_GT(with.size(), 60u);
+  int larger = 0;
+  for (std::size_t i = 0; i < with.size(); ++i) {
+    EXPECT_EQ(with[i].attitude.asVector(), without[i].attitude.asVector()) << "frame " << i;
+    EXPECT_EQ(with[i].body_rates, without[i].body_rates) << "frame " << i;
+    if (with[i].sigma_attitude.sum() > 1.05 * without[i].sigma_attitude.sum()) ++larger;
+  }
+  EXPECT_GT(larger, 30) << "the carried part should widen the sigma of most frames";
 }
 
 }  // namespace

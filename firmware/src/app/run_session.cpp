@@ -196,6 +196,7 @@ int runSession(const Config& config, const RunSessionOptions& options) {
       static_cast<unsigned long long>(st.dropped), static_cast<unsigned long long>(st.skipped));
   if (st.frames > 0) pipeline->printLatency(stdout);
   if (st.frames > 0) pipeline->printPivot(stdout);
+  if (st.frames > 0) pipeline->printCarried(stdout);
   if (!options.csv_path.empty())
     std::printf("csv: %llu rows in %s (metadata %s)\n",
                 static_cast<unsigned long long>(pipeline->csv().rows()), options.csv_path.c_str(),

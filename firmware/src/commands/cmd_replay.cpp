@@ -178,6 +178,7 @@ int cmdReplay(int argc, char** argv) {
       static_cast<unsigned long long>(st.skipped),
       wall_s > 0 ? static_cast<double>(st.frames) / wall_s : 0.0, wall_s);
   pipeline->printPivot(stdout);
+  pipeline->printCarried(stdout);
   CsvLog& written = smooth ? smoothed_csv : pipeline->csv();
   if (metadata && !metadata->writeStop(*pipeline, clock, written.rows(), error)) {
     std::fprintf(stderr, "tagtruth replay: %s\n", error.c_str());

@@ -113,6 +113,11 @@ struct MeasurementNoiseConfig {
   // it. It helps the hard preset's pivot and hurts the independent small-tags scene
   // (docs/filter.md "Corner noise per tag").
   bool edge_bias = false;
+  // carried_error (default on, with the noise from the pose fit): the sigma every output
+  // reports includes the part of the measurement error that carries over from frame to
+  // frame, which the filter cannot average away; its fraction is learnt from the filter's
+  // NIS (core::CarriedErrorEstimator). The estimate itself is unchanged.
+  bool carried_error = true;
 };
 
 struct CalibrationConfig {

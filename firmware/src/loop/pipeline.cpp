@@ -94,6 +94,8 @@ std::unique_ptr<Pipeline> Pipeline::create(PipelineParts parts, const hal::Clock
   p->R_IC_ = parts.R_IC;
   p->calibrated_ = parts.calibrated;
   p->measurement_noise_ = parts.measurement_noise;
+  p->carried_enabled_ =
+      parts.measurement_noise.from_pose_fit && parts.measurement_noise.carried_error;
   // Corners weighed by their tag's learnt noise, unless one fixed figure is configured.
   if (parts.measurement_noise.from_pose_fit && parts.measurement_noise.per_tag &&
       !(parts.measurement_noise.corner_sigma_px > 0.0)) {
@@ -186,10 +188,13 @@ void Pipeline::writeOldestPendingRow() {
   if (st.valid) {
     c.attitude = core::Euler321::fromVector(st.x.segment<3>(core::ekf::kAngleIndex));
     c.body_rates = st.x.segment<3>(core::ekf::kRateIndex);
-    c.sigma_attitude = (st.P.diagonal().segment<3>(core::ekf::kAngleIndex) +
-                        row.sample.systematic_covariance.diagonal())
-                           .cwiseMax(0.0)
-                           .cwiseSqrt();
+    const core::Mat3 P = st.P.block<3, 3>(core::ekf::kAngleIndex, core::ekf::kAngleIndex);
+    c.sigma_attitude =
+        (P + row.sample.systematic_covariance +
+         core::carriedCovariance(row.sample.carried_fraction, row.sample.carried_reference, P))
+            .diagonal()
+            .cwiseMax(0.0)
+            .cwiseSqrt();
     c.sigma_body_rates =
         st.P.diagonal().segment<3>(core::ekf::kRateIndex).cwiseMax(0.0).cwiseSqrt();
   }
@@ -417,6 +422,9 @@ void Pipeline::processFrame(const hal::Frame& frame, std::int64_t acquired_ns) {
   // The look-back found the previous frame's measurement was the outlier.
   if (ekf_step_.previous_revoked) ++stats_.outliers;
   if (ekf_step_.measurement_used) ++stats_.used;
+  if (have_pose) carried_R_ = meas.R;
+  if (carried_enabled_ && have_pose && ekf_step_.measurement_used && ekf_step_.innovation_valid)
+    carried_.addInnovation(ekf_step_.nis);
 
   core::AttitudeSample& o = sample_;
   o.sequence = frame.sequence;
@@ -434,7 +442,11 @@ void Pipeline::processFrame(const hal::Frame& frame, std::int64_t acquired_ns) {
     o.body_rates = ekf_.bodyRates();
     o.sigma_body_rates = ekf_.sigmaBodyRates();
     o.systematic_covariance = systematic_;
-    o.attitude_covariance = ekf_.attitudeCovariance() + systematic_;
+    o.carried_fraction = carried_enabled_ ? carried_.fraction() : 0.0;
+    o.carried_reference = carried_R_;
+    const core::Mat3 P = ekf_.attitudeCovariance();
+    o.attitude_covariance =
+        P + systematic_ + core::carriedCovariance(o.carried_fraction, carried_R_, P);
     o.sigma_attitude = o.attitude_covariance.diagonal().cwiseMax(0.0).cwiseSqrt();
     o.rate_covariance = ekf_.rateCovariance();
     o.q_IB = core::quaternionFromEuler321(o.attitude);
@@ -446,6 +458,8 @@ void Pipeline::processFrame(const hal::Frame& frame, std::int64_t acquired_ns) {
     o.sigma_body_rates.setZero();
     o.attitude_covariance.setZero();
     o.systematic_covariance.setZero();
+    o.carried_fraction = 0.0;
+    o.carried_reference.setZero();
     o.rate_covariance.setZero();
     o.q_IB = core::Quat::Identity();
   }
@@ -516,6 +530,15 @@ void Pipeline::printLatency(std::FILE* out) const {
                  static_cast<double>(h.percentileNs(0.99)) * 1e-6,
                  static_cast<double>(h.maxNs()) * 1e-6);
   }
+}
+
+void Pipeline::printCarried(std::FILE* out) const {
+  if (!carried_enabled_) return;
+  std::fprintf(out,
+               "sigma: mean NIS %.2f over the last ~100 measurements (3 for white errors); "
+               "%.0f %% of each measurement's R is shared with the frames before it and is in "
+               "the reported sigma ([filter] carried_error)\n",
+               carried_.meanNis(), 100.0 * carried_.fraction());
 }
 
 void Pipeline::printPivot(std::FILE* out) const {

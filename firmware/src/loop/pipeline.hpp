@@ -30,6 +30,7 @@
 #include "smoothing/fixed_lag_smoother.hpp"
 #include "tagtruth/core/estimation/attitude_ekf.hpp"
 #include "tagtruth/core/estimation/attitude_sample.hpp"
+#include "tagtruth/core/estimation/carried_error.hpp"
 #include "tagtruth/core/estimation/multi_model_ekf.hpp"
 #include "tagtruth/core/estimation/pivot_estimator.hpp"
 #include "tagtruth/core/geometry/camera_model.hpp"
@@ -211,6 +212,9 @@ class Pipeline {
   // One line on the air bearing's pivot: off, learning, locked or moved, with p_B, p_C
   // and their sigma when fitted, and how many frames used the prior.
   void printPivot(std::FILE* out) const;
+  // One line on the error carried from frame to frame ([filter] carried_error): the
+  // filter's recent mean NIS and the fraction of R in the reported sigma. Nothing when off.
+  void printCarried(std::FILE* out) const;
   // Writes one read-out line for the last sample.
   void printReadout(std::FILE* out) const;
   // Writes one line per stage, in LatencyStage order, in milliseconds:
@@ -247,6 +251,11 @@ class Pipeline {
   double corner_dof_pool_ = 0.0;         // and its degrees of freedom
   // The latest measurement's systematic part (AttitudeSample::systematic_covariance).
   core::Mat3 systematic_ = core::Mat3::Zero();
+  // The error carried from frame to frame ([filter] carried_error), learnt from the
+  // filter's NIS, and the latest measurement's R it applies to.
+  bool carried_enabled_ = false;
+  core::CarriedErrorEstimator carried_;
+  core::Mat3 carried_R_ = core::Mat3::Zero();
   CsvLog csv_;
   // Fixed-lag smoothing of the CSV rows: rows wait lag_frames frames in this ring.
   struct PendingRow {

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <limits>
 
+#include "tagtruth/core/estimation/carried_error.hpp"
 #include "tagtruth/core/estimation/mm_euler_attitude.hpp"
 #include "tagtruth/core/estimation/multi_model_ekf.hpp"
 #include "tagtruth/core/estimation/outlier_gate.hpp"
@@ -198,9 +199,12 @@ std::vector<SmoothedEstimate> smoothRun(const std::vector<RecordedFrame>& frames
     e.valid = true;
     e.attitude = core::Euler321::fromVector(st.x.segment<3>(core::ekf::kAngleIndex));
     e.body_rates = st.x.segment<3>(core::ekf::kRateIndex);
-    // The measurements' shared bias stays in the smoothed estimate too.
-    e.attitude_covariance = st.P.block<3, 3>(core::ekf::kAngleIndex, core::ekf::kAngleIndex) +
-                            frames[i].sample.systematic_covariance;
+    // The measurements' shared bias stays in the smoothed estimate too, and so does the
+    // part of their error that carries over from frame to frame.
+    const core::AttitudeSample& a = frames[i].sample;
+    const core::Mat3 P = st.P.block<3, 3>(core::ekf::kAngleIndex, core::ekf::kAngleIndex);
+    e.attitude_covariance = P + a.systematic_covariance +
+                            core::carriedCovariance(a.carried_fraction, a.carried_reference, P);
     e.sigma_attitude = e.attitude_covariance.diagonal().cwiseMax(0.0).cwiseSqrt();
     e.sigma_body_rates = st.P.block<3, 3>(core::ekf::kRateIndex, core::ekf::kRateIndex)
                              .diagonal()

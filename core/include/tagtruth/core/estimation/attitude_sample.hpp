@@ -48,13 +48,20 @@ struct AttitudeSample {
   Vec3 sigma_attitude = Vec3::Zero();    // 1-sigma of roll, pitch, yaw (rad)
   Vec3 sigma_body_rates = Vec3::Zero();  // 1-sigma of p, q, r (rad/s)
   // Of [roll pitch yaw] (rad^2), full: the filter's own covariance plus
-  // systematic_covariance (sigma_attitude is its diagonal's root).
+  // systematic_covariance plus the carried error (core::carriedCovariance of
+  // carried_fraction and carried_reference); sigma_attitude is its diagonal's root.
   Mat3 attitude_covariance = Mat3::Zero();
   // The part of attitude_covariance that is a bias the measurements share, which the
   // filter cannot average away and so is not in its R: the pivot prior's own uncertainty
   // as the latest measurement carried it (BodyPoseResult::systematic_rotation_cov, in the
   // Euler angles). Zero without the pivot prior.
   Mat3 systematic_covariance = Mat3::Zero();
+  // The fraction of the measurement error that carries over from frame to frame
+  // (core::CarriedErrorEstimator; 0 when off) and the R it applies to: the latest
+  // measurement's, held through frames without one. A smoother adds
+  // carriedCovariance(carried_fraction, carried_reference, its own P) to its covariance.
+  double carried_fraction = 0.0;
+  Mat3 carried_reference = Mat3::Zero();
   Mat3 rate_covariance = Mat3::Zero();  // of [p q r] ((rad/s)^2), full
   Quat q_IB = Quat::Identity();
 
