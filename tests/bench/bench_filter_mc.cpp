@@ -1,7 +1,8 @@
 // Rendered Monte-Carlo runs of the whole pipeline per simulator preset (DESIGN.md "Honest
 // sigma"): for each preset, runs with different imaging seeds (sensor noise, background
-// texture) and start times within the manoeuvre schedule, each through detection, pose,
-// the default filter, and the replay smoother. Prints, for the filter and the smoother:
+// texture) over the preset's manoeuvres from their start (with --vary-motion, each run's
+// wobble phases and initial yaw differ too), each through detection, pose, the default
+// filter, and the replay smoother. Prints, for the filter and the smoother:
 // the mean attitude NEES (3 for an honest sigma), the fraction of errors within 1/2/3
 // sigma (68.3 / 95.4 / 99.7 % for a Gaussian), RMS and max error, body-rate RMS; and the
 // raw measurement RMS beside them; on stderr, the learnt pivot against the simulator's
@@ -16,6 +17,8 @@
 //   --per-tag-noise  [filter] corner_noise = "per_tag" (each tag weighed by its class's noise)
 //   --edge-bias      [filter] edge_bias = true (the tags' edge bias learnt and corrected)
 //   --no-carried     [filter] carried_error = false (sigma without the error carried over)
+//   --vary-motion    run k: roll and pitch wobble phases shifted by k golden-angle steps,
+//                    initial yaw by k x 97 deg (the same amplitudes and yaw schedule)
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -83,6 +86,7 @@ struct Options {
   bool per_tag_noise = false;    // [filter] corner_noise
   bool edge_bias = false;        // [filter] edge_bias
   bool carried_error = true;     // [filter] carried_error
+  bool vary_motion = false;      // a different motion phase per run
 };
 
 // How much of the raw measurement error carries over from one frame to the next: per
@@ -121,6 +125,16 @@ bool runOnce(const Options& options, const std::string& preset, int run, double 
   if (options.max_view_deg > 0.0) config.detector.max_view_deg = options.max_view_deg;
   platform::sim::TestbedScenario scenario = firmware::simScenario(config);
   scenario.imaging.seed = 1000u + static_cast<std::uint32_t>(run);
+  if (options.vary_motion) {
+    platform::sim::MotionSpec spec = scenario.motion.spec();
+    const double golden = core::kPi * (3.0 - std::sqrt(5.0));  // about 137.5 deg
+    for (std::size_t k = 0; k < spec.roll_terms; ++k)
+      spec.roll[k].phase_rad += golden * run * static_cast<double>(k + 1);
+    for (std::size_t k = 0; k < spec.pitch_terms; ++k)
+      spec.pitch[k].phase_rad += golden * run * static_cast<double>(k + 2);
+    spec.initial_yaw_rad = core::wrapAngle(spec.initial_yaw_rad + core::deg2rad(97.0) * run);
+    scenario.motion = platform::sim::MotionProfile(spec);
+  }
   const double fps = scenario.fps;
   const auto frames = static_cast<std::uint64_t>(seconds * fps);
   firmware::RunSetup setup;
@@ -222,6 +236,8 @@ int main(int argc, char** argv) {
       options.edge_bias = true;
     } else if (std::strcmp(argv[i], "--per-tag-noise") == 0) {
       options.per_tag_noise = true;
+    } else if (std::strcmp(argv[i], "--vary-motion") == 0) {
+      options.vary_motion = true;
     } else if (std::strcmp(argv[i], "--no-carried") == 0) {
       options.carried_error = false;
     } else if (std::strcmp(argv[i], "--no-pivot") == 0) {
@@ -260,14 +276,15 @@ int main(int argc, char** argv) {
                     options.full_frame_decimate);
     std::printf(
         "preset %s: %d rendered runs of %.0f s, default configuration (%s, pivot %s, edge "
-        "search %g px, max view %g deg, corner noise %s%s); raw RMS %.3f %.3f %.3f deg\n",
+        "search %g px, max view %g deg, corner noise %s%s%s); raw RMS %.3f %.3f %.3f deg\n",
         preset.c_str(), runs, seconds, detector, options.pivot ? "on" : "off",
         options.edge_search_px >= 0.0 ? options.edge_search_px
                                       : firmware::DetectorConfig{}.edge_search_px,
         options.max_view_deg > 0.0 ? options.max_view_deg : firmware::DetectorConfig{}.max_view_deg,
         options.per_tag_noise ? "per tag" : "uniform",
         options.per_tag_noise && options.edge_bias ? ", edge bias learnt" : "",
-        std::sqrt(raw_sq[0] / m), std::sqrt(raw_sq[1] / m), std::sqrt(raw_sq[2] / m));
+        options.vary_motion ? "; motion varied per run" : "", std::sqrt(raw_sq[0] / m),
+        std::sqrt(raw_sq[1] / m), std::sqrt(raw_sq[2] / m));
     std::printf("  raw      |error| median %.3f %.3f %.3f  95th percentile %.3f %.3f %.3f deg\n",
                 p50[0], p50[1], p50[2], p95[0], p95[1], p95[2]);
     std::printf(
