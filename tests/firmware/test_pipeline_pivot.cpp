@@ -20,23 +20,32 @@
 namespace tagtruth::firmware {
 namespace {
 
-TEST(PipelinePivot, TheReportedSigmaCarriesThePivotsOwnErrorBesideTheFilters) {
-  Config config = defaultConfig();
-  constexpr std::uint64_t kFrames = 120;  // the pivot is learnt after about 60
+// The default pipeline over kFrames rendered frames of the simulated testbed, started;
+// null (and error) when it cannot be. clock must outlive it.
+std::unique_ptr<Pipeline> startSimPipeline(const Config& config, std::uint64_t frames,
+                                           const platform::SystemClock& clock, std::string& error) {
   RunSetup setup;
   setup.realtime = false;
-  setup.max_frames = kFrames;
+  setup.max_frames = frames;
   PipelineParts parts;
-  std::string banner, error;
-  ASSERT_TRUE(makePipelineParts(config, setup, parts, banner, error)) << error;
+  std::string banner;
+  if (!makePipelineParts(config, setup, parts, banner, error)) return nullptr;
   platform::sim::SimCameraOptions options;
-  options.max_frames = kFrames;
+  options.max_frames = frames;
   parts.camera = std::make_unique<platform::sim::SimCamera>(simScenario(config), options);
-  platform::SystemClock clock;
   std::unique_ptr<Pipeline> p = Pipeline::create(std::move(parts), clock, error);
-  ASSERT_NE(p, nullptr) << error;
+  if (!p) return nullptr;
   p->setLog(nullptr);
-  ASSERT_TRUE(p->start(error)) << error;
+  if (!p->start(error)) return nullptr;
+  return p;
+}
+
+TEST(PipelinePivot, TheReportedSigmaCarriesThePivotsOwnErrorBesideTheFilters) {
+  constexpr std::uint64_t kFrames = 120;  // the pivot is learnt after about 60
+  platform::SystemClock clock;
+  std::string error;
+  std::unique_ptr<Pipeline> p = startSimPipeline(defaultConfig(), kFrames, clock, error);
+  ASSERT_NE(p, nullptr) << error;
   int with_prior = 0, without_prior = 0, carried_frames = 0;
   for (;;) {
     const StepResult r = p->step(1000);
@@ -81,21 +90,10 @@ TEST(PipelinePivot, WithoutTheCarriedErrorTheSigmaIsTheFiltersAndTheEstimateTheS
   for (const bool carried : {true, false}) {
     Config config = defaultConfig();
     config.measurement_noise.carried_error = carried;
-    constexpr std::uint64_t kFrames = 90;
-    RunSetup setup;
-    setup.realtime = false;
-    setup.max_frames = kFrames;
-    PipelineParts parts;
-    std::string banner, error;
-    ASSERT_TRUE(makePipelineParts(config, setup, parts, banner, error)) << error;
-    platform::sim::SimCameraOptions options;
-    options.max_frames = kFrames;
-    parts.camera = std::make_unique<platform::sim::SimCamera>(simScenario(config), options);
     platform::SystemClock clock;
-    std::unique_ptr<Pipeline> p = Pipeline::create(std::move(parts), clock, error);
+    std::string error;
+    std::unique_ptr<Pipeline> p = startSimPipeline(config, 90, clock, error);
     ASSERT_NE(p, nullptr) << error;
-    p->setLog(nullptr);
-    ASSERT_TRUE(p->start(error)) << error;
     for (;;) {
       const StepResult r = p->step(1000);
       if (r == StepResult::kEndOfStream) break;

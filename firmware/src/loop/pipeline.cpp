@@ -188,10 +188,9 @@ void Pipeline::writeOldestPendingRow() {
   if (st.valid) {
     c.attitude = core::Euler321::fromVector(st.x.segment<3>(core::ekf::kAngleIndex));
     c.body_rates = st.x.segment<3>(core::ekf::kRateIndex);
-    const core::Mat3 P = st.P.block<3, 3>(core::ekf::kAngleIndex, core::ekf::kAngleIndex);
     c.sigma_attitude =
-        (P + row.sample.systematic_covariance +
-         core::carriedCovariance(row.sample.carried_fraction, row.sample.carried_reference, P))
+        core::reportedAttitudeCovariance(
+            row.sample, st.P.block<3, 3>(core::ekf::kAngleIndex, core::ekf::kAngleIndex))
             .diagonal()
             .cwiseMax(0.0)
             .cwiseSqrt();
@@ -444,9 +443,7 @@ void Pipeline::processFrame(const hal::Frame& frame, std::int64_t acquired_ns) {
     o.systematic_covariance = systematic_;
     o.carried_fraction = carried_enabled_ ? carried_.fraction() : 0.0;
     o.carried_reference = carried_R_;
-    const core::Mat3 P = ekf_.attitudeCovariance();
-    o.attitude_covariance =
-        P + systematic_ + core::carriedCovariance(o.carried_fraction, carried_R_, P);
+    o.attitude_covariance = core::reportedAttitudeCovariance(o, ekf_.attitudeCovariance());
     o.sigma_attitude = o.attitude_covariance.diagonal().cwiseMax(0.0).cwiseSqrt();
     o.rate_covariance = ekf_.rateCovariance();
     o.q_IB = core::quaternionFromEuler321(o.attitude);

@@ -201,10 +201,8 @@ std::vector<SmoothedEstimate> smoothRun(const std::vector<RecordedFrame>& frames
     e.body_rates = st.x.segment<3>(core::ekf::kRateIndex);
     // The measurements' shared bias stays in the smoothed estimate too, and so does the
     // part of their error that carries over from frame to frame.
-    const core::AttitudeSample& a = frames[i].sample;
-    const core::Mat3 P = st.P.block<3, 3>(core::ekf::kAngleIndex, core::ekf::kAngleIndex);
-    e.attitude_covariance = P + a.systematic_covariance +
-                            core::carriedCovariance(a.carried_fraction, a.carried_reference, P);
+    e.attitude_covariance = core::reportedAttitudeCovariance(
+        frames[i].sample, st.P.block<3, 3>(core::ekf::kAngleIndex, core::ekf::kAngleIndex));
     e.sigma_attitude = e.attitude_covariance.diagonal().cwiseMax(0.0).cwiseSqrt();
     e.sigma_body_rates = st.P.block<3, 3>(core::ekf::kRateIndex, core::ekf::kRateIndex)
                              .diagonal()

@@ -21,6 +21,7 @@
 // than the prediction's error) also shows a NIS below 3, and gains a little more sigma.
 #pragma once
 
+#include "tagtruth/core/estimation/attitude_sample.hpp"
 #include "tagtruth/core/geometry/rotation.hpp"
 
 namespace tagtruth::core {
@@ -57,5 +58,14 @@ class CarriedErrorEstimator {
 // covariance R: c (R - P), with negative directions dropped (an estimate already less
 // certain than one measurement gains nothing). Symmetric, positive semi-definite.
 [[nodiscard]] Mat3 carriedCovariance(double fraction, const Mat3& R, const Mat3& P);
+
+// The attitude covariance an estimate of covariance P reports for sample s's frame: P plus
+// the biases it cannot average (s.systematic_covariance) plus the carried part of
+// s.carried_fraction and s.carried_reference. The forward filter's, the fixed-lag and the
+// replay smoothers' alike.
+[[nodiscard]] inline Mat3 reportedAttitudeCovariance(const AttitudeSample& s, const Mat3& P) {
+  return P + s.systematic_covariance +
+         carriedCovariance(s.carried_fraction, s.carried_reference, P);
+}
 
 }  // namespace tagtruth::core
