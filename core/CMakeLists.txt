@@ -18,6 +18,7 @@ add_library(tagtruth_core STATIC
   src/storage/calibration_record.cpp
   src/storage/flash_record_store.cpp
   src/vision/body_pose.cpp
+  src/vision/corner_modes.cpp
   src/vision/corner_noise.cpp
   src/vision/edge_refine.cpp
   src/vision/tag_pose.cpp

@@ -82,6 +82,7 @@ tagtruth_add_gtest(unit_core unit 300
   core/test_camera_model.cpp
   core/test_cobs.cpp
   core/test_carried_error.cpp
+  core/test_corner_modes.cpp
   core/test_corner_noise.cpp
   core/test_crc32.cpp
   core/test_edge_refine.cpp

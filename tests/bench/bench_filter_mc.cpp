@@ -17,6 +17,7 @@
 //   --per-tag-noise  [filter] corner_noise = "per_tag" (each tag weighed by its class's noise)
 //   --edge-bias      [filter] edge_bias = true (the tags' edge bias learnt and corrected)
 //   --no-carried     [filter] carried_error = false (sigma without the error carried over)
+//   --no-corner-modes [filter] corner_modes = false (one variance for every corner coordinate)
 //   --vary-motion    run k: roll and pitch wobble phases shifted by k golden-angle steps,
 //                    initial yaw by k x 97 deg (the same amplitudes and yaw schedule)
 #include <algorithm>
@@ -86,6 +87,7 @@ struct Options {
   bool per_tag_noise = false;    // [filter] corner_noise
   bool edge_bias = false;        // [filter] edge_bias
   bool carried_error = true;     // [filter] carried_error
+  bool corner_modes = true;      // [filter] corner_modes
   bool vary_motion = false;      // a different motion phase per run
 };
 
@@ -121,6 +123,7 @@ bool runOnce(const Options& options, const std::string& preset, int run, double 
   config.measurement_noise.per_tag = options.per_tag_noise;
   config.measurement_noise.edge_bias = options.edge_bias;
   config.measurement_noise.carried_error = options.carried_error;
+  config.measurement_noise.corner_modes = options.corner_modes;
   if (options.edge_search_px >= 0.0) config.detector.edge_search_px = options.edge_search_px;
   if (options.max_view_deg > 0.0) config.detector.max_view_deg = options.max_view_deg;
   platform::sim::TestbedScenario scenario = firmware::simScenario(config);
@@ -238,6 +241,8 @@ int main(int argc, char** argv) {
       options.per_tag_noise = true;
     } else if (std::strcmp(argv[i], "--vary-motion") == 0) {
       options.vary_motion = true;
+    } else if (std::strcmp(argv[i], "--no-corner-modes") == 0) {
+      options.corner_modes = false;
     } else if (std::strcmp(argv[i], "--no-carried") == 0) {
       options.carried_error = false;
     } else if (std::strcmp(argv[i], "--no-pivot") == 0) {
@@ -281,7 +286,7 @@ int main(int argc, char** argv) {
         options.edge_search_px >= 0.0 ? options.edge_search_px
                                       : firmware::DetectorConfig{}.edge_search_px,
         options.max_view_deg > 0.0 ? options.max_view_deg : firmware::DetectorConfig{}.max_view_deg,
-        options.per_tag_noise ? "per tag" : "uniform",
+        options.per_tag_noise ? "per tag" : (options.corner_modes ? "by mode" : "uniform"),
         options.per_tag_noise && options.edge_bias ? ", edge bias learnt" : "",
         options.vary_motion ? "; motion varied per run" : "", std::sqrt(raw_sq[0] / m),
         std::sqrt(raw_sq[1] / m), std::sqrt(raw_sq[2] / m));

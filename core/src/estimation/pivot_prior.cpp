@@ -207,7 +207,7 @@ int refinePoseWithPivot(const CameraIntrinsics& K, const Vec3* points_B, const V
 bool pivotRotationCovariance(const CameraIntrinsics& K, const Vec3* points_B, int n,
                              const Mat3& R_CB, const Vec3& t_CB, const PivotPrior& prior,
                              double sigma_px, bool rotation_only, Mat3& cov, Mat3* systematic,
-                             const double* weights) {
+                             const double* weights, PoseCovariance* fit_map) {
   if (n < 3) return false;
   const double sigma2 = sigma_px * sigma_px;
   // The pixels' information alone, in [w; dt].
@@ -231,6 +231,7 @@ bool pivotRotationCovariance(const CameraIntrinsics& K, const Vec3* points_B, in
     // The fit turns to explain the pixels a wrong pivot puts elsewhere: w = -A dpivot.
     const Mat36 A = ldlt.solve(T.transpose() * H_image * U);
     bias.noalias() = A * prior.cov * A.transpose();
+    if (fit_map != nullptr) *fit_map = T * ldlt.solve(T.transpose());
   } else {
     const Mat36 A = residualJacobian(prior, R_CB);
     const PoseCovariance H_prior = A.transpose() * (sigma2 * residualInformation(prior, R_CB)) * A;
@@ -242,6 +243,7 @@ bool pivotRotationCovariance(const CameraIntrinsics& K, const Vec3* points_B, in
     // H^-1 (the prior's error, the same in every frame).
     result = (inverse * H_image * inverse).topLeftCorner<3, 3>();
     bias = sigma2 * (inverse * H_prior * inverse).topLeftCorner<3, 3>();
+    if (fit_map != nullptr) *fit_map = inverse;
   }
   if (!result.allFinite() || !bias.allFinite()) return false;
   cov = 0.5 * (result + result.transpose());

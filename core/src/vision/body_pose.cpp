@@ -131,8 +131,8 @@ bool BodyPoseSolver::solve(const CameraIntrinsics& K, const TagLayout& layout,
     // corners by b times their miter vectors.
     std::array<Vec2, 4> corners = d.corners_px;
     std::array<Vec2, 4> grow{};
+    (void)tagGrowMode(d.corners_px, grow);
     if (noise_model_ != nullptr) {
-      (void)tagGrowMode(d.corners_px, grow);
       const double b = noise_model_->edgeBias();
       for (std::size_t i = 0; i < 4; ++i) corners[i] -= b * grow[i];
       out.edge_bias_px = b;
@@ -306,14 +306,109 @@ bool BodyPoseSolver::solve(const CameraIntrinsics& K, const TagLayout& layout,
     if (tag.active) out.used_ids[out.tags_used++] = tag.id;
   }
   out.corners_used = static_cast<std::uint16_t>(n);
-  out.has_covariance = poseRotationCovariance(K, points_.data(), n, R_CB, t_CB,
-                                              out.rotation_cov_per_px2, fit_weights);
-  if (out.pivot_used)
+  PoseCovariance fit_map;
+  bool have_map = false;
+  if (fit_weights == nullptr) {
+    have_map = poseCovariance(K, points_.data(), n, R_CB, t_CB, fit_map);
+    out.has_covariance = have_map;
+    if (have_map) out.rotation_cov_per_px2 = fit_map.topLeftCorner<3, 3>();
+  } else {
+    out.has_covariance = poseRotationCovariance(K, points_.data(), n, R_CB, t_CB,
+                                                out.rotation_cov_per_px2, fit_weights);
+  }
+  if (out.pivot_used) {
     out.has_covariance = pivotRotationCovariance(
         K, points_.data(), n, R_CB, t_CB, *pivot, out.corner_sigma_px, out.pivot_rotation_only,
-        out.rotation_cov_per_px2, &out.systematic_rotation_cov, fit_weights);
+        out.rotation_cov_per_px2, &out.systematic_rotation_cov, fit_weights, &fit_map);
+    have_map = out.has_covariance && fit_weights == nullptr;
+  }
+  if (have_map) noteModes(K, n, R_CB, t_CB, fit_map, out);
   out.ok = std::isfinite(out.reprojection_rms_px);
   return out.ok;
+}
+
+void BodyPoseSolver::noteModes(const CameraIntrinsics& K, int n, const Mat3& R_CB, const Vec3& t_CB,
+                               const PoseCovariance& fit_map, BodyPoseResult& out) const {
+  // corner_modes.hpp: each tag's 8 coordinates as its shift (2 unit modes), its growth
+  // orthogonal to the shift (1) and the rest (5); the tags' shifts then split into the
+  // frame's common shift (their sum over sqrt(tags)) and the tags' own.
+  using Vec8 = Eigen::Matrix<double, 8, 1>;
+  using Vec6 = Eigen::Matrix<double, 6, 1>;
+  std::array<PoseCovariance, kCornerModes> M;
+  for (PoseCovariance& m : M) m.setZero();
+  std::array<double, kCornerModes> q{};
+  std::array<double, kCornerModes> count{};
+  Vec6 common_x = Vec6::Zero(), common_y = Vec6::Zero();
+  double common_rx = 0.0, common_ry = 0.0;
+  PoseCovariance all = PoseCovariance::Zero();
+  double rss = 0.0;
+  int tags = 0;
+  int p = 0;
+  for (int k = 0; k < tag_count_ && p + 4 <= n; ++k) {
+    const Tag& tag = tags_[static_cast<std::size_t>(k)];
+    if (!tag.active) continue;
+    Eigen::Matrix<double, 8, 6> J;
+    Vec8 r;
+    Vec8 ux = Vec8::Zero(), uy = Vec8::Zero(), ug;
+    for (int i = 0; i < 4; ++i, ++p) {
+      Vec2 px;
+      Mat26 Ji;
+      if (!posePointJacobian(K, R_CB, t_CB, points_[static_cast<std::size_t>(p)], px, Ji)) return;
+      J.middleRows<2>(2 * i) = Ji;
+      r.segment<2>(2 * i) = observed_[static_cast<std::size_t>(p)] - px;
+      ux(2 * i) = 0.5;
+      uy(2 * i + 1) = 0.5;
+      ug.segment<2>(2 * i) = tag.grow[static_cast<std::size_t>(i)];
+    }
+    ug -= ux.dot(ug) * ux + uy.dot(ug) * uy;
+    const double grow_norm = ug.norm();
+    const Vec6 ax = J.transpose() * ux, ay = J.transpose() * uy;
+    M[kModeTagShift].noalias() += ax * ax.transpose() + ay * ay.transpose();
+    q[kModeTagShift] += ux.dot(r) * ux.dot(r) + uy.dot(r) * uy.dot(r);
+    count[kModeTagShift] += 2.0;
+    common_x += ax;
+    common_y += ay;
+    common_rx += ux.dot(r);
+    common_ry += uy.dot(r);
+    if (grow_norm > 1e-9) {  // a degenerate quadrilateral's growth stays in the rest
+      ug /= grow_norm;
+      const Vec6 ag = J.transpose() * ug;
+      M[kModeGrowth].noalias() += ag * ag.transpose();
+      q[kModeGrowth] += ug.dot(r) * ug.dot(r);
+      count[kModeGrowth] += 1.0;
+    }
+    all.noalias() += J.transpose() * J;
+    rss += r.squaredNorm();
+    ++tags;
+  }
+  if (tags == 0) return;
+  const double inv_tags = 1.0 / tags;
+  M[kModeCommonShift] =
+      inv_tags * (common_x * common_x.transpose() + common_y * common_y.transpose());
+  q[kModeCommonShift] = inv_tags * (common_rx * common_rx + common_ry * common_ry);
+  count[kModeCommonShift] = 2.0;
+  M[kModeTagShift] -= M[kModeCommonShift];
+  q[kModeTagShift] -= q[kModeCommonShift];
+  count[kModeTagShift] -= 2.0;
+  M[kModeRest] = all - M[kModeCommonShift] - M[kModeTagShift] - M[kModeGrowth];
+  q[kModeRest] = rss - q[kModeCommonShift] - q[kModeTagShift] - q[kModeGrowth];
+  count[kModeRest] =
+      8.0 * tags - count[kModeCommonShift] - count[kModeTagShift] - count[kModeGrowth];
+  // E[q_m] = sum_m' A_mm' v_m', A_mm' = [m = m'] (N_m - 2 tr(X M_m)) + tr(X M_m X M_m').
+  std::array<PoseCovariance, kCornerModes> XM;
+  for (std::size_t m = 0; m < static_cast<std::size_t>(kCornerModes); ++m) {
+    XM[m].noalias() = fit_map * M[m];
+    out.modes.rss_px2[m] = std::max(0.0, q[m]);
+    const Mat3 c = (XM[m] * fit_map).topLeftCorner<3, 3>();
+    out.modes.rotation_cov_per_px2[m] = 0.5 * (c + c.transpose());
+  }
+  for (int m = 0; m < kCornerModes; ++m) {
+    const auto um = static_cast<std::size_t>(m);
+    for (int j = 0; j < kCornerModes; ++j)
+      out.modes.coupling(m, j) = (XM[um] * XM[static_cast<std::size_t>(j)]).trace();
+    out.modes.coupling(m, m) += count[um] - 2.0 * XM[um].trace();
+  }
+  out.modes.valid = true;
 }
 
 void BodyPoseSolver::noteTagResiduals(const CameraIntrinsics& K, int n, const Mat3& R_CB,

@@ -340,6 +340,7 @@ void Parser::parseFilter(const toml::table& t) {
              "measurement_noise",
              "corner_sigma_px",
              "corner_noise",
+             "corner_modes",
              "edge_bias",
              "carried_error",
              "two_models",
@@ -393,6 +394,7 @@ void Parser::parseFilter(const toml::table& t) {
   if (number(t, s, "corner_sigma_px", d, 0.0, true)) out_.measurement_noise.corner_sigma_px = d;
   if (choice(t, s, "corner_noise", "per_tag", "uniform", flag))
     out_.measurement_noise.per_tag = flag;
+  if (boolean(t, s, "corner_modes", flag)) out_.measurement_noise.corner_modes = flag;
   if (boolean(t, s, "edge_bias", flag)) out_.measurement_noise.edge_bias = flag;
   if (boolean(t, s, "carried_error", flag)) out_.measurement_noise.carried_error = flag;
   if (integer(t, s, "lag_frames", i, 0, FixedLagSmoother::kMaxLag)) out_.lag_frames = i;

@@ -108,6 +108,11 @@ struct MeasurementNoiseConfig {
   // the default: it is better on the default and fast presets and the independent fast
   // scene, and worse in the hard preset's worst frames (docs/filter.md).
   bool per_tag = false;
+  // corner_modes (default on, with corner_noise = "uniform" and the noise estimated): a
+  // variance per kind of corner error from the residuals (each tag's shift, its growth,
+  // the rest; the frame's common shift, which the residuals hardly see, at the pooled
+  // figure), core/vision/corner_modes.hpp; off: one variance for every coordinate.
+  bool corner_modes = true;
   // edge_bias (per_tag only; off by default): learn how far every tag's edges appear moved
   // outward (blur, threshold) from frames of two or more tags, and correct the corners by
   // it. It helps the hard preset's pivot and hurts the independent small-tags scene

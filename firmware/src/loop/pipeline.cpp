@@ -269,6 +269,17 @@ bool Pipeline::measurementNoise(const core::Mat3& M, core::Mat3& R) {
         corner_dof_pool_ = kCornerPoolForgetting * corner_dof_pool_ + dof;
       }
     }
+    if (measurement_noise_.corner_modes && pose_.modes.valid && !(variance_px2 > 0.0)) {
+      // A variance per kind of corner error (core/vision/corner_modes.hpp); a frame
+      // without its modes falls back on the one variance below.
+      corner_modes_.update(pose_.modes);
+      core::Mat3 cov;
+      if (corner_modes_.rotationCovariance(pose_.modes, cov)) {
+        R.noalias() = M * cov * M.transpose();
+        R = 0.5 * (R + R.transpose()).eval();
+        return R.allFinite() && R.trace() > 0.0;
+      }
+    }
     if (!(variance_px2 > 0.0)) {
       if (!(corner_dof_pool_ > 0.0)) return false;
       variance_px2 = corner_rss_pool_ / corner_dof_pool_;

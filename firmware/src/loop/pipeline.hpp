@@ -249,6 +249,7 @@ class Pipeline {
   core::CornerNoiseModel corner_noise_;  // each tag class's noise (per_tag)
   double corner_rss_pool_ = 0.0;         // pooled sum of squared corner residuals, px^2
   double corner_dof_pool_ = 0.0;         // and its degrees of freedom
+  core::CornerModePool corner_modes_{kCornerPoolForgetting};  // corner_modes
   // The latest measurement's systematic part (AttitudeSample::systematic_covariance).
   core::Mat3 systematic_ = core::Mat3::Zero();
   // The error carried from frame to frame ([filter] carried_error), learnt from the

@@ -71,12 +71,13 @@ struct PivotPrior {
 // it is kept out of the filter's R and added to the σ it reports. Rotation only: the
 // image-only covariance with t tied to the pivot, and the turn a pivot error forces on the
 // fit. With the prior as information (sigma_px weighing the pixels against it): sigma^2
-// H^-1 split into its pixel and prior terms. False when singular.
-[[nodiscard]] bool pivotRotationCovariance(const CameraIntrinsics& K, const Vec3* points_B, int n,
-                                           const Mat3& R_CB, const Vec3& t_CB,
-                                           const PivotPrior& prior, double sigma_px,
-                                           bool rotation_only, Mat3& cov,
-                                           Mat3* systematic = nullptr,
-                                           const double* weights = nullptr);
+// H^-1 split into its pixel and prior terms. fit_map (if given): the map X from the
+// corners' J^T e to the fit's pose error [w; dt] (T H^-1 T^T rotation only, H^-1 with the
+// prior), so that cov is the rotation block of X (J^T J) X (corner_modes.hpp). False when
+// singular.
+[[nodiscard]] bool pivotRotationCovariance(
+    const CameraIntrinsics& K, const Vec3* points_B, int n, const Mat3& R_CB, const Vec3& t_CB,
+    const PivotPrior& prior, double sigma_px, bool rotation_only, Mat3& cov,
+    Mat3* systematic = nullptr, const double* weights = nullptr, PoseCovariance* fit_map = nullptr);
 
 }  // namespace tagtruth::core

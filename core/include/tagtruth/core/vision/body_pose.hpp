@@ -38,6 +38,7 @@
 #include "tagtruth/core/estimation/pivot_prior.hpp"
 #include "tagtruth/core/geometry/camera_model.hpp"
 #include "tagtruth/core/geometry/rotation.hpp"
+#include "tagtruth/core/vision/corner_modes.hpp"
 #include "tagtruth/core/vision/corner_noise.hpp"
 #include "tagtruth/core/vision/tag_detection.hpp"
 #include "tagtruth/core/vision/tag_layout.hpp"
@@ -112,6 +113,9 @@ struct BodyPoseResult {
   double edge_bias_px = 0.0;
   double edge_bias_projection = 0.0;
   double edge_bias_information = 0.0;
+  // Without a noise model: the final fit's residual and attitude covariance by corner
+  // mode (corner_modes.hpp), for a noise figure per kind of corner error.
+  CornerModeFit modes;
   // With a pivot prior: the image-only pose's NIS against it (pivot_checked), whether it
   // agreed (pivot_consistent), and whether the prior was then used (pivot_used; rotation
   // only when it was tight).
@@ -206,6 +210,10 @@ class BodyPoseSolver {
   [[nodiscard]] const double* cornerWeights() const {
     return noise_model_ != nullptr ? weights_.data() : nullptr;
   }
+  // The final fit's residual and covariance by corner mode (out.modes); fit_map is the
+  // map X from J^T e to the fit's pose error (its covariance per 1 px^2 when plain).
+  void noteModes(const CameraIntrinsics& K, int n, const Mat3& R_CB, const Vec3& t_CB,
+                 const PoseCovariance& fit_map, BodyPoseResult& out) const;
   // Each active tag's residual and leverage under the pose whose covariance per 1 px^2
   // is cov (the n packed corners), into out.tag_residuals.
   void noteTagResiduals(const CameraIntrinsics& K, int n, const Mat3& R_CB, const Vec3& t_CB,
