@@ -400,6 +400,7 @@ corner_sigma_px = 0.8
 corner_noise = "per_tag"
 edge_bias = true
 carried_error = false
+corner_modes = false
 
 [realtime]
 fifo_priority = 50
@@ -464,6 +465,7 @@ control_socket = "/run/tagtruth.sock"
   EXPECT_TRUE(c.measurement_noise.per_tag);
   EXPECT_TRUE(c.measurement_noise.edge_bias);
   EXPECT_FALSE(c.measurement_noise.carried_error);
+  EXPECT_FALSE(c.measurement_noise.corner_modes);
 }
 
 TEST(Config, DefaultsForTheNewSections) {
@@ -484,6 +486,7 @@ TEST(Config, DefaultsForTheNewSections) {
   EXPECT_FALSE(c.measurement_noise.per_tag);                   // one noise figure for every corner
   EXPECT_FALSE(c.measurement_noise.edge_bias);
   EXPECT_TRUE(c.measurement_noise.carried_error);  // the sigma holds the error carried over
+  EXPECT_TRUE(c.measurement_noise.corner_modes);   // a variance per kind of corner error
 }
 
 // Time and the pivot: [camera] time_offset_s and readout_s (any source; the simulator

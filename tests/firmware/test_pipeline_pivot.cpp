@@ -2,9 +2,12 @@
 // the pivot is learnt, each sample's attitude covariance is the filter's own plus the
 // pivot's systematic part, and the filter's R is not. Real AttitudeSample values from the
 // simulated testbed through the whole pipeline (real AprilTag detection on rendered
-// frames). Beside them, the error carried from frame to frame (core::CarriedErrorEstimator).
+// frames). Beside them, the error carried from frame to frame (core::CarriedErrorEstimator)
+// and the corner noise by mode (core::CornerModePool).
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cstdio>
 #include <memory>
 #include <string>
 #include <vector>
@@ -119,6 +122,57 @@ TEST(PipelinePivot, WithoutTheCarriedErrorTheSigmaIsTheFiltersAndTheEstimateTheS
     if (with[i].sigma_attitude.sum() > 1.05 * without[i].sigma_attitude.sum()) ++larger;
   }
   EXPECT_GT(larger, 30) << "the carried part should widen the sigma of most frames";
+}
+
+// [filter] corner_modes on rendered frames (default preset): the same poses, and an R whose
+// size follows the corners' kinds of error. The detector's corners err mostly in a tag's
+// growth, which the rotation hardly sees (docs/filter.md "Corner noise by mode"), so by mode
+// the R of most frames is smaller than with one variance for every coordinate.
+TEST(PipelinePivot, CornerModesChangeTheMeasurementsRAndNotTheirPoses) {
+  std::vector<core::AttitudeSample> by_mode, uniform;
+  for (const bool modes : {true, false}) {
+    Config config = defaultConfig();
+    config.measurement_noise.corner_modes = modes;
+    platform::SystemClock clock;
+    std::string error;
+    std::unique_ptr<Pipeline> p = startSimPipeline(config, 90, clock, error);
+    ASSERT_NE(p, nullptr) << error;
+    int with_modes = 0, measured = 0;
+    for (;;) {
+      const StepResult r = p->step(1000);
+      if (r == StepResult::kEndOfStream) break;
+      if (r != StepResult::kFrame) continue;
+      const core::AttitudeSample& s = p->lastSample();
+      (modes ? by_mode : uniform).push_back(s);
+      if (!s.has_measurement) continue;
+      ++measured;
+      if (p->lastPose().modes.valid) ++with_modes;
+    }
+    p->stop();
+    EXPECT_GT(with_modes, measured * 9 / 10) << "modes " << modes;
+  }
+  ASSERT_EQ(by_mode.size(), uniform.size());
+  std::vector<double> ratio;
+  double max_pose_change = 0.0;
+  for (std::size_t i = 0; i < by_mode.size(); ++i) {
+    ASSERT_EQ(by_mode[i].has_measurement, uniform[i].has_measurement) << "frame " << i;
+    if (!by_mode[i].has_measurement) continue;
+    // The same poses: the filter's prediction steers the tracking detector's search and the
+    // rolling-shutter correction only, so they may differ in the last digits.
+    max_pose_change = std::max(
+        max_pose_change, (by_mode[i].measured.asVector() - uniform[i].measured.asVector()).norm());
+    ratio.push_back(by_mode[i].meas_covariance.trace() / uniform[i].meas_covariance.trace());
+  }
+  ASSERT_GT(ratio.size(), 60u);
+  std::sort(ratio.begin(), ratio.end());
+  const double median = ratio[ratio.size() / 2];
+  std::printf(
+      "[ corner modes ] default preset: R by mode / one variance, median %.2f (%.2f-%.2f); "
+      "poses apart by at most %.2g deg\n",
+      median, ratio.front(), ratio.back(), core::rad2deg(max_pose_change));
+  EXPECT_LT(max_pose_change, core::deg2rad(1e-4));
+  EXPECT_LT(median, 0.9);
+  EXPECT_GT(median, 0.3);
 }
 
 }  // namespace
