@@ -18,6 +18,8 @@
 //   --edge-bias      [filter] edge_bias = true (the tags' edge bias learnt and corrected)
 //   --no-carried     [filter] carried_error = false (sigma without the error carried over)
 //   --no-corner-modes [filter] corner_modes = false (one variance for every corner coordinate)
+//   --known-pivot=M  [pivot] body_m, camera_m: the simulator's true pivot, given as known with
+//                    sigma_m = M (a facility that measured it)
 //   --vary-motion    run k: roll and pitch wobble phases shifted by k golden-angle steps,
 //                    initial yaw by k x 97 deg (the same amplitudes and yaw schedule)
 #include <algorithm>
@@ -82,13 +84,14 @@ core::Vec3 angleError(const core::Euler321& est, const core::Euler321& truth) {
 struct Options {
   double full_frame_decimate = 0.0;  // 0: the default tracking detector
   bool pivot = true;
-  double edge_search_px = -1.0;  // < 0: the default
-  double max_view_deg = -1.0;    // < 0: the default
-  bool per_tag_noise = false;    // [filter] corner_noise
-  bool edge_bias = false;        // [filter] edge_bias
-  bool carried_error = true;     // [filter] carried_error
-  bool corner_modes = true;      // [filter] corner_modes
-  bool vary_motion = false;      // a different motion phase per run
+  double edge_search_px = -1.0;      // < 0: the default
+  double max_view_deg = -1.0;        // < 0: the default
+  bool per_tag_noise = false;        // [filter] corner_noise
+  bool edge_bias = false;            // [filter] edge_bias
+  bool carried_error = true;         // [filter] carried_error
+  bool corner_modes = true;          // [filter] corner_modes
+  double known_pivot_sigma_m = 0.0;  // > 0: [pivot] the true pivot, known to this
+  bool vary_motion = false;          // a different motion phase per run
 };
 
 // How much of the raw measurement error carries over from one frame to the next: per
@@ -137,6 +140,11 @@ bool runOnce(const Options& options, const std::string& preset, int run, double 
       spec.pitch[k].phase_rad += golden * run * static_cast<double>(k + 2);
     spec.initial_yaw_rad = core::wrapAngle(spec.initial_yaw_rad + core::deg2rad(97.0) * run);
     scenario.motion = platform::sim::MotionProfile(spec);
+  }
+  if (options.known_pivot_sigma_m > 0.0) {
+    config.pivot.body_m = core::Vec3::Zero();  // B turns about its origin
+    config.pivot.camera_m = core::Vec3(scenario.R_IC.transpose() * (-scenario.p_I_camera));
+    config.pivot.sigma_m = options.known_pivot_sigma_m;
   }
   const double fps = scenario.fps;
   const auto frames = static_cast<std::uint64_t>(seconds * fps);
@@ -241,6 +249,8 @@ int main(int argc, char** argv) {
       options.per_tag_noise = true;
     } else if (std::strcmp(argv[i], "--vary-motion") == 0) {
       options.vary_motion = true;
+    } else if (std::strncmp(argv[i], "--known-pivot=", 14) == 0) {
+      options.known_pivot_sigma_m = std::atof(argv[i] + 14);
     } else if (std::strcmp(argv[i], "--no-corner-modes") == 0) {
       options.corner_modes = false;
     } else if (std::strcmp(argv[i], "--no-carried") == 0) {
@@ -282,7 +292,8 @@ int main(int argc, char** argv) {
     std::printf(
         "preset %s: %d rendered runs of %.0f s, default configuration (%s, pivot %s, edge "
         "search %g px, max view %g deg, corner noise %s%s%s); raw RMS %.3f %.3f %.3f deg\n",
-        preset.c_str(), runs, seconds, detector, options.pivot ? "on" : "off",
+        preset.c_str(), runs, seconds, detector,
+        !options.pivot ? "off" : (options.known_pivot_sigma_m > 0.0 ? "known" : "on"),
         options.edge_search_px >= 0.0 ? options.edge_search_px
                                       : firmware::DetectorConfig{}.edge_search_px,
         options.max_view_deg > 0.0 ? options.max_view_deg : firmware::DetectorConfig{}.max_view_deg,

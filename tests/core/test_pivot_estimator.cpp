@@ -185,6 +185,41 @@ TEST(PivotEstimator, ALoneRotationAxisLeavesThePivotLooseAlongIt) {
   EXPECT_GT(est.sigmaBody().z(), 5.0 * est.sigmaBody().y());
 }
 
+// A pivot given in the configuration is held as given while the poses agree with it, not
+// replaced by a fit of those poses (whose own biases may exceed its stated sigma), and is
+// still watched: a move is flagged and the pivot then learnt from the poses.
+TEST(PivotEstimator, AKnownPivotIsHeldAsGivenAndStillWatched) {
+  Scene scene;
+  PivotEstimatorConfig config;
+  config.moved_frames = 5;
+  PivotEstimator est(config);
+  // Given 1 mm off the truth with a 2 mm sigma: the poses agree with it.
+  const Vec3 given_B = kPivotB + Vec3(0.001, 0.0, 0.0);
+  const PoseCovariance cov = 4e-6 * PoseCovariance::Identity();
+  est.setKnown(given_B, scene.p_C, cov);
+  EXPECT_TRUE(est.known());
+  ASSERT_NE(est.prior(), nullptr);
+  int k = 0;
+  for (; k < 300; ++k)
+    ASSERT_EQ(est.addFrame(scene.frame(k, true, est.prior())), PivotEvent::kNone);
+  EXPECT_EQ(est.state(), PivotState::kLocked);
+  EXPECT_EQ(est.pivotInBody(), given_B);
+  EXPECT_EQ(est.pivotInCamera(), scene.p_C);
+  EXPECT_EQ(est.covariance(), cov);
+  // The camera is knocked 3 cm sideways: flagged, and learnt again.
+  scene.p_C += Vec3(0.03, 0.0, 0.0);
+  int moved_after = -1;
+  for (int i = 0; i < 20 && moved_after < 0; ++i, ++k)
+    if (est.addFrame(scene.frame(k, true, est.prior())) == PivotEvent::kMoved) moved_after = i + 1;
+  EXPECT_EQ(moved_after, 5);
+  EXPECT_FALSE(est.known());
+  int relocked = -1;
+  for (int i = 0; i < 300 && relocked < 0; ++i, ++k)
+    if (est.addFrame(scene.frame(k, true, est.prior())) == PivotEvent::kLocked) relocked = i;
+  ASSERT_GE(relocked, 0);
+  EXPECT_LT((est.pivotInCamera() - scene.p_C).norm(), 0.005);
+}
+
 TEST(PivotEstimator, AMovedCameraIsFlaggedAndThePivotLearntAgain) {
   Scene scene;
   PivotEstimatorConfig config;

@@ -60,6 +60,7 @@ PivotEstimator::PivotEstimator(const PivotEstimatorConfig& config) : config_(con
 void PivotEstimator::reset() {
   state_ = PivotState::kLearning;
   fitted_ = false;
+  known_ = false;
   count_ = 0;
   next_ = 0;
   since_fit_ = 0;
@@ -80,6 +81,7 @@ void PivotEstimator::setKnown(const Vec3& p_B, const Vec3& p_C, const PoseCovari
   prior_.p_C = p_C;
   prior_.cov = cov;
   fitted_ = true;
+  known_ = true;
   state_ = PivotState::kLocked;
 }
 
@@ -106,6 +108,7 @@ PivotEvent PivotEstimator::addFrame(const BodyPoseResult& pose) {
       return PivotEvent::kMoved;
     }
     if (!pose.pivot_consistent) return PivotEvent::kNone;  // not learnt from
+    if (known_) return PivotEvent::kNone;                  // held as given
   }
   learn(pose);
   if (count_ >= config_.min_frames && ++since_fit_ >= config_.refit_every) {

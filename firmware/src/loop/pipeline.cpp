@@ -555,7 +555,17 @@ void Pipeline::printPivot(std::FILE* out) const {
     return;
   }
   std::fprintf(out, "pivot: %s", core::pivotStateName(pivot_.state()));
-  if (pivot_.fitted()) {
+  if (pivot_.known()) {
+    const core::Vec3& b = pivot_.pivotInBody();
+    const core::Vec3& c = pivot_.pivotInCamera();
+    const core::Vec3 sb = pivot_.sigmaBody() * 1e3;
+    const core::Vec3 sc = pivot_.sigmaCamera() * 1e3;
+    std::fprintf(out,
+                 ", as given: p_B [%.4f %.4f %.4f] m (sigma %.2f %.2f %.2f mm), p_C [%.4f %.4f "
+                 "%.4f] m (sigma %.2f %.2f %.2f mm), held",
+                 b.x(), b.y(), b.z(), sb.x(), sb.y(), sb.z(), c.x(), c.y(), c.z(), sc.x(), sc.y(),
+                 sc.z());
+  } else if (pivot_.fitted()) {
     const core::Vec3& b = pivot_.pivotInBody();
     const core::Vec3& c = pivot_.pivotInCamera();
     const core::Vec3 sb = pivot_.sigmaBody() * 1e3;

@@ -83,8 +83,11 @@ class PivotEstimator {
   [[nodiscard]] double errorInflation() const { return inflation_; }
   [[nodiscard]] std::uint64_t moves() const { return moves_; }
 
-  // A known pivot (from the configuration): locked at once.
+  // A known pivot (from the configuration): locked at once, and held as given: it is
+  // watched (a move is flagged, and the pivot is then learnt from the poses) but not
+  // refitted from poses whose own errors may be larger than its stated sigma.
   void setKnown(const Vec3& p_B, const Vec3& p_C, const PoseCovariance& cov);
+  [[nodiscard]] bool known() const { return known_; }
   // Forgets everything learnt (state kLearning).
   void reset();
 
@@ -102,6 +105,7 @@ class PivotEstimator {
   PivotState state_ = PivotState::kLearning;
   PivotPrior prior_;
   bool fitted_ = false;
+  bool known_ = false;           // setKnown's pivot, held until a move
   std::vector<Sample> samples_;  // ring of capacity, sized at construction
   std::vector<unsigned char> inlier_;
   int count_ = 0;
