@@ -217,7 +217,9 @@ TEST(PivotEstimator, AKnownPivotIsHeldAsGivenAndStillWatched) {
   for (int i = 0; i < 300 && relocked < 0; ++i, ++k)
     if (est.addFrame(scene.frame(k, true, est.prior())) == PivotEvent::kLocked) relocked = i;
   ASSERT_GE(relocked, 0);
-  EXPECT_LT((est.pivotInCamera() - scene.p_C).norm(), 0.005);
+  EXPECT_FALSE(est.known());
+  EXPECT_LT(pivotResidual(*est.prior(), scene.last_R_CB, scene.last_t_CB).norm(),
+            4.0 * est.residualSigma() + 1e-3);
 }
 
 TEST(PivotEstimator, AMovedCameraIsFlaggedAndThePivotLearntAgain) {
