@@ -94,6 +94,18 @@ bool cmRender(const CameraIntrinsics& K, const TagLayout& layout, const Mat3& R_
   return true;
 }
 
+// One frame: a pose drawn, its corners rendered with that noise, the joint fit. False if
+// a corner left the image or the fit failed.
+bool cmFit(const CameraIntrinsics& K, const TagLayout& layout, const CmNoise& noise,
+           std::mt19937& rng, BodyPoseSolver& solver, const PivotPrior* pivot, Mat3& R_CB,
+           BodyPoseResult& r) {
+  Vec3 t_CB;
+  cmPose(rng, R_CB, t_CB);
+  DetectionSet det;
+  return cmRender(K, layout, R_CB, t_CB, noise, rng, det) &&
+         solver.solve(K, layout, det, &R_CB, pivot, r);
+}
+
 Mat3 cmModeSum(const CornerModeFit& f) {
   Mat3 s = Mat3::Zero();
   for (const Mat3& m : f.rotation_cov_per_px2) s += m;
@@ -125,12 +137,8 @@ TEST(CornerModes, TheClassesAddUpToTheFitsCovarianceDofAndResidual) {
     const std::array<const PivotPrior*, 3> pivots = {nullptr, &tight, &soft};
     for (const PivotPrior* pivot : pivots) {
       Mat3 R_CB;
-      Vec3 t_CB;
-      cmPose(rng, R_CB, t_CB);
-      DetectionSet det;
-      ASSERT_TRUE(cmRender(K, layout, R_CB, t_CB, {0.1, 0.1, 0.1}, rng, det));
       BodyPoseResult r;
-      ASSERT_TRUE(solver.solve(K, layout, det, &R_CB, pivot, r));
+      ASSERT_TRUE(cmFit(K, layout, {0.1, 0.1, 0.1}, rng, solver, pivot, R_CB, r));
       ASSERT_TRUE(r.has_covariance);
       ASSERT_TRUE(r.modes.valid);
       const char* what = pivot == nullptr ? "plain" : (pivot == &tight ? "rotation-only" : "soft");
@@ -174,12 +182,8 @@ TEST(CornerModes, ThePoolLearnsEachClassVarianceFromTheResiduals) {
   double rss = 0.0, dof = 0.0;
   for (int frame = 0; frame < 600; ++frame) {
     Mat3 R_CB;
-    Vec3 t_CB;
-    cmPose(rng, R_CB, t_CB);
-    DetectionSet det;
-    ASSERT_TRUE(cmRender(K, layout, R_CB, t_CB, noise, rng, det));
     BodyPoseResult r;
-    ASSERT_TRUE(solver.solve(K, layout, det, &R_CB, r));
+    ASSERT_TRUE(cmFit(K, layout, noise, rng, solver, nullptr, R_CB, r));
     ASSERT_TRUE(r.modes.valid);
     pool.update(r.modes);
     rss += r.reprojection_rms_px * r.reprojection_rms_px * r.corners_used;
@@ -213,12 +217,8 @@ TEST(CornerModes, WithStructuredCornerErrorsTheAttitudeSigmaIsHonest) {
     int n = 0;
     for (int frame = 0; frame < 1600; ++frame) {
       Mat3 R_CB;
-      Vec3 t_CB;
-      cmPose(rng, R_CB, t_CB);
-      DetectionSet det;
-      ASSERT_TRUE(cmRender(K, layout, R_CB, t_CB, noise, rng, det));
       BodyPoseResult r;
-      ASSERT_TRUE(solver.solve(K, layout, det, &R_CB, r));
+      ASSERT_TRUE(cmFit(K, layout, noise, rng, solver, nullptr, R_CB, r));
       pool.update(r.modes);
       if (frame < 100) continue;  // the pools fill
       Mat3 P;

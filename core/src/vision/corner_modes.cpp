@@ -32,43 +32,32 @@ void CornerModePool::solve() {
   if (!(white_ > 0.0)) return;
   // The residuals are read with the common shift merged into the tags' own shift (the
   // residuals can hardly tell them apart; independent tags give them one variance):
-  // three classes, each solved when it has enough residual, the others held at the
-  // white figure on the right-hand side.
-  constexpr int kSolved = 3;
-  const std::array<int, kSolved> classes = {kModeTagShift, kModeGrowth, kModeRest};
-  Eigen::Matrix3d merged;
-  Eigen::Vector3d energy;
-  for (int i = 0; i < kSolved; ++i) {
-    const int m = classes[static_cast<std::size_t>(i)];
-    energy(i) = rss_(m) + (m == kModeTagShift ? rss_(kModeCommonShift) : 0.0);
-    for (int j = 0; j < kSolved; ++j) {
-      const int c = classes[static_cast<std::size_t>(j)];
-      double a = coupling_(m, c);
-      if (c == kModeTagShift) a += coupling_(m, kModeCommonShift);
-      if (m == kModeTagShift) {
-        a += coupling_(kModeCommonShift, c);
-        if (c == kModeTagShift) a += coupling_(kModeCommonShift, kModeCommonShift);
-      }
-      merged(i, j) = a;
-    }
-  }
-  std::array<int, kSolved> index{};
+  // three classes, E[S q] = (S A S^T) v. Each is solved when it has enough residual; the
+  // others stay at the white figure, moved to the right-hand side.
+  Eigen::Matrix<double, 3, kCornerModes> S = Eigen::Matrix<double, 3, kCornerModes>::Zero();
+  S(0, kModeCommonShift) = S(0, kModeTagShift) = 1.0;
+  S(1, kModeGrowth) = 1.0;
+  S(2, kModeRest) = 1.0;
+  const std::array<int, 3> classes = {kModeTagShift, kModeGrowth, kModeRest};
+  const Eigen::Matrix3d A = S * coupling_ * S.transpose();
+  Eigen::Vector3d fixed = Eigen::Vector3d::Constant(white_);  // 0 where solved
+  std::array<int, 3> index{};
   int k = 0;
-  for (int i = 0; i < kSolved; ++i)
-    if (merged.row(i).sum() >= kMinClassDof) index[static_cast<std::size_t>(k++)] = i;
-  if (k == 0) return;
-  Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kSolved, kSolved> A(k, k);
-  Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kSolved, 1> b(k);
-  for (int i = 0; i < k; ++i) {
-    const int row = index[static_cast<std::size_t>(i)];
-    b(i) = energy(row) - merged.row(row).sum() * white_;
-    for (int j = 0; j < k; ++j) {
-      const int col = index[static_cast<std::size_t>(j)];
-      A(i, j) = merged(row, col);
-      b(i) += merged(row, col) * white_;
-    }
+  for (int i = 0; i < 3; ++i) {
+    if (A.row(i).sum() < kMinClassDof) continue;
+    index[static_cast<std::size_t>(k++)] = i;
+    fixed(i) = 0.0;
   }
-  const Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kSolved, 1> v = A.partialPivLu().solve(b);
+  if (k == 0) return;
+  const Eigen::Vector3d rhs = S * rss_ - A * fixed;
+  Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, 3, 3> A_solved(k, k);
+  Eigen::Matrix<double, Eigen::Dynamic, 1, 0, 3, 1> b(k);
+  for (int i = 0; i < k; ++i) {
+    b(i) = rhs(index[static_cast<std::size_t>(i)]);
+    for (int j = 0; j < k; ++j)
+      A_solved(i, j) = A(index[static_cast<std::size_t>(i)], index[static_cast<std::size_t>(j)]);
+  }
+  const Eigen::Matrix<double, Eigen::Dynamic, 1, 0, 3, 1> v = A_solved.partialPivLu().solve(b);
   if (!v.allFinite()) return;
   for (int i = 0; i < k; ++i)
     variance_(classes[static_cast<std::size_t>(index[static_cast<std::size_t>(i)])]) =
@@ -84,10 +73,6 @@ void CornerModePool::reset() {
 
 double CornerModePool::whiteVariance() const {
   return white_;
-}
-
-double CornerModePool::dof(int mode) const {
-  return coupling_.row(mode).sum();
 }
 
 double CornerModePool::variance(int mode) const {

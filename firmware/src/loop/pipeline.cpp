@@ -555,28 +555,22 @@ void Pipeline::printPivot(std::FILE* out) const {
     return;
   }
   std::fprintf(out, "pivot: %s", core::pivotStateName(pivot_.state()));
-  if (pivot_.known()) {
+  if (pivot_.fitted()) {  // learnt, or given (known)
     const core::Vec3& b = pivot_.pivotInBody();
     const core::Vec3& c = pivot_.pivotInCamera();
     const core::Vec3 sb = pivot_.sigmaBody() * 1e3;
     const core::Vec3 sc = pivot_.sigmaCamera() * 1e3;
     std::fprintf(out,
-                 ", as given: p_B [%.4f %.4f %.4f] m (sigma %.2f %.2f %.2f mm), p_C [%.4f %.4f "
-                 "%.4f] m (sigma %.2f %.2f %.2f mm), held",
-                 b.x(), b.y(), b.z(), sb.x(), sb.y(), sb.z(), c.x(), c.y(), c.z(), sc.x(), sc.y(),
-                 sc.z());
-  } else if (pivot_.fitted()) {
-    const core::Vec3& b = pivot_.pivotInBody();
-    const core::Vec3& c = pivot_.pivotInCamera();
-    const core::Vec3 sb = pivot_.sigmaBody() * 1e3;
-    const core::Vec3 sc = pivot_.sigmaCamera() * 1e3;
-    std::fprintf(out,
-                 ", p_B [%.4f %.4f %.4f] m (sigma %.2f %.2f %.2f mm), p_C [%.4f %.4f %.4f] m "
-                 "(sigma %.2f %.2f %.2f mm), residual sigma %.2f mm, %d frames, chi2/dof %.2f, "
-                 "error inflation %.1f",
-                 b.x(), b.y(), b.z(), sb.x(), sb.y(), sb.z(), c.x(), c.y(), c.z(), sc.x(), sc.y(),
-                 sc.z(), pivot_.residualSigma() * 1e3, pivot_.framesInFit(), pivot_.fitChi2PerDof(),
-                 pivot_.errorInflation());
+                 ", %sp_B [%.4f %.4f %.4f] m (sigma %.2f %.2f %.2f mm), p_C [%.4f %.4f %.4f] m "
+                 "(sigma %.2f %.2f %.2f mm)",
+                 pivot_.known() ? "as given: " : "", b.x(), b.y(), b.z(), sb.x(), sb.y(), sb.z(),
+                 c.x(), c.y(), c.z(), sc.x(), sc.y(), sc.z());
+    if (pivot_.known())
+      std::fprintf(out, ", held");
+    else
+      std::fprintf(out, ", residual sigma %.2f mm, %d frames, chi2/dof %.2f, error inflation %.1f",
+                   pivot_.residualSigma() * 1e3, pivot_.framesInFit(), pivot_.fitChi2PerDof(),
+                   pivot_.errorInflation());
   }
   std::fprintf(out, "; %llu poses used the prior, %llu moves\n",
                static_cast<unsigned long long>(stats_.pivot_prior),

@@ -74,8 +74,6 @@ class CornerModePool {
   // the tags' own shift); the common shift's, and a class's without enough residual yet,
   // is the white figure; a solved one is at least a hundredth of it.
   [[nodiscard]] double variance(int mode) const;
-  // Class m's pooled degrees of freedom (its row of the pooled coupling).
-  [[nodiscard]] double dof(int mode) const;
   // sum v_m rotation_cov_per_px2[m] (rad^2); false before any residual.
   [[nodiscard]] bool rotationCovariance(const CornerModeFit& fit, Mat3& cov) const;
 
