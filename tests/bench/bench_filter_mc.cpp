@@ -2,11 +2,12 @@
 // sigma"): for each preset, runs with different imaging seeds (sensor noise, background
 // texture) over the preset's manoeuvres from their start (with --vary-motion, each run's
 // wobble phases and initial yaw differ too), each through detection, pose, the default
-// filter, and the replay smoother. Prints, for the filter and the smoother:
-// the mean attitude NEES (3 for an honest sigma), the fraction of errors within 1/2/3
-// sigma (68.3 / 95.4 / 99.7 % for a Gaussian), RMS and max error, body-rate RMS; and the
-// raw measurement RMS beside them; on stderr, the learnt pivot against the simulator's
-// truth. A figure harness, not a test: it asserts nothing.
+// filter, and the replay smoother (its second pass with the learnt pivot held from the first
+// frame, as replay --smooth does; "raw 2nd" is that pass's measurements). Prints, for the filter
+// and the smoother: the mean attitude NEES (3 for an honest sigma), the fraction of errors within
+// 1/2/3 sigma (68.3 / 95.4 / 99.7 % for a Gaussian), RMS and max error, body-rate RMS; and the raw
+// measurement RMS beside them; on stderr, the learnt pivot against the simulator's truth. A figure
+// harness, not a test: it asserts nothing.
 //
 //   bench_filter_mc [--full-frame=D] [--no-pivot] [RUNS [SECONDS [PRESET...]]]
 //                                     defaults: 20 runs, 20 s, all presets, tracking detector
@@ -20,6 +21,8 @@
 //   --no-corner-modes [filter] corner_modes = false (one variance for every corner coordinate)
 //   --known-pivot=M  [pivot] body_m, camera_m: the simulator's true pivot, given as known with
 //                    sigma_m = M (a facility that measured it)
+//   --one-pass-smoother  smooth the loop's own pass (not replay --smooth's second pass with
+//                    the pivot learnt over the run held from the first frame)
 //   --vary-motion    run k: roll and pitch wobble phases shifted by k golden-angle steps,
 //                    initial yaw by k x 97 deg (the same amplitudes and yaw schedule)
 #include <algorithm>
@@ -92,6 +95,7 @@ struct Options {
   bool corner_modes = true;          // [filter] corner_modes
   double known_pivot_sigma_m = 0.0;  // > 0: [pivot] the true pivot, known to this
   bool vary_motion = false;          // a different motion phase per run
+  bool two_pass_smoother = true;     // the replay smoother's second pass with the learnt pivot
 };
 
 // How much of the raw measurement error carries over from one frame to the next: per
@@ -104,6 +108,10 @@ struct Carryover {
   std::uint64_t nis_n = 0;
   core::Vec3 systematic_sq = core::Vec3::Zero();  // and the systematic sigma's mean square
   std::uint64_t systematic_n = 0;
+  // The same for the smoother's second pass.
+  core::Vec3 second_systematic_sq = core::Vec3::Zero();
+  double second_nis_sum = 0.0, second_carried_sum = 0.0;
+  std::uint64_t second_n = 0;
   void add(const core::Vec3& e, const core::Vec3& previous) {
     for (int k = 0; k < 3; ++k) {
       cross[k] += e[k] * previous[k];
@@ -113,9 +121,18 @@ struct Carryover {
   [[nodiscard]] double of(int k) const { return square[k] > 0 ? cross[k] / square[k] : 0.0; }
 };
 
-bool runOnce(const Options& options, const std::string& preset, int run, double seconds,
-             Figures& filtered, Figures& smoothed, Figures& raw, Carryover& carryover,
-             double raw_sq[3], std::uint64_t& raw_n, std::vector<double> raw_abs[3]) {
+// One pass of the pipeline over a run's frames, recorded.
+struct Pass {
+  firmware::RunRecorder recorder;
+  std::vector<platform::sim::Truth> truth;
+  core::EkfConfig filter;
+  core::PivotEstimator pivot;
+};
+
+// held (may be null): the pivot a first pass learnt, held as given (replay --smooth's
+// second pass, run_smoother.hpp).
+bool runPass(const Options& options, const std::string& preset, int run, double seconds,
+             const firmware::PivotConfig* held, Pass& out) {
   firmware::Config config = firmware::defaultConfig();
   config.camera.preset = preset;
   if (options.full_frame_decimate > 0.0) {
@@ -146,6 +163,7 @@ bool runOnce(const Options& options, const std::string& preset, int run, double 
     config.pivot.camera_m = core::Vec3(scenario.R_IC.transpose() * (-scenario.p_I_camera));
     config.pivot.sigma_m = options.known_pivot_sigma_m;
   }
+  if (held != nullptr) config.pivot = *held;
   const double fps = scenario.fps;
   const auto frames = static_cast<std::uint64_t>(seconds * fps);
   firmware::RunSetup setup;
@@ -169,19 +187,19 @@ bool runOnce(const Options& options, const std::string& preset, int run, double 
     std::fprintf(stderr, "%s\n", error.c_str());
     return false;
   }
-  firmware::RunRecorder recorder;
-  recorder.reserve(frames);
-  p->addObserver(&recorder);
-  std::vector<platform::sim::Truth> truth;
-  truth.reserve(frames);
+  out.recorder.reserve(frames);
+  p->addObserver(&out.recorder);
+  out.truth.reserve(frames);
   for (;;) {
     const firmware::StepResult r = p->step(1000);
     if (r == firmware::StepResult::kEndOfStream) break;
     if (r != firmware::StepResult::kFrame) continue;
-    truth.push_back(sim->truthForSequence(p->lastSample().sequence));
+    out.truth.push_back(sim->truthForSequence(p->lastSample().sequence));
   }
   p->stop();
-  if (const core::PivotEstimator& pivot = p->pivot(); pivot.prior() != nullptr) {
+  out.filter = p->ekf().config();
+  out.pivot = p->pivot();
+  if (const core::PivotEstimator& pivot = p->pivot(); held == nullptr && pivot.prior() != nullptr) {
     // The simulator turns B about its origin: the truth is p_B = 0, p_C = R_CI (0 - p_cam).
     const core::Vec3 eB = pivot.pivotInBody() * 1e3;
     const core::Vec3 eC =
@@ -193,9 +211,32 @@ bool runOnce(const Options& options, const std::string& preset, int run, double 
                  run, eB.x(), eB.y(), eB.z(), sB.x(), sB.y(), sB.z(), eC.x(), eC.y(), eC.z(),
                  sC.x(), sC.y(), sC.z());
   }
+  return true;
+}
+
+// Pass 1 gives the forward figures, the smoother those of pass 2 when there is one (as
+// replay --smooth does).
+bool runOnce(const Options& options, const std::string& preset, int run, double seconds,
+             Figures& filtered, Figures& smoothed, Figures& raw, Figures& raw_second,
+             Carryover& carryover, double raw_sq[3], std::uint64_t& raw_n,
+             std::vector<double> raw_abs[3], int& second_passes) {
+  Pass first;
+  if (!runPass(options, preset, run, seconds, nullptr, first)) return false;
+  const std::vector<platform::sim::Truth>& truth = first.truth;
+  const firmware::RunRecorder& recorder = first.recorder;
+  Pass second;
+  const Pass* smoothed_pass = &first;
+  firmware::PivotConfig held;
+  if (options.two_pass_smoother && firmware::wholeRunPivot(first.pivot, held)) {
+    if (!runPass(options, preset, run, seconds, &held, second)) return false;
+    if (second.recorder.frames().size() == recorder.frames().size()) {
+      smoothed_pass = &second;
+      ++second_passes;
+    }
+  }
   firmware::SmoothingStats stats;
   const std::vector<firmware::SmoothedEstimate> s =
-      firmware::smoothRun(recorder.frames(), p->ekf().config(), stats);
+      firmware::smoothRun(smoothed_pass->recorder.frames(), smoothed_pass->filter, stats);
   bool previous_measured = false;
   core::Vec3 previous_error = core::Vec3::Zero();
   for (std::size_t i = 0; i < truth.size() && i < s.size(); ++i) {
@@ -224,6 +265,17 @@ bool runOnce(const Options& options, const std::string& preset, int run, double 
     if ((a.flags & core::kFlagFilterInitialised) != 0)
       filtered.add(angleError(a.attitude, truth[i].attitude), a.attitude_covariance,
                    a.body_rates - truth[i].body_rates);
+    if (smoothed_pass != &first && smoothed_pass->recorder.frames()[i].sample.has_measurement) {
+      const core::AttitudeSample& b = smoothed_pass->recorder.frames()[i].sample;
+      raw_second.add(angleError(b.measured, truth[i].attitude),
+                     b.meas_covariance + b.systematic_covariance, core::Vec3::Zero());
+      if (b.nis_valid) {
+        carryover.second_systematic_sq += b.systematic_covariance.diagonal();
+        carryover.second_nis_sum += b.nis;
+        carryover.second_carried_sum += b.carried_fraction;
+        ++carryover.second_n;
+      }
+    }
     if (s[i].valid)
       smoothed.add(angleError(s[i].attitude, truth[i].attitude), s[i].attitude_covariance,
                    s[i].body_rates - truth[i].body_rates);
@@ -255,6 +307,8 @@ int main(int argc, char** argv) {
       options.corner_modes = false;
     } else if (std::strcmp(argv[i], "--no-carried") == 0) {
       options.carried_error = false;
+    } else if (std::strcmp(argv[i], "--one-pass-smoother") == 0) {
+      options.two_pass_smoother = false;
     } else if (std::strcmp(argv[i], "--no-pivot") == 0) {
       options.pivot = false;
     } else {
@@ -272,9 +326,11 @@ int main(int argc, char** argv) {
     double raw_sq[3] = {0, 0, 0};
     std::uint64_t raw_n = 0;
     std::vector<double> raw_abs[3];
+    Figures raw_second;
+    int second_passes = 0;
     for (int run = 0; run < runs; ++run)
-      if (!runOnce(options, preset, run, seconds, filtered, smoothed, raw, carryover, raw_sq, raw_n,
-                   raw_abs))
+      if (!runOnce(options, preset, run, seconds, filtered, smoothed, raw, raw_second, carryover,
+                   raw_sq, raw_n, raw_abs, second_passes))
         return 1;
     double p50[3] = {0, 0, 0}, p95[3] = {0, 0, 0};
     for (int k = 0; k < 3; ++k) {
@@ -320,6 +376,18 @@ int main(int argc, char** argv) {
         carryover.carried_sum / nis_n, options.carried_error ? "in sigma" : "off");
     raw.print("raw R");
     filtered.print("filter");
+    if (second_passes > 0) {
+      const double n2 = carryover.second_n > 0 ? static_cast<double>(carryover.second_n) : 1.0;
+      std::printf(
+          "  smoother: %d of %d runs smoothed a second pass with the learnt pivot held; its "
+          "filter's mean NIS %.2f, carried fraction %.2f, systematic sigma RMS %.4f %.4f %.4f "
+          "deg\n",
+          second_passes, runs, carryover.second_nis_sum / n2, carryover.second_carried_sum / n2,
+          core::rad2deg(std::sqrt(carryover.second_systematic_sq[0] / n2)),
+          core::rad2deg(std::sqrt(carryover.second_systematic_sq[1] / n2)),
+          core::rad2deg(std::sqrt(carryover.second_systematic_sq[2] / n2)));
+      raw_second.print("raw 2nd");
+    }
     smoothed.print("smoother");
     std::fflush(stdout);
   }

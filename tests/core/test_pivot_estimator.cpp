@@ -1,6 +1,6 @@
 // PivotEstimator (core/pivot_estimator.hpp) fed with real joint-pose fits of synthetic
 // detections: it learns the pivot with an honest sigma, leaves a lone rotation axis loose,
-// and flags a moved camera, then learns the new pivot.
+// keeps what the whole run showed, and flags a moved camera, then learns the new pivot.
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -183,6 +183,32 @@ TEST(PivotEstimator, ALoneRotationAxisLeavesThePivotLooseAlongIt) {
               est.sigmaBody().y() * 1e3, est.sigmaBody().z() * 1e3);
   EXPECT_GT(est.sigmaBody().z(), 5.0 * est.sigmaBody().x());
   EXPECT_GT(est.sigmaBody().z(), 5.0 * est.sigmaBody().y());
+}
+
+// The pivot does not move, so frames from the start are as good as the newest: the samples
+// kept span the whole run (every second one dropped when full). Wobble first, then a long
+// yaw-only stretch: the early tilts still fix the pivot along the yaw axis, where a window
+// of the newest frames alone would leave it loose (the test above).
+TEST(PivotEstimator, TheSamplesKeptSpanTheWholeRun) {
+  Scene scene;
+  PivotEstimator est;
+  int k = 0;
+  for (; k < 200; ++k) (void)est.addFrame(scene.frame(k, true, est.prior()));
+  ASSERT_EQ(est.state(), PivotState::kLocked);
+  const Vec3 after_wobble = est.sigmaBody();
+  for (; k < 1400; ++k) (void)est.addFrame(scene.frame(k, false, est.prior()));
+  ASSERT_EQ(est.state(), PivotState::kLocked);
+  const Vec3 sigma = est.sigmaBody();
+  std::printf(
+      "[ pivot ] sigma p_B after 200 frames of wobble %.2f %.2f %.2f mm, after 1200 more of "
+      "yaw only %.2f %.2f %.2f mm (%d samples), %.2f mm off\n",
+      after_wobble.x() * 1e3, after_wobble.y() * 1e3, after_wobble.z() * 1e3, sigma.x() * 1e3,
+      sigma.y() * 1e3, sigma.z() * 1e3, est.framesInFit(),
+      (est.pivotInBody() - kPivotB).norm() * 1e3);
+  EXPECT_LE(est.framesInFit(), PivotEstimatorConfig{}.capacity);
+  // The newest 256 frames alone: sigma z 7.95 mm and the pivot 56 mm off.
+  EXPECT_LT(sigma.z(), 3.0 * after_wobble.z());
+  EXPECT_LT((est.pivotInBody() - kPivotB).norm(), 0.005);
 }
 
 // A pivot given in the configuration is held as given while the poses agree with it, not

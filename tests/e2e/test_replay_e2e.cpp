@@ -141,6 +141,12 @@ TEST(ReplayE2e, RecordedSimFramesReplayDeterministicallyAndMatchTruth) {
     ASSERT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << readAll(dir / "summary.txt");
     const std::string smooth_summary = readAll(dir / "summary.txt");
     EXPECT_NE(smooth_summary.find("smoothed: "), std::string::npos);
+    // The pivot locks after about 60 of the 75 frames and never moves: the smoother's
+    // measurements come from a second pass that holds it from the first frame.
+    EXPECT_NE(smooth_summary.find("smoothed: a second pass held the pivot learnt over the whole "
+                                  "run from the first frame"),
+              std::string::npos)
+        << smooth_summary;
     // The error carried from frame to frame, said with the figures it was learnt from.
     EXPECT_NE(smooth_summary.find("sigma: mean NIS "), std::string::npos) << smooth_summary;
     EXPECT_NE(smooth_summary.find("is in the reported sigma ([filter] carried_error)"),

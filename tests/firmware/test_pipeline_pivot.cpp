@@ -7,6 +7,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <memory>
 #include <string>
@@ -15,6 +16,7 @@
 #include "app/system.hpp"
 #include "config/config.hpp"
 #include "loop/pipeline.hpp"
+#include "smoothing/run_smoother.hpp"
 #include "tagtruth/core/estimation/carried_error.hpp"
 #include "tagtruth/platform/linux/system_clock.hpp"
 #include "tagtruth/platform/sim/scenario.hpp"
@@ -173,6 +175,90 @@ TEST(PipelinePivot, CornerModesChangeTheMeasurementsRAndNotTheirPoses) {
   EXPECT_LT(max_pose_change, core::deg2rad(1e-4));
   EXPECT_LT(median, 0.9);
   EXPECT_GT(median, 0.3);
+}
+
+// replay --smooth's second pass (run_smoother.hpp, step 2): the pivot the loop learnt over
+// the run, held as given from the first frame. The frames before the first pass locked had
+// only the image; in the second pass the same frames are solved about the pivot, and their
+// error against the simulator's truth is smaller.
+TEST(PipelinePivot, ASecondPassHoldsTheLearntPivotFromTheFirstFrame) {
+  constexpr std::uint64_t kFrames = 150;
+  const Config config = defaultConfig();
+  platform::sim::SimCameraOptions truth_options;
+  truth_options.max_frames = kFrames;
+  const platform::sim::SimCamera truth_of(simScenario(config), truth_options);
+  PivotConfig held;
+  std::vector<core::AttitudeSample> first, second;
+  for (int pass = 0; pass < 2; ++pass) {
+    Config c = config;
+    if (pass == 1) c.pivot = held;
+    platform::SystemClock clock;
+    std::string error;
+    std::unique_ptr<Pipeline> p = startSimPipeline(c, kFrames, clock, error);
+    ASSERT_NE(p, nullptr) << error;
+    for (;;) {
+      const StepResult r = p->step(1000);
+      if (r == StepResult::kEndOfStream) break;
+      if (r == StepResult::kFrame) (pass == 0 ? first : second).push_back(p->lastSample());
+    }
+    p->stop();
+    if (pass == 0) {
+      ASSERT_TRUE(wholeRunPivot(p->pivot(), held)) << "the default preset learns its pivot";
+      EXPECT_EQ(*held.body_m, p->pivot().pivotInBody());
+      EXPECT_EQ(held.covariance, p->pivot().covariance());
+    } else {
+      EXPECT_TRUE(p->pivot().known());
+      EXPECT_EQ(p->pivot().pivotInBody(), *held.body_m) << "held, not refitted";
+      EXPECT_FALSE(wholeRunPivot(p->pivot(), held)) << "a given pivot is not learnt again";
+    }
+  }
+  ASSERT_EQ(first.size(), second.size());
+  std::size_t locked = 0;
+  while (locked < first.size() && (first[locked].flags & core::kFlagPivotPrior) == 0) ++locked;
+  ASSERT_GT(locked, 20u);
+  ASSERT_LT(locked, first.size());
+  double sq[2] = {0.0, 0.0};
+  int compared = 0, held_from_start = 0;
+  for (std::size_t i = 0; i < locked; ++i) {
+    if (!first[i].has_measurement || !second[i].has_measurement) continue;
+    if ((second[i].flags & core::kFlagPivotPrior) != 0) ++held_from_start;
+    const core::Euler321 tr = truth_of.truthForSequence(first[i].sequence).attitude;
+    for (int pass = 0; pass < 2; ++pass) {
+      const core::Euler321& m = (pass == 0 ? first : second)[i].measured;
+      const double e[3] = {core::wrapAngle(m.roll - tr.roll), core::wrapAngle(m.pitch - tr.pitch),
+                           core::wrapAngle(m.yaw - tr.yaw)};
+      for (const double v : e) sq[pass] += v * v;
+    }
+    ++compared;
+  }
+  ASSERT_GT(compared, 20);
+  const double rms[2] = {core::rad2deg(std::sqrt(sq[0] / (3 * compared))),
+                         core::rad2deg(std::sqrt(sq[1] / (3 * compared)))};
+  std::printf(
+      "[ second pass ] the %zu frames before the loop locked its pivot: %d of %d measured "
+      "about the held pivot, RMS %.4f deg image only, %.4f deg about it\n",
+      locked, held_from_start, compared, rms[0], rms[1]);
+  EXPECT_GT(held_from_start, compared * 9 / 10);
+  EXPECT_LT(rms[1], 0.8 * rms[0]);
+}
+
+TEST(PipelinePivot, OnlyAPivotLearntAndNeverMovedIsHeldForTheWholeRun) {
+  PivotConfig held;
+  core::PivotEstimator learning;
+  EXPECT_FALSE(wholeRunPivot(learning, held)) << "nothing learnt yet";
+  core::PivotEstimator given;
+  given.setKnown(core::Vec3::Zero(), core::Vec3(0.0, 0.0, 2.0), core::PoseCovariance::Identity());
+  EXPECT_FALSE(wholeRunPivot(given, held)) << "given, so not the run's";
+  // Moved: poses that disagree with the pivot, moved_frames in a row.
+  core::BodyPoseResult disagreeing;
+  disagreeing.ok = true;
+  disagreeing.pivot_checked = true;
+  disagreeing.pivot_consistent = false;
+  for (int k = 0; k < core::PivotEstimatorConfig{}.moved_frames; ++k)
+    (void)given.addFrame(disagreeing);
+  ASSERT_EQ(given.state(), core::PivotState::kMoved);
+  EXPECT_FALSE(wholeRunPivot(given, held)) << "moved during the run";
+  EXPECT_FALSE(held.body_m.has_value());
 }
 
 }  // namespace

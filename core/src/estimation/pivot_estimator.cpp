@@ -16,7 +16,7 @@ using Vec6 = Eigen::Matrix<double, 6, 1>;
 // (along a lone rotation axis) gives a large but finite covariance, not a failed solve.
 constexpr double kWeakInformation = 1e-4;
 constexpr int kPasses = 3;
-constexpr int kBlockFrames = 32;  // about a second at 30 fps
+constexpr int kBlockFrames = 32;  // samples: about a second at 30 fps until the first halving
 // The a-posteriori variance factor may narrow the sigma down to this (a tenth).
 constexpr double kMinVarianceFactor = 0.01;
 
@@ -62,7 +62,8 @@ void PivotEstimator::reset() {
   fitted_ = false;
   known_ = false;
   count_ = 0;
-  next_ = 0;
+  stride_ = 1;
+  skipped_ = 0;
   since_fit_ = 0;
   disagreements_ = 0;
   frames_in_fit_ = 0;
@@ -134,15 +135,23 @@ void PivotEstimator::learn(const BodyPoseResult& pose) {
   } else if (n >= 8) {
     sigma_px = std::max(sigma_px, pose.reprojection_rms_px * std::sqrt(n / (2.0 * n - 6.0)));
   }
-  Sample& s = samples_[static_cast<std::size_t>(next_)];
+  Sample s;
   s.R_CB = pose.R_CB_image;
   s.t_CB = pose.t_CB_image;
   s.cov = (sigma_px * sigma_px) * pose.pose_cov_per_px2;
   if (!s.cov.allFinite() || !s.R_CB.allFinite() || !s.t_CB.allFinite()) return;
-  inlier_[static_cast<std::size_t>(next_)] = 1;
   latest_R_CB_ = s.R_CB;
-  next_ = (next_ + 1) % config_.capacity;
-  count_ = std::min(count_ + 1, config_.capacity);
+  if (++skipped_ < stride_) return;
+  skipped_ = 0;
+  samples_[static_cast<std::size_t>(count_)] = s;
+  inlier_[static_cast<std::size_t>(count_)] = 1;
+  if (++count_ < config_.capacity) return;
+  // Full: keep every second frame (the newest among them) and from now on every
+  // stride-th, so the samples span the whole time since learning began.
+  for (int k = 0; 2 * k + 1 < count_; ++k)
+    samples_[static_cast<std::size_t>(k)] = samples_[static_cast<std::size_t>(2 * k + 1)];
+  count_ /= 2;
+  stride_ *= 2;
 }
 
 bool PivotEstimator::fit() {
@@ -203,14 +212,13 @@ bool PivotEstimator::fit() {
   chi2_per_dof_ = dof > 0 ? chi2 / dof : 0.0;
   // Consecutive frames see nearly the same view, so their errors (blur, a corner's bias
   // at that attitude) are alike and carry less information than independent ones. The
-  // batch-means estimate of that (blocks of kBlockFrames consecutive frames): the squared
+  // batch-means estimate of that (blocks of kBlockFrames consecutive samples): the squared
   // block sums of the normalised residuals over their plain sum of squares, 1 for
   // independent errors, up to kBlockFrames for errors that persist across a block.
   double block_sq = 0.0, total_sq = 0.0;
   Vec3 block_sum = Vec3::Zero();
   int in_block = 0;
-  for (int j = 0; j < count_; ++j) {
-    const int k = count_ < config_.capacity ? j : (next_ + j) % config_.capacity;
+  for (int k = 0; k < count_; ++k) {
     if (inlier_[static_cast<std::size_t>(k)] == 0) continue;
     const Sample& s = samples_[static_cast<std::size_t>(k)];
     Mat36 A;

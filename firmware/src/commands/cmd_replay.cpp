@@ -33,9 +33,27 @@ void printReplayHelp(std::FILE* out) {
       "                 the run metadata to OUT.json\n"
       "  --smooth       also smooth the whole run (Rauch-Tung-Striebel) and add the\n"
       "                 smoothed_* columns to the CSV; outlier decisions are revisited\n"
-      "                 against the smoothed estimate (the CSV is written at the end)\n\n"
+      "                 against the smoothed estimate (the CSV is written at the end);\n"
+      "                 when the run learnt the testbed's pivot and it never moved, the\n"
+      "                 frames are solved again with that pivot from the first frame\n"
+      "                 and those measurements are smoothed\n\n"
       "Unreadable, corrupt or wrong-sized images and timestamps that go backwards are\n"
       "reported with the file name, counted and skipped.\n");
+}
+
+// The second pass of --smooth (run_smoother.hpp, step 2): the same recording with the
+// first pass's pivot held as given; its frames into recorder. False (error set) when it
+// could not run.
+bool replayWithHeldPivot(const Config& config, const RunSetup& setup, RunRecorder& recorder,
+                         std::string& error) {
+  System system(config);
+  PipelineParts parts;
+  std::string banner;
+  if (!system.pipelineParts(setup, parts, banner, error)) return false;
+  std::unique_ptr<Pipeline> pipeline = Pipeline::create(std::move(parts), system.clock(), error);
+  if (!pipeline) return false;
+  pipeline->addObserver(&recorder);
+  return pipeline->run(nullptr, 0, nullptr, 0.0, error);
 }
 
 }  // namespace
@@ -142,9 +160,36 @@ int cmdReplay(int argc, char** argv) {
   const double wall_s = static_cast<double>(clock.monotonicNs() - t0) * 1e-9;
   pipeline->csv().close();
   if (smooth) {
+    // Step 2 of run_smoother.hpp: the pivot learnt over the whole run, held from the first
+    // frame, when the loop learnt one that never moved.
+    const std::vector<RecordedFrame>* to_smooth = &recorder.frames();
+    RunRecorder second;
+    Config held_config = config;
+    if (ok && wholeRunPivot(pipeline->pivot(), held_config.pivot)) {
+      RunSetup second_setup = setup;
+      second_setup.csv_path.clear();
+      second.reserve(recorder.frames().size());
+      std::string second_error;
+      if (!replayWithHeldPivot(held_config, second_setup, second, second_error)) {
+        std::fprintf(stderr,
+                     "tagtruth replay: the second pass with the learnt pivot failed (%s): "
+                     "smoothing the first\n",
+                     second_error.c_str());
+      } else if (second.frames().size() != recorder.frames().size()) {
+        std::fprintf(stderr,
+                     "tagtruth replay: the second pass read %zu frames, the first %zu: "
+                     "smoothing the first\n",
+                     second.frames().size(), recorder.frames().size());
+      } else {
+        to_smooth = &second.frames();
+        std::printf(
+            "smoothed: a second pass held the pivot learnt over the whole run from the first "
+            "frame\n");
+      }
+    }
     SmoothingStats ss;
     const std::vector<SmoothedEstimate> smoothed =
-        smoothRun(recorder.frames(), pipeline->ekf().config(), ss);
+        smoothRun(*to_smooth, pipeline->ekf().config(), ss);
     for (std::size_t i = 0; i < smoothed.size(); ++i) {
       const RecordedFrame& f = recorder.frames()[i];
       SmoothedColumns c;

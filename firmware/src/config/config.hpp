@@ -22,6 +22,7 @@
 #include "tagtruth/core/estimation/attitude_ekf.hpp"
 #include "tagtruth/core/geometry/camera_model.hpp"
 #include "tagtruth/core/vision/tag_layout.hpp"
+#include "tagtruth/core/vision/tag_pose.hpp"
 
 namespace tagtruth::firmware {
 
@@ -74,6 +75,9 @@ struct PivotConfig {
   int moved_frames = 5;
   std::optional<core::Vec3> body_m, camera_m;  // a known pivot: p_B and p_C, metres
   double sigma_m = 0.0005;                     // its 1-sigma per coordinate
+  // Not from the file: the whole covariance of [p_B; p_C] (m^2) of a pivot learnt by an
+  // earlier pass over the same recording; zero: sigma_m per coordinate.
+  core::PoseCovariance covariance = core::PoseCovariance::Zero();
   int line = 0;
 };
 

@@ -118,8 +118,10 @@ std::unique_ptr<Pipeline> Pipeline::create(PipelineParts parts, const hal::Clock
   p->pivot_ = core::PivotEstimator(pc);
   if (parts.pivot.enabled && parts.pivot.body_m && parts.pivot.camera_m) {
     const double v = parts.pivot.sigma_m * parts.pivot.sigma_m;
-    p->pivot_.setKnown(*parts.pivot.body_m, *parts.pivot.camera_m,
-                       v * core::PoseCovariance::Identity());
+    const core::PoseCovariance cov =
+        parts.pivot.covariance.isZero() ? core::PoseCovariance(v * core::PoseCovariance::Identity())
+                                        : parts.pivot.covariance;
+    p->pivot_.setKnown(*parts.pivot.body_m, *parts.pivot.camera_m, cov);
   }
   if (!TagDetector::checkImageSize(parts.detector, parts.intrinsics.width, parts.intrinsics.height,
                                    error))

@@ -212,4 +212,12 @@ std::vector<SmoothedEstimate> smoothRun(const std::vector<RecordedFrame>& frames
   return out;
 }
 
+bool wholeRunPivot(const core::PivotEstimator& pivot, PivotConfig& held) {
+  if (pivot.known() || pivot.moves() != 0 || pivot.prior() == nullptr) return false;
+  held.body_m = pivot.pivotInBody();
+  held.camera_m = pivot.pivotInCamera();
+  held.covariance = pivot.covariance();
+  return true;
+}
+
 }  // namespace tagtruth::firmware

@@ -3,11 +3,15 @@
 //
 // 1. The loop's forward filter runs as usual; RunRecorder keeps each frame's sample (the
 //    forward estimate, the measurement and its covariance).
-// 2. smoothRun() runs the same filter again over the recorded measurements, collecting
+// 2. Post-processing knows the whole run: when the loop learnt the pivot and it never
+//    moved, the recording is processed again with that pivot held as given from the first
+//    frame (wholeRunPivot), and the second pass's frames are the ones smoothed. The
+//    forward columns stay those of the first pass, the loop's own.
+// 3. smoothRun() runs the same filter again over the recorded measurements, collecting
 //    its EkfStepRecords, and smooths them (core/rts_smoother.hpp).
-// 3. Outlier decisions are revisited against the smoothed estimate: a rejected
+// 4. Outlier decisions are revisited against the smoothed estimate: a rejected
 //    measurement whose residual to the smoothed attitude passes the gate (with S = R + Ps)
-//    is taken back, an accepted one that fails it is rejected, and steps 2-3 run once
+//    is taken back, an accepted one that fails it is rejected, and steps 3-4 run once
 //    more with those decisions forced.
 // The replay smoother allocates once per run (the records); the live loop never calls it.
 #pragma once
@@ -59,6 +63,13 @@ struct SmoothingStats {
   std::uint64_t newly_rejected = 0;     // accepted forward, rejected against the smoothed
   std::uint64_t smoothed_outliers = 0;  // rejected in the final pass
 };
+
+// The pivot a second pass over the same recording may hold as given (README.md "Smoothed
+// truth"): the one the first pass learnt, over the whole run, with its covariance. Only
+// when it was learnt (not given), is locked at the end and never moved during the run:
+// then it held for every frame, also those before it locked, which the first pass could
+// only solve from the image alone. False otherwise (held untouched).
+[[nodiscard]] bool wholeRunPivot(const core::PivotEstimator& pivot, PivotConfig& held);
 
 // Smooths a recorded run with the filter configuration the loop used. One entry per frame.
 [[nodiscard]] std::vector<SmoothedEstimate> smoothRun(const std::vector<RecordedFrame>& frames,

@@ -12,7 +12,7 @@
 // weights depend on p_B, so the fit is iterated (three passes), leaving out frames whose
 // residual NIS exceeds outlier_nis. Its covariance is the inverse normal matrix, scaled up
 // by the fit's chi-square per degree of freedom times a batch-means factor (how much the
-// residuals of consecutive frames are alike, blocks of 32 frames), when that exceeds 1
+// residuals of consecutive samples are alike, blocks of 32), when that exceeds 1
 // (the per-frame covariances know neither the layout's or the intrinsics' errors nor that
 // consecutive frames' errors are alike).
 //
@@ -23,6 +23,12 @@
 // The prior is dropped and the pivot learnt again from the frames after the move; the
 // state stays kMoved until it locks again, so the flag stays visible.
 //
+// The samples kept span the whole time since learning began: when capacity are held, every
+// second one is dropped and from then on only every second frame learnt from is kept (then
+// every fourth, ...). The pivot does not move, so an early frame is as good as a new one,
+// and a window of the newest frames alone lets the estimate wander with the attitudes in
+// it (bench_filter_mc, hard preset: p_B off by 1 to 4 mm as the window slides, which the
+// replay's second pass, run_smoother.hpp, would then hold for the whole run).
 // Fixed storage: capacity frames, allocated at construction; addFrame() allocates nothing.
 #pragma once
 
@@ -35,7 +41,7 @@
 namespace tagtruth::core {
 
 struct PivotEstimatorConfig {
-  int capacity = 256;            // frames kept for the fit (the newest)
+  int capacity = 256;            // samples kept for the fit (spread over the whole run)
   int min_frames = 45;           // frames before the first fit (1.5 s at 30 fps)
   int refit_every = 15;          // frames between fits
   double lock_sigma_m = 0.002;   // lock when the pivot residual's sigma is at most this
@@ -79,7 +85,7 @@ class PivotEstimator {
   [[nodiscard]] int framesInFit() const { return frames_in_fit_; }
   [[nodiscard]] double fitChi2PerDof() const { return chi2_per_dof_; }
   // How much consecutive frames' errors are alike: the batch-means variance factor of
-  // the fit's normalised residuals (1 independent .. 32 shared over about a second).
+  // the fit's normalised residuals (1 independent .. 32 shared over a block of 32 samples).
   [[nodiscard]] double errorInflation() const { return inflation_; }
   [[nodiscard]] std::uint64_t moves() const { return moves_; }
 
@@ -108,8 +114,9 @@ class PivotEstimator {
   bool known_ = false;           // setKnown's pivot, held until a move
   std::vector<Sample> samples_;  // ring of capacity, sized at construction
   std::vector<unsigned char> inlier_;
-  int count_ = 0;
-  int next_ = 0;
+  int count_ = 0;    // samples_[0, count_) in time order
+  int stride_ = 1;   // every stride_-th frame learnt from is kept
+  int skipped_ = 0;  // frames since the last one kept
   int since_fit_ = 0;
   int disagreements_ = 0;
   int frames_in_fit_ = 0;
