@@ -169,7 +169,7 @@ TEST(CornerModes, TheClassesAddUpToTheFitsCovarianceDofAndResidual) {
 }
 
 // From the residuals alone, the pool finds each class's variance as it was drawn, and
-// gives the common shift the white figure (the pooled variance of all). The small shift
+// gives the common shift the tags' own shift's (they are read as one). The small shift
 // variance comes out 6-12 % low (seeds 32, 33; 600 or 3000 frames), growth and rest within
 // 2 %: the coupling is linearised at the fitted pose.
 TEST(CornerModes, ThePoolLearnsEachClassVarianceFromTheResiduals) {
@@ -198,46 +198,61 @@ TEST(CornerModes, ThePoolLearnsEachClassVarianceFromTheResiduals) {
   EXPECT_NEAR(pool.variance(kModeTagShift) / (noise.shift * noise.shift), 1.0, 0.15);
   EXPECT_NEAR(pool.variance(kModeGrowth) / (noise.growth * noise.growth), 1.0, 0.05);
   EXPECT_NEAR(pool.variance(kModeRest) / (noise.rest * noise.rest), 1.0, 0.05);
-  EXPECT_DOUBLE_EQ(pool.variance(kModeCommonShift), pool.whiteVariance());
+  EXPECT_DOUBLE_EQ(pool.variance(kModeCommonShift), pool.variance(kModeTagShift));
   EXPECT_NEAR(pool.whiteVariance(), rss / dof, 1e-9 * rss / dof);
 }
 
 // The point of it: with the detector's kind of corner error, one variance for every
 // coordinate overstates the attitude's error, and the classes' variances do not. Rotation
-// NEES (3 for an honest sigma) over 1500 fits of 6 and of 3 tags.
+// NEES (3 for an honest sigma) over 1500 fits of 6 and of 3 tags, plain and rotation-only
+// about the pivot. The rotation-only fit turns the frame's common shift into attitude, so
+// there the common shift's variance matters; at the white figure it overstates the error
+// here a little (NEES 2.67 and 2.85), on the simulator's detections more (docs/filter.md).
 TEST(CornerModes, WithStructuredCornerErrorsTheAttitudeSigmaIsHonest) {
   const CameraIntrinsics K;
   BodyPoseSolver solver;
   const CmNoise noise{0.03, 0.25, 0.10};
-  for (int tags : {6, 3}) {
-    const TagLayout layout = cmLayout(tags);
-    std::mt19937 rng(static_cast<unsigned>(33 + tags));
-    CornerModePool pool(0.97);  // as the pipeline pools
-    double nees_modes = 0.0, nees_white = 0.0;
-    int n = 0;
-    for (int frame = 0; frame < 1600; ++frame) {
-      Mat3 R_CB;
-      BodyPoseResult r;
-      ASSERT_TRUE(cmFit(K, layout, noise, rng, solver, nullptr, R_CB, r));
-      pool.update(r.modes);
-      if (frame < 100) continue;  // the pools fill
-      Mat3 P;
-      ASSERT_TRUE(pool.rotationCovariance(r.modes, P));
-      const Mat3 P_white = pool.whiteVariance() * r.rotation_cov_per_px2;
-      const Vec3 w = logSO3(R_CB.transpose() * r.R_CB);
-      nees_modes += w.dot(P.ldlt().solve(w));
-      nees_white += w.dot(P_white.ldlt().solve(w));
-      ++n;
+  PivotPrior tight;
+  tight.p_C = kCmPivotC;
+  tight.cov = 1e-14 * PoseCovariance::Identity();
+  const std::array<const PivotPrior*, 2> pivots = {nullptr, &tight};
+  for (const PivotPrior* pivot : pivots) {
+    for (int tags : {6, 3}) {
+      const TagLayout layout = cmLayout(tags);
+      std::mt19937 rng(static_cast<unsigned>(33 + tags));
+      CornerModePool pool(0.97);  // as the pipeline pools
+      double nees_modes = 0.0, nees_white = 0.0, nees_white_common = 0.0;
+      int n = 0;
+      for (int frame = 0; frame < 1600; ++frame) {
+        Mat3 R_CB;
+        BodyPoseResult r;
+        ASSERT_TRUE(cmFit(K, layout, noise, rng, solver, pivot, R_CB, r));
+        ASSERT_EQ(r.pivot_rotation_only, pivot != nullptr);
+        pool.update(r.modes);
+        if (frame < 100) continue;  // the pools fill
+        Mat3 P;
+        ASSERT_TRUE(pool.rotationCovariance(r.modes, P));
+        const Mat3 P_white = pool.whiteVariance() * r.rotation_cov_per_px2;
+        const Mat3 P_white_common = P + (pool.whiteVariance() - pool.variance(kModeCommonShift)) *
+                                            r.modes.rotation_cov_per_px2[kModeCommonShift];
+        const Vec3 w = logSO3(R_CB.transpose() * r.R_CB);
+        nees_modes += w.dot(P.ldlt().solve(w));
+        nees_white += w.dot(P_white.ldlt().solve(w));
+        nees_white_common += w.dot(P_white_common.ldlt().solve(w));
+        ++n;
+      }
+      nees_modes /= n;
+      nees_white /= n;
+      nees_white_common /= n;
+      const char* what = pivot == nullptr ? "plain" : "rotation-only";
+      std::printf(
+          "[ corner modes ] %d tags, %s: rotation NEES by mode %.2f, one variance %.2f, by mode "
+          "with the common shift at the white figure %.2f\n",
+          tags, what, nees_modes, nees_white, nees_white_common);
+      EXPECT_GT(nees_modes, 2.4) << tags << " tags, " << what;
+      EXPECT_LT(nees_modes, 3.6) << tags << " tags, " << what;
+      EXPECT_LT(nees_white, 0.8 * nees_modes) << tags << " tags, " << what;
     }
-    nees_modes /= n;
-    nees_white /= n;
-    std::printf("[ corner modes ] %d tags: rotation NEES by mode %.2f, one variance %.2f\n", tags,
-                nees_modes, nees_white);
-    // The common shift keeps the white figure, which is larger than the drawn one: a
-    // little conservative, never over-confident.
-    EXPECT_GT(nees_modes, 2.4) << tags << " tags";
-    EXPECT_LT(nees_modes, 3.3) << tags << " tags";
-    EXPECT_LT(nees_white, 0.8 * nees_modes) << tags << " tags";
   }
 }
 
@@ -258,7 +273,7 @@ TEST(CornerModes, AnEmptyPoolGivesNoCovarianceAndBadFitsAreNotPooled) {
   pool.update(fit);
   EXPECT_NEAR(pool.whiteVariance(), 3.5 / 6.0, 1e-12);
   EXPECT_NEAR(pool.variance(kModeTagShift), 0.5, 1e-12);
-  EXPECT_NEAR(pool.variance(kModeCommonShift), 3.5 / 6.0, 1e-12);
+  EXPECT_NEAR(pool.variance(kModeCommonShift), 0.5, 1e-12);  // the tags' shift's
   fit.valid = false;
   pool.update(fit);
   EXPECT_NEAR(pool.whiteVariance(), 3.5 / 6.0, 1e-12);
@@ -270,7 +285,7 @@ TEST(CornerModes, AnEmptyPoolGivesNoCovarianceAndBadFitsAreNotPooled) {
         return f;
       }(),
       cov));
-  EXPECT_NEAR(cov(0, 0), 3.5 / 6.0 + 0.5 + 1.0 + 0.5, 1e-12);
+  EXPECT_NEAR(cov(0, 0), 0.5 + 0.5 + 1.0 + 0.5, 1e-12);
   pool.reset();
   EXPECT_EQ(pool.whiteVariance(), 0.0);
 }

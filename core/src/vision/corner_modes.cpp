@@ -30,10 +30,10 @@ void CornerModePool::solve() {
   white_ = dof > 0.0 ? rss_.sum() / dof : 0.0;
   variance_.setConstant(white_);
   if (!(white_ > 0.0)) return;
-  // The residuals are read with the common shift merged into the tags' own shift (the
-  // residuals can hardly tell them apart; independent tags give them one variance):
-  // three classes, E[S q] = (S A S^T) v. Each is solved when it has enough residual; the
-  // others stay at the white figure, moved to the right-hand side.
+  // The residuals are read with the common shift merged into the tags' own shift, and the
+  // two share its variance (the residuals can hardly tell them apart; independent tags
+  // give them one variance): three classes, E[S q] = (S A S^T) v. Each is solved when it
+  // has enough residual; the others stay at the white figure, moved to the right-hand side.
   Eigen::Matrix<double, 3, kCornerModes> S = Eigen::Matrix<double, 3, kCornerModes>::Zero();
   S(0, kModeCommonShift) = S(0, kModeTagShift) = 1.0;
   S(1, kModeGrowth) = 1.0;
@@ -62,6 +62,7 @@ void CornerModePool::solve() {
   for (int i = 0; i < k; ++i)
     variance_(classes[static_cast<std::size_t>(index[static_cast<std::size_t>(i)])]) =
         std::max(v(i), kMinRelativeVariance * white_);
+  variance_(kModeCommonShift) = variance_(kModeTagShift);
 }
 
 void CornerModePool::reset() {

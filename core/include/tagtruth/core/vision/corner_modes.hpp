@@ -26,11 +26,15 @@
 // error moves the pose, and the tags' shift residuals with it). Pooled over frames with
 // forgetting, the energies and A give each v_m from the residuals alone.
 //
-// The common shift is the exception: the pose absorbs it (as translation, or as rotation
-// when the pivot holds the translation), so the residuals hardly see it, and blur, rolling
-// shutter or an intrinsics error can put far more there than in the tags' own shifts. It
-// keeps the white-noise figure, the pooled variance of all classes together: what the
-// residuals cannot tell is not narrowed.
+// The common shift is the one the residuals hardly see: the pose absorbs it (as
+// translation, or as rotation when the pivot holds the translation). It is read with the
+// tags' own shift and given its variance: each tag's corners err independently of the
+// others', and the frame's common shift is their mean. What every tag shares beyond that
+// (blur, rolling shutter, an intrinsics error) carries from frame to frame, and is in the
+// reported sigma as the error carried over (carried_error.hpp), not in R as white noise.
+// With the white figure there instead, the R of a rotation-only fit, which turns the
+// common shift into attitude, came out 1.5 times too large (bench_filter_mc, replay's
+// second pass, default preset: raw NEES 1.99).
 // Fixed-size; no heap.
 #pragma once
 
@@ -68,10 +72,10 @@ class CornerModePool {
   void update(const CornerModeFit& fit);
   void reset();
   // The pooled variance of every class together, px^2 per coordinate (0 before any
-  // residual): the white-noise figure, and the common shift's.
+  // residual): the white-noise figure.
   [[nodiscard]] double whiteVariance() const;
   // Class m's variance, px^2, solved from the pools (the common shift read as one with
-  // the tags' own shift); the common shift's, and a class's without enough residual yet,
+  // the tags' own shift, and given its variance); a class's without enough residual yet
   // is the white figure; a solved one is at least a hundredth of it.
   [[nodiscard]] double variance(int mode) const;
   // sum v_m rotation_cov_per_px2[m] (rad^2); false before any residual.
