@@ -81,6 +81,7 @@ enum class Type {
   kNumber,
   kInteger,
   kBool,
+  kArrayOrNull,
   kArray,
   kObject,
   kStringOrNull,
@@ -101,6 +102,8 @@ bool hasType(const Json& v, Type t) {
       return v.is_boolean();
     case Type::kArray:
       return v.is_array();
+    case Type::kArrayOrNull:
+      return v.is_array() || v.is_null();
     case Type::kObject:
       return v.is_object();
     case Type::kStringOrNull:
@@ -162,6 +165,13 @@ const std::vector<std::pair<std::string, Type>> kDocumentedFields = {
     {"/counts/dropped", Type::kInteger},
     {"/counts/skipped", Type::kInteger},
     {"/counts/csv_rows", Type::kInteger},
+    {"/pivot/state", Type::kString},
+    {"/pivot/given", Type::kBool},
+    {"/pivot/moves", Type::kInteger},
+    {"/pivot/p_B_m", Type::kArrayOrNull},
+    {"/pivot/p_C_m", Type::kArrayOrNull},
+    {"/pivot/covariance_m2", Type::kArrayOrNull},
+    {"/smoothing", Type::kStringOrNull},
     {"/clock/start", Type::kObject},
     {"/clock/start/known", Type::kBool},
     {"/clock/start/synchronised", Type::kBool},

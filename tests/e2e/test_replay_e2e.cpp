@@ -147,6 +147,14 @@ TEST(ReplayE2e, RecordedSimFramesReplayDeterministicallyAndMatchTruth) {
                                   "run from the first frame"),
               std::string::npos)
         << smooth_summary;
+    // The metadata says so, and keeps the pivot learnt with its covariance.
+    const std::string meta = readAll(dir / "s.csv.json");
+    EXPECT_NE(meta.find("\"smoothing\": \"second pass: the pivot learnt over the whole run held "
+                        "from the first frame\""),
+              std::string::npos)
+        << meta;
+    EXPECT_NE(meta.find("\"state\": \"locked\""), std::string::npos) << meta;
+    EXPECT_NE(meta.find("\"covariance_m2\": ["), std::string::npos) << meta;
     // The error carried from frame to frame, said with the figures it was learnt from.
     EXPECT_NE(smooth_summary.find("sigma: mean NIS "), std::string::npos) << smooth_summary;
     EXPECT_NE(smooth_summary.find("is in the reported sigma ([filter] carried_error)"),

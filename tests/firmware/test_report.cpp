@@ -349,12 +349,18 @@ TEST(Report, ShowsTheRunMetadataBesideTheLog) {
       << R"({"state":"stopped","software":{"name":"tagtruth","version":"0.1.0"},)"
       << R"("start_utc":"2026-12-16T10:00:00.000000Z","counts":{"frames":200},)"
       << R"("clock":{"start":{"known":true,"synchronised":false,"estimated_error_s":16.0,)"
-      << R"("max_error_s":16.0},"steps_seen":1},"configuration":{"toml":"[filter]\n"}})";
+      << R"("max_error_s":16.0},"steps_seen":1},"configuration":{"toml":"[filter]\n"},)"
+      << R"("pivot":{"state":"locked","given":false,"moves":0,"p_B_m":[0.5,0,0],)"
+      << R"("p_C_m":[0,0,2],"covariance_m2":null},"smoothing":"second pass: held"})";
   std::string html = renderReport(log, csv);
   EXPECT_NE(html.find("<table class=\"metadata\">"), std::string::npos);
   EXPECT_NE(html.find("tagtruth 0.1.0"), std::string::npos);
   EXPECT_NE(html.find("NOT synchronised, estimated error 16.0 s"), std::string::npos) << html;
   EXPECT_NE(html.find("clock steps seen (not applied): 1"), std::string::npos);
+  EXPECT_NE(html.find("locked (learnt), p_B [0.5,0,0] m, p_C [0,0,2] m, moves 0"),
+            std::string::npos)
+      << html;
+  EXPECT_NE(html.find("second pass: held"), std::string::npos);
   std::ofstream(csv + ".json") << "{\"state\": \"runn";  // torn
   html = renderReport(log, csv);
   EXPECT_NE(html.find("not valid JSON: not shown"), std::string::npos);

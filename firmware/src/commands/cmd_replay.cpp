@@ -163,6 +163,7 @@ int cmdReplay(int argc, char** argv) {
     // Step 2 of run_smoother.hpp: the pivot learnt over the whole run, held from the first
     // frame, when the loop learnt one that never moved.
     const std::vector<RecordedFrame>* to_smooth = &recorder.frames();
+    std::string how = "one pass: the loop's own measurements";
     RunRecorder second;
     Config held_config = config;
     if (ok && wholeRunPivot(pipeline->pivot(), held_config.pivot)) {
@@ -182,11 +183,13 @@ int cmdReplay(int argc, char** argv) {
                      second.frames().size(), recorder.frames().size());
       } else {
         to_smooth = &second.frames();
+        how = "second pass: the pivot learnt over the whole run held from the first frame";
         std::printf(
             "smoothed: a second pass held the pivot learnt over the whole run from the first "
             "frame\n");
       }
     }
+    if (metadata) metadata->setSmoothing(how);
     SmoothingStats ss;
     const std::vector<SmoothedEstimate> smoothed =
         smoothRun(*to_smooth, pipeline->ekf().config(), ss);

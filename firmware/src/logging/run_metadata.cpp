@@ -146,6 +146,31 @@ bool RunMetadata::write(const Pipeline& pipeline, const hal::Clock& clock, bool 
   j["counts"] = {{"frames", st.frames},   {"measured", st.measured}, {"outliers", st.outliers},
                  {"dropped", st.dropped}, {"skipped", st.skipped},   {"csv_rows", csv_rows}};
 
+  // The pivot as the run left it: learnt (or given) with its covariance, so that it can be
+  // reused, and how the smoothed columns were made.
+  const core::PivotEstimator& pivot = pipeline.pivot();
+  Json pv;
+  pv["state"] = core::pivotStateName(pivot.state());
+  pv["given"] = pivot.known();
+  pv["moves"] = pivot.moves();
+  if (pivot.fitted()) {
+    const core::Vec3& b = pivot.pivotInBody();
+    const core::Vec3& pc = pivot.pivotInCamera();
+    pv["p_B_m"] = {b.x(), b.y(), b.z()};
+    pv["p_C_m"] = {pc.x(), pc.y(), pc.z()};
+    Json rows = Json::array();
+    for (int r = 0; r < 6; ++r) {
+      Json row = Json::array();
+      for (int k = 0; k < 6; ++k) row.push_back(pivot.covariance()(r, k));
+      rows.push_back(row);
+    }
+    pv["covariance_m2"] = rows;
+  } else {
+    pv["p_B_m"] = pv["p_C_m"] = pv["covariance_m2"] = nullptr;
+  }
+  j["pivot"] = pv;
+  j["smoothing"] = smoothing_.empty() ? Json(nullptr) : Json(smoothing_);
+
   const WallClockMapping& w = pipeline.wallClock();
   Json steps = Json::array();
   for (std::size_t i = 0; i < w.recordedSteps(); ++i)

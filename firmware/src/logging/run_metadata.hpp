@@ -1,7 +1,8 @@
 // The run metadata beside every CSV log, LOG.csv.json (docs/csv-log.md "The run metadata"): what
 // produced the log (software version, configuration as parsed without secrets, the
-// calibration, intrinsics, tag layout, camera), when (start and stop UTC), the counts,
-// and the state of the box's clock (adjtimex at start and stop, the loop clock's mapping
+// calibration, intrinsics, tag layout, camera), when (start and stop UTC), the counts, the
+// air bearing's pivot as the run left it, how replay smoothed, and the state of the box's
+// clock (adjtimex at start and stop, the loop clock's mapping
 // to UTC and any step it saw, timebase/wall_clock_mapping.hpp).
 //
 // Written when the run starts and written again when it stops, each time to a temporary
@@ -37,6 +38,10 @@ class RunMetadata {
   [[nodiscard]] bool writeStop(const Pipeline& pipeline, const hal::Clock& clock,
                                std::uint64_t csv_rows, std::string& error);
 
+  // How replay --smooth made the smoothed columns (written from then on; empty: no
+  // smoothing, null in the file).
+  void setSmoothing(const std::string& how) { smoothing_ = how; }
+
   [[nodiscard]] const std::string& path() const { return path_; }
   // The document as last written.
   [[nodiscard]] const std::string& text() const { return text_; }
@@ -45,7 +50,7 @@ class RunMetadata {
   [[nodiscard]] bool write(const Pipeline& pipeline, const hal::Clock& clock, bool stopped,
                            std::uint64_t csv_rows, std::string& error);
 
-  std::string command_, csv_path_, path_, text_;
+  std::string command_, csv_path_, path_, text_, smoothing_;
   Config config_;
   RunDescription description_;
   core::CameraIntrinsics intrinsics_;

@@ -77,6 +77,14 @@ std::string runMetadataHtml(const std::string& path) {
                                     text(at(cal, "sequence")) + ", " + text(at(cal, "time_utc")) +
                                     ", RMS residual " + text(at(cal, "rms_deg")) + " deg");
   html += row("R_IC", at(cal, "R_IC"));
+  const Json& pivot = at(j, "pivot");
+  const Json& given = at(pivot, "given");
+  html +=
+      row("pivot", text(at(pivot, "state")) +
+                       (given.is_boolean() ? (given.get<bool>() ? " (given)" : " (learnt)") : "") +
+                       ", p_B " + text(at(pivot, "p_B_m")) + " m, p_C " + text(at(pivot, "p_C_m")) +
+                       " m, moves " + text(at(pivot, "moves")));
+  html += row("smoothing", at(j, "smoothing"));
   const Json& clock = at(j, "clock");
   html += row("clock at start", syncText(at(clock, "start")));
   html += row("clock at stop", syncText(at(clock, "stop")));
