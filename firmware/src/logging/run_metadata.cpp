@@ -15,9 +15,15 @@ namespace {
 
 using Json = nlohmann::ordered_json;
 
-Json matrix(const core::Mat3& R) {
+// A matrix as its rows.
+template <typename Matrix>
+Json matrix(const Matrix& M) {
   Json rows = Json::array();
-  for (int r = 0; r < 3; ++r) rows.push_back({R(r, 0), R(r, 1), R(r, 2)});
+  for (Eigen::Index r = 0; r < M.rows(); ++r) {
+    Json row = Json::array();
+    for (Eigen::Index c = 0; c < M.cols(); ++c) row.push_back(M(r, c));
+    rows.push_back(row);
+  }
   return rows;
 }
 
@@ -158,13 +164,7 @@ bool RunMetadata::write(const Pipeline& pipeline, const hal::Clock& clock, bool 
     const core::Vec3& pc = pivot.pivotInCamera();
     pv["p_B_m"] = {b.x(), b.y(), b.z()};
     pv["p_C_m"] = {pc.x(), pc.y(), pc.z()};
-    Json rows = Json::array();
-    for (int r = 0; r < 6; ++r) {
-      Json row = Json::array();
-      for (int k = 0; k < 6; ++k) row.push_back(pivot.covariance()(r, k));
-      rows.push_back(row);
-    }
-    pv["covariance_m2"] = rows;
+    pv["covariance_m2"] = matrix(pivot.covariance());
   } else {
     pv["p_B_m"] = pv["p_C_m"] = pv["covariance_m2"] = nullptr;
   }
