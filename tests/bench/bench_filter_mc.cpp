@@ -25,6 +25,7 @@
 //                    the pivot learnt over the run held from the first frame)
 //   --vary-motion    run k: roll and pitch wobble phases shifted by k golden-angle steps,
 //                    initial yaw by k x 97 deg (the same amplitudes and yaw schedule)
+//   --split=T        also print the filter's figures before and after T seconds of the run
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -96,6 +97,7 @@ struct Options {
   double known_pivot_sigma_m = 0.0;  // > 0: [pivot] the true pivot, known to this
   bool vary_motion = false;          // a different motion phase per run
   bool two_pass_smoother = true;     // the replay smoother's second pass with the learnt pivot
+  double split_s = 0.0;              // > 0: the filter's figures before and after this time
 };
 
 // How much of the raw measurement error carries over from one frame to the next: per
@@ -218,7 +220,7 @@ bool runPass(const Options& options, const std::string& preset, int run, double 
 // replay --smooth does).
 bool runOnce(const Options& options, const std::string& preset, int run, double seconds,
              Figures& filtered, Figures& smoothed, Figures& raw, Figures& raw_second,
-             Carryover& carryover, double raw_sq[3], std::uint64_t& raw_n,
+             Figures split[2], Carryover& carryover, double raw_sq[3], std::uint64_t& raw_n,
              std::vector<double> raw_abs[3], int& second_passes) {
   Pass first;
   if (!runPass(options, preset, run, seconds, nullptr, first)) return false;
@@ -262,9 +264,13 @@ bool runOnce(const Options& options, const std::string& preset, int run, double 
       carryover.carried_sum += a.carried_fraction;
       ++carryover.nis_n;
     }
-    if ((a.flags & core::kFlagFilterInitialised) != 0)
-      filtered.add(angleError(a.attitude, truth[i].attitude), a.attitude_covariance,
-                   a.body_rates - truth[i].body_rates);
+    if ((a.flags & core::kFlagFilterInitialised) != 0) {
+      const core::Vec3 e = angleError(a.attitude, truth[i].attitude);
+      const core::Vec3 rate_error = a.body_rates - truth[i].body_rates;
+      filtered.add(e, a.attitude_covariance, rate_error);
+      if (options.split_s > 0.0)
+        split[truth[i].t_s < options.split_s ? 0 : 1].add(e, a.attitude_covariance, rate_error);
+    }
     if (smoothed_pass != &first && smoothed_pass->recorder.frames()[i].sample.has_measurement) {
       const core::AttitudeSample& b = smoothed_pass->recorder.frames()[i].sample;
       raw_second.add(angleError(b.measured, truth[i].attitude),
@@ -309,6 +315,8 @@ int main(int argc, char** argv) {
       options.carried_error = false;
     } else if (std::strcmp(argv[i], "--one-pass-smoother") == 0) {
       options.two_pass_smoother = false;
+    } else if (std::strncmp(argv[i], "--split=", 8) == 0) {
+      options.split_s = std::atof(argv[i] + 8);
     } else if (std::strcmp(argv[i], "--no-pivot") == 0) {
       options.pivot = false;
     } else {
@@ -327,10 +335,11 @@ int main(int argc, char** argv) {
     std::uint64_t raw_n = 0;
     std::vector<double> raw_abs[3];
     Figures raw_second;
+    Figures split[2];
     int second_passes = 0;
     for (int run = 0; run < runs; ++run)
-      if (!runOnce(options, preset, run, seconds, filtered, smoothed, raw, raw_second, carryover,
-                   raw_sq, raw_n, raw_abs, second_passes))
+      if (!runOnce(options, preset, run, seconds, filtered, smoothed, raw, raw_second, split,
+                   carryover, raw_sq, raw_n, raw_abs, second_passes))
         return 1;
     double p50[3] = {0, 0, 0}, p95[3] = {0, 0, 0};
     for (int k = 0; k < 3; ++k) {
@@ -376,6 +385,11 @@ int main(int argc, char** argv) {
         carryover.carried_sum / nis_n, options.carried_error ? "in sigma" : "off");
     raw.print("raw R");
     filtered.print("filter");
+    if (options.split_s > 0.0) {
+      std::printf("  filter before and after %.1f s:\n", options.split_s);
+      split[0].print("before");
+      split[1].print("after");
+    }
     if (second_passes > 0) {
       const double n2 = carryover.second_n > 0 ? static_cast<double>(carryover.second_n) : 1.0;
       std::printf(

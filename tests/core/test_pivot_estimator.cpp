@@ -173,16 +173,21 @@ TEST(PivotEstimator, CorrelatedPoseErrorsWidenTheSigma) {
 }
 
 // Yaw alone fixes the pivot's position along the yaw axis (z_B) only through the
-// translation noise: the estimate says so with a large sigma there.
+// translation noise: the estimate says so with a large sigma there, and its error along
+// that axis stays within it. The fits' own covariance alone put it 4 sigma off (33 mm,
+// sigma 8 mm); the wander of successive fits along the loose axis widens it to 35 mm.
 TEST(PivotEstimator, ALoneRotationAxisLeavesThePivotLooseAlongIt) {
   Scene scene;
   PivotEstimator est;
   for (int k = 0; k < 256; ++k) (void)est.addFrame(scene.frame(k, false, nullptr));
   ASSERT_TRUE(est.fitted());
-  std::printf("[ pivot ] yaw only: sigma p_B %.2f %.2f %.2f mm\n", est.sigmaBody().x() * 1e3,
+  const Vec3 eB = est.pivotInBody() - kPivotB;
+  std::printf("[ pivot ] yaw only: p_B error %.2f %.2f %.2f mm, sigma %.2f %.2f %.2f mm\n",
+              eB.x() * 1e3, eB.y() * 1e3, eB.z() * 1e3, est.sigmaBody().x() * 1e3,
               est.sigmaBody().y() * 1e3, est.sigmaBody().z() * 1e3);
   EXPECT_GT(est.sigmaBody().z(), 5.0 * est.sigmaBody().x());
   EXPECT_GT(est.sigmaBody().z(), 5.0 * est.sigmaBody().y());
+  for (int i = 0; i < 3; ++i) EXPECT_LT(std::abs(eB[i]), 3.0 * est.sigmaBody()[i]) << "axis " << i;
 }
 
 // The pivot does not move, so frames from the start are as good as the newest: the samples
@@ -284,4 +289,46 @@ TEST(PivotEstimator, AMovedCameraIsFlaggedAndThePivotLearntAgain) {
   ASSERT_GE(relocked, 0);
   EXPECT_LT(pivotResidual(*est.prior(), scene.last_R_CB, scene.last_t_CB).norm(),
             4.0 * est.residualSigma() + 1e-3);
+}
+
+// A pose error that depends on the view (the same attitude, the same corner biases; 2 mm,
+// zero on average over the wobble), which the per-frame covariances do not know: while the
+// wobble has not yet filled its range the fits are biased by the attitudes seen so far and
+// move as new ones come in, by more than their covariance allows. The excess scatter of
+// the last fits (drift_fits) widens the sigma, so the locked pivot's normalised error
+// comes down; without it (drift_fits = 0) it is twice as large.
+TEST(PivotEstimator, AFitThatWandersMoreThanItsSigmaWidensIt) {
+  double nees[2] = {0.0, 0.0};
+  int fits[2] = {0, 0};
+  for (int run = 0; run < 2; ++run) {
+    for (int seed = 0; seed < 4; ++seed) {
+      Scene scene;
+      scene.rng.seed(100 + seed);
+      PivotEstimatorConfig config;
+      if (run == 1) config.drift_fits = 0;
+      PivotEstimator est(config);
+      for (int k = 0; k < 900; ++k) {
+        const double t = k / 30.0;
+        const double roll = 5.0 * std::sin(2.1 * t), pitch = 4.0 * std::sin(1.3 * t + 0.5);
+        const double a = 2.0 * kPi * roll / 5.0, b = 2.0 * kPi * pitch / 4.0;
+        const Vec3 view_error = 0.002 * Vec3(std::sin(a), std::sin(b), std::sin(a) * std::cos(b));
+        (void)est.addFrame(scene.frame(k, true, est.prior(), view_error));
+        if (est.state() != PivotState::kLocked || k % 15 != 0) continue;
+        Eigen::Matrix<double, 6, 1> e;
+        e.head<3>() = est.pivotInBody() - kPivotB;
+        e.tail<3>() = est.pivotInCamera() - scene.p_C;
+        nees[run] += e.dot(est.covariance().ldlt().solve(e));
+        ++fits[run];
+      }
+    }
+  }
+  ASSERT_GT(fits[0], 0);
+  ASSERT_GT(fits[1], 0);
+  nees[0] /= fits[0];
+  nees[1] /= fits[1];
+  std::printf(
+      "[ pivot ] view-dependent errors: the locked pivot's mean NEES %.1f over %d fits (6 for "
+      "an honest sigma), %.1f over %d without the drift term\n",
+      nees[0], fits[0], nees[1], fits[1]);
+  EXPECT_LT(nees[0], 0.6 * nees[1]);
 }

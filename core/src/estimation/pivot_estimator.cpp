@@ -52,6 +52,7 @@ PivotEstimator::PivotEstimator(const PivotEstimatorConfig& config) : config_(con
   config_.min_frames = std::clamp(config_.min_frames, 3, config_.capacity);
   config_.refit_every = std::max(config_.refit_every, 1);
   config_.moved_frames = std::max(config_.moved_frames, 1);
+  config_.drift_fits = std::clamp(config_.drift_fits, 0, kMaxDriftFits);
   samples_.resize(static_cast<std::size_t>(config_.capacity));
   inlier_.resize(static_cast<std::size_t>(config_.capacity), 1);
   reset();
@@ -70,6 +71,8 @@ void PivotEstimator::reset() {
   chi2_per_dof_ = 0.0;
   inflation_ = 1.0;
   residual_sigma_m_ = 0.0;
+  drift_count_ = 0;
+  drift_next_ = 0;
   prior_ = PivotPrior{};
   prior_.corner_sigma_px = config_.corner_sigma_px;
   prior_.gate_nis = config_.gate_nis;
@@ -247,6 +250,29 @@ bool PivotEstimator::fit() {
   // attitude sigma every output reports (AttitudeSample::systematic_covariance), so a
   // floor kept on it would overstate that too.
   cov *= std::max(kMinVarianceFactor, chi2_per_dof_ * inflation_);
+  // Successive fits of a fixed pivot over growing data differ by about what their
+  // covariances lose between them (x_j - x has covariance P_j - P for nested least
+  // squares). When they wander by more (errors alike over more than a block: the same
+  // view, the same blur, corner biases that depend on the attitude), that excess scatter
+  // of the last drift_fits fits about this one is how far this one may still be off, and
+  // is added to its covariance; once the estimate settles it goes to zero.
+  if (config_.drift_fits > 0) {
+    const PoseCovariance own = cov;
+    if (drift_count_ > 0) {
+      PoseCovariance excess = PoseCovariance::Zero();
+      for (int k = 0; k < drift_count_; ++k) {
+        const Vec6 d = drift_x_[static_cast<std::size_t>(k)] - x;
+        excess.noalias() += d * d.transpose() - (drift_cov_[static_cast<std::size_t>(k)] - own);
+      }
+      const Eigen::SelfAdjointEigenSolver<PoseCovariance> eig(excess / drift_count_);
+      const Vec6 lambda = eig.eigenvalues().cwiseMax(0.0);
+      cov.noalias() += eig.eigenvectors() * lambda.asDiagonal() * eig.eigenvectors().transpose();
+    }
+    drift_x_[static_cast<std::size_t>(drift_next_)] = x;
+    drift_cov_[static_cast<std::size_t>(drift_next_)] = own;
+    drift_next_ = (drift_next_ + 1) % config_.drift_fits;
+    drift_count_ = std::min(drift_count_ + 1, config_.drift_fits);
+  }
   if (!cov.allFinite()) return false;
   prior_.p_B = x.head<3>();
   prior_.p_C = x.tail<3>();

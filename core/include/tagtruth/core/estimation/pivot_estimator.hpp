@@ -32,6 +32,7 @@
 // Fixed storage: capacity frames, allocated at construction; addFrame() allocates nothing.
 #pragma once
 
+#include <array>
 #include <cstdint>
 #include <vector>
 
@@ -51,6 +52,7 @@ struct PivotEstimatorConfig {
   double corner_sigma_px = 0.3;  // corner noise floor (the fit's residual when larger)
   double gate_nis = 21.11;       // PivotPrior::gate_nis of the prior handed out
   double tight_ratio = 0.1;      // PivotPrior::tight_ratio
+  int drift_fits = 12;           // the last fits whose excess scatter widens the newest (0: off)
 };
 
 enum class PivotState : std::uint8_t { kLearning = 0, kLocked = 1, kMoved = 2 };
@@ -125,6 +127,12 @@ class PivotEstimator {
   double residual_sigma_m_ = 0.0;
   std::uint64_t moves_ = 0;
   Mat3 latest_R_CB_ = Mat3::Identity();
+  static constexpr int kMaxDriftFits = 32;
+  // The last drift_fits fits (a ring): x = [p_B; p_C] and its covariance before the drift.
+  std::array<Eigen::Matrix<double, 6, 1>, kMaxDriftFits> drift_x_{};
+  std::array<PoseCovariance, kMaxDriftFits> drift_cov_{};
+  int drift_count_ = 0;
+  int drift_next_ = 0;
 };
 
 }  // namespace tagtruth::core
