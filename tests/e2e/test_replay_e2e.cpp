@@ -8,6 +8,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <nlohmann/json.hpp>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -203,6 +204,52 @@ TEST(ReplayE2e, RecordedSimFramesReplayDeterministicallyAndMatchTruth) {
               std::sqrt(sq_forward / (3 * both)), std::sqrt(sq_smoothed / (3 * both)));
   EXPECT_GE(both, kFrames - 3);
   EXPECT_LT(sq_smoothed, sq_forward) << "the smoother must beat the forward filter";
+
+  // A facility holds the pivot one run learnt in later runs: its metadata's pivot.p_B_m,
+  // p_C_m and covariance_m2, copied into [pivot], are used from the first frame and held as
+  // given, with the whole covariance (not an isotropic sigma_m).
+  {
+    const nlohmann::json learnt = nlohmann::json::parse(readAll(dir / "s.csv.json"))["pivot"];
+    ASSERT_TRUE(learnt["covariance_m2"].is_array()) << learnt.dump();
+    std::ostringstream held;
+    held.precision(17);
+    auto row = [&held](const nlohmann::json& v) {
+      held << "[";
+      for (std::size_t i = 0; i < v.size(); ++i) held << (i ? ", " : "") << v[i].get<double>();
+      held << "]";
+    };
+    held << readAll(dir / "replay.toml") << "\n[pivot]\nbody_m = ";
+    row(learnt["p_B_m"]);
+    held << "\ncamera_m = ";
+    row(learnt["p_C_m"]);
+    held << "\ncovariance_m2 = [\n";
+    for (const nlohmann::json& r : learnt["covariance_m2"]) {
+      held << "  ";
+      row(r);
+      held << ",\n";
+    }
+    held << "]\n";
+    { std::ofstream(dir / "held.toml") << held.str(); }
+    const std::string cmd = bin + " replay " + (dir / "rec").string() + " --config " +
+                            (dir / "held.toml").string() + " --csv " + (dir / "h.csv").string() +
+                            " > " + (dir / "held.txt").string() + " 2>&1";
+    const int status = std::system(cmd.c_str());
+    ASSERT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << readAll(dir / "held.txt");
+    const std::string held_summary = readAll(dir / "held.txt");
+    EXPECT_NE(held_summary.find("pivot: locked, as given: "), std::string::npos) << held_summary;
+    const nlohmann::json given = nlohmann::json::parse(readAll(dir / "h.csv.json"))["pivot"];
+    EXPECT_EQ(given["given"], true) << given.dump();
+    EXPECT_EQ(given["moves"], 0) << given.dump();
+    for (std::size_t r = 0; r < 6; ++r)
+      for (std::size_t c = 0; c < 6; ++c)
+        EXPECT_DOUBLE_EQ(given["covariance_m2"][r][c].get<double>(),
+                         learnt["covariance_m2"][r][c].get<double>())
+            << "row " << r << " column " << c;
+    for (std::size_t i = 0; i < 3; ++i) {
+      EXPECT_DOUBLE_EQ(given["p_B_m"][i].get<double>(), learnt["p_B_m"][i].get<double>());
+      EXPECT_DOUBLE_EQ(given["p_C_m"][i].get<double>(), learnt["p_C_m"][i].get<double>());
+    }
+  }
   fs::remove_all(dir);
 }
 

@@ -254,6 +254,24 @@ TEST(Config, EveryErrorNamesFileLineSectionAndKey) {
       {"[pivot]\nmoved_frames = 0\n", "[pivot] moved_frames", 2},
       {"[pivot]\nlock_sigma_m = 0\n", "[pivot] lock_sigma_m", 2},
       {"[pivot]\ncentre = 1\n", "[pivot]: unknown key 'centre'", 2},
+      {"[pivot]\ncovariance_m2 = [[1e-6,0,0,0,0,0],[0,1e-6,0,0,0,0],[0,0,1e-6,0,0,0],"
+       "[0,0,0,1e-6,0,0],[0,0,0,0,1e-6,0],[0,0,0,0,0,1e-6]]\n",
+       "[pivot] covariance_m2: the covariance of a known pivot: give body_m and camera_m too", 2},
+      {"[pivot]\nbody_m = [0,0,0]\ncamera_m = [0,0,2]\ncovariance_m2 = [[1,0],[0,1]]\n",
+       "[pivot] covariance_m2: expected six rows of six numbers", 4},
+      {"[pivot]\nbody_m = [0,0,0]\ncamera_m = [0,0,2]\ncovariance_m2 = [[1e-6,0,0,0,0,0],"
+       "[0,1e-6,0,0,0,0],[0,0,1e-6,0,0,0],[0,0,0,1e-6,0,0],[0,0,0,0,1e-6,0],[0,0,0,0,1e-6]]\n",
+       "[pivot] covariance_m2: expected six rows of six numbers, got an array as row 5", 4},
+      {"[pivot]\nbody_m = [0,0,0]\ncamera_m = [0,0,2]\ncovariance_m2 = [[1e-6,2e-7,0,0,0,0],"
+       "[0,1e-6,0,0,0,0],[0,0,1e-6,0,0,0],[0,0,0,1e-6,0,0],[0,0,0,0,1e-6,0],[0,0,0,0,0,1e-6]]\n",
+       "[pivot] covariance_m2: not symmetric", 4},
+      {"[pivot]\nbody_m = [0,0,0]\ncamera_m = [0,0,2]\ncovariance_m2 = [[1e-6,0,0,0,0,0],"
+       "[0,1e-6,0,0,0,0],[0,0,-1e-6,0,0,0],[0,0,0,1e-6,0,0],[0,0,0,0,1e-6,0],[0,0,0,0,0,1e-6]]\n",
+       "[pivot] covariance_m2: not positive definite", 4},
+      {"[pivot]\nbody_m = [0,0,0]\ncamera_m = [0,0,2]\nsigma_m = 0.001\ncovariance_m2 = "
+       "[[1e-6,0,0,0,0,0],[0,1e-6,0,0,0,0],[0,0,1e-6,0,0,0],[0,0,0,1e-6,0,0],[0,0,0,0,1e-6,0],"
+       "[0,0,0,0,0,1e-6]]\n",
+       "[pivot] covariance_m2: give sigma_m or covariance_m2, not both", 5},
       {"[[tags]]\nid = 1\nsize_m = 0.1\nposition_m = [0,0,0]\nrpy_deg = [0,0,0]\n[[tags]]\nid = "
        "1\nsize_m = 0.1\nposition_m = [0,0,0]\nrpy_deg = [0,0,0]\n",
        "[[tags]] id: duplicate tag id 1", 7},
@@ -510,7 +528,18 @@ TEST(Config, TimeAndPivotKeysAreRead) {
   EXPECT_EQ(*c.pivot.body_m, core::Vec3(0, 0, 0.1));
   EXPECT_EQ(*c.pivot.camera_m, core::Vec3(0.1, 0.2, 2.0));
   EXPECT_DOUBLE_EQ(c.pivot.sigma_m, 0.001);
+  EXPECT_TRUE(c.pivot.covariance.isZero());
   EXPECT_FALSE(parseOk("[pivot]\nenabled = false\n").pivot.enabled);
+  // A learnt pivot's whole covariance, as a run's metadata gives it (pivot.covariance_m2).
+  const Config l = parseOk(
+      "[pivot]\nbody_m = [0, 0, 0.1]\ncamera_m = [0.1, 0.2, 2.0]\ncovariance_m2 = [\n"
+      "  [4e-6, 1e-6, 0, 0, 0, 0],\n  [1e-6, 9e-6, 0, 0, 0, 2e-6],\n  [0, 0, 2.5e-5, 0, 0, 0],\n"
+      "  [0, 0, 0, 1e-6, 0, 0],\n  [0, 0, 0, 0, 1e-6, 0],\n  [0, 2e-6, 0, 0, 0, 4e-6]]\n");
+  EXPECT_DOUBLE_EQ(l.pivot.covariance(0, 1), 1e-6);
+  EXPECT_DOUBLE_EQ(l.pivot.covariance(1, 0), 1e-6);
+  EXPECT_DOUBLE_EQ(l.pivot.covariance(5, 1), 2e-6);
+  EXPECT_DOUBLE_EQ(l.pivot.covariance(2, 2), 2.5e-5);
+  EXPECT_DOUBLE_EQ(l.pivot.covariance(4, 4), 1e-6);
 }
 
 TEST(Config, MissingFileIsAnError) {

@@ -2,6 +2,7 @@
 
 #include <toml++/toml.h>
 
+#include <Eigen/Cholesky>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
@@ -155,7 +156,9 @@ void Parser::parsePivot(const toml::table& t) {
   const std::string s = "[pivot]";
   PivotConfig& p = out_.pivot;
   p.line = lineOf(t);
-  checkKeys(t, s, {"enabled", "lock_sigma_m", "moved_frames", "body_m", "camera_m", "sigma_m"});
+  checkKeys(t, s,
+            {"enabled", "lock_sigma_m", "moved_frames", "body_m", "camera_m", "sigma_m",
+             "covariance_m2"});
   boolean(t, s, "enabled", p.enabled);
   number(t, s, "lock_sigma_m", p.lock_sigma_m, 0.0, false, 1.0);
   integer(t, s, "moved_frames", p.moved_frames, 1, 10000);
@@ -168,7 +171,34 @@ void Parser::parsePivot(const toml::table& t) {
     const toml::node* n = t.get(p.body_m ? "body_m" : "camera_m");
     fail(lineOf(*n), s + (p.body_m ? " body_m" : " camera_m"),
          "a known pivot needs both body_m and camera_m");
+    return;
   }
+  // The whole covariance of [p_B; p_C], as a run's metadata gives it for a learnt pivot.
+  core::PoseCovariance cov;
+  if (!squareMatrix<6>(t, s, "covariance_m2", cov)) return;
+  const toml::node* n = t.get("covariance_m2");
+  const std::string where = s + " covariance_m2";
+  if (!p.body_m) {
+    fail(lineOf(*n), where, "the covariance of a known pivot: give body_m and camera_m too");
+    return;
+  }
+  if (t.get("sigma_m") != nullptr) {
+    fail(lineOf(*n), where, "give sigma_m or covariance_m2, not both");
+    return;
+  }
+  const double scale = cov.diagonal().cwiseAbs().maxCoeff();
+  if ((cov - cov.transpose()).cwiseAbs().maxCoeff() > 1e-6 * scale) {
+    fail(lineOf(*n), where, "not symmetric: row i, column j must equal row j, column i");
+    return;
+  }
+  const Eigen::LLT<core::PoseCovariance> llt(0.5 * (cov + cov.transpose()));
+  if (scale <= 0.0 || llt.info() != Eigen::Success) {
+    fail(lineOf(*n), where,
+         "not positive definite (a covariance, m^2: copy it from a run's metadata, "
+         "pivot.covariance_m2)");
+    return;
+  }
+  p.covariance = 0.5 * (cov + cov.transpose());
 }
 
 void Parser::parseLiveView(const toml::table& t) {

@@ -75,8 +75,8 @@ struct PivotConfig {
   int moved_frames = 5;
   std::optional<core::Vec3> body_m, camera_m;  // a known pivot: p_B and p_C, metres
   double sigma_m = 0.0005;                     // its 1-sigma per coordinate
-  // Not from the file: the whole covariance of [p_B; p_C] (m^2) of a pivot learnt by an
-  // earlier pass over the same recording; zero: sigma_m per coordinate.
+  // covariance_m2: the whole covariance of [p_B; p_C] (m^2), e.g. of a pivot learnt by an
+  // earlier run (its metadata's pivot.covariance_m2) or pass; zero: sigma_m per coordinate.
   core::PoseCovariance covariance = core::PoseCovariance::Zero();
   int line = 0;
 };

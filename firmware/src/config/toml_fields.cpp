@@ -187,35 +187,10 @@ bool TomlFieldReader::vec3(const toml::table& tbl, const std::string& section, c
 
 bool TomlFieldReader::rotation(const toml::table& tbl, const std::string& section, const char* key,
                                core::Mat3& out) {
-  const toml::node* n = tbl.get(key);
-  if (n == nullptr) return false;
-  const std::string where = section + " " + key;
-  const auto* rows = n->as_array();
-  if (rows == nullptr || rows->size() != 3) {
-    failValue(*n, where, "three rows of three numbers");
-    return false;
-  }
   core::Mat3 R;
-  for (std::size_t r = 0; r < 3; ++r) {
-    const toml::node& row = *rows->get(r);
-    const auto* cols = row.as_array();
-    if (cols == nullptr || cols->size() != 3) {
-      fail(lineOf(row), where,
-           "expected three rows of three numbers, got " + describe(row) + " as row " +
-               std::to_string(r));
-      return false;
-    }
-    for (std::size_t c = 0; c < 3; ++c) {
-      const toml::node& e = *cols->get(c);
-      const std::optional<double> v = finiteNumber(e);
-      if (!v) {
-        fail(lineOf(e), where,
-             "expected a number, got " + describe(e) + " in row " + std::to_string(r));
-        return false;
-      }
-      R(static_cast<Eigen::Index>(r), static_cast<Eigen::Index>(c)) = *v;
-    }
-  }
+  if (!squareMatrix<3>(tbl, section, key, R)) return false;
+  const toml::node* n = tbl.get(key);
+  const std::string where = section + " " + key;
   const double ortho = (R * R.transpose() - core::Mat3::Identity()).cwiseAbs().maxCoeff();
   const double det = R.determinant();
   if (ortho > kRotationTolerance || std::abs(det - 1.0) > kRotationTolerance) {

@@ -93,6 +93,10 @@ class TomlFieldReader : public TomlErrors {
   // A number (all three components alike) or an array of three numbers.
   bool vec3(const toml::table& tbl, const std::string& section, const char* key, core::Vec3& out,
             double min, bool min_inclusive);
+  // N rows of N numbers, finite.
+  template <int N>
+  bool squareMatrix(const toml::table& tbl, const std::string& section, const char* key,
+                    Eigen::Matrix<double, N, N>& out);
   // Three rows of three numbers forming a rotation matrix (within kRotationTolerance).
   bool rotation(const toml::table& tbl, const std::string& section, const char* key,
                 core::Mat3& out);
@@ -124,6 +128,43 @@ bool TomlFieldReader::numbers(const toml::table& tbl, const std::string& section
       return false;
     }
     out[i] = *v;
+  }
+  return true;
+}
+
+template <int N>
+bool TomlFieldReader::squareMatrix(const toml::table& tbl, const std::string& section,
+                                   const char* key, Eigen::Matrix<double, N, N>& out) {
+  const toml::node* n = tbl.get(key);
+  if (n == nullptr) return false;
+  const std::string where = section + " " + key;
+  static_assert(N >= 2 && N <= 9, "a small matrix");
+  static constexpr const char* kWords[] = {"",     "",    "two",   "three", "four",
+                                           "five", "six", "seven", "eight", "nine"};
+  const std::string shape = std::string(kWords[N]) + " rows of " + kWords[N] + " numbers";
+  const auto* rows = n->as_array();
+  if (rows == nullptr || rows->size() != static_cast<std::size_t>(N)) {
+    failValue(*n, where, shape);
+    return false;
+  }
+  for (std::size_t r = 0; r < static_cast<std::size_t>(N); ++r) {
+    const toml::node& row = *rows->get(r);
+    const auto* cols = row.as_array();
+    if (cols == nullptr || cols->size() != static_cast<std::size_t>(N)) {
+      fail(lineOf(row), where,
+           "expected " + shape + ", got " + describe(row) + " as row " + std::to_string(r));
+      return false;
+    }
+    for (std::size_t c = 0; c < static_cast<std::size_t>(N); ++c) {
+      const toml::node& e = *cols->get(c);
+      const std::optional<double> v = finiteNumber(e);
+      if (!v) {
+        fail(lineOf(e), where,
+             "expected a number, got " + describe(e) + " in row " + std::to_string(r));
+        return false;
+      }
+      out(static_cast<Eigen::Index>(r), static_cast<Eigen::Index>(c)) = *v;
+    }
   }
   return true;
 }
