@@ -104,6 +104,18 @@ PivotEvent PivotEstimator::addFrame(const BodyPoseResult& pose) {
     if (pose.pivot_consistent) {
       disagreements_ = 0;
     } else if (++disagreements_ >= config_.moved_frames) {
+      // Poses in a row the pivot does not explain: either it moved, or a learnt pivot was
+      // wrong for attitudes it had not seen yet (its covariance is a linearisation about
+      // the attitudes seen). Refitted with these frames, one pivot explaining the old
+      // frames and this one means it did not move; a given pivot is not refitted.
+      if (!known_) {
+        learn(pose);
+        if (refitExplains(pose)) {
+          disagreements_ = 0;
+          ++refits_on_disagreement_;
+          return PivotEvent::kNone;
+        }
+      }
       // The camera or the testbed moved: what was learnt no longer holds.
       const std::uint64_t moves = moves_ + 1;
       reset();
@@ -111,8 +123,9 @@ PivotEvent PivotEstimator::addFrame(const BodyPoseResult& pose) {
       state_ = PivotState::kMoved;
       return PivotEvent::kMoved;
     }
-    if (!pose.pivot_consistent) return PivotEvent::kNone;  // not learnt from
-    if (known_) return PivotEvent::kNone;                  // held as given
+    if (known_) return PivotEvent::kNone;  // held as given
+    // A learnt pivot learns from a disagreeing pose too, so that a refit can tell a pivot
+    // that moved from one that was wrong (refitExplains); after a move they are forgotten.
   }
   learn(pose);
   if (count_ >= config_.min_frames && ++since_fit_ >= config_.refit_every) {
@@ -126,10 +139,11 @@ PivotEvent PivotEstimator::addFrame(const BodyPoseResult& pose) {
   return event;
 }
 
-void PivotEstimator::learn(const BodyPoseResult& pose) {
+bool PivotEstimator::makeSample(const BodyPoseResult& pose, Sample& s) const {
   // A lone tag's pose is often ambiguous; the prediction picked one, and a wrong pick
   // leaves the fit as an outlier.
-  if (!pose.has_pose_cov || pose.tags_used < config_.min_tags || pose.corners_used < 4) return;
+  if (!pose.has_pose_cov || pose.tags_used < config_.min_tags || pose.corners_used < 4)
+    return false;
   // Corner noise: the floor, or the image-only fit's residual per degree of freedom.
   const double n = pose.corners_used;
   double sigma_px = config_.corner_sigma_px;
@@ -138,11 +152,25 @@ void PivotEstimator::learn(const BodyPoseResult& pose) {
   } else if (n >= 8) {
     sigma_px = std::max(sigma_px, pose.reprojection_rms_px * std::sqrt(n / (2.0 * n - 6.0)));
   }
-  Sample s;
   s.R_CB = pose.R_CB_image;
   s.t_CB = pose.t_CB_image;
   s.cov = (sigma_px * sigma_px) * pose.pose_cov_per_px2;
-  if (!s.cov.allFinite() || !s.R_CB.allFinite() || !s.t_CB.allFinite()) return;
+  return s.cov.allFinite() && s.R_CB.allFinite() && s.t_CB.allFinite();
+}
+
+bool PivotEstimator::refitExplains(const BodyPoseResult& pose) {
+  // pose was just learnt: the fit includes it (when the stride kept it) and the frames
+  // before it that disagreed.
+  Sample s;
+  if (!makeSample(pose, s) || !fit()) return false;
+  since_fit_ = 0;
+  double nis = 0.0;
+  return pivotNis(prior_, s.R_CB, s.t_CB, s.cov, nis) && nis <= prior_.gate_nis;
+}
+
+void PivotEstimator::learn(const BodyPoseResult& pose) {
+  Sample s;
+  if (!makeSample(pose, s)) return;
   latest_R_CB_ = s.R_CB;
   if (++skipped_ < stride_) return;
   skipped_ = 0;

@@ -574,9 +574,12 @@ void Pipeline::printPivot(std::FILE* out) const {
                    pivot_.residualSigma() * 1e3, pivot_.framesInFit(), pivot_.fitChi2PerDof(),
                    pivot_.errorInflation());
   }
-  std::fprintf(out, "; %llu poses used the prior, %llu moves\n",
+  std::fprintf(out,
+               "; %llu poses used the prior, %llu moves, %llu refits that explained poses "
+               "which disagreed\n",
                static_cast<unsigned long long>(stats_.pivot_prior),
-               static_cast<unsigned long long>(pivot_.moves()));
+               static_cast<unsigned long long>(pivot_.moves()),
+               static_cast<unsigned long long>(pivot_.refitsOnDisagreement()));
 }
 
 void Pipeline::printReadout(std::FILE* out) const {

@@ -90,6 +90,9 @@ class PivotEstimator {
   // the fit's normalised residuals (1 independent .. 32 shared over a block of 32 samples).
   [[nodiscard]] double errorInflation() const { return inflation_; }
   [[nodiscard]] std::uint64_t moves() const { return moves_; }
+  // Times moved_frames poses in a row disagreed with the learnt pivot but a refit with
+  // them explained them and the earlier frames alike: the pivot was wrong, not moved.
+  [[nodiscard]] std::uint64_t refitsOnDisagreement() const { return refits_on_disagreement_; }
 
   // A known pivot (from the configuration): locked at once, and held as given: it is
   // watched (a move is flagged, and the pivot is then learnt from the poses) but not
@@ -105,7 +108,12 @@ class PivotEstimator {
     Vec3 t_CB = Vec3::Zero();
     PoseCovariance cov = PoseCovariance::Zero();  // rad^2, m^2
   };
+  // A pose as a sample (the image-only pose, its covariance at the corner noise); false
+  // when it is not to be learnt from.
+  bool makeSample(const BodyPoseResult& pose, Sample& s) const;
   void learn(const BodyPoseResult& pose);
+  // Refits (the pose already learnt) and tells whether the new fit explains the pose.
+  bool refitExplains(const BodyPoseResult& pose);
   // Fits x over the stored samples; true when the fit worked (prior_ updated).
   bool fit();
 
@@ -126,6 +134,7 @@ class PivotEstimator {
   double inflation_ = 1.0;
   double residual_sigma_m_ = 0.0;
   std::uint64_t moves_ = 0;
+  std::uint64_t refits_on_disagreement_ = 0;
   Mat3 latest_R_CB_ = Mat3::Identity();
   static constexpr int kMaxDriftFits = 32;
   // The last drift_fits fits (a ring): x = [p_B; p_C] and its covariance before the drift.
