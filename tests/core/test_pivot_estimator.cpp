@@ -337,12 +337,13 @@ TEST(PivotEstimator, AFitThatWandersMoreThanItsSigmaWidensIt) {
 
 // Before a move is flagged the pivot is refitted with the disagreeing poses: a learnt
 // pivot that was wrong for attitudes it had not seen is explained by the refit, a moved
-// one is not. The refit must not hide a real move of a few millimetres: the disagreeing
-// frames are a handful against hundreds that agree on the old place. (A 2 mm knock is
-// below what one pose's check sees at 0.3 px here: no five poses in a row disagree, so it
-// is never flagged and no refit is tried.)
+// one is not. The refit must not hide a real move of a centimetre: the disagreeing frames
+// are a handful against hundreds that agree on the old place. (Smaller knocks come near
+// what one pose's check sees at 0.3 px here: 5 mm is flagged after 8 frames in a release
+// build and 16 in the sanitizer build, as poses that happen to agree reset the count; 2 mm
+// is never flagged. In neither is a refit tried.)
 TEST(PivotEstimator, ARefitBeforeFlaggingAMoveDoesNotHideASmallOne) {
-  for (const double knock_m : {0.005, 0.03}) {
+  for (const double knock_m : {0.01, 0.03}) {
     Scene scene;
     PivotEstimator est;
     int k = 0;
