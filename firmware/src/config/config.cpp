@@ -191,14 +191,15 @@ void Parser::parsePivot(const toml::table& t) {
     fail(lineOf(*n), where, "not symmetric: row i, column j must equal row j, column i");
     return;
   }
-  const Eigen::LLT<core::PoseCovariance> llt(0.5 * (cov + cov.transpose()));
+  const core::PoseCovariance symmetric = 0.5 * (cov + cov.transpose());
+  const Eigen::LLT<core::PoseCovariance> llt(symmetric);
   if (scale <= 0.0 || llt.info() != Eigen::Success) {
     fail(lineOf(*n), where,
          "not positive definite (a covariance, m^2: copy it from a run's metadata, "
          "pivot.covariance_m2)");
     return;
   }
-  p.covariance = 0.5 * (cov + cov.transpose());
+  p.covariance = symmetric;
 }
 
 void Parser::parseLiveView(const toml::table& t) {
