@@ -26,6 +26,11 @@
 //   --vary-motion    run k: roll and pitch wobble phases shifted by k golden-angle steps,
 //                    initial yaw by k x 97 deg (the same amplitudes and yaw schedule)
 //   --split=T        also print the filter's figures before and after T seconds of the run
+//   --angle-psd=Q    [filter] angle_psd = Q deg^2/s (the manoeuvring model's; the quiet one's
+//                    is quiet_angle_ratio of it)
+//   --quiet-ratio=R  [filter] quiet_accel_ratio = R
+//   --dump=FILE      one CSV row per frame: the truth, the first pass's measurement, sigma and
+//                    filter, the smoother and the smoothed pass's measurement
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -98,6 +103,9 @@ struct Options {
   bool vary_motion = false;          // a different motion phase per run
   bool two_pass_smoother = true;     // the replay smoother's second pass with the learnt pivot
   double split_s = 0.0;              // > 0: the filter's figures before and after this time
+  double quiet_ratio = -1.0;         // >= 0: [filter] quiet_accel_ratio
+  double angle_psd = -1.0;           // >= 0: [filter] angle_psd (deg^2/s)
+  std::FILE* dump = nullptr;         // --dump=FILE: one row per frame of the first pass
 };
 
 // How much of the raw measurement error carries over from one frame to the next: per
@@ -113,6 +121,8 @@ struct Carryover {
   // The same for the smoother's second pass.
   core::Vec3 second_systematic_sq = core::Vec3::Zero();
   double second_nis_sum = 0.0, second_carried_sum = 0.0;
+  double smoothed_carried_sum = 0.0;  // the smoother's own (SmoothedEstimate::carried_fraction)
+  std::uint64_t smoothed_n = 0;
   std::uint64_t second_n = 0;
   void add(const core::Vec3& e, const core::Vec3& previous) {
     for (int k = 0; k < 3; ++k) {
@@ -142,6 +152,10 @@ bool runPass(const Options& options, const std::string& preset, int run, double 
     config.detector.decimate = options.full_frame_decimate;
   }
   config.pivot.enabled = options.pivot;
+  if (options.angle_psd >= 0.0)
+    config.filter.angle_psd =
+        core::Vec3::Constant(options.angle_psd * core::kRadPerDeg * core::kRadPerDeg);
+  if (options.quiet_ratio >= 0.0) config.filter.quiet_accel_ratio = options.quiet_ratio;
   config.measurement_noise.per_tag = options.per_tag_noise;
   config.measurement_noise.edge_bias = options.edge_bias;
   config.measurement_noise.carried_error = options.carried_error;
@@ -216,6 +230,30 @@ bool runPass(const Options& options, const std::string& preset, int run, double 
   return true;
 }
 
+// One --dump row: the truth, the first pass's measurement with its sigma, its filter, the
+// smoother and the smoothed pass's measurement (b; angles in deg, rates in deg/s, sigmas in deg).
+void dumpRow(std::FILE* f, const std::string& preset, int run, const platform::sim::Truth& t,
+             const core::AttitudeSample& a, const core::AttitudeSample& b,
+             const firmware::SmoothedEstimate& s) {
+  const auto deg = [](double x) { return core::rad2deg(x); };
+  const core::Vec3 em = angleError(a.measured, t.attitude), ef = angleError(a.attitude, t.attitude),
+                   es = angleError(s.attitude, t.attitude), eb = angleError(b.measured, t.attitude);
+  const core::Vec3 sm = a.meas_sigma, sf = a.sigma_attitude,
+                   ss = s.attitude_covariance.diagonal().cwiseMax(0.0).cwiseSqrt();
+  std::fprintf(f,
+               "%s,%d,%.4f,%d,%d,%.3f,%.3f,%.3f,%.3f,%.3f,%.3f,%.3f,%.4f,%.4f,%.4f,%.4f,%.4f,"
+               "%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%d,%.4f,%.4f,%.4f,"
+               "%.2f,%u,%d\n",
+               preset.c_str(), run, t.t_s, a.has_measurement ? 1 : 0, a.tags_used,
+               deg(t.attitude.roll), deg(t.attitude.pitch), deg(t.attitude.yaw),
+               deg(t.body_rates.x()), deg(t.body_rates.y()), deg(t.body_rates.z()),
+               a.reprojection_rms_px, deg(em.x()), deg(em.y()), deg(em.z()), deg(sm.x()),
+               deg(sm.y()), deg(sm.z()), deg(ef.x()), deg(ef.y()), deg(ef.z()), deg(sf.x()),
+               deg(sf.y()), deg(sf.z()), deg(es.x()), deg(es.y()), deg(es.z()), deg(ss.x()),
+               deg(ss.y()), deg(ss.z()), b.has_measurement ? 1 : 0, deg(eb.x()), deg(eb.y()),
+               deg(eb.z()), a.nis_valid ? a.nis : -1.0, a.flags, static_cast<int>(a.pivot_state));
+}
+
 // Pass 1 gives the forward figures, the smoother those of pass 2 when there is one (as
 // replay --smooth does).
 bool runOnce(const Options& options, const std::string& preset, int run, double seconds,
@@ -237,11 +275,14 @@ bool runOnce(const Options& options, const std::string& preset, int run, double 
     }
   }
   firmware::SmoothingStats stats;
-  const std::vector<firmware::SmoothedEstimate> s =
-      firmware::smoothRun(smoothed_pass->recorder.frames(), smoothed_pass->filter, stats);
+  const std::vector<firmware::SmoothedEstimate> s = firmware::smoothRun(
+      smoothed_pass->recorder.frames(), smoothed_pass->filter, stats, options.carried_error);
   bool previous_measured = false;
   core::Vec3 previous_error = core::Vec3::Zero();
   for (std::size_t i = 0; i < truth.size() && i < s.size(); ++i) {
+    if (options.dump != nullptr)
+      dumpRow(options.dump, preset, run, truth[i], recorder.frames()[i].sample,
+              smoothed_pass->recorder.frames()[i].sample, s[i]);
     if (truth[i].t_s < 1.0) continue;  // convergence
     const core::AttitudeSample& a = recorder.frames()[i].sample;
     if (!a.has_measurement) previous_measured = false;
@@ -282,6 +323,10 @@ bool runOnce(const Options& options, const std::string& preset, int run, double 
         ++carryover.second_n;
       }
     }
+    if (s[i].valid) {
+      carryover.smoothed_carried_sum += s[i].carried_fraction;
+      ++carryover.smoothed_n;
+    }
     if (s[i].valid)
       smoothed.add(angleError(s[i].attitude, truth[i].attitude), s[i].attitude_covariance,
                    s[i].body_rates - truth[i].body_rates);
@@ -317,6 +362,22 @@ int main(int argc, char** argv) {
       options.two_pass_smoother = false;
     } else if (std::strncmp(argv[i], "--split=", 8) == 0) {
       options.split_s = std::atof(argv[i] + 8);
+    } else if (std::strncmp(argv[i], "--quiet-ratio=", 14) == 0) {
+      options.quiet_ratio = std::atof(argv[i] + 14);
+    } else if (std::strncmp(argv[i], "--angle-psd=", 12) == 0) {
+      options.angle_psd = std::atof(argv[i] + 12);
+    } else if (std::strncmp(argv[i], "--dump=", 7) == 0) {
+      options.dump = std::fopen(argv[i] + 7, "w");
+      if (options.dump == nullptr) {
+        std::fprintf(stderr, "cannot write %s\n", argv[i] + 7);
+        return 1;
+      }
+      std::fprintf(options.dump,
+                   "preset,run,t_s,measured,tags,roll,pitch,yaw,p_dps,q_dps,r_dps,reproj_px,"
+                   "em_roll,em_pitch,em_yaw,sm_roll,sm_pitch,sm_yaw,ef_roll,ef_pitch,ef_yaw,"
+                   "sf_roll,sf_pitch,sf_yaw,es_roll,es_pitch,es_yaw,ss_roll,ss_pitch,ss_yaw,"
+                   "measured2,e2_roll,e2_pitch,e2_yaw,nis,"
+                   "flags,pivot_state\n");
     } else if (std::strcmp(argv[i], "--no-pivot") == 0) {
       options.pivot = false;
     } else {
@@ -402,7 +463,19 @@ int main(int argc, char** argv) {
           core::rad2deg(std::sqrt(carryover.second_systematic_sq[2] / n2)));
       raw_second.print("raw 2nd");
     }
+    std::printf("  smoother its own carried fraction %.2f (in sigma)\n",
+                carryover.smoothed_n > 0
+                    ? carryover.smoothed_carried_sum / static_cast<double>(carryover.smoothed_n)
+                    : 0.0);
     smoothed.print("smoother");
+    if (smoothed.n > 0 && raw_n > 0) {
+      double ratio[3];
+      for (int k = 0; k < 3; ++k)
+        ratio[k] = std::sqrt(smoothed.sum_sq[k] / static_cast<double>(smoothed.n)) /
+                   std::sqrt(raw_sq[k] / m);
+      std::printf("  smoother RMS / raw RMS %.2f %.2f %.2f (the issue asks 0.6 or less)\n",
+                  ratio[0], ratio[1], ratio[2]);
+    }
     std::fflush(stdout);
   }
   return 0;

@@ -9,6 +9,7 @@
 #include <cstdio>
 #include <random>
 
+#include "../support/ar1_attitude_run.hpp"
 #include "tagtruth/core/estimation/carried_error.hpp"
 #include "tagtruth/core/estimation/multi_model_ekf.hpp"
 #include "tagtruth/core/geometry/rotation.hpp"
@@ -28,7 +29,6 @@ struct CarriedFigures {
 // with lag-one correlation rho and covariance R at every frame.
 CarriedFigures runCarried(double rho, std::uint32_t seed) {
   constexpr int kRunsCarried = 30;
-  constexpr double kFrame = 1.0 / 30.0;
   std::mt19937 rng(seed);
   std::normal_distribution<double> n01(0.0, 1.0);
   std::uniform_real_distribution<double> u01(0.0, 1.0);
@@ -37,34 +37,20 @@ CarriedFigures runCarried(double rho, std::uint32_t seed) {
   for (int run = 0; run < kRunsCarried; ++run) {
     MultiModelEkf ekf(EkfConfig{});  // the pipeline's filter, with its default configuration
     CarriedErrorEstimator carried;
-    const Vec3 s(deg2rad(0.02 + 0.1 * u01(rng)), deg2rad(0.02 + 0.1 * u01(rng)),
-                 deg2rad(0.02 + 0.1 * u01(rng)));
-    const Mat3 Q = rotationFromEuler321(
-        Euler321{2.0 * kPi * u01(rng), 0.5 * kPi * (u01(rng) - 0.5), 2.0 * kPi * u01(rng)});
-    const Mat3 R = Q * s.cwiseProduct(s).asDiagonal() * Q.transpose();
-    const Eigen::LLT<Mat3> llt(R);
-    const double phase = 2.0 * kPi * u01(rng);
-    Vec3 v = llt.matrixL() * Vec3(n01(rng), n01(rng), n01(rng));
-    for (int k = 1; k <= 240; ++k) {
-      const double t = k * kFrame;
-      const Vec3 truth(deg2rad(4.0) * std::sin(0.8 * t + phase),
-                       deg2rad(3.0) * std::sin(1.1 * t + 2.0 * phase), deg2rad(20.0) * t - kPi);
-      if (k > 1)
-        v = rho * v + std::sqrt(1.0 - rho * rho) *
-                          (llt.matrixL() * Vec3(n01(rng), n01(rng), n01(rng))).eval();
+    const tagtruth::testing::Ar1AttitudeRun r =
+        tagtruth::testing::makeAr1AttitudeRun(rng, n01, u01, rho, 240);
+    for (std::size_t k = 0; k < r.t_s.size(); ++k) {
+      const double t = r.t_s[k];
       AttitudeMeasurement m;
-      const Vec3 y = truth + v;
-      m.angles = Euler321{wrapAngle(y.x()), y.y(), wrapAngle(y.z())};
-      m.R = R;
+      m.angles = r.measured[k];
+      m.R = r.R;
       m.strong = true;
-      const EkfStepResult r = ekf.step(t, &m);
-      if (r.measurement_used && r.innovation_valid) carried.addInnovation(r.nis);
+      const EkfStepResult step = ekf.step(t, &m);
+      if (step.measurement_used && step.innovation_valid) carried.addInnovation(step.nis);
       if (t < 2.0 || !ekf.initialised()) continue;  // learning and convergence
-      const Euler321 a = ekf.attitude();
-      const Vec3 e(wrapAngle(a.roll - truth.x()), a.pitch - truth.y(),
-                   wrapAngle(a.yaw - truth.z()));
+      const Vec3 e = tagtruth::testing::ar1RunError(ekf.attitude(), r.truth[k]);
       const Mat3 P = ekf.attitudeCovariance();
-      const Mat3 Pc = P + carriedCovariance(carried.fraction(), R, P);
+      const Mat3 Pc = P + carriedCovariance(carried.fraction(), r.R, P);
       f.nees_plain += e.dot(P.ldlt().solve(e));
       f.nees_carried += e.dot(Pc.ldlt().solve(e));
       f.fraction += carried.fraction();

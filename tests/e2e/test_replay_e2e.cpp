@@ -158,6 +158,9 @@ TEST(ReplayE2e, RecordedSimFramesReplayDeterministicallyAndMatchTruth) {
     EXPECT_NE(meta.find("\"covariance_m2\": ["), std::string::npos) << meta;
     // The error carried from frame to frame, said with the figures it was learnt from.
     EXPECT_NE(smooth_summary.find("sigma: mean NIS "), std::string::npos) << smooth_summary;
+    // And the smoother's own share, learnt from its residuals.
+    EXPECT_NE(smooth_summary.find("smoothed sigma: on average "), std::string::npos)
+        << smooth_summary;
     EXPECT_NE(smooth_summary.find("is in the reported sigma ([filter] carried_error)"),
               std::string::npos)
         << smooth_summary;

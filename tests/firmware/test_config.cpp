@@ -312,6 +312,7 @@ TEST(Config, EveryErrorNamesFileLineSectionAndKey) {
       {"[filter]\nrecovery_frames = 99\n", "[filter] recovery_frames", 2},
       {"[filter]\ninit_frames = 1\n", "[filter] init_frames", 2},
       {"[filter]\nquiet_accel_ratio = 2\n", "[filter] quiet_accel_ratio", 2},
+      {"[filter]\nquiet_angle_ratio = -1\n", "[filter] quiet_angle_ratio", 2},
       {"[[outputs]]\nkind = \"tcp\"\n",
        "[[outputs]] kind: expected \"udp\" or \"serial\", got \"tcp\"", 2},
       {"[[outputs]]\nformat = \"native\"\n", "[[outputs]]: missing key 'kind'", 1},

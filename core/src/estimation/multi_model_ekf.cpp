@@ -7,7 +7,10 @@ namespace tagtruth::core {
 
 EkfConfig MultiModelEkf::modelConfig(const EkfConfig& config, int j) {
   EkfConfig c = config;
-  if (j == kQuiet) c.accel_psd = config.accel_psd * config.quiet_accel_ratio;
+  if (j == kQuiet) {
+    c.accel_psd = config.accel_psd * config.quiet_accel_ratio;
+    c.angle_psd = config.angle_psd * config.quiet_angle_ratio;
+  }
   return c;
 }
 

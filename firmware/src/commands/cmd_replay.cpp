@@ -192,7 +192,7 @@ int cmdReplay(int argc, char** argv) {
     if (metadata) metadata->setSmoothing(how);
     SmoothingStats ss;
     const std::vector<SmoothedEstimate> smoothed =
-        smoothRun(*to_smooth, pipeline->ekf().config(), ss);
+        smoothRun(*to_smooth, pipeline->ekf().config(), ss, pipeline->carriedErrorEnabled());
     for (std::size_t i = 0; i < smoothed.size(); ++i) {
       const RecordedFrame& f = recorder.frames()[i];
       SmoothedColumns c;
@@ -216,6 +216,11 @@ int cmdReplay(int argc, char** argv) {
         static_cast<unsigned long long>(ss.taken_back),
         static_cast<unsigned long long>(ss.newly_rejected),
         static_cast<unsigned long long>(ss.smoothed_outliers));
+    if (pipeline->carriedErrorEnabled())
+      std::printf(
+          "smoothed sigma: on average %.0f %% of each measurement's R is shared by the frames "
+          "the smoothed estimate averages (learnt from its residuals)\n",
+          100.0 * ss.mean_carried_fraction);
   }
   const PipelineStats& st = pipeline->stats();
   std::printf(

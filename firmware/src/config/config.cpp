@@ -376,6 +376,7 @@ void Parser::parseFilter(const toml::table& t) {
              "carried_error",
              "two_models",
              "quiet_accel_ratio",
+             "quiet_angle_ratio",
              "lag_frames"});
   constexpr double kDeg2 = core::kRadPerDeg * core::kRadPerDeg;
   core::Vec3 v;
@@ -398,6 +399,7 @@ void Parser::parseFilter(const toml::table& t) {
   if (boolean(t, s, "torque_free", flag)) f.torque_free = flag;
   if (boolean(t, s, "two_models", flag)) f.two_models = flag;
   if (number(t, s, "quiet_accel_ratio", d, 0.0, false, 1.0)) f.quiet_accel_ratio = d;
+  if (number(t, s, "quiet_angle_ratio", d, 0.0, false, 1.0)) f.quiet_angle_ratio = d;
   if (vec3(t, s, "rate_psd", v, 0.0, true)) f.rate_psd = v * kDeg2;    // (deg/s)^2/s
   if (vec3(t, s, "angle_psd", v, 0.0, true)) f.angle_psd = v * kDeg2;  // deg^2/s
   if (vec3(t, s, "accel_psd", v, 0.0, true)) f.accel_psd = v * kDeg2;  // (deg/s^2)^2/s

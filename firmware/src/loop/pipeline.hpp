@@ -194,6 +194,9 @@ class Pipeline {
   [[nodiscard]] const char* lastFrameName() const { return frame_name_; }
   [[nodiscard]] hal::Camera& camera() { return *camera_; }
   [[nodiscard]] const core::MultiModelEkf& ekf() const { return ekf_; }
+  // The error carried from frame to frame is in the reported sigma ([filter] carried_error
+  // with the pose fit's noise).
+  [[nodiscard]] bool carriedErrorEnabled() const { return carried_enabled_; }
   [[nodiscard]] CsvLog& csv() { return csv_; }
   [[nodiscard]] OutputSet* outputs() { return outputs_.get(); }
   [[nodiscard]] const TagTracker& tracker() const { return *tracker_; }
@@ -254,7 +257,7 @@ class Pipeline {
   core::Mat3 systematic_ = core::Mat3::Zero();
   // The error carried from frame to frame ([filter] carried_error), learnt from the
   // filter's NIS, and the latest measurement's R it applies to.
-  bool carried_enabled_ = false;
+  bool carried_enabled_ = false;  // carriedErrorEnabled()
   core::CarriedErrorEstimator carried_;
   core::Mat3 carried_R_ = core::Mat3::Zero();
   CsvLog csv_;

@@ -1,6 +1,7 @@
 #include "smoothing/run_smoother.hpp"
 
 #include <Eigen/Cholesky>
+#include <algorithm>
 #include <cmath>
 #include <limits>
 
@@ -137,6 +138,56 @@ std::vector<core::SmoothedState> smoothModels(const std::vector<RecordedFrame>& 
   return blend(passes, smoothed, filter.model_memory);
 }
 
+// The fraction of each measurement's R that the smoothed estimate around frame i shares
+// with it (docs/filter.md "Error carried from frame to frame"), learnt from the smoothed
+// residuals as the filter learns its own from its innovations. The smoothed estimate is
+// a weighted average of the measurements around it; a part shared over that span passes
+// into it whole and so drops out of the residual rho = y - x_s, whose expected
+// rho^T R^-1 rho is then (1 - c) (3 - tr(R^-1 P_s)) instead of 3 - tr(R^-1 P_s). The
+// smoother averages over more frames than the filter, over which less of the error is
+// shared, so its c is its own, not the filter's. Both sums fade by the filter's
+// forgetting per frame, forwards and backwards, from its prior (c = 0).
+std::vector<double> smoothedCarriedFractions(const std::vector<RecordedFrame>& frames,
+                                             const std::vector<core::SmoothedState>& smoothed,
+                                             const std::vector<bool>& rejected) {
+  const std::size_t n = frames.size();
+  std::vector<double> seen(n, 0.0), expected(n, 0.0);
+  for (std::size_t i = 0; i < n; ++i) {
+    const core::AttitudeSample& s = frames[i].sample;
+    if (!s.has_measurement || rejected[i] || !smoothed[i].valid) continue;
+    const Eigen::LDLT<core::Mat3> R(s.meas_covariance);
+    if (R.info() != Eigen::Success || !(R.vectorD().minCoeff() > 0.0)) continue;
+    const core::Vec3 rho =
+        core::EulerAttitudeMeasurementModel::residual(s.measured.asVector(), smoothed[i].x);
+    const core::Mat3 P = smoothed[i].P.block<3, 3>(core::ekf::kAngleIndex, core::ekf::kAngleIndex);
+    const double e = 3.0 - R.solve(P).trace();
+    const double t = rho.dot(R.solve(rho));
+    if (!std::isfinite(e) || !std::isfinite(t) || e <= 0.0) continue;
+    seen[i] = t;
+    expected[i] = e;
+  }
+  const core::CarriedErrorConfig config;
+  std::vector<double> seen_sum(n, 0.0), expected_sum(n, 0.0);
+  double fs = 0.0, fe = 0.0;
+  for (std::size_t i = 0; i < n; ++i) {
+    fs = config.forgetting * fs + seen[i];
+    fe = config.forgetting * fe + expected[i];
+    seen_sum[i] = fs;
+    expected_sum[i] = fe;
+  }
+  double bs = 0.0, be = 0.0;
+  std::vector<double> out(n, 0.0);
+  const double prior = 3.0 * config.prior_count;
+  for (std::size_t i = n; i-- > 0;) {
+    bs = config.forgetting * bs + seen[i];
+    be = config.forgetting * be + expected[i];
+    const double t = seen_sum[i] + bs - seen[i] + prior;
+    const double e = expected_sum[i] + be - expected[i] + prior;
+    out[i] = std::clamp(1.0 - t / e, 0.0, config.max_fraction);
+  }
+  return out;
+}
+
 }  // namespace
 
 void RunRecorder::onFrame(const hal::Frame& frame, const core::DetectionSet& /*detections*/,
@@ -152,7 +203,8 @@ void RunRecorder::onFrame(const hal::Frame& frame, const core::DetectionSet& /*d
 }
 
 std::vector<SmoothedEstimate> smoothRun(const std::vector<RecordedFrame>& frames,
-                                        const core::EkfConfig& filter, SmoothingStats& stats) {
+                                        const core::EkfConfig& filter, SmoothingStats& stats,
+                                        bool carried_error) {
   stats = SmoothingStats{};
   std::vector<GateDecision> decisions(frames.size(), GateDecision::kAuto);
   std::vector<Pass> passes;
@@ -188,6 +240,10 @@ std::vector<SmoothedEstimate> smoothRun(const std::vector<RecordedFrame>& frames
   }
   smoothed = smoothModels(frames, filter, decisions, passes);
   const std::vector<bool>& rejected = passes[0].rejected;
+  const std::vector<double> carried = carried_error
+                                          ? smoothedCarriedFractions(frames, smoothed, rejected)
+                                          : std::vector<double>(frames.size(), 0.0);
+  double carried_sum = 0.0;
 
   std::vector<SmoothedEstimate> out(frames.size());
   for (std::size_t i = 0; i < frames.size(); ++i) {
@@ -200,15 +256,22 @@ std::vector<SmoothedEstimate> smoothRun(const std::vector<RecordedFrame>& frames
     e.attitude = core::Euler321::fromVector(st.x.segment<3>(core::ekf::kAngleIndex));
     e.body_rates = st.x.segment<3>(core::ekf::kRateIndex);
     // The measurements' shared bias stays in the smoothed estimate too, and so does the
-    // part of their error that carries over from frame to frame.
-    e.attitude_covariance = core::reportedAttitudeCovariance(
-        frames[i].sample, st.P.block<3, 3>(core::ekf::kAngleIndex, core::ekf::kAngleIndex));
+    // part of their error the frames it averages share.
+    const core::AttitudeSample& s = frames[i].sample;
+    const core::Mat3 P = st.P.block<3, 3>(core::ekf::kAngleIndex, core::ekf::kAngleIndex);
+    e.carried_fraction = carried[i];
+    carried_sum += carried[i];
+    ++stats.smoothed_frames;
+    e.attitude_covariance =
+        P + s.systematic_covariance + core::carriedCovariance(carried[i], s.carried_reference, P);
     e.sigma_attitude = e.attitude_covariance.diagonal().cwiseMax(0.0).cwiseSqrt();
     e.sigma_body_rates = st.P.block<3, 3>(core::ekf::kRateIndex, core::ekf::kRateIndex)
                              .diagonal()
                              .cwiseMax(0.0)
                              .cwiseSqrt();
   }
+  stats.mean_carried_fraction =
+      stats.smoothed_frames > 0 ? carried_sum / static_cast<double>(stats.smoothed_frames) : 0.0;
   return out;
 }
 

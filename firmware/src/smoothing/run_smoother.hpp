@@ -54,6 +54,9 @@ struct SmoothedEstimate {
   core::Vec3 sigma_body_rates = core::Vec3::Zero();  // rad/s
   core::Mat3 attitude_covariance = core::Mat3::Zero();
   bool outlier = false;  // the measurement was left out of the smoothed estimate
+  // The fraction of the measurement's R the smoothed estimate shares with it, in its
+  // attitude_covariance (learnt from the smoothed residuals; the filter's is its own).
+  double carried_fraction = 0.0;
 };
 
 struct SmoothingStats {
@@ -62,6 +65,8 @@ struct SmoothingStats {
   std::uint64_t taken_back = 0;         // rejected forward, accepted against the smoothed
   std::uint64_t newly_rejected = 0;     // accepted forward, rejected against the smoothed
   std::uint64_t smoothed_outliers = 0;  // rejected in the final pass
+  std::uint64_t smoothed_frames = 0;    // frames with a smoothed estimate
+  double mean_carried_fraction = 0.0;   // SmoothedEstimate::carried_fraction over them
 };
 
 // The pivot a second pass over the same recording may hold as given (README.md "Smoothed
@@ -72,8 +77,12 @@ struct SmoothingStats {
 [[nodiscard]] bool wholeRunPivot(const core::PivotEstimator& pivot, PivotConfig& held);
 
 // Smooths a recorded run with the filter configuration the loop used. One entry per frame.
+// carried_error: the smoothed sigma counts the error the frames it averages share (its own
+// fraction, learnt from the smoothed residuals), as the loop's does when
+// Pipeline::carriedErrorEnabled().
 [[nodiscard]] std::vector<SmoothedEstimate> smoothRun(const std::vector<RecordedFrame>& frames,
                                                       const core::EkfConfig& filter,
-                                                      SmoothingStats& stats);
+                                                      SmoothingStats& stats,
+                                                      bool carried_error = true);
 
 }  // namespace tagtruth::firmware

@@ -66,10 +66,14 @@ struct EkfConfig {
   // second) need about this much.
   Vec3 accel_psd = Vec3::Constant(1.0e4 * kRadPerDeg * kRadPerDeg);
   // Two models run side by side (MultiModelEkf, multi_model_ekf.hpp): the manoeuvring one
-  // above and a quiet one with accel_psd * quiet_accel_ratio, blended by their recent
-  // likelihoods. Off: the manoeuvring model alone.
+  // above and a quiet one with accel_psd * quiet_accel_ratio and angle_psd *
+  // quiet_angle_ratio, blended by their recent likelihoods. Off: the manoeuvring model
+  // alone. The quiet model's angles are quieter too: with angle_psd's 0.018 deg per frame
+  // the smoother could average no more than a frame or two of 0.01 deg measurements
+  // (docs/filter.md "Smoothed truth").
   bool two_models = true;
   double quiet_accel_ratio = 0.01;
+  double quiet_angle_ratio = 0.01;
   // Forgetting factor per step of the models' log-likelihood sums (0.9: about 10 frames).
   double model_memory = 0.9;
 

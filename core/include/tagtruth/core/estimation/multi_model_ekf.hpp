@@ -7,7 +7,8 @@
 // Why: one angular-jerk spectral density cannot suit both regimes. The one a fast slew
 // with reversals needs (EkfConfig::accel_psd) lets the filter follow every frame's noise
 // in slow wobble; a small one smooths slow wobble but lags a slew. The manoeuvring model
-// uses accel_psd, the quiet one accel_psd * quiet_accel_ratio; everything else is shared.
+// uses accel_psd, the quiet one accel_psd * quiet_accel_ratio and angle_psd *
+// quiet_angle_ratio; everything else is shared.
 // Each model is a complete AttitudeEkf with its own gate, look-back and recovery.
 //
 // Each step, model j's innovation log-likelihood -1/2 (min(NIS, gate) + log det S) is

@@ -1,0 +1,105 @@
+// The replay smoother's sigma (firmware::smoothRun): measurement errors correlated in
+// time do not average, and the smoother's own carried fraction, learnt from its residuals,
+// keeps its sigma honest; for white errors it adds next to nothing. Synthetic recorded
+// runs (no rendering, tests/support/ar1_attitude_run.hpp): a smooth slew and wobble at
+// 30 Hz, each run's R fixed and correlated, the error AR(1) in time with lag-one
+// correlation rho and covariance R.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <random>
+#include <vector>
+
+#include "../support/ar1_attitude_run.hpp"
+#include "smoothing/run_smoother.hpp"
+#include "tagtruth/core/estimation/attitude_ekf.hpp"
+#include "tagtruth/core/geometry/rotation.hpp"
+
+namespace {
+
+using namespace tagtruth;
+using core::Mat3;
+using core::Vec3;
+
+struct SmoothedFigures {
+  double nees = 0.0;      // mean attitude NEES of the smoothed estimate
+  double within2 = 0.0;   // fraction of axis errors within 2 sigma
+  double fraction = 0.0;  // mean SmoothedEstimate::carried_fraction
+};
+
+SmoothedFigures smoothRuns(double rho, bool carried_error, std::uint32_t seed) {
+  constexpr int kRuns = 20;
+  constexpr int kFrames = 240;
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> n01(0.0, 1.0);
+  std::uniform_real_distribution<double> u01(0.0, 1.0);
+  SmoothedFigures f;
+  double n = 0.0, axes = 0.0;
+  for (int run = 0; run < kRuns; ++run) {
+    const tagtruth::testing::Ar1AttitudeRun r =
+        tagtruth::testing::makeAr1AttitudeRun(rng, n01, u01, rho, kFrames);
+    std::vector<firmware::RecordedFrame> frames(r.t_s.size());
+    for (std::size_t k = 0; k < frames.size(); ++k) {
+      firmware::RecordedFrame& frame = frames[k];
+      frame.t_s = r.t_s[k];
+      frame.sample.has_measurement = true;
+      frame.sample.measured = r.measured[k];
+      frame.sample.meas_covariance = r.R;
+      frame.sample.carried_reference = r.R;
+      frame.sample.meas_strong = true;
+    }
+    firmware::SmoothingStats stats;
+    const std::vector<firmware::SmoothedEstimate> out =
+        firmware::smoothRun(frames, core::EkfConfig{}, stats, carried_error);
+    for (std::size_t k = 0; k < frames.size(); ++k) {
+      if (!out[k].valid || frames[k].t_s < 1.0) continue;  // the start's few frames
+      const Vec3 e = tagtruth::testing::ar1RunError(out[k].attitude, r.truth[k]);
+      const Mat3& P = out[k].attitude_covariance;
+      f.nees += e.dot(P.ldlt().solve(e));
+      for (int i = 0; i < 3; ++i) {
+        if (std::abs(e[i]) <= 2.0 * std::sqrt(P(i, i))) f.within2 += 1.0;
+        axes += 1.0;
+      }
+      f.fraction += out[k].carried_fraction;
+      n += 1.0;
+    }
+  }
+  f.nees /= n;
+  f.within2 /= axes;
+  f.fraction /= n;
+  return f;
+}
+
+}  // namespace
+
+TEST(RunSmoother, CorrelatedErrorsNeedTheSmoothersOwnCarriedFraction) {
+  for (const double rho : {0.7, 0.9}) {
+    const SmoothedFigures off = smoothRuns(rho, false, 20261217u);
+    const SmoothedFigures on = smoothRuns(rho, true, 20261217u);
+    std::printf(
+        "AR(1) rho %.1f: smoothed mean NEES without the carried term %.2f (within 2 sigma "
+        "%.3f), with it %.2f (%.3f); fraction %.2f\n",
+        rho, off.nees, off.within2, on.nees, on.within2, on.fraction);
+    EXPECT_GT(off.nees, 6.0);  // the smoother averages errors that do not average
+    EXPECT_GT(on.nees, 2.0);
+    EXPECT_LT(on.nees, 4.5);
+    EXPECT_GT(on.within2, 0.85);
+    EXPECT_GT(on.fraction, 0.3);
+    EXPECT_EQ(off.fraction, 0.0);
+  }
+}
+
+TEST(RunSmoother, WhiteErrorsKeepTheirSigma) {
+  const SmoothedFigures off = smoothRuns(0.0, false, 20261218u);
+  const SmoothedFigures on = smoothRuns(0.0, true, 20261218u);
+  std::printf(
+      "white: smoothed mean NEES without the carried term %.2f, with it %.2f; fraction %.3f\n",
+      off.nees, on.nees, on.fraction);
+  EXPECT_GT(off.nees, 2.2);
+  EXPECT_LT(off.nees, 3.6);
+  EXPECT_LT(on.fraction, 0.15);
+  // A smoothed P is about R / 30 here, so a fraction of a few per cent of R is worth a
+  // fifth of the NEES: a little more cautious, not more.
+  EXPECT_GT(on.nees, 0.75 * off.nees);
+}
