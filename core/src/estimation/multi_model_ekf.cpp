@@ -10,6 +10,9 @@ EkfConfig MultiModelEkf::modelConfig(const EkfConfig& config, int j) {
   if (j == kQuiet) {
     c.accel_psd = config.accel_psd * config.quiet_accel_ratio;
     c.angle_psd = config.angle_psd * config.quiet_angle_ratio;
+  } else if (j == kMiddle) {
+    c.accel_psd = config.accel_psd * std::sqrt(config.quiet_accel_ratio);
+    c.angle_psd = config.angle_psd * config.quiet_angle_ratio;
   }
   return c;
 }
@@ -25,7 +28,7 @@ MultiModelEkf::MultiModelEkf(const EkfConfig& config)
       model_count_(config.two_models ? kModels : 1),
       nis_cap_(chiSquareQuantile(std::clamp(config.gate_probability, 1e-6, 1.0 - 1e-12), 3)),
       models_{AttitudeEkf(modelConfig(config, kManoeuvre)),
-              AttitudeEkf(modelConfig(config, kQuiet))} {
+              AttitudeEkf(modelConfig(config, kQuiet)), AttitudeEkf(modelConfig(config, kMiddle))} {
   weights_.fill(0.0);
   weights_[kManoeuvre] = 1.0;
 }
@@ -84,7 +87,8 @@ void MultiModelEkf::combine() {
     return;
   }
   for (double& w : weights_) w /= total;
-  dominant_ = weights_[kQuiet] > weights_[kManoeuvre] ? kQuiet : kManoeuvre;
+  dominant_ =
+      static_cast<int>(std::max_element(weights_.begin(), weights_.end()) - weights_.begin());
   std::array<ModelMoments, kModels> m{};
   for (int j = 0; j < model_count_; ++j) {
     const auto i = static_cast<std::size_t>(j);

@@ -65,12 +65,13 @@ struct EkfConfig {
   // the manoeuvring model's. Fast slews with reversals (60 deg/s^2 ramps over about a
   // second) need about this much.
   Vec3 accel_psd = Vec3::Constant(1.0e4 * kRadPerDeg * kRadPerDeg);
-  // Two models run side by side (MultiModelEkf, multi_model_ekf.hpp): the manoeuvring one
-  // above and a quiet one with accel_psd * quiet_accel_ratio and angle_psd *
-  // quiet_angle_ratio, blended by their recent likelihoods. Off: the manoeuvring model
-  // alone. The quiet model's angles are quieter too: with angle_psd's 0.018 deg per frame
-  // the smoother could average no more than a frame or two of 0.01 deg measurements
-  // (docs/filter.md "Smoothed truth").
+  // Three models run side by side (MultiModelEkf, multi_model_ekf.hpp): the manoeuvring
+  // one above, a quiet one with accel_psd * quiet_accel_ratio and angle_psd *
+  // quiet_angle_ratio, and a middle one with accel_psd * sqrt(quiet_accel_ratio) and the
+  // quiet one's angle noise, blended by their recent likelihoods. Off: the manoeuvring
+  // model alone. (The name is older than the third model.) The quiet model's angles are quieter
+  // too: with angle_psd's 0.018 deg per frame the smoother could average no more than a frame or
+  // two of 0.01 deg measurements (docs/filter.md "Smoothed truth").
   bool two_models = true;
   double quiet_accel_ratio = 0.01;
   double quiet_angle_ratio = 0.01;

@@ -1,14 +1,18 @@
-// Two attitude EKFs side by side, one for quiet motion and one for manoeuvres, blended
-// by their recent likelihoods: a multiple-model estimator (Magill 1965; Bar-Shalom, Li and
+// Three attitude EKFs side by side, for quiet motion, manoeuvres and what lies between,
+// blended by their recent likelihoods: a multiple-model estimator (Magill 1965; Bar-Shalom, Li and
 // Kirubarajan, "Estimation with Applications to Tracking and Navigation", 2001, sec. 11.6)
 // with a fading memory of the likelihoods instead of the cumulative one, so that neither
 // model locks in.
 //
-// Why: one angular-jerk spectral density cannot suit both regimes. The one a fast slew
+// Why: one angular-jerk spectral density cannot suit every regime. The one a fast slew
 // with reversals needs (EkfConfig::accel_psd) lets the filter follow every frame's noise
 // in slow wobble; a small one smooths slow wobble but lags a slew. The manoeuvring model
-// uses accel_psd, the quiet one accel_psd * quiet_accel_ratio and angle_psd *
-// quiet_angle_ratio; everything else is shared.
+// uses accel_psd, the quiet one accel_psd * quiet_accel_ratio, the middle one accel_psd *
+// sqrt(quiet_accel_ratio) (the geometric mean of the two); the quiet and middle ones use
+// angle_psd * quiet_angle_ratio. Everything else is shared. The middle model carries the
+// steady parts of fast slews, which the quiet one lags and the manoeuvring one does not
+// smooth (bench_filter_mc fast: smoothed RMS 0.67-0.74 of raw with two models, 0.53-0.55
+// with three).
 // Each model is a complete AttitudeEkf with its own gate, look-back and recovery.
 //
 // Each step, model j's innovation log-likelihood -1/2 (min(NIS, gate) + log det S) is
@@ -42,14 +46,17 @@ bool mixModelStates(const ModelMoments* models, int count, ekf::StateVector& x,
 
 class MultiModelEkf {
  public:
-  static constexpr int kModels = 2;
+  static constexpr int kModels = 3;
   static constexpr int kManoeuvre = 0;
   static constexpr int kQuiet = 1;
+  static constexpr int kMiddle = 2;
 
-  // config.two_models false: the manoeuvring model alone (the quiet one is not stepped).
+  // config.two_models false: the manoeuvring model alone (the others are not stepped).
+  // (The key's name is older than the third model: true runs all kModels.)
   explicit MultiModelEkf(const EkfConfig& config = EkfConfig{});
 
-  // The configuration of model j (kManoeuvre: config as given; kQuiet: accel_psd scaled).
+  // The configuration of model j (kManoeuvre: config as given; kQuiet, kMiddle: accel_psd
+  // and angle_psd scaled).
   [[nodiscard]] static EkfConfig modelConfig(const EkfConfig& config, int j);
   // Model j's step log-likelihood for the blend (0 without an innovation).
   [[nodiscard]] static double stepLogLikelihood(const EkfStepResult& r, double nis_cap);
