@@ -58,8 +58,9 @@ struct AttitudeSample {
   Mat3 systematic_covariance = Mat3::Zero();
   // The fraction of the measurement error that carries over from frame to frame
   // (core::CarriedErrorEstimator; 0 when off) and the R it applies to: the latest
-  // measurement's, held through frames without one. A smoother adds
-  // carriedCovariance(carried_fraction, carried_reference, its own P) to its covariance.
+  // measurement's, held through frames without one. The fixed-lag smoother adds
+  // carriedCovariance(carried_fraction, carried_reference, its own P) to its covariance;
+  // the replay smoother uses carried_reference with a fraction of its own.
   double carried_fraction = 0.0;
   Mat3 carried_reference = Mat3::Zero();
   Mat3 rate_covariance = Mat3::Zero();  // of [p q r] ((rad/s)^2), full

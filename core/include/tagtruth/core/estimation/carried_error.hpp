@@ -61,8 +61,9 @@ class CarriedErrorEstimator {
 
 // The attitude covariance an estimate of covariance P reports for sample s's frame: P plus
 // the biases it cannot average (s.systematic_covariance) plus the carried part of
-// s.carried_fraction and s.carried_reference. The forward filter's, the fixed-lag and the
-// replay smoothers' alike.
+// s.carried_fraction and s.carried_reference. The forward filter's and the fixed-lag
+// smoother's; the replay smoother learns its own fraction from its residuals
+// (firmware/src/smoothing/run_smoother.cpp) and adds carriedCovariance with it.
 [[nodiscard]] inline Mat3 reportedAttitudeCovariance(const AttitudeSample& s, const Mat3& P) {
   return P + s.systematic_covariance +
          carriedCovariance(s.carried_fraction, s.carried_reference, P);
