@@ -6,8 +6,11 @@
 // frame, as replay --smooth does; "raw 2nd" is that pass's measurements). Prints, for the filter
 // and the smoother: the mean attitude NEES (3 for an honest sigma), the fraction of errors within
 // 1/2/3 sigma (68.3 / 95.4 / 99.7 % for a Gaussian), RMS and max error, body-rate RMS; and the raw
-// measurement RMS beside them; on stderr, the learnt pivot against the simulator's truth. A figure
-// harness, not a test: it asserts nothing.
+// measurement RMS beside them; on stderr, the learnt pivot against the simulator's truth. The
+// smoothed error is also split into each run's one constant rotation in I and the rest ("less
+// it", with the second pass's measurements beside it): the constant is what a camera-placement
+// error or a view-dependent detector bias leaves, which the sigma leaves to the error budget; the
+// rest is what the sigma stands for. A figure harness, not a test: it asserts nothing.
 //
 //   bench_filter_mc [--full-frame=D] [--no-pivot] [RUNS [SECONDS [PRESET...]]]
 //                                     defaults: 20 runs, 20 s, all presets, tracking detector
@@ -254,12 +257,19 @@ void dumpRow(std::FILE* f, const std::string& preset, int run, const platform::s
                deg(eb.z()), a.nis_valid ? a.nis : -1.0, a.flags, static_cast<int>(a.pivot_state));
 }
 
+// Each run's constant rotation of the smoothed attitude in I, about x_I, y_I, z_I (rad).
+struct ConstantRotation {
+  core::Vec3 sum = core::Vec3::Zero(), sq = core::Vec3::Zero();
+  int runs = 0;
+};
+
 // Pass 1 gives the forward figures, the smoother those of pass 2 when there is one (as
 // replay --smooth does).
 bool runOnce(const Options& options, const std::string& preset, int run, double seconds,
              Figures& filtered, Figures& smoothed, Figures& raw, Figures& raw_second,
              Figures split[2], Carryover& carryover, double raw_sq[3], std::uint64_t& raw_n,
-             std::vector<double> raw_abs[3], int& second_passes) {
+             std::vector<double> raw_abs[3], int& second_passes, Figures& smoothed_rest,
+             Figures& raw_second_rest, ConstantRotation& constant) {
   Pass first;
   if (!runPass(options, preset, run, seconds, nullptr, first)) return false;
   const std::vector<platform::sim::Truth>& truth = first.truth;
@@ -331,6 +341,39 @@ bool runOnce(const Options& options, const std::string& preset, int run, double 
       smoothed.add(angleError(s[i].attitude, truth[i].attitude), s[i].attitude_covariance,
                    s[i].body_rates - truth[i].body_rates);
   }
+  // The smoothed error split into the run's one constant rotation in I (R_est = exp([d]x)
+  // R_true, d averaged over the run) and the rest: an error common to every frame of the run,
+  // as a camera-placement (R_IC) error or a detector bias that depends on the view is, which
+  // no filtering removes and the sigma, by design, leaves to the error budget.
+  core::Vec3 d = core::Vec3::Zero();
+  std::uint64_t dn = 0;
+  for (std::size_t i = 0; i < truth.size() && i < s.size(); ++i)
+    if (truth[i].t_s >= 1.0 && s[i].valid) {
+      d += core::logSO3(core::rotationFromEuler321(s[i].attitude) *
+                        core::rotationFromEuler321(truth[i].attitude).transpose());
+      ++dn;
+    }
+  if (dn == 0) return true;
+  d /= static_cast<double>(dn);
+  constant.sum += d;
+  constant.sq += d.cwiseProduct(d);
+  ++constant.runs;
+  const core::Mat3 undo = core::expSO3(-d);
+  for (std::size_t i = 0; i < truth.size() && i < s.size(); ++i)
+    if (truth[i].t_s >= 1.0 && s[i].valid)
+      smoothed_rest.add(
+          angleError(core::euler321FromRotation(undo * core::rotationFromEuler321(s[i].attitude)),
+                     truth[i].attitude),
+          s[i].attitude_covariance, s[i].body_rates - truth[i].body_rates);
+  if (smoothed_pass != &first)
+    for (std::size_t i = 0; i < truth.size() && i < s.size(); ++i) {
+      const core::AttitudeSample& b = smoothed_pass->recorder.frames()[i].sample;
+      if (truth[i].t_s >= 1.0 && b.has_measurement)
+        raw_second_rest.add(
+            angleError(core::euler321FromRotation(undo * core::rotationFromEuler321(b.measured)),
+                       truth[i].attitude),
+            b.meas_covariance + b.systematic_covariance, core::Vec3::Zero());
+    }
   return true;
 }
 
@@ -397,10 +440,13 @@ int main(int argc, char** argv) {
     std::vector<double> raw_abs[3];
     Figures raw_second;
     Figures split[2];
+    Figures smoothed_rest, raw_second_rest;
+    ConstantRotation constant;
     int second_passes = 0;
     for (int run = 0; run < runs; ++run)
       if (!runOnce(options, preset, run, seconds, filtered, smoothed, raw, raw_second, split,
-                   carryover, raw_sq, raw_n, raw_abs, second_passes))
+                   carryover, raw_sq, raw_n, raw_abs, second_passes, smoothed_rest, raw_second_rest,
+                   constant))
         return 1;
     double p50[3] = {0, 0, 0}, p95[3] = {0, 0, 0};
     for (int k = 0; k < 3; ++k) {
@@ -475,6 +521,18 @@ int main(int argc, char** argv) {
                    std::sqrt(raw_sq[k] / m);
       std::printf("  smoother RMS / raw RMS %.2f %.2f %.2f (the issue asks 0.6 or less)\n",
                   ratio[0], ratio[1], ratio[2]);
+    }
+    if (constant.runs > 0) {
+      const double r = constant.runs;
+      const core::Vec3 mean = constant.sum / r;
+      const core::Vec3 rms = (constant.sq / r).cwiseSqrt();
+      std::printf(
+          "  smoother each run's constant rotation in I (about x_I y_I z_I): mean %+.4f %+.4f "
+          "%+.4f deg, RMS %.4f %.4f %.4f deg\n",
+          core::rad2deg(mean.x()), core::rad2deg(mean.y()), core::rad2deg(mean.z()),
+          core::rad2deg(rms.x()), core::rad2deg(rms.y()), core::rad2deg(rms.z()));
+      if (raw_second_rest.n > 0) raw_second_rest.print("raw 2nd less it");
+      smoothed_rest.print("smoother less it");
     }
     std::fflush(stdout);
   }
