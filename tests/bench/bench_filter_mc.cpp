@@ -224,11 +224,14 @@ bool runPass(const Options& options, const std::string& preset, int run, double 
     const core::Vec3 eC =
         (pivot.pivotInCamera() - scenario.R_IC.transpose() * (-scenario.p_I_camera)) * 1e3;
     const core::Vec3 sB = pivot.sigmaBody() * 1e3, sC = pivot.sigmaCamera() * 1e3;
+    Eigen::Matrix<double, 6, 1> e6;
+    e6 << eB * 1e-3, eC * 1e-3;
+    const double nees6 = e6.dot(pivot.covariance().ldlt().solve(e6));
     std::fprintf(stderr,
                  "  run %d pivot error p_B %.1f %.1f %.1f mm (sigma %.1f %.1f %.1f), p_C %.1f %.1f "
-                 "%.1f mm (sigma %.1f %.1f %.1f)\n",
+                 "%.1f mm (sigma %.1f %.1f %.1f); NEES %.2f (6 for an honest covariance)\n",
                  run, eB.x(), eB.y(), eB.z(), sB.x(), sB.y(), sB.z(), eC.x(), eC.y(), eC.z(),
-                 sC.x(), sC.y(), sC.z());
+                 sC.x(), sC.y(), sC.z(), nees6);
   }
   return true;
 }

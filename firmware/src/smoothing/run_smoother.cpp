@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <random>
 
 #include "tagtruth/core/estimation/carried_error.hpp"
 #include "tagtruth/core/estimation/mm_euler_attitude.hpp"
@@ -16,6 +17,9 @@ namespace tagtruth::firmware {
 namespace {
 
 using core::GateDecision;
+
+// The white twin's draws (whiteTwinResiduals): fixed, so a replay repeats.
+constexpr std::uint32_t kTwinSeed = 20261217u;
 
 // One forward pass over the recorded measurements with the given decisions; fills the
 // step records and whether each measurement went in.
@@ -138,52 +142,84 @@ std::vector<core::SmoothedState> smoothModels(const std::vector<RecordedFrame>& 
   return blend(passes, smoothed, filter.model_memory);
 }
 
-// The fraction of each measurement's R that the smoothed estimate around frame i shares
-// with it (docs/filter.md "Error carried from frame to frame"), learnt from the smoothed
-// residuals as the filter learns its own from its innovations. The smoothed estimate is
-// a weighted average of the measurements around it; a part shared over that span passes
-// into it whole and so drops out of the residual rho = y - x_s, whose expected
-// rho^T R^-1 rho is then (1 - c) (3 - tr(R^-1 P_s)) instead of 3 - tr(R^-1 P_s). The
-// smoother averages over more frames than the filter, over which less of the error is
-// shared, so its c is its own, not the filter's. Both sums fade by the filter's
-// forgetting per frame, forwards and backwards, from its prior (c = 0).
-std::vector<double> smoothedCarriedFractions(const std::vector<RecordedFrame>& frames,
-                                             const std::vector<core::SmoothedState>& smoothed,
-                                             const std::vector<bool>& rejected) {
-  const std::size_t n = frames.size();
-  std::vector<double> seen(n, 0.0), expected(n, 0.0);
-  for (std::size_t i = 0; i < n; ++i) {
+// Each measured frame's normalised smoothed residual rho^T R^-1 rho (0 where none).
+std::vector<double> normalisedResiduals(const std::vector<RecordedFrame>& frames,
+                                        const std::vector<core::SmoothedState>& smoothed,
+                                        const std::vector<bool>& rejected) {
+  std::vector<double> out(frames.size(), 0.0);
+  for (std::size_t i = 0; i < frames.size(); ++i) {
     const core::AttitudeSample& s = frames[i].sample;
     if (!s.has_measurement || rejected[i] || !smoothed[i].valid) continue;
     const Eigen::LDLT<core::Mat3> R(s.meas_covariance);
     if (R.info() != Eigen::Success || !(R.vectorD().minCoeff() > 0.0)) continue;
     const core::Vec3 rho =
         core::EulerAttitudeMeasurementModel::residual(s.measured.asVector(), smoothed[i].x);
-    const core::Mat3 P = smoothed[i].P.block<3, 3>(core::ekf::kAngleIndex, core::ekf::kAngleIndex);
-    const double e = 3.0 - R.solve(P).trace();
     const double t = rho.dot(R.solve(rho));
-    if (!std::isfinite(e) || !std::isfinite(t) || e <= 0.0) continue;
-    seen[i] = t;
-    expected[i] = e;
+    if (std::isfinite(t)) out[i] = t;
   }
+  return out;
+}
+
+// The same run's twin with white measurement errors: every accepted measurement replaced
+// by the smoothed attitude plus an error drawn from its own R, smoothed again with the same
+// decisions. Its residuals are what the smoother leaves of errors no two frames share.
+std::vector<double> whiteTwinResiduals(const std::vector<RecordedFrame>& frames,
+                                       const core::EkfConfig& filter,
+                                       const std::vector<GateDecision>& decisions,
+                                       const std::vector<core::SmoothedState>& smoothed,
+                                       const std::vector<bool>& rejected) {
+  std::vector<RecordedFrame> twin = frames;
+  std::mt19937 rng(kTwinSeed);
+  std::normal_distribution<double> unit(0.0, 1.0);
+  for (std::size_t i = 0; i < twin.size(); ++i) {
+    core::AttitudeSample& s = twin[i].sample;
+    if (!s.has_measurement || rejected[i] || !smoothed[i].valid) continue;
+    const Eigen::LLT<core::Mat3> R(s.meas_covariance);
+    if (R.info() != Eigen::Success) continue;
+    const core::Vec3 z(unit(rng), unit(rng), unit(rng));
+    core::Vec3 y = smoothed[i].x.segment<3>(core::ekf::kAngleIndex) + R.matrixL() * z;
+    for (int k = 0; k < 3; ++k) y[k] = core::wrapAngle(y[k]);
+    s.measured = core::Euler321::fromVector(y);
+  }
+  std::vector<Pass> passes;
+  const std::vector<core::SmoothedState> twin_smoothed =
+      smoothModels(twin, filter, decisions, passes);
+  return normalisedResiduals(twin, twin_smoothed, rejected);
+}
+
+// The fraction of each measurement's R that the smoothed estimate around frame i shares
+// with it (docs/filter.md "Error carried from frame to frame"), learnt from the smoothed
+// residuals as the filter learns its own from its innovations. The smoothed estimate is
+// a weighted average of the measurements around it; a part shared over that span passes
+// into it whole and so drops out of the residual rho = y - x_s: its rho^T R^-1 rho is
+// then (1 - c) times what white errors of the same R would leave. That white figure is
+// not the single-model 3 - tr(R^-1 P_s): the smoother blends models (one follows the
+// measurements more closely than its P says for the blend), and the gate's decisions
+// shape it too. So it is measured on the run's white twin (whiteTwinResiduals). The
+// smoother averages over more frames than the filter, over which less of the error is
+// shared, so its c is its own, not the filter's. Both sums fade by the filter's
+// forgetting per frame, forwards and backwards, from its prior (c = 0).
+std::vector<double> smoothedCarriedFractions(const std::vector<double>& seen,
+                                             const std::vector<double>& white) {
+  const std::size_t n = seen.size();
   const core::CarriedErrorConfig config;
-  std::vector<double> seen_sum(n, 0.0), expected_sum(n, 0.0);
-  double fs = 0.0, fe = 0.0;
+  std::vector<double> seen_sum(n, 0.0), white_sum(n, 0.0);
+  double fs = 0.0, fw = 0.0;
   for (std::size_t i = 0; i < n; ++i) {
     fs = config.forgetting * fs + seen[i];
-    fe = config.forgetting * fe + expected[i];
+    fw = config.forgetting * fw + white[i];
     seen_sum[i] = fs;
-    expected_sum[i] = fe;
+    white_sum[i] = fw;
   }
-  double bs = 0.0, be = 0.0;
+  double bs = 0.0, bw = 0.0;
   std::vector<double> out(n, 0.0);
   const double prior = 3.0 * config.prior_count;
   for (std::size_t i = n; i-- > 0;) {
     bs = config.forgetting * bs + seen[i];
-    be = config.forgetting * be + expected[i];
+    bw = config.forgetting * bw + white[i];
     const double t = seen_sum[i] + bs - seen[i] + prior;
-    const double e = expected_sum[i] + be - expected[i] + prior;
-    out[i] = std::clamp(1.0 - t / e, 0.0, config.max_fraction);
+    const double w = white_sum[i] + bw - white[i] + prior;
+    out[i] = std::clamp(1.0 - t / w, 0.0, config.max_fraction);
   }
   return out;
 }
@@ -240,9 +276,11 @@ std::vector<SmoothedEstimate> smoothRun(const std::vector<RecordedFrame>& frames
   }
   smoothed = smoothModels(frames, filter, decisions, passes);
   const std::vector<bool>& rejected = passes[0].rejected;
-  const std::vector<double> carried = carried_error
-                                          ? smoothedCarriedFractions(frames, smoothed, rejected)
-                                          : std::vector<double>(frames.size(), 0.0);
+  const std::vector<double> carried =
+      carried_error ? smoothedCarriedFractions(
+                          normalisedResiduals(frames, smoothed, rejected),
+                          whiteTwinResiduals(frames, filter, decisions, smoothed, rejected))
+                    : std::vector<double>(frames.size(), 0.0);
   double carried_sum = 0.0;
 
   std::vector<SmoothedEstimate> out(frames.size());
