@@ -6,11 +6,12 @@
 // frame, as replay --smooth does; "raw 2nd" is that pass's measurements). Prints, for the filter
 // and the smoother: the mean attitude NEES (3 for an honest sigma), the fraction of errors within
 // 1/2/3 sigma (68.3 / 95.4 / 99.7 % for a Gaussian), RMS and max error, body-rate RMS; and the raw
-// measurement RMS beside them; on stderr, the learnt pivot against the simulator's truth. The
+// measurement RMS beside them; on stderr, the learnt pivot against the simulator's truth (and on
+// stdout the mean NEES of its error against its own covariance, 6 dof). The
 // smoothed error is also split into each run's one constant rotation in I and the rest ("less
-// it", with the second pass's measurements beside it): the constant is what a camera-placement
-// error or a view-dependent detector bias leaves, which the sigma leaves to the error budget; the
-// rest is what the sigma stands for. A figure harness, not a test: it asserts nothing.
+// it", with the second pass's measurements beside it): the constant is what an error common to
+// every frame leaves (a camera-placement error; on the hard preset the held pivot's, docs/filter.md
+// "How well it does"). A figure harness, not a test: it asserts nothing.
 //
 //   bench_filter_mc [--full-frame=D] [--no-pivot] [RUNS [SECONDS [PRESET...]]]
 //                                     defaults: 20 runs, 20 s, all presets, tracking detector
@@ -125,6 +126,8 @@ struct Carryover {
   core::Vec3 second_systematic_sq = core::Vec3::Zero();
   double second_nis_sum = 0.0, second_carried_sum = 0.0;
   double smoothed_carried_sum = 0.0;  // the smoother's own (SmoothedEstimate::carried_fraction)
+  double pivot_nees_sum = 0.0;        // the learnt pivots' 6-dof NEES, summed over runs
+  int pivot_runs = 0;
   std::uint64_t smoothed_n = 0;
   std::uint64_t second_n = 0;
   void add(const core::Vec3& e, const core::Vec3& previous) {
@@ -142,6 +145,7 @@ struct Pass {
   std::vector<platform::sim::Truth> truth;
   core::EkfConfig filter;
   core::PivotEstimator pivot;
+  double pivot_nees = -1.0;  // the learnt pivot's error against its covariance (6 dof); < 0: none
 };
 
 // held (may be null): the pivot a first pass learnt, held as given (replay --smooth's
@@ -227,6 +231,7 @@ bool runPass(const Options& options, const std::string& preset, int run, double 
     Eigen::Matrix<double, 6, 1> e6;
     e6 << eB * 1e-3, eC * 1e-3;
     const double nees6 = e6.dot(pivot.covariance().ldlt().solve(e6));
+    out.pivot_nees = nees6;
     std::fprintf(stderr,
                  "  run %d pivot error p_B %.1f %.1f %.1f mm (sigma %.1f %.1f %.1f), p_C %.1f %.1f "
                  "%.1f mm (sigma %.1f %.1f %.1f); NEES %.2f (6 for an honest covariance)\n",
@@ -277,6 +282,10 @@ bool runOnce(const Options& options, const std::string& preset, int run, double 
   if (!runPass(options, preset, run, seconds, nullptr, first)) return false;
   const std::vector<platform::sim::Truth>& truth = first.truth;
   const firmware::RunRecorder& recorder = first.recorder;
+  if (first.pivot_nees >= 0.0) {
+    carryover.pivot_nees_sum += first.pivot_nees;
+    ++carryover.pivot_runs;
+  }
   Pass second;
   const Pass* smoothed_pass = &first;
   firmware::PivotConfig held;
@@ -493,6 +502,11 @@ int main(int argc, char** argv) {
         "fraction %.2f (%s)\n",
         carryover.nis_sum / nis_n, static_cast<unsigned long long>(carryover.nis_n),
         carryover.carried_sum / nis_n, options.carried_error ? "in sigma" : "off");
+    if (carryover.pivot_runs > 0)
+      std::printf(
+          "  pivot    learnt in %d runs: mean NEES of its error %.2f (6 dof: 6 for an honest "
+          "covariance)\n",
+          carryover.pivot_runs, carryover.pivot_nees_sum / carryover.pivot_runs);
     raw.print("raw R");
     filtered.print("filter");
     if (options.split_s > 0.0) {
