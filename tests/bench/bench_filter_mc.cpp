@@ -355,8 +355,8 @@ bool runOnce(const Options& options, const std::string& preset, int run, double 
   }
   // The smoothed error split into the run's one constant rotation in I (R_est = exp([d]x)
   // R_true, d averaged over the run) and the rest: an error common to every frame of the run,
-  // as a camera-placement (R_IC) error or a detector bias that depends on the view is, which
-  // no filtering removes and the sigma, by design, leaves to the error budget.
+  // as a camera-placement (R_IC) error or a held pivot's error leaves, which no filtering
+  // removes.
   core::Vec3 d = core::Vec3::Zero();
   std::uint64_t dn = 0;
   for (std::size_t i = 0; i < truth.size() && i < s.size(); ++i)
@@ -371,21 +371,19 @@ bool runOnce(const Options& options, const std::string& preset, int run, double 
   constant.sq += d.cwiseProduct(d);
   ++constant.runs;
   const core::Mat3 undo = core::expSO3(-d);
-  for (std::size_t i = 0; i < truth.size() && i < s.size(); ++i)
-    if (truth[i].t_s >= 1.0 && s[i].valid)
-      smoothed_rest.add(
-          angleError(core::euler321FromRotation(undo * core::rotationFromEuler321(s[i].attitude)),
-                     truth[i].attitude),
-          s[i].attitude_covariance, s[i].body_rates - truth[i].body_rates);
-  if (smoothed_pass != &first)
-    for (std::size_t i = 0; i < truth.size() && i < s.size(); ++i) {
-      const core::AttitudeSample& b = smoothed_pass->recorder.frames()[i].sample;
-      if (truth[i].t_s >= 1.0 && b.has_measurement)
-        raw_second_rest.add(
-            angleError(core::euler321FromRotation(undo * core::rotationFromEuler321(b.measured)),
-                       truth[i].attitude),
-            b.meas_covariance + b.systematic_covariance, core::Vec3::Zero());
-    }
+  const auto lessConstant = [&undo](const core::Euler321& e, const core::Euler321& t) {
+    return angleError(core::euler321FromRotation(undo * core::rotationFromEuler321(e)), t);
+  };
+  for (std::size_t i = 0; i < truth.size() && i < s.size(); ++i) {
+    if (truth[i].t_s < 1.0) continue;
+    if (s[i].valid)
+      smoothed_rest.add(lessConstant(s[i].attitude, truth[i].attitude), s[i].attitude_covariance,
+                        s[i].body_rates - truth[i].body_rates);
+    const core::AttitudeSample& b = smoothed_pass->recorder.frames()[i].sample;
+    if (smoothed_pass != &first && b.has_measurement)
+      raw_second_rest.add(lessConstant(b.measured, truth[i].attitude),
+                          b.meas_covariance + b.systematic_covariance, core::Vec3::Zero());
+  }
   return true;
 }
 
