@@ -13,6 +13,7 @@ add_library(tagtruth_firmware STATIC
   src/calibration/calibration_resolve.cpp
   src/calibration/calibration_store_access.cpp
   src/calibration/procedure.cpp
+  src/calibration/stored_pivot.cpp
   src/commands/cmd_calib.cpp
   src/commands/cmd_calibrate.cpp
   src/commands/cmd_cameras.cpp

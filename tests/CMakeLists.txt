@@ -154,6 +154,7 @@ tagtruth_add_gtest(unit_firmware unit 300
   firmware/test_raw_recorder_replay.cpp
   firmware/test_report.cpp
   firmware/test_run_smoother.cpp
+  firmware/test_stored_pivot.cpp
   firmware/test_system.cpp
   firmware/test_systemd_notify.cpp
   firmware/test_tag_tracker.cpp

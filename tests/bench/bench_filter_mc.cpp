@@ -25,6 +25,10 @@
 //   --no-corner-modes [filter] corner_modes = false (one variance for every corner coordinate)
 //   --known-pivot=M  [pivot] body_m, camera_m: the simulator's true pivot, given as known with
 //                    sigma_m = M (a facility that measured it)
+//   --stored-pivot   each run starts with the pivot an earlier run learnt (run k + 100's seed,
+//                    and with --vary-motion its motion) held from the first frame, as the
+//                    calibration store keeps it for `tagtruth run` (learnt beside, the run's own
+//                    fit used once tighter: calibration/stored_pivot.hpp)
 //   --one-pass-smoother  smooth the loop's own pass (not replay --smooth's second pass with
 //                    the pivot learnt over the run held from the first frame)
 //   --vary-motion    run k: roll and pitch wobble phases shifted by k golden-angle steps,
@@ -106,6 +110,7 @@ struct Options {
   double known_pivot_sigma_m = 0.0;  // > 0: [pivot] the true pivot, known to this
   bool vary_motion = false;          // a different motion phase per run
   bool two_pass_smoother = true;     // the replay smoother's second pass with the learnt pivot
+  bool stored_pivot = false;         // hold a pivot learnt by an earlier run (another seed)
   double split_s = 0.0;              // > 0: the filter's figures before and after this time
   double quiet_ratio = -1.0;         // >= 0: [filter] quiet_accel_ratio
   double angle_psd = -1.0;           // >= 0: [filter] angle_psd (deg^2/s)
@@ -150,8 +155,10 @@ struct Pass {
 
 // held (may be null): the pivot a first pass learnt, held as given (replay --smooth's
 // second pass, run_smoother.hpp).
+// stored: held is the pivot the calibration store keeps (an earlier run's), learnt beside
+// as `tagtruth run` does (PipelineParts::learn_beside_given_pivot).
 bool runPass(const Options& options, const std::string& preset, int run, double seconds,
-             const firmware::PivotConfig* held, Pass& out) {
+             const firmware::PivotConfig* held, Pass& out, bool stored = false) {
   firmware::Config config = firmware::defaultConfig();
   config.camera.preset = preset;
   if (options.full_frame_decimate > 0.0) {
@@ -198,6 +205,7 @@ bool runPass(const Options& options, const std::string& preset, int run, double 
     std::fprintf(stderr, "%s\n", error.c_str());
     return false;
   }
+  parts.learn_beside_given_pivot = stored;
   platform::sim::SimCameraOptions o;
   o.max_frames = frames;
   auto camera = std::make_unique<platform::sim::SimCamera>(scenario, o);
@@ -279,7 +287,15 @@ bool runOnce(const Options& options, const std::string& preset, int run, double 
              std::vector<double> raw_abs[3], int& second_passes, Figures& smoothed_rest,
              Figures& raw_second_rest, ConstantRotation& constant) {
   Pass first;
-  if (!runPass(options, preset, run, seconds, nullptr, first)) return false;
+  firmware::PivotConfig stored;
+  bool have_stored = false;
+  if (options.stored_pivot) {
+    Pass earlier;  // the run that learnt the pivot a later start holds
+    if (!runPass(options, preset, run + 100, seconds, nullptr, earlier)) return false;
+    have_stored = firmware::wholeRunPivot(earlier.pivot, stored);
+  }
+  if (!runPass(options, preset, run, seconds, have_stored ? &stored : nullptr, first, have_stored))
+    return false;
   const std::vector<platform::sim::Truth>& truth = first.truth;
   const firmware::RunRecorder& recorder = first.recorder;
   if (first.pivot_nees >= 0.0) {
@@ -431,6 +447,8 @@ int main(int argc, char** argv) {
                    "sf_roll,sf_pitch,sf_yaw,es_roll,es_pitch,es_yaw,ss_roll,ss_pitch,ss_yaw,"
                    "measured2,e2_roll,e2_pitch,e2_yaw,nis,"
                    "flags,pivot_state\n");
+    } else if (std::strcmp(argv[i], "--stored-pivot") == 0) {
+      options.stored_pivot = true;
     } else if (std::strcmp(argv[i], "--no-pivot") == 0) {
       options.pivot = false;
     } else {

@@ -1,10 +1,13 @@
 #include <gtest/gtest.h>
 
+#include <bit>
 #include <cmath>
 #include <limits>
+#include <string>
 #include <vector>
 
 #include "tagtruth/core/storage/calibration_record.hpp"
+#include "tagtruth/core/wire/little_endian.hpp"
 
 using namespace tagtruth::core;
 
@@ -75,10 +78,98 @@ TEST(CalibrationRecord, LayoutIsLittleEndianAndVersioned) {
   EXPECT_EQ(buf[1], 0);
   EXPECT_EQ(buf[2], 3);  // has extrinsics | has intrinsics
   // A future version is refused, not misread.
-  buf[0] = 2;
+  buf[0] = kCalibrationPayloadVersion + 1;
   CalibrationRecord out;
   EXPECT_EQ(decodeCalibrationRecord(std::span(buf).first(n), out),
             RecordCodecStatus::kUnsupportedVersion);
+}
+
+namespace {
+RecordPivot samplePivot() {
+  RecordPivot p;
+  p.p_B = Vec3(0.0012, -0.0031, 0.1875);
+  p.p_C = Vec3(-0.25, 0.125, 1.6);
+  // A covariance with correlations, as a learnt pivot's is: loose along the yaw axis.
+  Eigen::Matrix<double, 6, 6> A;
+  for (int i = 0; i < 6; ++i)
+    for (int j = 0; j < 6; ++j) A(i, j) = 1e-4 * std::cos(1.0 + i * 0.7 + j * j * 0.3);
+  p.cov = A * A.transpose() + 1e-9 * PoseCovariance::Identity();
+  p.cov(2, 2) += 4e-4;
+  p.learnt_unix_s = 1765590000;
+  p.frames = 256;
+  return p;
+}
+}  // namespace
+
+TEST(CalibrationRecord, PivotRoundTripsAsVersion2) {
+  CalibrationRecord in = sampleRecord();
+  in.has_pivot = true;
+  in.pivot = samplePivot();
+  std::vector<std::uint8_t> buf(kMaxCalibrationPayloadBytes);
+  std::size_t n = 0;
+  ASSERT_EQ(encodeCalibrationRecord(in, buf, n), RecordCodecStatus::kOk);
+  EXPECT_EQ(buf[0], 2);
+  EXPECT_EQ(buf[2], 7);  // has extrinsics | has intrinsics | has pivot
+  CalibrationRecord out;
+  ASSERT_EQ(decodeCalibrationRecord(std::span(buf).first(n), out), RecordCodecStatus::kOk);
+  ASSERT_TRUE(out.has_pivot);
+  EXPECT_EQ(out.pivot.p_B, in.pivot.p_B);  // bit-exact
+  EXPECT_EQ(out.pivot.p_C, in.pivot.p_C);
+  EXPECT_EQ(out.pivot.cov, in.pivot.cov);  // both triangles
+  EXPECT_EQ(out.pivot.learnt_unix_s, 1765590000);
+  EXPECT_EQ(out.pivot.frames, 256);
+  EXPECT_EQ(out.R_IC, in.R_IC);  // version 1's fields still there
+  EXPECT_STREQ(out.intrinsics_source.c_str(), "/home/lab/camera_info.yaml");
+
+  // Without the pivot the record stays version 1, which an older tool reads.
+  in.has_pivot = false;
+  std::size_t n1 = 0;
+  ASSERT_EQ(encodeCalibrationRecord(in, buf, n1), RecordCodecStatus::kOk);
+  EXPECT_EQ(buf[0], 1);
+  EXPECT_EQ(n1 + 8 * 27 + 8 + 2, n);
+  ASSERT_EQ(decodeCalibrationRecord(std::span(buf).first(n1), out), RecordCodecStatus::kOk);
+  EXPECT_FALSE(out.has_pivot);
+}
+
+TEST(CalibrationRecord, FullestRecordFitsThePayloadBound) {
+  CalibrationRecord r = sampleRecord();
+  r.placement_count = kMaxRecordPlacements;
+  const std::string longest(kRecordTextCapacity - 1, 'x');
+  (void)r.camera.assign(longest.c_str());
+  (void)r.tool_version.assign(longest.c_str());
+  (void)r.intrinsics_source.assign(longest.c_str());
+  r.has_pivot = true;
+  r.pivot = samplePivot();
+  std::vector<std::uint8_t> buf(kMaxCalibrationPayloadBytes);
+  std::size_t n = 0;
+  ASSERT_EQ(encodeCalibrationRecord(r, buf, n), RecordCodecStatus::kOk);
+  EXPECT_EQ(n, 1391u);
+}
+
+TEST(CalibrationRecord, BadPivotsAreRejected) {
+  std::vector<std::uint8_t> buf(kMaxCalibrationPayloadBytes);
+  std::size_t n = 0;
+  CalibrationRecord r = sampleRecord();
+  r.has_pivot = true;
+  r.pivot = samplePivot();
+  r.pivot.cov(3, 3) = -1.0;  // not a covariance
+  EXPECT_EQ(encodeCalibrationRecord(r, buf, n), RecordCodecStatus::kBadValue);
+  r.pivot = samplePivot();
+  r.pivot.p_C.x() = std::numeric_limits<double>::infinity();
+  EXPECT_EQ(encodeCalibrationRecord(r, buf, n), RecordCodecStatus::kBadValue);
+  // Damaged on the way: a valid record whose stored covariance no longer is one.
+  r.pivot = samplePivot();
+  ASSERT_EQ(encodeCalibrationRecord(r, buf, n), RecordCodecStatus::kOk);
+  const std::size_t first_variance = n - 2 - 8 - 21 * 8;  // cov(0, 0)
+  storeLe(buf.data() + first_variance, std::bit_cast<std::uint64_t>(-1e-6));
+  CalibrationRecord out;
+  EXPECT_EQ(decodeCalibrationRecord(std::span(buf).first(n), out), RecordCodecStatus::kBadValue);
+  // Every truncation of the pivot block is caught too.
+  ASSERT_EQ(encodeCalibrationRecord(r, buf, n), RecordCodecStatus::kOk);
+  for (std::size_t len = n - 226; len < n; ++len)
+    EXPECT_EQ(decodeCalibrationRecord(std::span(buf).first(len), out),
+              RecordCodecStatus::kTruncated)
+        << len;
 }
 
 TEST(CalibrationRecord, TruncatedPayloadsAreRejectedAtEveryLength) {

@@ -4,10 +4,12 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <random>
 #include <string>
 
@@ -52,6 +54,21 @@ core::CalibrationRecord sampleRecord() {
   (void)r.camera.assign("v4l2:/dev/video0 \"C920\"");
   (void)r.tool_version.assign("tagtruth 0.1.0");
   (void)r.intrinsics_source.assign("cam.yaml");
+  return r;
+}
+
+// sampleRecord() with the pivot a run kept beside it.
+core::CalibrationRecord withPivot() {
+  core::CalibrationRecord r = sampleRecord();
+  r.has_pivot = true;
+  r.pivot.p_B = core::Vec3(0.0011, -0.0007, 0.1502);
+  r.pivot.p_C = core::Vec3(0.0074, 0.2125, 2.1327);
+  for (int i = 0; i < 6; ++i)
+    for (int j = 0; j < 6; ++j)
+      r.pivot.cov(i, j) = (i == j ? 2e-6 : 0.0) + 1e-7 * std::cos(0.3 * (i + 1) * (j + 1));
+  r.pivot.cov = 0.5 * (r.pivot.cov + r.pivot.cov.transpose()).eval();
+  r.pivot.frames = 256;
+  r.pivot.learnt_unix_s = 1797120000;
   return r;
 }
 
@@ -115,6 +132,55 @@ TEST(CalibCli, ExportImportRoundTripsExactly) {
   EXPECT_EQ(back.time_unix_s, rec.time_unix_s);
   EXPECT_STREQ(back.camera.c_str(), rec.camera.c_str());
   EXPECT_STREQ(back.intrinsics_source.c_str(), "cam.yaml");
+}
+
+TEST(CalibCli, ThePivotIsShownExportedImportedAndForgotten) {
+  TempDir d;
+  const core::CalibrationRecord rec = withPivot();
+  store(d / "a.img", rec);
+  const RunResult text = run("calib show --store " + (d / "a.img"));
+  ASSERT_EQ(text.code, 0) << text.out;
+  EXPECT_NE(text.out.find("pivot: p_B [0.0011 -0.0007 0.1502] m"), std::string::npos) << text.out;
+  EXPECT_NE(text.out.find("from 256 frames"), std::string::npos) << text.out;
+  const RunResult json = run("calib show --json --store " + (d / "a.img"));
+  ASSERT_EQ(json.code, 0) << json.out;
+  EXPECT_NE(json.out.find("\"pivot\": {\"p_B_m\": [0.0011, -0.0007, 0.1502]"), std::string::npos)
+      << json.out;
+
+  ASSERT_EQ(run("calib export " + (d / "cal.toml") + " --store " + (d / "a.img")).code, 0);
+  ASSERT_EQ(run("calib import " + (d / "cal.toml") + " --store " + (d / "b.img")).code, 0);
+  core::CalibrationRecord back;
+  std::string msg;
+  ASSERT_EQ(firmware::readCalibrationRecord(d / "b.img", back, msg),
+            firmware::StoreReadResult::kOk);
+  ASSERT_TRUE(back.has_pivot);
+  EXPECT_EQ(back.pivot.p_B, rec.pivot.p_B);  // exact: 17 significant digits
+  EXPECT_EQ(back.pivot.p_C, rec.pivot.p_C);
+  EXPECT_EQ(back.pivot.cov, rec.pivot.cov);
+  EXPECT_EQ(back.pivot.frames, 256);
+  EXPECT_EQ(back.pivot.learnt_unix_s, 1797120000);
+
+  // A damaged covariance in the file is refused, naming it.
+  std::ifstream in(d / "cal.toml");
+  std::string file((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const std::size_t row = file.find("covariance_m2 = [\n  [");
+  ASSERT_NE(row, std::string::npos) << file;
+  file.insert(row + 21, "-");  // the first variance negative
+  std::ofstream(d / "bad.toml") << file;
+  const RunResult bad = run("calib import " + (d / "bad.toml") + " --store " + (d / "c.img"));
+  EXPECT_EQ(bad.code, 2) << bad.out;
+  EXPECT_NE(bad.out.find("pivot.covariance_m2"), std::string::npos) << bad.out;
+  EXPECT_FALSE(fs::exists(d / "c.img"));
+
+  const RunResult forget = run("calib forget-pivot --store " + (d / "b.img"));
+  ASSERT_EQ(forget.code, 0) << forget.out;
+  ASSERT_EQ(firmware::readCalibrationRecord(d / "b.img", back, msg),
+            firmware::StoreReadResult::kOk);
+  EXPECT_FALSE(back.has_pivot);
+  EXPECT_LT(core::rotationAngleBetween(back.R_IC, rec.R_IC), 1e-12);  // the calibration stays
+  const RunResult again = run("calib forget-pivot --store " + (d / "b.img"));
+  EXPECT_EQ(again.code, 0);
+  EXPECT_NE(again.out.find("nothing to forget"), std::string::npos) << again.out;
 }
 
 TEST(CalibCli, ImportRejectsBadFilesNamingLineAndKey) {
@@ -192,6 +258,15 @@ TEST(CalibCli, ImportIntrinsicsAloneThenWithACalibration) {
   ASSERT_TRUE(cal.has_value()) << msg;
   EXPECT_LT(core::rotationAngleBetween(cal->R_IC, sampleRecord().R_IC), 1e-12);
   EXPECT_EQ(cal->intrinsics.fx, 800.0);
+
+  // New intrinsics move the pivot in C: the one kept with the calibration is dropped.
+  store(d / "p.img", withPivot());
+  r = run("calib import-intrinsics " + (d / "cam.yaml") + " --store " + (d / "p.img"));
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("pivot kept with the calibration"), std::string::npos) << r.out;
+  ASSERT_EQ(firmware::readCalibrationRecord(d / "p.img", rec, msg), firmware::StoreReadResult::kOk);
+  EXPECT_FALSE(rec.has_pivot);
+  EXPECT_TRUE(rec.has_extrinsics);
 
   // Bad YAML: a clear message naming the file, nothing stored.
   std::ofstream(d / "bad.yaml") << "image_width: 640\ncamera_matrix: [1, 2\n";

@@ -531,6 +531,8 @@ TEST(Config, TimeAndPivotKeysAreRead) {
   EXPECT_DOUBLE_EQ(c.pivot.sigma_m, 0.001);
   EXPECT_TRUE(c.pivot.covariance.isZero());
   EXPECT_FALSE(parseOk("[pivot]\nenabled = false\n").pivot.enabled);
+  EXPECT_TRUE(d.pivot.use_store);
+  EXPECT_FALSE(parseOk("[pivot]\nuse_store = false\n").pivot.use_store);
   // A learnt pivot's whole covariance, as a run's metadata gives it (pivot.covariance_m2).
   const Config l = parseOk(
       "[pivot]\nbody_m = [0, 0, 0.1]\ncamera_m = [0.1, 0.2, 2.0]\ncovariance_m2 = [\n"

@@ -12,6 +12,10 @@ namespace {
 
 constexpr std::uint16_t kFlagHasExtrinsics = 1u << 0;
 constexpr std::uint16_t kFlagHasIntrinsics = 1u << 1;
+constexpr std::uint16_t kFlagHasPivot = 1u << 2;
+constexpr std::uint16_t kVersionWithoutPivot = 1;
+// A pivot farther than this from the camera or the body origin is not one (metres).
+constexpr double kMaxPivotDistanceM = 100.0;
 // R_IC must be a rotation to this tolerance (the solver's output is exact to ~1e-15).
 constexpr double kRotationTolerance = 1e-6;
 
@@ -102,6 +106,20 @@ bool isRotation(const Mat3& R) {
          std::abs(R.determinant() - 1.0) < kRotationTolerance;
 }
 
+// The covariance's upper triangle, row by row (21 numbers).
+template <typename F>
+void forUpperTriangle(F f) {
+  for (int i = 0; i < 6; ++i)
+    for (int j = i; j < 6; ++j) f(i, j);
+}
+
+bool validPivot(const RecordPivot& p) {
+  if (!p.p_B.allFinite() || !p.p_C.allFinite() || !p.cov.allFinite()) return false;
+  if (p.p_B.norm() > kMaxPivotDistanceM || p.p_C.norm() > kMaxPivotDistanceM) return false;
+  const Eigen::LLT<PoseCovariance> llt(p.cov);
+  return llt.info() == Eigen::Success;
+}
+
 }  // namespace
 
 bool RecordText::assign(const char* text) {
@@ -139,11 +157,13 @@ RecordCodecStatus encodeCalibrationRecord(const CalibrationRecord& r, std::span<
                                           std::size_t& written) {
   written = 0;
   if (r.placement_count > kMaxRecordPlacements) return RecordCodecStatus::kBadValue;
+  if (r.has_pivot && !validPivot(r.pivot)) return RecordCodecStatus::kBadValue;
   Writer w(out);
-  w.u16(kCalibrationPayloadVersion);
+  w.u16(r.has_pivot ? kCalibrationPayloadVersion : kVersionWithoutPivot);
   std::uint16_t flags = 0;
   if (r.has_extrinsics) flags |= kFlagHasExtrinsics;
   if (r.has_intrinsics) flags |= kFlagHasIntrinsics;
+  if (r.has_pivot) flags |= kFlagHasPivot;
   w.u16(flags);
   for (int i = 0; i < 3; ++i)
     for (int j = 0; j < 3; ++j) w.f64(r.R_IC(i, j));
@@ -170,6 +190,13 @@ RecordCodecStatus encodeCalibrationRecord(const CalibrationRecord& r, std::span<
   w.text(r.camera);
   w.text(r.tool_version);
   w.text(r.intrinsics_source);
+  if (r.has_pivot) {
+    for (int i = 0; i < 3; ++i) w.f64(r.pivot.p_B[i]);
+    for (int i = 0; i < 3; ++i) w.f64(r.pivot.p_C[i]);
+    forUpperTriangle([&](int i, int j) { w.f64(r.pivot.cov(i, j)); });
+    w.i64(r.pivot.learnt_unix_s);
+    w.u16(r.pivot.frames);
+  }
   if (w.overflow()) return RecordCodecStatus::kBufferTooSmall;
   written = w.size();
   return RecordCodecStatus::kOk;
@@ -180,12 +207,14 @@ RecordCodecStatus decodeCalibrationRecord(std::span<const std::uint8_t> payload,
   Reader in(payload);
   const std::uint16_t version = in.u16();
   if (in.truncated()) return RecordCodecStatus::kTruncated;
-  // A newer tool may add fields at the end of a version-1 layout only by bumping the
-  // version; we refuse versions we do not know rather than guess.
-  if (version != kCalibrationPayloadVersion) return RecordCodecStatus::kUnsupportedVersion;
+  // A newer tool may add fields at the end of the layout only by bumping the version; we
+  // refuse versions we do not know rather than guess.
+  if (version < kVersionWithoutPivot || version > kCalibrationPayloadVersion)
+    return RecordCodecStatus::kUnsupportedVersion;
   const std::uint16_t flags = in.u16();
   r.has_extrinsics = (flags & kFlagHasExtrinsics) != 0;
   r.has_intrinsics = (flags & kFlagHasIntrinsics) != 0;
+  r.has_pivot = version >= 2 && (flags & kFlagHasPivot) != 0;
   for (int i = 0; i < 3; ++i)
     for (int j = 0; j < 3; ++j) r.R_IC(i, j) = in.f64();
   r.intrinsics.width = in.i32();
@@ -212,6 +241,14 @@ RecordCodecStatus decodeCalibrationRecord(std::span<const std::uint8_t> payload,
   in.text(r.camera);
   in.text(r.tool_version);
   in.text(r.intrinsics_source);
+  r.pivot = RecordPivot{};
+  if (r.has_pivot) {
+    for (int i = 0; i < 3; ++i) r.pivot.p_B[i] = in.f64();
+    for (int i = 0; i < 3; ++i) r.pivot.p_C[i] = in.f64();
+    forUpperTriangle([&](int i, int j) { r.pivot.cov(i, j) = r.pivot.cov(j, i) = in.f64(); });
+    r.pivot.learnt_unix_s = in.i64();
+    r.pivot.frames = in.u16();
+  }
   if (in.truncated()) return RecordCodecStatus::kTruncated;
   if (in.bad()) return RecordCodecStatus::kBadValue;
 
@@ -226,6 +263,7 @@ RecordCodecStatus decodeCalibrationRecord(std::span<const std::uint8_t> payload,
       if (!std::isfinite(d)) return RecordCodecStatus::kBadValue;
   }
   if (!std::isfinite(r.rms_deg)) return RecordCodecStatus::kBadValue;
+  if (r.has_pivot && !validPivot(r.pivot)) return RecordCodecStatus::kBadValue;
   return RecordCodecStatus::kOk;
 }
 

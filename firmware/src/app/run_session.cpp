@@ -11,6 +11,7 @@
 
 #include "app/system.hpp"
 #include "app/systemd_notify.hpp"
+#include "calibration/stored_pivot.hpp"
 #include "liveview/live_observer.hpp"
 #include "liveview/live_view.hpp"
 #include "logging/run_metadata.hpp"
@@ -89,6 +90,7 @@ int runSession(const Config& config, const RunSessionOptions& options) {
     return kExitFailure;
   }
   const core::CameraIntrinsics K = parts.intrinsics;
+  const ResolvedCalibration calibration = parts.description.calibration;
   hal::Clock& clock = system.clock();
   // LOG.csv.json beside the CSV log (run_metadata.hpp), copied from the parts now.
   std::unique_ptr<RunMetadata> metadata;
@@ -197,6 +199,14 @@ int runSession(const Config& config, const RunSessionOptions& options) {
   if (st.frames > 0) pipeline->printLatency(stdout);
   if (st.frames > 0) pipeline->printPivot(stdout);
   if (st.frames > 0) pipeline->printCarried(stdout);
+  // The pivot this run learnt, for the next start (calibration/stored_pivot.hpp).
+  std::string pivot_message;
+  const PivotKeep kept = keepLearntPivot(config, calibration, pipeline->pivot(),
+                                         clock.wallNs() / 1'000'000'000, pivot_message);
+  if (kept == PivotKeep::kFailed)
+    std::fprintf(stderr, "tagtruth run: %s\n", pivot_message.c_str());
+  else if (!pivot_message.empty())
+    std::printf("%s\n", pivot_message.c_str());
   if (!options.csv_path.empty())
     std::printf("csv: %llu rows in %s (metadata %s)\n",
                 static_cast<unsigned long long>(pipeline->csv().rows()), options.csv_path.c_str(),

@@ -8,6 +8,8 @@
 #include "app/output_links.hpp"
 #include "app/system_devices.hpp"
 #include "calibration/calibration_resolve.hpp"
+#include "calibration/calibration_store_access.hpp"
+#include "calibration/stored_pivot.hpp"
 #include "tagtruth/platform/linux/device_list.hpp"
 #include "tagtruth/platform/linux/realtime.hpp"
 #include "tagtruth/platform/linux/system_clock.hpp"
@@ -86,9 +88,32 @@ bool makePipelineParts(const Config& config, const RunSetup& setup, PipelinePart
   parts.time_offset_s = config.camera.time_offset_s;
   parts.readout_s = config.camera.readout_s;
   parts.pivot = config.pivot;
-  parts.capture_on_loop_clock = setup.replay_directory.empty() &&
-                                config.camera.kind != SourceKind::kReplay &&
-                                (config.camera.kind != SourceKind::kSim || setup.realtime);
+  const bool replaying =
+      !setup.replay_directory.empty() || config.camera.kind == SourceKind::kReplay;
+  parts.capture_on_loop_clock =
+      !replaying && (config.camera.kind != SourceKind::kSim || setup.realtime);
+  parts.description.pivot_origin =
+      config.pivot.body_m ? PivotOrigin::kConfig : PivotOrigin::kLearnt;
+  std::string pivot_line;
+  if (storedPivotApplies(config, cal, replaying)) {
+    const core::RecordPivot& stored = *cal.stored->pivot;
+    parts.pivot.body_m = stored.p_B;
+    parts.pivot.camera_m = stored.p_C;
+    parts.pivot.covariance = stored.cov;
+    parts.description.pivot_origin = PivotOrigin::kStore;
+    parts.learn_beside_given_pivot = true;
+    const core::Vec3 sb = stored.cov.diagonal().head<3>().cwiseSqrt() * 1e3;
+    const core::Vec3 sc = stored.cov.diagonal().tail<3>().cwiseSqrt() * 1e3;
+    char text[320];
+    std::snprintf(text, sizeof(text),
+                  "pivot: from the calibration store (learnt from %u frames by a run that ended "
+                  "%s; sigma p_B %.2f %.2f %.2f mm, p_C %.2f %.2f %.2f mm): held from the first "
+                  "frame and watched, this run's own fit used once tighter\n",
+                  static_cast<unsigned>(stored.frames),
+                  calibrationTimeText(stored.learnt_unix_s).c_str(), sb.x(), sb.y(), sb.z(), sc.x(),
+                  sc.y(), sc.z());
+    pivot_line = text;
+  }
 
   parts.description.calibration = cal;
   parts.description.intrinsics_origin = intrinsics_origin;
@@ -112,6 +137,7 @@ bool makePipelineParts(const Config& config, const RunSetup& setup, PipelinePart
                 config.detector.tracking ? "tracking" : "full-frame search every frame");
   banner += line;
   banner += "calibration: " + cal.origin + "\n";
+  banner += pivot_line;
   return true;
 }
 

@@ -28,7 +28,9 @@ core::RecordStoreLayout layoutFor(const hal::FlashGeometry& g) {
   return layout;
 }
 
-std::string timeText(std::int64_t unix_s) {
+}  // namespace
+
+std::string calibrationTimeText(std::int64_t unix_s) {
   const auto t = static_cast<std::time_t>(unix_s);
   std::tm tm{};
   std::array<char, 32> buf{};
@@ -37,8 +39,6 @@ std::string timeText(std::int64_t unix_s) {
     return std::to_string(unix_s);
   return buf.data();
 }
-
-}  // namespace
 
 StoreReadResult readCalibrationRecord(const std::string& store_path,
                                       core::CalibrationRecord& record, std::string& message,
@@ -95,7 +95,8 @@ StoreReadResult readCalibrationRecord(const std::string& store_path,
   }
   if (sequence != nullptr) *sequence = info.sequence;
   message = std::string("record ") + (info.slot == 0 ? "A" : "B") + " sequence " +
-            std::to_string(info.sequence) + ", calibrated " + timeText(record.time_unix_s) +
+            std::to_string(info.sequence) + ", calibrated " +
+            calibrationTimeText(record.time_unix_s) +
             (record.camera.length() > 0 ? std::string(" with ") + record.camera.c_str() : "");
   // The other slot is ours but damaged (a save cut short, a bit flip): it may have been
   // the newer record. The load above falls back to this one; say so instead of silently.
@@ -185,6 +186,7 @@ StoredCalibration toStoredCalibration(const core::CalibrationRecord& record) {
   s.time_unix_s = record.time_unix_s;
   s.camera = record.camera.c_str();
   s.intrinsics_source = record.intrinsics_source.c_str();
+  if (record.has_pivot) s.pivot = record.pivot;
   return s;
 }
 

@@ -28,7 +28,12 @@ struct StoredCalibration {
   std::string camera;             // camera identity (source string / device name)
   std::uint64_t sequence = 0;     // the record's sequence number in the store
   std::string intrinsics_source;  // where the record's intrinsics came from
+  // The air bearing's pivot a run learnt with this calibration (stored_pivot.hpp).
+  std::optional<core::RecordPivot> pivot;
 };
+
+// A record's time as "YYYY-MM-DD HH:MM:SS UTC" (the number itself when out of range).
+[[nodiscard]] std::string calibrationTimeText(std::int64_t unix_s);
 
 // The newest valid calibration with an R_IC, or nullopt with `message` saying why
 // (no store file, empty store, intrinsics only, corrupt or foreign store, I/O error).

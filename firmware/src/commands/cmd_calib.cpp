@@ -46,7 +46,10 @@ void printCalibHelp(std::FILE* out) {
                "  import FILE              store a file written by export\n"
                "  erase [--yes]            erase both slots of the store\n"
                "  import-intrinsics FILE   store camera intrinsics from a ROS camera_info or\n"
-               "                           OpenCV calibration YAML file with the calibration\n\n"
+               "                           OpenCV calibration YAML file with the calibration\n"
+               "                           (drops a stored pivot: it was learnt with the old)\n"
+               "  forget-pivot             drop the air bearing's pivot a run kept with the\n"
+               "                           calibration (the next run learns it again)\n\n"
                "The store is [calibration] store of --config (default %s);\n"
                "--store PATH overrides it (mtd:/dev/mtdN for a Linux MTD partition).\n",
                kDefaultCalibrationStore);
@@ -122,6 +125,18 @@ void printText(const core::CalibrationRecord& r, const std::string& origin) {
   } else {
     std::printf("intrinsics: not stored\n");
   }
+  if (r.has_pivot) {
+    const core::RecordPivot& p = r.pivot;
+    const core::Vec3 sb = p.cov.diagonal().head<3>().cwiseSqrt() * 1e3;
+    const core::Vec3 sc = p.cov.diagonal().tail<3>().cwiseSqrt() * 1e3;
+    std::printf(
+        "pivot: p_B [%.4f %.4f %.4f] m (sigma %.2f %.2f %.2f mm), p_C [%.4f %.4f %.4f] m "
+        "(sigma %.2f %.2f %.2f mm), from %u frames of a run that ended %s\n",
+        p.p_B.x(), p.p_B.y(), p.p_B.z(), sb.x(), sb.y(), sb.z(), p.p_C.x(), p.p_C.y(), p.p_C.z(),
+        sc.x(), sc.y(), sc.z(), static_cast<unsigned>(p.frames), utcText(p.learnt_unix_s).c_str());
+  } else {
+    std::printf("pivot: none kept (a run with this calibration learns it and keeps it)\n");
+  }
   std::printf("time: %s (%lld)\ncamera: %s\ntool: %s\n", utcText(r.time_unix_s).c_str(),
               static_cast<long long>(r.time_unix_s), r.camera.c_str(), r.tool_version.c_str());
 }
@@ -176,6 +191,23 @@ void printJson(const core::CalibrationRecord& r, const std::string& store,
   } else {
     o += "  \"intrinsics\": null,\n";
   }
+  if (r.has_pivot) {
+    const core::RecordPivot& p = r.pivot;
+    const auto vec = [](const core::Vec3& v) {
+      return "[" + num(v.x()) + ", " + num(v.y()) + ", " + num(v.z()) + "]";
+    };
+    o += "  \"pivot\": {\"p_B_m\": " + vec(p.p_B) + ", \"p_C_m\": " + vec(p.p_C) +
+         ", \"frames\": " + std::to_string(p.frames) +
+         ", \"learnt_unix_s\": " + std::to_string(p.learnt_unix_s) + ", \"covariance_m2\": [";
+    for (int i = 0; i < 6; ++i) {
+      o += i ? ", [" : "[";
+      for (int j = 0; j < 6; ++j) o += (j ? ", " : "") + num(p.cov(i, j));
+      o += "]";
+    }
+    o += "]},\n";
+  } else {
+    o += "  \"pivot\": null,\n";
+  }
   o += "  \"time_unix_s\": " + std::to_string(r.time_unix_s) + ",\n";
   o += "  \"time_utc\": " + str(utcText(r.time_unix_s)) + ",\n";
   o += "  \"camera\": " + str(r.camera.c_str()) + ",\n";
@@ -220,6 +252,21 @@ std::string exportToml(const core::CalibrationRecord& r) {
       o += (i ? ", " : "") + num(K.distortion[static_cast<std::size_t>(i)]);
     o += "]  # k1 k2 p1 p2 k3\n";
   }
+  if (r.has_pivot) {
+    const core::RecordPivot& p = r.pivot;
+    o += "\n# the air bearing's pivot a run learnt with this calibration (metres, m^2); the\n"
+         "# same keys in a configuration's [pivot] hold it by hand\n[pivot]\n";
+    o += "body_m = [" + num(p.p_B.x()) + ", " + num(p.p_B.y()) + ", " + num(p.p_B.z()) + "]\n";
+    o += "camera_m = [" + num(p.p_C.x()) + ", " + num(p.p_C.y()) + ", " + num(p.p_C.z()) + "]\n";
+    o += "covariance_m2 = [\n";
+    for (int i = 0; i < 6; ++i) {
+      o += "  [";
+      for (int j = 0; j < 6; ++j) o += (j ? ", " : "") + num(p.cov(i, j));
+      o += "],\n";
+    }
+    o += "]\nframes = " + std::to_string(p.frames) +
+         "\nlearnt_unix_s = " + std::to_string(p.learnt_unix_s) + "\n";
+  }
   for (std::size_t i = 0; i < r.placement_count; ++i) {
     const core::RecordPlacement& p = r.placements[i];
     o += "\n[[placements]]\n";
@@ -243,7 +290,7 @@ class ImportParser : public toml_fields::TomlErrors {
     if (!keys(root, "",
               {"format", "format_version", "has_extrinsics", "R_inertial_camera", "euler_deg",
                "rms_deg", "time_unix_s", "time_utc", "camera", "tool_version", "intrinsics",
-               "placements"}))
+               "placements", "pivot"}))
       return false;
     const toml::node* fmt = root.get("format");
     if (fmt == nullptr || fmt->value<std::string>() != std::string(kExportFormat))
@@ -272,6 +319,9 @@ class ImportParser : public toml_fields::TomlErrors {
     r.placement_count = 0;
     if (const toml::node* pn = root.get("placements"))
       if (!parsePlacements(*pn, r)) return false;
+    r.has_pivot = false;
+    if (const toml::node* pv = root.get("pivot"))
+      if (!parsePivot(*pv, r)) return false;
     return true;
   }
 
@@ -389,6 +439,57 @@ class ImportParser : public toml_fields::TomlErrors {
     return true;
   }
 
+  bool vector3(const toml::table& t, const char* key, core::Vec3& v) {
+    const toml::node* n = t.get(key);
+    if (n == nullptr) return fail(&t, std::string("pivot.") + key, "missing");
+    const toml::array* a = n->as_array();
+    if (a == nullptr || a->size() != 3)
+      return fail(n, std::string("pivot.") + key, "expected 3 numbers (metres)");
+    for (std::size_t i = 0; i < 3; ++i) {
+      const std::optional<double> d = toml_fields::finiteNumber((*a)[i]);
+      if (!d) return fail(n, std::string("pivot.") + key, "expected 3 numbers (metres)");
+      v[static_cast<Eigen::Index>(i)] = *d;
+    }
+    return true;
+  }
+
+  bool parsePivot(const toml::node& pv, core::CalibrationRecord& r) {
+    const toml::table* t = pv.as_table();
+    if (t == nullptr) return fail(&pv, "pivot", "expected a table");
+    if (!keys(*t, "pivot.", {"body_m", "camera_m", "covariance_m2", "frames", "learnt_unix_s"}))
+      return false;
+    core::RecordPivot& p = r.pivot;
+    std::int64_t frames = 0;
+    if (!vector3(*t, "body_m", p.p_B) || !vector3(*t, "camera_m", p.p_C) ||
+        !integer(*t, "frames", "pivot.", frames, 0, 65535) ||
+        !integer(*t, "learnt_unix_s", "pivot.", p.learnt_unix_s, 0, INT64_MAX))
+      return false;
+    p.frames = static_cast<std::uint16_t>(frames);
+    const toml::node* cn = t->get("covariance_m2");
+    if (cn == nullptr) return fail(t, "pivot.covariance_m2", "missing");
+    const toml::array* rows = cn->as_array();
+    if (rows == nullptr || rows->size() != 6)
+      return fail(cn, "pivot.covariance_m2", "expected six rows of six numbers (m^2)");
+    for (std::size_t i = 0; i < 6; ++i) {
+      const toml::array* row = (*rows)[i].as_array();
+      if (row == nullptr || row->size() != 6)
+        return fail(cn, "pivot.covariance_m2", "expected six rows of six numbers (m^2)");
+      for (std::size_t j = 0; j < 6; ++j) {
+        const std::optional<double> d = toml_fields::finiteNumber((*row)[j]);
+        if (!d) return fail(&(*row)[j], "pivot.covariance_m2", "expected numbers");
+        p.cov(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(j)) = *d;
+      }
+    }
+    const double scale = p.cov.diagonal().cwiseAbs().maxCoeff();
+    if ((p.cov - p.cov.transpose()).cwiseAbs().maxCoeff() > 1e-6 * scale)
+      return fail(cn, "pivot.covariance_m2", "not symmetric");
+    p.cov = 0.5 * (p.cov + p.cov.transpose());
+    if (scale <= 0.0 || Eigen::LLT<core::PoseCovariance>(p.cov).info() != Eigen::Success)
+      return fail(cn, "pivot.covariance_m2", "not positive definite");
+    r.has_pivot = true;
+    return true;
+  }
+
   bool parsePlacements(const toml::node& pn, core::CalibrationRecord& r) {
     const toml::array* a = pn.as_array();
     if (a == nullptr || !a->is_array_of_tables())
@@ -447,7 +548,8 @@ int cmdCalib(int argc, char** argv) {
   if (positionals.size() > 0) action = positionals[0];
   if (positionals.size() > 1) file = positionals[1];
   const bool needs_file = action == "export" || action == "import" || action == "import-intrinsics";
-  const bool known = needs_file || action == "show" || action == "erase";
+  const bool known =
+      needs_file || action == "show" || action == "erase" || action == "forget-pivot";
   if (!known) {
     std::fprintf(stderr,
                  action.empty() ? "tagtruth calib: missing action\n"
@@ -542,6 +644,24 @@ int cmdCalib(int argc, char** argv) {
     std::printf("%s\n", msg.c_str());
     return kExitOk;
   }
+  if (action == "forget-pivot") {
+    core::CalibrationRecord r;
+    if (readCalibrationRecord(store, r, msg) != StoreReadResult::kOk) {
+      std::fprintf(stderr, "tagtruth calib forget-pivot: %s\n", msg.c_str());
+      return kExitFailure;
+    }
+    if (!r.has_pivot) {
+      std::printf("no pivot kept in %s: nothing to forget\n", store.c_str());
+      return kExitOk;
+    }
+    r.has_pivot = false;
+    if (!writeCalibrationRecord(store, r, msg)) {
+      std::fprintf(stderr, "tagtruth calib forget-pivot: %s\n", msg.c_str());
+      return kExitFailure;
+    }
+    std::printf("pivot forgotten, the calibration kept: %s\n", msg.c_str());
+    return kExitOk;
+  }
   // import-intrinsics
   ImportedIntrinsics imp;
   if (!importIntrinsicsFile(file, imp, msg)) {
@@ -564,6 +684,11 @@ int cmdCalib(int argc, char** argv) {
         "note: the stored R_IC was estimated with the previous intrinsics; run "
         "tagtruth calibrate again for the best result\n");
   }
+  if (r.has_pivot)
+    std::printf(
+        "note: the pivot kept with the calibration was learnt with the previous "
+        "intrinsics; it is dropped and the next run learns it again\n");
+  r.has_pivot = false;
   r.has_intrinsics = true;
   r.intrinsics = imp.intrinsics;
   (void)r.intrinsics_source.assign(file.c_str());

@@ -157,9 +157,10 @@ void Parser::parsePivot(const toml::table& t) {
   PivotConfig& p = out_.pivot;
   p.line = lineOf(t);
   checkKeys(t, s,
-            {"enabled", "lock_sigma_m", "moved_frames", "body_m", "camera_m", "sigma_m",
-             "covariance_m2"});
+            {"enabled", "use_store", "lock_sigma_m", "moved_frames", "body_m", "camera_m",
+             "sigma_m", "covariance_m2"});
   boolean(t, s, "enabled", p.enabled);
+  boolean(t, s, "use_store", p.use_store);
   number(t, s, "lock_sigma_m", p.lock_sigma_m, 0.0, false, 1.0);
   integer(t, s, "moved_frames", p.moved_frames, 1, 10000);
   number(t, s, "sigma_m", p.sigma_m, 0.0, true, 1.0);

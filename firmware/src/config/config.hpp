@@ -68,9 +68,13 @@ struct CameraConfig {
 
 // [pivot]: the air bearing's centre of rotation as a prior on the body's translation
 // (core/pivot_estimator.hpp, core/pivot_prior.hpp). Learnt from the first seconds of
-// motion unless body_m and camera_m give it.
+// motion unless body_m and camera_m give it, or the calibration store keeps one
+// (use_store, calibration/stored_pivot.hpp).
 struct PivotConfig {
   bool enabled = true;
+  // With the calibration from the store: hold the pivot the store keeps from the first
+  // frame, and keep there the one a run learns.
+  bool use_store = true;
   double lock_sigma_m = 0.002;
   int moved_frames = 5;
   std::optional<core::Vec3> body_m, camera_m;  // a known pivot: p_B and p_C, metres

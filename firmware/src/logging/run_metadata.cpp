@@ -158,6 +158,7 @@ bool RunMetadata::write(const Pipeline& pipeline, const hal::Clock& clock, bool 
   Json pv;
   pv["state"] = core::pivotStateName(pivot.state());
   pv["given"] = pivot.known();
+  pv["origin"] = pivotOriginName(description_.pivot_origin);
   pv["moves"] = pivot.moves();
   if (pivot.fitted()) {
     const core::Vec3& b = pivot.pivotInBody();

@@ -36,6 +36,18 @@ class NoOutputLinks final : public OutputLinks {
 };
 }  // namespace
 
+const char* pivotOriginName(PivotOrigin origin) {
+  switch (origin) {
+    case PivotOrigin::kLearnt:
+      return "learnt";
+    case PivotOrigin::kConfig:
+      return "config";
+    case PivotOrigin::kStore:
+      return "store";
+  }
+  return "learnt";
+}
+
 const char* latencyStageName(LatencyStage stage) {
   switch (stage) {
     case LatencyStage::kCapture:
@@ -122,6 +134,8 @@ std::unique_ptr<Pipeline> Pipeline::create(PipelineParts parts, const hal::Clock
         parts.pivot.covariance.isZero() ? core::PoseCovariance(v * core::PoseCovariance::Identity())
                                         : parts.pivot.covariance;
     p->pivot_.setKnown(*parts.pivot.body_m, *parts.pivot.camera_m, cov);
+    p->learning_beside_given_ = parts.learn_beside_given_pivot;
+    if (p->learning_beside_given_) p->pivot_beside_ = core::PivotEstimator(pc);
   }
   if (!TagDetector::checkImageSize(parts.detector, parts.intrinsics.width, parts.intrinsics.height,
                                    error))
@@ -338,6 +352,30 @@ void Pipeline::reportPivot(core::PivotEvent event, double t_s) {
   std::fflush(log_);
 }
 
+void Pipeline::learnBesideGivenPivot(double t_s) {
+  if (!pivot_.known()) {  // the given pivot moved: pivot_ learns it again itself
+    learning_beside_given_ = false;
+    return;
+  }
+  (void)pivot_beside_.addFrame(pose_);
+  if (!pose_.ok || pivot_beside_.state() != core::PivotState::kLocked) return;
+  // Tighter where it counts: the body's translation the pivot implies at this attitude
+  // (a learnt pivot is loose along the yaw axis in p_B and p_C alike, which cancels there).
+  const auto spread = [&](const core::PivotEstimator& e) {
+    return core::pivotResidualCovariance(*e.prior(), pose_.R_CB).trace();
+  };
+  if (spread(pivot_beside_) >= spread(pivot_)) return;
+  std::swap(pivot_, pivot_beside_);
+  learning_beside_given_ = false;
+  if (log_ == nullptr) return;
+  const core::Vec3 sb = pivot_.sigmaBody() * 1e3, sc = pivot_.sigmaCamera() * 1e3;
+  std::fprintf(log_,
+               "pivot: at t %.2f s this run's own fit (%d frames; sigma p_B %.2f %.2f %.2f mm, "
+               "p_C %.2f %.2f %.2f mm) is tighter than the given pivot: using it from now on\n",
+               t_s, pivot_.framesInFit(), sb.x(), sb.y(), sb.z(), sc.x(), sc.y(), sc.z());
+  std::fflush(log_);
+}
+
 void Pipeline::processFrame(const hal::Frame& frame, std::int64_t acquired_ns) {
   const std::int64_t age_ns = acquired_ns - frame.capture_time_ns;
   const bool on_loop_clock = age_ns >= 0 && age_ns <= kMaxPlausibleFrameAgeNs;
@@ -398,6 +436,7 @@ void Pipeline::processFrame(const hal::Frame& frame, std::int64_t acquired_ns) {
     have_last_t_CB_ = true;
   }
   if (pivot_enabled_) reportPivot(pivot_.addFrame(pose_), t_s);
+  if (learning_beside_given_) learnBesideGivenPivot(t_s);
   core::Euler321 measured;
   if (have_pose) {
     measured = core::inertialAttitude(R_IC_, pose_.R_CB);

@@ -56,8 +56,14 @@ class FrameObserver {
 };
 
 // Where the calibration, the intrinsics and the camera came from.
+// Where the pivot the loop starts with came from: none (learnt from the poses), [pivot]
+// body_m and camera_m, or the calibration store (calibration/stored_pivot.hpp).
+enum class PivotOrigin : std::uint8_t { kLearnt, kConfig, kStore };
+[[nodiscard]] const char* pivotOriginName(PivotOrigin origin);
+
 struct RunDescription {
   ResolvedCalibration calibration;
+  PivotOrigin pivot_origin = PivotOrigin::kLearnt;
   std::string intrinsics_origin;
   std::string camera;  // makeCamera's description (app/system.hpp)
 };
@@ -85,6 +91,12 @@ struct PipelineParts {
   double time_offset_s = 0.0;
   double readout_s = 0.0;
   PivotConfig pivot;  // [pivot]
+  // With a given pivot (pivot.body_m, camera_m): learn the pivot from the poses beside it
+  // and use this run's own once it is tighter (the trace of the body translation's
+  // covariance it implies at the current attitude, core::pivotResidualCovariance). Set for
+  // the pivot the calibration store keeps (calibration/stored_pivot.hpp), which a run that
+  // sees more of the testbed's attitudes than the run that learnt it can better.
+  bool learn_beside_given_pivot = false;
   // The camera stamps frames on the loop's monotonic clock (V4L2, libcamera, the simulator
   // in real time): utc_s then comes from the run's WallClockMapping. Otherwise (replay,
   // the simulator's own time) only a frame's own utc_ns gives one.
@@ -236,6 +248,8 @@ class Pipeline {
   // Moves the corners to the frame's time (rolling shutter); returns the set to solve on.
   [[nodiscard]] const core::DetectionSet& rollingShutterCorrected(const core::Mat3* predicted_R_CB);
   void reportPivot(core::PivotEvent event, double t_s);
+  // PipelineParts::learn_beside_given_pivot, once per frame after pivot_ saw the pose.
+  void learnBesideGivenPivot(double t_s);
 
   const hal::Clock* clock_ = nullptr;
   std::unique_ptr<hal::Camera> camera_;
@@ -294,6 +308,10 @@ class Pipeline {
   [[nodiscard]] double frameUtcSeconds(const hal::Frame& frame);
   bool pivot_enabled_ = true;
   core::PivotEstimator pivot_;
+  // PipelineParts::learn_beside_given_pivot: learns while pivot_ holds the given pivot;
+  // swapped in (no allocation) once tighter.
+  bool learning_beside_given_ = false;
+  core::PivotEstimator pivot_beside_;
   std::FILE* log_ = stderr;
   bool have_last_t_CB_ = false;
   core::Vec3 last_t_CB_ = core::Vec3::Zero();

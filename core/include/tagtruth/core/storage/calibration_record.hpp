@@ -12,6 +12,10 @@
 //     attitude in I), f64 residual_deg, f64 loo_residual_deg, u16 frames, u16 tags
 //   u8 camera length + bytes, u8 tool_version length + bytes, u8 intrinsics_source
 //     length + bytes
+// Payload version 2: version 1's fields (flags bit 2: has pivot), then, with the pivot:
+//   f64[3] p_B, f64[3] p_C (metres), f64[21] the covariance of [p_B; p_C] (m^2, its upper
+//   triangle row by row), i64 learnt_unix_s, u16 frames (in its fit)
+// A record without a pivot is written as version 1, so that an older tool still reads it.
 #pragma once
 
 #include <array>
@@ -21,14 +25,16 @@
 
 #include "tagtruth/core/geometry/camera_model.hpp"
 #include "tagtruth/core/geometry/rotation.hpp"
+#include "tagtruth/core/vision/tag_pose.hpp"
 
 namespace tagtruth::core {
 
-inline constexpr std::uint16_t kCalibrationPayloadVersion = 1;
+inline constexpr std::uint16_t kCalibrationPayloadVersion = 2;  // the newest this tool reads
 inline constexpr std::size_t kMaxRecordPlacements = 16;
 inline constexpr std::size_t kRecordTextCapacity = 96;  // bytes, including the NUL
-// Upper bound of an encoded payload (fits one 4 KiB sector with room to spare).
-inline constexpr std::size_t kMaxCalibrationPayloadBytes = 1024;
+// Upper bound of an encoded payload (fits one 4 KiB sector with room to spare; the
+// fullest record, 16 placements, three full texts and a pivot, takes 1391 bytes).
+inline constexpr std::size_t kMaxCalibrationPayloadBytes = 2048;
 
 // A fixed-capacity, NUL-terminated string (no heap in core).
 struct RecordText {
@@ -48,6 +54,16 @@ struct RecordPlacement {
   std::uint16_t tags = 0;         // plate tags seen (mean over the frames, rounded)
 };
 
+// The air bearing's pivot a run learnt with this calibration (core/pivot_estimator.hpp),
+// so that the next start holds it from its first frame.
+struct RecordPivot {
+  Vec3 p_B = Vec3::Zero();                      // in B, metres
+  Vec3 p_C = Vec3::Zero();                      // in C, metres
+  PoseCovariance cov = PoseCovariance::Zero();  // of [p_B; p_C], m^2
+  std::int64_t learnt_unix_s = 0;               // when the run that learnt it ended
+  std::uint16_t frames = 0;                     // frames in its fit
+};
+
 struct CalibrationRecord {
   bool has_extrinsics = false;  // false: the record holds imported intrinsics only
   Mat3 R_IC = Mat3::Identity();
@@ -60,6 +76,8 @@ struct CalibrationRecord {
   RecordText camera;             // camera identity: source string / device name
   RecordText tool_version;       // tagtruth version that wrote the record
   RecordText intrinsics_source;  // config, or the imported file's path
+  bool has_pivot = false;
+  RecordPivot pivot;
 };
 
 enum class RecordCodecStatus {
@@ -67,7 +85,8 @@ enum class RecordCodecStatus {
   kBufferTooSmall,
   kTruncated,           // payload ends before its fields do
   kUnsupportedVersion,  // written by a newer tool
-  kBadValue,            // non-finite number, R_IC not a rotation, bad counts
+  kBadValue,            // non-finite number, R_IC not a rotation, bad counts, a pivot
+                        // covariance that is not one
 };
 
 [[nodiscard]] const char* recordCodecStatusName(RecordCodecStatus s);
