@@ -20,6 +20,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <map>
 #include <sstream>
 #include <string>
@@ -128,6 +129,67 @@ TEST_F(RunCli, RecordThenReplayGivesTheSameFilteredAttitude) {
     }
   }
   EXPECT_EQ(compared, 10) << "CSV columns changed? header has " << header.size();
+}
+
+// The pivot kept in the calibration store (calibration/stored_pivot.hpp), as a facility
+// uses it: calibrate, a first run learns the pivot and keeps it, the next run holds it
+// from its first frame and records, and the recording replays to the same attitude.
+TEST_F(RunCli, TheCalibrationStoreKeepsThePivotForTheNextStartAndItsReplay) {
+  write("sim.toml",
+        "[camera]\nsource = \"sim\"\n[calibration]\nstore = \"" + path("cal.img") + "\"\n");
+  Child calibrate(
+      {"calibrate", "--config", path("sim.toml"), "--yes", "--frames-per-placement", "3"});
+  ASSERT_EQ(calibrate.wait(), 0) << calibrate.output();
+
+  Child first({"run", "--config", path("sim.toml"), "--no-live", "--frames", "120"});
+  ASSERT_EQ(first.wait(), 0) << first.output();
+  EXPECT_EQ(first.output().find("pivot: from the calibration store"), std::string::npos);
+  EXPECT_NE(first.output().find("pivot: kept in the calibration store"), std::string::npos)
+      << first.output();
+  Child shown({"calib", "show", "--config", path("sim.toml")});
+  ASSERT_EQ(shown.wait(), 0);
+  EXPECT_NE(shown.output().find("pivot: p_B ["), std::string::npos) << shown.output();
+
+  Child second({"run", "--config", path("sim.toml"), "--no-live", "--frames", "60", "--record",
+                path("rec"), "--csv", path("live.csv")});
+  ASSERT_EQ(second.wait(), 0) << second.output();
+  EXPECT_NE(second.output().find("pivot: from the calibration store"), std::string::npos)
+      << second.output();
+  const auto live = readCsv(path("live.csv"));
+  ASSERT_EQ(live.size(), 61u);
+  std::map<std::string, std::size_t> col;
+  for (std::size_t i = 0; i < live[0].size(); ++i) col[live[0][i]] = i;
+  ASSERT_EQ(col.count("flags"), 1u);
+  // Held from the first frame: every measured frame's pose used the pivot prior (32).
+  int measured = 0;
+  for (std::size_t r = 1; r < live.size(); ++r) {
+    const int flags = std::atoi(live[r][col["flags"]].c_str());
+    if ((flags & 2) == 0) continue;
+    ++measured;
+    EXPECT_NE(flags & 32, 0) << "row " << r;
+  }
+  EXPECT_GT(measured, 50);
+  std::ifstream meta(path("live.csv.json"));
+  const std::string json((std::istreambuf_iterator<char>(meta)), std::istreambuf_iterator<char>());
+  EXPECT_NE(json.find("\"origin\": \"store\""), std::string::npos) << json;
+
+  // The recording carries the pivot the run started with: its replay gives the same.
+  Child replay({"replay", path("rec"), "--csv", path("replay.csv")});
+  ASSERT_EQ(replay.wait(), 0) << replay.output();
+  const auto again = readCsv(path("replay.csv"));
+  ASSERT_EQ(again.size(), live.size());
+  for (const char* name : {"roll_deg", "pitch_deg", "yaw_deg", "sigma_pitch_deg", "flags"})
+    for (std::size_t r = 1; r < live.size(); ++r)
+      EXPECT_NEAR(std::atof(live[r][col[name]].c_str()), std::atof(again[r][col[name]].c_str()),
+                  1e-6)
+          << name << " row " << r;
+
+  Child forget({"calib", "forget-pivot", "--config", path("sim.toml")});
+  ASSERT_EQ(forget.wait(), 0) << forget.output();
+  Child third({"run", "--config", path("sim.toml"), "--no-live", "--frames", "5"});
+  ASSERT_EQ(third.wait(), 0) << third.output();
+  EXPECT_EQ(third.output().find("pivot: from the calibration store"), std::string::npos)
+      << third.output();
 }
 
 TEST_F(RunCli, LivePageAndControlSocketComeFromTheConfig) {

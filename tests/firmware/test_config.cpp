@@ -252,6 +252,7 @@ TEST(Config, EveryErrorNamesFileLineSectionAndKey) {
       {"[pivot]\nbody_m = [0, 0, 0]\n",
        "[pivot] body_m: a known pivot needs both body_m and camera_m", 2},
       {"[pivot]\nmoved_frames = 0\n", "[pivot] moved_frames", 2},
+      {"[pivot]\nrefine = true\n", "[pivot] refine: refines a given pivot: give body_m", 2},
       {"[pivot]\nlock_sigma_m = 0\n", "[pivot] lock_sigma_m", 2},
       {"[pivot]\ncentre = 1\n", "[pivot]: unknown key 'centre'", 2},
       {"[pivot]\ncovariance_m2 = [[1e-6,0,0,0,0,0],[0,1e-6,0,0,0,0],[0,0,1e-6,0,0,0],"
@@ -533,6 +534,9 @@ TEST(Config, TimeAndPivotKeysAreRead) {
   EXPECT_FALSE(parseOk("[pivot]\nenabled = false\n").pivot.enabled);
   EXPECT_TRUE(d.pivot.use_store);
   EXPECT_FALSE(parseOk("[pivot]\nuse_store = false\n").pivot.use_store);
+  EXPECT_FALSE(c.pivot.refine);
+  EXPECT_TRUE(parseOk("[pivot]\nbody_m = [0, 0, 0]\ncamera_m = [0, 0, 2]\nrefine = true\n")
+                  .pivot.refine);
   // A learnt pivot's whole covariance, as a run's metadata gives it (pivot.covariance_m2).
   const Config l = parseOk(
       "[pivot]\nbody_m = [0, 0, 0.1]\ncamera_m = [0.1, 0.2, 2.0]\ncovariance_m2 = [\n"
@@ -629,6 +633,33 @@ TEST(Config, RecordingTomlHasNoTokenInAnySpellingAndParsesBack) {
     ASSERT_TRUE(back.camera.fx.has_value());
     EXPECT_EQ(*back.camera.fx, 812.5);
   }
+}
+
+// A recording of a run that started with the calibration store's pivot carries it in
+// [pivot], bit for bit, whatever [pivot] the file had (recordingTomlWithPivot).
+TEST(Config, RecordingTomlWithThePivotParsesBackToTheSamePivot) {
+  Config c;
+  std::string error;
+  ASSERT_TRUE(parseConfig("[camera]\nsource = \"sim\"\n[pivot]\nlock_sigma_m = 0.003\n"
+                          "[calibration]\nstore = \"lab.img\"\n",
+                          "lab.toml", c, error))
+      << error;
+  const core::Vec3 p_B(0.0012345678901234567, -3.3e-4, 0.15);
+  const core::Vec3 p_C(0.0074, 0.21252736900045571, 2.1327475252751658);
+  core::PoseCovariance cov = core::PoseCovariance::Identity() * 2.0290555443489207e-06;
+  cov(0, 5) = cov(5, 0) = 3.1119673387965761e-07;
+  const std::string text = recordingTomlWithPivot(c.recording_toml, p_B, p_C, cov);
+  Config back;
+  ASSERT_TRUE(parseConfig(text, "config.toml", back, error)) << error << "\n" << text;
+  ASSERT_TRUE(back.pivot.body_m && back.pivot.camera_m) << text;
+  EXPECT_EQ(*back.pivot.body_m, p_B);
+  EXPECT_EQ(*back.pivot.camera_m, p_C);
+  EXPECT_EQ(back.pivot.covariance, cov);
+  EXPECT_TRUE(back.pivot.refine);
+  EXPECT_FALSE(back.pivot.use_store);
+  EXPECT_DOUBLE_EQ(back.pivot.lock_sigma_m, 0.003);  // the file's own keys stay
+  EXPECT_EQ(back.calibration.store, "lab.img");
+  EXPECT_EQ(text.rfind("# the configuration of this recording: lab.toml", 0), 0u) << text;
 }
 
 TEST(Config, OutputsNameTheirMavlinkMessagesAndNativeVersion) {

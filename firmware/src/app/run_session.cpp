@@ -73,7 +73,7 @@ int runSession(const Config& config, const RunSessionOptions& options) {
   std::string error;
   // What a raw recording carries as config.toml: the file as read, or a note that the
   // built-in configuration (which `tagtruth replay` uses without a file) was running.
-  const std::string config_text =
+  std::string config_text =
       options.config_path.empty()
           ? std::string("# tagtruth run without --config: the built-in simulated testbed.\n")
           : config.recording_toml;
@@ -89,6 +89,10 @@ int runSession(const Config& config, const RunSessionOptions& options) {
     std::fprintf(stderr, "tagtruth run: %s\n", error.c_str());
     return kExitFailure;
   }
+  // The store's pivot goes into a recording's config.toml, so that its replay starts from it.
+  if (parts.description.pivot_origin == PivotOrigin::kStore)
+    config_text = recordingTomlWithPivot(config_text, *parts.pivot.body_m, *parts.pivot.camera_m,
+                                         parts.pivot.covariance);
   const core::CameraIntrinsics K = parts.intrinsics;
   const ResolvedCalibration calibration = parts.description.calibration;
   hal::Clock& clock = system.clock();

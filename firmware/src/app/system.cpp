@@ -94,6 +94,7 @@ bool makePipelineParts(const Config& config, const RunSetup& setup, PipelinePart
       !replaying && (config.camera.kind != SourceKind::kSim || setup.realtime);
   parts.description.pivot_origin =
       config.pivot.body_m ? PivotOrigin::kConfig : PivotOrigin::kLearnt;
+  parts.learn_beside_given_pivot = config.pivot.body_m && config.pivot.refine;
   std::string pivot_line;
   if (storedPivotApplies(config, cal, replaying)) {
     const core::RecordPivot& stored = *cal.stored->pivot;

@@ -158,9 +158,10 @@ void Parser::parsePivot(const toml::table& t) {
   p.line = lineOf(t);
   checkKeys(t, s,
             {"enabled", "use_store", "lock_sigma_m", "moved_frames", "body_m", "camera_m",
-             "sigma_m", "covariance_m2"});
+             "sigma_m", "covariance_m2", "refine"});
   boolean(t, s, "enabled", p.enabled);
   boolean(t, s, "use_store", p.use_store);
+  boolean(t, s, "refine", p.refine);
   number(t, s, "lock_sigma_m", p.lock_sigma_m, 0.0, false, 1.0);
   integer(t, s, "moved_frames", p.moved_frames, 1, 10000);
   number(t, s, "sigma_m", p.sigma_m, 0.0, true, 1.0);
@@ -168,6 +169,11 @@ void Parser::parsePivot(const toml::table& t) {
   if (numbers<3>(t, s, "body_m", v)) p.body_m = core::Vec3(v[0], v[1], v[2]);
   if (numbers<3>(t, s, "camera_m", v)) p.camera_m = core::Vec3(v[0], v[1], v[2]);
   if (failed()) return;
+  if (p.refine && !p.body_m) {
+    fail(lineOf(*t.get("refine")), s + " refine",
+         "refines a given pivot: give body_m and camera_m too");
+    return;
+  }
   if (p.body_m.has_value() != p.camera_m.has_value()) {
     const toml::node* n = t.get(p.body_m ? "body_m" : "camera_m");
     fail(lineOf(*n), s + (p.body_m ? " body_m" : " camera_m"),
@@ -568,6 +574,39 @@ std::string recordingToml(toml::table root, const std::string& path) {
 }
 
 }  // namespace
+
+std::string recordingTomlWithPivot(const std::string& recording_toml, const core::Vec3& p_B,
+                                   const core::Vec3& p_C, const core::PoseCovariance& cov) {
+  toml::table root;
+  try {
+    root = toml::parse(recording_toml);
+  } catch (const toml::parse_error&) {
+    return recording_toml;  // not ours to mend: the recording keeps the file as read
+  }
+  toml::table* pivot = root["pivot"].as_table();
+  if (pivot == nullptr) pivot = root.insert_or_assign("pivot", toml::table{}).first->second.as_table();
+  const auto vec = [](const core::Vec3& v) { return toml::array{v.x(), v.y(), v.z()}; };
+  toml::array rows;
+  for (int i = 0; i < 6; ++i) {
+    toml::array row;
+    for (int j = 0; j < 6; ++j) row.push_back(cov(i, j));
+    rows.push_back(std::move(row));
+  }
+  pivot->erase("sigma_m");
+  pivot->insert_or_assign("body_m", vec(p_B));
+  pivot->insert_or_assign("camera_m", vec(p_C));
+  pivot->insert_or_assign("covariance_m2", std::move(rows));
+  pivot->insert_or_assign("refine", true);
+  pivot->insert_or_assign("use_store", false);
+  const std::size_t first_line = recording_toml.find('\n');
+  std::ostringstream o;
+  if (recording_toml.rfind('#', 0) == 0 && first_line != std::string::npos)
+    o << recording_toml.substr(0, first_line + 1);
+  o << "# [pivot] body_m, camera_m, covariance_m2, refine: the pivot the run started with, from "
+       "the calibration store\n"
+    << toml::toml_formatter{root} << "\n";
+  return o.str();
+}
 
 Config defaultConfig() {
   Config c;

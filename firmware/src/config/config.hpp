@@ -82,6 +82,10 @@ struct PivotConfig {
   // covariance_m2: the whole covariance of [p_B; p_C] (m^2), e.g. of a pivot learnt by an
   // earlier run (its metadata's pivot.covariance_m2) or pass; zero: sigma_m per coordinate.
   core::PoseCovariance covariance = core::PoseCovariance::Zero();
+  // refine (with body_m, camera_m): learn the pivot from the poses beside the given one and
+  // use this run's own fit once it is tighter (PipelineParts::learn_beside_given_pivot), as
+  // the calibration store's pivot is; false: held as given for the whole run.
+  bool refine = false;
   int line = 0;
 };
 
@@ -172,6 +176,13 @@ struct Config {
                                std::string& error);
 // Reads and parses a file.
 [[nodiscard]] bool loadConfig(const std::string& path, Config& out, std::string& error);
+
+// Config::recording_toml with the pivot a run started with written into [pivot] (body_m,
+// camera_m, covariance_m2, refine = true, use_store = false), so that a replay of its
+// recording starts from the same pivot as the run did (calibration/stored_pivot.hpp).
+[[nodiscard]] std::string recordingTomlWithPivot(const std::string& recording_toml,
+                                                 const core::Vec3& p_B, const core::Vec3& p_C,
+                                                 const core::PoseCovariance& cov);
 
 // run/replay need a tag layout: [[tags]], or source = "sim" (its own). False with a
 // message otherwise. (detect does not: it reports whatever tags it sees.)

@@ -318,6 +318,7 @@ bool wholeRunPivot(const core::PivotEstimator& pivot, PivotConfig& held) {
   held.body_m = pivot.pivotInBody();
   held.camera_m = pivot.pivotInCamera();
   held.covariance = pivot.covariance();
+  held.refine = false;  // held as given for the whole pass
   return true;
 }
 
