@@ -535,8 +535,8 @@ TEST(Config, TimeAndPivotKeysAreRead) {
   EXPECT_TRUE(d.pivot.use_store);
   EXPECT_FALSE(parseOk("[pivot]\nuse_store = false\n").pivot.use_store);
   EXPECT_FALSE(c.pivot.refine);
-  EXPECT_TRUE(parseOk("[pivot]\nbody_m = [0, 0, 0]\ncamera_m = [0, 0, 2]\nrefine = true\n")
-                  .pivot.refine);
+  EXPECT_TRUE(
+      parseOk("[pivot]\nbody_m = [0, 0, 0]\ncamera_m = [0, 0, 2]\nrefine = true\n").pivot.refine);
   // A learnt pivot's whole covariance, as a run's metadata gives it (pivot.covariance_m2).
   const Config l = parseOk(
       "[pivot]\nbody_m = [0, 0, 0.1]\ncamera_m = [0.1, 0.2, 2.0]\ncovariance_m2 = [\n"
@@ -576,7 +576,7 @@ TEST(Config, FilterModelPaperAndTheNewKeys) {
   ASSERT_TRUE(parseConfig("[filter]\nmodel = \"paper\"\ngate_sigma = 3\n", "t.toml", c, error))
       << error;
   EXPECT_FALSE(c.filter.acceleration_state);
-  EXPECT_FALSE(c.filter.two_models);
+  EXPECT_FALSE(c.filter.model_mixture);
   EXPECT_TRUE(c.filter.torque_free);
   EXPECT_EQ(c.filter.gate, core::GateKind::kPaper);
   EXPECT_EQ(c.filter.init_frames, 2u);
@@ -590,17 +590,23 @@ TEST(Config, FilterModelPaperAndTheNewKeys) {
   EXPECT_EQ(c.filter.gate, core::GateKind::kPaper);
   EXPECT_TRUE(c.filter.acceleration_state);
   EXPECT_NEAR(c.filter.accel_psd.x(), 200.0 * core::kRadPerDeg * core::kRadPerDeg, 1e-15);
-  EXPECT_FALSE(c.filter.two_models);
+  EXPECT_FALSE(c.filter.model_mixture);
   EXPECT_TRUE(c.filter.torque_free);
   EXPECT_DOUBLE_EQ(c.filter.gate_probability, 0.99);
   EXPECT_EQ(c.filter.recovery_frames, 0u);
   EXPECT_EQ(c.filter.init_frames, 5u);
   EXPECT_NEAR(c.filter.init_sigma_accel_radps2.y(), core::deg2rad(30.0), 1e-15);
   EXPECT_DOUBLE_EQ(c.measurement_noise.corner_sigma_px, 0.2);
+  // model_mixture is the switch's name; two_models (above), its older one, still reads.
+  ASSERT_TRUE(parseConfig("[filter]\nmodel_mixture = false\n", "t.toml", c, error)) << error;
+  EXPECT_FALSE(c.filter.model_mixture);
+  EXPECT_FALSE(
+      parseConfig("[filter]\nmodel_mixture = false\ntwo_models = false\n", "t.toml", c, error));
+  EXPECT_NE(error.find("two_models: the older name of model_mixture"), std::string::npos) << error;
   // The defaults: the acceleration model, chi-square gate, corner noise estimated.
   ASSERT_TRUE(parseConfig("", "t.toml", c, error)) << error;
   EXPECT_TRUE(c.filter.acceleration_state);
-  EXPECT_TRUE(c.filter.two_models);
+  EXPECT_TRUE(c.filter.model_mixture);
   EXPECT_EQ(c.filter.gate, core::GateKind::kChiSquare);
   EXPECT_DOUBLE_EQ(c.measurement_noise.corner_sigma_px, 0.0);
 }
@@ -640,9 +646,10 @@ TEST(Config, RecordingTomlHasNoTokenInAnySpellingAndParsesBack) {
 TEST(Config, RecordingTomlWithThePivotParsesBackToTheSamePivot) {
   Config c;
   std::string error;
-  ASSERT_TRUE(parseConfig("[camera]\nsource = \"sim\"\n[pivot]\nlock_sigma_m = 0.003\n"
-                          "[calibration]\nstore = \"lab.img\"\n",
-                          "lab.toml", c, error))
+  ASSERT_TRUE(
+      parseConfig("[camera]\nsource = \"sim\"\n[pivot]\nlock_sigma_m = 0.003\n"
+                  "[calibration]\nstore = \"lab.img\"\n",
+                  "lab.toml", c, error))
       << error;
   const core::Vec3 p_B(0.0012345678901234567, -3.3e-4, 0.15);
   const core::Vec3 p_C(0.0074, 0.21252736900045571, 2.1327475252751658);

@@ -83,7 +83,7 @@ TEST(ExampleConfig, LoadsAndSaysWhatItsCommentsSay) {
   // What the file leaves out keeps the defaults.
   const Config d = defaultConfig();
   EXPECT_EQ(c.pivot.enabled, d.pivot.enabled);
-  EXPECT_EQ(c.filter.two_models, d.filter.two_models);
+  EXPECT_EQ(c.filter.model_mixture, d.filter.model_mixture);
 }
 
 // The commented-out settings are there to be switched on: uncommented, every one must be

@@ -52,7 +52,7 @@ double angleError(const core::ekf::StateVector& x, double t) {
 
 TEST(FixedLagSmoother, LagAsLongAsTheRunIsTheRtsSmoother) {
   core::EkfConfig c;
-  c.two_models = false;
+  c.model_mixture = false;
   const MeasuredRun run = makeRun(60, 1);
   core::MultiModelEkf ekf(c);
   FixedLagSmoother lag;

@@ -82,7 +82,7 @@ EkfConfig EkfConfig::paper() {
   // lag drives the 2-sigma gate into rejecting every measurement.
   c.rate_psd = Vec3(25.0, 25.0, 50.0) * (kRadPerDeg * kRadPerDeg);
   c.accel_psd = Vec3::Zero();
-  c.two_models = false;
+  c.model_mixture = false;
   c.meas_sigma_rad = Vec3::Constant(deg2rad(1.0));
   c.gate = GateKind::kPaper;
   c.gate_sigma = 2.0;

@@ -25,7 +25,7 @@ double MultiModelEkf::stepLogLikelihood(const EkfStepResult& r, double nis_cap) 
 
 MultiModelEkf::MultiModelEkf(const EkfConfig& config)
     : config_(config),
-      model_count_(config.two_models ? kModels : 1),
+      model_count_(config.model_mixture ? kModels : 1),
       nis_cap_(chiSquareQuantile(std::clamp(config.gate_probability, 1e-6, 1.0 - 1e-12), 3)),
       models_{AttitudeEkf(modelConfig(config, kManoeuvre)),
               AttitudeEkf(modelConfig(config, kQuiet)), AttitudeEkf(modelConfig(config, kMiddle))} {

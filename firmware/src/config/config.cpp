@@ -381,6 +381,7 @@ void Parser::parseFilter(const toml::table& t) {
              "corner_modes",
              "edge_bias",
              "carried_error",
+             "model_mixture",
              "two_models",
              "quiet_accel_ratio",
              "quiet_angle_ratio",
@@ -404,7 +405,13 @@ void Parser::parseFilter(const toml::table& t) {
   }
   if (vec3(t, s, "inertia_kgm2", v, 0.0, false)) f.inertia_kgm2 = v;
   if (boolean(t, s, "torque_free", flag)) f.torque_free = flag;
-  if (boolean(t, s, "two_models", flag)) f.two_models = flag;
+  // two_models: the older name of model_mixture, from before the third model.
+  if (t.get("model_mixture") != nullptr && t.get("two_models") != nullptr) {
+    fail(lineOf(*t.get("two_models")), s + " two_models",
+         "the older name of model_mixture: give one of them");
+  } else if (boolean(t, s, "model_mixture", flag) || boolean(t, s, "two_models", flag)) {
+    f.model_mixture = flag;
+  }
   if (number(t, s, "quiet_accel_ratio", d, 0.0, false, 1.0)) f.quiet_accel_ratio = d;
   if (number(t, s, "quiet_angle_ratio", d, 0.0, false, 1.0)) f.quiet_angle_ratio = d;
   if (vec3(t, s, "rate_psd", v, 0.0, true)) f.rate_psd = v * kDeg2;    // (deg/s)^2/s
@@ -584,7 +591,8 @@ std::string recordingTomlWithPivot(const std::string& recording_toml, const core
     return recording_toml;  // not ours to mend: the recording keeps the file as read
   }
   toml::table* pivot = root["pivot"].as_table();
-  if (pivot == nullptr) pivot = root.insert_or_assign("pivot", toml::table{}).first->second.as_table();
+  if (pivot == nullptr)
+    pivot = root.insert_or_assign("pivot", toml::table{}).first->second.as_table();
   const auto vec = [](const core::Vec3& v) { return toml::array{v.x(), v.y(), v.z()}; };
   toml::array rows;
   for (int i = 0; i < 6; ++i) {

@@ -16,7 +16,7 @@ void FixedLagSmoother::configure(int lag_frames) {
 void FixedLagSmoother::push(const core::MultiModelEkf& estimator, bool stale) {
   if (lag_ == 0) return;
   if (count_ == capacity_) pop();  // the caller should have popped: keep the newest
-  const int models = estimator.config().two_models ? core::MultiModelEkf::kModels : 1;
+  const int models = estimator.config().model_mixture ? core::MultiModelEkf::kModels : 1;
   models_ = models;
   Entry& e = at(count_);
   for (int j = 0; j < models; ++j) {

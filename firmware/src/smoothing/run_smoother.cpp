@@ -131,7 +131,7 @@ std::vector<core::SmoothedState> smoothModels(const std::vector<RecordedFrame>& 
                                               const core::EkfConfig& filter,
                                               const std::vector<GateDecision>& decisions,
                                               std::vector<Pass>& passes) {
-  const int models = filter.two_models ? core::MultiModelEkf::kModels : 1;
+  const int models = filter.model_mixture ? core::MultiModelEkf::kModels : 1;
   passes.assign(static_cast<std::size_t>(models), Pass{});
   std::vector<std::vector<core::SmoothedState>> smoothed;
   for (int j = 0; j < models; ++j) {

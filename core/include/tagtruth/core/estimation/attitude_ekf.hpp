@@ -69,10 +69,10 @@ struct EkfConfig {
   // one above, a quiet one with accel_psd * quiet_accel_ratio and angle_psd *
   // quiet_angle_ratio, and a middle one with accel_psd * sqrt(quiet_accel_ratio) and the
   // quiet one's angle noise, blended by their recent likelihoods. Off: the manoeuvring
-  // model alone. (The name is older than the third model.) The quiet model's angles are quieter
-  // too: with angle_psd's 0.018 deg per frame the smoother could average no more than a frame or
-  // two of 0.01 deg measurements (docs/filter.md "Smoothed truth").
-  bool two_models = true;
+  // model alone ([filter] model_mixture; two_models is its older name). The quiet model's angles
+  // are quieter too: with angle_psd's 0.018 deg per frame the smoother could average no more than a
+  // frame or two of 0.01 deg measurements (docs/filter.md "Smoothed truth").
+  bool model_mixture = true;
   double quiet_accel_ratio = 0.01;
   double quiet_angle_ratio = 0.01;
   // Forgetting factor per step of the models' log-likelihood sums (0.9: about 10 frames).

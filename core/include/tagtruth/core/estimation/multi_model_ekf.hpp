@@ -51,7 +51,7 @@ class MultiModelEkf {
   static constexpr int kQuiet = 1;
   static constexpr int kMiddle = 2;
 
-  // config.two_models false: the manoeuvring model alone (the others are not stepped).
+  // config.model_mixture false: the manoeuvring model alone (the others are not stepped).
   // (The key's name is older than the third model: true runs all kModels.)
   explicit MultiModelEkf(const EkfConfig& config = EkfConfig{});
 
