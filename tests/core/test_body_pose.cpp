@@ -310,6 +310,59 @@ TEST(BodyPose, WrongPredictionDoesNotOverrideUnambiguousImage) {
   EXPECT_GT(tested, 30);
 }
 
+// Two small coplanar tags seen obliquely (the hard preset's face: 17 px tags, 50-65 deg
+// from face on, 0.25 px corner noise) can both flip alike: the joint fit then has a second minimum
+// as good as the true one that no tag's own candidates lead to. Started from the prediction too,
+// the solver finds the true one and takes it (bench_filter_mc --vary-motion, hard: two-tag poses
+// 25-31 deg off at 0.26 px before).
+TEST(BodyPose, ObliqueCoplanarPairFlippedAlikeIsFoundFromThePrediction) {
+  CameraIntrinsics K;
+  K.width = 640;
+  K.height = 480;
+  K.fx = K.fy = 560.0;
+  K.cx = 319.5;
+  K.cy = 239.5;
+  TagLayout layout;
+  for (int i = 0; i < 2; ++i) {
+    TagPlacement t;
+    t.id = 30 + i;
+    t.size_m = 0.06;
+    t.R_BT = sideFaceR_BT();
+    t.p_B = Vec3(0.0, i == 0 ? -0.08 : 0.08, 0.0);
+    ASSERT_TRUE(layout.add(t));
+  }
+  std::mt19937 rng(66);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  int tested = 0, wrong_without = 0, wrong_with = 0, found = 0;
+  for (int trial = 0; trial < 400; ++trial) {
+    const double view = deg2rad(50.0 + 7.5 * (1.0 + u(rng)));
+    Vec3 axis(u(rng), 1.0, 0.0);
+    const Mat3 R_CB = nominalR_CB() * expSO3(view * axis.normalized());
+    const Vec3 t_CB(0.1 * u(rng), 0.1 * u(rng), 2.0);
+    DetectionSet det;
+    if (!render(K, layout, R_CB, t_CB, 0.25, rng, det)) continue;
+    ++tested;
+    for (const bool seed : {false, true}) {
+      BodyPoseOptions options;
+      options.seed_from_prediction = seed;
+      BodyPoseSolver solver(options);
+      BodyPoseResult r;
+      ASSERT_TRUE(solver.solve(K, layout, det, &R_CB, r));
+      const double error_deg = rad2deg(rotationAngleBetween(r.R_CB, R_CB));
+      if (error_deg > 5.0) ++(seed ? wrong_with : wrong_without);
+      if (seed && r.used_prediction && !r.ambiguous) ADD_FAILURE() << "used without a rival";
+      if (seed && error_deg <= 5.0 && r.used_prediction) ++found;
+    }
+  }
+  std::printf(
+      "[ body pose ] 2 coplanar 17 px tags, 50-65 deg from face on, prediction true: flipped "
+      "pose in %d of %d without the prediction's seed, %d with it (%d found from it)\n",
+      wrong_without, tested, wrong_with, found);
+  EXPECT_GT(tested, 200);
+  EXPECT_GT(wrong_without, 2);  // the case is real (9 here)
+  EXPECT_EQ(wrong_with, 0);
+}
+
 TEST(BodyPose, UnknownAndDuplicateIdsAreIgnored) {
   const CameraIntrinsics K = designCamera(true);
   const TagLayout layout = spreadLayout(3);

@@ -269,6 +269,27 @@ bool BodyPoseSolver::solve(const CameraIntrinsics& K, const TagLayout& layout,
       out.unrefined = false;
     }
   }
+  if (options_.seed_from_prediction && !out.ambiguous && predicted_R_CB != nullptr &&
+      rotationAngleBetween(*predicted_R_CB, R_CB) > options_.distinct_attitude_rad) {
+    // The prediction as one more seed: a minimum no tag's candidates hold.
+    Mat3 R_P = *predicted_R_CB;
+    Vec3 t_P = t_CB;
+    const int solves = refinePose(K, points_.data(), observed_.data(), n, refine, R_P, t_P);
+    if (solves >= 0) {
+      out.iterations += solves;
+      const double cost_P =
+          reprojectionCost(K, points_.data(), observed_.data(), n, options_.huber_px, R_P, t_P);
+      if (cost_P <= band_cost && rotationAngleBetween(R_P, R_CB) > options_.distinct_attitude_rad &&
+          rotationAngleBetween(*predicted_R_CB, R_P) <
+              rotationAngleBetween(*predicted_R_CB, R_CB) &&
+          tagRmsPx(K, worstTag(K, R_P, t_P), R_P, t_P) <= options_.max_tag_rms_px) {
+        out.ambiguous = true;
+        out.used_prediction = true;
+        R_CB = R_P;
+        t_CB = t_P;
+      }
+    }
+  }
 
   // The image-only pose the pivot is learnt and watched from: every corner alike, as the
   // choices above (their thresholds are in pixels).

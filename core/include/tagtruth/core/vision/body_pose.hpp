@@ -23,6 +23,11 @@
 //    as the alternative (BodyPoseResult::unrefined when chosen). With several tags an
 //    alternative that is no minimum is just noise and A stands. The image outranks the
 //    prediction: a hypothesis outside the band is never chosen.
+//    When no hypothesis rivals A and the predicted attitude is more than
+//    distinct_attitude_rad from it, the fit is also started from the prediction: small
+//    coplanar tags seen obliquely can all flip alike, and then no tag's own candidates hold
+//    the other minimum (bench_filter_mc --vary-motion, hard preset: two-tag poses 25-31
+//    deg off at 0.26 px). A distinct minimum so found within the band is a rival like B.
 // 5. Pivot prior (optional, core/pivot_prior.hpp; DESIGN.md "Use what the facility
 //    fixes"). The chosen image-only pose is tested against the pivot (NIS of
 //    R_CB p_B + t_CB - p_C with the pose's own covariance); when it agrees, the pose is
@@ -64,6 +69,9 @@ struct BodyPoseOptions {
   // attitude badly and carry the detector's largest errors (foreshortened cells, blur along
   // the short side); docs/detector.md gives the figures behind the firmware's 75 degrees.
   double max_view_rad = 0.0;
+  // Start the fit from the predicted attitude too when the pose found is far from it and
+  // nothing rivals it (step 4 above); false: the tags' own candidates only.
+  bool seed_from_prediction = true;
 };
 
 struct BodyPoseResult {
