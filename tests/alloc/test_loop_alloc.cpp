@@ -52,11 +52,13 @@ void expectOnlyTheLibraryAllocates(int threads) {
   // The live fixed-lag smoother on: its rings are allocated at start-up too.
   config.lag_frames = 5;
   // Every per-frame path: the rolling-shutter correction, and the pivot prior from the
-  // first frame (the simulator turns about B's origin), with its refits from frame 45.
+  // first frame (the simulator turns about B's origin), with the pivot learnt beside it
+  // (its fits at frames 60 and 75).
   config.camera.readout_s = 0.02;
   const platform::sim::TestbedScenario scene = simScenario(config);
   config.pivot.body_m = core::Vec3::Zero();
   config.pivot.camera_m = -(scene.R_IC.transpose() * scene.p_I_camera);
+  config.pivot.refine = true;  // as the calibration store's pivot is
   RunSetup setup;
   setup.realtime = false;
   setup.csv_path = csv;
@@ -74,7 +76,7 @@ void expectOnlyTheLibraryAllocates(int threads) {
 
   // Warm-up: the filter initialises, stdio and the sockets settle.
   for (int i = 0; i < 10; ++i) ASSERT_EQ(p->step(1000), StepResult::kFrame);
-  constexpr int kFrames = 40;
+  constexpr int kFrames = 70;
   testing::watchThisThread();
   const std::uint64_t own_at_start = testing::ownAllocationCount();
   const std::uint64_t full_searches_at_start = p->tracker().stats().full_searches;
@@ -97,10 +99,11 @@ void expectOnlyTheLibraryAllocates(int threads) {
   EXPECT_GT(p->tracker().stats().tracked_tags, tracked_at_start);
   EXPECT_GT(p->tracker().stats().full_searches, full_searches_at_start);
   EXPECT_GE(p->stats().measured, 45u);
-  EXPECT_EQ(p->csv().rows(), 45u) << "rows wait lag_frames frames";
-  EXPECT_GE(p->stats().pivot_prior, 40u);  // the prior path ran
+  EXPECT_EQ(p->csv().rows(), 75u) << "rows wait lag_frames frames";
+  EXPECT_GE(p->stats().pivot_prior, 40u);        // the prior path ran
+  EXPECT_TRUE(p->pivotLearntBeside().fitted());  // and the fits beside it
   p->stop();
-  EXPECT_EQ(p->csv().rows(), 50u) << "stop() writes the rows still waiting";
+  EXPECT_EQ(p->csv().rows(), 80u) << "stop() writes the rows still waiting";
   std::filesystem::remove(csv);
 }
 

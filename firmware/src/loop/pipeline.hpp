@@ -216,6 +216,9 @@ class Pipeline {
   [[nodiscard]] const char* tagSizeText() const { return advice_text_; }
   [[nodiscard]] bool calibrated() const { return calibrated_; }
   [[nodiscard]] const core::PivotEstimator& pivot() const { return pivot_; }
+  // The pivot learnt beside a given one (PipelineParts::learn_beside_given_pivot) until it
+  // is swapped in.
+  [[nodiscard]] const core::PivotEstimator& pivotLearntBeside() const { return pivot_beside_; }
   // The loop clock's mapping to UTC, started by start() (timebase/wall_clock_mapping.hpp).
   [[nodiscard]] const WallClockMapping& wallClock() const { return wall_clock_; }
   [[nodiscard]] bool captureOnLoopClock() const { return capture_on_loop_clock_; }
