@@ -60,12 +60,11 @@ PivotKeep keepLearntPivot(const Config& config, const ResolvedCalibration& calib
     return PivotKeep::kFailed;
   }
   const core::Vec3 sb = pivot.sigmaBody() * 1e3, sc = pivot.sigmaCamera() * 1e3;
-  char text[256];
-  std::snprintf(text, sizeof(text),
-                "pivot: kept in the calibration store (sigma p_B %.2f %.2f %.2f mm, p_C %.2f "
-                "%.2f %.2f mm; %s): the next start holds it from its first frame",
-                sb.x(), sb.y(), sb.z(), sc.x(), sc.y(), sc.z(), write_message.c_str());
-  message = text;
+  char sigmas[128];
+  std::snprintf(sigmas, sizeof(sigmas), "sigma p_B %.2f %.2f %.2f mm, p_C %.2f %.2f %.2f mm",
+                sb.x(), sb.y(), sb.z(), sc.x(), sc.y(), sc.z());
+  message = std::string("pivot: kept in the calibration store (") + sigmas + "; " + write_message +
+            "): the next start holds it from its first frame";
   if (pivot.moves() != 0)
     message +=
         "; it was learnt after the pivot moved: if the camera moved, calibrate again "
