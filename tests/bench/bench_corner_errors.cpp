@@ -22,7 +22,7 @@
 //   fit that weighs each tag by its class's learnt noise ([filter] corner_noise).
 // A figure harness, not a test: it asserts nothing.
 //
-//   bench_corner_errors [--edge-bias] [FRAMES [PRESET...]]
+//   bench_corner_errors [--edge-bias] [--upsample-below=PX] [FRAMES [PRESET...]]
 //                                   defaults: 120 frames, default fast hard
 #include <Eigen/QR>
 #include <cmath>
@@ -139,6 +139,8 @@ void splitTag(const core::TagDetection& d, const core::ProjectedTag& truth, Figu
   ++f.tags;
 }
 
+double g_upsample_below_px = -1.0;  // --upsample-below; < 0: the default
+
 bool runPreset(const std::string& preset, int frames, Figures& f) {
   firmware::Config config = firmware::defaultConfig();
   config.camera.preset = preset;
@@ -146,6 +148,7 @@ bool runPreset(const std::string& preset, int frames, Figures& f) {
   platform::sim::SimCamera cam(s, {});
   firmware::DetectorConfig detector;  // defaults: tracking, decimate auto
   detector.full_search_period = 1000;
+  if (g_upsample_below_px >= 0.0) detector.upsample_below_px = g_upsample_below_px;
   std::string error;
   std::unique_ptr<firmware::TagTracker> tracker =
       firmware::TagTracker::create(detector, s.intrinsics, s.layout, error);
@@ -233,6 +236,8 @@ int main(int argc, char** argv) {
   for (int i = 1; i < argc; ++i) {
     if (std::string(argv[i]) == "--edge-bias")
       edge_bias = true;
+    else if (std::string(argv[i]).rfind("--upsample-below=", 0) == 0)
+      g_upsample_below_px = std::atof(argv[i] + 17);
     else
       args.emplace_back(argv[i]);
   }

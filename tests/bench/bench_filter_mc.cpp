@@ -19,6 +19,7 @@
 //   --no-pivot       without the pivot prior ([pivot] enabled = false)
 //   --edge-search=PX [detector] edge_search_px (0: the library's corners as they come)
 //   --max-view=DEG   [detector] max_view_deg (90: every tag in the pose fit)
+//   --upsample-below=PX [detector] upsample_below_px (0: regions never upsampled)
 //   --per-tag-noise  [filter] corner_noise = "per_tag" (each tag weighed by its class's noise)
 //   --edge-bias      [filter] edge_bias = true (the tags' edge bias learnt and corrected)
 //   --no-carried     [filter] carried_error = false (sigma without the error carried over)
@@ -102,6 +103,7 @@ struct Options {
   double full_frame_decimate = 0.0;  // 0: the default tracking detector
   bool pivot = true;
   double edge_search_px = -1.0;      // < 0: the default
+  double upsample_below_px = -1.0;   // < 0: the default
   double max_view_deg = -1.0;        // < 0: the default
   bool per_tag_noise = false;        // [filter] corner_noise
   bool edge_bias = false;            // [filter] edge_bias
@@ -175,6 +177,8 @@ bool runPass(const Options& options, const std::string& preset, int run, double 
   config.measurement_noise.carried_error = options.carried_error;
   config.measurement_noise.corner_modes = options.corner_modes;
   if (options.edge_search_px >= 0.0) config.detector.edge_search_px = options.edge_search_px;
+  if (options.upsample_below_px >= 0.0)
+    config.detector.upsample_below_px = options.upsample_below_px;
   if (options.max_view_deg > 0.0) config.detector.max_view_deg = options.max_view_deg;
   platform::sim::TestbedScenario scenario = firmware::simScenario(config);
   scenario.imaging.seed = 1000u + static_cast<std::uint32_t>(run);
@@ -413,6 +417,8 @@ int main(int argc, char** argv) {
       options.full_frame_decimate = std::atof(argv[i] + 13);
     } else if (std::strncmp(argv[i], "--max-view=", 11) == 0) {
       options.max_view_deg = std::atof(argv[i] + 11);
+    } else if (std::strncmp(argv[i], "--upsample-below=", 17) == 0) {
+      options.upsample_below_px = std::atof(argv[i] + 17);
     } else if (std::strncmp(argv[i], "--edge-search=", 14) == 0) {
       options.edge_search_px = std::atof(argv[i] + 14);
     } else if (std::strcmp(argv[i], "--edge-bias") == 0) {
@@ -491,12 +497,15 @@ int main(int argc, char** argv) {
                     options.full_frame_decimate);
     std::printf(
         "preset %s: %d rendered runs of %.0f s, default configuration (%s, pivot %s, edge "
-        "search %g px, max view %g deg, corner noise %s%s%s); raw RMS %.3f %.3f %.3f deg\n",
+        "search %g px, max view %g deg, upsampled below %g px, corner noise %s%s%s); raw RMS %.3f "
+        "%.3f %.3f deg\n",
         preset.c_str(), runs, seconds, detector,
         !options.pivot ? "off" : (options.known_pivot_sigma_m > 0.0 ? "known" : "on"),
         options.edge_search_px >= 0.0 ? options.edge_search_px
                                       : firmware::DetectorConfig{}.edge_search_px,
         options.max_view_deg > 0.0 ? options.max_view_deg : firmware::DetectorConfig{}.max_view_deg,
+        options.upsample_below_px >= 0.0 ? options.upsample_below_px
+                                         : firmware::DetectorConfig{}.upsample_below_px,
         options.per_tag_noise ? "per tag" : (options.corner_modes ? "by mode" : "uniform"),
         options.per_tag_noise && options.edge_bias ? ", edge bias learnt" : "",
         options.vary_motion ? "; motion varied per run" : "", std::sqrt(raw_sq[0] / m),

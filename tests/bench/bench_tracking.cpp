@@ -15,6 +15,9 @@
 // found, and how far the loop's corners are from the library's for the same tag. On the
 // simulator presets and, when present, on the independent scenes
 // (../shared/testdata/independent-scenes, docs/detector.md).
+//
+// --upsample-below=PX sets [detector] upsample_below_px for the loop's benchmarks and the
+// recall (0: regions searched as the frame has them, as the library's own full frame).
 #include <apriltag/apriltag.h>
 #include <apriltag/tag36h11.h>
 #include <benchmark/benchmark.h>
@@ -25,6 +28,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <map>
@@ -118,12 +122,16 @@ std::string key(const char* what, const char* preset, int threads) {
   return std::string(what) + " " + preset + " threads " + std::to_string(threads);
 }
 
+// --upsample-below=PX: [detector] upsample_below_px for the loop's benchmarks (< 0: default).
+double g_upsample_below_px = -1.0;
+
 void BM_Tracking(benchmark::State& state, const char* preset) {
   const int threads = static_cast<int>(state.range(0));
   const Recording& r = recording(preset);
   firmware::Config c = firmware::defaultConfig();
   c.camera.preset = preset;
   c.detector.threads = threads;
+  if (g_upsample_below_px >= 0.0) c.detector.upsample_below_px = g_upsample_below_px;
   const platform::sim::TestbedScenario s = firmware::simScenario(c);
   firmware::PipelineParts parts;
   parts.camera = std::make_unique<MemoryCamera>(r);
@@ -343,7 +351,8 @@ void reportRecall(const char* name, firmware::Config config, const firmware::Run
       "tags; the loop detected %llu (%.1f %%), its poses used %llu (%.1f %% of the library's); "
       "same tag in both: %llu, corner difference (both refitted, edge search %g px) max %.4f "
       "px, p99 %.4f, median %.4f (against the library's own: p99 %.4f, median %.4f); "
-      "full-frame searches %llu (%.1f %% of frames), tracked tags %llu, lost frames %llu\n",
+      "full-frame searches %llu (%.1f %% of frames), tracked tags %llu, lost frames %llu, "
+      "regions upsampled %llu\n",
       name, static_cast<unsigned long long>(obs.frames),
       static_cast<unsigned long long>(p->stats().measured),
       static_cast<unsigned long long>(obs.library_tags),
@@ -356,13 +365,15 @@ void reportRecall(const char* name, firmware::Config config, const firmware::Run
       100.0 * static_cast<double>(ts.full_searches) /
           static_cast<double>(std::max<std::uint64_t>(ts.frames, 1)),
       static_cast<unsigned long long>(ts.tracked_tags),
-      static_cast<unsigned long long>(ts.lost_frames));
+      static_cast<unsigned long long>(ts.lost_frames),
+      static_cast<unsigned long long>(ts.upsampled_regions));
   std::fflush(stdout);
 }
 
 void recall(std::uint64_t sim_frames) {
   for (const char* preset : {"default", "hard"}) {
     firmware::Config c = firmware::defaultConfig();
+    if (g_upsample_below_px >= 0.0) c.detector.upsample_below_px = g_upsample_below_px;
     c.camera.preset = preset;
     firmware::RunSetup setup;
     setup.realtime = false;
@@ -380,6 +391,7 @@ void recall(std::uint64_t sim_frames) {
       std::printf("recall %s: not available (%s)\n", scene, dir.c_str());
       continue;
     }
+    if (g_upsample_below_px >= 0.0) c.detector.upsample_below_px = g_upsample_below_px;
     firmware::RunSetup setup;
     setup.realtime = false;
     setup.replay_directory = dir.string();
@@ -396,6 +408,8 @@ int main(int argc, char** argv) {
   for (int i = 0; i < argc; ++i) {
     if (std::strcmp(argv[i], "--recall") == 0) {
       want_recall = true;
+    } else if (std::strncmp(argv[i], "--upsample-below=", 17) == 0) {
+      g_upsample_below_px = std::atof(argv[i] + 17);
     } else if (std::strncmp(argv[i], "--recall-frames=", 16) == 0) {
       want_recall = true;
       sim_frames = std::strtoull(argv[i] + 16, nullptr, 10);

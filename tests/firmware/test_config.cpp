@@ -51,6 +51,7 @@ sharpening = 0.5
 max_hamming = 1
 edge_search_px = 6
 max_view_deg = 60
+upsample_below_px = 48
 
 [[tags]]
 id = 7
@@ -124,6 +125,7 @@ R_plate_tag = [[1, 0, 0], [0, -1, 0], [0, 0, -1]]
   EXPECT_EQ(c.detector.max_hamming, 1);
   EXPECT_EQ(c.detector.edge_search_px, 6.0);
   EXPECT_EQ(c.detector.max_view_deg, 60.0);
+  EXPECT_EQ(c.detector.upsample_below_px, 48.0);
   ASSERT_EQ(c.tags.size(), 2u);
   const core::TagPlacement* t7 = c.tags.find(7);
   ASSERT_NE(t7, nullptr);
@@ -152,7 +154,7 @@ R_plate_tag = [[1, 0, 0], [0, -1, 0], [0, 0, -1]]
   EXPECT_EQ(c.outputs[0].interface, "eth0");
   EXPECT_EQ(c.outputs[0].system_id, 9);
   EXPECT_EQ(c.outputs[0].component_id, 42);
-  EXPECT_EQ(c.outputs[0].line, 49);
+  EXPECT_EQ(c.outputs[0].line, 50);
   EXPECT_EQ(c.outputs[0].messages, kDefaultMavlinkMessages);
   EXPECT_EQ(c.outputs[1].packet_version, 1);
   EXPECT_EQ(c.outputs[1].kind, "serial");
@@ -216,6 +218,8 @@ TEST(Config, EveryErrorNamesFileLineSectionAndKey) {
        2},
       {"[detector]\nedge_search_px = 25\n", "[detector] edge_search_px: expected a number in 0..20",
        2},
+      {"[detector]\nupsample_below_px = -1\n",
+       "[detector] upsample_below_px: expected a number in 0..1000 (px; 0: never upsample)", 2},
       {"[detector]\nmax_view_deg = 0\n",
        "[detector] max_view_deg: expected a number in (0, 90] (degrees; 90 keeps every tag)", 2},
       {"[detector]\nmax_view_deg = 91\n", "[detector] max_view_deg: expected a number in (0, 90]",

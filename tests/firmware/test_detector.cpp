@@ -2,6 +2,9 @@
 // simulator projected them, stride honoured without a copy, input never modified.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <array>
+#include <cstdio>
 #include <cstring>
 #include <string>
 #include <utility>
@@ -66,6 +69,72 @@ TEST(Detector, CornersAreInOpenCvConventionWhereTheyWereProjected) {
   // Without the 0.5 px shift the mean offset would be (+0.5, +0.5).
   EXPECT_LT(bias.cwiseAbs().maxCoeff(), 0.1);
   EXPECT_LT(worst, 0.5);
+}
+
+// A region searched on its 2x upsampled copy gives corners in the frame's OpenCV
+// convention too: a wrong mapping back (pixel j of the copy is the crop's (j + 0.5) / 2 -
+// 0.5) would offset every corner by 0.25 px. A region too large to upsample is searched as
+// it is, and gives the library's own corners.
+TEST(Detector, AnUpsampledRegionGivesCornersWhereTheyWereProjected) {
+  const Rendered r;
+  const int w = r.s.intrinsics.width, h = r.s.intrinsics.height, stride = w + 24;
+  std::vector<std::uint8_t> padded(static_cast<std::size_t>(stride * h), 0);
+  for (int y = 0; y < h; ++y)
+    std::memcpy(&padded[static_cast<std::size_t>(y * stride)],
+                &r.px[static_cast<std::size_t>(y * w)], static_cast<std::size_t>(w));
+  DetectorConfig cfg;
+  cfg.decimate = 1.0;
+  std::string error;
+  auto det = TagDetector::create(cfg, error);
+  ASSERT_TRUE(det) << error;
+  int compared = 0;
+  double worst = 0.0;
+  core::Vec2 bias = core::Vec2::Zero();
+  for (const core::TagPlacement& t : r.s.layout) {
+    std::array<core::Vec2, 4> truth;
+    ASSERT_TRUE(platform::sim::projectTagCorners(r.s.intrinsics, r.s.R_IC, r.s.p_I_camera, r.R_IB,
+                                                 t, truth));
+    core::Vec2 lo = truth[0], hi = truth[0];
+    for (const core::Vec2& c : truth) {
+      lo = lo.cwiseMin(c);
+      hi = hi.cwiseMax(c);
+    }
+    if (lo.x() < 16 || lo.y() < 16 || hi.x() > w - 16 || hi.y() > h - 16) continue;
+    const PixelRect rect{static_cast<int>(lo.x()) - 12, static_cast<int>(lo.y()) - 12,
+                         static_cast<int>(hi.x() - lo.x()) + 25,
+                         static_cast<int>(hi.y() - lo.y()) + 25};
+    core::DetectionSet found;
+    det->detectRegion(padded.data(), w, h, stride, rect, found, true);
+    EXPECT_TRUE(det->upsampled());
+    const core::TagDetection* d = nullptr;
+    for (const core::TagDetection& e : found)
+      if (e.id == t.id) d = &e;
+    if (d == nullptr) continue;  // seen too obliquely for the library
+    for (std::size_t c = 0; c < 4; ++c) {
+      const core::Vec2 e = d->corners_px[c] - truth[c];
+      worst = std::max(worst, e.norm());
+      bias += e;
+    }
+    ++compared;
+  }
+  ASSERT_GE(compared, 4);
+  bias /= 4.0 * compared;
+  std::printf(
+      "upsampled regions: %d tags, worst corner error %.3f px, mean offset (%.3f, %.3f) px\n",
+      compared, worst, bias.x(), bias.y());
+  EXPECT_LT(bias.cwiseAbs().maxCoeff(), 0.1);
+  EXPECT_LT(worst, 0.5);
+
+  // Larger than kMaxUpsampleRegionPx: searched as it is, the same corners as without.
+  const PixelRect large{0, 0, w, h};
+  core::DetectionSet a, b;
+  det->detectRegion(padded.data(), w, h, stride, large, a, true);
+  EXPECT_FALSE(det->upsampled());
+  det->detectRegion(padded.data(), w, h, stride, large, b, false);
+  ASSERT_EQ(a.count, b.count);
+  ASSERT_GT(a.count, 0u);
+  for (std::size_t i = 0; i < a.count; ++i)
+    EXPECT_LT((a.items[i].corners_px[0] - b.items[i].corners_px[0]).norm(), 1e-9);
 }
 
 TEST(Detector, StrideIsHonouredAndTheFrameIsNotModified) {

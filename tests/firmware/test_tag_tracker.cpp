@@ -8,6 +8,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cstdio>
 #include <cstring>
 #include <thread>
 #include <vector>
@@ -128,6 +129,7 @@ Agreement compareWithLibrary(const char* preset, int frames, int step) {
   EXPECT_TRUE(library) << error;
   DetectorConfig cfg;  // defaults: decimate auto, tracking
   cfg.full_search_period = 1000;
+  cfg.upsample_below_px = 0.0;  // regions as the frame has them (upsampling: its own test)
   std::unique_ptr<TagTracker> tracker = TagTracker::create(cfg, s.intrinsics, s.layout, error);
   EXPECT_TRUE(tracker) << error;
   Agreement a;
@@ -249,6 +251,80 @@ TEST(TagTracker, TracksEveryTagTheLibraryFindsFullFrameWithTheSameCorners1280x72
 TEST(TagTracker, TracksEveryTagTheLibraryFindsFullFrameWithTheSameCorners640x480SmallTags) {
   const Agreement a = compareWithLibrary("hard", 24, 61);
   expectAgreement("hard", a, 16, 20);
+}
+
+// Small tags (the hard preset's 15-20 px, 640x480, blur and noise): regions searched on an
+// upsampled copy (the default upsample_below_px) find at least the tags the regions as they
+// are find, and put their corners closer to the truth (docs/detector.md "Small tags").
+TEST(TagTracker, UpsampledRegionsFindSmallTagsWithCornersCloserToTheTruth) {
+  Config c = defaultConfig();
+  c.camera.preset = "hard";
+  const TestbedScenario s = simScenario(c);
+  SimCamera cam(s, {});
+  std::string error;
+  DetectorConfig as_is;
+  as_is.full_search_period = 1000;
+  as_is.upsample_below_px = 0.0;
+  DetectorConfig upsampled = as_is;
+  upsampled.upsample_below_px = DetectorConfig{}.upsample_below_px;
+  ASSERT_GT(upsampled.upsample_below_px, 20.0);
+  std::unique_ptr<TagTracker> plain = TagTracker::create(as_is, s.intrinsics, s.layout, error);
+  std::unique_ptr<TagTracker> up = TagTracker::create(upsampled, s.intrinsics, s.layout, error);
+  ASSERT_TRUE(plain && up) << error;
+  struct Tally {
+    int tags = 0;
+    double err_px = 0.0;  // mean over the four corners, summed over the tags
+  };
+  Tally t_plain, t_up, both_plain, both_up;
+  int upsampled_regions = 0;
+  core::DetectionSet a, b;
+  for (int k = 0; k < 48; ++k) {
+    const Rendered r = render(cam, s, static_cast<std::uint64_t>(k * 13));
+    plain->detect(r.frame, truePrediction(r), a);
+    up->detect(r.frame, truePrediction(r), b);
+    plain->notePose(truePose(r));
+    up->notePose(truePose(r));
+    if (plain->lastFrame().full_search || up->lastFrame().full_search) continue;
+    upsampled_regions += up->lastFrame().upsampled;
+    const auto error_px = [&](const core::TagDetection& d, double& out) {
+      core::ProjectedTag truth;
+      if (!core::projectTag(s.intrinsics, *s.layout.find(d.id), r.R_CB, r.t_CB, truth))
+        return false;
+      out = 0.0;
+      for (std::size_t i = 0; i < 4; ++i)
+        out += 0.25 * (d.corners_px[i] - truth.corners_px[i]).norm();
+      return true;
+    };
+    for (const core::TagDetection& d : a) {
+      double e = 0.0;
+      if (!error_px(d, e)) continue;
+      ++t_plain.tags;
+      t_plain.err_px += e;
+      const core::TagDetection* o = findId(b, d.id);
+      double eo = 0.0;
+      if (o == nullptr || !error_px(*o, eo)) continue;
+      ++both_plain.tags;
+      both_plain.err_px += e;
+      ++both_up.tags;
+      both_up.err_px += eo;
+    }
+    for (const core::TagDetection& d : b) {
+      double e = 0.0;
+      if (!error_px(d, e)) continue;
+      ++t_up.tags;
+      t_up.err_px += e;
+    }
+  }
+  std::printf(
+      "hard: regions as they are %d tags (mean corner error %.3f px), upsampled %d tags "
+      "(%.3f px; %d regions upsampled); on the %d tags both found: %.3f against %.3f px\n",
+      t_plain.tags, t_plain.err_px / std::max(1, t_plain.tags), t_up.tags,
+      t_up.err_px / std::max(1, t_up.tags), upsampled_regions, both_up.tags,
+      both_up.err_px / std::max(1, both_up.tags), both_plain.err_px / std::max(1, both_plain.tags));
+  ASSERT_GT(both_plain.tags, 40);
+  EXPECT_GT(upsampled_regions, 40);
+  EXPECT_GE(t_up.tags, t_plain.tags);
+  EXPECT_LT(both_up.err_px, 0.9 * both_plain.err_px);
 }
 
 TEST(TagTracker, KeepsOnlyTheLayoutsTagsAndCountsTheOthers) {

@@ -21,7 +21,8 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   const DetectorConfig& d = config.detector;
   if (!((d.decimate >= 1.0 && d.decimate <= kMaxDecimate) || d.decimate == kDecimateAuto) ||
       !(std::abs(d.sigma) <= kMaxAbsSigma) ||
-      !(d.edge_search_px >= 0.0 && d.edge_search_px <= kMaxEdgeSearchPx))
+      !(d.edge_search_px >= 0.0 && d.edge_search_px <= kMaxEdgeSearchPx) ||
+      !(d.upsample_below_px >= 0.0 && d.upsample_below_px <= kMaxUpsampleBelowPx))
     std::abort();
   Config back;
   if (!parseConfig(config.recording_toml, "config.toml", back, error)) std::abort();

@@ -254,10 +254,10 @@ void Parser::parseDetector(const toml::table& t) {
   const std::string s = "[detector]";
   DetectorConfig& d = out_.detector;
   out_.detector_given = true;
-  checkKeys(
-      t, s,
-      {"family", "decimate", "threads", "sigma", "refine_edges", "sharpening", "max_hamming",
-       "min_decision_margin", "tracking", "full_search_period", "edge_search_px", "max_view_deg"});
+  checkKeys(t, s,
+            {"family", "decimate", "threads", "sigma", "refine_edges", "sharpening", "max_hamming",
+             "min_decision_margin", "tracking", "full_search_period", "edge_search_px",
+             "max_view_deg", "upsample_below_px"});
   if (const toml::node* n = t.get("family")) {
     std::string fam;
     if (!string(t, s, "family", fam)) return;
@@ -288,6 +288,9 @@ void Parser::parseDetector(const toml::table& t) {
   integer(t, s, "threads", d.threads, 1, 64);
   number(t, s, "min_decision_margin", d.min_decision_margin, 0.0);
   number(t, s, "edge_search_px", d.edge_search_px, 0.0, true, kMaxEdgeSearchPx);
+  number(
+      t, s, "upsample_below_px", d.upsample_below_px, 0.0, true, kMaxUpsampleBelowPx,
+      (rangeText("a number", 0.0, true, kMaxUpsampleBelowPx) + " (px; 0: never upsample)").c_str());
   number(t, s, "max_view_deg", d.max_view_deg, 0.0, false, 90.0,
          "a number in (0, 90] (degrees; 90 keeps every tag)");
   boolean(t, s, "tracking", d.tracking);

@@ -14,6 +14,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstddef>
 #include <cstdio>
 #include <cstring>
 
@@ -68,15 +69,17 @@ std::unique_ptr<TagDetector> TagDetector::create(const DetectorConfig& config, s
         config.decimate == kDecimateAuto) ||
       !(config.threads >= 1) || !(config.min_decision_margin >= 0.0) ||
       !(config.edge_search_px >= 0.0 && config.edge_search_px <= kMaxEdgeSearchPx) ||
+      !(config.upsample_below_px >= 0.0 && config.upsample_below_px <= kMaxUpsampleBelowPx) ||
       !(std::abs(config.sigma) <= kMaxAbsSigma) || !(config.sharpening >= 0.0) ||
       config.max_hamming < 0 || config.max_hamming > 2) {
-    char msg[200];
+    char msg[260];
     std::snprintf(msg, sizeof(msg),
                   "invalid detector settings (decimate %g: 1..%g, sigma %g: -%g..%g, threads %d: "
-                  ">= 1, sharpening %g: >= 0, max_hamming %d: 0..2, edge_search_px %g: 0..%g)",
+                  ">= 1, sharpening %g: >= 0, max_hamming %d: 0..2, edge_search_px %g: 0..%g, "
+                  "upsample_below_px %g: 0..%g)",
                   config.decimate, kMaxDecimate, config.sigma, kMaxAbsSigma, kMaxAbsSigma,
                   config.threads, config.sharpening, config.max_hamming, config.edge_search_px,
-                  kMaxEdgeSearchPx);
+                  kMaxEdgeSearchPx, config.upsample_below_px, kMaxUpsampleBelowPx);
     error = msg;
     return nullptr;
   }
@@ -103,6 +106,11 @@ std::unique_ptr<TagDetector> TagDetector::create(const DetectorConfig& config, s
   d->td_->refine_edges = config.refine_edges;
   d->td_->decode_sharpening = config.sharpening;
   d->td_->debug = false;
+  if (config.upsample_below_px > 0.0) {
+    constexpr std::size_t side =
+        static_cast<std::size_t>(kMaxUpsampleRegionPx) * static_cast<std::size_t>(kUpsampleFactor);
+    d->upsample_.resize(side * side);
+  }
   return d;
 }
 
@@ -170,11 +178,40 @@ int TagDetector::detect(const std::uint8_t* pixels, int width, int height, int s
                         core::DetectionSet& out) {
   out.clear();
   if (pixels == nullptr || width <= 0 || height <= 0 || stride < width) return 0;
-  return run(pixels, width, height, stride, 0, 0, out);
+  upsampled_ = false;
+  return run(pixels, width, height, stride, 0, 0, 1, out);
 }
 
+namespace {
+
+static_assert(kUpsampleFactor == 2, "upsample2x() is the factor's bilinear kernel");
+
+// Bilinear 2x upsampling of a w x h crop: output pixel j sits at input coordinate
+// j / 2 - 0.25 (pixel centres at integers both ways), so each output pixel weighs its
+// nearest input pixel 3/4 and the next one 1/4 along each axis (9, 3, 3, 1 sixteenths);
+// the border is replicated.
+void upsample2x(const std::uint8_t* in, int w, int h, int stride, std::uint8_t* out) {
+  const int ow = 2 * w;
+  for (int oy = 0; oy < 2 * h; ++oy) {
+    const int iy = oy >> 1;
+    const int ny = std::clamp((oy & 1) != 0 ? iy + 1 : iy - 1, 0, h - 1);
+    const std::uint8_t* a = in + static_cast<std::ptrdiff_t>(iy) * stride;
+    const std::uint8_t* b = in + static_cast<std::ptrdiff_t>(ny) * stride;
+    std::uint8_t* o = out + static_cast<std::ptrdiff_t>(oy) * ow;
+    for (int ox = 0; ox < ow; ++ox) {
+      const int ix = ox >> 1;
+      const int nx = std::clamp((ox & 1) != 0 ? ix + 1 : ix - 1, 0, w - 1);
+      const int v = 9 * a[ix] + 3 * a[nx] + 3 * b[ix] + b[nx] + 8;
+      o[ox] = static_cast<std::uint8_t>(v >> 4);
+    }
+  }
+}
+
+}  // namespace
+
 int TagDetector::detectRegion(const std::uint8_t* pixels, int width, int height, int stride,
-                              const PixelRect& rect, core::DetectionSet& out) {
+                              const PixelRect& rect, core::DetectionSet& out, bool upsample) {
+  upsampled_ = false;
   if (pixels == nullptr || width <= 0 || height <= 0 || stride < width) return 0;
   const int x0 = std::clamp(rect.x0, 0, width);
   const int y0 = std::clamp(rect.y0, 0, height);
@@ -184,11 +221,19 @@ int TagDetector::detectRegion(const std::uint8_t* pixels, int width, int height,
   const std::uint8_t* origin = pixels +
                                static_cast<std::size_t>(y0) * static_cast<std::size_t>(stride) +
                                static_cast<std::size_t>(x0);
-  return run(origin, x1 - x0, y1 - y0, stride, x0, y0, out);
+  const int w = x1 - x0;
+  const int h = y1 - y0;
+  if (upsample && !upsample_.empty() && w <= kMaxUpsampleRegionPx && h <= kMaxUpsampleRegionPx) {
+    upsample2x(origin, w, h, stride, upsample_.data());
+    upsampled_ = true;
+    const int uw = kUpsampleFactor * w;
+    return run(upsample_.data(), uw, kUpsampleFactor * h, uw, x0, y0, kUpsampleFactor, out);
+  }
+  return run(origin, w, h, stride, x0, y0, 1, out);
 }
 
 int TagDetector::run(const std::uint8_t* pixels, int width, int height, int stride, int x0, int y0,
-                     core::DetectionSet& out) {
+                     int scale, core::DetectionSet& out) {
   // Too small for the library at the decimation in effect (it reads and writes outside
   // such an image): nothing to find. No message is built, nothing allocated.
   {
@@ -230,12 +275,16 @@ int TagDetector::run(const std::uint8_t* pixels, int width, int height, int stri
       // On the crop the library saw: a corner whose edges cannot all be refitted keeps
       // the library's position.
       core::EdgeRefineOptions o;
-      o.range_px = config_.edge_search_px;
+      o.range_px = config_.edge_search_px * scale;
       o.border_cells = family_->width_at_border;
       (void)core::refineTagCorners({pixels, width, height, stride}, o, t.corners_px);
     }
-    // The crop's pixel (0, 0) is the frame's (x0, y0).
-    for (core::Vec2& c : t.corners_px) c += core::Vec2(x0, y0);
+    // The crop's pixel (0, 0) is the frame's (x0, y0); an upsampled crop's pixel j is the
+    // crop's (j + 0.5) / scale - 0.5.
+    for (core::Vec2& c : t.corners_px) {
+      if (scale > 1) c = (c + core::Vec2(0.5, 0.5)) / scale - core::Vec2(0.5, 0.5);
+      c += core::Vec2(x0, y0);
+    }
     t.decision_margin = det->decision_margin;
     t.hamming = det->hamming;
     if (!out.push(t)) ++overflow_;

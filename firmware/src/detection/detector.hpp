@@ -56,6 +56,13 @@ struct DetectorConfig {
   // remains, and refits (core::BodyPoseOptions::max_view_rad; docs/detector.md "Oblique
   // tags"). 90 keeps every tag.
   double max_view_deg = 75.0;
+  // The tracking detector searches a region whose tags it predicts with an edge shorter
+  // than this (px: the shortest projected edge, so a tag seen obliquely counts by its
+  // short side) on a copy of the region upsampled kUpsampleFactor times (bilinear), and
+  // takes the corners back to the frame. The library's quad fit and edge refinement work
+  // on a few pixels per cell; on tags of 14-25 px it finds more of them and puts their
+  // corners closer (docs/detector.md "Small tags"). 0: never.
+  double upsample_below_px = 32.0;
   // Tracking (tracking/tag_tracker.hpp): search each tag of the layout where the filter
   // predicts it, at full resolution, and the whole frame only every full_search_period
   // frames (and at once when a tracked tag goes missing or there is no prediction).
@@ -87,6 +94,11 @@ inline constexpr double kMaxDecimate = 16.0;
 inline constexpr double kMaxAbsSigma = 10.0;      // px: a wider blur erases any readable tag
 inline constexpr double kMaxEdgeSearchPx = 20.0;  // px; capped by the cell size anyway
 inline constexpr int kMinQuadImagePx = 16;        // quad-search image (after decimation), each way
+inline constexpr double kMaxUpsampleBelowPx = 1000.0;
+// Region upsampling: the factor, and the largest region (each way, px of the frame) that
+// is upsampled; a larger one is searched as it is. The buffer is sized in create().
+inline constexpr int kUpsampleFactor = 2;
+inline constexpr int kMaxUpsampleRegionPx = 256;
 
 // Families the library ships (Debian's libapriltag 3.3), by their library names.
 [[nodiscard]] const std::vector<std::string>& supportedTagFamilies();
@@ -125,8 +137,12 @@ class TagDetector {
   // Detects tags inside rect of the image (clipped to it) and appends them to out (not
   // cleared), corners in full-frame OpenCV coordinates. Returns how many the library
   // reported with hamming <= max_hamming (before the decision-margin check).
+  // With upsample, a rect of at most kMaxUpsampleRegionPx each way is searched on a copy
+  // upsampled kUpsampleFactor times (upsampled() then says it was); a larger one as it is.
   int detectRegion(const std::uint8_t* pixels, int width, int height, int stride,
-                   const PixelRect& rect, core::DetectionSet& out);
+                   const PixelRect& rect, core::DetectionSet& out, bool upsample = false);
+  // Whether the last detectRegion() searched an upsampled copy.
+  [[nodiscard]] bool upsampled() const { return upsampled_; }
 
   // The library's quad_decimate for the following calls (>= 1).
   void setDecimate(double decimate);
@@ -146,7 +162,9 @@ class TagDetector {
 
  private:
   TagDetector() = default;
-  int run(const std::uint8_t* pixels, int width, int height, int stride, int x0, int y0,
+  // Corners found in the image are taken to the frame by (c + 0.5) / scale - 0.5 + (x0, y0)
+  // (OpenCV convention: pixel centres at integers, scale the image's pixels per frame pixel).
+  int run(const std::uint8_t* pixels, int width, int height, int stride, int x0, int y0, int scale,
           core::DetectionSet& out);
 
   DetectorConfig config_;
@@ -156,8 +174,10 @@ class TagDetector {
   double decimate_ = 1.0;
   LibraryHooks hooks_;
   std::uint64_t low_margin_ = 0;
-  bool copy_input_ = false;         // sigma != 0 at decimate <= 1: the library blurs in place
-  std::vector<std::uint8_t> copy_;  // sized by reserveFrame()
+  bool copy_input_ = false;             // sigma != 0 at decimate <= 1: the library blurs in place
+  std::vector<std::uint8_t> copy_;      // sized by reserveFrame()
+  std::vector<std::uint8_t> upsample_;  // an upsampled region, sized in create()
+  bool upsampled_ = false;
   std::uint64_t overflow_ = 0;
 };
 

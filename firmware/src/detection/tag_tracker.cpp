@@ -45,6 +45,14 @@ double clearance(const core::TagDetection& d, const PixelRect& r) {
   return c;
 }
 
+// The shortest of a detection's four edges (px).
+double shortestEdge(const core::TagDetection& d) {
+  double e = INFINITY;
+  for (std::size_t i = 0; i < 4; ++i)
+    e = std::min(e, (d.corners_px[(i + 1) % 4] - d.corners_px[i]).norm());
+  return e;
+}
+
 int layoutIndex(const core::TagLayout& layout, int id) {
   const core::TagPlacement* t = layout.find(id);
   return t == nullptr ? -1 : static_cast<int>(t - layout.begin());
@@ -127,7 +135,7 @@ void TagTracker::setHooks(const LibraryHooks& hooks) {
 }
 
 void TagTracker::addRegion(const core::Vec2& min_px, const core::Vec2& max_px, double pad_px,
-                           int tag, bool seed) {
+                           int tag, double edge_px, bool seed) {
   if (region_count_ >= static_cast<int>(regions_.size())) return;
   const int w = K_.width;
   const int h = K_.height;
@@ -140,6 +148,8 @@ void TagTracker::addRegion(const core::Vec2& min_px, const core::Vec2& max_px, d
   r.rect = {x0, y0, x1 - x0, y1 - y0};
   r.tags = tag >= 0 ? (1u << tag) : 0u;
   r.seeded = seed ? r.tags : 0u;
+  r.min_edge_px = edge_px;
+  r.upsampled = false;
   r.found.clear();
 }
 
@@ -163,6 +173,7 @@ void TagTracker::mergeRegions() {
         ra.rect = u;
         ra.tags |= rb.tags;
         ra.seeded |= rb.seeded;
+        ra.min_edge_px = std::min(ra.min_edge_px, rb.min_edge_px);
         rb = regions_[static_cast<std::size_t>(region_count_ - 1)];
         --region_count_;
         merged = true;
@@ -176,8 +187,10 @@ void TagTracker::regionJob(void* context, int job, int worker) {
   Region& r = self->regions_[static_cast<std::size_t>(job)];
   const hal::Frame& f = *self->current_;
   r.found.clear();
-  self->region_detectors_[static_cast<std::size_t>(worker)]->detectRegion(
-      f.pixels, f.width, f.height, f.stride, r.rect, r.found);
+  const bool small = r.min_edge_px < self->config_.upsample_below_px;
+  TagDetector& d = *self->region_detectors_[static_cast<std::size_t>(worker)];
+  d.detectRegion(f.pixels, f.width, f.height, f.stride, r.rect, r.found, small);
+  r.upsampled = d.upsampled();
 }
 
 void TagTracker::searchRegions(const hal::Frame& frame) {
@@ -187,8 +200,12 @@ void TagTracker::searchRegions(const hal::Frame& frame) {
   current_ = nullptr;
   frame_.regions += region_count_;
   for (int i = 0; i < region_count_; ++i) {
-    const PixelRect& r = regions_[static_cast<std::size_t>(i)].rect;
-    frame_.region_pixels += static_cast<std::int64_t>(r.width) * r.height;
+    const Region& r = regions_[static_cast<std::size_t>(i)];
+    frame_.region_pixels += static_cast<std::int64_t>(r.rect.width) * r.rect.height;
+    if (r.upsampled) {
+      ++frame_.upsampled;
+      ++stats_.upsampled_regions;
+    }
   }
 }
 
@@ -251,7 +268,7 @@ void TagTracker::fullSearch(const hal::Frame& frame) {
         lo = lo.cwiseMin(c);
         hi = hi.cwiseMax(c);
       }
-      addRegion(lo, hi, 0.125 * (hi - lo).maxCoeff() + 2.0 * kPadPx, idx);
+      addRegion(lo, hi, 0.125 * (hi - lo).maxCoeff() + 2.0 * kPadPx, idx, shortestEdge(d));
     }
   }
   if (region_count_ == 0) return;
@@ -338,7 +355,7 @@ void TagTracker::seedFromBackground() {
       hi = hi.cwiseMax(c);
     }
     const double extent = (hi - lo).maxCoeff();
-    addRegion(lo, hi, 0.5 * extent + kPadPx * (1.0 + frames), idx, true);
+    addRegion(lo, hi, 0.5 * extent + kPadPx * (1.0 + frames), idx, shortestEdge(d), true);
   }
 }
 
@@ -384,7 +401,7 @@ void TagTracker::detect(const hal::Frame& frame, const TrackingPrediction& predi
       const double sigma_px = f * prediction.sigma_rad * lever_m / std::max(p.depth_m, 0.05);
       const double extent = (p.max_px - p.min_px).maxCoeff();
       const double pad = std::min(0.125 * extent + 4.0 * sigma_px + kPadPx, 0.25 * std::max(w, h));
-      addRegion(p.min_px, p.max_px, pad, static_cast<int>(i));
+      addRegion(p.min_px, p.max_px, pad, static_cast<int>(i), p.min_edge_px);
     }
   }
   if (background_) seedFromBackground();

@@ -15,7 +15,9 @@
 //    when their bounding box is no larger than the two.
 // 2. The regions are searched by the AprilTag library at full resolution (one detector
 //    per thread, sharing one decoding table), in parallel on the configured threads
-//    (RoiWorkers). The crop is the frame's own buffer with its stride: no copy.
+//    (RoiWorkers). The crop is the frame's own buffer with its stride: no copy. A region
+//    whose tags are small (shortest predicted edge under upsample_below_px) is searched on
+//    a 2x bilinear copy instead (buffer sized in create()), its corners taken back.
 // 3. A full-frame search runs when there is no prediction (searching), when no tag was
 //    found (lost), when a tag tracked in the previous frame is missing from its region
 //    (once per tag, then not again for full_search_period frames: a tag that the whole
@@ -80,6 +82,7 @@ struct TrackingFrame {
   bool full_search = false;
   double full_search_decimate = 0.0;  // 0 when none ran
   int regions = 0;                    // regions of interest searched (after merging)
+  int upsampled = 0;                  // of them, searched upsampled (small tags)
   std::int64_t region_pixels = 0;     // their total area
   int expected = 0;                   // layout tags predicted inside the image
   int tracked = 0;                    // tags found in their predicted regions
@@ -90,12 +93,13 @@ struct TrackingFrame {
 struct TrackingStats {
   std::uint64_t frames = 0;
   std::uint64_t full_searches = 0;
-  std::uint64_t tracked_tags = 0;      // tags found in predicted regions
-  std::uint64_t full_search_tags = 0;  // tags only the full-frame search found
-  std::uint64_t unknown_ids = 0;       // detections of ids not in the layout (dropped)
-  std::uint64_t low_margin = 0;        // detections under min_decision_margin (dropped)
-  std::uint64_t lost_frames = 0;       // frames in the lost state
-  std::uint64_t searching_frames = 0;  // frames without a prediction
+  std::uint64_t tracked_tags = 0;       // tags found in predicted regions
+  std::uint64_t full_search_tags = 0;   // tags only the full-frame search found
+  std::uint64_t upsampled_regions = 0;  // regions searched upsampled (small tags)
+  std::uint64_t unknown_ids = 0;        // detections of ids not in the layout (dropped)
+  std::uint64_t low_margin = 0;         // detections under min_decision_margin (dropped)
+  std::uint64_t lost_frames = 0;        // frames in the lost state
+  std::uint64_t searching_frames = 0;   // frames without a prediction
 };
 
 class TagTracker {
@@ -137,6 +141,8 @@ class TagTracker {
     PixelRect rect;
     std::uint32_t tags = 0;    // layout indices (bits) whose prediction made it
     std::uint32_t seeded = 0;  // layout indices (bits) seeded by a background search's find
+    double min_edge_px = 0.0;  // the shortest edge of its tags, predicted or found
+    bool upsampled = false;    // searched on an upsampled copy
     core::DetectionSet found;
   };
   struct Pick {
@@ -149,9 +155,10 @@ class TagTracker {
   };
 
   TagTracker() = default;
-  // Adds the box [min, max] padded by pad_px as a region for layout tag `tag`.
+  // Adds the box [min, max] padded by pad_px as a region for layout tag `tag`, whose
+  // shortest edge is edge_px.
   void addRegion(const core::Vec2& min_px, const core::Vec2& max_px, double pad_px, int tag,
-                 bool seed = false);
+                 double edge_px, bool seed = false);
   void mergeRegions();
   void searchRegions(const hal::Frame& frame);
   static void regionJob(void* context, int job, int worker);
