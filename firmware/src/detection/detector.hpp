@@ -62,7 +62,7 @@ struct DetectorConfig {
   // takes the corners back to the frame. The library's quad fit and edge refinement work
   // on a few pixels per cell; on tags of 14-25 px it finds more of them and puts their
   // corners closer (docs/detector.md "Small tags"). 0: never.
-  double upsample_below_px = 32.0;
+  double upsample_below_px = 24.0;
   // Tracking (tracking/tag_tracker.hpp): search each tag of the layout where the filter
   // predicts it, at full resolution, and the whole frame only every full_search_period
   // frames (and at once when a tracked tag goes missing or there is no prediction).
