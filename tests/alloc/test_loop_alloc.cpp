@@ -10,6 +10,7 @@
 #include "alloc_counter.hpp"
 #include "app/system.hpp"
 #include "config/config.hpp"
+#include "detection/detector.hpp"
 #include "loop/pipeline.hpp"
 #include "tagtruth/platform/linux/system_clock.hpp"
 #include "tagtruth/platform/sim/scenario.hpp"
@@ -55,6 +56,8 @@ void expectOnlyTheLibraryAllocates(int threads) {
   // first frame (the simulator turns about B's origin), with the pivot learnt beside it
   // (its fits at frames 60 and 75).
   config.camera.readout_s = 0.02;
+  // Every region upsampled (the default preset's 42 px tags are over the default 24 px).
+  config.detector.upsample_below_px = kMaxUpsampleBelowPx;
   const platform::sim::TestbedScenario scene = simScenario(config);
   config.pivot.body_m = core::Vec3::Zero();
   config.pivot.camera_m = -(scene.R_IC.transpose() * scene.p_I_camera);
@@ -81,6 +84,7 @@ void expectOnlyTheLibraryAllocates(int threads) {
   const std::uint64_t own_at_start = testing::ownAllocationCount();
   const std::uint64_t full_searches_at_start = p->tracker().stats().full_searches;
   const std::uint64_t tracked_at_start = p->tracker().stats().tracked_tags;
+  const std::uint64_t upsampled_at_start = p->tracker().stats().upsampled_regions;
   testing::AllocationScope scope;
   for (int i = 0; i < kFrames; ++i) ASSERT_EQ(p->step(1000), StepResult::kFrame);
   const std::uint64_t total = scope.allocations();
@@ -98,6 +102,7 @@ void expectOnlyTheLibraryAllocates(int threads) {
   // Both detection paths ran inside the counted frames: regions and full-frame searches.
   EXPECT_GT(p->tracker().stats().tracked_tags, tracked_at_start);
   EXPECT_GT(p->tracker().stats().full_searches, full_searches_at_start);
+  EXPECT_GT(p->tracker().stats().upsampled_regions, upsampled_at_start + kFrames);
   EXPECT_GE(p->stats().measured, 45u);
   EXPECT_EQ(p->csv().rows(), 75u) << "rows wait lag_frames frames";
   EXPECT_GE(p->stats().pivot_prior, 40u);        // the prior path ran

@@ -170,8 +170,11 @@ bool TagDetector::checkImageSize(const DetectorConfig& config, int width, int he
 }
 
 void TagDetector::reserveFrame(int width, int height) {
+  // The library blurs the copy: an upsampled region is copied too (edge refinement reads
+  // the unblurred pixels), so the copy holds the larger of the two.
   if (config_.sigma != 0.0)
-    copy_.resize(static_cast<std::size_t>(width) * static_cast<std::size_t>(height));
+    copy_.resize(std::max(static_cast<std::size_t>(width) * static_cast<std::size_t>(height),
+                          upsample_.size()));
 }
 
 int TagDetector::detect(const std::uint8_t* pixels, int width, int height, int stride,

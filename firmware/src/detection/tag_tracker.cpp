@@ -83,7 +83,12 @@ std::unique_ptr<TagTracker> TagTracker::create(const DetectorConfig& config,
   t->config_ = config;
   t->K_ = K;
   t->layout_ = layout;
-  t->full_ = TagDetector::create(config, error);
+  // Only the regions are upsampled: the whole-frame searches get no buffer for it.
+  DetectorConfig whole = config;
+  whole.upsample_below_px = 0.0;
+  if (!(config.upsample_below_px >= 0.0 && config.upsample_below_px <= kMaxUpsampleBelowPx))
+    whole.upsample_below_px = config.upsample_below_px;  // refused below, with the message
+  t->full_ = TagDetector::create(whole, error);
   if (!t->full_) return nullptr;
   t->full_->reserveFrame(K.width, K.height);
   DetectorConfig region = config;
@@ -96,7 +101,7 @@ std::unique_ptr<TagTracker> TagTracker::create(const DetectorConfig& config,
   }
   t->workers_ = std::make_unique<RoiWorkers>(config.threads - 1);
   if (config.threads >= 2 && config.tracking) {
-    DetectorConfig background = config;
+    DetectorConfig background = whole;
     background.threads = 1;
     t->background_ = TagDetector::create(background, error, t->full_.get());
     if (!t->background_) return nullptr;
