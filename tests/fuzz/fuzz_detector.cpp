@@ -1,7 +1,7 @@
 // The detector wrapper (firmware/src/detector.cpp) around the AprilTag library on small
-// images of every shape, with every allowed decimate and sigma: either the size is
-// refused (checkImageSize) or the library runs on it; it never reads or writes outside
-// the image. The library is not instrumented, so its faults show as crashes (SEGV, a
+// images of every shape, with every allowed decimate and sigma, and on a region of each
+// searched on its upsampled copy: either the size is refused (checkImageSize) or the
+// library runs on it; it never reads or writes outside the image. The library is not instrumented, so its faults show as crashes (SEGV, a
 // glibc heap check), as the ones that gave rise to the size check did.
 #include <array>
 #include <cstddef>
@@ -50,5 +50,9 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   for (std::size_t i = 0; i < pixels.size(); ++i) pixels[i] = n == 0 ? 0x80 : data[4 + i % n];
   core::DetectionSet set;
   static_cast<void>(det.detect(pixels.data(), width, height, width, set));
+  // A region of it (clipped by detectRegion), searched on its upsampled copy.
+  const firmware::PixelRect rect{(data[0] * 7) % width - 4, (data[1] * 5) % height - 4,
+                                 8 + data[2] % 128, 8 + data[3] % 128};
+  static_cast<void>(det.detectRegion(pixels.data(), width, height, width, rect, set, true));
   return 0;
 }
