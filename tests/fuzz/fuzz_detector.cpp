@@ -1,8 +1,9 @@
 // The detector wrapper (firmware/src/detector.cpp) around the AprilTag library on small
 // images of every shape, with every allowed decimate and sigma, and on a region of each
 // searched on its upsampled copy: either the size is refused (checkImageSize) or the
-// library runs on it; it never reads or writes outside the image. The library is not instrumented, so its faults show as crashes (SEGV, a
-// glibc heap check), as the ones that gave rise to the size check did.
+// library runs on it; it never reads or writes outside the image. The library is not instrumented,
+// so its faults show as crashes (SEGV, a glibc heap check), as the ones that gave rise to the size
+// check did.
 #include <array>
 #include <cstddef>
 #include <cstdint>
