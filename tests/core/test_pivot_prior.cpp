@@ -304,3 +304,27 @@ TEST(PivotPrior, RotationCovarianceSplitsIntoPixelNoiseAndThePivotsOwnError) {
     EXPECT_GT(systematic.trace(), 0.1 * predicted_pixels.trace());
   }
 }
+
+// A covariance read from a file: within 1e-6 of symmetric is symmetrised (in place too),
+// beyond it refused; symmetric but not positive definite refused.
+TEST(PivotPrior, CovarianceFromAFileMustBeSymmetricAndPositiveDefinite) {
+  PoseCovariance c = PoseCovariance::Identity() * 1e-6;
+  c(0, 1) = 2e-7;
+  c(1, 0) = 2e-7 + 1e-13;  // within 1e-6 of the largest diagonal entry
+  PoseCovariance out = PoseCovariance::Zero();
+  ASSERT_EQ(checkPivotCovariance(c, out), PivotCovarianceCheck::kOk);
+  EXPECT_DOUBLE_EQ(out(0, 1), out(1, 0));
+  EXPECT_NEAR(out(0, 1), 2e-7, 1e-12);
+  ASSERT_EQ(checkPivotCovariance(c, c), PivotCovarianceCheck::kOk);  // in place
+  EXPECT_DOUBLE_EQ(c(0, 1), c(1, 0));
+
+  PoseCovariance skew = PoseCovariance::Identity() * 1e-6;
+  skew(2, 3) = 1e-7;  // 1e-7 against 0: far beyond 1e-6 of 1e-6
+  EXPECT_EQ(checkPivotCovariance(skew, out), PivotCovarianceCheck::kNotSymmetric);
+
+  PoseCovariance indefinite = PoseCovariance::Identity() * 1e-6;
+  indefinite(4, 4) = -1e-6;
+  EXPECT_EQ(checkPivotCovariance(indefinite, out), PivotCovarianceCheck::kNotPositiveDefinite);
+  EXPECT_EQ(checkPivotCovariance(PoseCovariance::Zero(), out),
+            PivotCovarianceCheck::kNotPositiveDefinite);
+}

@@ -154,6 +154,17 @@ int refine(const CameraIntrinsics& K, const Vec3* points_B, const Vec2* observed
 
 }  // namespace
 
+PivotCovarianceCheck checkPivotCovariance(const PoseCovariance& in, PoseCovariance& symmetric) {
+  const double scale = in.diagonal().cwiseAbs().maxCoeff();
+  if ((in - in.transpose()).cwiseAbs().maxCoeff() > 1e-6 * scale)
+    return PivotCovarianceCheck::kNotSymmetric;
+  const PoseCovariance sym = 0.5 * (in + in.transpose());
+  if (!(scale > 0.0) || Eigen::LLT<PoseCovariance>(sym).info() != Eigen::Success)
+    return PivotCovarianceCheck::kNotPositiveDefinite;
+  symmetric = sym;
+  return PivotCovarianceCheck::kOk;
+}
+
 Vec3 pivotResidual(const PivotPrior& prior, const Mat3& R_CB, const Vec3& t_CB) {
   Vec3 r = t_CB - prior.p_C;
   r.noalias() += R_CB * prior.p_B;

@@ -24,6 +24,7 @@
 #include "config/intrinsics_import.hpp"
 #include "config/toml_fields.hpp"
 #include "logging/json_text.hpp"
+#include "tagtruth/core/estimation/pivot_prior.hpp"
 #include "tagtruth/core/storage/calibration_record.hpp"
 #include "tagtruth/version.hpp"
 
@@ -480,12 +481,14 @@ class ImportParser : public toml_fields::TomlErrors {
         p.cov(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(j)) = *d;
       }
     }
-    const double scale = p.cov.diagonal().cwiseAbs().maxCoeff();
-    if ((p.cov - p.cov.transpose()).cwiseAbs().maxCoeff() > 1e-6 * scale)
-      return fail(cn, "pivot.covariance_m2", "not symmetric");
-    p.cov = 0.5 * (p.cov + p.cov.transpose());
-    if (scale <= 0.0 || Eigen::LLT<core::PoseCovariance>(p.cov).info() != Eigen::Success)
-      return fail(cn, "pivot.covariance_m2", "not positive definite");
+    switch (core::checkPivotCovariance(p.cov, p.cov)) {
+      case core::PivotCovarianceCheck::kNotSymmetric:
+        return fail(cn, "pivot.covariance_m2", "not symmetric");
+      case core::PivotCovarianceCheck::kNotPositiveDefinite:
+        return fail(cn, "pivot.covariance_m2", "not positive definite");
+      case core::PivotCovarianceCheck::kOk:
+        break;
+    }
     r.has_pivot = true;
     return true;
   }

@@ -2,7 +2,6 @@
 
 #include <toml++/toml.h>
 
-#include <Eigen/Cholesky>
 #include <cmath>
 #include <cstdio>
 #include <fstream>
@@ -14,6 +13,7 @@
 #include "config/toml_fields.hpp"
 #include "smoothing/fixed_lag_smoother.hpp"
 #include "tagtruth/core/calibration/calibration_plate.hpp"
+#include "tagtruth/core/estimation/pivot_prior.hpp"
 #include "tagtruth/core/geometry/rotation.hpp"
 
 namespace tagtruth::firmware {
@@ -193,18 +193,18 @@ void Parser::parsePivot(const toml::table& t) {
     fail(lineOf(*n), where, "give sigma_m or covariance_m2, not both");
     return;
   }
-  const double scale = cov.diagonal().cwiseAbs().maxCoeff();
-  if ((cov - cov.transpose()).cwiseAbs().maxCoeff() > 1e-6 * scale) {
-    fail(lineOf(*n), where, "not symmetric: row i, column j must equal row j, column i");
-    return;
-  }
-  const core::PoseCovariance symmetric = 0.5 * (cov + cov.transpose());
-  const Eigen::LLT<core::PoseCovariance> llt(symmetric);
-  if (scale <= 0.0 || llt.info() != Eigen::Success) {
-    fail(lineOf(*n), where,
-         "not positive definite (a covariance, m^2: copy it from a run's metadata, "
-         "pivot.covariance_m2)");
-    return;
+  core::PoseCovariance symmetric;
+  switch (core::checkPivotCovariance(cov, symmetric)) {
+    case core::PivotCovarianceCheck::kNotSymmetric:
+      fail(lineOf(*n), where, "not symmetric: row i, column j must equal row j, column i");
+      return;
+    case core::PivotCovarianceCheck::kNotPositiveDefinite:
+      fail(lineOf(*n), where,
+           "not positive definite (a covariance, m^2: copy it from a run's metadata, "
+           "pivot.covariance_m2)");
+      return;
+    case core::PivotCovarianceCheck::kOk:
+      break;
   }
   p.covariance = symmetric;
 }

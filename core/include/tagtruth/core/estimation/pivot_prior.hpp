@@ -38,6 +38,13 @@ struct PivotPrior {
   double tight_ratio = 0.1;
 };
 
+// A pivot covariance read from a file (the configuration's covariance_m2, a calibration
+// export): it must be symmetric to 1e-6 of its largest diagonal entry and, symmetrised,
+// positive definite. kOk fills symmetric with (in + in^T) / 2.
+enum class PivotCovarianceCheck { kOk, kNotSymmetric, kNotPositiveDefinite };
+[[nodiscard]] PivotCovarianceCheck checkPivotCovariance(const PoseCovariance& in,
+                                                        PoseCovariance& symmetric);
+
 // r = R_CB p_B + t_CB - p_C (metres): zero for a pose that turns about the pivot.
 [[nodiscard]] Vec3 pivotResidual(const PivotPrior& prior, const Mat3& R_CB, const Vec3& t_CB);
 // C_r, r's covariance from the pivot's own uncertainty, at the attitude R_CB.
