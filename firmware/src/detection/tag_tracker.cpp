@@ -45,12 +45,19 @@ double clearance(const core::TagDetection& d, const PixelRect& r) {
   return c;
 }
 
-// The shortest of a detection's four edges (px).
-double shortestEdge(const core::TagDetection& d) {
-  double e = INFINITY;
-  for (std::size_t i = 0; i < 4; ++i)
-    e = std::min(e, (d.corners_px[(i + 1) % 4] - d.corners_px[i]).norm());
-  return e;
+// A detection's bounding box and its shortest edge (px).
+struct CornerBox {
+  core::Vec2 lo, hi;
+  double min_edge_px = INFINITY;
+};
+CornerBox cornerBox(const core::TagDetection& d) {
+  CornerBox b{d.corners_px[0], d.corners_px[0]};
+  for (std::size_t i = 0; i < 4; ++i) {
+    b.lo = b.lo.cwiseMin(d.corners_px[i]);
+    b.hi = b.hi.cwiseMax(d.corners_px[i]);
+    b.min_edge_px = std::min(b.min_edge_px, (d.corners_px[(i + 1) % 4] - d.corners_px[i]).norm());
+  }
+  return b;
 }
 
 int layoutIndex(const core::TagLayout& layout, int id) {
@@ -83,11 +90,10 @@ std::unique_ptr<TagTracker> TagTracker::create(const DetectorConfig& config,
   t->config_ = config;
   t->K_ = K;
   t->layout_ = layout;
-  // Only the regions are upsampled: the whole-frame searches get no buffer for it.
+  // Only the regions are upsampled: the whole-frame searches get no buffer for it (a bad
+  // upsample_below_px is refused with the region detectors, below).
   DetectorConfig whole = config;
   whole.upsample_below_px = 0.0;
-  if (!(config.upsample_below_px >= 0.0 && config.upsample_below_px <= kMaxUpsampleBelowPx))
-    whole.upsample_below_px = config.upsample_below_px;  // refused below, with the message
   t->full_ = TagDetector::create(whole, error);
   if (!t->full_) return nullptr;
   t->full_->reserveFrame(K.width, K.height);
@@ -267,13 +273,8 @@ void TagTracker::fullSearch(const hal::Frame& frame) {
     p.clearance_px = -1.0;
     p.detection = d;
     if (refine) {
-      core::Vec2 lo = d.corners_px[0];
-      core::Vec2 hi = d.corners_px[0];
-      for (const core::Vec2& c : d.corners_px) {
-        lo = lo.cwiseMin(c);
-        hi = hi.cwiseMax(c);
-      }
-      addRegion(lo, hi, 0.125 * (hi - lo).maxCoeff() + 2.0 * kPadPx, idx, shortestEdge(d));
+      const CornerBox b = cornerBox(d);
+      addRegion(b.lo, b.hi, 0.125 * (b.hi - b.lo).maxCoeff() + 2.0 * kPadPx, idx, b.min_edge_px);
     }
   }
   if (region_count_ == 0) return;
@@ -353,14 +354,9 @@ void TagTracker::seedFromBackground() {
       continue;
     }
     if ((tracked_mask_ & (1u << idx)) != 0) continue;  // tracking has it
-    core::Vec2 lo = d.corners_px[0];
-    core::Vec2 hi = d.corners_px[0];
-    for (const core::Vec2& c : d.corners_px) {
-      lo = lo.cwiseMin(c);
-      hi = hi.cwiseMax(c);
-    }
-    const double extent = (hi - lo).maxCoeff();
-    addRegion(lo, hi, 0.5 * extent + kPadPx * (1.0 + frames), idx, shortestEdge(d), true);
+    const CornerBox b = cornerBox(d);
+    const double extent = (b.hi - b.lo).maxCoeff();
+    addRegion(b.lo, b.hi, 0.5 * extent + kPadPx * (1.0 + frames), idx, b.min_edge_px, true);
   }
 }
 
