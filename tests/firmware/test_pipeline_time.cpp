@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -12,6 +13,7 @@
 #include "app/system.hpp"
 #include "config/config.hpp"
 #include "loop/pipeline.hpp"
+#include "smoothing/run_smoother.hpp"
 #include "tagtruth/platform/linux/system_clock.hpp"
 
 namespace tagtruth::firmware {
@@ -19,19 +21,24 @@ namespace {
 
 namespace fs = std::filesystem;
 
-// Three blank 64x48 PGM frames with their timestamps.
-fs::path makeRecording(const std::vector<double>& times) {
+// Blank 64x48 PGM frames with their timestamps (and utc_s = kUtcBase + t_s when utc).
+constexpr double kUtcBase = 1.8e9;
+fs::path makeRecording(const std::vector<double>& times, bool utc = false) {
   const fs::path dir = fs::temp_directory_path() / ("tagtruth_time_" + std::to_string(::getpid()));
   fs::remove_all(dir);
   fs::create_directories(dir);
   std::ofstream ts(dir / "timestamps.csv");
-  ts << "frame,t_s\n";
+  ts << (utc ? "frame,t_s,utc_s\n" : "frame,t_s\n");
   for (std::size_t i = 0; i < times.size(); ++i) {
     const std::string name = "f" + std::to_string(i) + ".pgm";
     std::ofstream img(dir / name, std::ios::binary);
     img << "P5\n64 48\n255\n" << std::string(64 * 48, '\x80');
     char line[64];
-    std::snprintf(line, sizeof(line), "%s,%.6f\n", name.c_str(), times[i]);
+    if (utc)
+      std::snprintf(line, sizeof(line), "%s,%.6f,%.6f\n", name.c_str(), times[i],
+                    kUtcBase + times[i]);
+    else
+      std::snprintf(line, sizeof(line), "%s,%.6f\n", name.c_str(), times[i]);
     ts << line;
   }
   return dir;
@@ -46,7 +53,9 @@ std::vector<double> csvTimes(const fs::path& csv) {
   return t;
 }
 
-std::vector<double> replayTimes(const fs::path& dir, double offset_s) {
+// The CSV's times of a replay; recorded: the times replay --smooth keeps for its CSV.
+std::vector<double> replayTimes(const fs::path& dir, double offset_s,
+                                std::vector<RecordedFrame>* recorded = nullptr) {
   const std::string text =
       "[camera]\nwidth = 64\nheight = 48\ntime_offset_s = " + std::to_string(offset_s) +
       "\n[[tags]]\nid = 0\nsize_m = 0.1\nposition_m = [0, 0, 0]\n"
@@ -66,8 +75,11 @@ std::vector<double> replayTimes(const fs::path& dir, double offset_s) {
   std::unique_ptr<Pipeline> p = Pipeline::create(std::move(parts), clock, error);
   EXPECT_NE(p, nullptr) << error;
   if (!p) return {};
+  RunRecorder recorder;
+  p->addObserver(&recorder);
   EXPECT_TRUE(p->run(nullptr, 0, nullptr, 0.0, error)) << error;
   p->csv().close();
+  if (recorded != nullptr) *recorded = recorder.frames();
   return csvTimes(dir / "out.csv");
 }
 
@@ -81,6 +93,29 @@ TEST(PipelineTime, TimeOffsetIsAddedToEveryFramesTime) {
   EXPECT_NEAR(plain[2], 1.07, 1e-6);
   for (std::size_t i = 0; i < 3; ++i) EXPECT_NEAR(shifted[i] - plain[i], -0.0125, 1e-6);
   fs::remove_all(dir);
+}
+
+// replay --smooth writes its CSV from the frames it recorded: their times carry the offset
+// as the loop's own rows do (they once kept the bare capture times).
+TEST(PipelineTime, TheSmoothedLogsTimesCarryTheOffsetToo) {
+  const fs::path dir = makeRecording({1.0, 1.04, 1.07});
+  std::vector<RecordedFrame> recorded;
+  const std::vector<double> csv = replayTimes(dir, 0.25, &recorded);
+  ASSERT_EQ(csv.size(), 3u);
+  ASSERT_EQ(recorded.size(), 3u);
+  for (std::size_t i = 0; i < 3; ++i) {
+    EXPECT_NEAR(recorded[i].t_s, csv[i], 1e-9);
+    EXPECT_TRUE(std::isnan(recorded[i].utc_s)) << "the recording has no utc_s";
+  }
+  EXPECT_NEAR(recorded[0].t_s, 1.25, 1e-9);
+  fs::remove_all(dir);
+
+  const fs::path with_utc = makeRecording({1.0, 1.04, 1.07}, true);
+  replayTimes(with_utc, 0.25, &recorded);
+  ASSERT_EQ(recorded.size(), 3u);
+  EXPECT_NEAR(recorded[0].utc_s, kUtcBase + 1.25, 1e-6);
+  EXPECT_NEAR(recorded[2].utc_s, kUtcBase + 1.32, 1e-6);
+  fs::remove_all(with_utc);
 }
 
 // A clock the test moves: realtime = monotonic + offset, both set by hand.

@@ -231,9 +231,13 @@ void RunRecorder::onFrame(const hal::Frame& frame, const core::DetectionSet& /*d
                           const core::AttitudeSample& sample) {
   RecordedFrame f;
   if (frame.name != nullptr) f.name = frame.name;
-  f.t_s = static_cast<double>(frame.capture_time_ns) * 1e-9;
-  f.utc_s = frame.utc_ns != 0 ? static_cast<double>(frame.utc_ns) * 1e-9
-                              : std::numeric_limits<double>::quiet_NaN();
+  // The CSV's times: the loop's, [camera] time_offset_s included (the sample's
+  // mid-exposure time is the capture time plus that offset).
+  const std::int64_t offset_ns = sample.mid_exposure_ns - frame.capture_time_ns;
+  f.t_s = static_cast<double>(sample.mid_exposure_ns) * 1e-9;
+  f.utc_s = sample.capture_utc_ns != 0
+                ? static_cast<double>(sample.capture_utc_ns + offset_ns) * 1e-9
+                : std::numeric_limits<double>::quiet_NaN();
   f.sample = sample;
   frames_.push_back(std::move(f));
 }
