@@ -26,6 +26,7 @@ add_library(tagtruth_firmware STATIC
   src/compare/attitude_compare.cpp
   src/compare/compare_report.cpp
   src/compare/estimate_log.cpp
+  src/compare/time_offset.cpp
   src/config/bounded_file.cpp
   src/config/config.cpp
   src/config/intrinsics_import.cpp

@@ -158,6 +158,7 @@ tagtruth_add_gtest(unit_firmware unit 300
   firmware/test_system.cpp
   firmware/test_systemd_notify.cpp
   firmware/test_tag_tracker.cpp
+  firmware/test_time_offset.cpp
   firmware/test_toml_fields.cpp
   firmware/test_version.cpp
   firmware/test_wall_clock_mapping.cpp

@@ -40,16 +40,22 @@
 //   --quiet-ratio=R  [filter] quiet_accel_ratio = R
 //   --dump=FILE      one CSV row per frame: the truth, the first pass's measurement, sigma and
 //                    filter, the smoother and the smoothed pass's measurement
+//   --time-offset=MS also estimate each run's time offset against a simulated gyro (100 Hz,
+//                    0.05 deg/s white noise, a bias of 0.1 -0.05 0.08 deg/s) whose clock runs MS
+//                    behind the frames', as replay --estimate-time-offset does: the smoothed
+//                    pass's measurements and outlier decisions (compare/time_offset.hpp)
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
 #include <memory>
+#include <random>
 #include <string>
 #include <vector>
 
 #include "app/system.hpp"
+#include "compare/time_offset.hpp"
 #include "config/config.hpp"
 #include "loop/pipeline.hpp"
 #include "smoothing/run_smoother.hpp"
@@ -117,7 +123,55 @@ struct Options {
   double quiet_ratio = -1.0;         // >= 0: [filter] quiet_accel_ratio
   double angle_psd = -1.0;           // >= 0: [filter] angle_psd (deg^2/s)
   std::FILE* dump = nullptr;         // --dump=FILE: one row per frame of the first pass
+  bool time_offset = false;          // --time-offset=MS
+  double time_offset_s = 0.0;
 };
+
+// --time-offset: the estimates against the truth.
+struct OffsetFigures {
+  double sum = 0.0, sq = 0.0, sigma = 0.0, model_sigma = 0.0, normalised = 0.0;
+  int within2 = 0, n = 0, failed = 0;
+};
+
+constexpr double kGyroInterval = 0.01;
+constexpr double kGyroNoiseDps = 0.05;
+
+// The run's offset against its simulated gyro (Options::time_offset).
+void estimateRunOffset(const Options& options, const std::vector<firmware::RecordedFrame>& frames,
+                       const std::vector<firmware::SmoothedEstimate>& smoothed,
+                       const platform::sim::MotionProfile& motion, int run, OffsetFigures& out) {
+  if (frames.empty()) return;
+  std::mt19937 rng(5000u + static_cast<std::uint32_t>(run));
+  std::normal_distribution<double> noise(0.0, core::deg2rad(kGyroNoiseDps));
+  const core::Vec3 bias = core::deg2rad(1.0) * core::Vec3(0.1, -0.05, 0.08);
+  std::vector<firmware::RateSample> gyro;
+  for (double t = frames.front().t_s - 1.0; t < frames.back().t_s + 1.0; t += kGyroInterval)
+    gyro.push_back({t + options.time_offset_s,
+                    motion.at(t).body_rates + bias + core::Vec3(noise(rng), noise(rng), noise(rng)),
+                    0});
+  std::vector<firmware::FrameAttitude> attitudes;
+  for (std::size_t i = 0; i < frames.size(); ++i) {
+    const core::AttitudeSample& a = frames[i].sample;
+    attitudes.push_back(
+        {frames[i].t_s, a.has_measurement && !smoothed[i].outlier, a.measured, a.meas_covariance});
+  }
+  const firmware::TimeOffsetResult r = firmware::estimateTimeOffset(attitudes, gyro);
+  if (!r.ok) {
+    std::fprintf(stderr, "  run %d time offset: %s\n", run, r.error.c_str());
+    ++out.failed;
+    return;
+  }
+  const double e = r.offset_s - options.time_offset_s;
+  std::fprintf(stderr, "  run %d time offset %+.3f ms +- %.3f ms (model %.3f), error %+.3f ms\n",
+               run, 1e3 * r.offset_s, 1e3 * r.sigma_s, 1e3 * r.model_sigma_s, 1e3 * e);
+  out.sum += e;
+  out.sq += e * e;
+  out.sigma += r.sigma_s;
+  out.model_sigma += r.model_sigma_s;
+  out.normalised += (e / r.sigma_s) * (e / r.sigma_s);
+  if (std::abs(e) <= 2.0 * r.sigma_s) ++out.within2;
+  ++out.n;
+}
 
 // How much of the raw measurement error carries over from one frame to the next: per
 // axis, sum e_k e_(k-1) / sum e_k^2 over consecutive measured frames (0 for white noise,
@@ -152,6 +206,7 @@ struct Pass {
   std::vector<platform::sim::Truth> truth;
   core::EkfConfig filter;
   core::PivotEstimator pivot;
+  platform::sim::MotionProfile motion = platform::sim::MotionProfile::paperManeuvers();
   double pivot_nees = -1.0;  // the learnt pivot's error against its covariance (6 dof); < 0: none
 };
 
@@ -234,6 +289,7 @@ bool runPass(const Options& options, const std::string& preset, int run, double 
   p->stop();
   out.filter = p->ekf().config();
   out.pivot = p->pivot();
+  out.motion = scenario.motion;
   if (const core::PivotEstimator& pivot = p->pivot(); held == nullptr && pivot.prior() != nullptr) {
     // The simulator turns B about its origin: the truth is p_B = 0, p_C = R_CI (0 - p_cam).
     const core::Vec3 eB = pivot.pivotInBody() * 1e3;
@@ -289,7 +345,7 @@ bool runOnce(const Options& options, const std::string& preset, int run, double 
              Figures& filtered, Figures& smoothed, Figures& raw, Figures& raw_second,
              Figures split[2], Carryover& carryover, double raw_sq[3], std::uint64_t& raw_n,
              std::vector<double> raw_abs[3], int& second_passes, Figures& smoothed_rest,
-             Figures& raw_second_rest, ConstantRotation& constant) {
+             Figures& raw_second_rest, ConstantRotation& constant, OffsetFigures& offset) {
   Pass first;
   firmware::PivotConfig stored;
   bool have_stored = false;
@@ -319,6 +375,8 @@ bool runOnce(const Options& options, const std::string& preset, int run, double 
   firmware::SmoothingStats stats;
   const std::vector<firmware::SmoothedEstimate> s = firmware::smoothRun(
       smoothed_pass->recorder.frames(), smoothed_pass->filter, stats, options.carried_error);
+  if (options.time_offset)
+    estimateRunOffset(options, smoothed_pass->recorder.frames(), s, first.motion, run, offset);
   bool previous_measured = false;
   core::Vec3 previous_error = core::Vec3::Zero();
   for (std::size_t i = 0; i < truth.size() && i < s.size(); ++i) {
@@ -453,6 +511,9 @@ int main(int argc, char** argv) {
                    "sf_roll,sf_pitch,sf_yaw,es_roll,es_pitch,es_yaw,ss_roll,ss_pitch,ss_yaw,"
                    "measured2,e2_roll,e2_pitch,e2_yaw,nis,"
                    "flags,pivot_state\n");
+    } else if (std::strncmp(argv[i], "--time-offset=", 14) == 0) {
+      options.time_offset = true;
+      options.time_offset_s = 1e-3 * std::atof(argv[i] + 14);
     } else if (std::strcmp(argv[i], "--stored-pivot") == 0) {
       options.stored_pivot = true;
     } else if (std::strcmp(argv[i], "--no-pivot") == 0) {
@@ -476,11 +537,12 @@ int main(int argc, char** argv) {
     Figures split[2];
     Figures smoothed_rest, raw_second_rest;
     ConstantRotation constant;
+    OffsetFigures offset;
     int second_passes = 0;
     for (int run = 0; run < runs; ++run)
       if (!runOnce(options, preset, run, seconds, filtered, smoothed, raw, raw_second, split,
                    carryover, raw_sq, raw_n, raw_abs, second_passes, smoothed_rest, raw_second_rest,
-                   constant))
+                   constant, offset))
         return 1;
     double p50[3] = {0, 0, 0}, p95[3] = {0, 0, 0};
     for (int k = 0; k < 3; ++k) {
@@ -575,6 +637,16 @@ int main(int argc, char** argv) {
           core::rad2deg(rms.x()), core::rad2deg(rms.y()), core::rad2deg(rms.z()));
       if (raw_second_rest.n > 0) raw_second_rest.print("raw 2nd less it");
       smoothed_rest.print("smoother less it");
+    }
+    if (options.time_offset) {
+      const double k = offset.n > 0 ? offset.n : 1;
+      std::printf(
+          "  time offset against a gyro %+.1f ms behind (%d runs, %d failed): mean error %+.3f "
+          "ms, RMS error %.3f ms, mean sigma %.3f ms (the model's alone %.3f), mean "
+          "(error/sigma)^2 %.2f (1 for an honest sigma), within 2 sigma %.2f\n",
+          1e3 * options.time_offset_s, offset.n, offset.failed, 1e3 * offset.sum / k,
+          1e3 * std::sqrt(offset.sq / k), 1e3 * offset.sigma / k, 1e3 * offset.model_sigma / k,
+          offset.normalised / k, offset.within2 / k);
     }
     std::fflush(stdout);
   }

@@ -9,6 +9,7 @@
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
+#include <random>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -36,19 +37,17 @@ std::string row3(const core::Mat3& R, int r) {
   return b;
 }
 
-TEST(ReplayE2e, RecordedSimFramesReplayDeterministicallyAndMatchTruth) {
-  const fs::path dir = fs::temp_directory_path() / "tagtruth_replay_e2e";
-  fs::remove_all(dir);
+// frames simulated frames of the scenario written as a recording in DIR/rec (PGM and
+// timestamps.csv, t_s = t0 + the simulator's time), and the configuration a user would
+// write for it in DIR/replay.toml.
+void writeRecording(const platform::sim::TestbedScenario& s, platform::sim::SimCamera& cam,
+                    const fs::path& dir, int frames, double t0) {
   fs::create_directories(dir / "rec");
-  const platform::sim::TestbedScenario s = platform::sim::defaultScenario();
-  platform::sim::SimCamera cam(s, {});
-  constexpr int kFrames = 75;
-  constexpr double kT0 = 100.0;
   const int w = s.intrinsics.width, h = s.intrinsics.height;
   std::vector<std::uint8_t> px(static_cast<std::size_t>(w * h));
   std::ofstream ts(dir / "rec" / "timestamps.csv");
   ts << "frame,t_s\n";
-  for (int i = 0; i < kFrames; ++i) {
+  for (int i = 0; i < frames; ++i) {
     cam.renderFrame(static_cast<std::uint64_t>(i), px.data(), w);
     char name[32];
     std::snprintf(name, sizeof(name), "frame_%05d.pgm", i);
@@ -56,12 +55,11 @@ TEST(ReplayE2e, RecordedSimFramesReplayDeterministicallyAndMatchTruth) {
     f << "P5\n" << w << " " << h << "\n255\n";
     f.write(reinterpret_cast<const char*>(px.data()), static_cast<std::streamsize>(px.size()));
     char t[64];
-    std::snprintf(t, sizeof(t), "%.9f", kT0 + cam.timeOfSequence(static_cast<std::uint64_t>(i)));
+    std::snprintf(t, sizeof(t), "%.9f", t0 + cam.timeOfSequence(static_cast<std::uint64_t>(i)));
     ts << name << "," << t << "\n";
   }
   ts.close();
 
-  // The configuration a user would write for this recording.
   std::ostringstream cfg;
   const core::CameraIntrinsics& K = s.intrinsics;
   cfg.precision(17);
@@ -78,6 +76,16 @@ TEST(ReplayE2e, RecordedSimFramesReplayDeterministicallyAndMatchTruth) {
   cfg << "\n[calibration]\nR_inertial_camera = [" << row3(s.R_IC, 0) << ", " << row3(s.R_IC, 1)
       << ", " << row3(s.R_IC, 2) << "]\n";
   { std::ofstream(dir / "replay.toml") << cfg.str(); }
+}
+
+TEST(ReplayE2e, RecordedSimFramesReplayDeterministicallyAndMatchTruth) {
+  const fs::path dir = fs::temp_directory_path() / "tagtruth_replay_e2e";
+  fs::remove_all(dir);
+  const platform::sim::TestbedScenario s = platform::sim::defaultScenario();
+  platform::sim::SimCamera cam(s, {});
+  constexpr int kFrames = 75;
+  constexpr double kT0 = 100.0;
+  writeRecording(s, cam, dir, kFrames, kT0);
 
   const std::string bin = tagtruth::testing::tagtruthCommand();
   for (const char* out : {"a.csv", "b.csv"}) {
@@ -252,6 +260,107 @@ TEST(ReplayE2e, RecordedSimFramesReplayDeterministicallyAndMatchTruth) {
       EXPECT_DOUBLE_EQ(given["p_B_m"][i].get<double>(), learnt["p_B_m"][i].get<double>());
       EXPECT_DOUBLE_EQ(given["p_C_m"][i].get<double>(), learnt["p_C_m"][i].get<double>());
     }
+  }
+
+  fs::remove_all(dir);
+}
+
+// replay --estimate-time-offset on rendered frames of the fast preset's slews: a gyro on
+// another clock, 100 Hz, whose time runs 20 ms behind the frames' (frame time t shows the
+// gyro's t + 20 ms), with white noise and a bias. The estimate comes back within 3 sigma,
+// the metadata keeps it, and with the offset applied what is left is zero and the
+// suggested [camera] time_offset_s the applied one plus it.
+TEST(ReplayE2e, EstimatesTheFramesTimeOffsetAgainstARateLog) {
+  const fs::path dir = fs::temp_directory_path() / "tagtruth_replay_offset_e2e";
+  fs::remove_all(dir);
+  const platform::sim::TestbedScenario s = platform::sim::fastScenario();
+  platform::sim::SimCamera cam(s, {});
+  constexpr int kFrames = 90;
+  constexpr double kT0 = 100.0;
+  writeRecording(s, cam, dir, kFrames, kT0);
+  const std::string bin = tagtruth::testing::tagtruthCommand();
+  {
+    constexpr double kShift = 0.020;
+    std::mt19937 rng(20261218u);
+    std::normal_distribution<double> noise(0.0, 0.05);
+    std::ofstream gyro(dir / "gyro.csv");
+    gyro << "time,gx,gy,gz\n";
+    for (int k = -100; k <= 400; ++k) {
+      const double t = 0.01 * k;
+      const core::Vec3 rate = s.motion.at(t).body_rates;
+      char row[160];
+      std::snprintf(row, sizeof(row), "%.6f,%.5f,%.5f,%.5f\n", kT0 + t + kShift,
+                    core::rad2deg(rate.x()) + 0.1 + noise(rng),
+                    core::rad2deg(rate.y()) - 0.05 + noise(rng),
+                    core::rad2deg(rate.z()) + noise(rng));
+      gyro << row;
+    }
+    gyro.close();
+    const std::string cmd = bin + " replay " + (dir / "rec").string() + " --config " +
+                            (dir / "replay.toml").string() + " --csv " + (dir / "o.csv").string() +
+                            " --estimate-time-offset " + (dir / "gyro.csv").string() +
+                            " --rates dps:gx,gy,gz --rates-time time > " +
+                            (dir / "offset.txt").string() + " 2>&1";
+    const int status = std::system(cmd.c_str());
+    const std::string out = readAll(dir / "offset.txt");
+    ASSERT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << out;
+    std::printf("%s", out.c_str());
+    const std::size_t at = out.find("'s time t ");
+    ASSERT_NE(at, std::string::npos) << out;
+    double tau_ms = 0.0, sigma_ms = 0.0;
+    ASSERT_EQ(std::sscanf(out.c_str() + at, "'s time t %lf ms +- %lf ms", &tau_ms, &sigma_ms), 2)
+        << out;
+    EXPECT_GT(sigma_ms, 0.0);
+    EXPECT_LT(sigma_ms, 0.5) << "three seconds of slews time it to a fraction of a ms";
+    EXPECT_NEAR(tau_ms, 1e3 * kShift, 3.0 * sigma_ms) << out;
+    const nlohmann::json meta = nlohmann::json::parse(readAll(dir / "o.csv.json"))["time_offset"];
+    EXPECT_NEAR(meta["estimated_s"].get<double>(), 1e-3 * tau_ms, 1e-5) << meta.dump();
+    EXPECT_NEAR(meta["camera_time_offset_s"].get<double>(), 1e-3 * tau_ms, 1e-5) << meta.dump();
+    EXPECT_TRUE(meta["error"].is_null()) << meta.dump();
+    EXPECT_NE(out.find("set [camera] time_offset_s = "), std::string::npos) << out;
+    EXPECT_TRUE(fs::exists(dir / "o.csv")) << "the smoothed CSV is written too";
+
+    // The same estimate with the offset already applied: what is left is about zero, and
+    // the suggested value is the applied one plus it.
+    std::string shifted = readAll(dir / "replay.toml");
+    const std::size_t camera = shifted.find("[camera]\n");
+    ASSERT_NE(camera, std::string::npos);
+    shifted.insert(camera + 9, "time_offset_s = " + std::to_string(kShift) + "\n");
+    { std::ofstream(dir / "shifted.toml") << shifted; }
+    const std::string again =
+        bin + " replay " + (dir / "rec").string() + " --config " + (dir / "shifted.toml").string() +
+        " --estimate-time-offset " + (dir / "gyro.csv").string() +
+        " --rates dps:gx,gy,gz --rates-time time > " + (dir / "offset2.txt").string() + " 2>&1";
+    const int status2 = std::system(again.c_str());
+    const std::string out2 = readAll(dir / "offset2.txt");
+    ASSERT_TRUE(WIFEXITED(status2) && WEXITSTATUS(status2) == 0) << out2;
+    const std::size_t at2 = out2.find("'s time t ");
+    ASSERT_NE(at2, std::string::npos) << out2;
+    double left_ms = 0.0;
+    ASSERT_EQ(std::sscanf(out2.c_str() + at2, "'s time t %lf ms", &left_ms), 1) << out2;
+    EXPECT_NEAR(left_ms, tau_ms - 1e3 * kShift, 0.05) << out2;
+    const std::size_t set = out2.find("set [camera] time_offset_s = ");
+    ASSERT_NE(set, std::string::npos) << out2;
+    EXPECT_NEAR(std::atof(out2.c_str() + set + 29), 1e-3 * tau_ms, 5e-5) << out2;
+
+    // A rate log that does not cover the frames: said so, exit 1, the metadata keeps why.
+    { std::ofstream(dir / "short.csv") << "time,gx,gy,gz\n1,0,0,0\n2,0,0,0\n3,0,0,0\n"; }
+    const std::string bad =
+        bin + " replay " + (dir / "rec").string() + " --config " + (dir / "replay.toml").string() +
+        " --csv " + (dir / "bad.csv").string() + " --estimate-time-offset " +
+        (dir / "short.csv").string() + " --rates dps:gx,gy,gz --rates-time time > " +
+        (dir / "bad.txt").string() + " 2>&1";
+    const int status3 = std::system(bad.c_str());
+    const std::string out3 = readAll(dir / "bad.txt");
+    EXPECT_TRUE(WIFEXITED(status3) && WEXITSTATUS(status3) == 1) << out3;
+    EXPECT_NE(out3.find("--estimate-time-offset: only 0 measured frames lie inside the rate log"),
+              std::string::npos)
+        << out3;
+    const nlohmann::json bad_meta =
+        nlohmann::json::parse(readAll(dir / "bad.csv.json"))["time_offset"];
+    EXPECT_TRUE(bad_meta["estimated_s"].is_null()) << bad_meta.dump();
+    EXPECT_NE(bad_meta["error"].get<std::string>().find("only 0 measured frames"),
+              std::string::npos);
   }
   fs::remove_all(dir);
 }

@@ -1,6 +1,9 @@
 // tagtruth replay DIR [--config FILE] [--csv OUT]: every recorded frame, as fast as it
 // goes, deterministically (the filter runs on the recorded capture times).
+#include <cerrno>
+#include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <string>
@@ -9,6 +12,8 @@
 #include "app/args.hpp"
 #include "app/commands.hpp"
 #include "app/system.hpp"
+#include "compare/estimate_log.hpp"
+#include "compare/time_offset.hpp"
 #include "config/config.hpp"
 #include "logging/run_metadata.hpp"
 #include "loop/pipeline.hpp"
@@ -21,7 +26,10 @@ namespace {
 void printReplayHelp(std::FILE* out) {
   std::fprintf(
       out,
-      "usage: tagtruth replay DIR [--config FILE] [--csv OUT] [--smooth]\n\n"
+      "usage: tagtruth replay DIR [--config FILE] [--csv OUT] [--smooth]\n"
+      "                       [--estimate-time-offset RATES.csv [--rates UNIT:P,Q,R]\n"
+      "                        [--rates-time NAME] [--rates-clock t_s|utc_s]\n"
+      "                        [--offset-search S] [--rate-noise DPS]]\n\n"
       "Processes a folder of recorded frames (8-bit grey or colour PGM/PPM, PNG or\n"
       "JPEG, lexical order; optional timestamps.csv with the header frame,t_s) as\n"
       "fast as possible, and prints a summary. The same folder and configuration\n"
@@ -36,7 +44,21 @@ void printReplayHelp(std::FILE* out) {
       "                 against the smoothed estimate (the CSV is written at the end);\n"
       "                 when the run learnt the testbed's pivot and it never moved, the\n"
       "                 frames are solved again with that pivot from the first frame\n"
-      "                 and those measurements are smoothed\n\n"
+      "                 and those measurements are smoothed\n"
+      "  --estimate-time-offset RATES.csv  estimate the frames' time offset against a\n"
+      "                 log of the testbed's body rates on another clock (a gyro; a CSV\n"
+      "                 with a header row): prints tau with its sigma, where frame time\n"
+      "                 t shows the log's time t + tau, and the [camera] time_offset_s\n"
+      "                 that puts the frames on the log's clock; implies --smooth (its\n"
+      "                 measurements and outlier decisions are the ones used)\n"
+      "  --rates UNIT:P,Q,R  the log's body-rate columns about the body's x, y, z, UNIT\n"
+      "                 dps or radps (default dps:p_dps,q_dps,r_dps)\n"
+      "  --rates-time NAME   the log's time column, seconds (default t_s)\n"
+      "  --rates-clock t_s|utc_s  which of the frames' times the log's are on (default\n"
+      "                 t_s, the recording's timestamps.csv t_s)\n"
+      "  --offset-search S   tau is searched in +- S seconds (default 0.5)\n"
+      "  --rate-noise DPS    the log's white noise per sample, deg/s (default: estimated\n"
+      "                 from the log)\n\n"
       "Unreadable, corrupt or wrong-sized images and timestamps that go backwards are\n"
       "reported with the file name, counted and skipped.\n");
 }
@@ -56,23 +78,144 @@ bool replayWithHeldPivot(const Config& config, const RunSetup& setup, RunRecorde
   return pipeline->run(nullptr, 0, nullptr, 0.0, error);
 }
 
+bool parsePositiveSeconds(const std::string& text, double& out) {
+  char* end = nullptr;
+  errno = 0;
+  out = std::strtod(text.c_str(), &end);
+  return end != text.c_str() && *end == '\0' && errno != ERANGE && std::isfinite(out) && out > 0.0;
+}
+
+struct TimeOffsetRequest {
+  std::string rate_log;
+  std::string rates = "dps:p_dps,q_dps,r_dps";
+  std::string time_column = "t_s";
+  std::string clock = "t_s";
+  TimeOffsetOptions options;
+};
+
+// replay --estimate-time-offset, on the frames that were smoothed and their smoothed
+// outlier decisions. Prints the estimate (or why not) and fills meta. False when it failed.
+bool estimateAndPrintTimeOffset(const TimeOffsetRequest& request,
+                                const std::vector<RecordedFrame>& frames,
+                                const std::vector<SmoothedEstimate>& smoothed,
+                                double configured_offset_s, RunMetadata::TimeOffset& meta) {
+  meta.rate_log = request.rate_log;
+  RateFormat format;
+  std::vector<RateSample> reference;
+  std::string error;
+  const bool utc = request.clock == "utc_s";
+  std::vector<FrameAttitude> attitudes;
+  if (parseRateFormat(request.rates, format, error) &&
+      readRateLog(request.rate_log, request.time_column, format, reference, error)) {
+    attitudes.reserve(frames.size());
+    std::size_t without_utc = 0;
+    for (std::size_t i = 0; i < frames.size(); ++i) {
+      const core::AttitudeSample& s = frames[i].sample;
+      FrameAttitude a;
+      a.t_s = utc ? frames[i].utc_s : frames[i].t_s;
+      a.valid = s.has_measurement && i < smoothed.size() && !smoothed[i].outlier;
+      if (utc && !std::isfinite(a.t_s)) {
+        a.valid = false;
+        ++without_utc;
+      }
+      a.measured = s.measured;
+      a.R = s.meas_covariance;
+      attitudes.push_back(a);
+    }
+    if (utc && without_utc == frames.size()) {
+      error =
+          "--rates-clock utc_s: the recording's frames have no utc_s (timestamps.csv "
+          "without the column); use --rates-clock t_s";
+    }
+  }
+  TimeOffsetResult r;
+  if (error.empty()) {
+    r = estimateTimeOffset(attitudes, reference, request.options);
+    if (!r.ok) error = r.error;
+  }
+  meta.frames = r.frames;
+  if (!error.empty()) {
+    meta.error = error;
+    std::fprintf(stderr, "tagtruth replay: --estimate-time-offset: %s\n", error.c_str());
+    return false;
+  }
+  meta.ok = true;
+  meta.offset_s = r.offset_s;
+  meta.sigma_s = r.sigma_s;
+  meta.time_offset_s = configured_offset_s + r.offset_s;
+  std::printf(
+      "time offset: frame time t shows %s's time t %+.2f ms +- %.2f ms (1 sigma; %zu frames; "
+      "from the frames' R and the rates' noise alone +- %.2f ms; the rates' noise %.3f deg/s "
+      "per sample, mean NIS %.2f)\n",
+      request.rate_log.c_str(), 1e3 * r.offset_s, 1e3 * r.sigma_s, r.frames, 1e3 * r.model_sigma_s,
+      core::rad2deg(r.rate_noise), r.mean_nis);
+  std::printf("time offset: the rate log's bias at the end of the run %+.4f %+.4f %+.4f deg/s\n",
+              core::rad2deg(r.bias.x()), core::rad2deg(r.bias.y()), core::rad2deg(r.bias.z()));
+  if (std::isfinite(r.other_maximum_s) && r.other_maximum_drop < 10.0)
+    std::printf(
+        "time offset: warning: %+.1f ms fits almost as well (log-likelihood %.1f lower): the "
+        "motion repeats itself; check the estimate with a shorter --offset-search\n",
+        1e3 * r.other_maximum_s, r.other_maximum_drop);
+  std::printf(
+      "time offset: to put the frames on the rate log's clock, set [camera] time_offset_s = "
+      "%.6f (now %.6f)\n",
+      meta.time_offset_s, configured_offset_s);
+  return true;
+}
+
 }  // namespace
 
 int cmdReplay(int argc, char** argv) {
   std::string dir, config_path, csv_path;
   bool smooth = false;
+  TimeOffsetRequest offset_request;
   std::vector<std::string> dirs;
   ArgParser args("tagtruth replay", " (try tagtruth replay --help)");
   args.help(printReplayHelp)
       .flag({"--smooth"}, smooth)
       .option({"--config"}, config_path)
       .option({"--csv"}, csv_path)
+      .option({"--estimate-time-offset"}, offset_request.rate_log)
+      .option({"--rates"},
+              [&](const std::string&, const std::string& v) -> std::string {
+                RateFormat format;
+                std::string error;
+                offset_request.rates = v;
+                return parseRateFormat(v, format, error) ? "" : error;
+              })
+      .option({"--rates-time"}, offset_request.time_column)
+      .option({"--rates-clock"},
+              [&](const std::string&, const std::string& v) -> std::string {
+                offset_request.clock = v;
+                if (v != "t_s" && v != "utc_s")
+                  return "--rates-clock: expected t_s or utc_s, got '" + v + "'";
+                return "";
+              })
+      .option({"--offset-search"},
+              [&](const std::string&, const std::string& v) -> std::string {
+                if (!parsePositiveSeconds(v, offset_request.options.search_s) ||
+                    offset_request.options.search_s > 60.0)
+                  return "--offset-search: '" + v + "' is not a number of seconds in (0, 60]";
+                offset_request.options.step_s =
+                    std::min(offset_request.options.step_s, offset_request.options.search_s);
+                return "";
+              })
+      .option({"--rate-noise"},
+              [&](const std::string&, const std::string& v) -> std::string {
+                double dps = 0.0;
+                if (!parsePositiveSeconds(v, dps))
+                  return "--rate-noise: '" + v + "' is not a positive number of deg/s";
+                offset_request.options.rate_noise = core::deg2rad(dps);
+                return "";
+              })
       .positionals(dirs, 1, [](const std::vector<std::string>& have, const std::string& extra) {
         return "one folder only (got '" + have[0] + "' and '" + extra + "')";
       });
   int exit_code = kExitOk;
   if (!args.parseOrExit(argc, argv, exit_code)) return exit_code;
   if (!dirs.empty()) dir = dirs[0];
+  const bool estimate_offset = !offset_request.rate_log.empty();
+  if (estimate_offset) smooth = true;
   if (dir.empty()) {
     std::fprintf(stderr,
                  "tagtruth replay: missing the folder of recorded frames "
@@ -159,6 +302,7 @@ int cmdReplay(int argc, char** argv) {
   const bool ok = pipeline->run(nullptr, 0, nullptr, 0.0, error);
   const double wall_s = static_cast<double>(clock.monotonicNs() - t0) * 1e-9;
   pipeline->csv().close();
+  bool offset_failed = false;
   if (smooth) {
     // Step 2 of run_smoother.hpp: the pivot learnt over the whole run, held from the first
     // frame, when the loop learnt one that never moved.
@@ -221,6 +365,12 @@ int cmdReplay(int argc, char** argv) {
           "smoothed sigma: on average %.0f %% of each measurement's R is shared by the frames "
           "the smoothed estimate averages (learnt from its residuals)\n",
           100.0 * ss.mean_carried_fraction);
+    if (estimate_offset) {
+      RunMetadata::TimeOffset t;
+      offset_failed = !estimateAndPrintTimeOffset(offset_request, *to_smooth, smoothed,
+                                                  config.camera.time_offset_s, t);
+      if (metadata) metadata->setTimeOffset(t);
+    }
   }
   const PipelineStats& st = pipeline->stats();
   std::printf(
@@ -249,7 +399,7 @@ int cmdReplay(int argc, char** argv) {
     std::fprintf(stderr, "tagtruth replay: no frame of %s could be read\n", dir.c_str());
     return kExitFailure;
   }
-  return written.writeFailed() ? kExitFailure : kExitOk;
+  return written.writeFailed() || offset_failed ? kExitFailure : kExitOk;
 }
 
 }  // namespace tagtruth::firmware

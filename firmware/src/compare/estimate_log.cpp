@@ -51,6 +51,84 @@ bool readText(const std::string& path, std::string& text, std::string& error) {
   return true;
 }
 
+// One data row of a log: its time and the named columns' values, in their order.
+struct TimedRow {
+  double t_s = 0.0;
+  int line = 0;
+  double v[4] = {0, 0, 0, 0};
+};
+
+// The rows of a CSV with a header row: the time column and up to four value columns, by
+// name. error: "NAME:LINE: ..." for a missing column, a cell that is not a finite number
+// or a time that does not increase.
+bool parseTimedRows(const std::string& text, const std::string& name,
+                    const std::string& time_column, const std::vector<std::string>& columns,
+                    std::vector<TimedRow>& rows, std::string& error) {
+  rows.clear();
+  const std::vector<std::string_view> lines = splitLines(text);
+  if (lines.empty() || trimCsvField(lines[0]).empty()) {
+    error = name + ":1: empty file (expected a header row naming the columns)";
+    return false;
+  }
+  const std::vector<std::string_view> header = splitCsvFields(trimCsvField(lines[0]));
+  auto find = [&](const std::string& column, int& index) {
+    for (std::size_t i = 0; i < header.size(); ++i)
+      if (trimCsvField(header[i]) == column) {
+        index = static_cast<int>(i);
+        return true;
+      }
+    std::string names;
+    for (std::size_t i = 0; i < header.size(); ++i)
+      names += (i ? ", " : "") + std::string(trimCsvField(header[i]));
+    error = name + ":1: no column '" + column + "' in the header (it has: " + names + ")";
+    return false;
+  };
+  int time_index = -1;
+  if (!find(time_column, time_index)) return false;
+  std::vector<int> value_index(columns.size(), -1);
+  for (std::size_t k = 0; k < columns.size(); ++k)
+    if (!find(columns[k], value_index[k])) return false;
+
+  rows.reserve(lines.size());
+  for (std::size_t n = 1; n < lines.size(); ++n) {
+    const std::string_view line = trimCsvField(lines[n]);
+    if (line.empty()) continue;
+    const std::string where = name + ":" + std::to_string(n + 1) + ": ";
+    const std::vector<std::string_view> f = splitCsvFields(line);
+    if (f.size() != header.size()) {
+      error = where + "expected " + std::to_string(header.size()) + " fields, found " +
+              std::to_string(f.size());
+      return false;
+    }
+    auto number = [&](int index, double& v) {
+      if (parseCsvNumber(f[static_cast<std::size_t>(index)], v)) return true;
+      error = where + "column '" +
+              std::string(trimCsvField(header[static_cast<std::size_t>(index)])) + "': '" +
+              std::string(trimCsvField(f[static_cast<std::size_t>(index)])) +
+              "' is not a finite number";
+      return false;
+    };
+    TimedRow r;
+    r.line = static_cast<int>(n + 1);
+    if (!number(time_index, r.t_s)) return false;
+    for (std::size_t k = 0; k < value_index.size() && k < 4; ++k)
+      if (!number(value_index[k], r.v[k])) return false;
+    if (!rows.empty() && !(r.t_s > rows.back().t_s)) {
+      error = where + "column '" + time_column + "': " + formatTime(r.t_s) +
+              (r.t_s == rows.back().t_s ? " repeats" : " is before") + " the time of line " +
+              std::to_string(rows.back().line) + " (" + formatTime(rows.back().t_s) +
+              "): times must increase";
+      return false;
+    }
+    rows.push_back(r);
+  }
+  if (rows.empty()) {
+    error = name + ": no rows after the header";
+    return false;
+  }
+  return true;
+}
+
 }  // namespace
 
 bool parseAttitudeFormat(const std::string& spec, AttitudeFormat& format, std::string& error) {
@@ -102,55 +180,14 @@ bool parseEstimateLog(const std::string& text, const std::string& name,
                       const std::string& time_column, const AttitudeFormat& format,
                       std::vector<EstimateSample>& samples, std::string& error) {
   samples.clear();
-  const std::vector<std::string_view> lines = splitLines(text);
-  if (lines.empty() || trimCsvField(lines[0]).empty()) {
-    error = name + ":1: empty file (expected a header row naming the columns)";
-    return false;
-  }
-  const std::vector<std::string_view> header = splitCsvFields(trimCsvField(lines[0]));
-  auto find = [&](const std::string& column, int& index) {
-    for (std::size_t i = 0; i < header.size(); ++i)
-      if (trimCsvField(header[i]) == column) {
-        index = static_cast<int>(i);
-        return true;
-      }
-    std::string names;
-    for (std::size_t i = 0; i < header.size(); ++i)
-      names += (i ? ", " : "") + std::string(trimCsvField(header[i]));
-    error = name + ":1: no column '" + column + "' in the header (it has: " + names + ")";
-    return false;
-  };
-  int time_index = -1;
-  if (!find(time_column, time_index)) return false;
-  std::vector<int> value_index(format.columns.size(), -1);
-  for (std::size_t k = 0; k < format.columns.size(); ++k)
-    if (!find(format.columns[k], value_index[k])) return false;
-
-  samples.reserve(lines.size());
-  for (std::size_t n = 1; n < lines.size(); ++n) {
-    const std::string_view line = trimCsvField(lines[n]);
-    if (line.empty()) continue;
-    const std::string where = name + ":" + std::to_string(n + 1) + ": ";
-    const std::vector<std::string_view> f = splitCsvFields(line);
-    if (f.size() != header.size()) {
-      error = where + "expected " + std::to_string(header.size()) + " fields, found " +
-              std::to_string(f.size());
-      return false;
-    }
-    auto number = [&](int index, double& v) {
-      if (parseCsvNumber(f[static_cast<std::size_t>(index)], v)) return true;
-      error = where + "column '" +
-              std::string(trimCsvField(header[static_cast<std::size_t>(index)])) + "': '" +
-              std::string(trimCsvField(f[static_cast<std::size_t>(index)])) +
-              "' is not a finite number";
-      return false;
-    };
+  std::vector<TimedRow> rows;
+  if (!parseTimedRows(text, name, time_column, format.columns, rows, error)) return false;
+  samples.reserve(rows.size());
+  for (const TimedRow& r : rows) {
     EstimateSample s;
-    s.line = static_cast<int>(n + 1);
-    if (!number(time_index, s.t_s)) return false;
-    double v[4] = {0, 0, 0, 0};
-    for (std::size_t k = 0; k < value_index.size(); ++k)
-      if (!number(value_index[k], v[k])) return false;
+    s.line = r.line;
+    s.t_s = r.t_s;
+    const double* v = r.v;
     if (format.kind == AttitudeFormat::Kind::kEuler) {
       const double scale = format.degrees ? core::kRadPerDeg : 1.0;
       s.q_IB = core::Quat(
@@ -160,27 +197,67 @@ bool parseEstimateLog(const std::string& text, const std::string& name,
       s.q_IB = wxyz ? core::Quat(v[0], v[1], v[2], v[3]) : core::Quat(v[3], v[0], v[1], v[2]);
       const double norm = s.q_IB.norm();
       if (std::abs(norm - 1.0) > kQuaternionNormTolerance) {
-        error = where + "the quaternion (" + formatNumber(v[0]) + ", " + formatNumber(v[1]) + ", " +
-                formatNumber(v[2]) + ", " + formatNumber(v[3]) + ") has norm " +
-                formatNumber(norm) + ", not 1 within " + formatNumber(kQuaternionNormTolerance);
+        error = name + ":" + std::to_string(r.line) + ": the quaternion (" + formatNumber(v[0]) +
+                ", " + formatNumber(v[1]) + ", " + formatNumber(v[2]) + ", " + formatNumber(v[3]) +
+                ") has norm " + formatNumber(norm) + ", not 1 within " +
+                formatNumber(kQuaternionNormTolerance);
         return false;
       }
       s.q_IB.normalize();
     }
-    if (!samples.empty() && !(s.t_s > samples.back().t_s)) {
-      error = where + "column '" + time_column + "': " + formatTime(s.t_s) +
-              (s.t_s == samples.back().t_s ? " repeats" : " is before") + " the time of line " +
-              std::to_string(samples.back().line) + " (" + formatTime(samples.back().t_s) +
-              "): times must increase";
-      return false;
-    }
     samples.push_back(s);
   }
-  if (samples.empty()) {
-    error = name + ": no rows after the header";
+  return true;
+}
+
+bool parseRateFormat(const std::string& spec, RateFormat& format, std::string& error) {
+  format = RateFormat{};
+  const std::size_t colon = spec.find(':');
+  const std::string unit = spec.substr(0, colon);
+  const std::string usage = " (expected dps:P,Q,R or radps:P,Q,R, e.g. dps:p_dps,q_dps,r_dps)";
+  if (unit == "dps") {
+    format.degrees = true;
+  } else if (unit == "radps") {
+    format.degrees = false;
+  } else {
+    error = "--rates: unknown unit '" + unit + "'" + usage;
+    return false;
+  }
+  if (colon == std::string::npos) {
+    error = "--rates: '" + spec + "' names no columns" + usage;
+    return false;
+  }
+  format.columns = splitNames(spec.substr(colon + 1));
+  for (const std::string& c : format.columns)
+    if (c.empty()) {
+      error = "--rates: an empty column name in '" + spec + "'";
+      return false;
+    }
+  if (format.columns.size() != 3) {
+    error = "--rates: needs 3 columns (p, q, r about the body's x, y, z), got " +
+            std::to_string(format.columns.size()) + " in '" + spec + "'";
     return false;
   }
   return true;
+}
+
+bool parseRateLog(const std::string& text, const std::string& name, const std::string& time_column,
+                  const RateFormat& format, std::vector<RateSample>& samples, std::string& error) {
+  samples.clear();
+  std::vector<TimedRow> rows;
+  if (!parseTimedRows(text, name, time_column, format.columns, rows, error)) return false;
+  const double scale = format.degrees ? core::kRadPerDeg : 1.0;
+  samples.reserve(rows.size());
+  for (const TimedRow& r : rows)
+    samples.push_back({r.t_s, core::Vec3(r.v[0], r.v[1], r.v[2]) * scale, r.line});
+  return true;
+}
+
+bool readRateLog(const std::string& path, const std::string& time_column, const RateFormat& format,
+                 std::vector<RateSample>& samples, std::string& error) {
+  std::string text;
+  if (!readText(path, text, error)) return false;
+  return parseRateLog(text, path, time_column, format, samples, error);
 }
 
 bool readEstimateLog(const std::string& path, const std::string& time_column,

@@ -1,6 +1,7 @@
 // Reading the two logs of `tagtruth compare` (docs/reports-and-compare.md "Comparing an attitude
 // log with the truth"): the estimate (THEIRS.csv, any CSV with a header row, its columns named on
-// the command line) and the truth (tagtruth's own CSV log, report/csv_log_reader.hpp).
+// the command line) and the truth (tagtruth's own CSV log, report/csv_log_reader.hpp); and the
+// rate log of `tagtruth replay --estimate-time-offset` (a CSV of the same kind).
 //
 // Every bad input names the file and the line: an unknown column, a cell that is not a
 // finite number, a quaternion whose norm is not 1 within kQuaternionNormTolerance, a time
@@ -11,6 +12,7 @@
 #include <vector>
 
 #include "compare/attitude_compare.hpp"
+#include "compare/time_offset.hpp"
 
 namespace tagtruth::firmware {
 
@@ -39,6 +41,25 @@ inline constexpr double kQuaternionNormTolerance = 1e-3;
 [[nodiscard]] bool parseEstimateLog(const std::string& text, const std::string& name,
                                     const std::string& time_column, const AttitudeFormat& format,
                                     std::vector<EstimateSample>& samples, std::string& error);
+
+// --rates UNIT:P,Q,R (replay --estimate-time-offset): body rates about B's x, y, z, in
+// deg/s (dps) or rad/s (radps).
+struct RateFormat {
+  bool degrees = true;
+  std::vector<std::string> columns;
+};
+
+// False with a message for an unknown unit or not three columns.
+[[nodiscard]] bool parseRateFormat(const std::string& spec, RateFormat& format, std::string& error);
+
+// A rate log from a CSV with a header row, rates in rad/s. error: "FILE:LINE: ...", as for
+// the estimate log.
+[[nodiscard]] bool readRateLog(const std::string& path, const std::string& time_column,
+                               const RateFormat& format, std::vector<RateSample>& samples,
+                               std::string& error);
+[[nodiscard]] bool parseRateLog(const std::string& text, const std::string& name,
+                                const std::string& time_column, const RateFormat& format,
+                                std::vector<RateSample>& samples, std::string& error);
 
 enum class TruthTime { kUtc, kLoop };  // --truth-time utc_s | t_s
 

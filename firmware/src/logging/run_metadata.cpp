@@ -171,6 +171,17 @@ bool RunMetadata::write(const Pipeline& pipeline, const hal::Clock& clock, bool 
   }
   j["pivot"] = pv;
   j["smoothing"] = smoothing_.empty() ? Json(nullptr) : Json(smoothing_);
+  if (has_time_offset_) {
+    const TimeOffset& t = time_offset_;
+    j["time_offset"] = {{"rate_log", t.rate_log},
+                        {"estimated_s", t.ok ? Json(t.offset_s) : Json(nullptr)},
+                        {"sigma_s", t.ok ? Json(t.sigma_s) : Json(nullptr)},
+                        {"frames", t.frames},
+                        {"camera_time_offset_s", t.ok ? Json(t.time_offset_s) : Json(nullptr)},
+                        {"error", t.ok ? Json(nullptr) : Json(t.error)}};
+  } else {
+    j["time_offset"] = nullptr;
+  }
 
   const WallClockMapping& w = pipeline.wallClock();
   Json steps = Json::array();

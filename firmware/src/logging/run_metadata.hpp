@@ -1,7 +1,8 @@
 // The run metadata beside every CSV log, LOG.csv.json (docs/csv-log.md "The run metadata"): what
 // produced the log (software version, configuration as parsed without secrets, the
 // calibration, intrinsics, tag layout, camera), when (start and stop UTC), the counts, the
-// air bearing's pivot as the run left it, how replay smoothed, and the state of the box's
+// air bearing's pivot as the run left it, how replay smoothed (and the time offset it
+// estimated against a rate log), and the state of the box's
 // clock (adjtimex at start and stop, the loop clock's mapping
 // to UTC and any step it saw, timebase/wall_clock_mapping.hpp).
 //
@@ -41,6 +42,20 @@ class RunMetadata {
   // How replay --smooth made the smoothed columns (written from then on; empty: no
   // smoothing, null in the file).
   void setSmoothing(const std::string& how) { smoothing_ = how; }
+  // replay --estimate-time-offset: the estimate against the rate log (null in the file
+  // until set; offset and sigma null when it failed, with its reason).
+  struct TimeOffset {
+    std::string rate_log;
+    bool ok = false;
+    std::string error;
+    double offset_s = 0.0, sigma_s = 0.0;
+    std::size_t frames = 0;
+    double time_offset_s = 0.0;  // what [camera] time_offset_s would be
+  };
+  void setTimeOffset(const TimeOffset& t) {
+    time_offset_ = t;
+    has_time_offset_ = true;
+  }
 
   [[nodiscard]] const std::string& path() const { return path_; }
   // The document as last written.
@@ -51,6 +66,8 @@ class RunMetadata {
                            std::uint64_t csv_rows, std::string& error);
 
   std::string command_, csv_path_, path_, text_, smoothing_;
+  TimeOffset time_offset_;
+  bool has_time_offset_ = false;
   Config config_;
   RunDescription description_;
   core::CameraIntrinsics intrinsics_;
