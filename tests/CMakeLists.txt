@@ -223,6 +223,7 @@ if(TAGTRUTH_BUILD_BENCH)
       "pose tagtruth::core"
       "replay tagtruth::firmware apriltag::apriltag"
       "sim tagtruth::platform"
+      "time_offset tagtruth::firmware"
       "tracking tagtruth::firmware apriltag::apriltag")
     string(REPLACE " " ";" parts "${entry}")
     list(POP_FRONT parts name)
