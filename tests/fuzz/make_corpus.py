@@ -9,6 +9,7 @@ library), telemetry datagrams and a calibration store written by tagtruth itself
 intrinsics files, detector images, HTTP requests.
 """
 import ctypes
+import math
 import os
 import socket
 import struct
@@ -150,6 +151,13 @@ distortion_coefficients: !!opencv-matrix
    data: [ -1.1e-01, 9.0e-02, 1.0e-03, -2.0e-03, -3.0e-02 ]
 """)
     # HTTP requests.
+    # The user's logs: the first byte picks the reader (0 attitude quaternions, 1 Euler
+    # angles, 2 a gyro's rates, which the time-offset estimate then takes).
+    put("logs", "quaternions", b"\x00t,w,x,y,z\n0.0,1,0,0,0\n0.1,0.7071068,0.7071068,0,0\n")
+    put("logs", "euler", b"\x01t,roll,pitch,yaw\n0.0,1,2,3\n0.1,1.5,2,-179\n")
+    rows = "".join(f"{0.01 * k - 1.0:.2f},{11.5 * math.cos(4 * (0.01 * k - 1.0)):.4f},0,"
+                   f"{34.4 * math.cos(2 * (0.01 * k - 1.0)):.4f}\n" for k in range(320))
+    put("logs", "rates", b"\x02t,p,q,r\n" + rows.encode())
     put("http", "status", "GET /status.json HTTP/1.1\r\nHost: x\r\n\r\n")
     put("http", "photo", "POST /api/photo HTTP/1.1\r\nHost: x\r\nAuthorization: Bearer "
                          "fuzz-token-0123\r\nContent-Length: 7\r\n\r\noverlay")

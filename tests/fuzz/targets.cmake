@@ -8,5 +8,6 @@ set(TAGTRUTH_FUZZ_TARGETS
   "http tagtruth::firmware"
   "image_decode tagtruth::platform"
   "intrinsics tagtruth::firmware"
+  "logs tagtruth::firmware"
   "telemetry tagtruth::core"
 )
