@@ -78,6 +78,47 @@ TEST_F(Cli, ReplayOfMissingOrEmptyFolderIsAOneLineError) {
   EXPECT_NE(r.out.find("missing the folder"), std::string::npos) << r.out;
 }
 
+// replay --estimate-time-offset: its options are checked, and the rate log read, before the
+// replay runs; each mistake is one line naming what is wrong.
+TEST_F(Cli, TimeOffsetOptionsAndTheRateLogAreCheckedBeforeTheReplay) {
+  const std::string rec = (dir_ / "rec").string();  // never reached
+  Result r =
+      runTagtruth("replay " + rec + " --estimate-time-offset " + (dir_ / "none.csv").string());
+  EXPECT_EQ(r.code, 1) << r.out;
+  EXPECT_NE(
+      r.out.find("--estimate-time-offset: " + (dir_ / "none.csv").string() + ": no such file"),
+      std::string::npos)
+      << r.out;
+  EXPECT_EQ(r.out.find("does not exist"), std::string::npos) << "the folder is not looked at";
+  write("g.csv", "time,gx,gy,gz\n0,1,2,3\n0.01,1,nan?,3\n");
+  r = runTagtruth("replay " + rec + " --estimate-time-offset " + (dir_ / "g.csv").string() +
+                  " --rates dps:gx,gy,gz --rates-time time");
+  EXPECT_EQ(r.code, 2) << r.out;
+  EXPECT_NE(r.out.find("g.csv:3: column 'gy': 'nan?' is not a finite number"), std::string::npos)
+      << r.out;
+  r = runTagtruth("replay " + rec + " --estimate-time-offset " + (dir_ / "g.csv").string());
+  EXPECT_EQ(r.code, 2) << r.out;
+  EXPECT_NE(r.out.find("g.csv:1: no column 't_s' in the header (it has: time, gx, gy, gz)"),
+            std::string::npos)
+      << r.out;
+  r = runTagtruth("replay " + rec + " --rates degps:a,b,c");
+  EXPECT_EQ(r.code, 2) << r.out;
+  EXPECT_NE(r.out.find("--rates: unknown unit 'degps'"), std::string::npos) << r.out;
+  r = runTagtruth("replay " + rec + " --rates-clock gps");
+  EXPECT_EQ(r.code, 2) << r.out;
+  EXPECT_NE(r.out.find("--rates-clock: expected t_s or utc_s, got 'gps'"), std::string::npos)
+      << r.out;
+  r = runTagtruth("replay " + rec + " --offset-search 0");
+  EXPECT_EQ(r.code, 2) << r.out;
+  EXPECT_NE(r.out.find("--offset-search: '0' is not a number of seconds in (0, 60]"),
+            std::string::npos)
+      << r.out;
+  r = runTagtruth("replay " + rec + " --rate-noise -1");
+  EXPECT_EQ(r.code, 2) << r.out;
+  EXPECT_NE(r.out.find("--rate-noise: '-1' is not a positive number of deg/s"), std::string::npos)
+      << r.out;
+}
+
 TEST_F(Cli, CorruptImagesAreCountedSkipsNotCrashes) {
   fs::create_directories(dir_ / "rec");
   write("rec/a.png", "garbage");

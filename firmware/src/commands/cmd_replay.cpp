@@ -96,38 +96,33 @@ struct TimeOffsetRequest {
 // replay --estimate-time-offset, on the frames that were smoothed and their smoothed
 // outlier decisions. Prints the estimate (or why not) and fills meta. False when it failed.
 bool estimateAndPrintTimeOffset(const TimeOffsetRequest& request,
+                                const std::vector<RateSample>& reference,
                                 const std::vector<RecordedFrame>& frames,
                                 const std::vector<SmoothedEstimate>& smoothed,
                                 double configured_offset_s, RunMetadata::TimeOffset& meta) {
   meta.rate_log = request.rate_log;
-  RateFormat format;
-  std::vector<RateSample> reference;
   std::string error;
   const bool utc = request.clock == "utc_s";
   std::vector<FrameAttitude> attitudes;
-  if (parseRateFormat(request.rates, format, error) &&
-      readRateLog(request.rate_log, request.time_column, format, reference, error)) {
-    attitudes.reserve(frames.size());
-    std::size_t without_utc = 0;
-    for (std::size_t i = 0; i < frames.size(); ++i) {
-      const core::AttitudeSample& s = frames[i].sample;
-      FrameAttitude a;
-      a.t_s = utc ? frames[i].utc_s : frames[i].t_s;
-      a.valid = s.has_measurement && i < smoothed.size() && !smoothed[i].outlier;
-      if (utc && !std::isfinite(a.t_s)) {
-        a.valid = false;
-        ++without_utc;
-      }
-      a.measured = s.measured;
-      a.R = s.meas_covariance;
-      attitudes.push_back(a);
+  attitudes.reserve(frames.size());
+  std::size_t without_utc = 0;
+  for (std::size_t i = 0; i < frames.size(); ++i) {
+    const core::AttitudeSample& s = frames[i].sample;
+    FrameAttitude a;
+    a.t_s = utc ? frames[i].utc_s : frames[i].t_s;
+    a.valid = s.has_measurement && i < smoothed.size() && !smoothed[i].outlier;
+    if (utc && !std::isfinite(a.t_s)) {
+      a.valid = false;
+      ++without_utc;
     }
-    if (utc && without_utc == frames.size()) {
-      error =
-          "--rates-clock utc_s: the recording's frames have no utc_s (timestamps.csv "
-          "without the column); use --rates-clock t_s";
-    }
+    a.measured = s.measured;
+    a.R = s.meas_covariance;
+    attitudes.push_back(a);
   }
+  if (utc && without_utc == frames.size())
+    error =
+        "--rates-clock utc_s: the recording's frames have no utc_s (timestamps.csv "
+        "without the column); use --rates-clock t_s";
   TimeOffsetResult r;
   if (error.empty()) {
     r = estimateTimeOffset(attitudes, reference, request.options);
@@ -215,7 +210,30 @@ int cmdReplay(int argc, char** argv) {
   if (!args.parseOrExit(argc, argv, exit_code)) return exit_code;
   if (!dirs.empty()) dir = dirs[0];
   const bool estimate_offset = !offset_request.rate_log.empty();
-  if (estimate_offset) smooth = true;
+  // The rate log is read before the run: a bad one fails at once, not after the replay. A
+  // log that cannot be read at all is a runtime failure (exit 1, as for compare); anything
+  // wrong inside it is bad input (exit 2).
+  std::vector<RateSample> rate_log;
+  if (estimate_offset) {
+    smooth = true;
+    RateFormat format;
+    std::string error;
+    if (!parseRateFormat(offset_request.rates, format, error)) {
+      std::fprintf(stderr, "tagtruth replay: %s\n", error.c_str());
+      return kExitBadConfig;
+    }
+    std::error_code exists_ec;
+    if (!std::filesystem::is_regular_file(offset_request.rate_log, exists_ec)) {
+      std::fprintf(stderr, "tagtruth replay: --estimate-time-offset: %s: no such file\n",
+                   offset_request.rate_log.c_str());
+      return kExitFailure;
+    }
+    if (!readRateLog(offset_request.rate_log, offset_request.time_column, format, rate_log,
+                     error)) {
+      std::fprintf(stderr, "tagtruth replay: --estimate-time-offset: %s\n", error.c_str());
+      return kExitBadConfig;
+    }
+  }
   if (dir.empty()) {
     std::fprintf(stderr,
                  "tagtruth replay: missing the folder of recorded frames "
@@ -367,7 +385,7 @@ int cmdReplay(int argc, char** argv) {
           100.0 * ss.mean_carried_fraction);
     if (estimate_offset) {
       RunMetadata::TimeOffset t;
-      offset_failed = !estimateAndPrintTimeOffset(offset_request, *to_smooth, smoothed,
+      offset_failed = !estimateAndPrintTimeOffset(offset_request, rate_log, *to_smooth, smoothed,
                                                   config.camera.time_offset_s, t);
       if (metadata) metadata->setTimeOffset(t);
     }
