@@ -102,8 +102,11 @@ Figures monteCarlo(double rho, std::uint32_t seed, int runs) {
   for (int r = 0; r < runs; ++r) {
     const double tau = 0.1 * (u01(rng) - 0.5);
     const SyntheticRun run = makeRun(rng, tau, rho, 300);
+    // A narrower, coarser scan than the default (the true tau is within +- 50 ms), so that
+    // the sanitizer build runs the test in about a minute.
     firmware::TimeOffsetOptions options;
-    options.search_s = 0.2;
+    options.search_s = 0.1;
+    options.step_s = 0.01;
     const firmware::TimeOffsetResult o =
         firmware::estimateTimeOffset(run.frames, run.gyro, options);
     if (!o.ok) {
@@ -134,8 +137,8 @@ Figures monteCarlo(double rho, std::uint32_t seed, int runs) {
 }  // namespace
 
 TEST(TimeOffset, ComesBackWithinAnHonestSigmaForWhiteAndCorrelatedErrors) {
-  constexpr int kRuns = 40;
-  // The chi-square 95 % band of a mean of 40 squares of standard normals: [0.61, 1.48].
+  constexpr int kRuns = 30;
+  // The chi-square 95 % band of a mean of 30 squares of standard normals: [0.56, 1.57].
   for (const double rho : {0.0, 0.8}) {
     const Figures f = monteCarlo(rho, 20261218u, kRuns);
     std::printf(
@@ -146,8 +149,8 @@ TEST(TimeOffset, ComesBackWithinAnHonestSigmaForWhiteAndCorrelatedErrors) {
         f.within2, f.mean_nis);
     EXPECT_EQ(f.failed, 0);
     EXPECT_LT(std::abs(f.mean_error), 3.0 * f.mean_sigma / std::sqrt(double(kRuns)));
-    EXPECT_GT(f.normalised, 0.61);
-    EXPECT_LT(f.normalised, 1.48);
+    EXPECT_GT(f.normalised, 0.56);
+    EXPECT_LT(f.normalised, 1.57);
     EXPECT_GT(f.within2, 0.85);
   }
 }

@@ -23,8 +23,6 @@ constexpr double kMinRateNoise = 1e-6;
 // How much lower the log-likelihood must be at both ends of the search than at its best
 // (a parabola drops by 4.5 at 3 sigma).
 constexpr double kMinDrop = 4.5;
-// Half-width of the roll and pitch differences of the kinematics' Jacobian (rad).
-constexpr double kJacobianStep = 1e-6;
 
 double median(std::vector<double> v) {
   if (v.empty()) return 0.0;
@@ -56,11 +54,29 @@ struct Pass {
   core::Vec3 bias = core::Vec3::Zero();
 };
 
-// W(e): the columns are eq. 1's Euler rates of unit body rates.
-core::Mat3 kinematics(const core::Vec3& e) {
+// Eq. 1 at the Euler angles e: W(e) (the Euler rates of unit body rates, by column) and,
+// for the body rates w, the derivatives of W(e) w by roll and by pitch (it does not depend
+// on yaw): the propagation's Jacobian, in closed form.
+struct Kinematics {
   core::Mat3 W;
-  for (int k = 0; k < 3; ++k) W.col(k) = core::eulerRatesFromBodyRates(e, core::Vec3::Unit(k));
-  return W;
+  core::Vec3 d_roll, d_pitch;
+};
+
+Kinematics kinematics(const core::Vec3& e, const core::Vec3& w) {
+  const double sphi = std::sin(e.x()), cphi = std::cos(e.x());
+  const double ctheta = core::guardedCosPitch(e.y());
+  const double stheta = std::sin(e.y());
+  const double ttheta = stheta / ctheta;
+  Kinematics k;
+  k.W << 1.0, sphi * ttheta, cphi * ttheta,  //
+      0.0, cphi, -sphi,                      //
+      0.0, sphi / ctheta, cphi / ctheta;
+  const double qr = sphi * w.y() + cphi * w.z();       // the rate about the rolled z
+  const double qr_roll = cphi * w.y() - sphi * w.z();  // its derivative by roll
+  k.d_roll = core::Vec3(ttheta * qr_roll, -qr, qr_roll / ctheta);
+  const double sec2 = 1.0 / (ctheta * ctheta);
+  k.d_pitch = core::Vec3(qr * sec2, 0.0, qr * stheta * sec2);
+  return k;
 }
 
 class RateFilter {
@@ -109,7 +125,8 @@ class RateFilter {
     P_.bottomLeftCorner<3, 3>().setZero();
   }
 
-  // From a to b, both inside the reference interval [k-1, k].
+  // From a to b, both inside the reference interval [k-1, k]. The state's covariance by
+  // blocks: F = [A B; 0 I] with A = I + dt d(W w)/de and B = -dt W.
   void propagate(std::size_t k, double a, double b) {
     const double dt = b - a;
     if (!(dt > 0.0)) return;
@@ -118,22 +135,25 @@ class RateFilter {
     const double u = (0.5 * (a + b) - r0.t_s) / (r1.t_s - r0.t_s);
     const core::Vec3 w = r0.rate + u * (r1.rate - r0.rate) - x_.tail<3>();
     const core::Vec3 e = x_.head<3>();
-    const core::Vec3 e_mid = e + 0.5 * dt * core::eulerRatesFromBodyRates(e, w);
-    const core::Mat3 W_mid = kinematics(e_mid);
-    x_.head<3>() = e + dt * W_mid * w;
-    Mat6 F = Mat6::Identity();
-    for (int c = 0; c < 2; ++c) {  // eq. 1 does not depend on yaw
-      const core::Vec3 d = kJacobianStep * core::Vec3::Unit(c);
-      F.block<3, 1>(0, c) += dt *
-                             (core::eulerRatesFromBodyRates(e_mid + d, w) -
-                              core::eulerRatesFromBodyRates(e_mid - d, w)) /
-                             (2.0 * kJacobianStep);
-    }
-    F.topRightCorner<3, 3>() = -dt * W_mid;
-    Mat6 Q = Mat6::Zero();
-    Q.topLeftCorner<3, 3>() = noise_.rate_psd * dt * W_mid * W_mid.transpose();
-    Q.bottomRightCorner<3, 3>() = noise_.bias_psd * dt * core::Mat3::Identity();
-    P_ = F * P_ * F.transpose() + Q;
+    const core::Vec3 e_mid = e + 0.5 * dt * kinematics(e, w).W * w;
+    const Kinematics km = kinematics(e_mid, w);
+    x_.head<3>() = e + dt * km.W * w;
+    core::Mat3 A = core::Mat3::Identity();
+    A.col(0) += dt * km.d_roll;
+    A.col(1) += dt * km.d_pitch;
+    const core::Mat3 B = -dt * km.W;
+    const core::Mat3 Paa = P_.topLeftCorner<3, 3>();
+    const core::Mat3 Pab = P_.topRightCorner<3, 3>();
+    const core::Mat3 Pbb = P_.bottomRightCorner<3, 3>();
+    const core::Mat3 Pab_new = A * Pab + B * Pbb;
+    core::Mat3 Paa_new = A * Paa * A.transpose() + Pab_new * B.transpose() +
+                         B * Pab.transpose() * A.transpose() +
+                         noise_.rate_psd * dt * km.W * km.W.transpose();
+    Paa_new = 0.5 * (Paa_new + Paa_new.transpose()).eval();
+    P_.topLeftCorner<3, 3>() = Paa_new;
+    P_.topRightCorner<3, 3>() = Pab_new;
+    P_.bottomLeftCorner<3, 3>() = Pab_new.transpose();
+    P_.bottomRightCorner<3, 3>() += noise_.bias_psd * dt * core::Mat3::Identity();
   }
 
   void update(const Used& u, double& l, Pass& out) {
