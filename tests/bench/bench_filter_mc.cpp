@@ -131,6 +131,7 @@ struct Options {
 struct OffsetFigures {
   double sum = 0.0, sq = 0.0, sigma = 0.0, model_sigma = 0.0, normalised = 0.0;
   int within2 = 0, n = 0, failed = 0;
+  int halves_apart = 0;  // runs whose halves' estimates lie over 3 sigma apart
 };
 
 constexpr double kGyroInterval = 0.01;
@@ -162,8 +163,13 @@ void estimateRunOffset(const Options& options, const std::vector<firmware::Recor
     return;
   }
   const double e = r.offset_s - options.time_offset_s;
-  std::fprintf(stderr, "  run %d time offset %+.3f ms +- %.3f ms (model %.3f), error %+.3f ms\n",
-               run, 1e3 * r.offset_s, 1e3 * r.sigma_s, 1e3 * r.model_sigma_s, 1e3 * e);
+  const firmware::TimeOffsetHalves halves = firmware::estimateTimeOffsetHalves(attitudes, gyro);
+  std::fprintf(stderr,
+               "  run %d time offset %+.3f ms +- %.3f ms (model %.3f), error %+.3f ms; halves "
+               "%+.3f / %+.3f ms, %.1f sigma apart\n",
+               run, 1e3 * r.offset_s, 1e3 * r.sigma_s, 1e3 * r.model_sigma_s, 1e3 * e,
+               1e3 * halves.first.offset_s, 1e3 * halves.second.offset_s, halves.difference_sigma);
+  if (halves.ok && halves.difference_sigma > 3.0) ++out.halves_apart;
   out.sum += e;
   out.sq += e * e;
   out.sigma += r.sigma_s;
@@ -643,10 +649,11 @@ int main(int argc, char** argv) {
       std::printf(
           "  time offset against a gyro %+.1f ms behind (%d runs, %d failed): mean error %+.3f "
           "ms, RMS error %.3f ms, mean sigma %.3f ms (the model's alone %.3f), mean "
-          "(error/sigma)^2 %.2f (1 for an honest sigma), within 2 sigma %.2f\n",
+          "(error/sigma)^2 %.2f (1 for an honest sigma), within 2 sigma %.2f; %d runs' halves "
+          "over 3 sigma apart\n",
           1e3 * options.time_offset_s, offset.n, offset.failed, 1e3 * offset.sum / k,
           1e3 * std::sqrt(offset.sq / k), 1e3 * offset.sigma / k, 1e3 * offset.model_sigma / k,
-          offset.normalised / k, offset.within2 / k);
+          offset.normalised / k, offset.within2 / k, offset.halves_apart);
     }
     std::fflush(stdout);
   }

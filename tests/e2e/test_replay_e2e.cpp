@@ -318,6 +318,10 @@ TEST(ReplayE2e, EstimatesTheFramesTimeOffsetAgainstARateLog) {
     EXPECT_NEAR(meta["camera_time_offset_s"].get<double>(), 1e-3 * tau_ms, 1e-5) << meta.dump();
     EXPECT_TRUE(meta["error"].is_null()) << meta.dump();
     EXPECT_NE(out.find("set [camera] time_offset_s = "), std::string::npos) << out;
+    EXPECT_NE(out.find("time offset: each half of the run alone: "), std::string::npos) << out;
+    ASSERT_TRUE(meta["halves_s"].is_array()) << meta.dump();
+    for (const nlohmann::json& half : meta["halves_s"])
+      EXPECT_NEAR(half.get<double>(), kShift, 0.003) << meta.dump();
     EXPECT_TRUE(fs::exists(dir / "o.csv")) << "the smoothed CSV is written too";
 
     // The same estimate with the offset already applied: what is left is about zero, and

@@ -49,7 +49,9 @@ struct SyntheticRun {
 // frames frames of a run whose frames show the gyro's time t + tau; the measurement error
 // AR(1) with lag-one correlation rho and a per-run R of 0.02-0.12 deg per axis; the gyro at
 // 100 Hz with 0.05 deg/s of white noise and a bias of up to 0.2 deg/s.
-SyntheticRun makeRun(std::mt19937& rng, double tau, double rho, int frames) {
+// outliers: the fraction of frames whose pose is off by 1-3 deg about a random axis (a
+// wrong hypothesis the loop's gate let through), drawn after the rest.
+SyntheticRun makeRun(std::mt19937& rng, double tau, double rho, int frames, double outliers = 0.0) {
   std::normal_distribution<double> n01(0.0, 1.0);
   std::uniform_real_distribution<double> u01(0.0, 1.0);
   Motion motion;
@@ -65,7 +67,9 @@ SyntheticRun makeRun(std::mt19937& rng, double tau, double rho, int frames) {
     if (k > 0)
       v = rho * v +
           std::sqrt(1.0 - rho * rho) * (llt.matrixL() * Vec3(n01(rng), n01(rng), n01(rng))).eval();
-    const Vec3 y = motion.angles(true_t) + v;
+    Vec3 y = motion.angles(true_t) + v;
+    if (outliers > 0.0 && u01(rng) < outliers)
+      y += core::deg2rad(1.0 + 2.0 * u01(rng)) * Vec3(n01(rng), n01(rng), n01(rng)).normalized();
     firmware::FrameAttitude f;
     f.t_s = true_t - tau;  // the frame's stamp: it shows the gyro's t_s + tau
     f.valid = true;
@@ -94,14 +98,14 @@ struct Figures {
   int failed = 0;
 };
 
-Figures monteCarlo(double rho, std::uint32_t seed, int runs) {
+Figures monteCarlo(double rho, std::uint32_t seed, int runs, double outliers = 0.0) {
   std::mt19937 rng(seed);
   std::uniform_real_distribution<double> u01(0.0, 1.0);
   Figures f;
   int n = 0;
   for (int r = 0; r < runs; ++r) {
     const double tau = 0.1 * (u01(rng) - 0.5);
-    const SyntheticRun run = makeRun(rng, tau, rho, 300);
+    const SyntheticRun run = makeRun(rng, tau, rho, 300, outliers);
     // A narrower, coarser scan than the default (the true tau is within +- 50 ms), so that
     // the sanitizer build runs the test in about a minute.
     firmware::TimeOffsetOptions options;
@@ -153,6 +157,48 @@ TEST(TimeOffset, ComesBackWithinAnHonestSigmaForWhiteAndCorrelatedErrors) {
     EXPECT_LT(f.normalised, 1.57);
     EXPECT_GT(f.within2, 0.85);
   }
+}
+
+// A few poses far off (3 % of the frames, 1-3 deg: twenty and more of their sigma) must
+// not pull the estimate: its error and sigma stay as without them.
+TEST(TimeOffset, AFewPosesFarOffDoNotPullIt) {
+  constexpr int kRuns = 30;
+  const Figures f = monteCarlo(0.0, 20261219u, kRuns, 0.03);
+  std::printf(
+      "time offset, %d runs with 3 %% of the poses 1-3 deg off: mean error %+.3f ms, mean sigma "
+      "%.3f ms, mean (error/sigma)^2 %.2f, within 2 sigma %.2f\n",
+      kRuns, 1e3 * f.mean_error, 1e3 * f.mean_sigma, f.normalised, f.within2);
+  EXPECT_EQ(f.failed, 0);
+  EXPECT_LT(std::abs(f.mean_error), 3.0 * f.mean_sigma / std::sqrt(double(kRuns)));
+  EXPECT_GT(f.normalised, 0.56);
+  EXPECT_LT(f.normalised, 1.57);
+  EXPECT_LT(f.mean_sigma, 0.6e-3) << "about what the clean runs give (0.32 ms)";
+}
+
+// The check by halves: on a clean run they agree; when the offset changes half way (here
+// by 5 ms, as a restarted camera's might) they lie far apart, which the whole run's sigma
+// alone would not say.
+TEST(TimeOffset, TheHalvesAgreeOnACleanRunAndNotWhenTheOffsetChanges) {
+  std::mt19937 rng(9u);
+  SyntheticRun run = makeRun(rng, 0.010, 0.0, 300);
+  firmware::TimeOffsetOptions options;
+  options.search_s = 0.1;
+  options.step_s = 0.01;
+  const firmware::TimeOffsetHalves clean =
+      firmware::estimateTimeOffsetHalves(run.frames, run.gyro, options);
+  ASSERT_TRUE(clean.ok) << clean.first.error << " / " << clean.second.error;
+  EXPECT_LT(clean.difference_sigma, 3.0);
+  EXPECT_NEAR(clean.first.offset_s, 0.010, 3.0 * clean.first.sigma_s);
+  EXPECT_NEAR(clean.second.offset_s, 0.010, 3.0 * clean.second.sigma_s);
+  EXPECT_LT(clean.first.frames + clean.second.frames, run.frames.size() + 1);
+  // The second half's frames stamped 5 ms early: they show the gyro's t + 15 ms.
+  for (std::size_t k = run.frames.size() / 2; k < run.frames.size(); ++k)
+    run.frames[k].t_s -= 0.005;
+  const firmware::TimeOffsetHalves changed =
+      firmware::estimateTimeOffsetHalves(run.frames, run.gyro, options);
+  ASSERT_TRUE(changed.ok);
+  EXPECT_GT(changed.difference_sigma, 3.0);
+  EXPECT_NEAR(changed.second.offset_s - changed.first.offset_s, 0.005, 0.002);
 }
 
 // Frames near a gap in the rate log are left out and the filter starts again after it; the

@@ -151,6 +151,29 @@ bool estimateAndPrintTimeOffset(const TimeOffsetRequest& request,
         "time offset: warning: %+.1f ms fits almost as well (log-likelihood %.1f lower): the "
         "motion repeats itself; check the estimate with a shorter --offset-search\n",
         1e3 * r.other_maximum_s, r.other_maximum_drop);
+  // The check by halves: errors the sigma does not count differ between them.
+  const TimeOffsetHalves halves = estimateTimeOffsetHalves(attitudes, reference, request.options);
+  if (halves.ok) {
+    meta.halves = true;
+    meta.halves_s[0] = halves.first.offset_s;
+    meta.halves_s[1] = halves.second.offset_s;
+    meta.halves_apart_sigma = halves.difference_sigma;
+    std::printf(
+        "time offset: each half of the run alone: %+.2f ms +- %.2f ms and %+.2f ms +- %.2f ms, "
+        "%.1f sigma apart\n",
+        1e3 * halves.first.offset_s, 1e3 * halves.first.sigma_s, 1e3 * halves.second.offset_s,
+        1e3 * halves.second.sigma_s, halves.difference_sigma);
+    if (halves.difference_sigma > 3.0)
+      std::printf(
+          "time offset: warning: the halves disagree by more than their sigmas allow: errors "
+          "the sigma does not count are at work (pose errors that move with the attitude); "
+          "take half their difference, %.2f ms, as the uncertainty, or record a run with "
+          "brisker slews\n",
+          0.5e3 * std::abs(halves.first.offset_s - halves.second.offset_s));
+  } else {
+    std::printf("time offset: the halves of the run could not be estimated alone (%s)\n",
+                (halves.first.ok ? halves.second.error : halves.first.error).c_str());
+  }
   std::printf(
       "time offset: to put the frames on the rate log's clock, set [camera] time_offset_s = "
       "%.6f (now %.6f)\n",

@@ -18,6 +18,11 @@ using Mat6 = Eigen::Matrix<double, 6, 6>;
 constexpr double kBracketS = 1e-6;
 // The lag-one correlation the bandwidth rule is given at most (it diverges at 1).
 constexpr double kMaxCorrelation = 0.98;
+// The NIS beyond which a frame's cost and weight grow only with its root (chi-square, 3
+// dof, 0.99).
+constexpr double kHuberNis = 11.34;
+// The median of the chi-square distribution with 3 degrees of freedom.
+constexpr double kChiSquare3Median = 2.366;
 // A reference noise estimate is never taken below this (rad/s): a quantised log may give 0.
 constexpr double kMinRateNoise = 1e-6;
 // How much lower the log-likelihood must be at both ends of the search than at its best
@@ -50,6 +55,7 @@ struct Pass {
   std::vector<double> l;
   double total = 0.0;
   double nis_sum = 0.0;
+  std::vector<double> nis;  // of each frame updated, in order
   int nis_count = 0;
   core::Vec3 bias = core::Vec3::Zero();
 };
@@ -86,6 +92,7 @@ class RateFilter {
   Pass run(const std::vector<Used>& used, double tau) {
     Pass out;
     out.l.assign(used.size(), 0.0);
+    out.nis.reserve(used.size());
     std::size_t k = 0;  // the first reference sample after now
     double now = 0.0;
     bool started = false;
@@ -162,18 +169,27 @@ class RateFilter {
     const core::Mat3 S = P_.topLeftCorner<3, 3>() + u.R;
     const Eigen::LLT<core::Mat3> llt(S);
     if (llt.info() != Eigen::Success) return;
-    const Eigen::Matrix<double, 6, 3> K =
-        llt.solve(P_.leftCols<3>().transpose()).transpose();  // P H^T S^-1
     const double nis = z.dot(llt.solve(z));
     const double log_det = 2.0 * llt.matrixL().toDenseMatrix().diagonal().array().log().sum();
-    l = -0.5 * (nis + log_det + 3.0 * std::log(2.0 * core::kPi));
+    // Huber: beyond kHuberNis the cost grows with the NIS's root, so that a few poses far
+    // off (a wrong hypothesis that passed the loop's gate) cannot pull tau; such a frame's
+    // update is weighed down the same way (R / w).
+    const bool huber = nis > kHuberNis;
+    const double cost = huber ? 2.0 * std::sqrt(kHuberNis * nis) - kHuberNis : nis;
+    l = -0.5 * (cost + log_det + 3.0 * std::log(2.0 * core::kPi));
     out.nis_sum += nis;
+    out.nis.push_back(nis);
     ++out.nis_count;
+    const core::Mat3 R = huber ? (u.R / std::sqrt(kHuberNis / nis)).eval() : u.R;
+    const Eigen::LLT<core::Mat3> weighed(P_.topLeftCorner<3, 3>() + R);
+    if (weighed.info() != Eigen::Success) return;
+    const Eigen::Matrix<double, 6, 3> K =
+        weighed.solve(P_.leftCols<3>().transpose()).transpose();  // P H^T S^-1
     x_ += K * z;
     for (int a = 0; a < 3; ++a) x_[a] = core::wrapAngle(x_[a]);
     Mat6 IKH = Mat6::Identity();
     IKH.leftCols<3>() -= K;
-    P_ = IKH * P_ * IKH.transpose() + K * u.R * K.transpose();
+    P_ = IKH * P_ * IKH.transpose() + K * R * K.transpose();
   }
 
   const std::vector<RateSample>& ref_;
@@ -372,10 +388,12 @@ TimeOffsetResult estimateTimeOffset(const std::vector<FrameAttitude>& frames,
   out.bias = centre.bias;
   out.mean_nis = centre.nis_count > 0 ? centre.nis_sum / centre.nis_count : 0.0;
   // The sandwich, but never below the model's sigma rescaled by the innovations' own size
-  // (the NIS against its 3): the sandwich's estimate from one run's scores is itself
-  // noisy, and where the likelihood is nearly flat the scores are all but zero.
-  out.sigma_s = std::max(std::sqrt(std::max(lr.variance, 0.0)) / H,
-                         out.model_sigma_s * std::sqrt(out.mean_nis / 3.0));
+  // (their median NIS against the chi-square median, 3 dof, which a few far off do not
+  // move): the sandwich's estimate from one run's scores is itself noisy, and where the
+  // likelihood is nearly flat the scores are all but zero.
+  const double scale = median(centre.nis) / kChiSquare3Median;
+  out.sigma_s =
+      std::max(std::sqrt(std::max(lr.variance, 0.0)) / H, out.model_sigma_s * std::sqrt(scale));
   // The best offset must stand out of the scan: at both ends of the search the
   // log-likelihood lies lower by at least kMinDrop (a 3-sigma drop for a parabola).
   const double drop =
@@ -401,6 +419,31 @@ TimeOffsetResult estimateTimeOffset(const std::vector<FrameAttitude>& frames,
   }
   if (std::isfinite(other)) out.other_maximum_drop = centre.total - other;
   out.ok = true;
+  return out;
+}
+
+TimeOffsetHalves estimateTimeOffsetHalves(const std::vector<FrameAttitude>& frames,
+                                          const std::vector<RateSample>& reference,
+                                          const TimeOffsetOptions& options) {
+  TimeOffsetHalves out;
+  std::vector<double> times;
+  for (const FrameAttitude& f : frames)
+    if (f.valid) times.push_back(f.t_s);
+  if (times.size() < 2 * kMinFrames) {
+    out.first.error = out.second.error =
+        "fewer than " + std::to_string(2 * kMinFrames) + " measured frames: too few to halve";
+    return out;
+  }
+  const double middle = median(times);
+  std::vector<FrameAttitude> a, b;
+  for (const FrameAttitude& f : frames) (f.t_s < middle ? a : b).push_back(f);
+  out.first = estimateTimeOffset(a, reference, options);
+  out.second = estimateTimeOffset(b, reference, options);
+  out.ok = out.first.ok && out.second.ok;
+  if (out.ok)
+    out.difference_sigma =
+        std::abs(out.first.offset_s - out.second.offset_s) /
+        std::sqrt(out.first.sigma_s * out.first.sigma_s + out.second.sigma_s * out.second.sigma_s);
   return out;
 }
 

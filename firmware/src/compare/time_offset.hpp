@@ -12,8 +12,10 @@
 // interpolated linearly, integrated by the midpoint rule through eq. 1) takes each frame's
 // measured angles with their R as its measurement at t_i + tau. The innovations are
 // white when tau is right; a wrong tau leaves in them the rate change over tau. tau is
-// the maximum of the innovations' Gaussian log-likelihood L(tau): a scan over +- search_s,
-// then a golden-section search around its best point.
+// the maximum of the innovations' log-likelihood L(tau): a scan over +- search_s, then a
+// golden-section search around its best point. The likelihood is Gaussian up to an NIS of
+// 11.34 (chi-square, 3 dof, 0.99) and Huber's beyond it, with the update weighed down to
+// match: a few poses far off, which the loop's gate let through, cannot pull tau.
 //
 // Its 1-sigma is the sandwich of the likelihood: sigma^2 = M / H^2, with H = -L''(tau)
 // and M the long-run variance of the per-frame scores d l_i / d tau (Andrews and
@@ -87,6 +89,19 @@ inline constexpr std::size_t kMinFrames = 20;
 [[nodiscard]] TimeOffsetResult estimateTimeOffset(const std::vector<FrameAttitude>& frames,
                                                   const std::vector<RateSample>& reference,
                                                   const TimeOffsetOptions& options = {});
+
+// The same estimate from each half of the frames (split at the middle frame in time): a
+// check of the whole run's sigma. Errors the sigma does not count (pose errors that move
+// with the attitude and so with the motion) differ from one half to the other; they show
+// as halves further apart than their sigmas allow.
+struct TimeOffsetHalves {
+  TimeOffsetResult first, second;
+  bool ok = false;                // both halves estimated
+  double difference_sigma = 0.0;  // |first - second| / sqrt(sigma1^2 + sigma2^2)
+};
+[[nodiscard]] TimeOffsetHalves estimateTimeOffsetHalves(const std::vector<FrameAttitude>& frames,
+                                                        const std::vector<RateSample>& reference,
+                                                        const TimeOffsetOptions& options = {});
 
 // The reference's white noise per sample, from the spread of its second differences
 // (rad/s): the median absolute deviation of w[k+1] - 2 w[k] + w[k-1] over sqrt(6), over

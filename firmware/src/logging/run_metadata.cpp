@@ -173,12 +173,15 @@ bool RunMetadata::write(const Pipeline& pipeline, const hal::Clock& clock, bool 
   j["smoothing"] = smoothing_.empty() ? Json(nullptr) : Json(smoothing_);
   if (has_time_offset_) {
     const TimeOffset& t = time_offset_;
-    j["time_offset"] = {{"rate_log", t.rate_log},
-                        {"estimated_s", t.ok ? Json(t.offset_s) : Json(nullptr)},
-                        {"sigma_s", t.ok ? Json(t.sigma_s) : Json(nullptr)},
-                        {"frames", t.frames},
-                        {"camera_time_offset_s", t.ok ? Json(t.time_offset_s) : Json(nullptr)},
-                        {"error", t.ok ? Json(nullptr) : Json(t.error)}};
+    j["time_offset"] = {
+        {"rate_log", t.rate_log},
+        {"estimated_s", t.ok ? Json(t.offset_s) : Json(nullptr)},
+        {"sigma_s", t.ok ? Json(t.sigma_s) : Json(nullptr)},
+        {"frames", t.frames},
+        {"camera_time_offset_s", t.ok ? Json(t.time_offset_s) : Json(nullptr)},
+        {"halves_s", t.halves ? Json{t.halves_s[0], t.halves_s[1]} : Json(nullptr)},
+        {"halves_apart_sigma", t.halves ? Json(t.halves_apart_sigma) : Json(nullptr)},
+        {"error", t.ok ? Json(nullptr) : Json(t.error)}};
   } else {
     j["time_offset"] = nullptr;
   }

@@ -51,6 +51,9 @@ class RunMetadata {
     double offset_s = 0.0, sigma_s = 0.0;
     std::size_t frames = 0;
     double time_offset_s = 0.0;  // what [camera] time_offset_s would be
+    bool halves = false;         // each half of the run estimated alone
+    double halves_s[2] = {0.0, 0.0};
+    double halves_apart_sigma = 0.0;
   };
   void setTimeOffset(const TimeOffset& t) {
     time_offset_ = t;
