@@ -240,26 +240,25 @@ TEST(SimAccuracy, FastPresetFollowsSlewsAndReversals) {
   EXPECT_EQ(f.reinitialisations, 0u) << "the filter lost track";
 }
 
-// The hard preset's raw poses are wrong by more than 10 deg at times when the tags are
-// found by the library alone at decimate 2 over the whole frame (its 15-20 px tags are
-// then often lost, leaving one tag): the filter must bound those. With the tracking
-// detector (the default) every tag the library can see at full resolution is found, so
-// the raw poses are better and the filter must be at least as good.
-TEST(SimAccuracy, HardPresetFilterBoundsLargeRawErrors) {
+// The hard preset with the tags found by the library alone at decimate 2 over the whole
+// frame: its 15-20 px tags are then often lost, leaving two tags or one (98 single-tag
+// frames in 60 s), and the raw poses are two to three times worse than tracked ones. The
+// filter must be no worse than them and within 2 deg throughout. With the tracking
+// detector (the default) every tag the library can see at full resolution is found, so the
+// raw poses are better and the filter must be at least as good.
+// Until the simulator's sub-exposures sampled edges on shifted grids (docs/simulator.md,
+// "Edges"), this case also had raw poses wrong by more than 10 deg (single tags). Now it
+// has none, so the gate's bound on gross errors is tested on synthetic measurements
+// (test_attitude_ekf.cpp), not here.
+TEST(SimAccuracy, HardPresetFilterNoWorseThanTheLibraryAlonesPoses) {
   DetectorConfig library_alone;
   library_alone.tracking = false;
   library_alone.decimate = 2.0;
   const RunFigures f = runScenario("hard", 60.0, MeasurementNoiseConfig{},
                                    "hard, decimate 2, no tracking", nullptr, &library_alone);
   ASSERT_GT(f.filtered.n, 1500u);
-  // The preset's promise: raw poses wrong by more than 10 deg at times ...
-  EXPECT_GT(f.raw.maxAll(), kLargeRawError_deg);
-  EXPECT_GE(f.raw_large, 1u);
-  // ... and the filter's: never worse than the raw poses, and within 2.5 deg throughout.
-  // The target is 2 deg; the worst seen is 2.41 deg (pitch, t = 52.6 s): three frames in a
-  // row of the same two grazing tags off by 2-2.6 deg, 3-4 sigma of their own R, which no
-  // gate can tell from a real motion.
-  EXPECT_LE(f.filtered.maxAll(), 2.5);
+  EXPECT_GT(f.raw.maxAll(), 1.0) << "the library alone's poses are poor";
+  EXPECT_LE(f.filtered.maxAll(), 2.0);
   for (int i = 0; i < 3; ++i) EXPECT_LE(f.filtered.rms(i), f.raw.rms(i)) << "axis " << i;
   EXPECT_LE(f.filtered.maxAll(), f.raw.maxAll() + 0.5) << "the filter must not add error";
   EXPECT_EQ(f.reinitialisations, 0u) << "the filter lost track";

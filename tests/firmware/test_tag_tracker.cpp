@@ -216,11 +216,15 @@ void expectAgreement(const char* preset, const Agreement& a, int min_frames, int
   EXPECT_GE(a.frames_tracked_only, min_frames);
   EXPECT_GT(a.library_tags, min_tags);
   EXPECT_GE(a.tracked_tags * 100, a.library_tags * 98);
-  EXPECT_GE(a.within_002_px * 100, a.tracked_tags * 90);
   // 0.02 px is finer than the library reproduces itself: the same pixels 8 px elsewhere
-  // move a few tags' corners by up to ~0.07 px (the cause is inside the library). Tracked tags off
-  // by 0.02-0.1 px are no more frequent than the full frame's disagreement with itself, give or
-  // take 1 % of the tags. (Beyond 0.1 px the region's context differs, below.)
+  // move a few tags' corners by up to ~0.07 px (the cause is inside the library; 0 and 11 % of
+  // the tags on default and hard). Tracked tags agree with the full frame within 0.02 px at least
+  // as often as the full frame agrees with itself, less 3 % of the tags, and those off by 0.02-0.1
+  // px are no more frequent than the full frame's disagreement with itself, give or take 1 % of the
+  // tags. (Beyond 0.1 px the region's context differs, below.)
+  EXPECT_GE(a.within_002_px * a.library_self_tags * 100,
+            (a.library_self_tags - a.library_self_beyond_002_px) * a.tracked_tags * 100 -
+                3 * a.tracked_tags * a.library_self_tags);
   std::printf(
       "%s: the library against itself shifted 8 px: %d of %d tags beyond 0.02 px, "
       "max %.4f px; tracked against the library: %d of %d off by 0.02-0.1 px, %d "

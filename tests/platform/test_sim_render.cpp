@@ -305,6 +305,61 @@ TEST(SimRender, BlurIsCentredOnTheFramesTime) {
   EXPECT_LT(at_mid, 0.5 * at_close);
 }
 
+// A blurred frame of a still testbed averages its sub-exposures, each sampled on a coarser
+// grid (2 x 2 at the hard preset's 8 sub-exposures). The grids must not coincide: with one
+// shared grid an edge can fall only at two places per pixel, and the library's corners
+// follow that by a tenth of a pixel or more (docs/simulator.md, "Edges"). Against one sharp
+// frame of 8 x 8 samples per pixel (itself good to about 1/16 px), the corners of the hard
+// preset's small tags agree within a few hundredths of a pixel.
+TEST(SimRender, ABlurredStillFrameSamplesEdgesAsFinelyAsASharpOne) {
+  TestbedScenario blurred = hardScenario();
+  blurred.imaging.noise_sigma_dn = 0.0;
+  blurred.imaging.lighting_amplitude = 0.0;
+  TestbedScenario sharp = blurred;
+  sharp.imaging.exposure_s = 0.0;
+  sharp.imaging.blur_subsamples = 1;
+  sharp.imaging.supersampling = 8;
+  ASSERT_GE(blurred.imaging.blur_subsamples, 4);
+  ASSERT_GT(blurred.imaging.exposure_s, 0.0);
+  AprilTagDetector detector;
+  const int w = blurred.intrinsics.width;
+  const int h = blurred.intrinsics.height;
+  std::vector<std::uint8_t> a(static_cast<std::size_t>(w) * h), b(a.size());
+  std::vector<double> distances;
+  for (int k = 0; k < 12; ++k) {
+    // Still attitudes that put the tags at many places within their pixels.
+    const core::Euler321 attitude{deg2rad(1.3 * k - 7.0), deg2rad(0.7 * k - 4.0),
+                                  deg2rad(31.0 * k)};
+    blurred.motion = MotionProfile::stationary(attitude);
+    sharp.motion = blurred.motion;
+    SimCamera cam_blurred(blurred, {});
+    SimCamera cam_sharp(sharp, {});
+    cam_blurred.renderFrame(0, a.data(), w);
+    cam_sharp.renderFrame(0, b.data(), w);
+    const core::Mat3 R_IB = core::rotationFromEuler321(attitude);
+    const Detections in_sharp = detector.detect(b.data(), w, h, w);
+    for (const auto& f : detector.detect(a.data(), w, h, w)) {
+      const core::TagPlacement* tag = blurred.layout.find(f.id);
+      // Grazing tags' corners move by tenths of a pixel with any change of their pixels.
+      if (tag == nullptr || tagObliquity(blurred.p_I_camera, R_IB, *tag) > deg2rad(60.0)) continue;
+      for (const auto& g : in_sharp)
+        if (g.id == f.id)
+          for (int c = 0; c < 4; ++c) distances.push_back((f.corners[c] - g.corners[c]).norm());
+    }
+  }
+  ASSERT_GT(distances.size(), 80u);
+  std::sort(distances.begin(), distances.end());
+  const double median = distances[distances.size() / 2];
+  const double p90 = distances[distances.size() * 9 / 10];
+  std::printf(
+      "still frames, 8 sub-exposures of 2 x 2 against one of 8 x 8 samples: %zu corners, "
+      "median distance %.3f px, 90th percentile %.3f px\n",
+      distances.size(), median, p90);
+  // One grid shared by the sub-exposures: median 0.095 px, 90th percentile 0.21 px.
+  EXPECT_LT(median, 0.06);
+  EXPECT_LT(p90, 0.15);
+}
+
 // [camera] readout_s in the simulator: row y is exposed readout_s (y/h - 0.5) after the
 // frame's time. At 120 deg/s with a 30 ms readout the tags' corners, found by the real
 // detector, sit where the testbed was when their own row was exposed, not where it was

@@ -183,7 +183,8 @@ void TagRenderer::buildBackground(std::uint32_t seed) {
 
 void TagRenderer::accumulateTag(const Mat3* R_CT_knots, const Vec3* t_C_knots, int knots,
                                 double size_m, const TagBitmap& bitmap, double quiet_cells,
-                                double shade, int supersampling, Rect& bbox) {
+                                double shade, int supersampling, float offset_x, float offset_y,
+                                Rect& bbox) {
   const int total = bitmap.total_width;
   if (total <= 0 || bitmap.width_at_border <= 0) return;
   const double cell = size_m / bitmap.width_at_border;
@@ -321,11 +322,11 @@ void TagRenderer::accumulateTag(const Mat3* R_CT_knots, const Vec3* t_C_knots, i
       float sum = 0.0f;
       int hits = 0;
       for (int sy = 0; sy < S; ++sy) {
-        const float fy = (static_cast<float>(sy) + 0.5f) * inv_s;
+        const float fy = (static_cast<float>(sy) + offset_y) * inv_s;
         const float lu = c00[0] + fy * (c01[0] - c00[0]), lv = c00[1] + fy * (c01[1] - c00[1]);
         const float ru = c10[0] + fy * (c11[0] - c10[0]), rv = c10[1] + fy * (c11[1] - c10[1]);
         for (int sx = 0; sx < S; ++sx) {
-          const float fx = (static_cast<float>(sx) + 0.5f) * inv_s;
+          const float fx = (static_cast<float>(sx) + offset_x) * inv_s;
           const int sid = map.classify(lu + fx * (ru - lu), lv + fx * (rv - lv));
           if (sid == kOutside) continue;
           sum += colour(sid);
@@ -352,7 +353,13 @@ void TagRenderer::render(const Mat3& R_IC, const Vec3& p_I_camera, const core::T
   const Vec3 light_I = Vec3(-0.3, 0.4, -1.0).normalized();
   const double ambient = std::clamp(imaging_.ambient_shading, 0.0, 1.0);
   // Blurred frames average n sub-exposures, each of which smooths edges already: fewer
-  // samples per sub-exposure give the same number per pixel.
+  // samples per sub-exposure give the same number per pixel. That holds only if the
+  // sub-exposures sample different points: each one's grid is shifted within its sample
+  // cell, x by (k + 0.5) / n and y along the golden-ratio sequence, so that n grids of
+  // S x S make one pattern with S n distinct positions along each axis. With one shared
+  // grid a slow frame's edge could sit only at S positions per pixel: a bias of up to
+  // 1 / (2 S) px that follows the edge's place in the pixel (0.1-0.25 px on the hard
+  // preset's small tags, where S is 2), which no camera has.
   const int supersampling = std::max(
       n > 1 ? 2 : 1,
       static_cast<int>(std::ceil(imaging_.supersampling / std::sqrt(static_cast<double>(n)))));
@@ -362,6 +369,9 @@ void TagRenderer::render(const Mat3& R_IC, const Vec3& p_I_camera, const core::T
     Rect rect;
     for (int k = 0; k < n; ++k) {
       const Mat3& R_IX = poses.R_IX[static_cast<std::size_t>(k)];
+      const double golden = 0.5 + 0.6180339887498949 * k;
+      const auto offset_x = static_cast<float>((k + 0.5) / n);
+      const auto offset_y = static_cast<float>(golden - std::floor(golden));
       Mat3 R_CX;
       R_CX.noalias() = R_CI * R_IX;
       std::array<Mat3, kRollingKnots> R_CT;
@@ -386,7 +396,7 @@ void TagRenderer::render(const Mat3& R_IC, const Vec3& p_I_camera, const core::T
         }
       }
       accumulateTag(R_CT.data(), t_C.data(), knots, tag.size_m, bitmaps[i], quiet_zone_cells,
-                    ambient + (1.0 - ambient) * lit, supersampling, rect);
+                    ambient + (1.0 - ambient) * lit, supersampling, offset_x, offset_y, rect);
     }
     tag_rects_[i] = rect;
   }

@@ -81,10 +81,11 @@ class TagRenderer {
     int x0 = 0, y0 = 0, x1 = -1, y1 = -1;  // inclusive
   };
   // The tag at `knots` poses (1: one pose for the whole frame; kRollingKnots: rolling
-  // shutter, knot j at row j * h / (kRollingKnots - 1)).
+  // shutter, knot j at row j * h / (kRollingKnots - 1)). A pixel across an edge is sampled
+  // at ((i + offset_x) / S, (j + offset_y) / S), i, j < S = supersampling.
   void accumulateTag(const core::Mat3* R_CT, const core::Vec3* t_C, int knots, double size_m,
                      const TagBitmap& bitmap, double quiet_cells, double shade, int supersampling,
-                     Rect& bbox);
+                     float offset_x, float offset_y, Rect& bbox);
   void buildBackground(std::uint32_t seed);
 
   core::CameraIntrinsics intrinsics_;
