@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstring>
 #include <random>
+#include <utility>
 
 namespace tagtruth::platform::sim {
 namespace {
@@ -355,11 +356,32 @@ void TagRenderer::render(const Mat3& R_IC, const Vec3& p_I_camera, const core::T
   // Blurred frames average n sub-exposures, each of which smooths edges already: fewer
   // samples per sub-exposure give the same number per pixel. That holds only if the
   // sub-exposures sample different points: each one's grid is shifted within its sample
-  // cell, x by (k + 0.5) / n and y along the golden-ratio sequence, so that n grids of
-  // S x S make one pattern with S n distinct positions along each axis. With one shared
-  // grid a slow frame's edge could sit only at S positions per pixel: a bias of up to
-  // 1 / (2 S) px that follows the edge's place in the pixel (0.1-0.25 px on the hard
-  // preset's small tags, where S is 2), which no camera has.
+  // cell by ((a_k + 0.5) / n, (b_k + 0.5) / n), a and b two permutations of 0 .. n-1 drawn
+  // afresh for every frame, so that a still frame's n grids of S x S make one pattern with
+  // S n distinct positions along each axis. With one shared grid a slow frame's edge could
+  // sit only at S positions per pixel: a bias of up to 1 / (2 S) px that follows the edge's
+  // place in the pixel (0.1-0.25 px on the hard preset's small tags, where S is 2), which no
+  // camera has. The permutations are not k's own order: offsets that grow with the time
+  // within the exposure would make an edge moving at one speed see the same phase in every
+  // sub-exposure, the same bias again.
+  std::array<float, kMaxBlurSubsamples> offset_x{}, offset_y{};
+  {
+    std::array<int, kMaxBlurSubsamples> a{}, b{};
+    for (int k = 0; k < n; ++k) a[static_cast<std::size_t>(k)] = b[static_cast<std::size_t>(k)] = k;
+    std::uint64_t state = mix64(noise_seed ^ 0x5eed0ff5e7ULL);
+    for (int k = n - 1; k > 0; --k) {
+      state = mix64(state + 1);
+      std::swap(a[static_cast<std::size_t>(k)], a[static_cast<std::size_t>(state % (k + 1))]);
+      state = mix64(state + 1);
+      std::swap(b[static_cast<std::size_t>(k)], b[static_cast<std::size_t>(state % (k + 1))]);
+    }
+    for (int k = 0; k < n; ++k) {
+      offset_x[static_cast<std::size_t>(k)] =
+          static_cast<float>((a[static_cast<std::size_t>(k)] + 0.5) / n);
+      offset_y[static_cast<std::size_t>(k)] =
+          static_cast<float>((b[static_cast<std::size_t>(k)] + 0.5) / n);
+    }
+  }
   const int supersampling = std::max(
       n > 1 ? 2 : 1,
       static_cast<int>(std::ceil(imaging_.supersampling / std::sqrt(static_cast<double>(n)))));
@@ -369,9 +391,6 @@ void TagRenderer::render(const Mat3& R_IC, const Vec3& p_I_camera, const core::T
     Rect rect;
     for (int k = 0; k < n; ++k) {
       const Mat3& R_IX = poses.R_IX[static_cast<std::size_t>(k)];
-      const double golden = 0.5 + 0.6180339887498949 * k;
-      const auto offset_x = static_cast<float>((k + 0.5) / n);
-      const auto offset_y = static_cast<float>(golden - std::floor(golden));
       Mat3 R_CX;
       R_CX.noalias() = R_CI * R_IX;
       std::array<Mat3, kRollingKnots> R_CT;
@@ -396,7 +415,9 @@ void TagRenderer::render(const Mat3& R_IC, const Vec3& p_I_camera, const core::T
         }
       }
       accumulateTag(R_CT.data(), t_C.data(), knots, tag.size_m, bitmaps[i], quiet_zone_cells,
-                    ambient + (1.0 - ambient) * lit, supersampling, offset_x, offset_y, rect);
+                    ambient + (1.0 - ambient) * lit, supersampling,
+                    offset_x[static_cast<std::size_t>(k)], offset_y[static_cast<std::size_t>(k)],
+                    rect);
     }
     tag_rects_[i] = rect;
   }
