@@ -221,6 +221,7 @@ if(TAGTRUTH_BUILD_BENCH)
       "liveview tagtruth::firmware tagtruth::posix"
       "pivot_timing tagtruth::firmware"
       "pose tagtruth::core"
+      "pose_bias tagtruth::firmware"
       "replay tagtruth::firmware apriltag::apriltag"
       "sim tagtruth::platform"
       "time_offset tagtruth::firmware"
