@@ -163,7 +163,8 @@ bool runPreset(const std::string& preset, int frames, int first, int last) {
     }
     if (f.detected.count >= 2) kept.push_back(f);
   }
-  const double sigma_px = coordinates > 0 ? std::sqrt(corner_sq / static_cast<double>(coordinates)) : 0.0;
+  const double sigma_px =
+      coordinates > 0 ? std::sqrt(corner_sq / static_cast<double>(coordinates)) : 0.0;
   Pass detected, noisy, exact;
   std::mt19937 rng(5);
   std::normal_distribution<double> noise(0.0, sigma_px);
