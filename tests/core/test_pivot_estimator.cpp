@@ -335,6 +335,52 @@ TEST(PivotEstimator, AFitThatWandersMoreThanItsSigmaWidensIt) {
   EXPECT_LT(nees[0], 0.6 * nees[1]);
 }
 
+// A young fit whose frames err alike (the same view in the first seconds: on the hard
+// preset the library's corner bias on 15-20 px tags) scatters as little as white noise of
+// its corners would, so its first fit looks tight while it is off (hard: p_B 130 mm off at
+// 1.9 s with sigma 10 mm). How far it is off shows only as new views move the next fit.
+// Here the pose's translation errs by 2 mm as a function of the view, as in the test above:
+// locked at its first fit, the pivot's residual at the latest attitude is far outside its
+// sigma; no lock before the second fit (lock_after_fits = 2, the default) leaves it at
+// most half as far out.
+TEST(PivotEstimator, AYoungFitIsNotLockedBeforeItsDriftHasBeenSeen) {
+  double nis_at_lock[2] = {0.0, 0.0};
+  int locked_at[2] = {0, 0};
+  constexpr int kSeeds = 6;
+  for (int run = 0; run < 2; ++run) {
+    for (int seed = 0; seed < kSeeds; ++seed) {
+      Scene scene;
+      scene.rng.seed(300 + seed);
+      PivotEstimatorConfig config;
+      if (run == 1) config.lock_after_fits = 1;
+      PivotEstimator est(config);
+      int k = 0;
+      for (; k < 300; ++k) {
+        const double t = k / 30.0;
+        const double roll = 5.0 * std::sin(2.1 * t), pitch = 4.0 * std::sin(1.3 * t + 0.5);
+        const double a = 2.0 * kPi * roll / 5.0 + seed, b = 2.0 * kPi * pitch / 4.0 + seed;
+        const Vec3 view_error = 0.002 * Vec3(std::sin(a), std::sin(b), std::sin(a) * std::cos(b));
+        if (est.addFrame(scene.frame(k, true, est.prior(), view_error)) == PivotEvent::kLocked)
+          break;
+      }
+      ASSERT_EQ(est.state(), PivotState::kLocked) << run << " " << seed;
+      const Vec3 r =
+          pivotResidual(*est.prior(), scene.last_R_CB, scene.p_C - scene.last_R_CB * kPivotB);
+      nis_at_lock[run] +=
+          r.dot(pivotResidualCovariance(*est.prior(), scene.last_R_CB).ldlt().solve(r));
+      locked_at[run] += k + 1;
+    }
+  }
+  std::printf(
+      "[ pivot ] poses alike in the first seconds: the pivot's residual NIS at its lock %.1f "
+      "(3 for an honest sigma), locked after %.0f frames on average; %.1f after %.0f frames "
+      "when locked at its first fit\n",
+      nis_at_lock[0] / kSeeds, double(locked_at[0]) / kSeeds, nis_at_lock[1] / kSeeds,
+      double(locked_at[1]) / kSeeds);
+  EXPECT_GT(locked_at[0], locked_at[1]);
+  EXPECT_LT(nis_at_lock[0], 0.5 * nis_at_lock[1]);
+}
+
 // Before a move is flagged the pivot is refitted with the disagreeing poses: a learnt
 // pivot that was wrong for attitudes it had not seen is explained by the refit, a moved
 // one is not. The refit must not hide a real move of a centimetre: the disagreeing frames

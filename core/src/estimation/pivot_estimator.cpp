@@ -68,6 +68,7 @@ void PivotEstimator::reset() {
   since_fit_ = 0;
   disagreements_ = 0;
   frames_in_fit_ = 0;
+  fits_ = 0;
   chi2_per_dof_ = 0.0;
   inflation_ = 1.0;
   residual_sigma_m_ = 0.0;
@@ -130,7 +131,11 @@ PivotEvent PivotEstimator::addFrame(const BodyPoseResult& pose) {
   learn(pose);
   if (count_ >= config_.min_frames && ++since_fit_ >= config_.refit_every) {
     since_fit_ = 0;
-    if (fit() && state_ != PivotState::kLocked && residual_sigma_m_ <= config_.lock_sigma_m) {
+    // The first fit has no earlier one it could have drifted from: a young fit whose
+    // frames err alike (the same view) looks as tight as its scatter, so it is not locked
+    // before lock_after_fits fits have shown how far it moves.
+    if (fit() && state_ != PivotState::kLocked && fits_ >= config_.lock_after_fits &&
+        residual_sigma_m_ <= config_.lock_sigma_m) {
       state_ = PivotState::kLocked;
       disagreements_ = 0;
       event = PivotEvent::kLocked;
@@ -306,6 +311,7 @@ bool PivotEstimator::fit() {
   prior_.p_C = x.tail<3>();
   prior_.cov = 0.5 * (cov + cov.transpose());
   fitted_ = true;
+  ++fits_;
   frames_in_fit_ = used;
   const Eigen::SelfAdjointEigenSolver<Mat3> eig(pivotResidualCovariance(prior_, latest_R_CB_),
                                                 Eigen::EigenvaluesOnly);

@@ -17,7 +17,8 @@
 // consecutive frames' errors are alike).
 //
 // States: kLearning (no prior yet) -> kLocked once the pivot's residual sigma at the
-// latest attitude is at most lock_sigma_m; while locked, frames that agree with it keep
+// latest attitude is at most lock_sigma_m, from the lock_after_fits-th fit on (the first
+// has no drift to show); while locked, frames that agree with it keep
 // refining it. kMoved: moved_frames poses in a row disagreed with the pivot (their NIS,
 // from BodyPoseSolver, above PivotPrior::gate_nis) -- a moved camera or a bumped testbed.
 // The prior is dropped and the pivot learnt again from the frames after the move; the
@@ -53,6 +54,7 @@ struct PivotEstimatorConfig {
   double gate_nis = 21.11;       // PivotPrior::gate_nis of the prior handed out
   double tight_ratio = 0.1;      // PivotPrior::tight_ratio
   int drift_fits = 12;           // the last fits whose excess scatter widens the newest (0: off)
+  int lock_after_fits = 2;       // fits before a lock: the first has no drift to show yet
 };
 
 enum class PivotState : std::uint8_t { kLearning = 0, kLocked = 1, kMoved = 2 };
@@ -130,6 +132,7 @@ class PivotEstimator {
   int since_fit_ = 0;
   int disagreements_ = 0;
   int frames_in_fit_ = 0;
+  int fits_ = 0;  // fits since learning began
   double chi2_per_dof_ = 0.0;
   double inflation_ = 1.0;
   double residual_sigma_m_ = 0.0;
