@@ -87,7 +87,7 @@ bool parsePositiveSeconds(const std::string& text, double& out) {
 
 struct TimeOffsetRequest {
   std::string rate_log;
-  std::string rates = "dps:p_dps,q_dps,r_dps";
+  RateFormat rates{true, {"p_dps", "q_dps", "r_dps"}};  // --rates dps:p_dps,q_dps,r_dps
   std::string time_column = "t_s";
   std::string clock = "t_s";
   TimeOffsetOptions options;
@@ -196,10 +196,8 @@ int cmdReplay(int argc, char** argv) {
       .option({"--estimate-time-offset"}, offset_request.rate_log)
       .option({"--rates"},
               [&](const std::string&, const std::string& v) -> std::string {
-                RateFormat format;
                 std::string error;
-                offset_request.rates = v;
-                return parseRateFormat(v, format, error) ? "" : error;
+                return parseRateFormat(v, offset_request.rates, error) ? "" : error;
               })
       .option({"--rates-time"}, offset_request.time_column)
       .option({"--rates-clock"},
@@ -239,20 +237,15 @@ int cmdReplay(int argc, char** argv) {
   std::vector<RateSample> rate_log;
   if (estimate_offset) {
     smooth = true;
-    RateFormat format;
     std::string error;
-    if (!parseRateFormat(offset_request.rates, format, error)) {
-      std::fprintf(stderr, "tagtruth replay: %s\n", error.c_str());
-      return kExitBadConfig;
-    }
     std::error_code exists_ec;
     if (!std::filesystem::is_regular_file(offset_request.rate_log, exists_ec)) {
       std::fprintf(stderr, "tagtruth replay: --estimate-time-offset: %s: no such file\n",
                    offset_request.rate_log.c_str());
       return kExitFailure;
     }
-    if (!readRateLog(offset_request.rate_log, offset_request.time_column, format, rate_log,
-                     error)) {
+    if (!readRateLog(offset_request.rate_log, offset_request.time_column, offset_request.rates,
+                     rate_log, error)) {
       std::fprintf(stderr, "tagtruth replay: --estimate-time-offset: %s\n", error.c_str());
       return kExitBadConfig;
     }

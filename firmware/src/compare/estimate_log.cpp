@@ -129,6 +129,29 @@ bool parseTimedRows(const std::string& text, const std::string& name,
   return true;
 }
 
+// The column names after a format's "KIND:" (spec's first colon at colon) for option: at
+// least one name, none empty, expected of them (need says so in the error, e.g. "needs 3
+// columns"). usage ends the error for a spec without names.
+bool parseFormatColumns(const std::string& option, const std::string& spec, std::size_t colon,
+                        std::size_t expected, const std::string& need, const std::string& usage,
+                        std::vector<std::string>& columns, std::string& error) {
+  if (colon == std::string::npos) {
+    error = option + ": '" + spec + "' names no columns" + usage;
+    return false;
+  }
+  columns = splitNames(spec.substr(colon + 1));
+  for (const std::string& c : columns)
+    if (c.empty()) {
+      error = option + ": an empty column name in '" + spec + "'";
+      return false;
+    }
+  if (columns.size() != expected) {
+    error = option + ": " + need + ", got " + std::to_string(columns.size()) + " in '" + spec + "'";
+    return false;
+  }
+  return true;
+}
+
 }  // namespace
 
 bool parseAttitudeFormat(const std::string& spec, AttitudeFormat& format, std::string& error) {
@@ -158,22 +181,9 @@ bool parseAttitudeFormat(const std::string& spec, AttitudeFormat& format, std::s
     error = "--attitude: unknown format '" + kind + "'" + usage;
     return false;
   }
-  if (colon == std::string::npos) {
-    error = "--attitude: '" + spec + "' names no columns" + usage;
-    return false;
-  }
-  format.columns = splitNames(spec.substr(colon + 1));
-  for (const std::string& c : format.columns)
-    if (c.empty()) {
-      error = "--attitude: an empty column name in '" + spec + "'";
-      return false;
-    }
-  if (format.columns.size() != expected) {
-    error = "--attitude: " + kind + " needs " + std::to_string(expected) + " columns, got " +
-            std::to_string(format.columns.size()) + " in '" + spec + "'";
-    return false;
-  }
-  return true;
+  return parseFormatColumns("--attitude", spec, colon, expected,
+                            kind + " needs " + std::to_string(expected) + " columns", usage,
+                            format.columns, error);
 }
 
 bool parseEstimateLog(const std::string& text, const std::string& name,
@@ -223,22 +233,9 @@ bool parseRateFormat(const std::string& spec, RateFormat& format, std::string& e
     error = "--rates: unknown unit '" + unit + "'" + usage;
     return false;
   }
-  if (colon == std::string::npos) {
-    error = "--rates: '" + spec + "' names no columns" + usage;
-    return false;
-  }
-  format.columns = splitNames(spec.substr(colon + 1));
-  for (const std::string& c : format.columns)
-    if (c.empty()) {
-      error = "--rates: an empty column name in '" + spec + "'";
-      return false;
-    }
-  if (format.columns.size() != 3) {
-    error = "--rates: needs 3 columns (p, q, r about the body's x, y, z), got " +
-            std::to_string(format.columns.size()) + " in '" + spec + "'";
-    return false;
-  }
-  return true;
+  return parseFormatColumns("--rates", spec, colon, 3,
+                            "needs 3 columns (p, q, r about the body's x, y, z)", usage,
+                            format.columns, error);
 }
 
 bool parseRateLog(const std::string& text, const std::string& name, const std::string& time_column,
