@@ -40,20 +40,28 @@ using namespace tagtruth;
 using core::Vec2;
 using core::Vec3;
 
-struct Pass {  // one way of fitting the pose: its attitude error per axis, deg
+// One way of fitting the pose: its attitude error per axis (deg) and its translation error
+// in C (mm).
+struct Pass {
   Vec3 sum = Vec3::Zero();
   Vec3 sum_sq = Vec3::Zero();
+  Vec3 t_sum = Vec3::Zero();
+  Vec3 t_sum_sq = Vec3::Zero();
   int frames = 0;
-  void add(const Vec3& e) {
+  void add(const Vec3& e, const Vec3& t) {
     sum += e;
     sum_sq += e.cwiseProduct(e);
+    t_sum += t;
+    t_sum_sq += t.cwiseProduct(t);
     ++frames;
   }
 };
 
-// The attitude error (roll, pitch, yaw of R_IB, deg) of the pose fitted to `set`.
-bool attitudeError(const platform::sim::TestbedScenario& s, const core::DetectionSet& set,
-                   const core::Mat3& R_CB, const core::Euler321& truth, Vec3& error) {
+// The attitude error (roll, pitch, yaw of R_IB, deg) and the translation error (t_CB in C,
+// mm) of the pose fitted to `set`.
+bool poseError(const platform::sim::TestbedScenario& s, const core::DetectionSet& set,
+               const core::Mat3& R_CB, const Vec3& t_CB, const core::Euler321& truth, Vec3& error,
+               Vec3& t_error) {
   core::BodyPoseSolver solver;
   core::BodyPoseResult pose;
   if (!solver.solve(s.intrinsics, s.layout, set, &R_CB, pose) || pose.corners_used < 8)
@@ -62,6 +70,7 @@ bool attitudeError(const platform::sim::TestbedScenario& s, const core::Detectio
   error = Vec3(e.roll - truth.roll, e.pitch - truth.pitch,
                std::remainder(e.yaw - truth.yaw, 2.0 * core::kPi)) /
           core::kRadPerDeg;
+  t_error = (pose.t_CB - t_CB) * 1e3;
   return true;
 }
 
@@ -69,8 +78,12 @@ void printPass(const char* name, const Pass& p) {
   if (p.frames == 0) return;
   const Vec3 mean = p.sum / p.frames;
   const Vec3 rms = (p.sum_sq / p.frames).cwiseSqrt();
+  const Vec3 t_mean = p.t_sum / p.frames;
+  const Vec3 t_rms = (p.t_sum_sq / p.frames).cwiseSqrt();
   std::printf("  %-32s %4d frames: mean error %+.3f %+.3f %+.3f deg, RMS %.3f %.3f %.3f deg\n",
               name, p.frames, mean.x(), mean.y(), mean.z(), rms.x(), rms.y(), rms.z());
+  std::printf("  %-32s translation in C: mean error %+.2f %+.2f %+.2f mm, RMS %.2f %.2f %.2f mm\n",
+              "", t_mean.x(), t_mean.y(), t_mean.z(), t_rms.x(), t_rms.y(), t_rms.z());
 }
 
 bool runPreset(const std::string& preset, int frames, int first, int last) {
@@ -92,6 +105,7 @@ bool runPreset(const std::string& preset, int frames, int first, int last) {
   struct Frame {
     core::DetectionSet detected, truth;
     core::Mat3 R_CB;
+    core::Vec3 t_CB;
     core::Euler321 attitude;
   };
   std::vector<Frame> kept;
@@ -131,6 +145,7 @@ bool runPreset(const std::string& preset, int frames, int first, int last) {
     tracker->notePose(truth_pose);
     Frame f;
     f.R_CB = R_CB;
+    f.t_CB = t_CB;
     f.attitude = attitude;
     for (const core::TagDetection& d : out) {
       const core::TagPlacement* tag = s.layout.find(d.id);
@@ -172,10 +187,10 @@ bool runPreset(const std::string& preset, int frames, int first, int last) {
     core::DetectionSet with_noise = f.truth;
     for (std::size_t i = 0; i < with_noise.count; ++i)
       for (Vec2& c : with_noise.items[i].corners_px) c += Vec2(noise(rng), noise(rng));
-    Vec3 e;
-    if (attitudeError(s, f.detected, f.R_CB, f.attitude, e)) detected.add(e);
-    if (attitudeError(s, with_noise, f.R_CB, f.attitude, e)) noisy.add(e);
-    if (attitudeError(s, f.truth, f.R_CB, f.attitude, e)) exact.add(e);
+    Vec3 e, t;
+    if (poseError(s, f.detected, f.R_CB, f.t_CB, f.attitude, e, t)) detected.add(e, t);
+    if (poseError(s, with_noise, f.R_CB, f.t_CB, f.attitude, e, t)) noisy.add(e, t);
+    if (poseError(s, f.truth, f.R_CB, f.t_CB, f.attitude, e, t)) exact.add(e, t);
   }
   std::printf(
       "preset %s: %d frames of two tags or more in %d; the detected corners' true error "
