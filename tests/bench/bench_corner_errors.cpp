@@ -41,6 +41,7 @@
 #include "tagtruth/core/vision/corner_noise.hpp"
 #include "tagtruth/platform/sim/scenario.hpp"
 #include "tagtruth/platform/sim/sim_camera.hpp"
+#include "tracked_truth_frame.hpp"
 
 namespace {
 
@@ -167,28 +168,9 @@ bool runPreset(const std::string& preset, int frames, Figures& f) {
                                    static_cast<std::size_t>(s.intrinsics.height));
   for (int k = 0; k < frames; ++k) {
     const auto seq = static_cast<std::uint64_t>(k * 13);
-    cam.renderFrame(seq, pixels.data(), s.intrinsics.width);
-    hal::Frame frame;
-    frame.pixels = pixels.data();
-    frame.width = s.intrinsics.width;
-    frame.height = s.intrinsics.height;
-    frame.stride = s.intrinsics.width;
-    frame.sequence = seq;
-    frame.capture_time_ns = static_cast<std::int64_t>(cam.timeOfSequence(seq) * 1e9);
-    // The truth: B turns about I's origin.
-    const core::Mat3 R_IB = core::rotationFromEuler321(cam.truthForSequence(seq).attitude);
-    const core::Mat3 R_CB = s.R_IC.transpose() * R_IB;
-    const core::Vec3 t_CB = -(s.R_IC.transpose() * s.p_I_camera);
-    firmware::TrackingPrediction prediction;
-    prediction.valid = true;
-    prediction.R_CB = R_CB;
-    prediction.sigma_rad = core::deg2rad(0.2);
-    tracker->detect(frame, prediction, out);
-    core::BodyPoseResult truth_pose;
-    truth_pose.ok = true;
-    truth_pose.R_CB = R_CB;
-    truth_pose.t_CB = t_CB;
-    tracker->notePose(truth_pose);
+    const bench::TrackedTruthFrame tf = bench::trackFromTruth(cam, s, *tracker, seq, pixels, out);
+    const core::Mat3& R_CB = tf.R_CB;
+    const core::Vec3& t_CB = tf.t_CB;
     if (tracker->lastFrame().full_search) continue;  // the first frame: no t_CB yet
     for (const core::TagDetection& d : out) {
       const core::TagPlacement* placement = s.layout.find(d.id);

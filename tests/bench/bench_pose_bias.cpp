@@ -33,6 +33,7 @@
 #include "tagtruth/core/geometry/tag_projection.hpp"
 #include "tagtruth/core/vision/body_pose.hpp"
 #include "tagtruth/platform/sim/sim_camera.hpp"
+#include "tracked_truth_frame.hpp"
 
 namespace {
 
@@ -117,32 +118,15 @@ bool runPreset(const std::string& preset, int frames, int first, int last) {
   core::DetectionSet out;
   for (int k = 0; k < frames; ++k) {
     const auto seq = static_cast<std::uint64_t>(k);
-    cam.renderFrame(seq, pixels.data(), s.intrinsics.width);
-    hal::Frame frame;
-    frame.pixels = pixels.data();
-    frame.width = s.intrinsics.width;
-    frame.height = s.intrinsics.height;
-    frame.stride = s.intrinsics.width;
-    frame.sequence = seq;
+    const bench::TrackedTruthFrame tf = bench::trackFromTruth(cam, s, *tracker, seq, pixels, out);
+    const core::Mat3& R_CB = tf.R_CB;
+    const core::Vec3& t_CB = tf.t_CB;
+    const core::Euler321& attitude = tf.attitude;
     const double t = cam.timeOfSequence(seq);
-    frame.capture_time_ns = static_cast<std::int64_t>(t * 1e9);
-    const core::Euler321 attitude = cam.truthForSequence(seq).attitude;
-    const core::Mat3 R_CB = s.R_IC.transpose() * core::rotationFromEuler321(attitude);
-    const core::Vec3 t_CB = -(s.R_IC.transpose() * s.p_I_camera);
     const auto R_CB_at = [&](double dt) {
       return core::Mat3(s.R_IC.transpose() *
                         core::rotationFromEuler321(cam.truthAt(t + dt).attitude));
     };
-    firmware::TrackingPrediction prediction;
-    prediction.valid = true;
-    prediction.R_CB = R_CB;
-    prediction.sigma_rad = core::deg2rad(0.2);
-    tracker->detect(frame, prediction, out);
-    core::BodyPoseResult truth_pose;
-    truth_pose.ok = true;
-    truth_pose.R_CB = R_CB;
-    truth_pose.t_CB = t_CB;
-    tracker->notePose(truth_pose);
     Frame f;
     f.R_CB = R_CB;
     f.t_CB = t_CB;
