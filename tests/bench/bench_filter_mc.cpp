@@ -23,6 +23,8 @@
 //   --per-tag-noise  [filter] corner_noise = "per_tag" (each tag weighed by its class's noise)
 //   --edge-bias      [filter] edge_bias = true (the tags' edge bias learnt and corrected)
 //   --no-carried     [filter] carried_error = false (sigma without the error carried over)
+//   --white-twin     the smoother's carried fractions as the white twin's deficit gives them,
+//                    not scaled by the correlated twins (firmware::SmoothingOptions)
 //   --no-corner-modes [filter] corner_modes = false (one variance for every corner coordinate)
 //   --known-pivot=M  [pivot] body_m, camera_m: the simulator's true pivot, given as known with
 //                    sigma_m = M (a facility that measured it)
@@ -34,7 +36,8 @@
 //                    the pivot learnt over the run held from the first frame)
 //   --vary-motion    run k: roll and pitch wobble phases shifted by k golden-angle steps,
 //                    initial yaw by k x 97 deg (the same amplitudes and yaw schedule)
-//   --split=T        also print the filter's figures before and after T seconds of the run
+//   --split=T        also print the filter's and raw R's figures before and after T seconds of
+//                    the run
 //   --angle-psd=Q    [filter] angle_psd = Q deg^2/s (the manoeuvring model's; the quiet one's
 //                    is quiet_angle_ratio of it)
 //   --quiet-ratio=R  [filter] quiet_accel_ratio = R
@@ -114,6 +117,7 @@ struct Options {
   bool per_tag_noise = false;        // [filter] corner_noise
   bool edge_bias = false;            // [filter] edge_bias
   bool carried_error = true;         // [filter] carried_error
+  bool correlated_twins = true;      // the smoother's carried term scaled by its twins
   bool corner_modes = true;          // [filter] corner_modes
   double known_pivot_sigma_m = 0.0;  // > 0: [pivot] the true pivot, known to this
   bool vary_motion = false;          // a different motion phase per run
@@ -193,6 +197,9 @@ struct Carryover {
   core::Vec3 second_systematic_sq = core::Vec3::Zero();
   double second_nis_sum = 0.0, second_carried_sum = 0.0;
   double smoothed_carried_sum = 0.0;  // the smoother's own (SmoothedEstimate::carried_fraction)
+  double twin_scale_sum = 0.0;        // SmoothingStats::carried_scale, summed over runs
+  double twin_correlation_sum = 0.0;  // SmoothingStats::twin_correlation (where one matched)
+  int twin_runs = 0;
   double pivot_nees_sum = 0.0;        // the learnt pivots' 6-dof NEES, summed over runs
   int pivot_runs = 0;
   std::uint64_t smoothed_n = 0;
@@ -349,7 +356,7 @@ struct ConstantRotation {
 // replay --smooth does).
 bool runOnce(const Options& options, const std::string& preset, int run, double seconds,
              Figures& filtered, Figures& smoothed, Figures& raw, Figures& raw_second,
-             Figures split[2], Carryover& carryover, double raw_sq[3], std::uint64_t& raw_n,
+             Figures split[4], Carryover& carryover, double raw_sq[3], std::uint64_t& raw_n,
              std::vector<double> raw_abs[3], int& second_passes, Figures& smoothed_rest,
              Figures& raw_second_rest, ConstantRotation& constant, OffsetFigures& offset) {
   Pass first;
@@ -380,7 +387,13 @@ bool runOnce(const Options& options, const std::string& preset, int run, double 
   }
   firmware::SmoothingStats stats;
   const std::vector<firmware::SmoothedEstimate> s = firmware::smoothRun(
-      smoothed_pass->recorder.frames(), smoothed_pass->filter, stats, options.carried_error);
+      smoothed_pass->recorder.frames(), smoothed_pass->filter, stats,
+      firmware::SmoothingOptions{options.carried_error, options.correlated_twins});
+  if (options.carried_error && options.correlated_twins) {
+    carryover.twin_scale_sum += stats.carried_scale;
+    if (std::isfinite(stats.twin_correlation)) carryover.twin_correlation_sum += stats.twin_correlation;
+    ++carryover.twin_runs;
+  }
   if (options.time_offset)
     estimateRunOffset(options, smoothed_pass->recorder.frames(), s, first.motion, run, offset);
   bool previous_measured = false;
@@ -395,6 +408,9 @@ bool runOnce(const Options& options, const std::string& preset, int run, double 
     if (a.has_measurement) {
       const core::Vec3 e = angleError(a.measured, truth[i].attitude);
       raw.add(e, a.meas_covariance + a.systematic_covariance, core::Vec3::Zero());
+      if (options.split_s > 0.0)
+        split[truth[i].t_s < options.split_s ? 2 : 3].add(
+            e, a.meas_covariance + a.systematic_covariance, core::Vec3::Zero());
       carryover.systematic_sq += a.systematic_covariance.diagonal();
       ++carryover.systematic_n;
       if (previous_measured) carryover.add(e, previous_error);
@@ -497,6 +513,8 @@ int main(int argc, char** argv) {
       options.corner_modes = false;
     } else if (std::strcmp(argv[i], "--no-carried") == 0) {
       options.carried_error = false;
+    } else if (std::strcmp(argv[i], "--white-twin") == 0) {
+      options.correlated_twins = false;
     } else if (std::strcmp(argv[i], "--one-pass-smoother") == 0) {
       options.two_pass_smoother = false;
     } else if (std::strncmp(argv[i], "--split=", 8) == 0) {
@@ -540,7 +558,7 @@ int main(int argc, char** argv) {
     std::uint64_t raw_n = 0;
     std::vector<double> raw_abs[3];
     Figures raw_second;
-    Figures split[2];
+    Figures split[4];  // the filter before and after --split, then raw R
     Figures smoothed_rest, raw_second_rest;
     ConstantRotation constant;
     OffsetFigures offset;
@@ -606,6 +624,9 @@ int main(int argc, char** argv) {
       std::printf("  filter before and after %.1f s:\n", options.split_s);
       split[0].print("before");
       split[1].print("after");
+      std::printf("  raw R before and after %.1f s:\n", options.split_s);
+      split[2].print("before");
+      split[3].print("after");
     }
     if (second_passes > 0) {
       const double n2 = carryover.second_n > 0 ? static_cast<double>(carryover.second_n) : 1.0;
@@ -623,6 +644,11 @@ int main(int argc, char** argv) {
                 carryover.smoothed_n > 0
                     ? carryover.smoothed_carried_sum / static_cast<double>(carryover.smoothed_n)
                     : 0.0);
+    if (carryover.twin_runs > 0)
+      std::printf(
+          "  smoother correlated twins: mean scale %.2f, matched lag-one correlation %.2f\n",
+          carryover.twin_scale_sum / carryover.twin_runs,
+          carryover.twin_correlation_sum / carryover.twin_runs);
     smoothed.print("smoother");
     if (smoothed.n > 0 && raw_n > 0) {
       double ratio[3];

@@ -3,7 +3,7 @@
 // keeps its sigma honest; for white errors it adds next to nothing. Synthetic recorded
 // runs (no rendering, tests/support/ar1_attitude_run.hpp): a smooth slew and wobble at
 // 30 Hz, each run's R fixed and correlated, the error AR(1) in time with lag-one
-// correlation rho and covariance R.
+// correlation rho and covariance R, or two such parts together.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -28,7 +28,16 @@ struct SmoothedFigures {
   double fraction = 0.0;  // mean SmoothedEstimate::carried_fraction
 };
 
-SmoothedFigures smoothRuns(double rho, bool carried_error, std::uint32_t seed) {
+// The runs' error: AR(1) of lag-one correlation rho, plus a slow part (slow_rho) holding
+// slow_share of R.
+struct ErrorModel {
+  double rho = 0.0;
+  double slow_rho = 0.0;
+  double slow_share = 0.0;
+};
+
+SmoothedFigures smoothRuns(const ErrorModel& model, firmware::SmoothingOptions options,
+                           std::uint32_t seed) {
   constexpr int kRuns = 20;
   constexpr int kFrames = 240;
   std::mt19937 rng(seed);
@@ -38,7 +47,8 @@ SmoothedFigures smoothRuns(double rho, bool carried_error, std::uint32_t seed) {
   double n = 0.0, axes = 0.0;
   for (int run = 0; run < kRuns; ++run) {
     const tagtruth::testing::Ar1AttitudeRun r =
-        tagtruth::testing::makeAr1AttitudeRun(rng, n01, u01, rho, kFrames);
+        tagtruth::testing::makeTwoPartAttitudeRun(rng, n01, u01, model.rho, model.slow_rho,
+                                                  model.slow_share, kFrames);
     std::vector<firmware::RecordedFrame> frames(r.t_s.size());
     for (std::size_t k = 0; k < frames.size(); ++k) {
       firmware::RecordedFrame& frame = frames[k];
@@ -51,7 +61,7 @@ SmoothedFigures smoothRuns(double rho, bool carried_error, std::uint32_t seed) {
     }
     firmware::SmoothingStats stats;
     const std::vector<firmware::SmoothedEstimate> out =
-        firmware::smoothRun(frames, core::EkfConfig{}, stats, carried_error);
+        firmware::smoothRun(frames, core::EkfConfig{}, stats, options);
     for (std::size_t k = 0; k < frames.size(); ++k) {
       if (!out[k].valid || frames[k].t_s < 1.0) continue;  // the start's few frames
       const Vec3 e = tagtruth::testing::ar1RunError(out[k].attitude, r.truth[k]);
@@ -71,28 +81,60 @@ SmoothedFigures smoothRuns(double rho, bool carried_error, std::uint32_t seed) {
   return f;
 }
 
+constexpr firmware::SmoothingOptions kOff{false, false};
+constexpr firmware::SmoothingOptions kWhiteTwin{true, false};
+constexpr firmware::SmoothingOptions kTwins{true, true};
+
 }  // namespace
 
+// With the white twin's deficit taken whole, the shorter the correlation the more cautious
+// the sigma (NEES 2.2-2.4 at rho 0.5 over four seeds): a short-lived shared error leaves
+// the residuals faster than it enters the estimate. The correlated twins give 2.7-3.1 at
+// every rho.
 TEST(RunSmoother, CorrelatedErrorsNeedTheSmoothersOwnCarriedFraction) {
-  for (const double rho : {0.7, 0.9}) {
-    const SmoothedFigures off = smoothRuns(rho, false, 20261217u);
-    const SmoothedFigures on = smoothRuns(rho, true, 20261217u);
+  for (const double rho : {0.5, 0.7, 0.9}) {
+    const ErrorModel m{rho};
+    const SmoothedFigures off = smoothRuns(m, kOff, 20261217u);
+    const SmoothedFigures on = smoothRuns(m, kTwins, 20261217u);
+    // The white twin's deficit whole, for comparison (asserted at the shortest rho).
+    const SmoothedFigures white = smoothRuns(m, kWhiteTwin, 20261217u);
     std::printf(
         "AR(1) rho %.1f: smoothed mean NEES without the carried term %.2f (within 2 sigma "
-        "%.3f), with it %.2f (%.3f); fraction %.2f\n",
-        rho, off.nees, off.within2, on.nees, on.within2, on.fraction);
+        "%.3f), white twin %.2f (%.3f), correlated twins %.2f (%.3f); fraction %.2f\n",
+        rho, off.nees, off.within2, white.nees, white.within2, on.nees, on.within2, on.fraction);
     EXPECT_GT(off.nees, 6.0);  // the smoother averages errors that do not average
-    EXPECT_GT(on.nees, 2.0);
-    EXPECT_LT(on.nees, 4.5);
-    EXPECT_GT(on.within2, 0.85);
-    EXPECT_GT(on.fraction, 0.3);
+    EXPECT_GT(on.nees, 2.55);
+    EXPECT_LT(on.nees, 3.5);
+    EXPECT_GT(on.within2, 0.9);
+    EXPECT_GT(on.fraction, 0.1);
     EXPECT_EQ(off.fraction, 0.0);
+    if (rho < 0.6) {
+      EXPECT_GT(on.nees, white.nees + 0.3);
+    }
+  }
+}
+
+// Errors that are not one AR(1): a short-lived part and one that lasts longer than the
+// smoother's span, together. The twins match one correlation to both and still give an
+// honest sigma (NEES 2.8-3.2 over four seeds).
+TEST(RunSmoother, AShortAndALongSharedPartTogetherKeepAnHonestSigma) {
+  for (const ErrorModel m : {ErrorModel{0.5, 0.995, 0.5}, ErrorModel{0.0, 0.995, 0.5}}) {
+    const SmoothedFigures off = smoothRuns(m, kOff, 20261219u);
+    const SmoothedFigures on = smoothRuns(m, kTwins, 20261219u);
+    std::printf(
+        "rho %.2f + %.0f %% of R at %.3f: smoothed mean NEES without the carried term %.2f, "
+        "with it %.2f (within 2 sigma %.3f); fraction %.2f\n",
+        m.rho, 100.0 * m.slow_share, m.slow_rho, off.nees, on.nees, on.within2, on.fraction);
+    EXPECT_GT(off.nees, 6.0);
+    EXPECT_GT(on.nees, 2.5);
+    EXPECT_LT(on.nees, 3.5);
+    EXPECT_GT(on.within2, 0.9);
   }
 }
 
 TEST(RunSmoother, WhiteErrorsKeepTheirSigma) {
-  const SmoothedFigures off = smoothRuns(0.0, false, 20261218u);
-  const SmoothedFigures on = smoothRuns(0.0, true, 20261218u);
+  const SmoothedFigures off = smoothRuns(ErrorModel{}, kOff, 20261218u);
+  const SmoothedFigures on = smoothRuns(ErrorModel{}, kTwins, 20261218u);
   std::printf(
       "white: smoothed mean NEES without the carried term %.2f, with it %.2f; fraction %.3f\n",
       off.nees, on.nees, on.fraction);

@@ -370,7 +370,8 @@ int cmdReplay(int argc, char** argv) {
     if (metadata) metadata->setSmoothing(how);
     SmoothingStats ss;
     const std::vector<SmoothedEstimate> smoothed =
-        smoothRun(*to_smooth, pipeline->ekf().config(), ss, pipeline->carriedErrorEnabled());
+        smoothRun(*to_smooth, pipeline->ekf().config(), ss,
+                  SmoothingOptions{pipeline->carriedErrorEnabled()});
     for (std::size_t i = 0; i < smoothed.size(); ++i) {
       const RecordedFrame& f = recorder.frames()[i];
       SmoothedColumns c;
@@ -394,11 +395,16 @@ int cmdReplay(int argc, char** argv) {
         static_cast<unsigned long long>(ss.taken_back),
         static_cast<unsigned long long>(ss.newly_rejected),
         static_cast<unsigned long long>(ss.smoothed_outliers));
-    if (pipeline->carriedErrorEnabled())
+    if (pipeline->carriedErrorEnabled()) {
       std::printf(
           "smoothed sigma: on average %.0f %% of each measurement's R is shared by the frames "
-          "the smoothed estimate averages (learnt from its residuals)\n",
+          "the smoothed estimate averages (learnt from its residuals",
           100.0 * ss.mean_carried_fraction);
+      if (std::isfinite(ss.twin_correlation))
+        std::printf(", times %.2f: they look like errors of lag-one correlation %.2f", ss.carried_scale,
+                    ss.twin_correlation);
+      std::printf(")\n");
+    }
     if (estimate_offset) {
       RunMetadata::TimeOffset t;
       offset_failed = !estimateAndPrintTimeOffset(offset_request, rate_log, *to_smooth, smoothed,

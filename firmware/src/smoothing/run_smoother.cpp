@@ -18,7 +18,7 @@ namespace {
 
 using core::GateDecision;
 
-// The white twin's draws (whiteTwinResiduals): fixed, so a replay repeats.
+// The twins' draws (twinDraws): fixed, so a replay repeats.
 constexpr std::uint32_t kTwinSeed = 20261217u;
 
 // One forward pass over the recorded measurements with the given decisions; fills the
@@ -142,49 +142,104 @@ std::vector<core::SmoothedState> smoothModels(const std::vector<RecordedFrame>& 
   return blend(passes, smoothed, filter.model_memory);
 }
 
-// Each measured frame's normalised smoothed residual rho^T R^-1 rho (0 where none).
-std::vector<double> normalisedResiduals(const std::vector<RecordedFrame>& frames,
-                                        const std::vector<core::SmoothedState>& smoothed,
-                                        const std::vector<bool>& rejected) {
-  std::vector<double> out(frames.size(), 0.0);
+// Each measured frame's smoothed residual rho = y - x_s, normalised by its R.
+struct Residuals {
+  std::vector<double> nis;           // rho^T R^-1 rho (0 where none)
+  std::vector<core::Vec3> whitened;  // L^-1 rho with R = L L^T (zero where none)
+  std::vector<bool> used;
+
+  // The mean of u_i . u_{i+1} over consecutive frames that both have one: what the
+  // residuals still share from one frame to the next.
+  [[nodiscard]] double lagOneProduct() const {
+    double sum = 0.0, n = 0.0;
+    for (std::size_t i = 1; i < used.size(); ++i) {
+      if (!used[i] || !used[i - 1]) continue;
+      sum += whitened[i].dot(whitened[i - 1]);
+      n += 1.0;
+    }
+    return n > 0.0 ? sum / n : 0.0;
+  }
+  [[nodiscard]] double meanNis() const {
+    double sum = 0.0, n = 0.0;
+    for (std::size_t i = 0; i < used.size(); ++i) {
+      if (!used[i]) continue;
+      sum += nis[i];
+      n += 1.0;
+    }
+    return n > 0.0 ? sum / n : 0.0;
+  }
+};
+
+Residuals smoothedResiduals(const std::vector<RecordedFrame>& frames,
+                            const std::vector<core::SmoothedState>& smoothed,
+                            const std::vector<bool>& rejected) {
+  Residuals out;
+  out.nis.assign(frames.size(), 0.0);
+  out.whitened.assign(frames.size(), core::Vec3::Zero());
+  out.used.assign(frames.size(), false);
   for (std::size_t i = 0; i < frames.size(); ++i) {
     const core::AttitudeSample& s = frames[i].sample;
     if (!s.has_measurement || rejected[i] || !smoothed[i].valid) continue;
-    const Eigen::LDLT<core::Mat3> R(s.meas_covariance);
-    if (R.info() != Eigen::Success || !(R.vectorD().minCoeff() > 0.0)) continue;
+    const Eigen::LLT<core::Mat3> R(s.meas_covariance);
+    if (R.info() != Eigen::Success) continue;
     const core::Vec3 rho =
         core::EulerAttitudeMeasurementModel::residual(s.measured.asVector(), smoothed[i].x);
-    const double t = rho.dot(R.solve(rho));
-    if (std::isfinite(t)) out[i] = t;
+    const core::Vec3 u = R.matrixL().solve(rho);
+    if (!u.allFinite()) continue;
+    out.nis[i] = u.squaredNorm();
+    out.whitened[i] = u;
+    out.used[i] = true;
   }
   return out;
 }
 
-// The same run's twin with white measurement errors: every accepted measurement replaced
-// by the smoothed attitude plus an error drawn from its own R, smoothed again with the same
-// decisions. Its residuals are what the smoother leaves of errors no two frames share.
-std::vector<double> whiteTwinResiduals(const std::vector<RecordedFrame>& frames,
-                                       const core::EkfConfig& filter,
-                                       const std::vector<GateDecision>& decisions,
-                                       const std::vector<core::SmoothedState>& smoothed,
-                                       const std::vector<bool>& rejected) {
-  std::vector<RecordedFrame> twin = frames;
-  std::mt19937 rng(kTwinSeed);
-  std::normal_distribution<double> unit(0.0, 1.0);
-  for (std::size_t i = 0; i < twin.size(); ++i) {
-    core::AttitudeSample& s = twin[i].sample;
-    if (!s.has_measurement || rejected[i] || !smoothed[i].valid) continue;
+// A twin of the run: every accepted measurement replaced by the smoothed attitude plus an
+// error of its own R, AR(1) in time with lag-one correlation phi (0: white), smoothed again
+// with the same decisions. draws: one standard normal vector per frame, the same for every
+// twin, so that twins of different phi differ in their correlation only.
+struct Twin {
+  std::vector<RecordedFrame> frames;
+  std::vector<core::SmoothedState> smoothed;
+  Residuals residuals;
+};
+
+Twin smoothedTwin(const std::vector<RecordedFrame>& frames, const core::EkfConfig& filter,
+                  const std::vector<GateDecision>& decisions,
+                  const std::vector<core::SmoothedState>& smoothed,
+                  const std::vector<bool>& rejected, const std::vector<core::Vec3>& draws,
+                  double phi) {
+  Twin twin;
+  twin.frames = frames;
+  const double innovation = std::sqrt(1.0 - phi * phi);
+  std::vector<core::Vec3> z(frames.size());
+  std::vector<bool> used(frames.size(), false);
+  double power = 0.0, n = 0.0;
+  for (std::size_t i = 0; i < frames.size(); ++i) {
+    z[i] = i == 0 ? draws[i] : (phi * z[i - 1] + innovation * draws[i]).eval();
+    const core::AttitudeSample& s = frames[i].sample;
+    used[i] = s.has_measurement && !rejected[i] && smoothed[i].valid;
+    if (!used[i]) continue;
+    power += z[i].squaredNorm();
+    n += 1.0;
+  }
+  // The draws' power over the run scaled to its expectation (3 per frame): a strongly
+  // correlated twin holds only a few independent draws, and their chance size would
+  // otherwise pass whole into its excess.
+  const double scale = power > 0.0 ? std::sqrt(3.0 * n / power) : 1.0;
+  for (std::size_t i = 0; i < frames.size(); ++i) {
+    if (!used[i]) continue;
+    core::AttitudeSample& s = twin.frames[i].sample;
     const Eigen::LLT<core::Mat3> R(s.meas_covariance);
     if (R.info() != Eigen::Success) continue;
-    const core::Vec3 z(unit(rng), unit(rng), unit(rng));
-    core::Vec3 y = smoothed[i].x.segment<3>(core::ekf::kAngleIndex) + R.matrixL() * z;
+    const core::Vec3 e = R.matrixL() * z[i];
+    core::Vec3 y = smoothed[i].x.segment<3>(core::ekf::kAngleIndex) + scale * e;
     for (int k = 0; k < 3; ++k) y[k] = core::wrapAngle(y[k]);
     s.measured = core::Euler321::fromVector(y);
   }
   std::vector<Pass> passes;
-  const std::vector<core::SmoothedState> twin_smoothed =
-      smoothModels(twin, filter, decisions, passes);
-  return normalisedResiduals(twin, twin_smoothed, rejected);
+  twin.smoothed = smoothModels(twin.frames, filter, decisions, passes);
+  twin.residuals = smoothedResiduals(twin.frames, twin.smoothed, rejected);
+  return twin;
 }
 
 // The fraction of each measurement's R that the smoothed estimate around frame i shares
@@ -224,6 +279,100 @@ std::vector<double> smoothedCarriedFractions(const std::vector<double>& seen,
   return out;
 }
 
+// The run's standard normal draws for its twins (kTwinSeed): one vector per frame.
+std::vector<core::Vec3> twinDraws(std::size_t frames) {
+  std::mt19937 rng(kTwinSeed);
+  std::normal_distribution<double> unit(0.0, 1.0);
+  std::vector<core::Vec3> out(frames);
+  for (core::Vec3& d : out) d = core::Vec3(unit(rng), unit(rng), unit(rng));
+  return out;
+}
+
+// In R's metric (tr R^-1 X, summed over a twin's frames): what the carried term of the
+// twin's own fractions adds to its smoothed P, and the excess its errors really have over
+// that P. Their ratio is what the seen term should be scaled by when the run's errors are
+// correlated as the twin's are.
+struct TwinExcess {
+  double added = 0.0;
+  double excess = 0.0;
+};
+
+TwinExcess twinExcess(const Twin& twin, const std::vector<core::SmoothedState>& base,
+                      const std::vector<double>& white_nis) {
+  const std::vector<double> c = smoothedCarriedFractions(twin.residuals.nis, white_nis);
+  TwinExcess out;
+  for (std::size_t i = 0; i < twin.frames.size(); ++i) {
+    if (!twin.residuals.used[i] || !twin.smoothed[i].valid) continue;
+    const core::AttitudeSample& s = twin.frames[i].sample;
+    const Eigen::LDLT<core::Mat3> R(s.meas_covariance);
+    const core::Mat3 P =
+        twin.smoothed[i].P.block<3, 3>(core::ekf::kAngleIndex, core::ekf::kAngleIndex);
+    const core::Vec3 e = core::EulerAttitudeMeasurementModel::residual(
+        base[i].x.segment<3>(core::ekf::kAngleIndex), twin.smoothed[i].x);
+    const double excess = e.dot(R.solve(e)) - R.solve(P).trace();
+    const double added = R.solve(core::carriedCovariance(c[i], s.carried_reference, P)).trace();
+    if (!std::isfinite(excess) || !std::isfinite(added)) continue;
+    out.excess += excess;
+    out.added += added;
+  }
+  return out;
+}
+
+// The lag-one correlations of the twins the carried term's scale is read from.
+constexpr double kTwinCorrelations[] = {0.3, 0.5, 0.7, 0.85, 0.93, 0.97, 0.99};
+
+// The scale of the smoothed carried term, and the lag-one correlation of the twin whose
+// residuals look like the run's (docs/filter.md "The smoother's carried term").
+struct CarriedScale {
+  double scale = 1.0;
+  double correlation = std::numeric_limits<double>::quiet_NaN();
+};
+
+// The seen fractions c count the residuals' deficit against the white twin. That deficit
+// is the shared excess only when the error lasts longer than the smoother's span; a shorter
+// one loses more from the residuals than it adds to the estimate. Twins with AR(1) errors
+// tell them apart: a twin of lag-one correlation phi shows a deficit dt(phi) and a
+// lag-one product of its residuals above the white twin's, dL(phi), and their ratio
+// g(phi) = dL / dt rises with phi (from about -1.4 at 0.3 to -0.2 at 0.99 on the unit
+// test's runs). The run's own ratio picks phi; the twin's true excess over its added term
+// there is the scale, at most 1. Above 1 (1.1 at phi 0.99: the deficit a little short of
+// the excess) would be right for an error lasting the whole run, but the residuals cannot
+// tell that from an R larger than the errors, which leaves the same deficit with the white
+// residuals' own correlation and wants less sigma, not more; there the term stays whole.
+CarriedScale carriedScale(const std::vector<RecordedFrame>& frames, const core::EkfConfig& filter,
+                          const std::vector<GateDecision>& decisions,
+                          const std::vector<core::SmoothedState>& smoothed,
+                          const std::vector<bool>& rejected, const std::vector<core::Vec3>& draws,
+                          const Residuals& seen, const Twin& white) {
+  CarriedScale out;
+  const double white_t = white.residuals.meanNis();
+  const double white_l = white.residuals.lagOneProduct();
+  const double dt = seen.meanNis() - white_t;
+  if (!(dt < 0.0)) return out;  // no deficit: no carried term to scale
+  const double g_seen = (seen.lagOneProduct() - white_l) / dt;
+  constexpr std::size_t kTwins = std::size(kTwinCorrelations);
+  double g[kTwins], k[kTwins];
+  for (std::size_t j = 0; j < kTwins; ++j) {
+    const Twin t =
+        smoothedTwin(frames, filter, decisions, smoothed, rejected, draws, kTwinCorrelations[j]);
+    const TwinExcess x = twinExcess(t, smoothed, white.residuals.nis);
+    const double twin_dt = t.residuals.meanNis() - white_t;
+    g[j] = twin_dt < 0.0 ? (t.residuals.lagOneProduct() - white_l) / twin_dt : 0.0;
+    k[j] = x.added > 0.0 ? std::min(x.excess / x.added, 1.0) : 1.0;
+  }
+  if (!std::isfinite(g_seen)) return out;
+  if (g_seen <= g[0]) return {k[0], kTwinCorrelations[0]};
+  if (g_seen >= g[kTwins - 1]) return {k[kTwins - 1], kTwinCorrelations[kTwins - 1]};
+  // The bracket nearest the long-correlated end, which keeps more of the term.
+  for (std::size_t j = kTwins - 1; j-- > 0;) {
+    if (!(g[j] <= g_seen && g_seen <= g[j + 1]) || !(g[j + 1] > g[j])) continue;
+    const double u = (g_seen - g[j]) / (g[j + 1] - g[j]);
+    return {k[j] + u * (k[j + 1] - k[j]),
+            kTwinCorrelations[j] + u * (kTwinCorrelations[j + 1] - kTwinCorrelations[j])};
+  }
+  return out;
+}
+
 }  // namespace
 
 void RunRecorder::onFrame(const hal::Frame& frame, const core::DetectionSet& /*detections*/,
@@ -244,7 +393,7 @@ void RunRecorder::onFrame(const hal::Frame& frame, const core::DetectionSet& /*d
 
 std::vector<SmoothedEstimate> smoothRun(const std::vector<RecordedFrame>& frames,
                                         const core::EkfConfig& filter, SmoothingStats& stats,
-                                        bool carried_error) {
+                                        SmoothingOptions options) {
   stats = SmoothingStats{};
   std::vector<GateDecision> decisions(frames.size(), GateDecision::kAuto);
   std::vector<Pass> passes;
@@ -280,11 +429,20 @@ std::vector<SmoothedEstimate> smoothRun(const std::vector<RecordedFrame>& frames
   }
   smoothed = smoothModels(frames, filter, decisions, passes);
   const std::vector<bool>& rejected = passes[0].rejected;
-  const std::vector<double> carried =
-      carried_error ? smoothedCarriedFractions(
-                          normalisedResiduals(frames, smoothed, rejected),
-                          whiteTwinResiduals(frames, filter, decisions, smoothed, rejected))
-                    : std::vector<double>(frames.size(), 0.0);
+  std::vector<double> carried(frames.size(), 0.0);
+  if (options.carried_error) {
+    const std::vector<core::Vec3> draws = twinDraws(frames.size());
+    const Residuals seen = smoothedResiduals(frames, smoothed, rejected);
+    const Twin white = smoothedTwin(frames, filter, decisions, smoothed, rejected, draws, 0.0);
+    carried = smoothedCarriedFractions(seen.nis, white.residuals.nis);
+    if (options.correlated_twins) {
+      const CarriedScale k =
+          carriedScale(frames, filter, decisions, smoothed, rejected, draws, seen, white);
+      for (double& c : carried) c = std::min(k.scale * c, core::CarriedErrorConfig{}.max_fraction);
+      stats.carried_scale = k.scale;
+      stats.twin_correlation = k.correlation;
+    }
+  }
   double carried_sum = 0.0;
 
   std::vector<SmoothedEstimate> out(frames.size());

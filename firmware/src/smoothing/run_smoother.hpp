@@ -17,6 +17,7 @@
 #pragma once
 
 #include <cstdint>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -67,6 +68,10 @@ struct SmoothingStats {
   std::uint64_t smoothed_outliers = 0;  // rejected in the final pass
   std::uint64_t smoothed_frames = 0;    // frames with a smoothed estimate
   double mean_carried_fraction = 0.0;   // SmoothedEstimate::carried_fraction over them
+  // The scale the correlated twins gave the carried fractions, and the lag-one correlation
+  // of the twin that matched the run (NaN: none matched; the scale is then 1).
+  double carried_scale = 1.0;
+  double twin_correlation = std::numeric_limits<double>::quiet_NaN();
 };
 
 // The pivot a second pass over the same recording may hold as given (README.md "Smoothed
@@ -80,9 +85,15 @@ struct SmoothingStats {
 // carried_error: the smoothed sigma counts the error the frames it averages share (its own
 // fraction, learnt from the smoothed residuals), as the loop's does when
 // Pipeline::carriedErrorEnabled().
+struct SmoothingOptions {
+  bool carried_error = true;
+  // The carried fractions scaled by what twins of the run with correlated errors show
+  // (docs/filter.md "The smoother's carried term"); false: the white twin's deficit whole.
+  bool correlated_twins = true;
+};
 [[nodiscard]] std::vector<SmoothedEstimate> smoothRun(const std::vector<RecordedFrame>& frames,
                                                       const core::EkfConfig& filter,
                                                       SmoothingStats& stats,
-                                                      bool carried_error = true);
+                                                      SmoothingOptions options = {});
 
 }  // namespace tagtruth::firmware
