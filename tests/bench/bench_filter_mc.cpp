@@ -199,8 +199,8 @@ struct Carryover {
   double smoothed_carried_sum = 0.0;  // the smoother's own (SmoothedEstimate::carried_fraction)
   double twin_scale_sum = 0.0;        // SmoothingStats::carried_scale, summed over runs
   double twin_correlation_sum = 0.0;  // SmoothingStats::twin_correlation (where one matched)
-  int twin_runs = 0;
-  double pivot_nees_sum = 0.0;        // the learnt pivots' 6-dof NEES, summed over runs
+  int twin_runs = 0, twin_matched = 0;
+  double pivot_nees_sum = 0.0;  // the learnt pivots' 6-dof NEES, summed over runs
   int pivot_runs = 0;
   std::uint64_t smoothed_n = 0;
   std::uint64_t second_n = 0;
@@ -391,8 +391,11 @@ bool runOnce(const Options& options, const std::string& preset, int run, double 
       firmware::SmoothingOptions{options.carried_error, options.correlated_twins});
   if (options.carried_error && options.correlated_twins) {
     carryover.twin_scale_sum += stats.carried_scale;
-    if (std::isfinite(stats.twin_correlation)) carryover.twin_correlation_sum += stats.twin_correlation;
     ++carryover.twin_runs;
+    if (std::isfinite(stats.twin_correlation)) {
+      carryover.twin_correlation_sum += stats.twin_correlation;
+      ++carryover.twin_matched;
+    }
   }
   if (options.time_offset)
     estimateRunOffset(options, smoothed_pass->recorder.frames(), s, first.motion, run, offset);
@@ -646,9 +649,12 @@ int main(int argc, char** argv) {
                     : 0.0);
     if (carryover.twin_runs > 0)
       std::printf(
-          "  smoother correlated twins: mean scale %.2f, matched lag-one correlation %.2f\n",
-          carryover.twin_scale_sum / carryover.twin_runs,
-          carryover.twin_correlation_sum / carryover.twin_runs);
+          "  smoother correlated twins: mean scale %.2f; in %d of %d runs a twin matched, at a "
+          "mean lag-one correlation of %.2f\n",
+          carryover.twin_scale_sum / carryover.twin_runs, carryover.twin_matched,
+          carryover.twin_runs,
+          carryover.twin_matched > 0 ? carryover.twin_correlation_sum / carryover.twin_matched
+                                     : 0.0);
     smoothed.print("smoother");
     if (smoothed.n > 0 && raw_n > 0) {
       double ratio[3];

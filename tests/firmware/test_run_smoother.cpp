@@ -46,9 +46,8 @@ SmoothedFigures smoothRuns(const ErrorModel& model, firmware::SmoothingOptions o
   SmoothedFigures f;
   double n = 0.0, axes = 0.0;
   for (int run = 0; run < kRuns; ++run) {
-    const tagtruth::testing::Ar1AttitudeRun r =
-        tagtruth::testing::makeTwoPartAttitudeRun(rng, n01, u01, model.rho, model.slow_rho,
-                                                  model.slow_share, kFrames);
+    const tagtruth::testing::Ar1AttitudeRun r = tagtruth::testing::makeTwoPartAttitudeRun(
+        rng, n01, u01, model.rho, model.slow_rho, model.slow_share, kFrames);
     std::vector<firmware::RecordedFrame> frames(r.t_s.size());
     for (std::size_t k = 0; k < frames.size(); ++k) {
       firmware::RecordedFrame& frame = frames[k];

@@ -39,7 +39,9 @@ inline Ar1AttitudeRun makeTwoPartAttitudeRun(std::mt19937& rng,
   run.R = Q * s.cwiseProduct(s).asDiagonal() * Q.transpose();
   const Eigen::LLT<core::Mat3> llt(run.R);
   const double phase = 2.0 * core::kPi * u01(rng);
-  const auto draw = [&] { return (llt.matrixL() * core::Vec3(n01(rng), n01(rng), n01(rng))).eval(); };
+  const auto draw = [&] {
+    return (llt.matrixL() * core::Vec3(n01(rng), n01(rng), n01(rng))).eval();
+  };
   const bool slow = slow_share > 0.0;
   core::Vec3 v = draw();
   core::Vec3 w = slow ? draw() : core::Vec3::Zero();

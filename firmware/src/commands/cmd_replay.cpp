@@ -401,8 +401,8 @@ int cmdReplay(int argc, char** argv) {
           "the smoothed estimate averages (learnt from its residuals",
           100.0 * ss.mean_carried_fraction);
       if (std::isfinite(ss.twin_correlation))
-        std::printf(", times %.2f: they look like errors of lag-one correlation %.2f", ss.carried_scale,
-                    ss.twin_correlation);
+        std::printf(", times %.2f: they look like errors of lag-one correlation %.2f",
+                    ss.carried_scale, ss.twin_correlation);
       std::printf(")\n");
     }
     if (estimate_offset) {
