@@ -19,6 +19,7 @@
 //   --no-pivot       without the pivot prior ([pivot] enabled = false)
 //   --edge-search=PX [detector] edge_search_px (0: the library's corners as they come)
 //   --max-view=DEG   [detector] max_view_deg (90: every tag in the pose fit)
+//   --min-width=PX   [detector] min_width_px (0: every tag in the pose fit, however narrow)
 //   --upsample-below=PX [detector] upsample_below_px (0: regions never upsampled)
 //   --per-tag-noise  [filter] corner_noise = "per_tag" (each tag weighed by its class's noise)
 //   --edge-bias      [filter] edge_bias = true (the tags' edge bias learnt and corrected)
@@ -114,6 +115,7 @@ struct Options {
   double edge_search_px = -1.0;      // < 0: the default
   double upsample_below_px = -1.0;   // < 0: the default
   double max_view_deg = -1.0;        // < 0: the default
+  double min_width_px = -1.0;        // < 0: the default
   bool per_tag_noise = false;        // [filter] corner_noise
   bool edge_bias = false;            // [filter] edge_bias
   bool carried_error = true;         // [filter] carried_error
@@ -248,6 +250,7 @@ bool runPass(const Options& options, const std::string& preset, int run, double 
   if (options.upsample_below_px >= 0.0)
     config.detector.upsample_below_px = options.upsample_below_px;
   if (options.max_view_deg > 0.0) config.detector.max_view_deg = options.max_view_deg;
+  if (options.min_width_px >= 0.0) config.detector.min_width_px = options.min_width_px;
   platform::sim::TestbedScenario scenario = firmware::simScenario(config);
   scenario.imaging.seed = 1000u + static_cast<std::uint32_t>(run);
   if (options.vary_motion) {
@@ -500,6 +503,8 @@ int main(int argc, char** argv) {
       options.full_frame_decimate = std::atof(argv[i] + 13);
     } else if (std::strncmp(argv[i], "--max-view=", 11) == 0) {
       options.max_view_deg = std::atof(argv[i] + 11);
+    } else if (std::strncmp(argv[i], "--min-width=", 12) == 0) {
+      options.min_width_px = std::atof(argv[i] + 12);
     } else if (std::strncmp(argv[i], "--upsample-below=", 17) == 0) {
       options.upsample_below_px = std::atof(argv[i] + 17);
     } else if (std::strncmp(argv[i], "--edge-search=", 14) == 0) {
@@ -586,13 +591,16 @@ int main(int argc, char** argv) {
                     options.full_frame_decimate);
     std::printf(
         "preset %s: %d rendered runs of %.0f s, default configuration (%s, pivot %s, edge "
-        "search %g px, max view %g deg, upsampled below %g px, corner noise %s%s%s); raw RMS %.3f "
+        "search %g px, max view %g deg, min width %g px, upsampled below %g px, corner noise "
+        "%s%s%s); raw RMS %.3f "
         "%.3f %.3f deg\n",
         preset.c_str(), runs, seconds, detector,
         !options.pivot ? "off" : (options.known_pivot_sigma_m > 0.0 ? "known" : "on"),
         options.edge_search_px >= 0.0 ? options.edge_search_px
                                       : firmware::DetectorConfig{}.edge_search_px,
         options.max_view_deg > 0.0 ? options.max_view_deg : firmware::DetectorConfig{}.max_view_deg,
+        options.min_width_px >= 0.0 ? options.min_width_px
+                                    : firmware::DetectorConfig{}.min_width_px,
         options.upsample_below_px >= 0.0 ? options.upsample_below_px
                                          : firmware::DetectorConfig{}.upsample_below_px,
         options.per_tag_noise ? "per tag" : (options.corner_modes ? "by mode" : "uniform"),

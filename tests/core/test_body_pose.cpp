@@ -609,6 +609,22 @@ TEST(BodyPose, RotationCovarianceRefusesDegenerateInput) {
   EXPECT_GT(cov.trace(), 0.0);
 }
 
+// Three tags on the side face at the positions the view-limit tests use: ids first_id..+2,
+// each turned about y by its tilt, of the given sizes.
+TagLayout threeTiltedTags(int first_id, const double (&tilt_deg)[3], const double (&size_m)[3]) {
+  TagLayout layout;
+  const double pos[3][3] = {{0.00, -0.15, -0.05}, {0.00, 0.15, 0.05}, {0.10, 0.0, -0.15}};
+  for (int i = 0; i < 3; ++i) {
+    TagPlacement t;
+    t.id = first_id + i;
+    t.size_m = size_m[i];
+    t.R_BT = sideFaceR_BT() * rotY(deg2rad(tilt_deg[i]));
+    t.p_B = Vec3(pos[i][0], pos[i][1], pos[i][2]);
+    EXPECT_TRUE(layout.add(t));
+  }
+  return layout;
+}
+
 // A tag seen almost edge-on fixes the attitude poorly and carries the detector's largest
 // corner errors. With max_view_rad the solver leaves such a tag out when another tag
 // within the limit remains (an image-space bias on the oblique tag then no longer reaches
@@ -616,17 +632,9 @@ TEST(BodyPose, RotationCovarianceRefusesDegenerateInput) {
 // towards the camera.
 TEST(BodyPose, ObliqueTagIsLeftOutWhenAFrontalOneRemains) {
   const CameraIntrinsics K = designCamera(true);
-  TagLayout layout;
-  const double pos[3][3] = {{0.00, -0.15, -0.05}, {0.00, 0.15, 0.05}, {0.10, 0.0, -0.15}};
   const double tilt_deg[3] = {10.0, -10.0, 80.0};  // the third one nearly edge-on
-  for (int i = 0; i < 3; ++i) {
-    TagPlacement t;
-    t.id = 40 + i;
-    t.size_m = kTagSize;
-    t.R_BT = sideFaceR_BT() * rotY(deg2rad(tilt_deg[i]));
-    t.p_B = Vec3(pos[i][0], pos[i][1], pos[i][2]);
-    ASSERT_TRUE(layout.add(t));
-  }
+  const double size_m[3] = {kTagSize, kTagSize, kTagSize};
+  const TagLayout layout = threeTiltedTags(40, tilt_deg, size_m);
   const Mat3 R_CB = nominalR_CB();
   const Vec3 t_CB(0.02, -0.03, 1.8);
   std::mt19937 rng(5);
@@ -678,4 +686,69 @@ TEST(BodyPose, ObliqueTagIsLeftOutWhenAFrontalOneRemains) {
   ASSERT_TRUE(solver.solve(K, layout, turned, nullptr, r_turned));
   EXPECT_EQ(r_turned.tags_used, 3);
   EXPECT_EQ(r_turned.tags_oblique, 0);
+}
+
+// A small tag seen at 65 degrees is within a 75-degree view limit, but only about 6.5 px
+// wide across its foreshortened side: under a pixel per cell. min_width_px leaves it out
+// (with the same rule as max_view_rad: while a wider tag remains), and keeps it once it
+// is wide enough.
+TEST(BodyPose, NarrowTagIsLeftOutWhenAWideOneRemains) {
+  const CameraIntrinsics K = designCamera(true);
+  const double tilt_deg[3] = {10.0, -10.0, 65.0};
+  const double size_m[3] = {kTagSize, kTagSize, 0.03};
+  const TagLayout layout = threeTiltedTags(50, tilt_deg, size_m);
+  const Mat3 R_CB = nominalR_CB();
+  const Vec3 t_CB(0.02, -0.03, 1.8);
+  std::mt19937 rng(6);
+  DetectionSet det;
+  ASSERT_TRUE(render(K, layout, R_CB, t_CB, 0.0, rng, det));
+  ASSERT_EQ(det.count, 3u);
+  const double narrow_px = quadWidthPx(det.items[2].corners_px);
+  ASSERT_GT(narrow_px, 4.0);
+  ASSERT_LT(narrow_px, 8.0);
+  ASSERT_GT(quadWidthPx(det.items[0].corners_px), 40.0);
+  for (Vec2& p : det.items[2].corners_px) p += Vec2(0.3, -0.2);  // the narrow tag's bias
+
+  BodyPoseOptions view_only;
+  view_only.max_view_rad = deg2rad(75.0);
+  BodyPoseSolver kept(view_only);
+  BodyPoseResult r_kept;
+  ASSERT_TRUE(kept.solve(K, layout, det, nullptr, r_kept));
+  EXPECT_EQ(r_kept.tags_used, 3);
+  EXPECT_EQ(r_kept.tags_oblique, 0);
+  const double err_kept_deg = rad2deg(rotationAngleBetween(r_kept.R_CB, R_CB));
+
+  BodyPoseOptions cut = view_only;
+  cut.min_width_px = 8.0;
+  BodyPoseSolver solver(cut);
+  BodyPoseResult r;
+  ASSERT_TRUE(solver.solve(K, layout, det, nullptr, r));
+  EXPECT_EQ(r.tags_used, 2);
+  EXPECT_EQ(r.tags_oblique, 1);
+  EXPECT_FALSE(hasId(r, 52));
+  const double err_deg = rad2deg(rotationAngleBetween(r.R_CB, R_CB));
+  EXPECT_LT(err_deg, 1e-5);
+  EXPECT_GT(err_kept_deg, 100.0 * std::max(err_deg, 1e-7));
+  std::printf(
+      "[ body pose ] a 0.36 px error on a tag %.1f px wide: %.4f deg with it, %.2g deg without "
+      "it\n",
+      narrow_px, err_kept_deg, err_deg);
+
+  // A limit under its width keeps it.
+  cut.min_width_px = narrow_px - 0.5;
+  BodyPoseSolver lenient(cut);
+  BodyPoseResult r_lenient;
+  ASSERT_TRUE(lenient.solve(K, layout, det, nullptr, r_lenient));
+  EXPECT_EQ(r_lenient.tags_used, 3);
+  EXPECT_EQ(r_lenient.tags_oblique, 0);
+
+  // Alone, it is kept: nothing would remain.
+  TagLayout lone;
+  ASSERT_TRUE(lone.add(*layout.find(52)));
+  DetectionSet lone_det;
+  ASSERT_TRUE(lone_det.push(det.items[2]));
+  BodyPoseResult r_lone;
+  ASSERT_TRUE(solver.solve(K, lone, lone_det, nullptr, r_lone));
+  EXPECT_EQ(r_lone.tags_used, 1);
+  EXPECT_EQ(r_lone.tags_oblique, 0);
 }

@@ -51,6 +51,7 @@ sharpening = 0.5
 max_hamming = 1
 edge_search_px = 6
 max_view_deg = 60
+min_width_px = 5
 upsample_below_px = 48
 
 [[tags]]
@@ -125,6 +126,7 @@ R_plate_tag = [[1, 0, 0], [0, -1, 0], [0, 0, -1]]
   EXPECT_EQ(c.detector.max_hamming, 1);
   EXPECT_EQ(c.detector.edge_search_px, 6.0);
   EXPECT_EQ(c.detector.max_view_deg, 60.0);
+  EXPECT_EQ(c.detector.min_width_px, 5.0);
   EXPECT_EQ(c.detector.upsample_below_px, 48.0);
   ASSERT_EQ(c.tags.size(), 2u);
   const core::TagPlacement* t7 = c.tags.find(7);
@@ -154,7 +156,7 @@ R_plate_tag = [[1, 0, 0], [0, -1, 0], [0, 0, -1]]
   EXPECT_EQ(c.outputs[0].interface, "eth0");
   EXPECT_EQ(c.outputs[0].system_id, 9);
   EXPECT_EQ(c.outputs[0].component_id, 42);
-  EXPECT_EQ(c.outputs[0].line, 50);
+  EXPECT_EQ(c.outputs[0].line, 51);
   EXPECT_EQ(c.outputs[0].messages, kDefaultMavlinkMessages);
   EXPECT_EQ(c.outputs[1].packet_version, 1);
   EXPECT_EQ(c.outputs[1].kind, "serial");
@@ -224,6 +226,8 @@ TEST(Config, EveryErrorNamesFileLineSectionAndKey) {
        "[detector] max_view_deg: expected a number in (0, 90] (degrees; 90 keeps every tag)", 2},
       {"[detector]\nmax_view_deg = 91\n", "[detector] max_view_deg: expected a number in (0, 90]",
        2},
+      {"[detector]\nmin_width_px = -2\n",
+       "[detector] min_width_px: expected a number in 0..1000 (px; 0 keeps every tag)", 2},
       {"[detector]\n\nspeed = 3\n", "[detector]: unknown key 'speed'", 3},
       {"[camera]\nsource = \"usb\"\n", "[camera] source: expected \"sim\", \"replay:DIR\"", 2},
       {"[camera]\nsource = \"replay:\"\n", "[camera] source", 2},

@@ -223,7 +223,8 @@ bool BodyPoseSolver::solve(const CameraIntrinsics& K, const TagLayout& layout,
     }
   }
   if (!fitted) return false;
-  if (options_.max_view_rad > 0.0) active -= dropOblique(K, refine, R_CB, t_CB, out);
+  if (options_.max_view_rad > 0.0 || options_.min_width_px > 0.0)
+    active -= dropOblique(K, refine, R_CB, t_CB, out);
   n = packActiveCorners();
   // The tag set may have changed: every hypothesis is re-scored on it.
   (void)scoreHypotheses(K, n);
@@ -483,10 +484,21 @@ void BodyPoseSolver::noteTagResiduals(const CameraIntrinsics& K, int n, const Ma
   }
 }
 
+double quadWidthPx(const std::array<Vec2, 4>& c) {
+  double area2 = 0.0, longest = 0.0;
+  for (int i = 0; i < 4; ++i) {
+    const Vec2& a = c[static_cast<std::size_t>(i)];
+    const Vec2& b = c[static_cast<std::size_t>((i + 1) % 4)];
+    area2 += a.x() * b.y() - b.x() * a.y();
+    longest = std::max(longest, (b - a).norm());
+  }
+  return longest > 0.0 ? 0.5 * std::abs(area2) / longest : 0.0;
+}
+
 int BodyPoseSolver::dropOblique(const CameraIntrinsics& K, const PoseRefineOptions& refine,
                                 Mat3& R_CB, Vec3& t_CB, BodyPoseResult& out) {
   // A tag faces the camera at angle a when -n_C . c_C / |c_C| = cos(a) (as projectTag).
-  const double min_facing = std::cos(options_.max_view_rad);
+  const double min_facing = options_.max_view_rad > 0.0 ? std::cos(options_.max_view_rad) : -1.0;
   std::uint32_t oblique = 0;
   int within = 0;
   for (int k = 0; k < tag_count_; ++k) {
@@ -495,7 +507,7 @@ int BodyPoseSolver::dropOblique(const CameraIntrinsics& K, const PoseRefineOptio
     const Vec3 centre_C = R_CB * tag.centre_B + t_CB;
     const double distance = centre_C.norm();
     const double facing = distance > 0.0 ? -(R_CB * tag.normal_B).dot(centre_C) / distance : 0.0;
-    if (facing < min_facing)
+    if (facing < min_facing || quadWidthPx(tag.corners_px) < options_.min_width_px)
       oblique |= 1u << static_cast<unsigned>(k);
     else
       ++within;

@@ -257,7 +257,7 @@ void Parser::parseDetector(const toml::table& t) {
   checkKeys(t, s,
             {"family", "decimate", "threads", "sigma", "refine_edges", "sharpening", "max_hamming",
              "min_decision_margin", "tracking", "full_search_period", "edge_search_px",
-             "max_view_deg", "upsample_below_px"});
+             "max_view_deg", "min_width_px", "upsample_below_px"});
   if (const toml::node* n = t.get("family")) {
     std::string fam;
     if (!string(t, s, "family", fam)) return;
@@ -293,6 +293,8 @@ void Parser::parseDetector(const toml::table& t) {
       (rangeText("a number", 0.0, true, kMaxUpsampleBelowPx) + " (px; 0: never upsample)").c_str());
   number(t, s, "max_view_deg", d.max_view_deg, 0.0, false, 90.0,
          "a number in (0, 90] (degrees; 90 keeps every tag)");
+  number(t, s, "min_width_px", d.min_width_px, 0.0, true, kMaxMinWidthPx,
+         (rangeText("a number", 0.0, true, kMaxMinWidthPx) + " (px; 0 keeps every tag)").c_str());
   boolean(t, s, "tracking", d.tracking);
   integer(t, s, "full_search_period", d.full_search_period, 1, 10000);
   number(t, s, "sigma", d.sigma, -kMaxAbsSigma, true, kMaxAbsSigma,

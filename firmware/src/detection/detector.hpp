@@ -56,6 +56,10 @@ struct DetectorConfig {
   // remains, and refits (core::BodyPoseOptions::max_view_rad; docs/detector.md "Oblique
   // tags"). 90 keeps every tag.
   double max_view_deg = 75.0;
+  // And tags narrower than this in the image (px: the quad's area over its longest edge;
+  // a tag seen obliquely counts by its foreshortened side; core::BodyPoseOptions::
+  // min_width_px). 8 px is a pixel per cell across tag36h11's black square. 0 keeps them.
+  double min_width_px = 8.0;
   // The tracking detector searches a region whose tags it predicts with an edge shorter
   // than this (px: the shortest projected edge, so a tag seen obliquely counts by its
   // short side) on a copy of the region upsampled kUpsampleFactor times (bilinear), and
@@ -95,6 +99,8 @@ inline constexpr double kMaxAbsSigma = 10.0;      // px: a wider blur erases any
 inline constexpr double kMaxEdgeSearchPx = 20.0;  // px; capped by the cell size anyway
 inline constexpr int kMinQuadImagePx = 16;        // quad-search image (after decimation), each way
 inline constexpr double kMaxUpsampleBelowPx = 1000.0;
+// The largest [detector] min_width_px accepted.
+inline constexpr double kMaxMinWidthPx = 1000.0;
 // Region upsampling: the factor, and the largest region (each way, px of the frame) that
 // is upsampled; a larger one is searched as it is. The buffer is sized in create().
 inline constexpr int kUpsampleFactor = 2;

@@ -98,6 +98,7 @@ std::unique_ptr<Pipeline> Pipeline::create(PipelineParts parts, const hal::Clock
   core::BodyPoseOptions pose;
   pose.max_view_rad =
       parts.detector.max_view_deg < 90.0 ? core::deg2rad(parts.detector.max_view_deg) : 0.0;
+  pose.min_width_px = parts.detector.min_width_px;
   std::unique_ptr<Pipeline> p(new Pipeline(filter, pose));
   p->clock_ = &clock;
   p->camera_ = std::move(parts.camera);

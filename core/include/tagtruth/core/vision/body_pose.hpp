@@ -69,6 +69,11 @@ struct BodyPoseOptions {
   // attitude badly and carry the detector's largest errors (foreshortened cells, blur along
   // the short side); docs/detector.md gives the figures behind the firmware's 75 degrees.
   double max_view_rad = 0.0;
+  // Tags narrower than this in the image (px: the quad's area over its longest edge, so a
+  // tag seen obliquely counts by its foreshortened side) are left out the same way. The
+  // library's edge fit needs about a pixel per cell across the tag; below that the corners
+  // carry a bias the residuals do not show (docs/detector.md "Oblique tags"). 0: none.
+  double min_width_px = 0.0;
   // Start the fit from the predicted attitude too when the pose found is far from it and
   // nothing rivals it (step 4 above); false: the tags' own candidates only.
   bool seed_from_prediction = true;
@@ -88,7 +93,7 @@ struct BodyPoseResult {
   // reprojection error (the fit slides from it to the other): it is reported unrefined.
   bool unrefined = false;
   std::uint16_t tags_dropped = 0;  // tags of the layout seen but left out of the fit
-  std::uint16_t tags_oblique = 0;  // of those, left out for max_view_rad (not in tags_dropped)
+  std::uint16_t tags_oblique = 0;  // of those, left out for max_view_rad or min_width_px
   // How well the corners fix the attitude: the covariance of the error w of R_CB
   // (true = R_CB exp([w]x), w in B, rad^2) per 1 px^2 of corner noise, from
   // poseRotationCovariance over the used tags' corners. Multiply by sigma_px^2.
@@ -133,6 +138,10 @@ struct BodyPoseResult {
   bool pivot_rotation_only = false;
   double pivot_nis = 0.0;
 };
+
+// The narrowest width of a quad in the image (px): its area over its longest edge. A tag
+// seen obliquely is as wide as its foreshortened side (BodyPoseOptions::min_width_px).
+[[nodiscard]] double quadWidthPx(const std::array<Vec2, 4>& corners_px);
 
 class BodyPoseSolver {
  public:
