@@ -322,7 +322,7 @@ TwinExcess twinExcess(const Twin& twin, const std::vector<core::SmoothedState>& 
 constexpr double kTwinCorrelations[] = {0.3, 0.5, 0.7, 0.85, 0.93, 0.97, 0.99};
 
 // The scale of the smoothed carried term, and the lag-one correlation of the twin whose
-// residuals look like the run's (docs/filter.md "The smoother's carried term").
+// residuals look like the run's (docs/filter.md "Smoothed truth").
 struct CarriedScale {
   double scale = 1.0;
   double correlation = std::numeric_limits<double>::quiet_NaN();
@@ -350,6 +350,7 @@ CarriedScale carriedScale(const std::vector<RecordedFrame>& frames, const core::
   const double dt = seen.meanNis() - white_t;
   if (!(dt < 0.0)) return out;  // no deficit: no carried term to scale
   const double g_seen = (seen.lagOneProduct() - white_l) / dt;
+  if (!std::isfinite(g_seen)) return out;
   constexpr std::size_t kTwins = std::size(kTwinCorrelations);
   double g[kTwins], k[kTwins];
   for (std::size_t j = 0; j < kTwins; ++j) {
@@ -360,7 +361,6 @@ CarriedScale carriedScale(const std::vector<RecordedFrame>& frames, const core::
     g[j] = twin_dt < 0.0 ? (t.residuals.lagOneProduct() - white_l) / twin_dt : 0.0;
     k[j] = x.added > 0.0 ? std::min(x.excess / x.added, 1.0) : 1.0;
   }
-  if (!std::isfinite(g_seen)) return out;
   if (g_seen <= g[0]) return {k[0], kTwinCorrelations[0]};
   if (g_seen >= g[kTwins - 1]) return {k[kTwins - 1], kTwinCorrelations[kTwins - 1]};
   // The bracket nearest the long-correlated end, which keeps more of the term.

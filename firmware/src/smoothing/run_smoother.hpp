@@ -81,16 +81,17 @@ struct SmoothingStats {
 // only solve from the image alone. False otherwise (held untouched).
 [[nodiscard]] bool wholeRunPivot(const core::PivotEstimator& pivot, PivotConfig& held);
 
-// Smooths a recorded run with the filter configuration the loop used. One entry per frame.
-// carried_error: the smoothed sigma counts the error the frames it averages share (its own
-// fraction, learnt from the smoothed residuals), as the loop's does when
-// Pipeline::carriedErrorEnabled().
 struct SmoothingOptions {
+  // The smoothed sigma counts the error the frames it averages share (its own fraction,
+  // learnt from the smoothed residuals), as the loop's does when
+  // Pipeline::carriedErrorEnabled().
   bool carried_error = true;
   // The carried fractions scaled by what twins of the run with correlated errors show
-  // (docs/filter.md "The smoother's carried term"); false: the white twin's deficit whole.
+  // (docs/filter.md "Smoothed truth"); false: the white twin's deficit whole.
   bool correlated_twins = true;
 };
+
+// Smooths a recorded run with the filter configuration the loop used. One entry per frame.
 [[nodiscard]] std::vector<SmoothedEstimate> smoothRun(const std::vector<RecordedFrame>& frames,
                                                       const core::EkfConfig& filter,
                                                       SmoothingStats& stats,
