@@ -55,7 +55,7 @@ struct DetectorConfig {
   // tag's normal and its line of sight, under the fitted pose) when a tag within it
   // remains, and refits (core::BodyPoseOptions::max_view_rad; docs/detector.md "Oblique
   // tags"). 90 keeps every tag.
-  double max_view_deg = 75.0;
+  double max_view_deg = 70.0;
   // And tags narrower than this in the image (px: the quad's area over its longest edge;
   // a tag seen obliquely counts by its foreshortened side; core::BodyPoseOptions::
   // min_width_px). 8 px is a pixel per cell across tag36h11's black square. 0 keeps them.
