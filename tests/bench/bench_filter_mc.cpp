@@ -26,6 +26,8 @@
 //   --no-carried     [filter] carried_error = false (sigma without the error carried over)
 //   --white-twin     the smoother's carried fractions as the white twin's deficit gives them,
 //                    not scaled by the correlated twins (firmware::SmoothingOptions)
+//   --no-prior-disagreement  the smoother's sigma without the prior disagreement (the
+//                    rotation from the image-only poses to the pivot prior's measurements)
 //   --no-corner-modes [filter] corner_modes = false (one variance for every corner coordinate)
 //   --known-pivot=M  [pivot] body_m, camera_m: the simulator's true pivot, given as known with
 //                    sigma_m = M (a facility that measured it)
@@ -120,6 +122,7 @@ struct Options {
   bool edge_bias = false;            // [filter] edge_bias
   bool carried_error = true;         // [filter] carried_error
   bool correlated_twins = true;      // the smoother's carried term scaled by its twins
+  bool prior_disagreement = true;    // the smoother's sigma counts the prior disagreement
   bool corner_modes = true;          // [filter] corner_modes
   double known_pivot_sigma_m = 0.0;  // > 0: [pivot] the true pivot, known to this
   bool vary_motion = false;          // a different motion phase per run
@@ -216,8 +219,22 @@ struct Carryover {
 };
 
 // One pass of the pipeline over a run's frames, recorded.
+// The image-only attitude of every frame (BodyPoseResult::R_CB_image), in I.
+class ImageAttitudes : public firmware::FrameObserver {
+ public:
+  core::Mat3 R_IC = core::Mat3::Identity();
+  std::vector<core::Mat3> R_IB;  // identity where the frame had no pose
+  std::vector<bool> ok;
+  void onFrame(const hal::Frame&, const core::DetectionSet&, const core::BodyPoseResult& pose,
+               const core::AttitudeSample&) override {
+    ok.push_back(pose.ok && pose.has_pose_cov);
+    R_IB.push_back(pose.ok ? core::Mat3(R_IC * pose.R_CB_image) : core::Mat3::Identity());
+  }
+};
+
 struct Pass {
   firmware::RunRecorder recorder;
+  ImageAttitudes image;
   std::vector<platform::sim::Truth> truth;
   core::EkfConfig filter;
   core::PivotEstimator pivot;
@@ -281,6 +298,7 @@ bool runPass(const Options& options, const std::string& preset, int run, double 
     return false;
   }
   parts.learn_beside_given_pivot = stored;
+  out.image.R_IC = parts.R_IC;
   platform::sim::SimCameraOptions o;
   o.max_frames = frames;
   auto camera = std::make_unique<platform::sim::SimCamera>(scenario, o);
@@ -295,6 +313,7 @@ bool runPass(const Options& options, const std::string& preset, int run, double 
   }
   out.recorder.reserve(frames);
   p->addObserver(&out.recorder);
+  p->addObserver(&out.image);
   out.truth.reserve(frames);
   for (;;) {
     const firmware::StepResult r = p->step(1000);
@@ -350,9 +369,13 @@ void dumpRow(std::FILE* f, const std::string& preset, int run, const platform::s
 }
 
 // Each run's constant rotation of the smoothed attitude in I, about x_I, y_I, z_I (rad).
+// Beside it the smoothed pass's measurements' and image-only poses' (the pivot prior's
+// effect is their difference), and the rotation the prior disagreement added to the sigma.
 struct ConstantRotation {
   core::Vec3 sum = core::Vec3::Zero(), sq = core::Vec3::Zero();
-  int runs = 0;
+  core::Vec3 measured_sum = core::Vec3::Zero(), image_sum = core::Vec3::Zero();
+  double prior_added_sum = 0.0, prior_t2_sum = 0.0;
+  int runs = 0, prior_runs = 0, prior_counted = 0;
 };
 
 // Pass 1 gives the forward figures, the smoother those of pass 2 when there is one (as
@@ -391,7 +414,8 @@ bool runOnce(const Options& options, const std::string& preset, int run, double 
   firmware::SmoothingStats stats;
   const std::vector<firmware::SmoothedEstimate> s = firmware::smoothRun(
       smoothed_pass->recorder.frames(), smoothed_pass->filter, stats,
-      firmware::SmoothingOptions{options.carried_error, options.correlated_twins});
+      firmware::SmoothingOptions{options.carried_error, options.correlated_twins,
+                                 options.prior_disagreement});
   if (options.carried_error && options.correlated_twins) {
     carryover.twin_scale_sum += stats.carried_scale;
     ++carryover.twin_runs;
@@ -473,6 +497,31 @@ bool runOnce(const Options& options, const std::string& preset, int run, double 
     }
   if (dn == 0) return true;
   d /= static_cast<double>(dn);
+  {
+    const Pass& q = *smoothed_pass;
+    core::Vec3 di = core::Vec3::Zero(), dm = core::Vec3::Zero();
+    int ni = 0, nm = 0;
+    for (std::size_t i = 0; i < truth.size() && i < q.image.ok.size(); ++i) {
+      if (truth[i].t_s < 1.0) continue;
+      const core::Mat3 Rt = core::rotationFromEuler321(truth[i].attitude).transpose();
+      if (q.image.ok[i]) {
+        di += core::logSO3(q.image.R_IB[i] * Rt);
+        ++ni;
+      }
+      if (const core::AttitudeSample& b = q.recorder.frames()[i].sample; b.has_measurement) {
+        dm += core::logSO3(core::rotationFromEuler321(b.measured) * Rt);
+        ++nm;
+      }
+    }
+    if (ni > 0) constant.image_sum += di / ni;
+    if (nm > 0) constant.measured_sum += dm / nm;
+    if (stats.prior_frames > 0) {
+      constant.prior_added_sum += stats.prior_added_rad;
+      constant.prior_t2_sum += stats.prior_t2;
+      if (stats.prior_added_rad > 0.0) ++constant.prior_counted;
+      ++constant.prior_runs;
+    }
+  }
   constant.sum += d;
   constant.sq += d.cwiseProduct(d);
   ++constant.runs;
@@ -523,6 +572,8 @@ int main(int argc, char** argv) {
       options.carried_error = false;
     } else if (std::strcmp(argv[i], "--white-twin") == 0) {
       options.correlated_twins = false;
+    } else if (std::strcmp(argv[i], "--no-prior-disagreement") == 0) {
+      options.prior_disagreement = false;
     } else if (std::strcmp(argv[i], "--one-pass-smoother") == 0) {
       options.two_pass_smoother = false;
     } else if (std::strncmp(argv[i], "--split=", 8) == 0) {
@@ -681,6 +732,21 @@ int main(int argc, char** argv) {
           "%+.4f deg, RMS %.4f %.4f %.4f deg\n",
           core::rad2deg(mean.x()), core::rad2deg(mean.y()), core::rad2deg(mean.z()),
           core::rad2deg(rms.x()), core::rad2deg(rms.y()), core::rad2deg(rms.z()));
+      const core::Vec3 m_mean = constant.measured_sum / r, i_mean = constant.image_sum / r;
+      std::printf(
+          "  its measurements' mean %+.4f %+.4f %+.4f deg, the image-only poses' (no pivot "
+          "prior) %+.4f %+.4f %+.4f deg\n",
+          core::rad2deg(m_mean.x()), core::rad2deg(m_mean.y()), core::rad2deg(m_mean.z()),
+          core::rad2deg(i_mean.x()), core::rad2deg(i_mean.y()), core::rad2deg(i_mean.z()));
+      std::printf(
+          "  smoother prior disagreement: %d of %d runs had enough frames (mean T^2 %.1f), %d "
+          "added to "
+          "the sigma, a rotation of %.4f deg on average over those runs\n",
+          constant.prior_runs, constant.runs,
+          constant.prior_runs > 0 ? constant.prior_t2_sum / constant.prior_runs : 0.0,
+          constant.prior_counted,
+          constant.prior_runs > 0 ? core::rad2deg(constant.prior_added_sum / constant.prior_runs)
+                                  : 0.0);
       if (raw_second_rest.n > 0) raw_second_rest.print("raw 2nd less it");
       smoothed_rest.print("smoother less it");
     }

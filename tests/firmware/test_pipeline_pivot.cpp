@@ -202,12 +202,26 @@ TEST(PipelinePivot, ASecondPassHoldsTheLearntPivotFromTheFirstFrame) {
     std::string error;
     std::unique_ptr<Pipeline> p = startSimPipeline(c, kFrames, clock, error);
     ASSERT_NE(p, nullptr) << error;
+    RunRecorder recorder;
+    p->addObserver(&recorder);
     for (;;) {
       const StepResult r = p->step(1000);
       if (r == StepResult::kEndOfStream) break;
       if (r == StepResult::kFrame) (pass == 0 ? first : second).push_back(p->lastSample());
     }
     p->stop();
+    // The recorder keeps, for the prior disagreement, the rotation from each prior-using
+    // measurement's image-only pose: small (the held pivot is good), never exactly none.
+    int with_prior = 0;
+    for (const RecordedFrame& f : recorder.frames()) {
+      const bool prior = (f.sample.flags & core::kFlagPivotPrior) != 0;
+      EXPECT_EQ(f.prior_vs_image, prior);
+      if (!prior) continue;
+      ++with_prior;
+      EXPECT_LT(f.prior_rotation_C.norm(), core::deg2rad(0.2));
+      EXPECT_GT(f.prior_rotation_C.norm(), 0.0);
+    }
+    EXPECT_GT(with_prior, pass == 0 ? 0 : static_cast<int>(kFrames) * 9 / 10);
     if (pass == 0) {
       ASSERT_TRUE(wholeRunPivot(p->pivot(), held)) << "the default preset learns its pivot";
       EXPECT_EQ(*held.body_m, p->pivot().pivotInBody());

@@ -144,3 +144,107 @@ TEST(RunSmoother, WhiteErrorsKeepTheirSigma) {
   // fifth of the NEES: a little more cautious, not more.
   EXPECT_GT(on.nees, 0.75 * off.nees);
 }
+
+namespace {
+
+struct PriorFigures {
+  double nees = 0.0;       // mean attitude NEES of the smoothed estimate
+  double within2 = 0.0;    // fraction of axis errors within 2 sigma
+  double added_deg = 0.0;  // mean SmoothingStats::prior_added_rad, in degrees
+};
+
+// Runs whose every measurement used a pivot prior that is off: each is turned by one
+// rotation bias_I (rad, in I = C here) that its stated systematic sigma (0.005 deg) does
+// not cover. The image-only poses beside them are unbiased and twice as noisy.
+PriorFigures smoothPriorRuns(const Vec3& bias_I, firmware::SmoothingOptions options,
+                             std::uint32_t seed) {
+  constexpr int kRuns = 20;
+  constexpr int kFrames = 240;
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> n01(0.0, 1.0);
+  std::uniform_real_distribution<double> u01(0.0, 1.0);
+  const double stated = core::deg2rad(0.005);
+  const Mat3 turn = core::expSO3(bias_I);
+  PriorFigures f;
+  double n = 0.0, axes = 0.0;
+  for (int run = 0; run < kRuns; ++run) {
+    const tagtruth::testing::Ar1AttitudeRun r =
+        tagtruth::testing::makeAr1AttitudeRun(rng, n01, u01, 0.0, kFrames);
+    const Eigen::LLT<Mat3> llt(r.R);
+    std::vector<firmware::RecordedFrame> frames(r.t_s.size());
+    for (std::size_t k = 0; k < frames.size(); ++k) {
+      firmware::RecordedFrame& frame = frames[k];
+      const Mat3 R_meas = turn * core::rotationFromEuler321(r.measured[k]);
+      const Vec3 image_error = 2.0 * Vec3(llt.matrixL() * Vec3(n01(rng), n01(rng), n01(rng)));
+      const Vec3 image = r.truth[k] + image_error;
+      const Mat3 R_image =
+          core::rotationFromEuler321(core::Euler321{image.x(), image.y(), image.z()});
+      frame.t_s = r.t_s[k];
+      frame.sample.has_measurement = true;
+      frame.sample.measured = core::euler321FromRotation(R_meas);
+      frame.sample.meas_covariance = r.R;
+      frame.sample.carried_reference = r.R;
+      frame.sample.meas_strong = true;
+      frame.sample.systematic_covariance = stated * stated * Mat3::Identity();
+      frame.prior_vs_image = true;
+      frame.prior_rotation_C = core::logSO3(R_meas * R_image.transpose());
+      frame.R_CB = R_meas;  // R_IC = I
+    }
+    firmware::SmoothingStats stats;
+    const std::vector<firmware::SmoothedEstimate> out =
+        firmware::smoothRun(frames, core::EkfConfig{}, stats, options);
+    f.added_deg += core::rad2deg(stats.prior_added_rad) / kRuns;
+    for (std::size_t k = 0; k < frames.size(); ++k) {
+      if (!out[k].valid || frames[k].t_s < 1.0) continue;
+      const Vec3 e = tagtruth::testing::ar1RunError(out[k].attitude, r.truth[k]);
+      const Mat3& P = out[k].attitude_covariance;
+      f.nees += e.dot(P.ldlt().solve(e));
+      for (int i = 0; i < 3; ++i) {
+        if (std::abs(e[i]) <= 2.0 * std::sqrt(P(i, i))) f.within2 += 1.0;
+        axes += 1.0;
+      }
+      n += 1.0;
+    }
+  }
+  f.nees /= n;
+  f.within2 /= axes;
+  return f;
+}
+
+constexpr firmware::SmoothingOptions kNoPriorTerm{true, true, false};
+
+}  // namespace
+
+// A wrong pivot turns every measurement alike. No residual shows it and the smoother
+// cannot average it; the image-only poses are not turned, so the mean rotation from them
+// to the measurements does show it, and the smoothed sigma counts it (NEES 8.5 -> 2.5).
+TEST(RunSmoother, APivotPriorThatTurnsEveryMeasurementIsCounted) {
+  const Vec3 bias = core::deg2rad(1.0) * Vec3(0.03, -0.05, 0.02);
+  const PriorFigures without = smoothPriorRuns(bias, kNoPriorTerm, 20261220u);
+  const PriorFigures with = smoothPriorRuns(bias, kTwins, 20261220u);
+  std::printf(
+      "pivot prior off by %.3f deg: smoothed mean NEES without the prior disagreement %.2f "
+      "(within 2 sigma %.3f), with it %.2f (%.3f), adding %.4f deg\n",
+      core::rad2deg(bias.norm()), without.nees, without.within2, with.nees, with.within2,
+      with.added_deg);
+  EXPECT_GT(without.nees, 8.0);
+  EXPECT_GT(with.nees, 1.5);
+  EXPECT_LT(with.nees, 4.2);
+  EXPECT_GT(with.within2, 0.85);
+  EXPECT_GT(with.added_deg, 0.7 * core::rad2deg(bias.norm()));
+  EXPECT_LT(with.added_deg, 1.3 * core::rad2deg(bias.norm()));
+}
+
+// With a right pivot the mean rotation is noise about zero, and the term adds about the
+// mean's own sigma: a little more cautious (NEES 2.02 -> 1.84 here), not more.
+TEST(RunSmoother, ARightPivotPriorAddsLittle) {
+  const PriorFigures without = smoothPriorRuns(Vec3::Zero(), kNoPriorTerm, 20261221u);
+  const PriorFigures with = smoothPriorRuns(Vec3::Zero(), kTwins, 20261221u);
+  std::printf(
+      "pivot prior right: smoothed mean NEES without the prior disagreement %.2f, with it "
+      "%.2f, adding %.4f deg\n",
+      without.nees, with.nees, with.added_deg);
+  EXPECT_GT(with.nees, 0.85 * without.nees);
+  EXPECT_LE(with.nees, without.nees);
+  EXPECT_LT(with.added_deg, 0.25 * core::rad2deg(0.062));
+}

@@ -20,6 +20,12 @@ Vec3 eulerRatesFromBodyRates(const Vec3& euler_rad, const Vec3& body_rates) {
   return {p + ttheta * qr_rot, cphi * q - sphi * r, qr_rot / ctheta};
 }
 
+Mat3 eulerFromBodyMatrix(const Vec3& euler_rad) {
+  Mat3 E;
+  for (int i = 0; i < 3; ++i) E.col(i) = eulerRatesFromBodyRates(euler_rad, Vec3::Unit(i));
+  return E;
+}
+
 Vec3 bodyRatesFromEulerRates(const Vec3& euler_rad, const Vec3& euler_rates) {
   const double sphi = std::sin(euler_rad.x());
   const double cphi = std::cos(euler_rad.x());

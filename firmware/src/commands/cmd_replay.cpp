@@ -405,6 +405,16 @@ int cmdReplay(int argc, char** argv) {
                     ss.carried_scale, ss.twin_correlation);
       std::printf(")\n");
     }
+    if (ss.prior_frames > 0) {
+      const core::Vec3 m = ss.prior_rotation_mean_C * core::kDegPerRad;
+      const core::Vec3 sm = ss.prior_rotation_sigma_C * core::kDegPerRad;
+      std::printf(
+          "smoothed sigma: the pivot prior turns the %llu measurements that used it by [%+.4f "
+          "%+.4f %+.4f] deg in C on average from the image-only poses (sigma of that mean "
+          "%.4f %.4f %.4f deg, T^2 %.1f); up to %.4f deg added\n",
+          static_cast<unsigned long long>(ss.prior_frames), m.x(), m.y(), m.z(), sm.x(), sm.y(),
+          sm.z(), ss.prior_t2, core::rad2deg(ss.prior_added_rad));
+    }
     if (estimate_offset) {
       RunMetadata::TimeOffset t;
       offset_failed = !estimateAndPrintTimeOffset(offset_request, rate_log, *to_smooth, smoothed,

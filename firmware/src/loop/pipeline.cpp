@@ -247,19 +247,6 @@ StepResult Pipeline::step(int timeout_ms) {
   return StepResult::kFrame;
 }
 
-namespace {
-
-// The fit's attitude error w is in B (R_IB exp([w]x)), as body rates are, so eq. 1's
-// matrix M carries it to the Euler angles: cov(e) = M cov(w) M^T.
-core::Mat3 bodyToEuler(const core::Euler321& attitude) {
-  const core::Vec3 e = attitude.asVector();
-  core::Mat3 M;
-  for (int i = 0; i < 3; ++i) M.col(i) = core::eulerRatesFromBodyRates(e, core::Vec3::Unit(i));
-  return M;
-}
-
-}  // namespace
-
 bool Pipeline::measurementNoise(const core::Mat3& M, core::Mat3& R) {
   if (!measurement_noise_.from_pose_fit || !pose_.has_covariance) return false;
   // Corner noise variance per coordinate: fixed by the configuration, or estimated from
@@ -450,7 +437,7 @@ void Pipeline::processFrame(const hal::Frame& frame, std::int64_t acquired_ns) {
   core::AttitudeMeasurement meas;
   if (have_pose) {
     meas.angles = measured;
-    const core::Mat3 M = bodyToEuler(measured);
+    const core::Mat3 M = core::eulerFromBodyMatrix(measured.asVector());
     if (!measurementNoise(M, meas.R)) {
       const core::Vec3& sigma = ekf_.config().meas_sigma_rad;
       meas.R = sigma.cwiseProduct(sigma).asDiagonal();

@@ -243,7 +243,7 @@ class Pipeline {
   Pipeline(const core::EkfConfig& filter, const core::BodyPoseOptions& pose);
   void processFrame(const hal::Frame& frame, std::int64_t acquired_ns);
   // This frame's measurement covariance from the pose fit (MeasurementNoiseConfig), in
-  // the Euler angles through M (bodyToEuler of the measured attitude); false: the
+  // the Euler angles through M (core::eulerFromBodyMatrix of the measured attitude); false: the
   // filter's fixed meas_sigma applies. Updates the pooled corner noise.
   [[nodiscard]] bool measurementNoise(const core::Mat3& M, core::Mat3& R);
   // Forgetting factor of the pooled corner-noise estimate, per frame.

@@ -1,7 +1,9 @@
 #include "smoothing/run_smoother.hpp"
 
 #include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <limits>
 #include <random>
@@ -10,6 +12,7 @@
 #include "tagtruth/core/estimation/mm_euler_attitude.hpp"
 #include "tagtruth/core/estimation/multi_model_ekf.hpp"
 #include "tagtruth/core/estimation/outlier_gate.hpp"
+#include "tagtruth/core/estimation/rigid_body_model.hpp"
 #include "tagtruth/core/estimation/rts_smoother.hpp"
 
 namespace tagtruth::firmware {
@@ -373,13 +376,72 @@ CarriedScale carriedScale(const std::vector<RecordedFrame>& frames, const core::
   return out;
 }
 
+// The prior disagreement: the mean rotation from the image-only poses to the measured ones
+// over the frames that used the pivot prior, in C. Without a pivot error it is noise about
+// zero; a pivot error turns every such measurement by about the same rotation in C (the
+// rotation the solve needs to fit the tags at the translation the prior sets), which no
+// residual shows and the smoother cannot average. The frames' errors are correlated, so
+// the mean's covariance comes from batch means (kPriorBatches stretches of consecutive
+// frames); what the mean's square exceeds it by (the positive part) is that shared
+// rotation's covariance. It is counted whether or not the mean stands out of that scatter
+// in one run: on the hard preset a shared rotation of 0.045 deg is there in every run (the
+// same in all 20), yet its T^2 against the run's own batch scatter is only 4.3, about what
+// noise alone gives, because the image-only poses' own error wanders slowly. A test at
+// T^2's 0.99 quantile counted it in none of them. Without a pivot error the positive part
+// adds about the mean's own sigma (0.0003 deg on the default preset, where the smoothed
+// sigma is 0.003 deg). The image-only poses carry their own small-tag bias: the term counts
+// the two's disagreement, not which is right, so it errs on the cautious side.
+constexpr int kPriorBatches = 16;
+constexpr int kPriorMinFramesPerBatch = 8;
+
+struct PriorDisagreement {
+  std::uint64_t frames = 0;  // 0: too few to tell
+  core::Vec3 mean = core::Vec3::Zero();
+  core::Mat3 mean_cov = core::Mat3::Zero();
+  double t2 = 0.0;                         // the mean against its covariance
+  core::Mat3 excess = core::Mat3::Zero();  // in C, rad^2
+};
+
+PriorDisagreement priorDisagreement(const std::vector<RecordedFrame>& frames) {
+  PriorDisagreement d;
+  std::vector<const core::Vec3*> r;
+  r.reserve(frames.size());
+  for (const RecordedFrame& f : frames)
+    if (f.prior_vs_image && f.prior_rotation_C.allFinite()) r.push_back(&f.prior_rotation_C);
+  const std::size_t n = r.size();
+  if (n < static_cast<std::size_t>(kPriorBatches * kPriorMinFramesPerBatch)) return d;
+  std::array<core::Vec3, kPriorBatches> batch{};
+  for (std::size_t k = 0; k < kPriorBatches; ++k) {
+    const std::size_t begin = k * n / kPriorBatches, end = (k + 1) * n / kPriorBatches;
+    core::Vec3 sum = core::Vec3::Zero();
+    for (std::size_t i = begin; i < end; ++i) sum += *r[i];
+    batch[k] = sum / static_cast<double>(end - begin);
+    d.mean += batch[k];
+  }
+  d.mean /= kPriorBatches;
+  for (const core::Vec3& b : batch) d.mean_cov.noalias() += (b - d.mean) * (b - d.mean).transpose();
+  d.mean_cov /= static_cast<double>(kPriorBatches * (kPriorBatches - 1));
+  d.frames = n;
+  if (const Eigen::LDLT<core::Mat3> ldlt(d.mean_cov);
+      ldlt.info() == Eigen::Success && ldlt.isPositive())
+    d.t2 = d.mean.dot(ldlt.solve(d.mean));
+  const Eigen::SelfAdjointEigenSolver<core::Mat3> eig(d.mean * d.mean.transpose() - d.mean_cov);
+  d.excess = eig.eigenvectors() * eig.eigenvalues().cwiseMax(0.0).asDiagonal() *
+             eig.eigenvectors().transpose();
+  return d;
+}
+
 }  // namespace
 
 void RunRecorder::onFrame(const hal::Frame& frame, const core::DetectionSet& /*detections*/,
-                          const core::BodyPoseResult& /*pose*/,
-                          const core::AttitudeSample& sample) {
+                          const core::BodyPoseResult& pose, const core::AttitudeSample& sample) {
   RecordedFrame f;
   if (frame.name != nullptr) f.name = frame.name;
+  if (sample.has_measurement && pose.ok && pose.pivot_used) {
+    f.prior_vs_image = true;
+    f.prior_rotation_C = core::logSO3(pose.R_CB * pose.R_CB_image.transpose());
+    f.R_CB = pose.R_CB;
+  }
   // The CSV's times: the loop's, [camera] time_offset_s included (the sample's
   // mid-exposure time is the capture time plus that offset).
   const std::int64_t offset_ns = sample.mid_exposure_ns - frame.capture_time_ns;
@@ -444,6 +506,17 @@ std::vector<SmoothedEstimate> smoothRun(const std::vector<RecordedFrame>& frames
     }
   }
   double carried_sum = 0.0;
+  PriorDisagreement prior;
+  if (options.prior_disagreement) prior = priorDisagreement(frames);
+  stats.prior_frames = prior.frames;
+  stats.prior_t2 = prior.t2;
+  stats.prior_rotation_mean_C = prior.mean;
+  stats.prior_rotation_sigma_C = prior.mean_cov.diagonal().cwiseMax(0.0).cwiseSqrt();
+  stats.prior_added_rad = std::sqrt(
+      std::max(0.0, Eigen::SelfAdjointEigenSolver<core::Mat3>(prior.excess, Eigen::EigenvaluesOnly)
+                        .eigenvalues()
+                        .maxCoeff()));
+  core::Mat3 R_CB = core::Mat3::Identity();  // the latest prior-using measurement's
 
   std::vector<SmoothedEstimate> out(frames.size());
   for (std::size_t i = 0; i < frames.size(); ++i) {
@@ -464,6 +537,14 @@ std::vector<SmoothedEstimate> smoothRun(const std::vector<RecordedFrame>& frames
     ++stats.smoothed_frames;
     e.attitude_covariance =
         P + s.systematic_covariance + core::carriedCovariance(carried[i], s.carried_reference, P);
+    if (frames[i].prior_vs_image) R_CB = frames[i].R_CB;
+    // The prior's shared rotation where the estimate rests on prior-using measurements (the
+    // systematic part is theirs, held through frames without one): w in B is R_CB^T of it.
+    if (prior.frames > 0 && !s.systematic_covariance.isZero(0.0)) {
+      const core::Mat3 E = core::eulerFromBodyMatrix(st.x.segment<3>(core::ekf::kAngleIndex));
+      const core::Mat3 A = E * R_CB.transpose();
+      e.attitude_covariance.noalias() += A * prior.excess * A.transpose();
+    }
     e.sigma_attitude = e.attitude_covariance.diagonal().cwiseMax(0.0).cwiseSqrt();
     e.sigma_body_rates = st.P.block<3, 3>(core::ekf::kRateIndex, core::ekf::kRateIndex)
                              .diagonal()

@@ -32,6 +32,13 @@ struct RecordedFrame {
   double t_s = 0.0;
   double utc_s = 0.0;  // the frame's own Unix time (replay: timestamps.csv's utc_s), else NaN
   core::AttitudeSample sample;
+  // With the pivot prior used: the rotation from the image-only pose to the measured one
+  // (BodyPoseResult::R_CB_image to R_CB), log(R_CB R_CB_image^T) in C (rad), and the
+  // measured R_CB. A wrong pivot turns every measurement alike, so their mean over the run
+  // shows it (smoothRun's prior disagreement).
+  bool prior_vs_image = false;
+  core::Vec3 prior_rotation_C = core::Vec3::Zero();
+  core::Mat3 R_CB = core::Mat3::Identity();
 };
 
 // Keeps every processed frame (a FrameObserver of the loop).
@@ -72,6 +79,16 @@ struct SmoothingStats {
   // of the twin that matched the run (NaN: none matched; the scale is then 1).
   double carried_scale = 1.0;
   double twin_correlation = std::numeric_limits<double>::quiet_NaN();
+  // The prior disagreement (docs/filter.md "Smoothed truth"): over the frames whose pose
+  // used the pivot prior, the mean rotation from the image-only poses to the measured ones
+  // (in C, rad), its sigma from batch means (rad, per axis), the mean's T^2 against their
+  // covariance, and the largest rotation it adds to the smoothed sigma (rad: the root of
+  // the largest eigenvalue of the mean's square less its covariance, 0 when none is above).
+  std::uint64_t prior_frames = 0;  // 0: too few such frames to tell; nothing added
+  core::Vec3 prior_rotation_mean_C = core::Vec3::Zero();
+  core::Vec3 prior_rotation_sigma_C = core::Vec3::Zero();
+  double prior_t2 = 0.0;
+  double prior_added_rad = 0.0;
 };
 
 // The pivot a second pass over the same recording may hold as given (README.md "Smoothed
@@ -89,6 +106,10 @@ struct SmoothingOptions {
   // The carried fractions scaled by what twins of the run with correlated errors show
   // (docs/filter.md "Smoothed truth"); false: the white twin's deficit whole.
   bool correlated_twins = true;
+  // The smoothed sigma counts the rotation by which the pivot prior's measurements differ
+  // on average from the image-only poses beyond its own scatter: a wrong pivot turns every
+  // measurement alike, which no averaging removes and the pivot's covariance may not cover.
+  bool prior_disagreement = true;
 };
 
 // Smooths a recorded run with the filter configuration the loop used. One entry per frame.

@@ -19,6 +19,10 @@ inline constexpr double kMinAbsCosPitch = 1e-6;
 // Eq. 1: Euler angle rates [phi' theta' psi'] from body rates [p q r] at the given angles.
 [[nodiscard]] Vec3 eulerRatesFromBodyRates(const Vec3& euler_rad, const Vec3& body_rates);
 
+// Eq. 1's matrix E(e): a small attitude error w in B (R_IB exp([w]x)), as body rates are,
+// moves the Euler angles by E w, so cov(e) = E cov(w) E^T.
+[[nodiscard]] Mat3 eulerFromBodyMatrix(const Vec3& euler_rad);
+
 // The exact inverse of eq. 1:
 //   p = phi' - sin(theta) psi'
 //   q = cos(phi) theta' + sin(phi) cos(theta) psi'
