@@ -36,6 +36,29 @@ struct ErrorModel {
   double slow_share = 0.0;
 };
 
+// The smoothed estimates' NEES and 2-sigma coverage against a run's truth, summed over
+// runs (the start's few frames left out).
+struct NeesTally {
+  double nees = 0.0, within2 = 0.0, frames = 0.0, axes = 0.0;
+  void add(const std::vector<firmware::SmoothedEstimate>& out,
+           const std::vector<firmware::RecordedFrame>& recorded,
+           const tagtruth::testing::Ar1AttitudeRun& r) {
+    for (std::size_t k = 0; k < recorded.size(); ++k) {
+      if (!out[k].valid || recorded[k].t_s < 1.0) continue;
+      const Vec3 e = tagtruth::testing::ar1RunError(out[k].attitude, r.truth[k]);
+      const Mat3& P = out[k].attitude_covariance;
+      nees += e.dot(P.ldlt().solve(e));
+      for (int i = 0; i < 3; ++i) {
+        if (std::abs(e[i]) <= 2.0 * std::sqrt(P(i, i))) within2 += 1.0;
+        axes += 1.0;
+      }
+      frames += 1.0;
+    }
+  }
+  [[nodiscard]] double meanNees() const { return nees / frames; }
+  [[nodiscard]] double fractionWithin2() const { return within2 / axes; }
+};
+
 SmoothedFigures smoothRuns(const ErrorModel& model, firmware::SmoothingOptions options,
                            std::uint32_t seed) {
   constexpr int kRuns = 20;
@@ -44,7 +67,8 @@ SmoothedFigures smoothRuns(const ErrorModel& model, firmware::SmoothingOptions o
   std::normal_distribution<double> n01(0.0, 1.0);
   std::uniform_real_distribution<double> u01(0.0, 1.0);
   SmoothedFigures f;
-  double n = 0.0, axes = 0.0;
+  NeesTally tally;
+  double n = 0.0;
   for (int run = 0; run < kRuns; ++run) {
     const tagtruth::testing::Ar1AttitudeRun r = tagtruth::testing::makeTwoPartAttitudeRun(
         rng, n01, u01, model.rho, model.slow_rho, model.slow_share, kFrames);
@@ -61,21 +85,15 @@ SmoothedFigures smoothRuns(const ErrorModel& model, firmware::SmoothingOptions o
     firmware::SmoothingStats stats;
     const std::vector<firmware::SmoothedEstimate> out =
         firmware::smoothRun(frames, core::EkfConfig{}, stats, options);
+    tally.add(out, frames, r);
     for (std::size_t k = 0; k < frames.size(); ++k) {
       if (!out[k].valid || frames[k].t_s < 1.0) continue;  // the start's few frames
-      const Vec3 e = tagtruth::testing::ar1RunError(out[k].attitude, r.truth[k]);
-      const Mat3& P = out[k].attitude_covariance;
-      f.nees += e.dot(P.ldlt().solve(e));
-      for (int i = 0; i < 3; ++i) {
-        if (std::abs(e[i]) <= 2.0 * std::sqrt(P(i, i))) f.within2 += 1.0;
-        axes += 1.0;
-      }
       f.fraction += out[k].carried_fraction;
       n += 1.0;
     }
   }
-  f.nees /= n;
-  f.within2 /= axes;
+  f.nees = tally.meanNees();
+  f.within2 = tally.fractionWithin2();
   f.fraction /= n;
   return f;
 }
@@ -166,7 +184,7 @@ PriorFigures smoothPriorRuns(const Vec3& bias_I, firmware::SmoothingOptions opti
   const double stated = core::deg2rad(0.005);
   const Mat3 turn = core::expSO3(bias_I);
   PriorFigures f;
-  double n = 0.0, axes = 0.0;
+  NeesTally tally;
   for (int run = 0; run < kRuns; ++run) {
     const tagtruth::testing::Ar1AttitudeRun r =
         tagtruth::testing::makeAr1AttitudeRun(rng, n01, u01, 0.0, kFrames);
@@ -194,20 +212,10 @@ PriorFigures smoothPriorRuns(const Vec3& bias_I, firmware::SmoothingOptions opti
     const std::vector<firmware::SmoothedEstimate> out =
         firmware::smoothRun(frames, core::EkfConfig{}, stats, options);
     f.added_deg += core::rad2deg(stats.prior_added_rad) / kRuns;
-    for (std::size_t k = 0; k < frames.size(); ++k) {
-      if (!out[k].valid || frames[k].t_s < 1.0) continue;
-      const Vec3 e = tagtruth::testing::ar1RunError(out[k].attitude, r.truth[k]);
-      const Mat3& P = out[k].attitude_covariance;
-      f.nees += e.dot(P.ldlt().solve(e));
-      for (int i = 0; i < 3; ++i) {
-        if (std::abs(e[i]) <= 2.0 * std::sqrt(P(i, i))) f.within2 += 1.0;
-        axes += 1.0;
-      }
-      n += 1.0;
-    }
+    tally.add(out, frames, r);
   }
-  f.nees /= n;
-  f.within2 /= axes;
+  f.nees = tally.meanNees();
+  f.within2 = tally.fractionWithin2();
   return f;
 }
 

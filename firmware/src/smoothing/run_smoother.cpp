@@ -400,6 +400,7 @@ struct PriorDisagreement {
   core::Mat3 mean_cov = core::Mat3::Zero();
   double t2 = 0.0;                         // the mean against its covariance
   core::Mat3 excess = core::Mat3::Zero();  // in C, rad^2
+  double largest_rad = 0.0;                // the root of excess's largest eigenvalue
 };
 
 PriorDisagreement priorDisagreement(const std::vector<RecordedFrame>& frames) {
@@ -426,8 +427,9 @@ PriorDisagreement priorDisagreement(const std::vector<RecordedFrame>& frames) {
       ldlt.info() == Eigen::Success && ldlt.isPositive())
     d.t2 = d.mean.dot(ldlt.solve(d.mean));
   const Eigen::SelfAdjointEigenSolver<core::Mat3> eig(d.mean * d.mean.transpose() - d.mean_cov);
-  d.excess = eig.eigenvectors() * eig.eigenvalues().cwiseMax(0.0).asDiagonal() *
-             eig.eigenvectors().transpose();
+  const core::Vec3 lambda = eig.eigenvalues().cwiseMax(0.0);
+  d.excess = eig.eigenvectors() * lambda.asDiagonal() * eig.eigenvectors().transpose();
+  d.largest_rad = std::sqrt(lambda.maxCoeff());
   return d;
 }
 
@@ -512,10 +514,7 @@ std::vector<SmoothedEstimate> smoothRun(const std::vector<RecordedFrame>& frames
   stats.prior_t2 = prior.t2;
   stats.prior_rotation_mean_C = prior.mean;
   stats.prior_rotation_sigma_C = prior.mean_cov.diagonal().cwiseMax(0.0).cwiseSqrt();
-  stats.prior_added_rad = std::sqrt(
-      std::max(0.0, Eigen::SelfAdjointEigenSolver<core::Mat3>(prior.excess, Eigen::EigenvaluesOnly)
-                        .eigenvalues()
-                        .maxCoeff()));
+  stats.prior_added_rad = prior.largest_rad;
   core::Mat3 R_CB = core::Mat3::Identity();  // the latest prior-using measurement's
 
   std::vector<SmoothedEstimate> out(frames.size());
