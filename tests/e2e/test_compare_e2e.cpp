@@ -8,6 +8,7 @@
 #include <time.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -234,7 +235,17 @@ TEST_F(CompareE2e, AMinuteOfRunCarriesUtcMetadataAndComparesAgainstATestbedLog) 
 
   // utc_s is the frame's mid-exposure on CLOCK_REALTIME: t_s is CLOCK_MONOTONIC, and
   // utc_s - t_s is realtime - monotonic as this process reads it, within 1 ms, at the
-  // first row and at the first row 60 s or more later.
+  // first row and at the first row 60 s or more later. That holds while the box's clock
+  // stays put. A CI sandbox once moved realtime - monotonic by 0.31 s in this minute; when
+  // this test sees the clock move by more than the step threshold, it checks the
+  // documented rule instead: the mapping stays within what the clock was, and once a step
+  // has been seen it is kept to the end (docs/csv-log.md, UTC).
+  const double moved = offset_after - offset_before;
+  const bool clock_still = std::abs(moved) <= 1e-3;
+  const double offset_lo = std::min(offset_before, offset_after) - 1e-3;
+  const double offset_hi = std::max(offset_before, offset_after) + 1e-3;
+  if (!clock_still)
+    std::printf("this box's realtime - monotonic moved by %+.6f s while the run went on\n", moved);
   const auto rows = readCsv(path("run.csv"));
   ASSERT_GT(rows.size(), 600u);
   const double t0 = std::stod(rows.front().at("t_s"));
@@ -248,8 +259,13 @@ TEST_F(CompareE2e, AMinuteOfRunCarriesUtcMetadataAndComparesAgainstATestbedLog) 
     const double utc = std::stod(rows[i].at("utc_s"));
     EXPECT_GE(t, mono_before);
     EXPECT_LE(t, mono_after);
-    EXPECT_NEAR(utc - t, offset_before, 1e-3) << "row " << i;
-    EXPECT_NEAR(utc - t, offset_after, 1e-3) << "row " << i;
+    if (clock_still) {
+      EXPECT_NEAR(utc - t, offset_before, 1e-3) << "row " << i;
+      EXPECT_NEAR(utc - t, offset_after, 1e-3) << "row " << i;
+    } else {
+      EXPECT_GE(utc - t, offset_lo) << "row " << i;
+      EXPECT_LE(utc - t, offset_hi) << "row " << i;
+    }
     std::printf("row %zu: t_s %.6f utc_s %.6f, utc_s - t_s - (realtime - monotonic) %.1f us\n", i,
                 t, utc, (utc - t - offset_after) * 1e6);
   }
@@ -265,7 +281,21 @@ TEST_F(CompareE2e, AMinuteOfRunCarriesUtcMetadataAndComparesAgainstATestbedLog) 
   EXPECT_EQ(j.at("counts").at("frames").get<std::size_t>(), rows.size());
   EXPECT_TRUE(j.at("clock").at("stop").is_object());
   EXPECT_GE(j.at("stop_unix_s").get<double>() - j.at("start_unix_s").get<double>(), 60.0);
-  EXPECT_NEAR(j.at("clock").at("offset_start_s").get<double>(), offset_before, 1e-3);
+  const Json& clock = j.at("clock");
+  const double offset_start = clock.at("offset_start_s").get<double>();
+  if (clock_still) {
+    EXPECT_NEAR(offset_start, offset_before, 1e-3);
+  } else {
+    EXPECT_GE(offset_start, offset_lo);
+    EXPECT_LE(offset_start, offset_hi);
+  }
+  if (clock.at("steps_seen").get<std::size_t>() > 0) {
+    // A step is never applied: the last row keeps the mapping the metadata ends with.
+    EXPECT_FALSE(clock.at("steps").empty());
+    const double t = std::stod(rows.back().at("t_s"));
+    const double utc = std::stod(rows.back().at("utc_s"));
+    EXPECT_NEAR(utc - t, clock.at("offset_stop_s").get<double>(), 3e-6);
+  }
   EXPECT_EQ(j.at("calibration").at("source"), "simulator");
   EXPECT_EQ(j.at("tags").size(), at_start.at("tags").size());
 

@@ -26,7 +26,7 @@ namespace tagtruth::firmware {
 
 struct ClockStep {
   std::int64_t monotonic_ns = 0;  // when it was seen
-  std::int64_t step_ns = 0;       // realtime − monotonic, new minus the mapping's
+  std::int64_t step_ns = 0;       // realtime − monotonic, this read minus the last read
 };
 
 class WallClockMapping {
