@@ -190,5 +190,60 @@ TEST(PipelineTime, UtcFollowsTheLoopClocksMappingAndAStepIsReportedNotApplied) {
   fs::remove_all(dir);
 }
 
+// A realtime clock that runs 0.5 % fast against the monotonic one (seen in a CI sandbox):
+// every read is a step. The first kMaxRecordedSteps are printed, then one line says the
+// rest are only counted; utc_s keeps the start mapping throughout.
+TEST(PipelineTime, AClockThatKeepsSteppingIsReportedWithoutALineEverySecond) {
+  std::vector<double> times;
+  for (int k = 0; k < 60; ++k) times.push_back(1.0 + 0.5 * k);
+  const fs::path dir = makeRecording(times);
+  const std::string text =
+      "[camera]\nwidth = 64\nheight = 48\n[[tags]]\nid = 0\nsize_m = 0.1\n"
+      "position_m = [0, 0, 0]\nrpy_deg = [180, 0, 0]\n[calibration]\n"
+      "camera_frame = true\n";
+  Config config;
+  std::string error;
+  ASSERT_TRUE(parseConfig(text, "t.toml", config, error)) << error;
+  RunSetup setup;
+  setup.realtime = false;
+  setup.replay_directory = dir.string();
+  setup.camera_frame = true;
+  PipelineParts parts;
+  std::string banner;
+  ASSERT_TRUE(makePipelineParts(config, setup, parts, banner, error)) << error;
+  parts.capture_on_loop_clock = true;  // stand in for a live camera
+  SteppedClock clock;
+  std::unique_ptr<Pipeline> p = Pipeline::create(std::move(parts), clock, error);
+  ASSERT_NE(p, nullptr) << error;
+  std::FILE* log = std::tmpfile();
+  p->setLog(log);
+  ASSERT_TRUE(p->start(error)) << error;
+  const std::int64_t start_offset = clock.offset;
+  for (std::size_t k = 0; k < times.size(); ++k) {
+    clock.mono += 500'000'000;
+    clock.offset += 2'500'000;  // 5 ms a second
+    ASSERT_EQ(p->step(0), StepResult::kFrame);
+  }
+  p->stop();
+  const std::size_t steps = p->wallClock().stepCount();
+  EXPECT_GT(steps, WallClockMapping::kMaxRecordedSteps + 5);
+  EXPECT_EQ(p->wallClock().offsetNs(), start_offset);
+  std::rewind(log);
+  std::string printed;
+  char buf[4096];
+  for (std::size_t n; (n = std::fread(buf, 1, sizeof buf, log)) > 0;) printed.append(buf, n);
+  std::fclose(log);
+  std::size_t step_lines = 0;
+  for (std::size_t at = 0;
+       (at = printed.find("the realtime clock stepped by", at)) != std::string::npos; ++at)
+    ++step_lines;
+  EXPECT_EQ(step_lines, WallClockMapping::kMaxRecordedSteps) << printed;
+  EXPECT_NE(printed.find("the realtime clock keeps stepping (17 steps"), std::string::npos)
+      << printed;
+  EXPECT_EQ(printed.find("keeps stepping", printed.find("keeps stepping") + 1), std::string::npos)
+      << "said once";
+  fs::remove_all(dir);
+}
+
 }  // namespace
 }  // namespace tagtruth::firmware

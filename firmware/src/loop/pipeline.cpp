@@ -174,13 +174,23 @@ bool Pipeline::start(std::string& error) {
 }
 
 double Pipeline::frameUtcSeconds(const hal::Frame& frame) {
+  // Every step the metadata records is printed; a clock that keeps stepping (one whose
+  // realtime runs at another rate than its monotonic, as in some virtual machines) gets one
+  // more line, not one a second for the rest of the run.
   if (wall_clock_.follow(*clock_) && log_ != nullptr) {
     const ClockStep& st = wall_clock_.lastStep();
-    std::fprintf(log_,
-                 "tagtruth: warning: the realtime clock stepped by %+.6f s at t_s %.6f; not "
-                 "applied: utc_s keeps the run's start mapping (recorded in the run metadata)\n",
-                 static_cast<double>(st.step_ns) * 1e-9,
-                 static_cast<double>(st.monotonic_ns) * 1e-9);
+    if (wall_clock_.stepCount() <= WallClockMapping::kMaxRecordedSteps)
+      std::fprintf(log_,
+                   "tagtruth: warning: the realtime clock stepped by %+.6f s at t_s %.6f; not "
+                   "applied: utc_s keeps the run's start mapping (recorded in the run metadata)\n",
+                   static_cast<double>(st.step_ns) * 1e-9,
+                   static_cast<double>(st.monotonic_ns) * 1e-9);
+    else if (wall_clock_.stepCount() == WallClockMapping::kMaxRecordedSteps + 1)
+      std::fprintf(log_,
+                   "tagtruth: warning: the realtime clock keeps stepping (%zu steps by t_s %.6f); "
+                   "further steps are counted in the run metadata (clock.steps_seen), not "
+                   "printed\n",
+                   wall_clock_.stepCount(), static_cast<double>(st.monotonic_ns) * 1e-9);
   }
   sample_.capture_utc_ns = frame.utc_ns != 0        ? frame.utc_ns
                            : capture_on_loop_clock_ ? frame.capture_time_ns + wall_clock_.offsetNs()
