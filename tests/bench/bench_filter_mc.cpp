@@ -376,6 +376,8 @@ struct ConstantRotation {
   core::Vec3 measured_sum = core::Vec3::Zero(), image_sum = core::Vec3::Zero();
   double prior_added_sum = 0.0, prior_t2_sum = 0.0;
   int runs = 0, prior_runs = 0, prior_counted = 0;
+  // The smoothed sigma's parts (SmoothingStats::budget), their variances summed over runs.
+  firmware::SmoothingStats::SigmaBudget budget_var;
 };
 
 // Pass 1 gives the forward figures, the smoother those of pass 2 when there is one (as
@@ -525,6 +527,14 @@ bool runOnce(const Options& options, const std::string& preset, int run, double 
   constant.sum += d;
   constant.sq += d.cwiseProduct(d);
   ++constant.runs;
+  {
+    const firmware::SmoothingStats::SigmaBudget& b = stats.budget;
+    firmware::SmoothingStats::SigmaBudget& v = constant.budget_var;
+    v.smoothing += b.smoothing.cwiseProduct(b.smoothing);
+    v.pivot += b.pivot.cwiseProduct(b.pivot);
+    v.carried += b.carried.cwiseProduct(b.carried);
+    v.prior += b.prior.cwiseProduct(b.prior);
+  }
   const core::Mat3 undo = core::expSO3(-d);
   const auto lessConstant = [&undo](const core::Euler321& e, const core::Euler321& t) {
     return angleError(core::euler321FromRotation(undo * core::rotationFromEuler321(e)), t);
@@ -747,6 +757,18 @@ int main(int argc, char** argv) {
           constant.prior_counted,
           constant.prior_runs > 0 ? core::rad2deg(constant.prior_added_sum / constant.prior_runs)
                                   : 0.0);
+      const firmware::SmoothingStats::SigmaBudget& v = constant.budget_var;
+      const auto deg = [r](const core::Vec3& var) {
+        return core::Vec3((var / r).cwiseSqrt() * core::kDegPerRad);
+      };
+      const core::Vec3 bs = deg(v.smoothing), bp = deg(v.pivot), bc = deg(v.carried),
+                       bd = deg(v.prior);
+      std::printf(
+          "  smoother sigma budget (RMS over frames and runs, roll/pitch/yaw deg): smoothing "
+          "%.4f %.4f %.4f, pivot %.4f %.4f %.4f, carried %.4f %.4f %.4f, prior disagreement "
+          "%.4f %.4f %.4f\n",
+          bs.x(), bs.y(), bs.z(), bp.x(), bp.y(), bp.z(), bc.x(), bc.y(), bc.z(), bd.x(), bd.y(),
+          bd.z());
       if (raw_second_rest.n > 0) raw_second_rest.print("raw 2nd less it");
       smoothed_rest.print("smoother less it");
     }

@@ -52,11 +52,17 @@ TEST(PipelinePivot, TheReportedSigmaCarriesThePivotsOwnErrorBesideTheFilters) {
   std::unique_ptr<Pipeline> p = startSimPipeline(defaultConfig(), kFrames, clock, error);
   ASSERT_NE(p, nullptr) << error;
   int with_prior = 0, without_prior = 0, carried_frames = 0;
+  core::Vec3 mean_var = core::Vec3::Zero();  // of the reported sigma, over every estimate
+  std::uint64_t estimates = 0;
   for (;;) {
     const StepResult r = p->step(1000);
     if (r == StepResult::kEndOfStream) break;
     if (r != StepResult::kFrame) continue;
     const core::AttitudeSample& s = p->lastSample();
+    if ((s.flags & core::kFlagFilterInitialised) != 0) {
+      mean_var += s.sigma_attitude.cwiseProduct(s.sigma_attitude);
+      ++estimates;
+    }
     if (!s.has_measurement || (s.flags & core::kFlagFilterInitialised) == 0) continue;
     const core::Mat3 filter = p->ekf().attitudeCovariance();
     // Reported = the filter's own + the systematic part + the error carried over, whatever
@@ -86,6 +92,19 @@ TEST(PipelinePivot, TheReportedSigmaCarriesThePivotsOwnErrorBesideTheFilters) {
   // The simulator's pose errors carry over from frame to frame (the mean NIS is well
   // below 3), so the carried part is there for most of the run.
   EXPECT_GT(carried_frames, 60);
+  // The budget run and replay print: its parts' squares add up to the mean sigma^2, and
+  // each part is there.
+  const SigmaBudget b = p->sigmaBudget();
+  ASSERT_EQ(b.frames, estimates);
+  mean_var /= static_cast<double>(estimates);
+  const core::Vec3 parts = b.filter.cwiseProduct(b.filter) + b.pivot.cwiseProduct(b.pivot) +
+                           b.carried.cwiseProduct(b.carried);
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_NEAR(parts(i), mean_var(i), 1e-9 * mean_var(i)) << "axis " << i;
+    EXPECT_GT(b.filter(i), 0.0);
+    EXPECT_GT(b.pivot(i), 0.0);
+    EXPECT_GT(b.carried(i), 0.0);
+  }
 }
 
 // [filter] carried_error = false: the reported sigma is the filter's and the pivot's

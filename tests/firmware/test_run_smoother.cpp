@@ -171,6 +171,37 @@ struct PriorFigures {
   double added_deg = 0.0;  // mean SmoothingStats::prior_added_rad, in degrees
 };
 
+constexpr double kStatedPivotSigma = 0.005 * core::kPi / 180.0;  // rad
+
+// One run's frames, every measurement turned by `turn` (a pivot prior that is off), with
+// the pivot's stated systematic sigma kStatedPivotSigma; the image-only poses beside them
+// unbiased and twice as noisy.
+std::vector<firmware::RecordedFrame> priorRunFrames(const tagtruth::testing::Ar1AttitudeRun& r,
+                                                    const Mat3& turn, std::mt19937& rng) {
+  std::normal_distribution<double> n01(0.0, 1.0);
+  const Eigen::LLT<Mat3> llt(r.R);
+  std::vector<firmware::RecordedFrame> frames(r.t_s.size());
+  for (std::size_t k = 0; k < frames.size(); ++k) {
+    firmware::RecordedFrame& frame = frames[k];
+    const Mat3 R_meas = turn * core::rotationFromEuler321(r.measured[k]);
+    const Vec3 image_error = 2.0 * Vec3(llt.matrixL() * Vec3(n01(rng), n01(rng), n01(rng)));
+    const Vec3 image = r.truth[k] + image_error;
+    const Mat3 R_image =
+        core::rotationFromEuler321(core::Euler321{image.x(), image.y(), image.z()});
+    frame.t_s = r.t_s[k];
+    frame.sample.has_measurement = true;
+    frame.sample.measured = core::euler321FromRotation(R_meas);
+    frame.sample.meas_covariance = r.R;
+    frame.sample.carried_reference = r.R;
+    frame.sample.meas_strong = true;
+    frame.sample.systematic_covariance = kStatedPivotSigma * kStatedPivotSigma * Mat3::Identity();
+    frame.prior_vs_image = true;
+    frame.prior_rotation_C = core::logSO3(R_meas * R_image.transpose());
+    frame.R_CB = R_meas;  // R_IC = I
+  }
+  return frames;
+}
+
 // Runs whose every measurement used a pivot prior that is off: each is turned by one
 // rotation bias_I (rad, in I = C here) that its stated systematic sigma (0.005 deg) does
 // not cover. The image-only poses beside them are unbiased and twice as noisy.
@@ -181,33 +212,13 @@ PriorFigures smoothPriorRuns(const Vec3& bias_I, firmware::SmoothingOptions opti
   std::mt19937 rng(seed);
   std::normal_distribution<double> n01(0.0, 1.0);
   std::uniform_real_distribution<double> u01(0.0, 1.0);
-  const double stated = core::deg2rad(0.005);
   const Mat3 turn = core::expSO3(bias_I);
   PriorFigures f;
   NeesTally tally;
   for (int run = 0; run < kRuns; ++run) {
     const tagtruth::testing::Ar1AttitudeRun r =
         tagtruth::testing::makeAr1AttitudeRun(rng, n01, u01, 0.0, kFrames);
-    const Eigen::LLT<Mat3> llt(r.R);
-    std::vector<firmware::RecordedFrame> frames(r.t_s.size());
-    for (std::size_t k = 0; k < frames.size(); ++k) {
-      firmware::RecordedFrame& frame = frames[k];
-      const Mat3 R_meas = turn * core::rotationFromEuler321(r.measured[k]);
-      const Vec3 image_error = 2.0 * Vec3(llt.matrixL() * Vec3(n01(rng), n01(rng), n01(rng)));
-      const Vec3 image = r.truth[k] + image_error;
-      const Mat3 R_image =
-          core::rotationFromEuler321(core::Euler321{image.x(), image.y(), image.z()});
-      frame.t_s = r.t_s[k];
-      frame.sample.has_measurement = true;
-      frame.sample.measured = core::euler321FromRotation(R_meas);
-      frame.sample.meas_covariance = r.R;
-      frame.sample.carried_reference = r.R;
-      frame.sample.meas_strong = true;
-      frame.sample.systematic_covariance = stated * stated * Mat3::Identity();
-      frame.prior_vs_image = true;
-      frame.prior_rotation_C = core::logSO3(R_meas * R_image.transpose());
-      frame.R_CB = R_meas;  // R_IC = I
-    }
+    const std::vector<firmware::RecordedFrame> frames = priorRunFrames(r, turn, rng);
     firmware::SmoothingStats stats;
     const std::vector<firmware::SmoothedEstimate> out =
         firmware::smoothRun(frames, core::EkfConfig{}, stats, options);
@@ -255,4 +266,38 @@ TEST(RunSmoother, ARightPivotPriorAddsLittle) {
   EXPECT_GT(with.nees, 0.85 * without.nees);
   EXPECT_LE(with.nees, without.nees);
   EXPECT_LT(with.added_deg, 0.25 * core::rad2deg(0.062));
+}
+
+// The sigma budget replay prints: each part's RMS, whose squares add up to the mean of
+// sigma^2 over the smoothed frames; a part that is switched off is zero, and the pivot's
+// is the sigma the frames state for it.
+TEST(RunSmoother, TheSigmaBudgetsPartsAddUpToTheSmoothedSigma) {
+  std::mt19937 rng(20261222u);
+  std::normal_distribution<double> n01(0.0, 1.0);
+  std::uniform_real_distribution<double> u01(0.0, 1.0);
+  const tagtruth::testing::Ar1AttitudeRun r =
+      tagtruth::testing::makeAr1AttitudeRun(rng, n01, u01, 0.8, 240);
+  const Vec3 bias = core::deg2rad(1.0) * Vec3(0.03, -0.05, 0.02);
+  const std::vector<firmware::RecordedFrame> frames = priorRunFrames(r, core::expSO3(bias), rng);
+  for (const firmware::SmoothingOptions options :
+       {kTwins, kNoPriorTerm, firmware::SmoothingOptions{false, false, true}}) {
+    firmware::SmoothingStats stats;
+    const std::vector<firmware::SmoothedEstimate> out =
+        firmware::smoothRun(frames, core::EkfConfig{}, stats, options);
+    Vec3 mean_var = Vec3::Zero();
+    for (const firmware::SmoothedEstimate& e : out)
+      if (e.valid) mean_var += e.sigma_attitude.cwiseProduct(e.sigma_attitude);
+    ASSERT_GT(stats.smoothed_frames, 200u);
+    mean_var /= static_cast<double>(stats.smoothed_frames);
+    const firmware::SmoothingStats::SigmaBudget& b = stats.budget;
+    const Vec3 parts = b.smoothing.cwiseProduct(b.smoothing) + b.pivot.cwiseProduct(b.pivot) +
+                       b.carried.cwiseProduct(b.carried) + b.prior.cwiseProduct(b.prior);
+    for (int axis = 0; axis < 3; ++axis) {
+      EXPECT_NEAR(parts(axis), mean_var(axis), 1e-9 * mean_var(axis)) << "axis " << axis;
+      EXPECT_GT(b.smoothing(axis), 0.0);
+      EXPECT_NEAR(b.pivot(axis), kStatedPivotSigma, 1e-9 * kStatedPivotSigma);
+      EXPECT_EQ(b.carried(axis) > 0.0, options.carried_error) << "axis " << axis;
+      EXPECT_EQ(b.prior(axis) > 0.0, options.prior_disagreement) << "axis " << axis;
+    }
+  }
 }

@@ -203,6 +203,7 @@ int runSession(const Config& config, const RunSessionOptions& options) {
   if (st.frames > 0) pipeline->printLatency(stdout);
   if (st.frames > 0) pipeline->printPivot(stdout);
   if (st.frames > 0) pipeline->printCarried(stdout);
+  if (st.frames > 0) pipeline->printSigmaBudget(stdout);
   // The pivot this run learnt, for the next start (calibration/stored_pivot.hpp).
   std::string pivot_message;
   const PivotKeep kept = keepLearntPivot(config, calibration, pipeline->pivot(),

@@ -415,6 +415,16 @@ int cmdReplay(int argc, char** argv) {
           static_cast<unsigned long long>(ss.prior_frames), m.x(), m.y(), m.z(), sm.x(), sm.y(),
           sm.z(), ss.prior_t2, core::rad2deg(ss.prior_added_rad));
     }
+    if (ss.smoothed_frames > 0) {
+      const SmoothingStats::SigmaBudget& b = ss.budget;
+      const auto deg = [](const core::Vec3& v) { return v * core::kDegPerRad; };
+      const core::Vec3 s = deg(b.smoothing), p = deg(b.pivot), c = deg(b.carried), r = deg(b.prior);
+      std::printf(
+          "smoothed sigma budget (RMS over the frames, roll/pitch/yaw deg): smoothing %.4f "
+          "%.4f %.4f, pivot %.4f %.4f %.4f, carried %.4f %.4f %.4f, prior disagreement %.4f "
+          "%.4f %.4f\n",
+          s.x(), s.y(), s.z(), p.x(), p.y(), p.z(), c.x(), c.y(), c.z(), r.x(), r.y(), r.z());
+    }
     if (estimate_offset) {
       RunMetadata::TimeOffset t;
       offset_failed = !estimateAndPrintTimeOffset(offset_request, rate_log, *to_smooth, smoothed,
@@ -432,6 +442,7 @@ int cmdReplay(int argc, char** argv) {
       wall_s > 0 ? static_cast<double>(st.frames) / wall_s : 0.0, wall_s);
   pipeline->printPivot(stdout);
   pipeline->printCarried(stdout);
+  pipeline->printSigmaBudget(stdout);
   CsvLog& written = smooth ? smoothed_csv : pipeline->csv();
   if (metadata && !metadata->writeStop(*pipeline, clock, written.rows(), error)) {
     std::fprintf(stderr, "tagtruth replay: %s\n", error.c_str());

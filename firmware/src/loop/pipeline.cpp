@@ -493,8 +493,14 @@ void Pipeline::processFrame(const hal::Frame& frame, std::int64_t acquired_ns) {
     o.systematic_covariance = systematic_;
     o.carried_fraction = carried_enabled_ ? carried_.fraction() : 0.0;
     o.carried_reference = carried_R_;
-    o.attitude_covariance = core::reportedAttitudeCovariance(o, ekf_.attitudeCovariance());
+    const core::Mat3 filter_cov = ekf_.attitudeCovariance();
+    o.attitude_covariance = core::reportedAttitudeCovariance(o, filter_cov);
     o.sigma_attitude = o.attitude_covariance.diagonal().cwiseMax(0.0).cwiseSqrt();
+    ++budget_sum_.frames;
+    budget_sum_.filter += filter_cov.diagonal();
+    budget_sum_.pivot += systematic_.diagonal();
+    budget_sum_.carried +=
+        o.attitude_covariance.diagonal() - filter_cov.diagonal() - systematic_.diagonal();
     o.rate_covariance = ekf_.rateCovariance();
     o.q_IB = core::quaternionFromEuler321(o.attitude);
   } else {
@@ -586,6 +592,28 @@ void Pipeline::printCarried(std::FILE* out) const {
                "%.0f %% of each measurement's R is shared with the frames before it and is in "
                "the reported sigma ([filter] carried_error)\n",
                carried_.meanNis(), 100.0 * carried_.fraction());
+}
+
+SigmaBudget Pipeline::sigmaBudget() const {
+  SigmaBudget b;
+  b.frames = budget_sum_.frames;
+  if (b.frames == 0) return b;
+  const double n = static_cast<double>(b.frames);
+  b.filter = (budget_sum_.filter / n).cwiseMax(0.0).cwiseSqrt();
+  b.pivot = (budget_sum_.pivot / n).cwiseMax(0.0).cwiseSqrt();
+  b.carried = (budget_sum_.carried / n).cwiseMax(0.0).cwiseSqrt();
+  return b;
+}
+
+void Pipeline::printSigmaBudget(std::FILE* out) const {
+  const SigmaBudget b = sigmaBudget();
+  if (b.frames == 0) return;
+  const core::Vec3 f = b.filter * core::kDegPerRad, p = b.pivot * core::kDegPerRad,
+                   c = b.carried * core::kDegPerRad;
+  std::fprintf(out,
+               "sigma budget (RMS over the frames, roll/pitch/yaw deg): filter %.4f %.4f %.4f, "
+               "pivot %.4f %.4f %.4f, carried %.4f %.4f %.4f\n",
+               f.x(), f.y(), f.z(), p.x(), p.y(), p.z(), c.x(), c.y(), c.z());
 }
 
 void Pipeline::printPivot(std::FILE* out) const {

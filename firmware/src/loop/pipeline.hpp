@@ -106,6 +106,16 @@ struct PipelineParts {
   RunDescription description;
 };
 
+// What the reported attitude sigma is made of over a run, per Euler angle (rad): the RMS,
+// over the frames with an estimate, of each part's standard deviation. Their squares add
+// up to the mean of sigma^2 (the parts are added as covariances).
+struct SigmaBudget {
+  std::uint64_t frames = 0;
+  core::Vec3 filter = core::Vec3::Zero();   // the filter's own P
+  core::Vec3 pivot = core::Vec3::Zero();    // the pivot prior's own error (systematic)
+  core::Vec3 carried = core::Vec3::Zero();  // the error carried from frame to frame
+};
+
 struct PipelineStats {
   std::uint64_t frames = 0;       // frames processed
   std::uint64_t measured = 0;     // frames that gave a body pose
@@ -233,6 +243,10 @@ class Pipeline {
   // One line on the error carried from frame to frame ([filter] carried_error): the
   // filter's recent mean NIS and the fraction of R in the reported sigma. Nothing when off.
   void printCarried(std::FILE* out) const;
+  // The reported attitude sigma's parts over the frames processed so far.
+  [[nodiscard]] SigmaBudget sigmaBudget() const;
+  // One line of sigmaBudget() in degrees; nothing before the first estimate.
+  void printSigmaBudget(std::FILE* out) const;
   // Writes one read-out line for the last sample.
   void printReadout(std::FILE* out) const;
   // Writes one line per stage, in LatencyStage order, in milliseconds:
@@ -277,6 +291,9 @@ class Pipeline {
   bool carried_enabled_ = false;  // carriedErrorEnabled()
   core::CarriedErrorEstimator carried_;
   core::Mat3 carried_R_ = core::Mat3::Zero();
+  // Sums over the frames with an estimate of the reported sigma's parts' variances
+  // (sigmaBudget()).
+  SigmaBudget budget_sum_;
   CsvLog csv_;
   // Fixed-lag smoothing of the CSV rows: rows wait lag_frames frames in this ring.
   struct PendingRow {

@@ -516,6 +516,7 @@ std::vector<SmoothedEstimate> smoothRun(const std::vector<RecordedFrame>& frames
   stats.prior_rotation_sigma_C = prior.mean_cov.diagonal().cwiseMax(0.0).cwiseSqrt();
   stats.prior_added_rad = prior.largest_rad;
   core::Mat3 R_CB = core::Mat3::Identity();  // the latest prior-using measurement's
+  SmoothingStats::SigmaBudget budget;        // sums of the parts' variances
 
   std::vector<SmoothedEstimate> out(frames.size());
   for (std::size_t i = 0; i < frames.size(); ++i) {
@@ -534,15 +535,20 @@ std::vector<SmoothedEstimate> smoothRun(const std::vector<RecordedFrame>& frames
     e.carried_fraction = carried[i];
     carried_sum += carried[i];
     ++stats.smoothed_frames;
-    e.attitude_covariance =
-        P + s.systematic_covariance + core::carriedCovariance(carried[i], s.carried_reference, P);
+    const core::Mat3 carried_cov = core::carriedCovariance(carried[i], s.carried_reference, P);
+    e.attitude_covariance = P + s.systematic_covariance + carried_cov;
+    budget.smoothing += P.diagonal();
+    budget.pivot += s.systematic_covariance.diagonal();
+    budget.carried += carried_cov.diagonal();
     if (frames[i].prior_vs_image) R_CB = frames[i].R_CB;
     // The prior's shared rotation where the estimate rests on prior-using measurements (the
     // systematic part is theirs, held through frames without one): w in B is R_CB^T of it.
     if (prior.frames > 0 && !s.systematic_covariance.isZero(0.0)) {
       const core::Mat3 E = core::eulerFromBodyMatrix(st.x.segment<3>(core::ekf::kAngleIndex));
       const core::Mat3 A = E * R_CB.transpose();
-      e.attitude_covariance.noalias() += A * prior.excess * A.transpose();
+      const core::Mat3 prior_cov = A * prior.excess * A.transpose();
+      e.attitude_covariance += prior_cov;
+      budget.prior += prior_cov.diagonal();
     }
     e.sigma_attitude = e.attitude_covariance.diagonal().cwiseMax(0.0).cwiseSqrt();
     e.sigma_body_rates = st.P.block<3, 3>(core::ekf::kRateIndex, core::ekf::kRateIndex)
@@ -552,6 +558,12 @@ std::vector<SmoothedEstimate> smoothRun(const std::vector<RecordedFrame>& frames
   }
   stats.mean_carried_fraction =
       stats.smoothed_frames > 0 ? carried_sum / static_cast<double>(stats.smoothed_frames) : 0.0;
+  if (stats.smoothed_frames > 0) {
+    const double n = static_cast<double>(stats.smoothed_frames);
+    for (core::Vec3* part : {&budget.smoothing, &budget.pivot, &budget.carried, &budget.prior})
+      *part = (*part / n).cwiseMax(0.0).cwiseSqrt();
+    stats.budget = budget;
+  }
   return out;
 }
 

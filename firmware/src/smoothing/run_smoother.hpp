@@ -89,6 +89,15 @@ struct SmoothingStats {
   core::Vec3 prior_rotation_sigma_C = core::Vec3::Zero();
   double prior_t2 = 0.0;
   double prior_added_rad = 0.0;
+  // What the smoothed attitude sigma is made of, per Euler angle (rad): the root mean
+  // square over the smoothed frames of each part's standard deviation. Their squares add up
+  // to the mean of sigma^2 (the parts are added as covariances).
+  struct SigmaBudget {
+    core::Vec3 smoothing = core::Vec3::Zero();  // the smoother's own P (white errors)
+    core::Vec3 pivot = core::Vec3::Zero();      // the pivot prior's own error (systematic)
+    core::Vec3 carried = core::Vec3::Zero();    // the error the averaged frames share
+    core::Vec3 prior = core::Vec3::Zero();      // the prior disagreement
+  } budget;
 };
 
 // The pivot a second pass over the same recording may hold as given (README.md "Smoothed
