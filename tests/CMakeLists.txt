@@ -222,6 +222,7 @@ if(TAGTRUTH_BUILD_BENCH)
       "pivot_timing tagtruth::firmware"
       "pose tagtruth::core"
       "pose_bias tagtruth::firmware"
+      "scene_corners tagtruth::firmware"
       "smoother tagtruth::firmware"
       "replay tagtruth::firmware apriltag::apriltag"
       "sim tagtruth::platform"

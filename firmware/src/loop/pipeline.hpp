@@ -226,6 +226,8 @@ class Pipeline {
   [[nodiscard]] const char* tagSizeText() const { return advice_text_; }
   [[nodiscard]] bool calibrated() const { return calibrated_; }
   [[nodiscard]] const core::PivotEstimator& pivot() const { return pivot_; }
+  // The corner noise by mode, pooled over recent frames ([filter] corner_modes).
+  [[nodiscard]] const core::CornerModePool& cornerModes() const { return corner_modes_; }
   // The pivot learnt beside a given one (PipelineParts::learn_beside_given_pivot) until it
   // is swapped in.
   [[nodiscard]] const core::PivotEstimator& pivotLearntBeside() const { return pivot_beside_; }
