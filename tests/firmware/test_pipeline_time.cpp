@@ -127,34 +127,49 @@ class SteppedClock final : public hal::Clock {
   [[nodiscard]] std::int64_t wallNs() const override { return mono + offset; }
 };
 
-// The frames' times taken as the loop clock's (as a live camera's are): utc_s = t_s + the
-// run's mapping; a 20 ms step of the realtime clock half way is reported and recorded,
-// and the rows after it keep the start mapping.
-TEST(PipelineTime, UtcFollowsTheLoopClocksMappingAndAStepIsReportedNotApplied) {
-  const fs::path dir = makeRecording({1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0});
+// A replay of the one-tag recording in dir whose frames' times are taken as the loop
+// clock's, as a live camera's are, started on clock with its log on log (csv_path: the CSV,
+// "" for none). replay_on_loop_clock: what the replay itself said before that. Null (and
+// error) when it cannot be made.
+std::unique_ptr<Pipeline> startOnLoopClock(const fs::path& dir, const std::string& csv_path,
+                                           SteppedClock& clock, std::FILE* log,
+                                           bool& replay_on_loop_clock, std::string& error) {
   const std::string text =
       "[camera]\nwidth = 64\nheight = 48\n[[tags]]\nid = 0\nsize_m = 0.1\n"
       "position_m = [0, 0, 0]\nrpy_deg = [180, 0, 0]\n[calibration]\n"
       "camera_frame = true\n";
   Config config;
-  std::string error;
-  ASSERT_TRUE(parseConfig(text, "t.toml", config, error)) << error;
+  if (!parseConfig(text, "t.toml", config, error)) return nullptr;
   RunSetup setup;
   setup.realtime = false;
   setup.replay_directory = dir.string();
   setup.camera_frame = true;
-  setup.csv_path = (dir / "utc.csv").string();
+  setup.csv_path = csv_path;
   PipelineParts parts;
   std::string banner;
-  ASSERT_TRUE(makePipelineParts(config, setup, parts, banner, error)) << error;
-  EXPECT_FALSE(parts.capture_on_loop_clock) << "a replay is not on the loop clock";
+  if (!makePipelineParts(config, setup, parts, banner, error)) return nullptr;
+  replay_on_loop_clock = parts.capture_on_loop_clock;
   parts.capture_on_loop_clock = true;  // stand in for a live camera
-  SteppedClock clock;
   std::unique_ptr<Pipeline> p = Pipeline::create(std::move(parts), clock, error);
-  ASSERT_NE(p, nullptr) << error;
-  std::FILE* log = std::tmpfile();
+  if (!p) return nullptr;
   p->setLog(log);
-  ASSERT_TRUE(p->start(error)) << error;
+  if (!p->start(error)) return nullptr;
+  return p;
+}
+
+// The frames' times taken as the loop clock's (as a live camera's are): utc_s = t_s + the
+// run's mapping; a 20 ms step of the realtime clock half way is reported and recorded,
+// and the rows after it keep the start mapping.
+TEST(PipelineTime, UtcFollowsTheLoopClocksMappingAndAStepIsReportedNotApplied) {
+  const fs::path dir = makeRecording({1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0});
+  SteppedClock clock;
+  std::FILE* log = std::tmpfile();
+  bool replay_on_loop_clock = true;
+  std::string error;
+  std::unique_ptr<Pipeline> p =
+      startOnLoopClock(dir, (dir / "utc.csv").string(), clock, log, replay_on_loop_clock, error);
+  EXPECT_FALSE(replay_on_loop_clock) << "a replay is not on the loop clock";
+  ASSERT_NE(p, nullptr) << error;
   const std::int64_t start_offset = clock.offset;
   for (int k = 0; k < 7; ++k) {
     clock.mono += 500'000'000;
@@ -197,27 +212,13 @@ TEST(PipelineTime, AClockThatKeepsSteppingIsReportedWithoutALineEverySecond) {
   std::vector<double> times;
   for (int k = 0; k < 60; ++k) times.push_back(1.0 + 0.5 * k);
   const fs::path dir = makeRecording(times);
-  const std::string text =
-      "[camera]\nwidth = 64\nheight = 48\n[[tags]]\nid = 0\nsize_m = 0.1\n"
-      "position_m = [0, 0, 0]\nrpy_deg = [180, 0, 0]\n[calibration]\n"
-      "camera_frame = true\n";
-  Config config;
-  std::string error;
-  ASSERT_TRUE(parseConfig(text, "t.toml", config, error)) << error;
-  RunSetup setup;
-  setup.realtime = false;
-  setup.replay_directory = dir.string();
-  setup.camera_frame = true;
-  PipelineParts parts;
-  std::string banner;
-  ASSERT_TRUE(makePipelineParts(config, setup, parts, banner, error)) << error;
-  parts.capture_on_loop_clock = true;  // stand in for a live camera
   SteppedClock clock;
-  std::unique_ptr<Pipeline> p = Pipeline::create(std::move(parts), clock, error);
-  ASSERT_NE(p, nullptr) << error;
   std::FILE* log = std::tmpfile();
-  p->setLog(log);
-  ASSERT_TRUE(p->start(error)) << error;
+  bool replay_on_loop_clock = true;
+  std::string error;
+  std::unique_ptr<Pipeline> p =
+      startOnLoopClock(dir, std::string(), clock, log, replay_on_loop_clock, error);
+  ASSERT_NE(p, nullptr) << error;
   const std::int64_t start_offset = clock.offset;
   for (std::size_t k = 0; k < times.size(); ++k) {
     clock.mono += 500'000'000;
